@@ -1,0 +1,38 @@
+"""Shared pytest fixtures: where the benchmark matrices live, and skip rules."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+_REPO = Path(__file__).resolve().parents[1]
+
+
+def benchmark_data_dir() -> Path | None:
+    """Directory holding the SLICOT/Oberwolfach matrices, or ``None``.
+
+    Looked up in ``AURORA_DATA_DIR`` first, then ``../shared/benchmarks`` beside the
+    repository (where CI lays it out). The files are never committed to the project.
+    """
+    candidates = []
+    if os.environ.get("AURORA_DATA_DIR"):
+        candidates.append(Path(os.environ["AURORA_DATA_DIR"]))
+    candidates.append(_REPO.parent / "shared" / "benchmarks")
+    for candidate in candidates:
+        if (candidate / "cdplayer.mat").is_file():
+            return candidate
+    return None
+
+
+@pytest.fixture(scope="session")
+def benchmark_dir() -> Path:
+    """Benchmark data directory; skips the test with a clear reason when absent."""
+    found = benchmark_data_dir()
+    if found is None:
+        pytest.skip(
+            "benchmark matrices not found: set AURORA_DATA_DIR or place ../shared/benchmarks "
+            "beside the repository (cdplayer.mat, building.mat, iss1r.mat, iss12a.mat, rail_*/)"
+        )
+    return found
