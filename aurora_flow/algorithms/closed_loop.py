@@ -1,0 +1,72 @@
+"""Discrete closed-loop simulation of a controller on a full-order model.
+
+At step k: y_k = C x_k + v_k (seeded measurement noise v), u_k = π(y_k, y_ref,k[, x_k]),
+u_k clipped to the actuator limits, x_{k+1} = Φ(x_k, u_k + disturbance) by the stepper
+(exact ZOH or an implicit scheme, :mod:`aurora_flow.algorithms.simulation`). D = 0 is
+assumed for the measured output (no algebraic loop). A state whose norm exceeds
+``divergence_limit`` (or is not finite) stops the run and marks it unstable.
+Cost: one stepper step plus the policy per sample.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from aurora_flow.algorithms.simulation import LinearStepper
+
+Observer = Callable[[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray], None]
+
+
+@dataclass(frozen=True)
+class ClosedLoopResult:
+    """t (K,), Y true outputs (K, p), Y_ref (K, p), U applied inputs (K, m); ``stable`` False if diverged."""
+
+    t: np.ndarray
+    Y: np.ndarray
+    Y_ref: np.ndarray
+    U: np.ndarray
+    stable: bool
+    steps: int
+
+
+def run_closed_loop(
+    stepper: LinearStepper,
+    C,
+    policy,
+    Y_ref: np.ndarray,
+    *,
+    x0: np.ndarray | None = None,
+    u_min: np.ndarray | None = None,
+    u_max: np.ndarray | None = None,
+    noise: np.ndarray | None = None,
+    oracle_state: bool = False,
+    divergence_limit: float = 1e12,
+    on_step: Observer | None = None,
+) -> ClosedLoopResult:
+    """Simulate K = len(Y_ref) steps; see the module docstring for the loop."""
+    K, p = Y_ref.shape
+    x = np.zeros(stepper.n) if x0 is None else np.asarray(x0, dtype=float).copy()
+    Y = np.full((K, p), np.nan)
+    U = np.full((K, stepper.m), np.nan)
+    stepper.reset()
+    y0 = np.asarray(C @ x).ravel()
+    policy.reset(y0, x if oracle_state else None)
+    stable = True
+    k = 0
+    for k in range(K):
+        y_true = np.asarray(C @ x).ravel()
+        y_meas = y_true if noise is None else y_true + noise[k]
+        u = np.asarray(policy.step(y_meas, Y_ref[k], x if oracle_state else None), dtype=float)
+        if u_min is not None or u_max is not None:
+            u = np.clip(u, u_min, u_max)
+        Y[k], U[k] = y_true, u
+        if on_step is not None:
+            on_step(k, x, y_meas, u, Y_ref[k])
+        x = stepper.step(x, u)
+        if not np.all(np.isfinite(x)) or np.linalg.norm(x) > divergence_limit:
+            stable = False
+            break
+    return ClosedLoopResult(np.arange(K) * stepper.Ts, Y, Y_ref, U, stable, k + 1)

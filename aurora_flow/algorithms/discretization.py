@@ -1,0 +1,99 @@
+"""Exact zero-order-hold discretization of linear (descriptor) systems.
+
+Hand-written rather than calling ``scipy.signal.cont2discrete`` because (i) the descriptor
+case ``E x' = A x + B u`` must be reduced by solves (never by forming ``inv(E)``), (ii)
+scipy.sparse inputs must be accepted, and (iii) the paper's closed form
+``Bd = Ar^{-1}(e^{Ar Ts} - I) Br`` breaks down for singular ``Ar``; the block-exponential
+(Van Loan) formulation used here is exact for any ``A``. ``scipy.linalg.expm`` does the
+actual exponential (scaling and squaring with Padé approximants).
+
+Dense numerics only: this is the small-N path (ROMs and full models with N ≲ 1500).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+
+
+def _dense(M: np.ndarray | sp.sparray | sp.spmatrix) -> np.ndarray:
+    """Float64 dense copy of a dense or scipy.sparse matrix."""
+    return M.toarray().astype(float) if sp.issparse(M) else np.asarray(M, dtype=float)
+
+
+def zoh(
+    A: np.ndarray,
+    B: np.ndarray,
+    Ts: float,
+    E: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order-hold discretization ``x_{k+1} = Ad x_k + Bd u_k``.
+
+    Equation (paper, Sec. "ROM Agent"): ``Ad = e^{A Ts}``,
+    ``Bd = ∫_0^Ts e^{A s} ds B`` (``= A^{-1}(e^{A Ts} - I) B`` when ``A`` is invertible).
+    Both come from one block exponential (Van Loan 1978, "Computing integrals involving
+    the matrix exponential", IEEE TAC 23(3))::
+
+        expm([[A, B], [0, 0]] * Ts) = [[Ad, Bd], [0, I]],
+
+    valid for singular ``A`` (integrators, rigid-body modes). For a descriptor system
+    ``E x' = A x + B u`` with invertible ``E``, ``A`` and ``B`` are replaced by
+    ``E^{-1}A`` and ``E^{-1}B`` computed with one dense LU of ``E`` (no inverse formed).
+
+    Args:
+        A: (N, N) dense or scipy.sparse system matrix (densified).
+        B: (N, m) dense or scipy.sparse input matrix (a 1-D array is taken as (N, 1)).
+        Ts: sample time, > 0.
+        E: optional (N, N) invertible descriptor matrix, dense or sparse.
+
+    Returns:
+        ``(Ad, Bd)``: dense float arrays of shapes (N, N) and (N, m).
+
+    Cost: O((N + m)^3) for the exponential, plus O(N^3) for the LU of ``E``.
+    """
+    if not Ts > 0:
+        raise ValueError(f"sample time Ts must be positive, got {Ts!r}")
+    A_ = _dense(A)
+    B_ = _dense(B)
+    if B_.ndim == 1:
+        B_ = B_[:, None]
+    n = A_.shape[0]
+    if A_.shape != (n, n) or B_.shape[0] != n:
+        raise ValueError(f"incompatible shapes A {A_.shape}, B {B_.shape}")
+    if E is not None:
+        E_ = _dense(E)
+        if E_.shape != (n, n):
+            raise ValueError(f"E has shape {E_.shape}, expected {(n, n)}")
+        lu = sla.lu_factor(E_, check_finite=True)
+        A_ = sla.lu_solve(lu, A_)
+        B_ = sla.lu_solve(lu, B_)
+    m = B_.shape[1]
+    M = np.zeros((n + m, n + m))
+    M[:n, :n] = A_ * Ts
+    M[:n, n:] = B_ * Ts
+    F = sla.expm(M)
+    return F[:n, :n].copy(), F[:n, n:].copy()
+
+
+def continuous_poles_from_discrete(Ad: np.ndarray, Ts: float) -> np.ndarray:
+    """Continuous-time poles ``s_i = log(λ_i(Ad)) / Ts`` (principal branch of the log).
+
+    Inverse of the ZOH pole map ``λ = e^{s Ts}``; the imaginary parts are only known
+    modulo ``2π/Ts`` (aliasing), the principal branch gives ``|Im s| ≤ π/Ts``. A zero
+    eigenvalue (no continuous preimage) maps to ``-inf``.
+
+    Args:
+        Ad: (n, n) dense discrete-time state matrix.
+        Ts: sample time, > 0.
+
+    Returns:
+        (n,) complex array of continuous poles, in the order of ``scipy.linalg.eigvals``.
+
+    Cost: O(n^3) (dense eigenvalues).
+    """
+    if not Ts > 0:
+        raise ValueError(f"sample time Ts must be positive, got {Ts!r}")
+    lam = sla.eigvals(_dense(Ad)).astype(complex)
+    with np.errstate(divide="ignore"):
+        return np.log(lam) / Ts

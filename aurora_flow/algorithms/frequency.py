@@ -1,0 +1,66 @@
+"""Frequency responses on a grid and the grid H∞ error used by the ROM Agent.
+
+G(jω) = C (jωE − A)⁻¹ B + D for dense or sparse (E, A): one (sparse) LU of jωE − A per
+frequency, O(nnz·fill) each for sparse input, O(N³) dense. The grid error is
+sup_ω σ̄(G(jω) − G_r(jω)), reported absolute and relative to sup_ω σ̄(G(jω)) (an estimate of
+‖G‖∞ on the same grid) — READING-NOTES point 2.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+
+def log_grid(w_min: float, w_max: float, n: int = 200) -> np.ndarray:
+    """n log-spaced angular frequencies in [w_min, w_max] (rad/s)."""
+    if not (0 < w_min < w_max):
+        raise ValueError("need 0 < w_min < w_max")
+    return np.logspace(np.log10(w_min), np.log10(w_max), n)
+
+
+def frequency_response(A, B, C, D=None, E=None, omegas: np.ndarray = np.array([1.0])) -> np.ndarray:
+    """G(jω) for each ω: array of shape (len(omegas), p, m)."""
+    n = A.shape[0]
+    sparse = sp.issparse(A)
+    Bd = B.toarray() if sp.issparse(B) else np.asarray(B, dtype=float)
+    Cd = C.toarray() if sp.issparse(C) else np.asarray(C, dtype=float)
+    p, m = Cd.shape[0], Bd.shape[1]
+    out = np.empty((len(omegas), p, m), dtype=complex)
+    if sparse:
+        Es = sp.identity(n, format="csc") if E is None else sp.csc_matrix(E)
+        As = sp.csc_matrix(A)
+        for i, w in enumerate(omegas):
+            lu = spla.splu((1j * w * Es - As).tocsc())
+            out[i] = Cd @ lu.solve(Bd.astype(complex))
+    else:
+        Ad = np.asarray(A.toarray() if sp.issparse(A) else A, dtype=float)
+        Ed = np.eye(n) if E is None else np.asarray(E.toarray() if sp.issparse(E) else E, dtype=float)
+        for i, w in enumerate(omegas):
+            out[i] = Cd @ np.linalg.solve(1j * w * Ed - Ad, Bd)
+    if D is not None:
+        out += np.asarray(D.toarray() if sp.issparse(D) else D, dtype=float)[None]
+    return out
+
+
+def discrete_frequency_response(Ad, Bd, Cd, Dd, sample_time: float, omegas: np.ndarray) -> np.ndarray:
+    """G_d(e^{jωTs}) for each ω: shape (len(omegas), p, m)."""
+    n = Ad.shape[0]
+    z = np.exp(1j * omegas * sample_time)
+    out = np.empty((len(omegas), Cd.shape[0], Bd.shape[1]), dtype=complex)
+    for i, zi in enumerate(z):
+        out[i] = Cd @ np.linalg.solve(zi * np.eye(n) - Ad, Bd) + Dd
+    return out
+
+
+def max_singular_values(G: np.ndarray) -> np.ndarray:
+    """σ̄(G(jωᵢ)) for a stack of matrices (k, p, m)."""
+    return np.linalg.svd(G, compute_uv=False)[:, 0]
+
+
+def grid_hinf_error(G: np.ndarray, Gr: np.ndarray) -> tuple[float, float]:
+    """(sup σ̄(G − G_r), that divided by sup σ̄(G)) over the common grid."""
+    err = float(np.max(max_singular_values(G - Gr)))
+    norm = float(np.max(max_singular_values(G)))
+    return err, err / norm if norm > 0 else np.inf

@@ -1,0 +1,482 @@
+"""Condensed linear MPC on a discrete (reduced) model, solved by Clarabel.
+
+Why hand-written: a generic modelling layer (sparse cvxpy form with the dynamics as equality
+constraints) costs ~6 ms per step at n = 10, Np = 30 and ~120 ms when rebuilt each step. Here
+the prediction is condensed once (r = Sx r0 + Γ U), move blocking keeps only Nc·m input
+decisions, and per step only the QP's linear term and constraint right-hand side change.
+Two solver paths share the same QP data (:class:`CondensedQP`):
+
+- ``backend="cvxpy"``: the reference formulation, a DPP-compliant ``cvxpy.Problem`` built once
+  with ``cp.Parameter`` for r0, r_ss, u_ss (and u_prev), compiled on the first solve;
+- ``backend="direct"`` (default with ``solver="CLARABEL"``): a ``clarabel.DefaultSolver`` set up
+  once; each step calls ``solver.update(q=..., b=...)`` and ``solve()`` — no modelling overhead.
+
+Problem (Rawlings, Mayne & Diehl, *Model Predictive Control*, 2nd ed., §1.3 and §2.4; paper
+Eq. (mpc) with V_f(r) = rᵀ P∞ r):
+
+    min_{U, ε}  Σ_{i=0}^{Np-1} (r_i − r_ss)ᵀQ(r_i − r_ss) + (u_i − u_ss)ᵀR(u_i − u_ss)
+                + Σ_{i=0}^{Nc-1} Δu_iᵀ R_Δ Δu_i                     (optional, Δu_0 = u_0 − u_prev)
+                + (r_Np − r_ss)ᵀ P∞ (r_Np − r_ss) + ρ (1ᵀε + εᵀε)
+    s.t.        r_{i+1} = Ad r_i + Bd u_i,  u_i = u_{Nc-1} for i ≥ Nc  (move blocking),
+                u_min ≤ u_i ≤ u_max                                   (hard),
+                y_min − ε ≤ Cy r_i ≤ y_max + ε,  i = 1..Np,  ε ≥ 0    (soft, one slack per row of Cy).
+
+The slack is shared over the horizon (it bounds the worst violation of each constrained row),
+so the QP stays small and is always feasible when the input box is non-empty. The L1 term makes
+the penalty exact for large enough ρ (constraints are met whenever they can be); the quadratic
+term keeps the slack unique. Polyhedral state constraints G Φ r ≤ h (Φr ∈ X) are passed as
+``output_matrix = G Φ``, ``y_max = h``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sps
+
+from aurora_flow.algorithms.lqr import dlqr
+
+__all__ = ["CondensedQP", "LinearMPC", "build_condensed_qp", "condense_prediction", "horizons"]
+
+
+def horizons(tau_settle: float, Ts: float) -> tuple[int, int]:
+    """Paper's MPC horizons: Np = ⌈3 τ_settle / Ts⌉, Nc = ⌈Np / 3⌉.
+
+    A relative guard of 1e-9 keeps exact multiples from rounding up by floating error
+    (3·0.1/0.01 = 30.000000000000004 → 30). Shapes: scalars. Cost: O(1).
+    """
+    if not (tau_settle > 0 and Ts > 0):
+        raise ValueError(f"tau_settle and Ts must be positive, got {tau_settle}, {Ts}")
+    ratio = 3.0 * tau_settle / Ts
+    Np = max(1, math.ceil(ratio * (1.0 - 1e-9)))
+    Nc = max(1, math.ceil(Np / 3.0))
+    return Np, Nc
+
+
+def condense_prediction(
+    Ad: np.ndarray, Bd: np.ndarray, Np: int, Nc: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Condensed prediction with move blocking: [r_1; …; r_Np] = Sx r0 + Γ U.
+
+    Sx = [Ad; Ad²; …; Ad^Np]; Su (block i, j) = Ad^{i−j} Bd for j ≤ i (row block i ↔ r_{i+1},
+    column block j ↔ u_j); Γ = Su T with the blocking map T (u_i = U_{min(i, Nc−1)}).
+
+    Shapes: Ad (n, n), Bd (n, m) → Sx (Np·n, n), Γ (Np·n, Nc·m). Cost: O(Np² n m (n + Nc)).
+    """
+    A = np.atleast_2d(np.asarray(Ad, dtype=float))
+    B = np.asarray(Bd, dtype=float).reshape(A.shape[0], -1)
+    n, m = B.shape
+    if not (1 <= Nc <= Np):
+        raise ValueError(f"need 1 <= Nc <= Np, got Np={Np}, Nc={Nc}")
+    Sx = np.empty((Np * n, n))
+    AkB = np.empty((Np, n, m))  # AkB[k] = A^k B
+    Ak = np.eye(n)
+    for k in range(Np):
+        AkB[k] = Ak @ B
+        Ak = A @ Ak
+        Sx[k * n : (k + 1) * n] = Ak
+    Gamma = np.zeros((Np * n, Nc * m))
+    for i in range(Np):
+        rows = slice(i * n, (i + 1) * n)
+        for j in range(min(i, Nc - 1) + 1):
+            if j < Nc - 1:
+                Gamma[rows, j * m : (j + 1) * m] = AkB[i - j]
+            else:  # last block holds u_{Nc-1}, …, u_i: Σ_{k=0}^{i−Nc+1} A^k B
+                Gamma[rows, j * m : (j + 1) * m] = AkB[: i - j + 1].sum(axis=0)
+    return Sx, Gamma
+
+
+@dataclass(frozen=True)
+class CondensedQP:
+    """Condensed MPC QP in z = [U (Nc·m); ε (n_slack)].
+
+        min ½ zᵀ H z + gᵀ z,   g = G_r0 r0 + G_rss r_ss + G_uss u_ss + G_up u_prev + g_const
+        s.t. A_ineq z ≤ b0 + B_r0 r0
+
+    ``G_up`` is None when there is no input-rate weight. Rows of A_ineq: input upper bounds,
+    input lower bounds (finite entries only, for each of the Nc blocks), soft output upper and
+    lower bounds (finite entries only, for i = 1..Np), then ε ≥ 0.
+    """
+
+    H: np.ndarray
+    G_r0: np.ndarray
+    G_rss: np.ndarray
+    G_uss: np.ndarray
+    G_up: np.ndarray | None
+    g_const: np.ndarray
+    A_ineq: sps.csc_matrix
+    b0: np.ndarray
+    B_r0: np.ndarray
+    n_inputs: int
+    n_slack: int
+
+    def linear_term(
+        self, r0: np.ndarray, r_ss: np.ndarray, u_ss: np.ndarray, u_prev: np.ndarray | None
+    ) -> np.ndarray:
+        """g for the given parameters, shape (n_z,). Cost: O(n_z (n + m))."""
+        g = self.G_r0 @ r0 + self.G_rss @ r_ss + self.G_uss @ u_ss + self.g_const
+        if self.G_up is not None and u_prev is not None:
+            g = g + self.G_up @ u_prev
+        return g
+
+    def rhs(self, r0: np.ndarray) -> np.ndarray:
+        """Inequality right-hand side b0 + B_r0 r0, shape (n_rows,)."""
+        return self.b0 + self.B_r0 @ r0
+
+
+def _finite_rows(bound: np.ndarray | None, size: int) -> tuple[np.ndarray, np.ndarray]:
+    if bound is None:
+        return np.zeros(0, dtype=int), np.zeros(0)
+    b = np.broadcast_to(np.asarray(bound, dtype=float), (size,))
+    idx = np.flatnonzero(np.isfinite(b))
+    return idx, b[idx]
+
+
+def build_condensed_qp(
+    Ad: np.ndarray,
+    Bd: np.ndarray,
+    Q: np.ndarray,
+    R: np.ndarray,
+    P_terminal: np.ndarray,
+    *,
+    Np: int,
+    Nc: int,
+    u_min: np.ndarray | None = None,
+    u_max: np.ndarray | None = None,
+    output_matrix: np.ndarray | None = None,
+    y_min: np.ndarray | None = None,
+    y_max: np.ndarray | None = None,
+    slack_weight: float = 1e4,
+    R_delta: np.ndarray | None = None,
+) -> CondensedQP:
+    """Assemble the :class:`CondensedQP` of the module-level problem (see module docstring).
+
+    With e = Sx r0 − 1⊗r_ss, Q̄ = blkdiag(Q, …, Q, P∞), R̄ = blkdiag(R, …, R), the blocking map
+    T and the difference map D (Δu = D U − E0 u_prev):
+    H = 2 (ΓᵀQ̄Γ + TᵀR̄T + DᵀR̄_ΔD) ⊕ 2ρI,  g = 2 ΓᵀQ̄ e − 2 TᵀR̄ (1⊗u_ss) − 2 DᵀR̄_Δ E0 u_prev ⊕ ρ1.
+
+    Shapes: Ad (n, n), Bd (n, m), Q, P_terminal (n, n), R (m, m), output_matrix (q, n),
+    bounds broadcastable to (m,) / (q,). Cost: O(Np² n² Nc m) once.
+    """
+    A = np.atleast_2d(np.asarray(Ad, dtype=float))
+    B = np.asarray(Bd, dtype=float).reshape(A.shape[0], -1)
+    n, m = B.shape
+    Q = np.atleast_2d(np.asarray(Q, dtype=float))
+    R = np.atleast_2d(np.asarray(R, dtype=float))
+    P = np.atleast_2d(np.asarray(P_terminal, dtype=float))
+    if Q.shape != (n, n) or R.shape != (m, m) or P.shape != (n, n):
+        raise ValueError(f"shape mismatch: Q {Q.shape}, R {R.shape}, P {P.shape}, n={n}, m={m}")
+    Sx, Gamma = condense_prediction(A, B, Np, Nc)
+    nu = Nc * m
+
+    # State cost: blkdiag(Q, …, Q, P) applied block-wise without forming it.
+    Gr = Gamma.reshape(Np, n, nu)
+    QG = np.einsum("ab,ibk->iak", Q, Gr)
+    QG[-1] = P @ Gr[-1]
+    QG = QG.reshape(Np * n, nu)
+    H_u = Gamma.T @ QG
+    G_r0 = 2.0 * QG.T @ Sx
+    G_rss = -2.0 * QG.T @ np.tile(np.eye(n), (Np, 1))
+    # Input cost: TᵀR̄T = blkdiag(R, …, R, (Np − Nc + 1) R); TᵀR̄(1⊗I) = [R; …; R; (Np−Nc+1) R].
+    counts = np.ones(Nc)
+    counts[-1] = Np - Nc + 1
+    H_u = H_u + np.kron(np.diag(counts), R)
+    G_uss = -2.0 * np.kron(counts[:, None], R)
+    G_up = None
+    if R_delta is not None:
+        Rd = np.atleast_2d(np.asarray(R_delta, dtype=float))
+        D = np.kron(np.eye(Nc) - np.eye(Nc, k=-1), np.eye(m))
+        E0 = np.zeros((nu, m))
+        E0[:m] = np.eye(m)
+        RdD = np.kron(np.eye(Nc), Rd) @ D
+        H_u = H_u + D.T @ RdD
+        G_up = -2.0 * RdD.T @ E0
+
+    # Inequalities on U (input box, hard).
+    rows_A: list[sps.spmatrix] = []
+    rows_b0: list[np.ndarray] = []
+    rows_Br: list[np.ndarray] = []
+    hi_idx, hi_val = _finite_rows(u_max, m)
+    lo_idx, lo_val = _finite_rows(u_min, m)
+    if u_min is not None and u_max is not None:
+        lo_full = np.broadcast_to(np.asarray(u_min, dtype=float), (m,))
+        hi_full = np.broadcast_to(np.asarray(u_max, dtype=float), (m,))
+        if np.any(lo_full > hi_full):
+            raise ValueError("empty input box: u_min > u_max in some channel")
+    for idx, val, sign in ((hi_idx, hi_val, 1.0), (lo_idx, lo_val, -1.0)):
+        if idx.size:
+            cols = (np.arange(Nc)[:, None] * m + idx[None, :]).ravel()
+            k = cols.size
+            rows_A.append(sps.csr_matrix((np.full(k, sign), (np.arange(k), cols)), shape=(k, nu)))
+            rows_b0.append(sign * np.tile(val, Nc))
+            rows_Br.append(np.zeros((k, n)))
+
+    # Soft output constraints y_min − ε ≤ Cy r_i ≤ y_max + ε, i = 1..Np.
+    n_slack = 0
+    if output_matrix is not None:
+        Cy = np.atleast_2d(np.asarray(output_matrix, dtype=float))
+        if Cy.shape[1] != n:
+            raise ValueError(f"output_matrix must have {n} columns, got {Cy.shape}")
+        q = Cy.shape[0]
+        yhi_idx, yhi_val = _finite_rows(y_max, q)
+        ylo_idx, ylo_val = _finite_rows(y_min, q)
+        soft = np.union1d(yhi_idx, ylo_idx)
+        n_slack = soft.size
+        slot = {int(row): s for s, row in enumerate(soft)}
+        CyG = np.einsum("ab,ibk->iak", Cy, Gr)  # (Np, q, nu)
+        CyS = np.einsum("ab,ibk->iak", Cy, Sx.reshape(Np, n, n))  # (Np, q, n)
+        for idx, val, sign in ((yhi_idx, yhi_val, 1.0), (ylo_idx, ylo_val, -1.0)):
+            if not idx.size:
+                continue
+            Au = sign * CyG[:, idx, :].reshape(-1, nu)
+            Ae = np.zeros((Au.shape[0], n_slack))
+            Ae[np.arange(Au.shape[0]), np.tile([slot[int(i)] for i in idx], Np)] = -1.0
+            rows_A.append(sps.csr_matrix(np.hstack([Au, Ae])))
+            rows_b0.append(sign * np.tile(val, Np))
+            rows_Br.append(-sign * CyS[:, idx, :].reshape(-1, n))
+        if n_slack:
+            rows_A.append(sps.hstack([sps.csr_matrix((n_slack, nu)), -sps.eye(n_slack)]))
+            rows_b0.append(np.zeros(n_slack))
+            rows_Br.append(np.zeros((n_slack, n)))
+
+    nz = nu + n_slack
+    rows_A = [
+        a if a.shape[1] == nz else sps.hstack([a, sps.csr_matrix((a.shape[0], nz - a.shape[1]))])
+        for a in rows_A
+    ]
+    A_ineq = sps.vstack(rows_A).tocsc() if rows_A else sps.csc_matrix((0, nz))
+    b0 = np.concatenate(rows_b0) if rows_b0 else np.zeros(0)
+    B_r0 = np.vstack(rows_Br) if rows_Br else np.zeros((0, n))
+
+    H = np.zeros((nz, nz))
+    H[:nu, :nu] = 2.0 * H_u
+    H[nu:, nu:] = 2.0 * slack_weight * np.eye(n_slack)
+    H = 0.5 * (H + H.T)
+
+    def pad(G: np.ndarray) -> np.ndarray:
+        return np.vstack([G, np.zeros((n_slack, G.shape[1]))])
+
+    g_const = np.concatenate([np.zeros(nu), np.full(n_slack, float(slack_weight))])
+    return CondensedQP(
+        H=H,
+        G_r0=pad(G_r0),
+        G_rss=pad(G_rss),
+        G_uss=pad(G_uss),
+        G_up=None if G_up is None else pad(G_up),
+        g_const=g_const,
+        A_ineq=A_ineq,
+        b0=b0,
+        B_r0=B_r0,
+        n_inputs=nu,
+        n_slack=n_slack,
+    )
+
+
+class LinearMPC:
+    """Condensed linear MPC (module docstring) with an LQR fallback.
+
+    Built once: condensing, the QP data, the cvxpy Problem with Parameters r0, r_ss, u_ss
+    (and u_prev when ``R_delta`` is given; ``problem.is_dpp()`` holds), and — on the direct
+    path — a Clarabel solver whose q and b are updated each step.
+
+    ``solve(r0, r_ss, u_ss)`` returns the first input u_0. If the solver raises or does not
+    report an optimal solution, the input is u = clip(u_ss − K (r0 − r_ss), u_min, u_max)
+    with K = ``K_fallback`` (default: the LQR gain of (Ad, Bd, Q, R)), and an event
+    ``{"step", "kind": "fallback", "reason"}`` is appended to ``events``; an inaccurate but
+    usable solution is used and logged with ``kind = "inaccurate"``.
+
+    ``warm_start`` is passed to cvxpy (Clarabel, an interior-point method, starts cold).
+    Cost per step: one QP with Nc·m + n_slack variables; O((Nc m)³) worst case.
+    """
+
+    def __init__(
+        self,
+        Ad: np.ndarray,
+        Bd: np.ndarray,
+        Q: np.ndarray,
+        R: np.ndarray,
+        *,
+        Np: int,
+        Nc: int,
+        u_min: np.ndarray | None = None,
+        u_max: np.ndarray | None = None,
+        P_terminal: np.ndarray | None = None,
+        K_fallback: np.ndarray | None = None,
+        output_matrix: np.ndarray | None = None,
+        y_min: np.ndarray | None = None,
+        y_max: np.ndarray | None = None,
+        slack_weight: float = 1e4,
+        solver: str = "CLARABEL",
+        warm_start: bool = True,
+        R_delta: np.ndarray | None = None,
+        backend: str = "auto",
+    ) -> None:
+        import cvxpy as cp
+
+        self.Ad = np.atleast_2d(np.asarray(Ad, dtype=float))
+        self.Bd = np.asarray(Bd, dtype=float).reshape(self.Ad.shape[0], -1)
+        n, m = self.Bd.shape
+        self.n, self.m, self.Np, self.Nc = n, m, int(Np), int(Nc)
+        if P_terminal is None or K_fallback is None:
+            lqr = dlqr(self.Ad, self.Bd, Q, R)
+            P_terminal = lqr.P if P_terminal is None else P_terminal
+            K_fallback = lqr.K if K_fallback is None else K_fallback
+        self.P_terminal = np.atleast_2d(np.asarray(P_terminal, dtype=float))
+        self.K_fallback = np.asarray(K_fallback, dtype=float).reshape(m, n)
+        self.u_min = None if u_min is None else np.broadcast_to(np.asarray(u_min, float), (m,))
+        self.u_max = None if u_max is None else np.broadcast_to(np.asarray(u_max, float), (m,))
+        self.qp = build_condensed_qp(
+            self.Ad, self.Bd, Q, R, self.P_terminal, Np=self.Np, Nc=self.Nc,
+            u_min=u_min, u_max=u_max, output_matrix=output_matrix, y_min=y_min, y_max=y_max,
+            slack_weight=slack_weight, R_delta=R_delta,
+        )  # fmt: skip
+        if backend == "auto":
+            backend = "direct" if solver.upper() == "CLARABEL" else "cvxpy"
+        if backend not in ("direct", "cvxpy"):
+            raise ValueError(f"backend must be 'auto', 'direct' or 'cvxpy', got {backend!r}")
+        if backend == "direct" and solver.upper() != "CLARABEL":
+            raise ValueError("the direct backend uses Clarabel; pass solver='CLARABEL'")
+        self.backend = backend
+        self.solver = solver
+        self.warm_start = warm_start
+        self.events: list[dict] = []
+        self.last_solve_seconds: float = float("nan")
+        self.last_status: str = ""
+        self.last_inputs: np.ndarray | None = None  # (Nc, m) planned inputs
+        self.last_slack: np.ndarray | None = None  # (n_slack,)
+        self._step = 0
+        self._u_last: np.ndarray | None = None
+
+        # Reference formulation in cvxpy (DPP: parameters enter affinely).
+        qp = self.qp
+        nz = qp.H.shape[0]
+        self._z = cp.Variable(nz, name="z")
+        self._r0 = cp.Parameter(n, name="r0")
+        self._rss = cp.Parameter(n, name="r_ss")
+        self._uss = cp.Parameter(m, name="u_ss")
+        g = qp.G_r0 @ self._r0 + qp.G_rss @ self._rss + qp.G_uss @ self._uss + qp.g_const
+        self._up = None
+        if qp.G_up is not None:
+            self._up = cp.Parameter(m, name="u_prev")
+            g = g + qp.G_up @ self._up
+        objective = cp.Minimize(0.5 * cp.quad_form(self._z, cp.psd_wrap(qp.H)) + g @ self._z)
+        constraints = []
+        if qp.A_ineq.shape[0]:
+            constraints.append(qp.A_ineq @ self._z <= qp.b0 + qp.B_r0 @ self._r0)
+        self.problem = cp.Problem(objective, constraints)
+
+        self._clarabel = None
+        self._H_chol = None
+        if backend == "direct":
+            if qp.A_ineq.shape[0]:
+                self._clarabel = self._make_clarabel(np.zeros(nz), qp.b0)
+            else:  # unconstrained: the QP is a linear solve
+                self._H_chol = sla.cho_factor(qp.H)
+
+    def is_dpp(self) -> bool:
+        """Whether the cvxpy reference problem is DPP (compiled once, re-solved by Parameters)."""
+        return bool(self.problem.is_dpp())
+
+    def _make_clarabel(self, q: np.ndarray, b: np.ndarray):
+        import clarabel
+
+        settings = clarabel.DefaultSettings()
+        settings.verbose = False
+        P = sps.triu(sps.csc_matrix(self.qp.H)).tocsc()
+        cones = [clarabel.NonnegativeConeT(self.qp.A_ineq.shape[0])]
+        solver = clarabel.DefaultSolver(P, q, self.qp.A_ineq, b, cones, settings)
+        self._clarabel_update = solver.is_data_update_allowed()
+        return solver
+
+    def _solve_direct(self, g: np.ndarray, b: np.ndarray) -> tuple[np.ndarray | None, str]:
+        import clarabel
+
+        if self._H_chol is not None:
+            return -sla.cho_solve(self._H_chol, g), "optimal"
+        if self._clarabel_update:
+            self._clarabel.update(q=g, b=b)
+        else:
+            self._clarabel = self._make_clarabel(g, b)
+        sol = self._clarabel.solve()
+        status = sol.status
+        if status == clarabel.SolverStatus.Solved:
+            return np.asarray(sol.x), "optimal"
+        if status == clarabel.SolverStatus.AlmostSolved:
+            return np.asarray(sol.x), "optimal_inaccurate"
+        return None, str(status)
+
+    def _solve_cvxpy(self, r0, r_ss, u_ss, u_prev) -> tuple[np.ndarray | None, str]:
+        import cvxpy as cp
+
+        self._r0.value = r0
+        self._rss.value = r_ss
+        self._uss.value = u_ss
+        if self._up is not None:
+            self._up.value = u_prev
+        self.problem.solve(solver=self.solver, warm_start=self.warm_start)
+        status = self.problem.status
+        if status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and self._z.value is not None:
+            return np.asarray(self._z.value), status
+        return None, str(status)
+
+    def solve(
+        self,
+        r0: np.ndarray,
+        r_ss: np.ndarray | None = None,
+        u_ss: np.ndarray | None = None,
+        u_prev: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """First optimal input u_0 (m,) for state r0 (n,), targets r_ss (n,), u_ss (m,).
+
+        ``u_prev`` (m,) enters only the rate penalty; default: the input returned by the
+        previous call (u_ss on the first call). Each call advances the step counter.
+        Without active constraints, Nc = Np and P∞ terminal cost, u_0 = u_ss − K∞ (r0 − r_ss)
+        exactly, provided the targets are consistent (r_ss = Ad r_ss + Bd u_ss).
+        """
+        t0 = time.perf_counter()
+        n, m = self.n, self.m
+        r0 = np.asarray(r0, dtype=float).reshape(n)
+        r_ss = np.zeros(n) if r_ss is None else np.asarray(r_ss, dtype=float).reshape(n)
+        u_ss = np.zeros(m) if u_ss is None else np.asarray(u_ss, dtype=float).reshape(m)
+        if u_prev is None:
+            u_prev = u_ss if self._u_last is None else self._u_last
+        u_prev = np.asarray(u_prev, dtype=float).reshape(m)
+        z, status, reason = None, "", ""
+        try:
+            if self.backend == "direct":
+                g = self.qp.linear_term(r0, r_ss, u_ss, u_prev)
+                z, status = self._solve_direct(g, self.qp.rhs(r0))
+            else:
+                z, status = self._solve_cvxpy(r0, r_ss, u_ss, u_prev)
+            if z is not None and not np.all(np.isfinite(z)):
+                z, status = None, f"non-finite solution ({status})"
+            if z is None:
+                reason = f"solver status {status}"
+        except Exception as exc:  # noqa: BLE001 - any solver failure must fall back
+            z, status, reason = None, "error", f"{type(exc).__name__}: {exc}"
+        if z is None:
+            u = u_ss - self.K_fallback @ (r0 - r_ss)
+            if self.u_min is not None:
+                u = np.maximum(u, self.u_min)
+            if self.u_max is not None:
+                u = np.minimum(u, self.u_max)
+            self.events.append({"step": self._step, "kind": "fallback", "reason": reason})
+            self.last_inputs, self.last_slack = None, None
+        else:
+            if status == "optimal_inaccurate":
+                self.events.append(
+                    {"step": self._step, "kind": "inaccurate", "reason": "solver status " + status}
+                )
+            nu = self.qp.n_inputs
+            self.last_inputs = z[:nu].reshape(self.Nc, m)
+            self.last_slack = z[nu:]
+            u = self.last_inputs[0].copy()
+        self.last_status = status
+        self._u_last = u
+        self._step += 1
+        self.last_solve_seconds = time.perf_counter() - t0
+        return u

@@ -1,0 +1,175 @@
+"""Recursive least squares for the ROM operators ``[Ad Bd]`` (paper Eq. (RLS), C2 response).
+
+The paper writes the update for ``θ = vec(Ad)`` with regressor ``ψ = rᵀ ⊗ I_r`` and an
+r²×r² covariance. READING-NOTES point 8 extends the regression to ``Θ = [Ad Bd]`` against
+``z = [r; u]`` (n = r + m). Because ``ψ = zᵀ ⊗ I_r`` and ``P₀ = p0 I = (p0 I_n) ⊗ I_r``, the
+covariance stays of the form ``P ⊗ I_r`` for ever, and the gain is ``g ⊗ I_r``: every row of
+Θ is an independent scalar RLS problem with the same regressor z, so one n×n covariance P
+serves all rows. Cost O(n²) + O(r n) per step instead of O((r n)³) (:func:`kronecker_rls_step`
+keeps the literal form as a reference; the tests show both agree).
+
+Hand-written: the shared-covariance form, the constant-trace bound and the PD safeguard are the
+point of this module, and no numpy/scipy routine provides them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class RLSOperatorEstimator:
+    """Exponentially weighted RLS for ``r_{k+1} = Ad r_k + Bd u_k`` (Åström & Wittenmark,
+    *Adaptive Control*, 2nd ed., §2.2, with forgetting factor λ_f).
+
+    Per step, with ``z = [r; u]`` and ``Θ = [Ad Bd]`` (r×n):
+
+        e = r_{k+1} − Θ z                       (a-priori prediction error, r-vector)
+        w = P z,  g = w / (λ_f + zᵀ w)           (gain, n-vector)
+        Θ ← Θ + e gᵀ
+        P ← [(I − g zᵀ) P (I − g zᵀ)ᵀ + λ_f g gᵀ] / λ_f      (Joseph form)
+
+    The Joseph form equals the textbook ``(P − g wᵀ)/λ_f`` in exact arithmetic but is a
+    congruence plus a PSD term, so rounding cannot make P indefinite; it is evaluated with
+    rank-one products in O(n²) and symmetrized.
+
+    Boundedness (windup under poor excitation, where P grows like λ_f^{-k} in unexcited
+    directions): whenever ``trace(P) > p_max`` P is rescaled to trace p_max — the constant-trace
+    algorithm (Åström & Wittenmark §11.4; Goodwin & Sin 1984). It keeps P SPD, bounded, and
+    the information in excited directions (relative shape of P). As a last guard, if a
+    non-positive ``zᵀPz`` or diagonal entry is ever seen (P lost definiteness by rounding), P is
+    reset to ``p0·I`` (covariance resetting) and ``n_resets`` counts it.
+
+    The estimate minimizes ``Σ_i λ_f^{k−1−i} ‖r_{i+1} − Θ z_i‖² + λ_f^k p0⁻¹ ‖Θ − Θ₀‖_F²``
+    (until the trace bound first acts), so with large p0 it is batch weighted least squares.
+
+    Args:
+        Ad: (r, r) initial estimate.
+        Bd: (r, m) initial estimate (m may be 0).
+        forgetting: λ_f in (0, 1].
+        p0: initial covariance scale, P₀ = p0·I_n, > 0.
+        p_max: bound on trace(P); must be ≥ n·p0 (``np.inf`` disables the bound).
+    """
+
+    def __init__(
+        self,
+        Ad: np.ndarray,
+        Bd: np.ndarray,
+        *,
+        forgetting: float = 0.99,
+        p0: float = 1e2,
+        p_max: float = 1e6,
+    ) -> None:
+        A = np.atleast_2d(np.asarray(Ad, dtype=float))
+        B = np.asarray(Bd, dtype=float)
+        if B.ndim == 1:
+            B = B[:, None]
+        r = A.shape[0]
+        if A.shape != (r, r) or B.ndim != 2 or B.shape[0] != r:
+            raise ValueError(f"Ad must be r×r and Bd r×m, got {A.shape} and {B.shape}")
+        if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
+            raise ValueError("Ad and Bd must be finite")
+        if not 0.0 < forgetting <= 1.0:
+            raise ValueError(f"forgetting factor must lie in (0, 1], got {forgetting!r}")
+        n = r + B.shape[1]
+        if not p0 > 0:
+            raise ValueError(f"p0 must be positive, got {p0!r}")
+        if not p_max >= n * p0:
+            raise ValueError(f"p_max (trace bound) must be ≥ n·p0 = {n * p0:g}, got {p_max!r}")
+        self._r, self._m = r, B.shape[1]
+        self._theta = np.hstack([A, B])
+        self._lambda = float(forgetting)
+        self._p0 = float(p0)
+        self._p_max = float(p_max)
+        self._P = self._p0 * np.eye(n)
+        self.n_updates = 0
+        self.n_resets = 0
+
+    @property
+    def Ad(self) -> np.ndarray:
+        """(r, r) current estimate of Ad (a copy)."""
+        return self._theta[:, : self._r].copy()
+
+    @property
+    def Bd(self) -> np.ndarray:
+        """(r, m) current estimate of Bd (a copy)."""
+        return self._theta[:, self._r :].copy()
+
+    @property
+    def covariance(self) -> np.ndarray:
+        """(n, n) shared covariance P, n = r + m (the full one is ``P ⊗ I_r``; a copy)."""
+        return self._P.copy()
+
+    def update(self, r: np.ndarray, u: np.ndarray, r_next: np.ndarray) -> None:
+        """One RLS step with the sample ``(r_k, u_k, r_{k+1})``.
+
+        Args:
+            r: (r,) reduced state r_k.
+            u: (m,) input u_k (empty for m = 0).
+            r_next: (r,) successor r_{k+1}.
+
+        Cost: O(n²) for P plus O(r n) for Θ, n = r + m.
+        """
+        rk = np.asarray(r, dtype=float).reshape(-1)
+        uk = np.asarray(u, dtype=float).reshape(-1)
+        rn = np.asarray(r_next, dtype=float).reshape(-1)
+        if rk.size != self._r or rn.size != self._r or uk.size != self._m:
+            raise ValueError(
+                f"expected r and r_next of length {self._r} and u of length {self._m}, "
+                f"got {rk.size}, {rn.size}, {uk.size}"
+            )
+        z = np.concatenate([rk, uk])
+        if not np.all(np.isfinite(z)) or not np.all(np.isfinite(rn)):
+            raise ValueError("RLS sample contains NaN or Inf")
+        lam, P = self._lambda, self._P
+        w = P @ z
+        s = float(z @ w)
+        if s < 0 or np.any(np.diag(P) <= 0):
+            self._P = P = self._p0 * np.eye(z.size)
+            self.n_resets += 1
+            w = P @ z
+            s = float(z @ w)
+        g = w / (lam + s)
+        self._theta += np.outer(rn - self._theta @ z, g)
+        M = P - np.outer(g, w)  # (I − g zᵀ) P
+        P_new = M - np.outer(M @ z, g) + lam * np.outer(g, g)  # … (I − g zᵀ)ᵀ + λ g gᵀ
+        P_new = 0.5 * (P_new + P_new.T) / lam
+        trace = np.trace(P_new)
+        if trace > self._p_max:
+            P_new *= self._p_max / trace
+        self._P = P_new
+        self.n_updates += 1
+
+
+def kronecker_rls_step(
+    theta: np.ndarray,
+    P: np.ndarray,
+    r: np.ndarray,
+    u: np.ndarray,
+    r_next: np.ndarray,
+    forgetting: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The paper's literal Eq. (RLS) on ``θ = vec([Ad Bd])`` (column-major vec), for reference.
+
+    ``ψ = zᵀ ⊗ I_r`` (r × rn), ``K = P ψᵀ (ψ P ψᵀ + λ_f I_r)⁻¹``,
+    ``θ ← θ + K (r_{k+1} − ψ θ)``, ``P ← λ_f⁻¹ (I − K ψ) P``.
+
+    Args:
+        theta: (r n,) parameter vector, n = r + m.
+        P: (r n, r n) covariance.
+        r, u, r_next: sample as in :meth:`RLSOperatorEstimator.update`.
+        forgetting: λ_f in (0, 1].
+
+    Returns:
+        ``(theta, P)`` updated (new arrays).
+
+    Cost: O((r n)³) per step for the covariance product — the cost the shared-covariance
+    form of :class:`RLSOperatorEstimator` avoids.
+    """
+    rk = np.asarray(r, dtype=float).reshape(-1)
+    z = np.concatenate([rk, np.asarray(u, dtype=float).reshape(-1)])
+    psi = np.kron(z[None, :], np.eye(rk.size))
+    PpsiT = P @ psi.T
+    K = np.linalg.solve(psi @ PpsiT + forgetting * np.eye(rk.size), PpsiT.T).T
+    theta_new = theta + K @ (np.asarray(r_next, dtype=float).reshape(-1) - psi @ theta)
+    P_new = (P - K @ (psi @ P)) / forgetting
+    return theta_new, P_new

@@ -1,0 +1,230 @@
+"""``aurora`` command line: argument parsing and printing only; the work is in :mod:`aurora_flow.api`.
+
+Exit codes: 0 success, 1 a run finished with failed nodes, 2 bad input (pipeline errors,
+unknown plugins, broken plugin distributions). Tracebacks only with ``--debug``.
+Heavy modules are imported inside the commands, so ``aurora --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+from aurora_flow import __version__
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="aurora",
+        description="AURORA: autonomous reduced-order modelling and control with supervisory adaptation.",
+    )
+    parser.add_argument("--version", action="version", version=f"aurora-flow {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks")
+    parser.add_argument("--quiet", "-q", action="store_true", help="no progress output")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    p = sub.add_parser("validate", help="check a pipeline file (nothing is run or written)")
+    p.add_argument("file")
+
+    sub.add_parser("schema", help="print the JSON Schema of pipeline files")
+
+    p = sub.add_parser("plugins", help="list registered plugins")
+    p.add_argument("--json", action="store_true")
+
+    p = sub.add_parser("plan", help="show the DAG: nodes, edges, fingerprints, cached/stale and why")
+    p.add_argument("file")
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--cache-dir", help="result cache (default: $AURORA_CACHE_DIR or the user cache dir)")
+
+    p = sub.add_parser("run", help="run a pipeline")
+    p.add_argument("file")
+    p.add_argument("--out", required=True, help="directory for run.json and figures")
+    p.add_argument("--json", action="store_true", help="print run.json to stdout")
+    p.add_argument("--cache-dir", help="result cache (default: $AURORA_CACHE_DIR or the user cache dir)")
+    p.add_argument("--rerun", action="append", default=[], metavar="STAGE",
+                   help="recompute STAGE (or node id) and its descendants; repeatable")
+    p.add_argument("--no-cache", action="store_true", help="neither read nor write the cache")
+    p.add_argument("--executor", help="serial | process | dask (or any executor plugin)")
+
+    p = sub.add_parser("cache", help="inspect or clear the result cache")
+    p.add_argument("action", choices=["info", "clear"])
+    p.add_argument("--cache-dir")
+    p.add_argument("--json", action="store_true")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return EXIT_USAGE
+    try:
+        return _COMMANDS[args.command](args)
+    except Exception as exc:  # noqa: BLE001 - classified below
+        return _report_error(exc, args.debug)
+
+
+def _report_error(exc: Exception, debug: bool) -> int:
+    from aurora_flow.registry import RegistryError, UnknownPluginError
+    from aurora_flow.spec import SpecError
+
+    if debug:
+        import traceback
+
+        traceback.print_exception(exc, file=sys.stderr)
+    if isinstance(exc, SpecError):
+        for issue in exc.issues:
+            print(f"error: {issue}", file=sys.stderr)
+        return EXIT_USAGE
+    if isinstance(exc, (RegistryError, UnknownPluginError, KeyError, FileNotFoundError)):
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    print(f"error: {type(exc).__name__}: {exc}", file=sys.stderr)
+    if not debug:
+        print("(run with --debug for the traceback)", file=sys.stderr)
+    return EXIT_FAILED
+
+
+def _print_json(data: Any) -> None:
+    print(json.dumps(data, indent=2, allow_nan=False, default=str))
+
+
+# --------------------------------------------------------------------------- commands
+
+
+def _validate(args: argparse.Namespace) -> int:
+    from aurora_flow import api
+
+    pipeline = api.validate(args.file)
+    print(f"{args.file}: valid pipeline {pipeline.spec.name!r}")
+    return EXIT_OK
+
+
+def _schema(args: argparse.Namespace) -> int:
+    from aurora_flow import api
+
+    _print_json(api.json_schema())
+    return EXIT_OK
+
+
+def _plugins(args: argparse.Namespace) -> int:
+    from aurora_flow import api
+
+    table = api.plugin_table()
+    if args.json:
+        _print_json(table)
+        return EXIT_OK
+    widths = {k: max(len(k), *(len(row[k]) for row in table)) for k in ("kind", "name", "version", "distribution")}
+    header = "  ".join(k.upper().ljust(widths[k]) for k in widths) + "  MODULE"
+    print(header)
+    for row in table:
+        print("  ".join(row[k].ljust(widths[k]) for k in widths) + f"  {row['module']}")
+    return EXIT_OK
+
+
+def _plan(args: argparse.Namespace) -> int:
+    from aurora_flow import api
+
+    assembly, entries = api.plan(args.file, cache_dir=args.cache_dir)
+    edges = [{"from": u, "to": v, "input": d["input"]} for u, v, d in assembly.graph.edges(data=True)]
+    if args.json:
+        _print_json({"pipeline": assembly.pipeline.spec.name, "nodes": [e.to_dict() for e in entries], "edges": edges})
+        return EXIT_OK
+    for e in entries:
+        cause = f" ({', '.join(e.cause)} changed)" if e.cause else ""
+        deps = f" <- {', '.join(e.upstream)}" if e.upstream else ""
+        print(f"{e.id:<28} {e.plugin or '-':<14} {e.fingerprint.digest[:12]}  {e.status}{cause}{deps}")
+    return EXIT_OK
+
+
+def _run(args: argparse.Namespace) -> int:
+    from aurora_flow import api
+
+    with _progress(quiet=args.quiet) as hook:
+        outcome = api.run(args.file, out=args.out, cache_dir=args.cache_dir, no_cache=args.no_cache,
+                          rerun=args.rerun, executor=args.executor, progress=hook)
+    result = outcome.result
+    if args.json:
+        _print_json(result)
+    elif not args.quiet:
+        _print_summary(result, args.out)
+    for node in result["nodes"]:
+        if node["status"] == "failed":
+            print(f"error: node {node['id']} failed: {node.get('error', '').splitlines()[0]}", file=sys.stderr)
+    return EXIT_OK if outcome.ok else EXIT_FAILED
+
+
+def _print_summary(result: dict[str, Any], out: str) -> None:
+    for node in result["nodes"]:
+        print(f"{node['id']:<28} {node['status']:<9} {node['seconds']:8.3f} s")
+    evaluation = result.get("evaluation") or {}
+    for sc in evaluation.get("scenarios", []):
+        print(f"  J_track[{sc['name']}] = {sc['j_track']}")
+    if evaluation.get("j_track_mean") is not None:
+        print(f"  J_track mean = {evaluation['j_track_mean']}")
+    print(f"wrote {os.path.join(out, 'run.json')}")
+
+
+class _progress:
+    """A rich progress bar on a terminal; silent with --quiet or without a TTY."""
+
+    def __init__(self, quiet: bool) -> None:
+        self.enabled = not quiet and sys.stderr.isatty()
+        self._bar: Any = None
+
+    def __enter__(self):
+        if not self.enabled:
+            return None
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+        self._bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                             transient=True)
+        self._bar.start()
+        task = self._bar.add_task("running", total=None)
+
+        def hook(event: str, node_id: str, done: int, total: int) -> None:
+            self._bar.update(task, completed=done, total=total, description=f"{node_id}: {event}")
+
+        return hook
+
+    def __exit__(self, *exc: object) -> None:
+        if self._bar is not None:
+            self._bar.stop()
+
+
+def _cache(args: argparse.Namespace) -> int:
+    from aurora_flow import api
+
+    if args.action == "info":
+        info = api.cache_info(args.cache_dir)
+        if args.json:
+            _print_json(info)
+        else:
+            print(f"directory: {info['directory']}\nentries:   {info['entries']}\nsize:      {info['size_bytes']} bytes")
+            for node, count in info["nodes"].items():
+                print(f"  {node}: {count}")
+        return EXIT_OK
+    removed = api.cache_clear(args.cache_dir)
+    print(f"removed {removed} entries")
+    return EXIT_OK
+
+
+_COMMANDS = {
+    "validate": _validate,
+    "schema": _schema,
+    "plugins": _plugins,
+    "plan": _plan,
+    "run": _run,
+    "cache": _cache,
+}
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,475 @@
+"""The plugin contract: what each plugin kind offers and the artifacts stages exchange.
+
+Artifacts are immutable dataclasses holding numpy arrays or scipy sparse matrices, so they
+pickle (and so cache) exactly. Plugin kinds are abstract base classes with three class
+attributes every plugin must set — ``name``, ``version`` and ``Params`` (a pydantic model with
+``extra="forbid"``) — checked at registration by :mod:`aurora_flow.registry`.
+
+Kinds (``kind`` attribute): ``system``, ``excitation``, ``rom_method``, ``controller``,
+``llm_backend``, ``executor``.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any, ClassVar, Literal, Protocol
+
+import numpy as np
+import scipy.sparse as sp
+from pydantic import BaseModel, ConfigDict
+
+Matrix = np.ndarray | sp.spmatrix | sp.sparray
+
+PLUGIN_KINDS: tuple[str, ...] = (
+    "system",
+    "excitation",
+    "rom_method",
+    "controller",
+    "llm_backend",
+    "executor",
+)
+
+
+class PluginParams(BaseModel):
+    """Base of every plugin's params model: unknown keys are errors, values are validated."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class NoParams(PluginParams):
+    """Params model of a plugin that takes none."""
+
+
+# --------------------------------------------------------------------------- checks
+
+
+@dataclass(frozen=True)
+class Check:
+    """One named check, the common language of data quality, ROM validation, controller
+    verification, the Code Agent's judge and the supervisor: ``{name, value, threshold, passed}``.
+
+    ``comparison`` tells how value and threshold relate (``"<"``, ``">"``, ``"<="``, ``">="``);
+    ``detail`` is a human sentence (e.g. why a consistent bound replaced the paper's).
+    """
+
+    name: str
+    value: float
+    threshold: float
+    passed: bool
+    comparison: str = "<"
+    detail: str = ""
+
+    @classmethod
+    def compare(cls, name: str, value: float, threshold: float, comparison: str, detail: str = "") -> Check:
+        """Build a check by applying ``value <comparison> threshold``; NaN never passes."""
+        ops: dict[str, Callable[[float, float], bool]] = {
+            "<": lambda a, b: a < b,
+            "<=": lambda a, b: a <= b,
+            ">": lambda a, b: a > b,
+            ">=": lambda a, b: a >= b,
+        }
+        if comparison not in ops:
+            raise ValueError(f"unknown comparison {comparison!r}")
+        value = float(value)
+        passed = bool(not math.isnan(value) and ops[comparison](value, float(threshold)))
+        return cls(name, value, float(threshold), passed, comparison, detail)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "value": _json_float(self.value),
+            "threshold": _json_float(self.threshold),
+            "passed": self.passed,
+            "comparison": self.comparison,
+            "detail": self.detail,
+        }
+
+    def describe(self) -> str:
+        verdict = "passed" if self.passed else "FAILED"
+        return f"{self.name}: {self.value:.4g} (required {self.comparison} {self.threshold:.4g}) {verdict}"
+
+
+def _json_float(x: float) -> float | str:
+    if math.isfinite(x):
+        return x
+    return "nan" if math.isnan(x) else ("inf" if x > 0 else "-inf")
+
+
+class StageFailure(RuntimeError):
+    """A stage could not produce a valid artifact; carries the failed named checks."""
+
+    def __init__(self, stage: str, message: str, checks: Sequence[Check] = ()) -> None:
+        self.stage = stage
+        self.checks = tuple(checks)
+        failed = "; ".join(c.describe() for c in self.checks if not c.passed)
+        super().__init__(f"{stage}: {message}" + (f" [{failed}]" if failed else ""))
+
+
+# --------------------------------------------------------------------------- systems
+
+
+@dataclass(frozen=True)
+class AffineTerm:
+    """One term of a parameter's affine influence: ``matrix += (f(s) - f(1)) · operator``.
+
+    ``s`` is the parameter's scale θ/θ₀; ``function`` is one of :data:`SCALE_FUNCTIONS`
+    (e.g. ``"inverse"`` for a mass, whose change scales M⁻¹K and M⁻¹D by 1/s).
+    """
+
+    matrix: Literal["A", "B", "E"]
+    function: str
+    operator: Matrix
+
+    def coefficient(self, scale: float) -> float:
+        f = SCALE_FUNCTIONS[self.function]
+        return f(scale) - f(1.0)
+
+
+SCALE_FUNCTIONS: dict[str, Callable[[float], float]] = {
+    "linear": lambda s: s,
+    "inverse": lambda s: 1.0 / s,
+    "sqrt": lambda s: math.sqrt(s),
+    "inv_sqrt": lambda s: 1.0 / math.sqrt(s),
+}
+
+
+@dataclass(frozen=True)
+class PhysicalParameter:
+    """A physical parameter θᵢ of a system and how a change enters its matrices."""
+
+    name: str
+    nominal: float
+    unit: str
+    description: str
+    terms: tuple[AffineTerm, ...]
+
+
+@dataclass(frozen=True)
+class SystemMetadata:
+    """What the Central Agent knows about a system before designing anything."""
+
+    name: str
+    linear: bool
+    origin: Literal["ODE", "PDE"]
+    n_states: int
+    n_inputs: int
+    n_outputs: int
+    descriptor: bool
+    sample_time: float
+    dominant_time_constant: float
+    fastest_time_constant: float
+    input_limits: tuple[tuple[float, float], ...] | None = None
+    objective: str = "regulation"
+    description: str = ""
+    input_names: tuple[str, ...] = ()
+    output_names: tuple[str, ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "linear": self.linear,
+            "origin": self.origin,
+            "n_states": self.n_states,
+            "n_inputs": self.n_inputs,
+            "n_outputs": self.n_outputs,
+            "descriptor": self.descriptor,
+            "sample_time": self.sample_time,
+            "dominant_time_constant": self.dominant_time_constant,
+            "fastest_time_constant": self.fastest_time_constant,
+            "input_limits": [list(lim) for lim in self.input_limits] if self.input_limits else None,
+            "objective": self.objective,
+            "description": self.description,
+        }
+
+
+@dataclass(frozen=True)
+class LinearSystem:
+    """A full-order linear model ``E ẋ = A(θ) x + B(θ) u + G w``, ``y = C x + D u``.
+
+    Matrices may be dense or scipy sparse (sparse stays sparse). ``E`` is ``None`` for an
+    ODE ``ẋ = A x + B u``. ``G`` (N×q) is an optional additive disturbance channel.
+    ``parameters`` declares θ and its affine influence; :meth:`at` evaluates A(θ), B(θ), E(θ).
+    """
+
+    A: Matrix
+    B: Matrix
+    C: Matrix
+    metadata: SystemMetadata
+    D: np.ndarray | None = None
+    E: Matrix | None = None
+    G: Matrix | None = None
+    parameters: tuple[PhysicalParameter, ...] = ()
+    scales: tuple[tuple[str, float], ...] = ()
+
+    @property
+    def n(self) -> int:
+        return int(self.A.shape[0])
+
+    @property
+    def m(self) -> int:
+        return int(self.B.shape[1])
+
+    @property
+    def p(self) -> int:
+        return int(self.C.shape[0])
+
+    def parameter(self, name: str) -> PhysicalParameter:
+        for param in self.parameters:
+            if param.name == name:
+                return param
+        known = ", ".join(p.name for p in self.parameters) or "none"
+        raise KeyError(f"system {self.metadata.name!r} has no parameter {name!r} (known: {known})")
+
+    def at(self, scales: Mapping[str, float]) -> LinearSystem:
+        """The system with θᵢ = sᵢ·θᵢ₀ for the given scales (absolute, relative to nominal).
+
+        Evaluates A(s) = A₀ + Σ (f(s) − f(1)) A_term for every declared term (likewise B, E).
+        """
+        current = dict(self.scales)
+        mats: dict[str, Matrix | None] = {"A": self.A, "B": self.B, "E": self.E}
+        for name, scale in scales.items():
+            if scale <= 0:
+                raise ValueError(f"parameter scale for {name!r} must be > 0, got {scale}")
+            param = self.parameter(name)
+            previous = current.get(name, 1.0)
+            for term in param.terms:
+                delta = term.coefficient(scale) - term.coefficient(previous)
+                if delta == 0.0:
+                    continue
+                base = mats[term.matrix]
+                if base is None:
+                    raise ValueError(f"parameter {name!r} acts on E but the system has no E")
+                mats[term.matrix] = base + delta * term.operator
+            current[name] = scale
+        return replace(
+            self,
+            A=mats["A"],
+            B=mats["B"],
+            E=mats["E"],
+            scales=tuple(sorted(current.items())),
+        )
+
+    def dense_D(self) -> np.ndarray:
+        return np.zeros((self.p, self.m)) if self.D is None else np.asarray(self.D, dtype=float)
+
+
+# --------------------------------------------------------------------------- data
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """One simulated experiment: times t (K+1), inputs U (K×m), states X (N×(K+1)) and outputs Y ((K+1)×p)."""
+
+    t: np.ndarray
+    U: np.ndarray
+    X: np.ndarray
+    Y: np.ndarray
+
+
+@dataclass(frozen=True)
+class Dataset:
+    """Data-stage artifact: a training and a validation experiment plus the quality checks."""
+
+    train: Trajectory
+    validation: Trajectory
+    sample_time: float
+    excitation: str
+    checks: tuple[Check, ...] = ()
+    noise_std: float = 0.0
+
+
+@dataclass(frozen=True)
+class ExcitationSignal:
+    """Input sequence U (K×m) applied with zero-order hold at sample time Ts."""
+
+    U: np.ndarray
+    sample_time: float
+    description: str = ""
+
+
+# --------------------------------------------------------------------------- ROMs
+
+
+@dataclass(frozen=True)
+class LinearROM:
+    """A linear reduced-order model ``Er ṙ = Ar r + Br u``, ``y ≈ Cr r + Dr u`` and its ZOH
+    discretization ``r_{k+1} = Ad r_k + Bd u_k`` at sample time Ts.
+
+    ``basis`` Φ (N×r) lifts r to the full state (x ≈ Φ r); ``left_basis`` Ψ (N×r) projects a
+    full state onto reduced coordinates (r = Ψᵀ x); for a Galerkin ROM Ψ = Φ. ``info`` holds
+    method metadata (e.g. Hankel singular values) reported in run.json.
+    """
+
+    method: str
+    basis: np.ndarray | None
+    left_basis: np.ndarray | None
+    Ar: np.ndarray
+    Br: np.ndarray
+    Cr: np.ndarray
+    Dr: np.ndarray
+    Ad: np.ndarray
+    Bd: np.ndarray
+    sample_time: float
+    Er: np.ndarray | None = None
+    info: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def order(self) -> int:
+        return int(self.Ad.shape[0])
+
+    def project(self, x: np.ndarray) -> np.ndarray:
+        """Reduced coordinates r = Ψᵀ x of full state(s) x (N or N×K)."""
+        if self.left_basis is None:
+            raise ValueError(f"{self.method} ROM has no projection basis")
+        return self.left_basis.T @ x
+
+    def lift(self, r: np.ndarray) -> np.ndarray:
+        """Full-state approximation x ≈ Φ r."""
+        if self.basis is None:
+            raise ValueError(f"{self.method} ROM has no lifting basis")
+        return self.basis @ r
+
+    def to_statespace(self) -> Any:
+        """Discrete-time ``control.StateSpace`` (Ad, Bd, Cr, Dr, Ts); imports python-control lazily."""
+        import control
+
+        return control.ss(self.Ad, self.Bd, self.Cr, self.Dr, self.sample_time)
+
+    def to_pymor(self) -> Any:
+        """Continuous-time pyMOR ``LTIModel`` (when pyMOR is installed)."""
+        from pymor.models.iosys import LTIModel
+
+        return LTIModel.from_matrices(self.Ar, self.Br, self.Cr, self.Dr, self.Er)
+
+
+# --------------------------------------------------------------------------- controllers
+
+
+class Policy(Protocol):
+    """The runtime side of a controller: maps (measurement, reference) to an input, holding state."""
+
+    def reset(self, y0: np.ndarray, x0: np.ndarray | None = None) -> None: ...
+
+    def step(self, y: np.ndarray, y_ref: np.ndarray, x: np.ndarray | None = None) -> np.ndarray: ...
+
+    @property
+    def state_estimate(self) -> np.ndarray: ...
+
+
+class Controller(ABC):
+    """A designed controller (picklable artifact). ``policy()`` returns fresh runtime state."""
+
+    name: str
+    sample_time: float
+    needs_full_state: bool = False  # True for the oracle r = Ψᵀx estimator
+
+    @abstractmethod
+    def policy(self) -> Policy:
+        """A new runtime policy, reset to zero state."""
+
+    @abstractmethod
+    def closed_loop_matrix(self) -> np.ndarray:
+        """ROM closed-loop state matrix for verification (e.g. Ad − Bd K)."""
+
+    @abstractmethod
+    def summary(self) -> dict[str, Any]:
+        """JSON-ready description for run.json (gains' shapes, weights, horizons…)."""
+
+    @abstractmethod
+    def loop_state_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(A_L, B_L, C_L, D_L): the loop transfer on the ROM broken at the plant input (m×m),
+        negative-feedback convention, for gain/phase margins and σ_min(I + L)."""
+
+
+# --------------------------------------------------------------------------- plugin kinds
+
+
+class Plugin(ABC):
+    """Common base: every plugin has a ``kind``, a ``name``, a ``version`` and a ``Params`` model."""
+
+    kind: ClassVar[str]
+    name: ClassVar[str]
+    version: ClassVar[str]
+    Params: ClassVar[type[PluginParams]]
+    description: ClassVar[str] = ""
+
+
+class SystemPlugin(Plugin):
+    kind = "system"
+
+    @abstractmethod
+    def build(self, params: PluginParams, data_dir: str | None = None) -> LinearSystem:
+        """Assemble the full-order model."""
+
+
+class ExcitationPlugin(Plugin):
+    kind = "excitation"
+    suits: ClassVar[tuple[str, ...]] = ()  # ROM methods this excitation is matched to
+
+    @abstractmethod
+    def generate(
+        self, params: PluginParams, n_inputs: int, n_steps: int, sample_time: float, seed: int, amplitude: np.ndarray
+    ) -> ExcitationSignal:
+        """Input sequence of ``n_steps`` samples for ``n_inputs`` channels."""
+
+
+class ROMMethodPlugin(Plugin):
+    kind = "rom_method"
+    needs_data: ClassVar[bool] = True
+    preferred_excitation: ClassVar[str] = "prbs"
+
+    @abstractmethod
+    def reduce(self, system: LinearSystem, data: Dataset, params: PluginParams, sample_time: float) -> LinearROM:
+        """Build the ROM from the system and/or its data."""
+
+
+class ControllerPlugin(Plugin):
+    kind = "controller"
+
+    @abstractmethod
+    def design(self, rom: LinearROM, data: Dataset, system: SystemMetadata, params: PluginParams) -> Controller:
+        """Synthesize a controller on the ROM."""
+
+
+class LLMBackendPlugin(Plugin):
+    """Answers the Central Agent's questions; the rule-based one is the paper's Scripted Pipeline."""
+
+    kind = "llm_backend"
+
+    @abstractmethod
+    def choose(self, question: str, options: Sequence[str], context: Mapping[str, Any], params: PluginParams) -> Decision:
+        """Pick one of ``options`` for ``question`` given the system ``context``."""
+
+
+@dataclass(frozen=True)
+class Decision:
+    """A Central Agent choice and why it was made."""
+
+    question: str
+    choice: str
+    rationale: str
+
+
+class ExecutorPlugin(Plugin):
+    """Runs independent tasks (a picklable top-level callable over picklable tasks)."""
+
+    kind = "executor"
+
+    @abstractmethod
+    def run_tasks(
+        self, fn: Callable[[Any], Any], tasks: Sequence[Any], params: PluginParams
+    ) -> Iterator[tuple[int, Any]]:
+        """Apply ``fn`` to every task, possibly in parallel; yield ``(index, result)`` as each finishes."""
+
+
+PLUGIN_BASES: dict[str, type[Plugin]] = {
+    "system": SystemPlugin,
+    "excitation": ExcitationPlugin,
+    "rom_method": ROMMethodPlugin,
+    "controller": ControllerPlugin,
+    "llm_backend": LLMBackendPlugin,
+    "executor": ExecutorPlugin,
+}

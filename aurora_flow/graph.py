@@ -1,0 +1,266 @@
+"""The pipeline DAG engine: fingerprints, cache look-ups, execution and invalidation.
+
+A pipeline graph is a :class:`networkx.DiGraph` whose nodes carry a :class:`Node` (stage,
+plugin, JSON config) and whose edges name the input an upstream artifact feeds. The engine
+knows nodes, fingerprints and serialization, nothing of control theory: executing a node
+means calling ``aurora_flow.stages.<stage>.run(config, inputs)`` in whatever process the
+executor chooses. Independent nodes of one topological generation run together.
+
+Failures are data: a node that raises is reported as ``failed`` (with the error and any
+named checks) and its descendants as ``skipped``; nothing of theirs enters the cache.
+"""
+
+from __future__ import annotations
+
+import importlib
+import time
+import traceback
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import networkx as nx
+
+from aurora_flow.cache import ResultCache
+from aurora_flow.contracts import ExecutorPlugin, PluginParams, StageFailure
+from aurora_flow.fingerprint import Fingerprint, fingerprint
+
+STAGES = ("system", "data", "rom", "control", "evaluation", "supervision", "code")
+
+
+@dataclass(frozen=True)
+class Node:
+    """One stage invocation. ``config`` is JSON data: all the node depends on besides its inputs."""
+
+    id: str
+    stage: str
+    plugin: str
+    plugin_version: str
+    plugin_module: str
+    config: Mapping[str, Any]
+
+    @property
+    def code_modules(self) -> tuple[str, ...]:
+        stage_module = f"aurora_flow.stages.{self.stage}"
+        return (stage_module, self.plugin_module) if self.plugin_module else (stage_module,)
+
+
+@dataclass(frozen=True)
+class StageOutput:
+    """What a stage returns: the artifact for downstream nodes and a JSON report for run.json."""
+
+    artifact: Any
+    report: Mapping[str, Any]
+
+
+@dataclass
+class NodeResult:
+    id: str
+    stage: str
+    plugin: str
+    status: str  # executed | cached | failed | skipped
+    seconds: float
+    fingerprint: Fingerprint
+    output: StageOutput | None = None
+    error: str | None = None
+    checks: list[dict[str, Any]] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "id": self.id,
+            "stage": self.stage,
+            "plugin": self.plugin,
+            "status": self.status,
+            "seconds": round(self.seconds, 6),
+            "fingerprint": self.fingerprint.digest,
+            "cache_key": self.fingerprint.key,
+        }
+        if self.error:
+            out["error"] = self.error
+        if self.checks:
+            out["failed_checks"] = self.checks
+        return out
+
+
+@dataclass(frozen=True)
+class PlanEntry:
+    id: str
+    stage: str
+    plugin: str
+    fingerprint: Fingerprint
+    status: str  # cached | stale | new
+    cause: list[str]
+    upstream: list[str]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "id": self.id,
+            "stage": self.stage,
+            "plugin": self.plugin,
+            "fingerprint": self.fingerprint.digest,
+            "cache_key": self.fingerprint.key,
+            "status": self.status,
+            "cause": self.cause,
+            "upstream": self.upstream,
+        }
+
+
+def add_node(graph: nx.DiGraph, node: Node, inputs: Mapping[str, str] | None = None) -> None:
+    """Add ``node`` with edges from each ``{input_name: upstream_id}``."""
+    graph.add_node(node.id, node=node)
+    for input_name, upstream in (inputs or {}).items():
+        if upstream not in graph:
+            raise KeyError(f"node {node.id!r} depends on unknown node {upstream!r}")
+        graph.add_edge(upstream, node.id, input=input_name)
+
+
+def node_of(graph: nx.DiGraph, node_id: str) -> Node:
+    return graph.nodes[node_id]["node"]
+
+
+def fingerprints(graph: nx.DiGraph) -> dict[str, Fingerprint]:
+    """Fingerprint of every node, upstream first."""
+    out: dict[str, Fingerprint] = {}
+    for node_id in nx.topological_sort(graph):
+        node = node_of(graph, node_id)
+        upstream = {graph.edges[u, node_id]["input"]: out[u].digest for u in graph.predecessors(node_id)}
+        out[node_id] = fingerprint(
+            node.id, node.stage, node.plugin, node.plugin_version, node.code_modules, node.config, upstream
+        )
+    return out
+
+
+def affected(graph: nx.DiGraph, targets: Iterable[str]) -> set[str]:
+    """Nodes named by id or by stage in ``targets``, and all their descendants."""
+    selected: set[str] = set()
+    targets = set(targets)
+    for node_id in graph:
+        node = node_of(graph, node_id)
+        if node_id in targets or node.stage in targets:
+            selected.add(node_id)
+            selected |= nx.descendants(graph, node_id)
+    unknown = targets - {node_of(graph, n).stage for n in graph} - set(graph)
+    if unknown:
+        raise KeyError(f"no stage or node named {', '.join(sorted(unknown))} (stages: {', '.join(STAGES)})")
+    return selected
+
+
+def plan(graph: nx.DiGraph, cache: ResultCache | None, pipeline_name: str) -> list[PlanEntry]:
+    """For each node: its fingerprint and whether it is cached, stale (and why) or new."""
+    fps = fingerprints(graph)
+    entries = []
+    for node_id in nx.topological_sort(graph):
+        node, fp = node_of(graph, node_id), fps[node_id]
+        status, cause = "new", []
+        if cache is not None and cache.contains(fp):
+            status = "cached"
+        elif cache is not None:
+            last = cache.last_fingerprint(pipeline_name, node_id)
+            if last is not None:
+                status = "stale"
+                if last.get("config_hash") != fp.config_hash:
+                    cause.append("params")
+                if last.get("code_hash") != fp.code_hash or last.get("version") != fp.version or last.get("plugin") != fp.plugin:
+                    cause.append("code")
+                if last.get("upstream") != dict(fp.upstream):
+                    cause.append("upstream")
+        entries.append(PlanEntry(node_id, node.stage, node.plugin, fp, status, cause, sorted(graph.predecessors(node_id))))
+    return entries
+
+
+# --------------------------------------------------------------------------- execution
+
+
+@dataclass(frozen=True)
+class Task:
+    """A picklable unit of work for an executor."""
+
+    node_id: str
+    stage: str
+    config: Mapping[str, Any]
+    inputs: Mapping[str, Any]
+
+
+@dataclass(frozen=True)
+class TaskOutcome:
+    output: StageOutput | None
+    seconds: float
+    error: str | None = None
+    checks: tuple[dict[str, Any], ...] = ()
+
+
+def execute_task(task: Task) -> TaskOutcome:
+    """Run one stage (in any process). Exceptions become a failed outcome, never escape."""
+    start = time.perf_counter()
+    try:
+        stage = importlib.import_module(f"aurora_flow.stages.{task.stage}")
+        output = stage.run(task.config, task.inputs)
+        return TaskOutcome(output, time.perf_counter() - start)
+    except StageFailure as exc:
+        return TaskOutcome(None, time.perf_counter() - start, str(exc), tuple(c.to_dict() for c in exc.checks))
+    except Exception as exc:  # noqa: BLE001 - a failing plugin is reported, not raised
+        tb = traceback.format_exc(limit=8)
+        return TaskOutcome(None, time.perf_counter() - start, f"{type(exc).__name__}: {exc}\n{tb}")
+
+
+ProgressHook = Callable[[str, str, int, int], None]  # (event, node_id, done, total)
+
+
+def run_graph(
+    graph: nx.DiGraph,
+    *,
+    cache: ResultCache | None,
+    pipeline_name: str,
+    executor: ExecutorPlugin,
+    executor_params: PluginParams,
+    rerun: Iterable[str] = (),
+    progress: ProgressHook | None = None,
+) -> dict[str, NodeResult]:
+    """Execute the graph: cached nodes are served, the rest run generation by generation.
+
+    ``rerun`` names stages or node ids to recompute together with their descendants.
+    """
+    fps = fingerprints(graph)
+    forced = affected(graph, rerun) if rerun else set()
+    results: dict[str, NodeResult] = {}
+    total, done = graph.number_of_nodes(), 0
+    for generation in nx.topological_generations(graph):
+        pending: list[Task] = []
+        for node_id in sorted(generation):
+            node, fp = node_of(graph, node_id), fps[node_id]
+            upstream_ids = list(graph.predecessors(node_id))
+            if any(results[u].status in ("failed", "skipped") for u in upstream_ids):
+                results[node_id] = NodeResult(node_id, node.stage, node.plugin, "skipped", 0.0, fp,
+                                              error="an upstream node failed")
+                done += 1
+                continue
+            if cache is not None and node_id not in forced:
+                start = time.perf_counter()
+                cached = cache.get(fp)
+                if cached is not None:
+                    results[node_id] = NodeResult(node_id, node.stage, node.plugin, "cached",
+                                                  time.perf_counter() - start, fp, cached)
+                    done += 1
+                    if progress:
+                        progress("cached", node_id, done, total)
+                    continue
+            inputs = {graph.edges[u, node_id]["input"]: results[u].output.artifact for u in upstream_ids}
+            pending.append(Task(node_id, node.stage, dict(node.config), inputs))
+        if not pending:
+            continue
+        for index, outcome in executor.run_tasks(execute_task, pending, executor_params):
+            task = pending[index]
+            node, fp = node_of(graph, task.node_id), fps[task.node_id]
+            if outcome.output is None:
+                results[task.node_id] = NodeResult(task.node_id, node.stage, node.plugin, "failed", outcome.seconds, fp,
+                                                   error=outcome.error, checks=list(outcome.checks))
+            else:
+                results[task.node_id] = NodeResult(task.node_id, node.stage, node.plugin, "executed", outcome.seconds,
+                                                   fp, outcome.output)
+                if cache is not None:
+                    cache.put(fp, outcome.output, outcome.seconds)
+                    cache.remember(pipeline_name, fp)
+            done += 1
+            if progress:
+                progress(results[task.node_id].status, task.node_id, done, total)
+    return {node_id: results[node_id] for node_id in nx.topological_sort(graph)}

@@ -1,0 +1,130 @@
+"""Loading a pipeline: YAML → :class:`~aurora_flow.spec.PipelineSpec` → plugins with validated params.
+
+Two passes, both reporting every problem with file, line, column and field path:
+
+1. the YAML is parsed safely (:mod:`aurora_flow.yamlsource`) and validated against the spec;
+2. each ``plugin:`` is looked up in the registry (unknown names list the registered ones with
+   a did-you-mean) and its ``params:`` are validated against that plugin's own ``Params``.
+
+Nothing is written and no numerics run here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path as FsPath
+from typing import Any
+
+from pydantic import ValidationError
+
+from aurora_flow.contracts import PluginParams
+from aurora_flow.registry import Registry, UnknownPluginError, default_registry
+from aurora_flow.spec import PipelineSpec, PluginRef, SpecError, SpecIssue, dotted, issues_from_validation
+from aurora_flow.yamlsource import Path, SourceMap, YAMLSyntaxError, load_yaml
+
+#: (path of the plugin reference in the spec, plugin kind)
+PLUGIN_SLOTS: tuple[tuple[Path, str], ...] = (
+    (("system",), "system"),
+    (("data", "excitation"), "excitation"),
+    (("rom",), "rom_method"),
+    (("control",), "controller"),
+    (("llm",), "llm_backend"),
+    (("executor",), "executor"),
+)
+
+AUTO = "auto"
+
+
+@dataclass(frozen=True)
+class Pipeline:
+    """A validated pipeline: the spec, where it came from, and each slot's validated params."""
+
+    spec: PipelineSpec
+    source: SourceMap
+    params: dict[Path, PluginParams] = field(default_factory=dict)
+
+    @property
+    def filename(self) -> str:
+        return self.source.filename
+
+    def ref(self, slot: Path) -> PluginRef:
+        obj: Any = self.spec
+        for part in slot:
+            obj = getattr(obj, part)
+        return obj
+
+
+def load_pipeline(path: str | FsPath, registry: Registry | None = None) -> Pipeline:
+    """Read, parse and validate a pipeline file; :class:`SpecError` on any problem."""
+    path = FsPath(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise SpecError([SpecIssue(str(path), 1, 1, "", f"cannot read pipeline file: {exc.strerror or exc}")]) from None
+    return parse_pipeline(text, str(path), registry)
+
+
+def parse_pipeline(text: str, filename: str = "<string>", registry: Registry | None = None) -> Pipeline:
+    """Validate pipeline YAML ``text`` (see :func:`load_pipeline`)."""
+    try:
+        data, source = load_yaml(text, filename)
+    except YAMLSyntaxError as exc:
+        raise SpecError([SpecIssue(exc.filename, exc.line, exc.column, "", str(exc).split(": ", 1)[1])]) from None
+    if not isinstance(data, dict):
+        raise SpecError([SpecIssue(filename, 1, 1, "", "a pipeline must be a mapping of sections (system, rom, …)")])
+    try:
+        spec = PipelineSpec.model_validate(data)
+    except ValidationError as exc:
+        raise SpecError(issues_from_validation(exc, PipelineSpec, source)) from None
+    return resolve(spec, source, registry)
+
+
+def from_spec(spec: PipelineSpec, registry: Registry | None = None, name: str = "<python>") -> Pipeline:
+    """Validate a pipeline built in Python."""
+    return resolve(spec, SourceMap(name), registry)
+
+
+def resolve(spec: PipelineSpec, source: SourceMap, registry: Registry | None = None) -> Pipeline:
+    """Look up every plugin and validate its params (second pass)."""
+    registry = registry or default_registry()
+    issues: list[SpecIssue] = []
+    params: dict[Path, PluginParams] = {}
+    probe = Pipeline(spec, source)
+    for slot, kind in PLUGIN_SLOTS:
+        ref = probe.ref(slot)
+        if ref.plugin == AUTO:
+            if kind != "excitation":
+                line, col = source.locate(slot + ("plugin",))
+                issues.append(SpecIssue(source.filename, line, col, dotted(slot + ("plugin",)),
+                                        f"'auto' is not supported for {kind}; name a plugin"))
+            continue
+        try:
+            plugin = registry.get(kind, ref.plugin)
+        except UnknownPluginError as exc:
+            line, col = source.locate(slot + ("plugin",))
+            issues.append(SpecIssue(source.filename, line, col, dotted(slot + ("plugin",)), str(exc)))
+            continue
+        try:
+            params[slot] = plugin.Params.model_validate(ref.params)
+        except ValidationError as exc:
+            issues.extend(issues_from_validation(exc, plugin.Params, source, prefix=slot + ("params",)))
+    if issues:
+        raise SpecError(issues)
+    return Pipeline(spec, source, params)
+
+
+def with_choice(pipeline: Pipeline, slot: Path, plugin_name: str, registry: Registry | None = None) -> Pipeline:
+    """The pipeline with an ``auto`` slot filled by the Central Agent's choice (default params)."""
+    registry = registry or default_registry()
+    kind = dict(PLUGIN_SLOTS)[slot]
+    plugin = registry.get(kind, plugin_name)
+    ref = pipeline.ref(slot)
+    new_params = dict(pipeline.params)
+    try:
+        new_params[slot] = plugin.Params.model_validate(ref.params)
+    except ValidationError as exc:
+        raise SpecError(issues_from_validation(exc, plugin.Params, pipeline.source, prefix=slot + ("params",))) from None
+    section, attr = slot
+    filled = getattr(pipeline.spec, section).model_copy(update={attr: ref.model_copy(update={"plugin": plugin_name})})
+    spec = pipeline.spec.model_copy(update={section: filled})
+    return Pipeline(spec, pipeline.source, new_params)

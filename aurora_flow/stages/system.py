@@ -1,0 +1,28 @@
+"""System stage: build the full-order model from its plugin (optionally perturbed).
+
+``system.perturbation`` in a pipeline changes the plant every later stage sees (design and
+evaluation alike); per-scenario perturbations of the evaluation plant live in the
+evaluation scenarios instead.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from aurora_flow.graph import StageOutput
+from aurora_flow.stages._common import plugin_and_params
+
+
+def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
+    plugin, params = plugin_and_params("system", config)
+    system = plugin.build(params, data_dir=config.get("data_dir"))
+    perturbation = config.get("perturbation")
+    if perturbation:
+        system = system.at({perturbation["parameter"]: perturbation["scale"]})
+    report = system.metadata.to_dict()
+    report["parameters"] = [
+        {"name": p.name, "nominal": p.nominal, "unit": p.unit, "description": p.description} for p in system.parameters
+    ]
+    report["scales"] = dict(system.scales)
+    return StageOutput(system, report)

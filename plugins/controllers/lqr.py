@@ -1,0 +1,188 @@
+"""``lqr``: discrete LQR on the ROM with reference feedforward, integral action and a
+steady-state Kalman filter (paper Sec. 2.2 and 3.1, Control Agent).
+
+Weights: Q_r = ΦᵀQ_xΦ with Q_x = diag(1/Var(xᵢ)) from the Data stage's snapshots, R = ρ I.
+With integral action the ROM is augmented with z_{k+1} = z_k + Ts (y_ref − C_r r_k),
+weighted by ``integral_weight``·diag(1/Var(yᵢ)). Gain K from the DARE; steady-state maps
+(N_x, N_u) from [[A_d − I, B_d], [C_r, D_r]] [N_x; N_u] = [0; I]. The control law
+
+    u_k = N_u y_ref − K_x (r̂_k − N_x y_ref) − K_z z_k,
+
+clipped to the actuator limits; the integrator is frozen while the input saturates
+(conditional integration, anti-windup). r̂_k is the Kalman filter's current estimate,
+r̂_k = r̂_k⁻ + M (y_k − C_r r̂_k⁻), r̂_{k+1}⁻ = A_d r̂_k + B_d u_k (noise covariances
+``process_noise``²·diag(Var(Ψᵀx)) and (``measurement_noise``·RMS(y))²·I from the data), or
+with ``estimator: projection`` the oracle r̂ = Ψᵀx of the full state.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar, Literal
+
+import numpy as np
+from pydantic import Field
+
+from aurora_flow.algorithms.estimation import steady_state_kalman
+from aurora_flow.algorithms.lqr import dlqr, integral_augment, state_weight_from_snapshots, tracking_feedforward
+from aurora_flow.contracts import Controller, ControllerPlugin, Dataset, LinearROM, PluginParams, SystemMetadata
+from aurora_flow.hookspecs import hookimpl
+
+
+class LQRParams(PluginParams):
+    rho: float = Field(default=1.0, gt=0.0, description="input weight R = ρ I")
+    integral: bool = True
+    integral_weight: float = Field(default=1.0, gt=0.0)
+    estimator: Literal["kalman", "projection"] = "kalman"
+    process_noise: float = Field(default=0.1, gt=0.0)
+    measurement_noise: float = Field(default=0.01, gt=0.0)
+
+
+class LQRController(Controller):
+    """The designed LQR (picklable); :meth:`policy` gives the runtime loop state."""
+
+    name = "lqr"
+
+    def __init__(self, rom: LinearROM, K: np.ndarray, P: np.ndarray, Nx: np.ndarray, Nu: np.ndarray, M: np.ndarray,
+                 u_limits: tuple[np.ndarray, np.ndarray] | None, integral: bool, estimator: str, rho: float) -> None:
+        self.Ad, self.Bd, self.Cr, self.Dr = rom.Ad, rom.Bd, rom.Cr, rom.Dr
+        self.left_basis = rom.left_basis
+        self.sample_time = rom.sample_time
+        self.K, self.P, self.Nx, self.Nu, self.M = K, P, Nx, Nu, M
+        self.u_limits = u_limits
+        self.integral = integral
+        self.estimator = estimator
+        self.needs_full_state = estimator == "projection"
+        self.rho = rho
+        r = rom.order
+        self.Kx, self.Kz = K[:, :r], K[:, r:]
+
+    def policy(self) -> LQRPolicy:
+        return LQRPolicy(self)
+
+    def closed_loop_matrix(self) -> np.ndarray:
+        if self.integral:
+            Aa, Ba = integral_augment(self.Ad, self.Bd, self.Cr, self.sample_time)
+            return Aa - Ba @ self.K
+        return self.Ad - self.Bd @ self.K
+
+    def loop_state_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Loop broken at the plant input: plant (A_d, B_d, C_r) in series with the
+        compensator y ↦ −u (filter + gains + integrator) — or K(zI − A_d)⁻¹B_d for the oracle."""
+        A, B, C = self.Ad, self.Bd, self.Cr
+        r, m = B.shape
+        p = C.shape[0]
+        Ts = self.sample_time
+        if self.needs_full_state:
+            if self.integral:  # controller state z driven by −y = −C x
+                AL = np.block([[A, np.zeros((r, p))], [-Ts * C, np.eye(p)]])
+                return AL, np.vstack([B, np.zeros((p, m))]), np.hstack([self.Kx, self.Kz]), np.zeros((m, m))
+            return A, B, self.Kx, np.zeros((m, m))
+        # compensator states: ξ = r̂⁻ (prior), z (integral). With v the loop input (plant input):
+        #   r̂ = (I − M C) ξ + M y ;  −u = Kx r̂ + Kz z ;  ξ⁺ = A r̂ + B u ;  z⁺ = z − Ts y
+        I_MC = np.eye(r) - self.M @ C
+        Kx, Kz = self.Kx, self.Kz
+        nz = p if self.integral else 0
+        Kz = Kz if self.integral else np.zeros((m, 0))
+        # states [x (plant); ξ; z]
+        n_tot = 2 * r + nz
+        AL = np.zeros((n_tot, n_tot))
+        AL[:r, :r] = A
+        # ξ⁺ = A r̂ − B (Kx r̂ + Kz z) with r̂ = I_MC ξ + M C x
+        AL[r:2 * r, :r] = (A - B @ Kx) @ self.M @ C
+        AL[r:2 * r, r:2 * r] = (A - B @ Kx) @ I_MC
+        AL[r:2 * r, 2 * r:] = -B @ Kz
+        if nz:
+            AL[2 * r:, :r] = -Ts * C
+            AL[2 * r:, 2 * r:] = np.eye(p)
+        BL = np.vstack([B, np.zeros((r + nz, m))])
+        CL = np.hstack([Kx @ self.M @ C, Kx @ I_MC, Kz])
+        return AL, BL, CL, np.zeros((m, m))
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "rho": self.rho,
+            "integral": self.integral,
+            "estimator": self.estimator,
+            "order": int(self.Ad.shape[0]),
+            "gain_norm": float(np.linalg.norm(self.K, 2)),
+        }
+
+
+class LQRPolicy:
+    """Runtime state of :class:`LQRController` (see module docstring for the law)."""
+
+    def __init__(self, design: LQRController) -> None:
+        self.d = design
+        self.prior = np.zeros(design.Ad.shape[0])
+        self.r_hat = self.prior.copy()
+        self.z = np.zeros(design.Cr.shape[0])
+
+    def reset(self, y0: np.ndarray, x0: np.ndarray | None = None) -> None:
+        self.prior = np.zeros(self.d.Ad.shape[0]) if x0 is None else self.d.left_basis.T @ x0
+        self.r_hat = self.prior.copy()
+        self.z = np.zeros(self.d.Cr.shape[0])
+
+    @property
+    def state_estimate(self) -> np.ndarray:
+        return self.r_hat
+
+    def step(self, y: np.ndarray, y_ref: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
+        d = self.d
+        if d.needs_full_state:
+            self.r_hat = d.left_basis.T @ x
+        else:
+            self.r_hat = self.prior + d.M @ (y - d.Cr @ self.prior)
+        u = d.Nu @ y_ref - d.Kx @ (self.r_hat - d.Nx @ y_ref)
+        if d.integral:
+            u = u - d.Kz @ self.z
+        saturated = False
+        if d.u_limits is not None:
+            lo, hi = d.u_limits
+            clipped = np.clip(u, lo, hi)
+            saturated = bool(np.any(clipped != u))
+            u = clipped
+        if d.integral and not saturated:
+            self.z = self.z + d.sample_time * (y_ref - y)
+        self.prior = d.Ad @ self.r_hat + d.Bd @ u
+        return u
+
+
+class LQR(ControllerPlugin):
+    name: ClassVar[str] = "lqr"
+    version: ClassVar[str] = "0.1.0"
+    Params: ClassVar[type[PluginParams]] = LQRParams
+    description: ClassVar[str] = "discrete LQR on the ROM, feedforward + integral action, Kalman filter"
+
+    def design(self, rom: LinearROM, data: Dataset, system: SystemMetadata, params: PluginParams) -> Controller:
+        assert isinstance(params, LQRParams)
+        X, Y = data.train.X, data.train.Y
+        Qr = state_weight_from_snapshots(X, rom.basis) if rom.basis is not None else rom.Cr.T @ rom.Cr
+        m, p, r = rom.Bd.shape[1], rom.Cr.shape[0], rom.order
+        R = params.rho * np.eye(m)
+        if params.integral:
+            Aa, Ba = integral_augment(rom.Ad, rom.Bd, rom.Cr, rom.sample_time)
+            var_y = np.maximum(Y.var(axis=0), 1e-12 * max(float(Y.var(axis=0).max()), 1e-300))
+            Q = np.zeros((r + p, r + p))
+            Q[:r, :r] = Qr
+            Q[r:, r:] = params.integral_weight * np.diag(1.0 / var_y)
+            gain = dlqr(Aa, Ba, Q, R)
+        else:
+            gain = dlqr(rom.Ad, rom.Bd, Qr, R)
+        Nx, Nu = tracking_feedforward(rom.Ad, rom.Bd, rom.Cr, rom.Dr)
+        M = np.zeros((r, p))
+        if params.estimator == "kalman":
+            coords = rom.project(X) if rom.left_basis is not None else np.eye(r)
+            var_r = np.maximum(coords.var(axis=1), 1e-12 * max(float(coords.var(axis=1).max()), 1e-300))
+            rms_y = np.sqrt(np.mean(Y**2, axis=0))
+            Qw = params.process_noise**2 * np.diag(var_r)
+            Rv = np.diag(np.maximum((params.measurement_noise * rms_y) ** 2, 1e-300))
+            M = steady_state_kalman(rom.Ad, rom.Cr, Qw, Rv).M
+        limits = None
+        if system.input_limits:
+            limits = (np.array([lo for lo, _ in system.input_limits]), np.array([hi for _, hi in system.input_limits]))
+        return LQRController(rom, gain.K, gain.P, Nx, Nu, M, limits, params.integral, params.estimator, params.rho)
+
+
+@hookimpl
+def aurora_controllers() -> list[ControllerPlugin]:
+    return [LQR()]

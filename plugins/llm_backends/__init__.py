@@ -1,0 +1,1 @@
+"""Built-in aurora-flow plugins, registered through the `aurora_flow` entry-point group."""

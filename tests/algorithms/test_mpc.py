@@ -1,0 +1,238 @@
+"""Tests of aurora_flow.algorithms.mpc: constraints, soft feasibility, fallback, LQR limit."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+cp = pytest.importorskip("cvxpy")
+
+from aurora_flow.algorithms.lqr import dlqr  # noqa: E402
+from aurora_flow.algorithms.mpc import (  # noqa: E402
+    LinearMPC,
+    condense_prediction,
+    horizons,
+)
+
+
+def _system(seed=0, n=6, m=2, rho=1.02):
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((n, n))
+    A *= rho / max(abs(np.linalg.eigvals(A)))
+    B = rng.standard_normal((n, m))
+    C = rng.standard_normal((1, n))
+    return A, B, C, rng
+
+
+def test_horizons_paper_rule():
+    assert horizons(0.1, 0.01) == (30, 10)
+    assert horizons(1.0, 0.3) == (10, 4)
+    assert horizons(0.05, 0.1) == (2, 1)
+    with pytest.raises(ValueError):
+        horizons(0.0, 0.1)
+
+
+def test_condensed_prediction_matches_simulation():
+    A, B, _, rng = _system(1, n=4, m=2)
+    Np, Nc = 7, 3
+    Sx, Gamma = condense_prediction(A, B, Np, Nc)
+    r0 = rng.standard_normal(4)
+    U = rng.standard_normal((Nc, 2))
+    r, pred = r0, []
+    for i in range(Np):
+        r = A @ r + B @ U[min(i, Nc - 1)]
+        pred.append(r)
+    np.testing.assert_allclose(Sx @ r0 + Gamma @ U.ravel(), np.concatenate(pred), atol=1e-12)
+
+
+def test_problem_is_dpp_with_all_parameters():
+    A, B, C, _ = _system()
+    mpc = LinearMPC(
+        A, B, np.eye(6), np.eye(2), Np=10, Nc=4, u_min=-1, u_max=1,
+        output_matrix=C, y_min=-1, y_max=1, R_delta=0.1 * np.eye(2), backend="cvxpy",
+    )  # fmt: skip
+    assert mpc.is_dpp()
+    names = {p.name() for p in mpc.problem.parameters()}
+    assert names == {"r0", "r_ss", "u_ss", "u_prev"}
+
+
+def _reference_sparse_mpc(A, B, Q, R, P, r0, r_ss, u_ss, Np, Nc, u_lim, C, y_lim, rho, u_prev,
+                          R_delta):  # fmt: skip
+    """Independent non-condensed formulation (dynamics as equality constraints)."""
+    n, m = B.shape
+    U = cp.Variable((Nc, m))
+    X = cp.Variable((Np + 1, n))
+    eps = cp.Variable(C.shape[0], nonneg=True)
+    cons = [X[0] == r0]
+    cost = 0
+    for i in range(Np):
+        ui = U[min(i, Nc - 1)]
+        cons += [X[i + 1] == A @ X[i] + B @ ui, ui <= u_lim, ui >= -u_lim]
+        cons += [C @ X[i + 1] <= y_lim + eps, C @ X[i + 1] >= -y_lim - eps]
+        cost += cp.quad_form(X[i] - r_ss, Q) + cp.quad_form(ui - u_ss, R)
+    for j in range(Nc):
+        du = U[j] - (u_prev if j == 0 else U[j - 1])
+        cost += cp.quad_form(du, R_delta)
+    cost += cp.quad_form(X[Np] - r_ss, P) + rho * (cp.sum(eps) + cp.sum_squares(eps))
+    cp.Problem(cp.Minimize(cost), cons).solve(solver="CLARABEL")
+    return U.value, eps.value
+
+
+@pytest.mark.parametrize("backend", ["direct", "cvxpy"])
+def test_condensed_qp_matches_sparse_reference(backend):
+    A, B, C, rng = _system(2)
+    Q, R, Rd = np.eye(6), 0.5 * np.eye(2), 0.2 * np.eye(2)
+    P = dlqr(A, B, Q, R).P
+    Np, Nc, rho = 12, 4, 1e3
+    r0 = 3 * rng.standard_normal(6)
+    r_ss, u_ss, u_prev = 0.1 * rng.standard_normal(6), np.array([0.1, -0.1]), np.array([0.3, 0])
+    mpc = LinearMPC(
+        A, B, Q, R, Np=Np, Nc=Nc, u_min=-0.8, u_max=0.8, output_matrix=C, y_min=-0.5,
+        y_max=0.5, slack_weight=rho, R_delta=Rd, backend=backend,
+    )  # fmt: skip
+    u = mpc.solve(r0, r_ss, u_ss, u_prev=u_prev)
+    U_ref, eps_ref = _reference_sparse_mpc(
+        A, B, Q, R, P, r0, r_ss, u_ss, Np, Nc, 0.8, C, 0.5, rho, u_prev, Rd
+    )
+    np.testing.assert_allclose(mpc.last_inputs, U_ref, atol=1e-5)
+    np.testing.assert_allclose(mpc.last_slack, eps_ref, atol=1e-5)
+    np.testing.assert_allclose(u, U_ref[0], atol=1e-5)
+    assert not mpc.events
+
+
+def test_direct_and_cvxpy_paths_agree_over_closed_loop():
+    A, B, C, rng = _system(3)
+    kw = dict(Np=15, Nc=5, u_min=[-0.5, -1.0], u_max=[0.5, 1.0], output_matrix=C,
+              y_min=-2.0, y_max=2.0)  # fmt: skip
+    direct = LinearMPC(A, B, np.eye(6), np.eye(2), backend="direct", **kw)
+    ref = LinearMPC(A, B, np.eye(6), np.eye(2), backend="cvxpy", **kw)
+    r = 4 * rng.standard_normal(6)
+    for _ in range(15):
+        u1, u2 = direct.solve(r), ref.solve(r)
+        np.testing.assert_allclose(u1, u2, atol=1e-6)
+        r = A @ r + B @ u1
+    assert not direct.events and not ref.events
+
+
+@pytest.mark.parametrize("backend", ["direct", "cvxpy"])
+def test_input_limits_hold_where_lqr_saturates(backend):
+    A, B, _, rng = _system(4)
+    Q, R = np.eye(6), 0.01 * np.eye(2)
+    K = dlqr(A, B, Q, R).K
+    u_max = 0.3
+    mpc = LinearMPC(A, B, Q, R, Np=20, Nc=7, u_min=-u_max, u_max=u_max, backend=backend)
+    r = 5 * rng.standard_normal(6)
+    assert np.abs(K @ r).max() > 3 * u_max  # unconstrained LQR would saturate
+    saturated = 0
+    for _ in range(60):
+        u = mpc.solve(r)
+        assert np.all(np.abs(u) <= u_max + 1e-7)
+        saturated += np.any(np.abs(u) > u_max - 1e-6)
+        r = A @ r + B @ u
+    assert saturated >= 3  # the limit was active
+    assert np.linalg.norm(r) < 1e-2  # and the closed loop still converges
+    assert not mpc.events
+
+
+@pytest.mark.parametrize("backend", ["direct", "cvxpy"])
+def test_infeasible_output_constraints_stay_feasible_with_slack(backend):
+    A, B, C, rng = _system(5, rho=0.9)
+    mpc = LinearMPC(
+        A, B, np.eye(6), np.eye(2), Np=10, Nc=3, u_min=-0.1, u_max=0.1,
+        output_matrix=C, y_min=50.0, y_max=51.0, backend=backend,  # unreachable band
+    )  # fmt: skip
+    r = rng.standard_normal(6)
+    for _ in range(5):
+        u = mpc.solve(r)
+        assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= 0.1 + 1e-7)
+        assert mpc.last_slack[0] > 1.0
+        r = A @ r + B @ u
+    assert not [e for e in mpc.events if e["kind"] == "fallback"]
+
+
+def test_feasible_soft_constraints_are_met_exactly():
+    A, B, C, rng = _system(6, rho=0.95)
+    Q, R, Np = np.eye(6), 0.01 * np.eye(2), 15
+    Sx, Gamma = condense_prediction(A, B, Np, Np)
+    r0 = rng.standard_normal(6)
+
+    def predicted_outputs(mpc):
+        return (Sx @ r0 + Gamma @ mpc.last_inputs.ravel()).reshape(Np, 6) @ C.T
+
+    free = LinearMPC(A, B, Q, R, Np=Np, Nc=Np)
+    free.solve(r0)
+    band = 0.5 * np.abs(predicted_outputs(free)).max()  # the free plan leaves this band
+    mpc = LinearMPC(A, B, Q, R, Np=Np, Nc=Np, output_matrix=C, y_min=-band, y_max=band,
+                    u_min=-100, u_max=100)  # fmt: skip
+    mpc.solve(r0)
+    assert mpc.last_slack[0] < 1e-6
+    assert np.all(np.abs(predicted_outputs(mpc)) <= band * (1 + 1e-6))
+
+
+def test_unconstrained_mpc_equals_lqr():
+    A, B, _, rng = _system(7)
+    Q, R = np.eye(6), 0.3 * np.eye(2)
+    lqr = dlqr(A, B, Q, R)
+    # LQR on deviations is optimal only for a consistent target r_ss = A r_ss + B u_ss
+    r0, u_ss = rng.standard_normal(6), np.array([0.1, 0.2])
+    r_ss = np.linalg.solve(np.eye(6) - A, B @ u_ss)
+    u_lqr = u_ss - lqr.K @ (r0 - r_ss)
+    # with terminal cost P∞ and Nc = Np the finite horizon is exact for any Np
+    short = LinearMPC(A, B, Q, R, Np=5, Nc=5)
+    np.testing.assert_allclose(short.solve(r0, r_ss, u_ss), u_lqr, rtol=1e-7, atol=1e-9)
+    # without terminal cost a long horizon converges to LQR
+    long = LinearMPC(A, B, Q, R, Np=120, Nc=120, P_terminal=np.zeros((6, 6)))
+    np.testing.assert_allclose(long.solve(r0, r_ss, u_ss), u_lqr, rtol=1e-5, atol=1e-7)
+    # Clarabel with an inactive box gives the same
+    boxed = LinearMPC(A, B, Q, R, Np=30, Nc=30, u_min=-1e3, u_max=1e3)
+    np.testing.assert_allclose(boxed.solve(r0, r_ss, u_ss), u_lqr, rtol=1e-5, atol=1e-6)
+
+
+def test_fallback_on_invalid_solver_records_event():
+    A, B, _, rng = _system(8)
+    K = dlqr(A, B, np.eye(6), np.eye(2)).K
+    mpc = LinearMPC(A, B, np.eye(6), np.eye(2), Np=10, Nc=3, u_min=-0.2, u_max=0.2,
+                    K_fallback=K, solver="NOT_A_SOLVER")  # fmt: skip
+    assert mpc.backend == "cvxpy"
+    r, r_ss, u_ss = rng.standard_normal(6), np.zeros(6), np.array([0.05, 0.0])
+    u = mpc.solve(r, r_ss, u_ss)
+    np.testing.assert_allclose(u, np.clip(u_ss - K @ r, -0.2, 0.2))
+    mpc.solve(r, r_ss, u_ss)
+    assert [e["step"] for e in mpc.events] == [0, 1]
+    assert all(e["kind"] == "fallback" for e in mpc.events)
+    assert "NOT_A_SOLVER" in mpc.events[0]["reason"]
+
+
+def test_fallback_on_direct_solver_exception_and_bad_status(monkeypatch):
+    A, B, _, rng = _system(9)
+    mpc = LinearMPC(A, B, np.eye(6), np.eye(2), Np=10, Nc=3, u_min=-0.2, u_max=0.2)
+    r = rng.standard_normal(6)
+    mpc.solve(r)
+    assert not mpc.events
+
+    class _FakeSolver:  # the compiled Clarabel object's methods are read-only
+        def __init__(self, solve):
+            self.solve = solve
+
+        def update(self, **_):
+            pass
+
+    def boom():
+        raise RuntimeError("injected failure")
+
+    monkeypatch.setattr(mpc, "_clarabel", _FakeSolver(boom))
+    u = mpc.solve(r)
+    np.testing.assert_allclose(u, np.clip(-mpc.K_fallback @ r, -0.2, 0.2))
+    assert mpc.events == [
+        {"step": 1, "kind": "fallback", "reason": "RuntimeError: injected failure"}
+    ]
+    assert mpc.last_inputs is None
+
+    class _Sol:
+        status = "MaxIterations"
+        x = [0.0] * 6
+
+    monkeypatch.setattr(mpc, "_clarabel", _FakeSolver(lambda: _Sol()))
+    mpc.solve(r)
+    assert mpc.events[-1]["step"] == 2 and "MaxIterations" in mpc.events[-1]["reason"]
+    assert mpc.last_solve_seconds >= 0.0

@@ -1,0 +1,152 @@
+"""RLS for [Ad Bd]: convergence, drift tracking, batch equivalence, Kronecker equivalence, SPD."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from aurora_flow.algorithms.rls import RLSOperatorEstimator, kronecker_rls_step
+
+
+def _stable_system(r: int, m: int, rho: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((r, r))
+    A *= rho / np.max(np.abs(np.linalg.eigvals(A)))
+    return A, rng.standard_normal((r, m))
+
+
+def _data(A, B, K, noise, seed, drift=None):
+    """Trajectory r_0..r_K under Gaussian input u_k, process noise; drift(k) adds to A."""
+    rng = np.random.default_rng(seed)
+    r, m = B.shape
+    R = np.zeros((K + 1, r))
+    U = rng.standard_normal((K, m))
+    for k in range(K):
+        Ak = A if drift is None else A + drift(k)
+        R[k + 1] = Ak @ R[k] + B @ U[k] + noise * rng.standard_normal(r)
+    return R, U
+
+
+def test_converges_to_true_operators_from_noisy_data() -> None:
+    A, B = _stable_system(6, 3, 0.9, seed=0)
+    R, U = _data(A, B, 3000, noise=1e-2, seed=1)
+    est = RLSOperatorEstimator(np.zeros((6, 6)), np.zeros((6, 3)), forgetting=0.999)
+    for k in range(3000):
+        est.update(R[k], U[k], R[k + 1])
+    err_A = np.linalg.norm(est.Ad - A) / np.linalg.norm(A)
+    err_B = np.linalg.norm(est.Bd - B) / np.linalg.norm(B)
+    assert err_A < 2e-3 and err_B < 2e-3, (err_A, err_B)
+    assert est.n_updates == 3000 and est.n_resets == 0
+    # the wrong initial guess is forgotten: a start at 2A ends at the same place
+    est2 = RLSOperatorEstimator(2 * A, -B, forgetting=0.999)
+    for k in range(3000):
+        est2.update(R[k], U[k], R[k + 1])
+    assert np.linalg.norm(est2.Ad - est.Ad) < 1e-3
+
+
+def test_tracks_a_ramp_in_Ad_with_forgetting() -> None:
+    A, B = _stable_system(4, 2, 0.8, seed=2)
+    dA = 0.15 * np.random.default_rng(3).standard_normal((4, 4)) / 2000
+    K = 2000
+    R, U = _data(A, B, K, noise=1e-3, seed=4, drift=lambda k: k * dA)
+    A_end = A + (K - 1) * dA
+    errors = {}
+    for lam in (0.97, 1.0):
+        est = RLSOperatorEstimator(A, B, forgetting=lam)
+        for k in range(K):
+            est.update(R[k], U[k], R[k + 1])
+        errors[lam] = np.linalg.norm(est.Ad - A_end) / np.linalg.norm(A_end - A)
+    # with forgetting the estimate follows the drift (lag ≈ 1/(1−λ) steps ≈ 2 % of the ramp);
+    # without it the estimate is the average over the whole ramp (≈ half way)
+    assert errors[0.97] < 0.05, errors
+    assert errors[1.0] > 0.3, errors
+
+
+def test_equals_batch_weighted_least_squares() -> None:
+    rng = np.random.default_rng(5)
+    r, m, K, lam = 3, 1, 30, 0.95
+    Z = rng.standard_normal((K, r + m))
+    Y = rng.standard_normal((K, r))
+    w = lam ** np.arange(K - 1, -1, -1)  # weight λ^{K−1−i} of sample i
+    Theta_wls = np.linalg.lstsq(np.sqrt(w)[:, None] * Z, np.sqrt(w)[:, None] * Y, rcond=None)[0].T
+
+    # p0 = 1e8: prior bias ~ λ^K/p0 ≈ 2e-9, rounding ~ eps·p0 ≈ 1e-8 · O(1e-1); both below 1e-8
+    est = RLSOperatorEstimator(np.zeros((r, r)), np.zeros((r, m)), forgetting=lam, p0=1e8, p_max=np.inf)
+    for k in range(K):
+        est.update(Z[k, :r], Z[k, r:], Y[k])
+    np.testing.assert_allclose(np.hstack([est.Ad, est.Bd]), Theta_wls, atol=1e-8)
+
+    # exact for any p0: regularized WLS with prior Θ₀ and weight λ^K/p0
+    p0 = 0.5
+    Theta0 = rng.standard_normal((r, r + m))
+    est = RLSOperatorEstimator(Theta0[:, :r], Theta0[:, r:], forgetting=lam, p0=p0)
+    for k in range(K):
+        est.update(Z[k, :r], Z[k, r:], Y[k])
+    reg = lam**K / p0
+    info = reg * np.eye(r + m) + (Z * w[:, None]).T @ Z
+    Theta_reg = np.linalg.solve(info, reg * Theta0.T + (Z * w[:, None]).T @ Y).T
+    np.testing.assert_allclose(np.hstack([est.Ad, est.Bd]), Theta_reg, atol=1e-12)
+    np.testing.assert_allclose(est.covariance, np.linalg.inv(info), rtol=1e-9)
+
+
+def test_shared_covariance_equals_literal_kronecker_form() -> None:
+    """Paper Eq. (RLS) with ψ = zᵀ⊗I and an (r(r+m))² covariance gives the same estimates."""
+    A, B = _stable_system(3, 2, 0.9, seed=6)
+    R, U = _data(A, B, 60, noise=1e-2, seed=7)
+    r, m, lam, p0 = 3, 2, 0.99, 1e2
+    n = r + m
+    A0, B0 = 0.5 * A, np.zeros((r, m))
+    est = RLSOperatorEstimator(A0, B0, forgetting=lam, p0=p0)
+    theta = np.hstack([A0, B0]).reshape(-1, order="F")  # vec, column-major
+    P_full = p0 * np.eye(r * n)
+    for k in range(60):
+        est.update(R[k], U[k], R[k + 1])
+        theta, P_full = kronecker_rls_step(theta, P_full, R[k], U[k], R[k + 1], lam)
+        np.testing.assert_allclose(np.hstack([est.Ad, est.Bd]), theta.reshape(r, n, order="F"), atol=1e-10)
+    np.testing.assert_allclose(P_full, np.kron(est.covariance, np.eye(r)), atol=1e-10)
+
+
+@pytest.mark.parametrize("excitation", ["none", "rank_one"])
+def test_covariance_stays_spd_and_bounded_under_poor_excitation(excitation: str) -> None:
+    A, B = _stable_system(5, 2, 0.9, seed=8)
+    p_max = 1e6
+    est = RLSOperatorEstimator(A, B, forgetting=0.99, p0=1e2, p_max=p_max)
+    rng = np.random.default_rng(9)
+    x = rng.standard_normal(5)
+    direction = rng.standard_normal(7)
+    max_trace = 0.0
+    for k in range(10_000):
+        if excitation == "none":  # the state decays to 0 and the input is 0: z → 0
+            u = np.zeros(2)
+            x_next = A @ x
+            rk = x
+        else:  # z always along one fixed direction
+            z = direction * (1.0 + 0.1 * np.sin(0.01 * k))
+            rk, u = z[:5], z[5:]
+            x_next = A @ rk + B @ u + 1e-3 * rng.standard_normal(5)
+        est.update(rk, u, x_next)
+        x = x_next
+        P = est.covariance
+        max_trace = max(max_trace, np.trace(P))
+        if k % 250 == 0 or k == 9_999:
+            assert np.array_equal(P, P.T)
+            assert np.min(np.linalg.eigvalsh(P)) > 0
+    assert max_trace <= p_max * (1 + 1e-12)
+    assert max_trace > 0.5 * p_max  # the bound was reached, i.e. it was needed
+    assert est.n_resets == 0
+    # the estimate stays sane: still predicts along the excited direction
+    assert np.all(np.isfinite(est.Ad)) and np.linalg.norm(est.Ad - A) < 10 * np.linalg.norm(A)
+
+
+def test_bad_arguments_raise() -> None:
+    with pytest.raises(ValueError):
+        RLSOperatorEstimator(np.eye(2), np.ones((3, 1)))
+    with pytest.raises(ValueError):
+        RLSOperatorEstimator(np.eye(2), np.ones((2, 1)), forgetting=0.0)
+    with pytest.raises(ValueError):
+        RLSOperatorEstimator(np.eye(2), np.ones((2, 1)), p0=1e6, p_max=1e6)
+    est = RLSOperatorEstimator(np.eye(2), np.ones((2, 1)))
+    with pytest.raises(ValueError):
+        est.update(np.ones(2), np.ones(2), np.ones(2))
+    with pytest.raises(ValueError):
+        est.update(np.ones(2), np.ones(1), np.array([1.0, np.nan]))

@@ -1,0 +1,61 @@
+"""Tests of aurora_flow.algorithms.timelimit: results, propagated errors, hard stop."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from aurora_flow.algorithms.timelimit import TimeLimitExceeded, call_with_time_limit
+
+
+def _sleep_forever() -> None:
+    while True:
+        time.sleep(10)
+
+
+def _add(a, b, *, scale=1):
+    return scale * (a + b)
+
+
+def _fail(message):
+    raise ValueError(message)
+
+
+class _NeedsTwoArgs(Exception):
+    def __init__(self, a, b):
+        super().__init__(f"{a}/{b}")
+
+
+def _fail_unpicklable():
+    raise _NeedsTwoArgs("x", "y")
+
+
+def test_normal_result_is_returned():
+    assert call_with_time_limit(_add, 2, 3, seconds=10, scale=10) == 50
+    assert call_with_time_limit(lambda: {"k": [1, 2]}, seconds=10) == {"k": [1, 2]}
+
+
+@pytest.mark.parametrize("context", ["fork", "spawn"])
+def test_runaway_call_is_stopped(context):
+    t0 = time.perf_counter()
+    with pytest.raises(TimeLimitExceeded, match="_sleep_forever"):
+        call_with_time_limit(_sleep_forever, seconds=1.0, context=context)
+    assert time.perf_counter() - t0 < 10.0
+    assert issubclass(TimeLimitExceeded, RuntimeError)
+
+
+def test_exception_type_and_message_propagate():
+    with pytest.raises(ValueError, match="ill-posed plant 42") as info:
+        call_with_time_limit(_fail, "ill-posed plant 42", seconds=10)
+    assert any("child process" in note for note in info.value.__notes__)
+
+
+def test_exception_that_cannot_be_rebuilt_keeps_its_message():
+    with pytest.raises(RuntimeError, match="_NeedsTwoArgs: x/y"):
+        call_with_time_limit(_fail_unpicklable, seconds=10)
+
+
+def test_invalid_limit():
+    with pytest.raises(ValueError):
+        call_with_time_limit(_add, 1, 2, seconds=0)
