@@ -5,13 +5,20 @@ median seconds per ``RLSOperatorEstimator.update`` for r = 10 … 640 (m = 3), t
 fitted exponent p of ``time ∝ (r + m)^p`` (least squares in log-log, over all sizes and over
 the largest three, where Python call overhead matters least), and the median time of one
 literal Kronecker-form step (:func:`kronecker_rls_step`, covariance (r(r+m))²) for r = 10, 20.
+BLAS runs single-threaded (set before numpy is imported, unless already set in the environment).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
+
+# single-threaded BLAS before numpy loads: the per-step cost is then flops and memory traffic,
+# not thread start-up or contention with other processes on a 2-core machine
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
 import numpy as np
 

@@ -20,7 +20,9 @@ rom:
 
 control:
   plugin: lqr
-  params: {rho: 1.0, integral: true, estimator: kalman}
+  # R = ρI; integral action weighted by integral_weight·diag(1/Var(y)); the Kalman filter's
+  # measurement noise (relative to RMS y) sets how much it trusts the ROM (robustness margin).
+  params: {rho: 1.0, integral: true, integral_weight: 100.0, estimator: kalman, measurement_noise: 0.3}
 
 evaluation:
   reference: {kind: step, amplitude: 1.0, start: 1.0}   # +1 K at every sensor

@@ -26,6 +26,14 @@ def benchmark_data_dir() -> Path | None:
     return None
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _benchmark_data_env() -> None:
+    """Let pipelines run in tests (and their subprocesses) find the benchmark matrices."""
+    found = benchmark_data_dir()
+    if found is not None and not os.environ.get("AURORA_DATA_DIR"):
+        os.environ["AURORA_DATA_DIR"] = str(found)
+
+
 @pytest.fixture(scope="session")
 def benchmark_dir() -> Path:
     """Benchmark data directory; skips the test with a clear reason when absent."""

@@ -103,7 +103,9 @@ def dmdc(
     else:
         X0, X1 = X_, np.asarray(Xnext, dtype=float)
         if X1.shape != X0.shape or U_.shape[1] != X0.shape[1]:
-            raise ValueError(f"X, Xnext must share shape N×K and U be m×K; got {X0.shape}, {X1.shape}, {U_.shape}")
+            raise ValueError(
+                f"X, Xnext must share shape N×K and U be m×K; got {X0.shape}, {X1.shape}, {U_.shape}"
+            )
     if not (np.all(np.isfinite(X0)) and np.all(np.isfinite(X1)) and np.all(np.isfinite(U_))):
         raise ValueError("DMDc data contain NaN or Inf")
     if not 0.0 < energy <= 1.0:

@@ -299,12 +299,16 @@ def lradi(
     after which A Z Z^T E^T + E Z Z^T A^T + B B^T = W W^T exactly, so the stopping test
     ``||W||_2^2 <= tol ||B||_2^2`` is the true relative residual norm, at O(N m^2) per step.
 
-    shifts: ``"auto"`` / ``"projection"`` -- self-generating projection shifts (BKS 2014): the
+    shifts: ``"auto"`` -- ``"penzl"`` for a symmetric pencil (real spectrum, where the
+    min-max heuristic is near-optimal and a fixed cycled set needs only ``num_shifts`` LUs),
+    ``"projection"`` otherwise; ``"projection"`` -- self-generating shifts (BKS 2014): the
     initial set from the eigenvalues of the pencil projected onto span(B), each further set
     from the pencil projected onto the last ``projection_blocks`` ADI blocks of Z, reduced to
     ``num_shifts`` by :func:`penzl_select` when larger; ``"penzl"`` -- Penzl's heuristic from
     Arnoldi Ritz values, used cyclically; or an array of stable shifts closed under
     conjugation, used cyclically. One LU of (A + p E) per distinct shift (cached while cycling).
+
+    maxiter counts ADI steps, a complex pair as two; tol is on the relative residual above.
 
     Cost per step O(cost of one sparse LU solve with m right-hand sides + nnz(E) m + N m^2);
     memory O(N k) for Z plus one LU. No N x N dense matrix is formed for sparse input.

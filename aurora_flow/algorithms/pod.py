@@ -43,9 +43,7 @@ class PODResult:
     energy_captured: float
 
 
-def energy_order(
-    singular_values: np.ndarray, energy: float, *, total_energy: float | None = None
-) -> int:
+def energy_order(singular_values: np.ndarray, energy: float, *, total_energy: float | None = None) -> int:
     """Smallest r with ``Σ_{i≤r} σᵢ² ≥ energy · E_tot`` (the POD energy criterion).
 
     Args:

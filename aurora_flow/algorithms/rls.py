@@ -131,12 +131,13 @@ class RLSOperatorEstimator:
         g = w / (lam + s)
         self._theta += np.outer(rn - self._theta @ z, g)
         M = P - np.outer(g, w)  # (I − g zᵀ) P
-        P_new = M - np.outer(M @ z, g) + lam * np.outer(g, g)  # … (I − g zᵀ)ᵀ + λ g gᵀ
-        P_new = 0.5 * (P_new + P_new.T) / lam
-        trace = np.trace(P_new)
+        M -= np.outer(M @ z - lam * g, g)  # … (I − g zᵀ)ᵀ + λ g gᵀ
+        M += M.T  # symmetrize (numpy buffers the overlapping transpose)
+        M *= 0.5 / lam
+        trace = np.trace(M)
         if trace > self._p_max:
-            P_new *= self._p_max / trace
-        self._P = P_new
+            M *= self._p_max / trace
+        self._P = M
         self.n_updates += 1
 
 

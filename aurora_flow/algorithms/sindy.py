@@ -6,7 +6,8 @@ here (numpy 2.4, scipy 1.17; it recovers Lorenz to 3 digits), but it pulls in sc
 ``derivative``, and aurora-flow's algorithms are numpy/scipy only. What the framework needs is
 small: a polynomial library in (r, u), sequentially thresholded least squares (STLSQ) with a
 ridge term, a continuous-time fit on centred finite differences or a discrete-time fit of
-r_{k+1}, and a model object that predicts, steps (RK4) and linearizes. About 150 lines.
+r_{k+1}, and a model object that predicts, steps (RK4) and linearizes. On the Lorenz data of
+the tests this STLSQ gives pysindy's ``STLSQ(threshold=0.1)`` coefficients to 4 digits.
 """
 
 from __future__ import annotations
@@ -76,14 +77,16 @@ def polynomial_library(
     for col, term in enumerate(terms):
         Theta[:, col] = np.prod(Z[:, list(term)], axis=1) if term else 1.0
         names.append(
-            " ".join(f"{labels[v]}^{term.count(v)}" if term.count(v) > 1 else labels[v] for v in sorted(set(term)))
+            " ".join(
+                f"{labels[v]}^{term.count(v)}" if term.count(v) > 1 else labels[v] for v in sorted(set(term))
+            )
             or "1"
         )
     return Theta, names
 
 
 def _ridge(A: np.ndarray, y: np.ndarray, alpha: float, scale: np.ndarray) -> np.ndarray:
-    """argmin_ξ ‖A diag(1/scale) ξ' − y‖² + α‖ξ'/scale‖², returned as ξ = ξ'/scale.
+    """ξ = ξ'/scale with ξ' = argmin ‖A ξ' − y‖² + α‖ξ'/scale‖² (A = Θ diag(1/scale)).
 
     A holds the scaled columns Θ_j/scale_j, so this is the ridge problem ``‖Θ ξ − y‖² + α‖ξ‖²``
     in the original units, solved by lstsq on the stacked system [A; √α diag(1/scale)]
@@ -163,7 +166,7 @@ def centered_difference(R: np.ndarray, Ts: float) -> np.ndarray:
         raise ValueError("finite differences need at least 3 samples")
     D = np.empty_like(R)
     D[1:-1] = (R[2:] - R[:-2]) / (2 * Ts)
-    D[0] = (R[1] - R[0]) / Ts
+    D[0] = (-3 * R[0] + 4 * R[1] - R[2]) / (2 * Ts)
     D[-1] = (3 * R[-1] - 4 * R[-2] + R[-3]) / (2 * Ts)
     return D
 

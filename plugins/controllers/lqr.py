@@ -31,10 +31,10 @@ from aurora_flow.hookspecs import hookimpl
 class LQRParams(PluginParams):
     rho: float = Field(default=1.0, gt=0.0, description="input weight R = ρ I")
     integral: bool = True
-    integral_weight: float = Field(default=1.0, gt=0.0)
+    integral_weight: float = Field(default=10.0, gt=0.0)
     estimator: Literal["kalman", "projection"] = "kalman"
     process_noise: float = Field(default=0.1, gt=0.0)
-    measurement_noise: float = Field(default=0.01, gt=0.0)
+    measurement_noise: float = Field(default=0.1, gt=0.0)
 
 
 class LQRController(Controller):

@@ -59,7 +59,9 @@ def test_trajectories_extending_the_span_are_captured() -> None:
     Q, _ = np.linalg.qr(rng.standard_normal((N, 7)))
     Phi = Q[:, :4]
     A = Q @ (0.9 * np.linalg.qr(rng.standard_normal((7, 7)))[0]) @ Q.T
-    X_new = _linear_trajectories(A, Q[:, 4:] @ rng.standard_normal((3, 2)), rng.standard_normal((2, 100)), np.zeros(N))
+    X_new = _linear_trajectories(
+        A, Q[:, 4:] @ rng.standard_normal((3, 2)), rng.standard_normal((2, 100)), np.zeros(N)
+    )
     residual_before = np.linalg.norm(X_new - Phi @ (Phi.T @ X_new)) / np.linalg.norm(X_new)
     Phi_new, added = enrich_basis(Phi, X_new, energy=1.0)
     residual_after = np.linalg.norm(X_new - Phi_new @ (Phi_new.T @ X_new)) / np.linalg.norm(X_new)

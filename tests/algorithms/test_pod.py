@@ -20,7 +20,17 @@ def test_energy_criterion_exact_on_known_singular_values() -> None:
     s = np.array([10.0, 5.0, 2.0, 1.0, 0.5, 0.1])
     X = _matrix_with_singular_values(80, 30, s)
     frac = np.cumsum(s**2) / np.sum(s**2)  # 0.7677, 0.9596, 0.99032, 0.99808, 0.999923, 1
-    for energy, expected in [(0.5, 1), (0.95, 2), (0.96, 3), (0.99, 3), (0.995, 4), (0.999, 5), (0.9999, 5), (0.99995, 6), (1.0, 6)]:
+    for energy, expected in [
+        (0.5, 1),
+        (0.95, 2),
+        (0.96, 3),
+        (0.99, 3),
+        (0.995, 4),
+        (0.999, 5),
+        (0.9999, 5),
+        (0.99995, 6),
+        (1.0, 6),
+    ]:
         res = pod(X, energy=energy, method="svd")
         assert res.order == expected, (energy, res.order)
         assert res.energy_captured == pytest.approx(frac[expected - 1], rel=1e-12)

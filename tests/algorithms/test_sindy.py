@@ -25,7 +25,14 @@ def _forced_rhs(t, x):
 
 def _true_xi(names: list[str]) -> np.ndarray:
     Xi = np.zeros((len(names), 2))
-    for name, j, c in [("r0", 0, -0.5), ("r1", 0, 1.0), ("r0", 1, -1.0), ("r1", 1, -0.2), ("r0^2", 1, -0.8), ("u0", 1, 1.0)]:
+    for name, j, c in [
+        ("r0", 0, -0.5),
+        ("r1", 0, 1.0),
+        ("r0", 1, -1.0),
+        ("r1", 1, -0.2),
+        ("r0^2", 1, -0.8),
+        ("u0", 1, 1.0),
+    ]:
         Xi[names.index(name), j] = c
     return Xi
 
@@ -47,7 +54,7 @@ def test_polynomial_library_columns_and_names() -> None:
 
 
 def test_recovers_forced_quadratic_system() -> None:
-    t, R, U = _forced_data()
+    _, R, U = _forced_data()
     model = sindy_fit(R, U, 0.01, degree=2, threshold=0.05)
     Xi_true = _true_xi(model.feature_names)
     np.testing.assert_array_equal(model.coefficients != 0, Xi_true != 0)  # exact support
@@ -61,6 +68,7 @@ def test_recovers_forced_quadratic_system() -> None:
     ref = np.empty_like(sim)
     ref[0] = R[0]
     for i in range(k):
+
         def f(x: np.ndarray, ui: float = U[i, 0]) -> np.ndarray:
             return np.array([-0.5 * x[0] + x[1], -x[0] - 0.2 * x[1] - 0.8 * x[0] ** 2 + ui])
 
@@ -94,8 +102,15 @@ def test_recovers_lorenz() -> None:
     model = sindy_fit(R, None, Ts, degree=2, threshold=0.1)
     names = model.feature_names
     Xi_true = np.zeros((len(names), 3))
-    for name, j, c in [("r0", 0, -10), ("r1", 0, 10), ("r0", 1, 28), ("r1", 1, -1), ("r0 r2", 1, -1),
-                       ("r2", 2, -8 / 3), ("r0 r1", 2, 1)]:
+    for name, j, c in [
+        ("r0", 0, -10),
+        ("r1", 0, 10),
+        ("r0", 1, 28),
+        ("r1", 1, -1),
+        ("r0 r2", 1, -1),
+        ("r2", 2, -8 / 3),
+        ("r0 r1", 2, 1),
+    ]:
         Xi_true[names.index(name), j] = c
     np.testing.assert_array_equal(model.coefficients != 0, Xi_true != 0)
     np.testing.assert_allclose(model.coefficients, Xi_true, rtol=2e-3, atol=1e-12)
@@ -133,7 +148,8 @@ def test_stlsq_against_exact_sparse_solution_and_centered_difference_order() -> 
     errs = []
     for Ts in (0.02, 0.01):
         t = np.arange(0, 1, Ts)
-        errs.append(np.max(np.abs(centered_difference(np.sin(t)[:, None], Ts)[:, 0] - np.cos(t))))
+        # phase 0.7 so that f'' ≠ 0 at both ends (a first-order end formula would show)
+        errs.append(np.max(np.abs(centered_difference(np.sin(t + 0.7)[:, None], Ts)[:, 0] - np.cos(t + 0.7))))
     assert 3.5 < errs[0] / errs[1] < 4.5
 
 

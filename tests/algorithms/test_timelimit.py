@@ -34,6 +34,7 @@ def _fail_unpicklable():
 def test_normal_result_is_returned():
     assert call_with_time_limit(_add, 2, 3, seconds=10, scale=10) == 50
     assert call_with_time_limit(lambda: {"k": [1, 2]}, seconds=10) == {"k": [1, 2]}
+    assert call_with_time_limit(_add, 1, 2, seconds=60, context="spawn") == 3
 
 
 @pytest.mark.parametrize("context", ["fork", "spawn"])

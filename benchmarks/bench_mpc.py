@@ -1,0 +1,212 @@
+"""Linear MPC solve time per closed-loop step: direct Clarabel vs cvxpy (compiled once / rebuilt).
+
+Usage: ``python benchmarks/bench_mpc.py [--system random|rail] [--steps 250] [--seed 0]``.
+Sizes: r = 20 states, m = 7 inputs, p = 6 soft-constrained outputs, Np = 30, Nc = 10.
+
+Systems:
+- ``random``: a random stable discrete system (real Schur blocks, |λ| ∈ [0.5, 0.98]);
+- ``rail``: a POD-Galerkin ROM (r = 20) of the steel-profile model rail_1357 (E x' = A x + B u,
+  7 inputs, 6 outputs) from an implicit-Euler simulation with random piecewise-constant
+  inputs, ZOH-discretised at Ts = 10 s; needs the benchmark matrices (AURORA_DATA_DIR or
+  ../shared/benchmarks).
+
+Each mode runs the same closed loop (piecewise-constant output references through the
+tracking feed-forward, input box ±u_lim active in the transients, soft output bounds,
+small process noise) and times every MPC call:
+- ``direct``: :class:`LinearMPC` fast path (Clarabel set up once, q/b updated per step);
+- ``cvxpy_param``: the same condensed QP as a DPP cvxpy Problem with Parameters, compiled once
+  (first solve excluded from the statistics and reported as ``compile_seconds``);
+- ``cvxpy_rebuilt``: the condensed QP rebuilt as a new cvxpy Problem (constants) every step;
+- ``cvxpy_sparse_param``: the textbook non-condensed form (states as variables, dynamics as
+  equality constraints, same move blocking), Parameters, compiled once.
+Prints one JSON object with median / p95 / max milliseconds per step and the largest input
+difference of each mode against ``direct`` over the run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+import cvxpy as cp
+import numpy as np
+import scipy.linalg as sla
+
+from aurora_flow.algorithms.lqr import state_weight_from_snapshots, tracking_feedforward
+from aurora_flow.algorithms.mpc import LinearMPC
+
+R_ORDER, M_IN, P_OUT, NP, NC = 20, 7, 6, 30, 10
+
+
+def random_system(rng: np.random.Generator) -> dict:
+    """Random stable (Ad, Bd, Cd): orthogonal similarity of real Schur 2×2 rotation blocks."""
+    blocks = []
+    for _ in range(R_ORDER // 2):
+        rad, ang = rng.uniform(0.5, 0.98), rng.uniform(0.0, 0.6)
+        blocks.append(rad * np.array([[np.cos(ang), -np.sin(ang)], [np.sin(ang), np.cos(ang)]]))
+    U, _ = np.linalg.qr(rng.standard_normal((R_ORDER, R_ORDER)))
+    Ad = U @ sla.block_diag(*blocks) @ U.T
+    Bd = 0.3 * rng.standard_normal((R_ORDER, M_IN))
+    Cd = rng.standard_normal((P_OUT, R_ORDER))
+    return {"Ad": Ad, "Bd": Bd, "Cd": Cd, "Q": np.eye(R_ORDER), "Ts": 1.0,
+            "description": "random stable system, |eig(Ad)| in [0.5, 0.98]"}  # fmt: skip
+
+
+def rail_rom(rng: np.random.Generator, data_dir: Path) -> dict:
+    """POD-Galerkin ROM of rail_1357 with the paper's snapshot-variance state weight."""
+    import scipy.io as sio
+    import scipy.sparse.linalg as spla
+
+    d = data_dir / "rail_1357"
+    A = sio.mmread(d / "rail_1357_c60.A").tocsc()
+    E = sio.mmread(d / "rail_1357_c60.E").tocsc()
+    B = sio.mmread(d / "rail_1357_c60.B").toarray()
+    C = sio.mmread(d / "rail_1357_c60.C").toarray()
+    h, steps, hold = 1.0, 3000, 100  # implicit Euler: (E − hA) x+ = E x + h B u
+    lu = spla.splu((E - h * A).tocsc())
+    x = np.zeros(A.shape[0])
+    snaps = np.empty((A.shape[0], steps))
+    u = np.zeros(B.shape[1])
+    for k in range(steps):
+        if k % hold == 0:
+            u = rng.uniform(-1.0, 1.0, B.shape[1])
+        x = lu.solve(E @ x + h * (B @ u))
+        snaps[:, k] = x
+    Phi = np.linalg.svd(snaps, full_matrices=False)[0][:, :R_ORDER]
+    Er, Ar = Phi.T @ (E @ Phi), Phi.T @ (A @ Phi)
+    Ac, Bc = np.linalg.solve(Er, Ar), np.linalg.solve(Er, Phi.T @ B)
+    Ts = 10.0
+    M = sla.expm(np.block([[Ac, Bc], [np.zeros((M_IN, R_ORDER + M_IN))]]) * Ts)
+    Qr = state_weight_from_snapshots(snaps, Phi)
+    Qr = Qr / np.abs(np.linalg.eigvalsh(Qr)).max()
+    return {"Ad": M[:R_ORDER, :R_ORDER], "Bd": M[:R_ORDER, R_ORDER:], "Cd": C @ Phi, "Q": Qr,
+            "Ts": Ts, "description": "POD-Galerkin ROM (r=20) of rail_1357, ZOH Ts=10 s, "
+            "Qr = Phi^T diag(1/Var x) Phi (normalised)"}  # fmt: skip
+
+
+def scenario(sys: dict, steps: int, rng: np.random.Generator) -> dict:
+    """References, noise and the constraint levels shared by all modes."""
+    Ad, Bd, Cd = sys["Ad"], sys["Bd"], sys["Cd"]
+    Nx, Nu = tracking_feedforward(Ad, Bd, Cd)
+    refs = rng.uniform(-1.0, 1.0, (steps // 50 + 1, P_OUT))
+    u_ss_all = np.array([Nu @ r for r in refs])
+    u_lim = 0.6 * np.abs(u_ss_all).max()  # steady inputs feasible, transients saturate
+    y_ss = np.array([Cd @ (Nx @ r) for r in refs])
+    y_lim = 1.2 * np.abs(y_ss).max()
+    noise = 0.02 * np.abs(u_ss_all).max() * rng.standard_normal((steps, Bd.shape[1]))
+    return {"Nx": Nx, "Nu": Nu, "refs": refs, "u_lim": u_lim, "y_lim": y_lim, "noise": noise}
+
+
+def sparse_param_problem(sys: dict, R: np.ndarray, P: np.ndarray, sc: dict, rho: float):
+    """Non-condensed DPP form: states as variables, dynamics as equalities, same blocking."""
+    Ad, Bd, Cd, Q = sys["Ad"], sys["Bd"], sys["Cd"], sys["Q"]
+    n, m = Bd.shape
+    X, U = cp.Variable((NP + 1, n)), cp.Variable((NC, m))
+    eps = cp.Variable(P_OUT, nonneg=True)
+    r0, rss, uss = cp.Parameter(n), cp.Parameter(n), cp.Parameter(m)
+    cons, cost = [X[0] == r0], 0
+    for i in range(NP):
+        ui = U[min(i, NC - 1)]
+        cons += [X[i + 1] == Ad @ X[i] + Bd @ ui]
+        cons += [cp.abs(Cd @ X[i + 1]) <= sc["y_lim"] + eps]
+        cost += cp.quad_form(X[i] - rss, Q) + cp.quad_form(ui - uss, R)
+    cons += [cp.abs(U) <= sc["u_lim"]]
+    cost += cp.quad_form(X[NP] - rss, P) + rho * (cp.sum(eps) + cp.sum_squares(eps))
+    return cp.Problem(cp.Minimize(cost), cons), (r0, rss, uss), U
+
+
+def run(sys: dict, sc: dict, mode: str, steps: int) -> dict:
+    Ad, Bd, Cd, Q = sys["Ad"], sys["Bd"], sys["Cd"], sys["Q"]
+    R, rho = 0.1 * np.eye(M_IN), 1e4
+    backend = "direct" if mode == "direct" else "cvxpy"
+    mpc = LinearMPC(Ad, Bd, Q, R, Np=NP, Nc=NC, u_min=-sc["u_lim"], u_max=sc["u_lim"],
+                    output_matrix=Cd, y_min=-sc["y_lim"], y_max=sc["y_lim"], slack_weight=rho,
+                    backend=backend)  # fmt: skip
+    sparse = None
+    if mode == "cvxpy_sparse_param":
+        sparse = sparse_param_problem(sys, R, mpc.P_terminal, sc, rho)
+    qp = mpc.qp
+    r = np.zeros(Ad.shape[0])
+    times, inputs, active, compile_s = [], [], 0, float("nan")
+    for k in range(steps + 1):  # step 0 is a warm-up (cvxpy compiles there)
+        y_ref = sc["refs"][k // 50]
+        r_ss, u_ss = sc["Nx"] @ y_ref, sc["Nu"] @ y_ref
+        t0 = time.perf_counter()
+        if mode in ("direct", "cvxpy_param"):
+            u = mpc.solve(r, r_ss, u_ss)
+        elif mode == "cvxpy_rebuilt":
+            z = cp.Variable(qp.H.shape[0])
+            g = qp.linear_term(r, r_ss, u_ss, None)
+            prob = cp.Problem(cp.Minimize(0.5 * cp.quad_form(z, cp.psd_wrap(qp.H)) + g @ z),
+                              [qp.A_ineq @ z <= qp.rhs(r)])  # fmt: skip
+            prob.solve(solver="CLARABEL")
+            u = z.value[:M_IN]
+        else:
+            prob, (p_r0, p_rss, p_uss), U = sparse
+            p_r0.value, p_rss.value, p_uss.value = r, r_ss, u_ss
+            prob.solve(solver="CLARABEL")
+            u = U.value[0]
+        dt = time.perf_counter() - t0
+        if k == 0:
+            compile_s = dt
+        else:
+            times.append(dt)
+            inputs.append(u)
+            active += bool(np.any(np.abs(u) >= sc["u_lim"] * (1 - 1e-6)))
+        r = Ad @ r + Bd @ (u + sc["noise"][k % steps])
+    ms = 1e3 * np.array(times)
+    return {
+        "median_ms": round(float(np.median(ms)), 3),
+        "p95_ms": round(float(np.percentile(ms, 95)), 3),
+        "max_ms": round(float(ms.max()), 3),
+        "compile_or_first_step_ms": round(1e3 * compile_s, 1),
+        "steps_timed": len(times),
+        "steps_with_saturated_input": int(active),
+        "fallback_events": len([e for e in mpc.events if e["kind"] == "fallback"]),
+        "_inputs": np.array(inputs),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--system", choices=["random", "rail"], default="random")
+    parser.add_argument("--steps", type=int, default=250, help="timed closed-loop steps (>= 200)")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    rng = np.random.default_rng(args.seed)
+    if args.system == "random":
+        sys = random_system(rng)
+    else:
+        root = Path(__file__).resolve().parents[1]
+        data = Path(os.environ.get("AURORA_DATA_DIR", root.parent / "shared" / "benchmarks"))
+        t0 = time.perf_counter()
+        sys = rail_rom(rng, data)
+        sys["rom_build_seconds"] = round(time.perf_counter() - t0, 2)
+    sc = scenario(sys, args.steps, rng)
+    results = {m: run(sys, sc, m, args.steps)
+               for m in ("direct", "cvxpy_param", "cvxpy_rebuilt", "cvxpy_sparse_param")}  # fmt: skip
+    ref = results["direct"].pop("_inputs")
+    for name in ("cvxpy_param", "cvxpy_rebuilt", "cvxpy_sparse_param"):
+        results[name]["max_input_diff_vs_direct"] = float(np.abs(results[name].pop("_inputs") - ref).max())
+    out = {
+        "benchmark": "linear MPC solve time per closed-loop step",
+        "system": sys["description"],
+        "sizes": {"r": R_ORDER, "m": M_IN, "p_soft": P_OUT, "Np": NP, "Nc": NC,
+                  "decision_variables": NC * M_IN + P_OUT},  # fmt: skip
+        "spectral_radius_Ad": round(float(np.abs(np.linalg.eigvals(sys["Ad"])).max()), 6),
+        "target_median_ms": 2.0,
+        "results": results,
+        "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
+                    "cvxpy": cp.__version__},  # fmt: skip
+    }
+    if "rom_build_seconds" in sys:
+        out["rom_build_seconds"] = sys["rom_build_seconds"]
+    print(json.dumps(out, indent=2))
+
+
+if __name__ == "__main__":
+    main()
