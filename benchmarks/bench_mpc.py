@@ -1,6 +1,7 @@
 """Linear MPC solve time per closed-loop step: direct Clarabel vs cvxpy (compiled once / rebuilt).
 
-Usage: ``python benchmarks/bench_mpc.py [--system random|rail] [--steps 250] [--seed 0]``.
+Usage: ``python benchmarks/bench_mpc.py [--system random|rail] [--steps 250] [--sparse-steps 50]
+[--seed 0]``. Both constraint sets are run: input box + soft output bounds, and input box only.
 Sizes: r = 20 states, m = 7 inputs, p = 6 soft-constrained outputs, Np = 30, Nc = 10.
 
 Systems:
@@ -108,24 +109,35 @@ def sparse_param_problem(sys: dict, R: np.ndarray, P: np.ndarray, sc: dict, rho:
     X, U = cp.Variable((NP + 1, n)), cp.Variable((NC, m))
     eps = cp.Variable(P_OUT, nonneg=True)
     r0, rss, uss = cp.Parameter(n), cp.Parameter(n), cp.Parameter(m)
+
+    def sqrt_psd(M):  # sum_squares(S x) keeps the problem DPP (quad_form of x − p does not)
+        w, V = np.linalg.eigh(0.5 * (M + M.T))
+        return (V * np.sqrt(np.maximum(w, 0.0))) @ V.T
+
+    Qh, Rh, Ph = sqrt_psd(Q), sqrt_psd(R), sqrt_psd(P)
     cons, cost = [X[0] == r0], 0
     for i in range(NP):
         ui = U[min(i, NC - 1)]
         cons += [X[i + 1] == Ad @ X[i] + Bd @ ui]
-        cons += [cp.abs(Cd @ X[i + 1]) <= sc["y_lim"] + eps]
-        cost += cp.quad_form(X[i] - rss, Q) + cp.quad_form(ui - uss, R)
+        if sc["with_outputs"]:
+            cons += [cp.abs(Cd @ X[i + 1]) <= sc["y_lim"] + eps]
+        cost += cp.sum_squares(Qh @ (X[i] - rss)) + cp.sum_squares(Rh @ (ui - uss))
     cons += [cp.abs(U) <= sc["u_lim"]]
-    cost += cp.quad_form(X[NP] - rss, P) + rho * (cp.sum(eps) + cp.sum_squares(eps))
+    cost += cp.sum_squares(Ph @ (X[NP] - rss))
+    if sc["with_outputs"]:
+        cost += rho * (cp.sum(eps) + cp.sum_squares(eps))
     return cp.Problem(cp.Minimize(cost), cons), (r0, rss, uss), U
 
 
 def run(sys: dict, sc: dict, mode: str, steps: int) -> dict:
+    """Closed loop of ``steps`` MPC calls in ``mode``; per-step wall times and inputs."""
     Ad, Bd, Cd, Q = sys["Ad"], sys["Bd"], sys["Cd"], sys["Q"]
     R, rho = 0.1 * np.eye(M_IN), 1e4
     backend = "direct" if mode == "direct" else "cvxpy"
+    soft = {"output_matrix": Cd, "y_min": -sc["y_lim"], "y_max": sc["y_lim"]}
     mpc = LinearMPC(Ad, Bd, Q, R, Np=NP, Nc=NC, u_min=-sc["u_lim"], u_max=sc["u_lim"],
-                    output_matrix=Cd, y_min=-sc["y_lim"], y_max=sc["y_lim"], slack_weight=rho,
-                    backend=backend)  # fmt: skip
+                    slack_weight=rho, backend=backend,
+                    **(soft if sc["with_outputs"] else {}))  # fmt: skip
     sparse = None
     if mode == "cvxpy_sparse_param":
         sparse = sparse_param_problem(sys, R, mpc.P_terminal, sc, rho)
@@ -175,6 +187,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--system", choices=["random", "rail"], default="random")
     parser.add_argument("--steps", type=int, default=250, help="timed closed-loop steps (>= 200)")
+    parser.add_argument("--sparse-steps", type=int, default=50,
+                        help="timed steps of the (slow) non-condensed cvxpy form")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
@@ -187,16 +201,26 @@ def main() -> None:
         sys = rail_rom(rng, data)
         sys["rom_build_seconds"] = round(time.perf_counter() - t0, 2)
     sc = scenario(sys, args.steps, rng)
-    results = {m: run(sys, sc, m, args.steps)
-               for m in ("direct", "cvxpy_param", "cvxpy_rebuilt", "cvxpy_sparse_param")}  # fmt: skip
-    ref = results["direct"].pop("_inputs")
-    for name in ("cvxpy_param", "cvxpy_rebuilt", "cvxpy_sparse_param"):
-        results[name]["max_input_diff_vs_direct"] = float(np.abs(results[name].pop("_inputs") - ref).max())
+    results = {}
+    for with_outputs in (True, False):
+        label = "box_and_soft_outputs" if with_outputs else "box_only"
+        sc["with_outputs"] = with_outputs
+        res = {}
+        for mode in ("direct", "cvxpy_param", "cvxpy_rebuilt", "cvxpy_sparse_param"):
+            steps = args.sparse_steps if mode == "cvxpy_sparse_param" else args.steps
+            res[mode] = run(sys, sc, mode, steps)
+        ref = res["direct"].pop("_inputs")
+        for name in ("cvxpy_param", "cvxpy_rebuilt", "cvxpy_sparse_param"):
+            u = res[name].pop("_inputs")
+            res[name]["max_input_diff_vs_direct"] = float(np.abs(u - ref[: len(u)]).max())
+        results[label] = res
     out = {
         "benchmark": "linear MPC solve time per closed-loop step",
         "system": sys["description"],
         "sizes": {"r": R_ORDER, "m": M_IN, "p_soft": P_OUT, "Np": NP, "Nc": NC,
-                  "decision_variables": NC * M_IN + P_OUT},  # fmt: skip
+                  "decision_variables": f"{NC * M_IN} inputs (+{P_OUT} slacks)",
+                  "inequality_rows": f"{2 * NC * M_IN} box (+{2 * NP * P_OUT + P_OUT} soft)"},
+        "load_average_1min": round(os.getloadavg()[0], 2),  # fmt: skip
         "spectral_radius_Ad": round(float(np.abs(np.linalg.eigvals(sys["Ad"])).max()), 6),
         "target_median_ms": 2.0,
         "results": results,

@@ -3,7 +3,9 @@
 Square-root method (Laub, Heath, Paige, Ward 1987; Tombs, Postlethwaite 1987) and the
 balancing-free square-root method (Varga 1991), applied to Gramian factors from
 :mod:`aurora_flow.algorithms.lyapunov` -- dense Bartels--Stewart for small N, low-rank ADI for
-large sparse N (Benner, Li, Penzl 2008; Antoulas 2005, Sec. 7.3 and 7.6).
+large sparse N (Benner, Li, Penzl 2008; Antoulas 2005, Sec. 7.3 and 7.6), and the decoupled
+block-pair solver for (A, E) block diagonal with 1 x 1 / 2 x 2 blocks (modal form), whose
+Gramians need not be low rank (lightly damped structures such as ISS 12A).
 
 Why hand-written: python-control / slycot offer dense BT only (no descriptor E, no sparse
 low-rank path); pyMOR has both but is a whole framework and an optional dependency here.
@@ -18,7 +20,13 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from aurora_flow.algorithms.lyapunov import Matrix, dense_gramian_factor, lradi
+from aurora_flow.algorithms.lyapunov import (
+    Matrix,
+    block_diagonal_structure,
+    dense_gramian_factor,
+    lradi,
+    modal_gramian_factor,
+)
 
 #: Auto mode uses the dense solver up to this order (or for dense input of any size).
 DENSE_MAX_ORDER = 800
@@ -39,6 +47,8 @@ class BTResult:
     tail of uncomputed HSVs is missing and the bound is only an estimate from below.
     gramian_residuals: final relative ADI residuals (controllability, observability) for the
     low-rank path, None for the dense path.
+    gramian_solver: ``"dense"`` (Bartels--Stewart), ``"lowrank_adi"`` or ``"modal"``
+    (:func:`~aurora_flow.algorithms.lyapunov.modal_gramian_factor`, exact dense Gramians).
     """
 
     V: np.ndarray
@@ -54,6 +64,7 @@ class BTResult:
     lowrank: bool
     bound_is_lower_estimate: bool
     gramian_residuals: tuple[float, float] | None
+    gramian_solver: str = "dense"
 
 
 def _dense_io(B: Matrix, C: Matrix) -> tuple[np.ndarray, np.ndarray]:
@@ -133,7 +144,10 @@ def balanced_truncation(
     V = X, W = Y (X^T E^T Y)^{-1}; same transfer function, better-conditioned bases.
     In both W^T E V = I and the ROM is (W^T A V, W^T B, C V), stable when the FOM is.
 
-    lowrank: None = auto (low-rank ADI for sparse A with N > DENSE_MAX_ORDER, else dense);
+    lowrank: None = auto: the modal block-pair solver when (A, E) is block diagonal with blocks
+    <= 2 under a permutation (:func:`~aurora_flow.algorithms.lyapunov.block_diagonal_structure`,
+    O(N^2) Lyapunov solves instead of O(N^3)), else low-rank ADI for sparse A with
+    N > DENSE_MAX_ORDER, else dense;
     in auto mode a non-converged ADI with N <= DENSE_FALLBACK_ORDER falls back to dense (with a
     RuntimeWarning; ``BTResult.lowrank`` tells which path produced the result);
     True = :func:`lradi` factors (tolerance ``adi_tol``, at most ``adi_maxiter`` steps; a
@@ -141,15 +155,17 @@ def balanced_truncation(
     Order: one of order / tol / rel_tol, see :func:`select_order`.
 
     Shapes: A, E N x N (dense or scipy.sparse), B N x m, C p x N; D is taken as 0.
-    Cost: dense O(N^3); low-rank O(ADI) + O(N k^2) for the SVD/projection, k = factor rank.
+    Cost: dense O(N^3); modal O(N^2) solves + two eigh and one SVD of N x N (O(N^3), small
+    constants); low-rank O(ADI) + O(N k^2) for the SVD/projection, k = factor rank.
     """
     if method not in ("sr", "bfsr"):
         raise ValueError(f"method must be 'sr' or 'bfsr', got {method!r}")
     Bd, Cd = _dense_io(B, C)
     n = Bd.shape[0]
     auto = lowrank is None
+    structure = block_diagonal_structure(A, E) if auto else None
     if auto:
-        lowrank = sp.issparse(A) and n > DENSE_MAX_ORDER
+        lowrank = structure is None and sp.issparse(A) and n > DENSE_MAX_ORDER
     residuals = None
     if lowrank:
         rc = lradi(A, Bd, E, tol=adi_tol, maxiter=adi_maxiter)
@@ -170,9 +186,15 @@ def balanced_truncation(
     if lowrank:
         Lc, Lo = rc.Z, ro.Z
         residuals = (float(rc.residual_norms[-1]), float(ro.residual_norms[-1]))
+        solver = "lowrank_adi"
+    elif structure is not None:
+        Lc = modal_gramian_factor(A, Bd, E, structure=structure)
+        Lo = modal_gramian_factor(A, Cd, E, trans=True, structure=structure)
+        solver = "modal"
     else:
         Lc = dense_gramian_factor(A, Bd, E)
         Lo = dense_gramian_factor(A, Cd, E, trans=True)
+        solver = "dense"
 
     U, s, Vh = _hankel_svd(Lc, Lo, E)
     r = select_order(s, order=order, tol=tol, rel_tol=rel_tol)
@@ -202,4 +224,5 @@ def balanced_truncation(
         lowrank=bool(lowrank),
         bound_is_lower_estimate=bool(lowrank),
         gramian_residuals=residuals,
+        gramian_solver=solver,
     )

@@ -97,3 +97,45 @@ def continuous_poles_from_discrete(Ad: np.ndarray, Ts: float) -> np.ndarray:
     lam = sla.eigvals(_dense(Ad)).astype(complex)
     with np.errstate(divide="ignore"):
         return np.log(lam) / Ts
+
+
+def zoh_inverse(
+    Ad: np.ndarray, Bd: np.ndarray, Ts: float, *, rtol: float = 1e-8
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Continuous ``(A, B)`` whose exact ZOH discretization at Ts is ``(Ad, Bd)``, or None.
+
+    Inverse of :func:`zoh` by the principal matrix logarithm of the augmented matrix::
+
+        logm([[Ad, Bd], [0, I]]) / Ts = [[A, B], [0, 0]]
+
+    (the logarithm of a block upper-triangular matrix is block upper triangular, and log I = 0).
+    It is real and unique exactly when Ad has no eigenvalue on the closed negative real axis
+    (including 0: a deadbeat mode has no continuous preimage); then None is never returned
+    unless the computed logarithm fails the round trip ``expm(L) = M`` to ``rtol``. Complex
+    eigenvalues of Ad are mapped to |Im s| < π/Ts (the principal branch; aliasing is not undone).
+
+    Args: Ad (n, n), Bd (n, m), Ts > 0. Returns (A (n, n), B (n, m)) or None.
+    Cost: O((n + m)^3) (Schur-based ``scipy.linalg.logm`` and one ``expm`` for the check).
+    """
+    if not Ts > 0:
+        raise ValueError(f"sample time Ts must be positive, got {Ts!r}")
+    Ad_ = _dense(Ad)
+    Bd_ = _dense(Bd).reshape(Ad_.shape[0], -1)
+    n, m = Bd_.shape
+    lam = np.linalg.eigvals(Ad_)
+    scale = max(1.0, float(np.max(np.abs(lam)))) if n else 1.0
+    on_negative_axis = (np.abs(lam.imag) <= 1e-12 * scale) & (lam.real <= 1e-12 * scale)
+    if np.any(on_negative_axis):
+        return None
+    M = np.zeros((n + m, n + m))
+    M[:n, :n] = Ad_
+    M[:n, n:] = Bd_
+    M[n:, n:] = np.eye(m)
+    L = sla.logm(M)
+    if np.iscomplexobj(L):
+        if np.max(np.abs(L.imag)) > 1e-10 * max(1.0, float(np.max(np.abs(L.real)))):
+            return None
+        L = L.real
+    if np.linalg.norm(sla.expm(L) - M) > rtol * np.linalg.norm(M):
+        return None
+    return L[:n, :n] / Ts, L[:n, n:] / Ts

@@ -8,8 +8,10 @@ Model: x_{k+1} = Ad x_k + Bd u_k + w_k,  y_k = Cd x_k + Dd u_k + v_k,
 w ~ N(0, Qw), v ~ N(0, Rv), uncorrelated.
 
 Forms (Franklin, Powell & Workman, *Digital Control of Dynamic Systems*, §8.2 & §9.3):
-- predictor (one-step-ahead): x̂_{k+1|k} = Ad x̂_{k|k-1} + Bd u_k + L (y_k − Cd x̂_{k|k-1} − Dd u_k);
-- current (filter):           x̂_{k|k} = x̂_{k|k-1} + M (y_k − Cd x̂_{k|k-1} − Dd u_k),
+- predictor (one-step-ahead):
+  x̂_{k+1|k} = Ad x̂_{k|k-1} + Bd u_k + L (y_k − Cd x̂_{k|k-1} − Dd u_k);
+- current (filter):
+  x̂_{k|k} = x̂_{k|k-1} + M (y_k − Cd x̂_{k|k-1} − Dd u_k),
   with L = Ad M.
 """
 

@@ -396,3 +396,147 @@ def _conj_closed(half: np.ndarray) -> np.ndarray:
     """Inverse of :func:`_half_pairs`: add the conjugate of every complex representative."""
     cplx = half[half.imag != 0]
     return np.concatenate([half, np.conj(cplx)])
+
+
+# ---------------------------------------------------------------------------------------------
+# Block-diagonal (modal) Lyapunov equations
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class BlockDiagonalStructure:
+    """A symmetric permutation making (A, E) block diagonal with blocks of size <= 2.
+
+    perm: (N,) state indices; ``A[perm][:, perm]`` is block diagonal with consecutive blocks of
+    the sizes ``sizes`` (each 1 or 2, in the order of ``perm``). Modal / first-order mechanical
+    models with diagonal mass, damping and stiffness (x = [q; q']) have this structure.
+    """
+
+    perm: np.ndarray
+    sizes: np.ndarray
+
+
+def block_diagonal_structure(
+    A: Matrix, E: Matrix | None = None, max_block: int = 2
+) -> BlockDiagonalStructure | None:
+    """Detect decoupled blocks: connected components of the pattern of |A| + |A|^T (+ |E| + |E|^T).
+
+    Returns the structure when every component has at most ``max_block`` (<= 2) states, else
+    None. States are grouped by component (stable sort), so a matrix already block diagonal
+    gets the identity permutation. Shapes: A, E N x N (dense or sparse). Cost O(nnz + N) for
+    sparse input (O(N^2) to scan a dense one).
+    """
+    from scipy.sparse.csgraph import connected_components
+
+    if not 1 <= max_block <= 2:
+        raise ValueError("max_block must be 1 or 2")
+    pattern = abs(sp.csr_matrix(A))
+    if E is not None:
+        pattern = pattern + abs(sp.csr_matrix(E))
+    n_comp, labels = connected_components(pattern, directed=True, connection="weak")
+    sizes = np.bincount(labels, minlength=n_comp)
+    if sizes.max() > max_block:
+        return None
+    # labels are numbered in order of discovery, so after the stable sort block k is component k
+    return BlockDiagonalStructure(perm=np.argsort(labels, kind="stable"), sizes=sizes)
+
+
+def _padded_blocks(M: Matrix, structure: BlockDiagonalStructure, pad: np.ndarray | None) -> np.ndarray:
+    """(nb, 2, 2) diagonal blocks of M in ``structure``; a 1 x 1 block a becomes diag(a, pad)."""
+    Ms = sp.csr_matrix(M)
+    starts = np.r_[0, np.cumsum(structure.sizes)[:-1]]
+    first = structure.perm[starts]
+    second = structure.perm[np.minimum(starts + 1, structure.perm.size - 1)]
+    two = structure.sizes == 2
+    out = np.zeros((structure.sizes.size, 2, 2))
+    out[:, 0, 0] = np.asarray(Ms[first, first]).ravel()
+    out[two, 0, 1] = np.asarray(Ms[first[two], second[two]]).ravel()
+    out[two, 1, 0] = np.asarray(Ms[second[two], first[two]]).ravel()
+    out[two, 1, 1] = np.asarray(Ms[second[two], second[two]]).ravel()
+    out[~two, 1, 1] = out[~two, 0, 0] if pad is None else pad[~two]
+    return out
+
+
+def block_diagonal_lyapunov(
+    A: Matrix,
+    B: Matrix,
+    E: Matrix | None = None,
+    *,
+    trans: bool = False,
+    structure: BlockDiagonalStructure | None = None,
+    max_pairs: int = 200_000,
+) -> np.ndarray:
+    """Dense X of ``A X E^T + E X A^T + B B^T = 0`` for block-diagonal (A, E), blocks <= 2.
+
+    ``trans=True``: ``A^T X E + E^T X A + C^T C = 0`` with C (p x N) passed as ``B``.
+    With F = E^{-1} A = diag(F_i), G = E^{-1} B = [G_i] (per block) the equation decouples into
+    one Sylvester equation per block pair (Antoulas 2005, Sec. 6.1; the modal Gramian)::
+
+        F_i X_ij + X_ij F_j^T = -G_i G_j^T,   i.e. (F_i (x) I + I (x) F_j) vec_r(X_ij) = -vec_r(G_i G_j^T),
+
+    a 4 x 4 solve per pair, batched over pairs with numpy (1 x 1 blocks are padded with a
+    decoupled dummy state of zero input, whose solution is exactly 0). ``structure`` from
+    :func:`block_diagonal_structure` (computed when None; ValueError if A is not such).
+    The pencil must be asymptotically stable (F_i, F_j without eigenvalue pairs summing to 0).
+
+    Returns X (N x N, symmetric, in the original state order). Cost: O(nb^2) 4 x 4 solves, i.e.
+    O(N^2) time, O(N^2) memory for X plus O(max_pairs) workspace; nb = number of blocks.
+    """
+    structure = structure or block_diagonal_structure(A, E)
+    if structure is None:
+        raise ValueError("(A, E) is not block diagonal with blocks of size <= 2 under any permutation")
+    n = structure.perm.size
+    G = _rhs_dense(B, n, trans)
+    nb = structure.sizes.size
+    starts = np.r_[0, np.cumsum(structure.sizes)[:-1]]
+    two = structure.sizes == 2
+    Fb = _padded_blocks(A, structure, None)
+    Gb = np.zeros((nb, 2, G.shape[1]))
+    Gb[:, 0] = G[structure.perm[starts]]
+    Gb[two, 1] = G[structure.perm[starts[two] + 1]]
+    if trans:  # the observability equation is the controllability one of (A^T, C^T, E^T)
+        Fb = np.swapaxes(Fb, 1, 2)
+    if E is not None:
+        Eb = _padded_blocks(E, structure, np.ones(nb))
+        if trans:
+            Eb = np.swapaxes(Eb, 1, 2)
+        Fb = np.linalg.solve(Eb, Fb)
+        Gb = np.linalg.solve(Eb, Gb)
+    eye = np.eye(2)
+    left = np.einsum("iac,bd->iabcd", Fb, eye).reshape(nb, 4, 4)   # F_i (x) I
+    right = np.einsum("ac,jbd->jabcd", eye, Fb).reshape(nb, 4, 4)  # I (x) F_j
+    Xb = np.empty((nb, nb, 2, 2))
+    rows = max(1, max_pairs // nb)
+    for i0 in range(0, nb, rows):
+        i1 = min(nb, i0 + rows)
+        K = left[i0:i1, None] + right[None, :]
+        rhs = -np.einsum("iam,jbm->ijab", Gb[i0:i1], Gb).reshape(i1 - i0, nb, 4, 1)
+        Xb[i0:i1] = np.linalg.solve(K, rhs).reshape(i1 - i0, nb, 2, 2)
+    Xp = Xb.transpose(0, 2, 1, 3).reshape(2 * nb, 2 * nb)
+    valid = np.ones((nb, 2), dtype=bool)
+    valid[~two, 1] = False
+    valid = valid.ravel()
+    X = np.empty((n, n))
+    order = structure.perm
+    X[np.ix_(order, order)] = Xp[np.ix_(valid, valid)]
+    return 0.5 * (X + X.T)
+
+
+def modal_gramian_factor(
+    A: Matrix,
+    B: Matrix,
+    E: Matrix | None = None,
+    *,
+    trans: bool = False,
+    structure: BlockDiagonalStructure | None = None,
+) -> np.ndarray:
+    """Factor L (N x k) with X = L L^T from :func:`block_diagonal_lyapunov` (same arguments).
+
+    X = U diag(lam) U^T by ``eigh``; rounding-level negative eigenvalues are dropped,
+    L = U_+ diag(sqrt(lam_+)) -- as in :func:`dense_gramian_factor`. Cost: O(N^2) for X plus
+    one symmetric eigendecomposition O(N^3) (LAPACK syevd, a small constant; ~1 s at N = 1412).
+    """
+    X = block_diagonal_lyapunov(A, B, E, trans=trans, structure=structure)
+    lam, U = np.linalg.eigh(X)
+    keep = lam > 0.0
+    return U[:, keep] * np.sqrt(lam[keep])

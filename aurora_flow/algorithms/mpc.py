@@ -11,6 +11,10 @@ Two solver paths share the same QP data (:class:`CondensedQP`):
 - ``backend="direct"`` (default with ``solver="CLARABEL"``): a ``clarabel.DefaultSolver`` set up
   once; each step calls ``solver.update(q=..., b=...)`` and ``solve()`` — no modelling overhead.
 
+Cost (benchmarks/bench_mpc.py, r = 20, m = 7, Np = 30, Nc = 10, 2 loaded cores): input box only,
+direct ≈ 1.6 ms median per step vs ≈ 3.3 ms through cvxpy; with soft bounds on 6 outputs at
+every step (2·Np·q = 360 dense rows) the interior-point factorisations dominate (≈ 20 ms).
+
 Problem (Rawlings, Mayne & Diehl, *Model Predictive Control*, 2nd ed., §1.3 and §2.4; paper
 Eq. (mpc) with V_f(r) = rᵀ P∞ r):
 
@@ -19,7 +23,7 @@ Eq. (mpc) with V_f(r) = rᵀ P∞ r):
                 + (r_Np − r_ss)ᵀ P∞ (r_Np − r_ss) + ρ (1ᵀε + εᵀε)
     s.t.        r_{i+1} = Ad r_i + Bd u_i,  u_i = u_{Nc-1} for i ≥ Nc  (move blocking),
                 u_min ≤ u_i ≤ u_max                                   (hard),
-                y_min − ε ≤ Cy r_i ≤ y_max + ε,  i = 1..Np,  ε ≥ 0    (soft, one slack per row of Cy).
+                y_min − ε ≤ Cy r_i ≤ y_max + ε,  i = 1..Np,  ε ≥ 0   (soft, a slack per row of Cy).
 
 The slack is shared over the horizon (it bounds the worst violation of each constrained row),
 so the QP stays small and is always feasible when the input box is non-empty. The L1 term makes
@@ -157,7 +161,8 @@ def build_condensed_qp(
 
     With e = Sx r0 − 1⊗r_ss, Q̄ = blkdiag(Q, …, Q, P∞), R̄ = blkdiag(R, …, R), the blocking map
     T and the difference map D (Δu = D U − E0 u_prev):
-    H = 2 (ΓᵀQ̄Γ + TᵀR̄T + DᵀR̄_ΔD) ⊕ 2ρI,  g = 2 ΓᵀQ̄ e − 2 TᵀR̄ (1⊗u_ss) − 2 DᵀR̄_Δ E0 u_prev ⊕ ρ1.
+    H = 2 (ΓᵀQ̄Γ + TᵀR̄T + DᵀR̄_ΔD) ⊕ 2ρI,
+    g = 2 ΓᵀQ̄ e − 2 TᵀR̄ (1⊗u_ss) − 2 DᵀR̄_Δ E0 u_prev ⊕ ρ1.
 
     Shapes: Ad (n, n), Bd (n, m), Q, P_terminal (n, n), R (m, m), output_matrix (q, n),
     bounds broadcastable to (m,) / (q,). Cost: O(Np² n² Nc m) once.

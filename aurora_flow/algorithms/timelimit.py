@@ -56,7 +56,8 @@ def call_with_time_limit(
     ``RuntimeError`` with its exit code.
 
     The child is a daemon process (it cannot start processes of its own and never outlives
-    the caller). Cost: process start-up (~ms with fork, ~0.1–1 s with spawn) plus pickling of the result.
+    the caller). Cost: process start-up (~ms with fork, ~0.1–1 s with spawn) plus pickling of
+    the result.
     """
     if not seconds > 0:
         raise ValueError(f"seconds must be positive, got {seconds}")

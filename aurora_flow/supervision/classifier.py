@@ -1,0 +1,200 @@
+"""Degradation-source classification, paper Definition 1 (with Remark "Indeterminate Cases" and
+"Instability Handling"), applied window by window to :class:`~aurora_flow.supervision.monitor.WindowMetrics`.
+
+Rules, in the order they are checked for each window (r = ROM order of the window):
+
+1. Instability: ρ̂_w > 1.02 for 2 consecutive windows → ``instability`` (revert + emergency).
+2. Calibration (READING-NOTES 5): if τ is not configured, it is set from the first
+   ``calibration_windows`` windows after deployment, τ = max(tau_factor · median ē_w, tau_floor);
+   those windows report ``none``.
+3. No degradation (ē_w ≤ τ or NaN) → ``none``; all persistence counters restart.
+4. ρ̄_w > ρ_hi (ROM-related):
+   - C1 evidence: rank ≥ r + max(2, ⌈0.2 r⌉) or θ_prin > θ_thr; ``C1`` once it holds for
+     3 consecutive degraded windows (``pending`` before);
+   - C2 evidence: rank ≤ r + 1 and θ_prin ≤ θ_thr; ``C2`` when in addition ρ̄ rose strictly over
+     the last 3 consecutive windows (``pending`` otherwise);
+   - neither (r + 1 < rank < r + margin with a small angle, or no snapshots) → ``indeterminate``.
+5. ρ̄_w < ρ_lo (ROM accurate): ``C3`` when ē_w > e_hi and (s̄_w > 0.3 or the caller reports a
+   robustness-margin deficit) for 2 consecutive windows; ē_w ≤ e_hi → ``pending`` (mild
+   degradation below the C3 level); ē_w > e_hi without either cause → ``indeterminate``
+   (the definition names no response; persistent, it escalates).
+6. ρ_lo ≤ ρ̄_w ≤ ρ_hi (or ρ̄ NaN) → ``indeterminate``.
+7. More than 5 consecutive ``indeterminate`` windows → ``escalate`` (Central Agent redesign).
+
+After a decisive diagnosis (C1, C2, C3, escalate, instability) the counters restart, so a response
+is asked for once; the caller resets the classifier when it deploys a new ROM/controller.
+The rule uses only the monitored metrics: no per-system branch, no fault ground truth.
+
+Hand-written: the rule itself is the paper's contribution; there is nothing to reuse.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from aurora_flow.supervision.monitor import WindowMetrics
+
+Category = Literal["none", "pending", "C1", "C2", "C3", "indeterminate", "escalate", "instability"]
+DECISIVE: frozenset[str] = frozenset({"C1", "C2", "C3", "escalate", "instability"})
+
+
+class SupervisorThresholds(BaseModel):
+    """Thresholds of Definition 1 (paper defaults) and the window-persistence counts."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    tau: float | None = Field(None, gt=0, description="degradation threshold on ē_w; None: calibrate")
+    tau_factor: float = Field(3.0, gt=1, description="τ = tau_factor · nominal ē_w (calibration)")
+    tau_floor: float = Field(0.01, ge=0, description="lower bound on a calibrated τ")
+    calibration_windows: int = Field(3, ge=1)
+    e_hi: float = Field(0.10, gt=0)
+    rho_lo: float = Field(0.05, gt=0)
+    rho_hi: float = Field(0.15, gt=0)
+    theta_thr_deg: float = Field(15.0, gt=0, lt=90)
+    rank_margin_min: int = Field(2, ge=1)
+    rank_margin_frac: float = Field(0.2, ge=0)
+    c2_rank_slack: int = Field(1, ge=0, description="C2 needs rank ≤ r + slack")
+    saturation_hi: float = Field(0.3, ge=0, le=1)
+    c1_windows: int = Field(3, ge=1)
+    c2_windows: int = Field(3, ge=2, description="strict increase of ρ̄ over this many windows")
+    c3_windows: int = Field(2, ge=1)
+    indeterminate_limit: int = Field(5, ge=0, description="escalate after more than this many")
+    instability_rho: float = Field(1.02, gt=0)
+    instability_windows: int = Field(2, ge=1)
+
+    @model_validator(mode="after")
+    def _ordered(self) -> SupervisorThresholds:
+        if not self.rho_lo <= self.rho_hi:
+            raise ValueError(f"rho_lo ({self.rho_lo}) must not exceed rho_hi ({self.rho_hi})")
+        return self
+
+    def rank_margin(self, r: int) -> int:
+        """max(2, ⌈0.2 r⌉) with the configured constants."""
+        return max(self.rank_margin_min, math.ceil(self.rank_margin_frac * r - 1e-12))
+
+
+@dataclass(frozen=True)
+class Diagnosis:
+    """Outcome for one window: category, window index, global step, and the evidence used."""
+
+    category: Category
+    window: int
+    step: int
+    evidence: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def decisive(self) -> bool:
+        return self.category in DECISIVE
+
+
+class DegradationClassifier:
+    """Stateful Definition-1 classifier; feed windows in order with :meth:`update`."""
+
+    def __init__(self, thresholds: SupervisorThresholds | None = None) -> None:
+        self.thresholds = thresholds or SupervisorThresholds()
+        self._tau: float | None = self.thresholds.tau
+        self._calib: list[float] = []
+        self.reset()
+
+    @property
+    def tau(self) -> float | None:
+        """Current degradation threshold τ (None while calibrating)."""
+        return self._tau
+
+    def reset(self, *, recalibrate: bool = False) -> None:
+        """Restart all persistence counters; optionally re-measure the nominal ē (if τ is auto)."""
+        self._n_unstable = 0
+        self._n_c1 = 0
+        self._n_c3 = 0
+        self._n_indet = 0
+        self._rho_hist: deque[float] = deque(maxlen=self.thresholds.c2_windows)
+        if recalibrate and self.thresholds.tau is None:
+            self._tau = None
+            self._calib = []
+
+    def _restart(self) -> None:
+        self._n_c1 = self._n_c3 = self._n_indet = 0
+
+    def update(self, m: WindowMetrics, *, margins_ok: bool | None = None) -> Diagnosis:
+        """Classify one window. ``margins_ok=False`` reports a robustness-margin deficit of the
+        active controller (counted as C3 cause); None/True: no deficit known. Cost O(1)."""
+        t = self.thresholds
+        ev: dict[str, Any] = {**m.to_dict(), "tau": self._tau}
+
+        def out(cat: Category, **extra: Any) -> Diagnosis:
+            if cat in DECISIVE:
+                self._restart()
+                self._rho_hist.clear()
+            return Diagnosis(cat, m.index, m.step, {**ev, **extra})
+
+        self._rho_hist.append(m.rho_bar)
+        self._n_unstable = self._n_unstable + 1 if m.rho_hat > t.instability_rho else 0
+        if self._n_unstable >= t.instability_windows:
+            self._n_unstable = 0
+            return out("instability", unstable_windows=t.instability_windows)
+
+        if self._tau is None:
+            if math.isfinite(m.e_bar):
+                self._calib.append(m.e_bar)
+            if len(self._calib) >= t.calibration_windows:
+                self._tau = max(t.tau_factor * float(np.median(self._calib)), t.tau_floor)
+            return out("none", calibrating=True, tau=self._tau)
+
+        if not (math.isfinite(m.e_bar) and m.e_bar > self._tau):
+            self._restart()
+            return out("none")
+
+        rho, r = m.rho_bar, m.order
+        if math.isfinite(rho) and rho > t.rho_hi:
+            self._n_c3 = 0
+            have = m.rank is not None and m.theta_max is not None
+            theta_thr = math.radians(t.theta_thr_deg)
+            c1 = have and (m.rank >= r + t.rank_margin(r) or m.theta_max > theta_thr)
+            c2 = have and m.rank <= r + t.c2_rank_slack and m.theta_max <= theta_thr
+            if c1:
+                self._n_indet = 0
+                self._n_c1 += 1
+                if self._n_c1 >= t.c1_windows:
+                    return out("C1", persistence=self._n_c1)
+                return out("pending", candidate="C1", persistence=self._n_c1)
+            self._n_c1 = 0
+            if c2:
+                self._n_indet = 0
+                h = list(self._rho_hist)
+                monotone = len(h) >= t.c2_windows and all(b > a for a, b in zip(h, h[1:]))
+                if monotone:
+                    return out("C2", rho_history=h)
+                return out("pending", candidate="C2", rho_history=h)
+            return self._indeterminate(out, "rom_residual_high_subspace_unresolved")
+
+        self._n_c1 = 0
+        if math.isfinite(rho) and rho < t.rho_lo:
+            if m.e_bar <= t.e_hi:
+                self._n_c3 = 0
+                self._n_indet = 0
+                return out("pending", candidate="C3", reason="below_e_hi")
+            saturated = m.s_bar > t.saturation_hi
+            margin_deficit = margins_ok is False
+            if saturated or margin_deficit:
+                self._n_indet = 0
+                self._n_c3 += 1
+                cause = "saturation" if saturated else "margins"
+                if self._n_c3 >= t.c3_windows:
+                    return out("C3", cause=cause, persistence=self._n_c3)
+                return out("pending", candidate="C3", cause=cause, persistence=self._n_c3)
+            self._n_c3 = 0
+            return self._indeterminate(out, "low_residual_without_cause")
+        self._n_c3 = 0
+        return self._indeterminate(out, "residual_in_indeterminate_zone")
+
+    def _indeterminate(self, out: Any, reason: str) -> Diagnosis:
+        self._n_indet += 1
+        if self._n_indet > self.thresholds.indeterminate_limit:
+            return out("escalate", reason=reason, indeterminate_windows=self._n_indet)
+        return out("indeterminate", reason=reason, indeterminate_windows=self._n_indet)

@@ -1,0 +1,384 @@
+"""Online windowed monitoring for supervisory adaptation (paper Sec. 4.4, Algorithm 1 Phase 2).
+
+The Evaluation Agent's metrics over a window of W samples (W = 50, 80 % overlap, so a new
+window closes every hop = W(1 − overlap) = 10 steps once W samples exist, READING-NOTES 6):
+
+* ē_w  = mean_k ‖W_y(y_k − y_ref,k)‖ / ‖W_y y_ref,k‖            normalized tracking error
+* ρ̄_w  = mean_k ‖y_k − C_r r̂_k‖ / ‖y_k‖                          normalized ROM residual
+* s̄_w  = mean_k |{i : u_i,k saturated}| / m                       saturation index
+* ρ̂_w  = max|λ(Â_cl)|,  r_{k+1} − r̄₊ ≈ Â_cl (r_k − r̄)  (least squares)  closed-loop radius
+* rank(X_recent) (noise-aware) and θ_prin(span Φ, span X_recent)   subspace diagnostics
+
+**Which prediction r̂_k the residual uses (READING-NOTES 3).** r̂_k is the ROM's *open-loop
+prediction over the window*: at the window's first sample k₀ the prediction is anchored at the
+true projected state r̂_{k₀} = Ψᵀ x_{k₀} (or the controller's estimate when no full-state
+snapshot is available), then propagated with the ROM and the inputs actually applied,
+r̂_{k+1} = A_d r̂_k + B_d u_k. Then y_k − C_r r̂_k = C x⊥,k + C_r(Ψᵀx_k − r̂_k) + v_k, the two
+terms of the paper's proof: the subspace part and the operator part accumulated over W steps.
+The one-step-ahead alternative C_r(A_d r̂_{k−1} + B_d u_{k−1}) was rejected: re-anchoring at every
+step leaves only one step of operator error, which scales with the sample time
+(ΔA_d ≈ ΔA·T_s), so a 20 % parameter drift can stay far below ρ_lo = 0.05 and C2 would read as
+C3. Because the applied (clipped) inputs drive the prediction, saturation does not enter the
+residual, which is what separates C3 from C1/C2. With 80 % overlap, W/hop = 5 predictions run at
+once, stacked as one r×5 block: per-step cost O(r²).
+
+**Snapshots.** rank and angle need full-state snapshots (READING-NOTES 4; a digital twin or
+full-field sensing). The last W snapshots sit in a ring buffer (W×N) together with their Gram
+matrix G = XᵀX (W×W), updated by one row per step (O(N W)), and their projections Q_Φᵀx
+(O(N r)). At a window boundary the singular values of X are √λ(G) and the principal angles
+come from σ(Q_Φᵀ U_k) with U_k = X V_k Σ_k⁻¹ — O(W³ + W r²) instead of an O(N W²) SVD. This is
+why the angle is not computed by :func:`aurora_flow.algorithms.subspace.principal_angles`
+(the tests use it as the reference); the noise-aware rank threshold is that module's
+:func:`rank_threshold`. Squaring loses accuracy only below σ_i/σ₁ ≈ 1e-8, far below the
+relative rank tolerance used (``rank_rtol`` ≥ 1e-6 is enforced).
+
+**Closed-loop radius.** The fit regresses r_{k+1} on [r_k; y_ref,k] with an intercept (centred
+data): the reference drives the closed loop, r_{k+1} = A_cl r_k + B_cl y_ref,k + c, and a window
+holding a set-point change would otherwise fit a spurious growth. Regressor directions below
+``rcond`` (default 1 %) of the dominant one are dropped (min-norm solution), so weakly excited
+directions give zero eigenvalues rather than spurious ones; a window whose centred motion is
+below ``excitation_tol`` (default 3 %) of the largest ‖r_k‖ seen reports NaN (quasi-static:
+a slowly drifting equilibrium fits any growth rate near 1 — on the synthetic C2 ramp of the
+tests, 1 % instead of 3 % gave two consecutive fits above 1.02 at the drift onset). r_k is the
+controller's state estimate when passed, else Ψᵀ x_k. Controller dynamics (observer,
+integrator) outside r make ρ̂_w a proxy, as in the paper.
+
+Hand-written: no library monitors these windowed metrics; the numerics are numpy/scipy.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+from aurora_flow.algorithms.subspace import rank_threshold
+
+#: Tolerated deviation of ΦᵀΦ from I before Φ is re-orthonormalized for the angle.
+_ORTHONORMALITY_TOL = 1e-8
+
+
+@dataclass(frozen=True)
+class WindowMetrics:
+    """Metrics of one closed window.
+
+    index: window counter since the last reset (0-based); step: global step of its last sample;
+    order: ROM order r; rank/theta_max: None when the window lacks full-state snapshots;
+    theta_max in radians. ē_w and ρ̄_w are NaN when no sample of the window had a usable
+    normalizer (reference or output identically zero so far).
+    """
+
+    index: int
+    step: int
+    order: int
+    e_bar: float
+    rho_bar: float
+    s_bar: float
+    rho_hat: float
+    rank: int | None
+    theta_max: float | None
+
+    @property
+    def theta_deg(self) -> float | None:
+        """θ_prin in degrees (None without snapshots)."""
+        return None if self.theta_max is None else math.degrees(self.theta_max)
+
+    def to_dict(self) -> dict[str, float | int | None]:
+        return {
+            "index": self.index, "step": self.step, "order": self.order, "e_bar": self.e_bar,
+            "rho_bar": self.rho_bar, "s_bar": self.s_bar, "rho_hat": self.rho_hat,
+            "rank": self.rank, "theta_deg": self.theta_deg,
+        }
+
+
+def _mat(a: np.ndarray, name: str) -> np.ndarray:
+    A = np.asarray(a, dtype=float)
+    if A.ndim == 1:
+        A = A[:, None]
+    if A.ndim != 2 or not np.all(np.isfinite(A)):
+        raise ValueError(f"{name} must be a finite 2-D array, got shape {A.shape}")
+    return A
+
+
+class WindowMonitor:
+    """Windowed supervisory metrics of a ROM-based closed loop (see the module docstring).
+
+    Args:
+        Ad, Bd, Cr: ROM ``r_{k+1} = Ad r_k + Bd u_k``, ``y ≈ Cr r`` — shapes (r, r), (r, m), (p, r).
+        basis: (N, r) Φ (lifting basis); needed for snapshots. None: no rank/angle metrics.
+        left_basis: (N, r) Ψ with r = Ψᵀx (Petrov–Galerkin); default Ψ = Φ (must then be
+            orthonormal).
+        window: W ≥ 3 samples; overlap in [0, 1): hop = max(1, round(W (1 − overlap))).
+        u_max, u_min: (m,) actuator limits; channel i counts as saturated when
+            u_i > frac·u_max,i (u_max,i > 0) or u_i < frac·u_min,i (u_min,i < 0); u_min defaults
+            to −u_max. None: s̄_w = 0.
+        saturation_frac: the paper's 0.95.
+        W_y: (q, p) output weight for ē_w (default identity; 1-D = diagonal).
+        snapshot_noise: per-entry noise standard deviation of the snapshots (rank threshold).
+        rank_rtol: relative singular-value tolerance for rank(X_recent), in [1e-6, 1).
+        rel_floor: a normalizer ‖W_y y_ref,k‖ (resp. ‖y_k‖) is floored at rel_floor times its
+            running maximum, so zero crossings do not blow up the ratio; samples taken while the
+            running maximum is still ≤ abs_floor are left out of the mean.
+        rcond: relative singular-value cut of the ρ̂_w least-squares fit.
+        excitation_tol: minimum centred motion (relative to max ‖r_k‖) for a ρ̂_w estimate.
+    """
+
+    def __init__(
+        self,
+        Ad: np.ndarray,
+        Bd: np.ndarray,
+        Cr: np.ndarray,
+        basis: np.ndarray | None = None,
+        *,
+        left_basis: np.ndarray | None = None,
+        window: int = 50,
+        overlap: float = 0.8,
+        u_max: np.ndarray | None = None,
+        u_min: np.ndarray | None = None,
+        saturation_frac: float = 0.95,
+        W_y: np.ndarray | None = None,
+        snapshot_noise: float = 0.0,
+        rank_rtol: float = 1e-2,
+        rel_floor: float = 0.1,
+        abs_floor: float = 1e-12,
+        rcond: float = 1e-2,
+        excitation_tol: float = 3e-2,
+    ) -> None:
+        if window < 3:
+            raise ValueError(f"window must be ≥ 3, got {window}")
+        if not 0.0 <= overlap < 1.0:
+            raise ValueError(f"overlap must lie in [0, 1), got {overlap}")
+        if not 1e-6 <= rank_rtol < 1.0:
+            raise ValueError(f"rank_rtol must lie in [1e-6, 1), got {rank_rtol}")
+        if snapshot_noise < 0 or rel_floor < 0 or abs_floor < 0:
+            raise ValueError("snapshot_noise, rel_floor and abs_floor must be non-negative")
+        self.window = int(window)
+        self.hop = max(1, int(round(window * (1.0 - overlap))))
+        self._n_pred = -(-self.window // self.hop)
+        self._sat_frac = float(saturation_frac)
+        self._snapshot_noise = float(snapshot_noise)
+        self._rank_rtol = float(rank_rtol)
+        self._rel_floor = float(rel_floor)
+        self._abs_floor = float(abs_floor)
+        self._rcond = float(rcond)
+        self._excitation_tol = float(excitation_tol)
+        self._W_y = None if W_y is None else (np.diag(W_y) if np.ndim(W_y) == 1 else _mat(W_y, "W_y"))
+        self._u_max = None if u_max is None else np.asarray(u_max, dtype=float).ravel()
+        self._u_min = None
+        if self._u_max is not None:
+            self._u_min = -self._u_max if u_min is None else np.asarray(u_min, dtype=float).ravel()
+        self.set_rom(Ad, Bd, Cr, basis, left_basis=left_basis)
+
+    # ------------------------------------------------------------------ configuration
+    def set_rom(
+        self,
+        Ad: np.ndarray,
+        Bd: np.ndarray,
+        Cr: np.ndarray,
+        basis: np.ndarray | None = None,
+        *,
+        left_basis: np.ndarray | None = None,
+    ) -> None:
+        """Install a (new) ROM, e.g. after enrichment or an RLS update, and clear all buffers.
+
+        Cost: O(N r²) for the orthonormality check / re-orthonormalization of Φ.
+        """
+        A, B, C = _mat(Ad, "Ad"), _mat(Bd, "Bd"), _mat(Cr, "Cr")
+        r = A.shape[0]
+        if A.shape != (r, r) or B.shape[0] != r or C.shape[1] != r:
+            raise ValueError(f"inconsistent ROM shapes Ad {A.shape}, Bd {B.shape}, Cr {C.shape}")
+        if self._u_max is not None and self._u_max.size != B.shape[1]:
+            raise ValueError(f"u_max has {self._u_max.size} entries, ROM has m = {B.shape[1]}")
+        self._Ad, self._Bd, self._Cr = A, B, C
+        self.r, self.m, self.p = r, B.shape[1], C.shape[0]
+        self._Q = self._Psi = None
+        self.N: int | None = None
+        if basis is not None:
+            Phi = _mat(basis, "basis")
+            if Phi.shape[1] != r:
+                raise ValueError(f"basis has {Phi.shape[1]} columns, ROM order is {r}")
+            orthonormal = np.max(np.abs(Phi.T @ Phi - np.eye(r))) <= _ORTHONORMALITY_TOL
+            if left_basis is None and not orthonormal:
+                raise ValueError("basis is not orthonormal: pass left_basis Ψ (r = Ψᵀx)")
+            self._Q = Phi if orthonormal else np.linalg.qr(Phi)[0]
+            self._Psi = Phi if left_basis is None else _mat(left_basis, "left_basis")
+            if self._Psi.shape != Phi.shape:
+                raise ValueError(f"left_basis shape {self._Psi.shape} differs from basis {Phi.shape}")
+            self._same_psi = left_basis is None
+            self.N = Phi.shape[0]
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget all samples (the next window closes W steps from now). Cost O(N W)."""
+        W, r = self.window, self.r
+        self._n = 0
+        self._n_windows = 0
+        self._e = np.full(W, np.nan)
+        self._s = np.zeros(W)
+        self._R = np.zeros((W, r))
+        self._Yr = np.zeros((W, self.p))
+        self._r_scale = 0.0
+        self._has_x = np.zeros(W, dtype=bool)
+        self._pred = np.zeros((r, self._n_pred))
+        self._pred_start = np.full(self._n_pred, -1)
+        self._pred_sum = np.zeros(self._n_pred)
+        self._pred_cnt = np.zeros(self._n_pred, dtype=int)
+        self._ref_scale = 0.0
+        self._y_scale = 0.0
+        if self.N is not None:
+            self._X = np.zeros((W, self.N))
+            self._G = np.zeros((W, W))
+            self._QX = np.zeros((W, r))
+
+    # ------------------------------------------------------------------ per step
+    def update(
+        self,
+        k: int,
+        x: np.ndarray | None,
+        y_meas: np.ndarray,
+        u: np.ndarray,
+        y_ref: np.ndarray,
+        r_hat: np.ndarray | None = None,
+    ) -> WindowMetrics | None:
+        """Feed sample k (consecutive calls); returns the metrics when a window closes.
+
+        Args:
+            k: global step index (reported in the metrics).
+            x: (N,) full-state snapshot x_k or None.
+            y_meas: (p,) measured output y_k; u: (m,) applied input u_k; y_ref: (p,) reference.
+            r_hat: (r,) controller state estimate r̂_k, or None (then Ψᵀ x_k is used).
+
+        Cost per step: O(r² + p r) with 5 concurrent window predictions, plus O(N (W + r)) when
+        a snapshot is given; at a window boundary O(W r² + r³) (ρ̂_w) and O(W³ + W r²) (rank,
+        angle).
+        """
+        W, n = self.window, self._n
+        slot = n % W
+        y = np.asarray(y_meas, dtype=float).ravel()
+        uu = np.asarray(u, dtype=float).ravel()
+        yr = np.asarray(y_ref, dtype=float).ravel()
+
+        # tracking error sample
+        d, ref = y - yr, yr
+        if self._W_y is not None:
+            d, ref = self._W_y @ d, self._W_y @ ref
+        ref_n = math.sqrt(float(ref @ ref))
+        self._ref_scale = max(self._ref_scale, ref_n)
+        if self._ref_scale > self._abs_floor:
+            self._e[slot] = math.sqrt(float(d @ d)) / max(ref_n, self._rel_floor * self._ref_scale)
+        else:
+            self._e[slot] = np.nan
+
+        # saturation sample
+        if self._u_max is not None:
+            hi = (self._u_max > 0) & (uu > self._sat_frac * self._u_max)
+            lo = (self._u_min < 0) & (uu < self._sat_frac * self._u_min)
+            self._s[slot] = np.count_nonzero(hi | lo) / self.m
+
+        # snapshot: ring buffer, Gram row, projections
+        r_proj = None
+        if x is not None and self.N is not None:
+            xv = np.asarray(x, dtype=float).ravel()
+            self._X[slot] = xv
+            g = self._X @ xv
+            self._G[slot, :] = g
+            self._G[:, slot] = g
+            qx = self._Q.T @ xv
+            self._QX[slot] = qx
+            self._has_x[slot] = True
+            r_proj = qx if self._same_psi else self._Psi.T @ xv
+        else:
+            self._has_x[slot] = False
+        r_now = r_hat if r_hat is not None else r_proj
+        if r_now is None:
+            self._R[slot] = np.nan
+        else:
+            rv = np.asarray(r_now, dtype=float).ravel()
+            self._R[slot] = rv
+            self._r_scale = max(self._r_scale, math.sqrt(float(rv @ rv)))
+        self._Yr[slot] = yr
+
+        # window predictions: start one every hop steps, score, propagate
+        if n % self.hop == 0:
+            j = (n // self.hop) % self._n_pred
+            anchor = r_proj if r_proj is not None else r_now
+            self._pred[:, j] = 0.0 if anchor is None else anchor
+            self._pred_start[j] = n if anchor is not None else -1
+            self._pred_sum[j] = 0.0
+            self._pred_cnt[j] = 0
+        y_n = math.sqrt(float(y @ y))
+        self._y_scale = max(self._y_scale, y_n)
+        active = self._pred_start >= 0
+        if self._y_scale > self._abs_floor and np.any(active):
+            res = y[:, None] - self._Cr @ self._pred
+            ratios = np.sqrt(np.einsum("ij,ij->j", res, res)) / max(y_n, self._rel_floor * self._y_scale)
+            self._pred_sum[active] += ratios[active]
+            self._pred_cnt[active] += 1
+        self._pred = self._Ad @ self._pred + (self._Bd @ uu)[:, None]
+
+        self._n = n + 1
+        if n + 1 < W or (n + 1 - W) % self.hop != 0:
+            return None
+        j_done = ((n + 1 - W) // self.hop) % self._n_pred
+        rho_bar = np.nan
+        if self._pred_start[j_done] == n + 1 - W and self._pred_cnt[j_done] > 0:
+            rho_bar = float(self._pred_sum[j_done] / self._pred_cnt[j_done])
+        self._pred_start[j_done] = -1
+        self._pred[:, j_done] = 0.0
+        metrics = self._close_window(k, rho_bar)
+        self._n_windows += 1
+        return metrics
+
+    # ------------------------------------------------------------------ window boundary
+    def _close_window(self, k: int, rho_bar: float) -> WindowMetrics:
+        W = self.window
+        order = (np.arange(W) + self._n) % W  # chronological: oldest first
+        e = self._e[np.isfinite(self._e)]
+        e_bar = float(np.mean(e)) if e.size else np.nan
+        rank = theta = None
+        if self.N is not None and np.all(self._has_x):
+            rank, theta = self._rank_and_angle()
+        return WindowMetrics(
+            index=self._n_windows, step=int(k), order=self.r, e_bar=e_bar, rho_bar=rho_bar,
+            s_bar=float(np.mean(self._s)), rho_hat=self._closed_loop_radius(self._R[order], self._Yr[order]),
+            rank=rank, theta_max=theta,
+        )
+
+    def _closed_loop_radius(self, R: np.ndarray, Yr: np.ndarray) -> float:
+        """ρ(Â) from the min-norm LS fit of (R₊ − r̄₊) ≈ [Â B̂] [(R − r̄); (Y_ref − ȳ_ref)].
+
+        NaN when the window is not informative: the centred motion is below
+        ``excitation_tol`` times the largest ‖r_k‖ seen (a quasi-static window, e.g. a slow
+        drift of the set point, makes any growth rate fit). Cost O(W (r + p)² + r³).
+        """
+        if not np.all(np.isfinite(R)):
+            return np.nan
+        X0 = np.hstack([R[:-1], Yr[:-1]])
+        X0 = X0 - X0.mean(axis=0)
+        X1 = R[1:] - R[1:].mean(axis=0)
+        motion = np.linalg.norm(X0[:, : self.r]) / math.sqrt(X0.shape[0])
+        if not motion > self._excitation_tol * self._r_scale:
+            return np.nan
+        At, *_ = np.linalg.lstsq(X0, X1, rcond=self._rcond)
+        return float(np.max(np.abs(np.linalg.eigvals(At[: self.r]))))
+
+    def _rank_and_angle(self) -> tuple[int, float]:
+        """Noise-aware rank of X (W×N ring) from λ(G), and the largest principal angle between
+        span(Φ) and the rank-k dominant left singular subspace of X. O(W³ + W r²)."""
+        lam, V = np.linalg.eigh(self._G)
+        lam, V = lam[::-1], V[:, ::-1]
+        sig = np.sqrt(np.clip(lam, 0.0, None))
+        if sig[0] == 0.0:
+            return 0, 0.0
+        thr = rank_threshold((self.N, self.window), sig[0], noise_level=self._snapshot_noise,
+                             rtol=self._rank_rtol)
+        kk = int(np.sum(sig > thr))
+        if kk == 0:
+            return 0, 0.0
+        if self.r == 0:
+            return kk, math.pi / 2
+        # min(r, k) principal angles, as scipy.linalg.subspace_angles(Φ, U_k); largest first
+        cosines = sla.svdvals((self._QX.T @ V[:, :kk]) / sig[:kk])
+        return kk, float(np.arccos(np.clip(cosines.min(), 0.0, 1.0)))

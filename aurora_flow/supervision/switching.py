@@ -1,0 +1,253 @@
+"""Supervisory switching under the dwell-time condition of paper Theorem 1.
+
+For consecutive closed loops A_{j−1}, A_j (ROM closed-loop matrices) with discrete Lyapunov
+matrices A_jᵀ P_j A_j − P_j = −I (:func:`aurora_flow.algorithms.lqr.lyapunov_matrix`):
+
+    μ   = max(1, λ_max(P_j) / λ_min(P_{j−1}))        (paper remark after Theorem 1)
+    τ_d > ln μ / ln(1/λ̄)  steps                      (Eq. (dwell), READING-NOTES 7)
+
+The integer dwell enforced is ⌊ln μ / ln(1/λ̄)⌋ + 1 steps (the strict inequality); this
+reproduces the paper's Table "dwell" from its own λ̄ and μ (CDPlayer 0.94/1.8 → 10 steps …).
+λ̄ is taken as max(ρ(A_{j−1}), ρ(A_j)): the theorem's λ̄ bounds every deployed loop, and the
+interval before switch j is spent in loop j−1.
+
+**Certified variant.** The paper's proof lets V_j = rᵀP_j r decay like λ̄^{2k}; for non-normal
+A_j that is not implied by ρ(A_j) ≤ λ̄. What P_j does certify is
+V_{k+1} = V_k − ‖r_k‖² ≤ γ_j V_k with γ_j = 1 − 1/λ_max(P_j), so the switched system is
+exponentially stable if μ γ^{τ} < 1, i.e. τ_d > ln μ / ln(1/γ), γ = max(γ_{j−1}, γ_j) (Morse
+1996; Hespanha & Morse 1999). Both bounds are computed; ``rule="paper"`` (default) enforces the
+paper's, ``rule="lyapunov"`` the certified one.
+
+μ is also well defined when the ROM order changes between switches (C1 enrichment keeps the
+old basis as the leading columns, so r_old embeds isometrically as [r_old; 0]); it compares the
+two quadratic forms through their extreme eigenvalues.
+
+Instability reverts immediately (emergency override of the dwell time, paper "Instability
+Handling"); the dwell guarantee does not cover that switch and the event says so.
+
+Hand-written: this supervisory bookkeeping has no library counterpart.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+
+from aurora_flow.algorithms.lqr import lyapunov_matrix
+from aurora_flow.algorithms.metrics import spectral_radius
+
+EventKind = Literal["deployed", "withheld", "rejected", "reverted"]
+
+
+@dataclass(frozen=True)
+class DwellTime:
+    """Theorem-1 quantities for one switch (``steps`` is the enforced integer dwell)."""
+
+    lambda_bar: float
+    mu: float
+    tau_d: float
+    steps: int
+    gamma: float
+    tau_d_certified: float
+    steps_certified: int
+
+    def to_dict(self) -> dict[str, float | int]:
+        return dict(self.__dict__)
+
+
+def _strict_steps(bound: float) -> int:
+    return int(math.floor(bound)) + 1 if math.isfinite(bound) else 2**62
+
+
+def _log_ratio(mu: float, rate: float) -> float:
+    """ln μ / ln(1/rate) with the limits μ = 1 → 0 and rate = 0 → 0."""
+    if mu <= 1.0 or rate <= 0.0:
+        return 0.0
+    if rate >= 1.0:
+        return math.inf
+    return math.log(mu) / math.log(1.0 / rate)
+
+
+def dwell_time(P_prev: np.ndarray, P_new: np.ndarray, lambda_bar: float) -> tuple[float, float]:
+    """μ = max(1, λ_max(P_new)/λ_min(P_prev)) and the paper's bound τ_d = ln μ / ln(1/λ̄) (steps).
+
+    Shapes: P_prev (n₁, n₁), P_new (n₂, n₂) symmetric positive definite; λ̄ in [0, 1).
+    Returns (μ, τ_d); τ_d = 0 if μ = 1 or λ̄ = 0. Cost: O(n₁³ + n₂³).
+    """
+    if not 0.0 <= lambda_bar < 1.0:
+        raise ValueError(f"lambda_bar must lie in [0, 1), got {lambda_bar}")
+    lo = float(np.linalg.eigvalsh(np.asarray(P_prev, dtype=float))[0])
+    hi = float(np.linalg.eigvalsh(np.asarray(P_new, dtype=float))[-1])
+    if not lo > 0:
+        raise ValueError("P_prev must be positive definite")
+    mu = max(1.0, hi / lo)
+    return mu, _log_ratio(mu, lambda_bar)
+
+
+def switch_dwell(Acl_prev: np.ndarray, Acl_new: np.ndarray) -> DwellTime:
+    """All Theorem-1 quantities for the switch Acl_prev → Acl_new (both Schur stable).
+
+    Cost: O(n³) (two Lyapunov solves, eigenvalues).
+    """
+    P0, P1 = lyapunov_matrix(Acl_prev), lyapunov_matrix(Acl_new)
+    lam = max(spectral_radius(Acl_prev), spectral_radius(Acl_new))
+    mu, tau = dwell_time(P0, P1, lam)
+    gamma = max(1.0 - 1.0 / float(np.linalg.eigvalsh(P)[-1]) for P in (P0, P1))
+    tau_c = _log_ratio(mu, gamma)
+    return DwellTime(lam, mu, tau, _strict_steps(tau), gamma, tau_c, _strict_steps(tau_c))
+
+
+@dataclass(frozen=True)
+class SwitchEvent:
+    """One supervisory switching decision at global step ``step``."""
+
+    kind: EventKind
+    step: int
+    label: str
+    spectral_radius: float
+    dwell: DwellTime | None = None
+    earliest_step: int | None = None
+    retry: bool = False
+    escalate: bool = False
+    emergency: bool = False
+    reason: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        d = {k: v for k, v in self.__dict__.items() if k != "dwell"}
+        d["dwell"] = None if self.dwell is None else self.dwell.to_dict()
+        return d
+
+
+@dataclass
+class _Entry:
+    label: str
+    controller: Any
+    Acl: np.ndarray
+    rho: float
+    deployed_at: int = 0
+    dwell: DwellTime | None = field(default=None)
+
+
+class SwitchSupervisor:
+    """Deploys redesigned controllers only when Theorem 1's conditions allow.
+
+    Args:
+        controller: the initially deployed (verified) controller object (opaque here).
+        Acl: its ROM closed-loop matrix (Schur stable).
+        step: global step of the initial deployment.
+        reject_at: a redesign with ρ(Acl) ≥ reject_at is rejected (Theorem 1 needs λ̄ < 1).
+        max_retries: rejected redesigns tolerated before revert + escalate (paper: one retry).
+        rule: "paper" (ln μ/ln(1/λ̄)) or "lyapunov" (certified, see the module docstring).
+    """
+
+    def __init__(
+        self,
+        controller: Any,
+        Acl: np.ndarray,
+        *,
+        step: int = 0,
+        label: str = "initial",
+        reject_at: float = 1.0,
+        max_retries: int = 1,
+        rule: Literal["paper", "lyapunov"] = "paper",
+    ) -> None:
+        if not 0.0 < reject_at <= 1.0:
+            raise ValueError(f"reject_at must lie in (0, 1], got {reject_at}")
+        rho = spectral_radius(np.asarray(Acl, dtype=float))
+        if rho >= reject_at:
+            raise ValueError(f"initial closed loop has spectral radius {rho:.6g} ≥ {reject_at}")
+        self._reject_at = float(reject_at)
+        self._max_retries = int(max_retries)
+        self._rule = rule
+        self._stack: list[_Entry] = [_Entry(label, controller, np.asarray(Acl, dtype=float), rho, step)]
+        self._pending: tuple[_Entry, DwellTime, int] | None = None
+        self._rejections = 0
+        self.events: list[SwitchEvent] = []
+
+    # ------------------------------------------------------------------ state
+    @property
+    def active(self) -> Any:
+        """The controller currently deployed."""
+        return self._stack[-1].controller
+
+    @property
+    def active_label(self) -> str:
+        return self._stack[-1].label
+
+    @property
+    def last_switch_step(self) -> int:
+        return self._stack[-1].deployed_at
+
+    @property
+    def has_pending(self) -> bool:
+        return self._pending is not None
+
+    def _emit(self, ev: SwitchEvent) -> SwitchEvent:
+        self.events.append(ev)
+        return ev
+
+    def _enforced(self, d: DwellTime) -> int:
+        return d.steps if self._rule == "paper" else d.steps_certified
+
+    # ------------------------------------------------------------------ decisions
+    def propose(self, step: int, controller: Any, Acl: np.ndarray, *, label: str = "") -> SwitchEvent:
+        """Offer a redesigned controller at ``step``.
+
+        Returns ``rejected`` (ρ ≥ reject_at; ``retry`` True while retries remain), ``reverted`` with
+        ``escalate`` (retries exhausted: the last verified controller stays), ``withheld`` (queued
+        until ``earliest_step``; a later proposal replaces it) or ``deployed``.
+        Cost: O(n³).
+        """
+        A = np.asarray(Acl, dtype=float)
+        rho = spectral_radius(A)
+        label = label or f"redesign@{step}"
+        if not rho < self._reject_at:
+            self._rejections += 1
+            if self._rejections > self._max_retries:
+                self._rejections = 0
+                return self._emit(SwitchEvent(
+                    "reverted", step, self.active_label, rho, escalate=True,
+                    reason=f"redesign {label} rejected (ρ = {rho:.4g} ≥ {self._reject_at}) after "
+                           f"{self._max_retries} retry; keeping the last verified controller"))
+            return self._emit(SwitchEvent("rejected", step, label, rho, retry=True,
+                                          reason=f"ρ(Acl) = {rho:.4g} ≥ {self._reject_at}"))
+        self._rejections = 0
+        d = switch_dwell(self._stack[-1].Acl, A)
+        earliest = self.last_switch_step + self._enforced(d)
+        entry = _Entry(label, controller, A, rho, dwell=d)
+        if step >= earliest:
+            return self._deploy(step, entry, d)
+        self._pending = (entry, d, earliest)
+        return self._emit(SwitchEvent("withheld", step, label, rho, d, earliest,
+                                      reason=f"dwell τ_d = {self._enforced(d)} steps not elapsed"))
+
+    def poll(self, step: int) -> SwitchEvent | None:
+        """Deploy the withheld controller once its dwell time has elapsed (call every step)."""
+        if self._pending is None or step < self._pending[2]:
+            return None
+        entry, d, _ = self._pending
+        return self._deploy(step, entry, d)
+
+    def _deploy(self, step: int, entry: _Entry, d: DwellTime) -> SwitchEvent:
+        self._pending = None
+        entry.deployed_at = step
+        self._stack.append(entry)
+        return self._emit(SwitchEvent("deployed", step, entry.label, entry.rho, d,
+                                      step, reason="Theorem 1 dwell satisfied"))
+
+    def revert(self, step: int, reason: str = "instability") -> SwitchEvent:
+        """Emergency: drop the active controller and any pending one, re-deploy the most recent
+        earlier stable controller now (no dwell), and flag the Central Agent."""
+        self._pending = None
+        if len(self._stack) > 1:
+            bad = self._stack.pop()
+            top = self._stack[-1]
+            top.deployed_at = step
+            return self._emit(SwitchEvent("reverted", step, top.label, top.rho, escalate=True,
+                                          emergency=True, reason=f"{reason}: dropped {bad.label}"))
+        return self._emit(SwitchEvent("reverted", step, self.active_label, self._stack[-1].rho,
+                                      escalate=True, emergency=True,
+                                      reason=f"{reason}: no earlier controller, keeping {self.active_label}"))

@@ -1,0 +1,162 @@
+"""Definition-1 classifier: synthetic closed loops with a known fault (C1, C2, C3, instability)
+and rule-level checks on hand-made window metrics (persistence, indeterminate escalation)."""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+from synthetic import make_system, simulate  # noqa: E402
+
+from aurora_flow.supervision import DegradationClassifier, SupervisorThresholds, WindowMetrics  # noqa: E402
+
+
+def _diagnose(metrics, **kw):
+    clf = DegradationClassifier(SupervisorThresholds(**kw))
+    return clf, [clf.update(m) for m in metrics]
+
+
+def _first_decisive(diags):
+    return next((d for d in diags if d.decisive), None)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_subspace_fault_is_c1_after_three_windows(seed: int) -> None:
+    ms = simulate(make_system(seed=seed), "subspace", magnitude=2.0)
+    _, diags = _diagnose(ms)
+    first = _first_decisive(diags)
+    assert first is not None and first.category == "C1"
+    # rank/angle evidence: the trajectory left span(Φ) by a large angle, residual high
+    assert first.evidence["theta_deg"] > 15.0 and first.evidence["rho_bar"] > 0.15
+    # persistence: the three windows up to the diagnosis all met the C1 evidence
+    i = diags.index(first)
+    assert [d.evidence.get("candidate") for d in diags[i - 2 : i]] == ["C1", "C1"]
+    assert all(d.category != "C1" for d in diags[: i - 2])
+
+
+def test_drift_in_span_is_c2() -> None:
+    """Ramp drift of A_r inside span(Φ), 8 random systems: C2 must be the first decisive
+    diagnosis in most of them and the rule must never misroute to C1/C3. Measured: 6/8 (the
+    other two escalate after > 5 windows in the indeterminate zone while ρ̄ climbs from ρ_lo to
+    ρ_hi — the conservative fallback, not a misroute)."""
+    firsts = []
+    for seed in range(8):
+        _, diags = _diagnose(simulate(make_system(seed=seed), "drift", magnitude=3.0))
+        assert not any(d.category in ("C1", "C3") for d in diags)
+        firsts.append(_first_decisive(diags))
+    c2 = [d for d in firsts if d is not None and d.category == "C2"]
+    assert len(c2) >= 6
+    assert all(d.category in ("C2", "escalate") for d in firsts)
+    for d in c2:
+        h = d.evidence["rho_history"]
+        assert len(h) == 3 and h[0] < h[1] < h[2]
+        assert d.evidence["rank"] <= d.evidence["order"] + 1 and d.evidence["theta_deg"] < 1.0
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_saturation_with_exact_rom_is_c3(seed: int) -> None:
+    ms = simulate(make_system(seed=seed), "saturation")
+    _, diags = _diagnose(ms)
+    first = _first_decisive(diags)
+    assert first is not None and first.category == "C3" and first.evidence["cause"] == "saturation"
+    i = diags.index(first)
+    assert diags[i - 1].category == "pending" and diags[i - 1].evidence["candidate"] == "C3"
+
+
+def test_residual_separates_rom_faults_from_controller_faults() -> None:
+    """The window-open-loop residual is high for C1/C2 and stays below ρ_lo for C3."""
+    sys0 = make_system(seed=0)
+    late = slice(15, None)
+    c1 = [m.rho_bar for m in simulate(sys0, "subspace", magnitude=2.0)[late]]
+    c2 = [m.rho_bar for m in simulate(make_system(seed=1), "drift", magnitude=3.0)[late]]
+    c3 = [m.rho_bar for m in simulate(sys0, "saturation")[late]]
+    nominal = [m.rho_bar for m in simulate(sys0, None)]
+    assert min(c1) > 0.15 and min(c2) > 0.15
+    assert max(c3) < 0.05 and max(nominal) < 0.05
+
+
+def test_nominal_loop_never_diagnoses() -> None:
+    clf, diags = _diagnose(simulate(make_system(seed=0), None))
+    assert {d.category for d in diags} == {"none"}
+    assert clf.tau == pytest.approx(0.01)  # 3 × nominal ē (≈ noise) is below the floor
+
+
+def test_lost_feedback_on_unstable_plant_reverts() -> None:
+    _, diags = _diagnose(simulate(make_system(seed=0), "unstable"))
+    first = _first_decisive(diags)
+    assert first is not None and first.category == "instability"
+    i = diags.index(first)
+    assert diags[i - 1].evidence["rho_hat"] > 1.02 and first.evidence["rho_hat"] > 1.02
+
+
+# ---------------------------------------------------------------------- rule-level checks
+
+
+def _m(i: int, *, e=0.3, rho=0.1, s=0.0, rho_hat=0.9, rank=3, theta=0.0, r=6) -> WindowMetrics:
+    return WindowMetrics(i, 10 * i, r, e, rho, s, rho_hat, rank, theta)
+
+
+def test_indeterminate_escalates_after_more_than_five_windows() -> None:
+    clf = DegradationClassifier(SupervisorThresholds(tau=0.05))
+    cats = [clf.update(_m(i, rho=0.10)).category for i in range(7)]
+    assert cats == ["indeterminate"] * 5 + ["escalate", "indeterminate"]
+
+
+def test_indeterminate_streak_restarts_when_degradation_clears() -> None:
+    clf = DegradationClassifier(SupervisorThresholds(tau=0.05))
+    seq = [_m(i, rho=0.10) for i in range(4)] + [_m(4, e=0.01)] + [_m(i, rho=0.10) for i in range(5, 10)]
+    assert "escalate" not in [clf.update(m).category for m in seq]
+
+
+def test_instability_needs_two_consecutive_windows() -> None:
+    clf = DegradationClassifier(SupervisorThresholds(tau=0.05))
+    cats = [clf.update(_m(i, e=0.01, rho_hat=rh)).category for i, rh in enumerate([1.05, 0.9, 1.05, 1.03])]
+    assert cats == ["none", "none", "none", "instability"]
+
+
+def test_c2_requires_monotone_residual() -> None:
+    clf = DegradationClassifier(SupervisorThresholds(tau=0.05))
+    cats = [clf.update(_m(i, rho=rho)).category for i, rho in enumerate([0.2, 0.3, 0.25, 0.26, 0.27])]
+    assert cats == ["pending", "pending", "pending", "pending", "C2"]
+
+
+def test_c1_by_rank_margin_and_gap_is_indeterminate() -> None:
+    t = SupervisorThresholds(tau=0.05)
+    r = 20  # margin max(2, ⌈0.2·20⌉) = 4
+    assert t.rank_margin(r) == 4 and t.rank_margin(6) == 2
+    clf = DegradationClassifier(t)
+    cats = [clf.update(_m(i, rho=0.3, rank=24, r=r)).category for i in range(3)]
+    assert cats == ["pending", "pending", "C1"]
+    # r + 1 < rank < r + margin with a small angle: neither C1 nor C2
+    assert DegradationClassifier(t).update(_m(0, rho=0.3, rank=22, r=r)).category == "indeterminate"
+    # the angle alone triggers C1 evidence
+    assert DegradationClassifier(t).update(_m(0, rho=0.3, theta=math.radians(20))).evidence["candidate"] == "C1"
+
+
+def test_c3_by_margin_deficit_and_e_hi_gate() -> None:
+    clf = DegradationClassifier(SupervisorThresholds(tau=0.05))
+    d = [clf.update(_m(i, rho=0.01), margins_ok=False) for i in range(2)]
+    assert [x.category for x in d] == ["pending", "C3"] and d[1].evidence["cause"] == "margins"
+    clf = DegradationClassifier(SupervisorThresholds(tau=0.05))
+    assert clf.update(_m(0, e=0.08, rho=0.01, s=0.9)).category == "pending"  # ē ≤ e_hi
+    assert clf.update(_m(1, e=0.3, rho=0.01)).category == "indeterminate"  # no cause known
+
+
+def test_calibration_sets_tau_from_nominal_windows() -> None:
+    clf = DegradationClassifier(SupervisorThresholds(tau_factor=3.0, tau_floor=0.0))
+    for i, e in enumerate([0.02, 0.03, 0.025]):
+        assert clf.update(_m(i, e=e)).evidence.get("calibrating")
+    assert clf.tau == pytest.approx(0.075)
+    assert clf.update(_m(3, e=0.07)).category == "none"
+    assert clf.update(_m(4, e=0.08)).category == "indeterminate"
+
+
+def test_thresholds_validate() -> None:
+    with pytest.raises(ValueError):
+        SupervisorThresholds(rho_lo=0.2, rho_hi=0.1)
+    with pytest.raises(ValueError):
+        SupervisorThresholds(unknown=1)

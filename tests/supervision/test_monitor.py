@@ -1,0 +1,150 @@
+"""WindowMonitor: window bookkeeping, each metric against an independent computation."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from aurora_flow.algorithms.subspace import largest_principal_angle, numerical_rank
+from aurora_flow.supervision import WindowMonitor
+
+
+def _rom(r=4, m=2, p=2, seed=0):
+    rng = np.random.default_rng(seed)
+    A = 0.9 * np.linalg.qr(rng.standard_normal((r, r)))[0]
+    return A, rng.standard_normal((r, m)), rng.standard_normal((p, r))
+
+
+def test_windows_close_every_hop_after_w_samples() -> None:
+    A, B, C = _rom()
+    mon = WindowMonitor(A, B, C, window=50, overlap=0.8)
+    steps = [k for k in range(120) if mon.update(k, None, np.ones(2), np.zeros(2), np.ones(2), np.zeros(4))]
+    assert steps == [49, 59, 69, 79, 89, 99, 109, 119]
+
+
+def test_tracking_error_and_saturation_by_hand() -> None:
+    A, B, C = _rom()
+    rng = np.random.default_rng(3)
+    W = 20
+    mon = WindowMonitor(A, B, C, window=W, overlap=0.5, u_max=np.array([1.0, 2.0]), rel_floor=0.0)
+    Y, R, U = rng.standard_normal((W, 2)), rng.standard_normal((W, 2)) + 3, rng.uniform(-2.2, 2.2, (W, 2))
+    for k in range(W):
+        met = mon.update(k, None, Y[k], U[k], R[k], np.zeros(4))
+    e_ref = np.mean(np.linalg.norm(Y - R, axis=1) / np.linalg.norm(R, axis=1))
+    s_ref = np.mean(np.sum(np.abs(U) > 0.95 * np.array([1.0, 2.0]), axis=1) / 2)
+    assert met.e_bar == pytest.approx(e_ref, rel=1e-12)
+    assert met.s_bar == pytest.approx(s_ref, rel=1e-12)
+
+
+def test_residual_is_window_open_loop_prediction() -> None:
+    """ρ̄_w equals the mean relative error of the ROM simulated from Φᵀx at the window start
+    with the applied inputs (computed here directly, for the last window after wrap-around)."""
+    rng = np.random.default_rng(5)
+    N, r, W = 30, 4, 20
+    A, B, C = _rom(r)
+    Phi = np.linalg.qr(rng.standard_normal((N, r)))[0]
+    mon = WindowMonitor(A, B, C, Phi, window=W, overlap=0.8, rel_floor=0.0)
+    K = 77
+    X = rng.standard_normal((K, N))
+    Y = rng.standard_normal((K, 2)) + 2.0
+    U = rng.standard_normal((K, 2))
+    out = [mon.update(k, X[k], Y[k], U[k], Y[k]) for k in range(K)]
+    last = [m for m in out if m is not None][-1]
+    k0 = last.step - W + 1
+    rs, errs = Phi.T @ X[k0], []
+    for k in range(k0, last.step + 1):
+        errs.append(np.linalg.norm(Y[k] - C @ rs) / np.linalg.norm(Y[k]))
+        rs = A @ rs + B @ U[k]
+    assert last.rho_bar == pytest.approx(np.mean(errs), rel=1e-10)
+
+
+def test_rank_and_angle_match_subspace_module_after_wraparound() -> None:
+    rng = np.random.default_rng(7)
+    N, r, W = 80, 5, 30
+    A, B, C = _rom(r)
+    Phi = np.linalg.qr(rng.standard_normal((N, r)))[0]
+    mon = WindowMonitor(A, B, C, Phi, window=W, overlap=0.8, rank_rtol=1e-6)
+    # snapshots: span(Φ) plus two outside directions at a tilt
+    out_dirs = np.linalg.qr(rng.standard_normal((N, 2)))[0]
+    K = 97
+    coeffs = rng.standard_normal((K, r + 2))
+    X = coeffs[:, :r] @ Phi.T + 0.3 * coeffs[:, r:] @ out_dirs.T
+    mets = [m for k in range(K) if (m := mon.update(k, X[k], np.ones(2), np.zeros(2), np.ones(2)))]
+    last = mets[-1]
+    block = X[last.step - W + 1 : last.step + 1].T
+    assert last.rank == numerical_rank(block, rtol=1e-6) == r + 2
+    assert last.theta_max == pytest.approx(largest_principal_angle(Phi, block), abs=1e-7)
+    # in-span snapshots: rank r, zero angle
+    mon.reset()
+    Xin = coeffs[:, :r] @ Phi.T
+    mets = [m for k in range(K) if (m := mon.update(k, Xin[k], np.ones(2), np.zeros(2), np.ones(2)))]
+    assert mets[-1].rank == r and mets[-1].theta_max < 1e-6
+
+
+def test_noise_aware_rank_ignores_snapshot_noise() -> None:
+    rng = np.random.default_rng(8)
+    N, r, W = 400, 3, 50
+    A, B, C = _rom(r)
+    Phi = np.linalg.qr(rng.standard_normal((N, r)))[0]
+    sigma = 1e-3
+    X = rng.standard_normal((W, r)) @ Phi.T + sigma * rng.standard_normal((W, N))
+    mon = WindowMonitor(A, B, C, Phi, window=W, snapshot_noise=sigma, rank_rtol=1e-6)
+    m = [mon.update(k, X[k], np.ones(2), np.zeros(2), np.ones(2)) for k in range(W)][-1]
+    assert m.rank == r and m.theta_deg < 1.0
+    plain = WindowMonitor(A, B, C, Phi, window=W, rank_rtol=1e-6)
+    m0 = [plain.update(k, X[k], np.ones(2), np.zeros(2), np.ones(2)) for k in range(W)][-1]
+    assert m0.rank > r + 10  # without the noise model every noise direction counts
+
+
+@pytest.mark.parametrize("rho_true", [0.8, 0.97, 1.05])
+def test_closed_loop_radius_recovers_affine_dynamics(rho_true: float) -> None:
+    rng = np.random.default_rng(11)
+    r, W = 4, 50
+    Q = np.linalg.qr(rng.standard_normal((r, r)))[0]
+    Acl = Q @ np.diag([rho_true, 0.5, -0.3, 0.1]) @ Q.T
+    c = rng.standard_normal(r)
+    A, B, C = _rom(r)
+    mon = WindowMonitor(A, B, C, window=W)
+    x = rng.standard_normal(r)
+    for k in range(W):
+        m = mon.update(k, None, np.ones(2), np.zeros(2), np.ones(2), x)
+        x = Acl @ x + c
+    # the default 1 % regressor cut drops the fast modes' decayed tail: tiny bias only
+    assert m.rho_hat == pytest.approx(rho_true, rel=1e-4)
+
+
+def test_reference_change_inside_window_does_not_fake_instability() -> None:
+    rng = np.random.default_rng(12)
+    r, W = 4, 50
+    Q = np.linalg.qr(rng.standard_normal((r, r)))[0]
+    Acl, Bcl = Q @ np.diag([0.9, 0.6, 0.3, 0.1]) @ Q.T, rng.standard_normal((r, 2))
+    A, B, C = _rom(r)
+    mon = WindowMonitor(A, B, C, window=W)
+    x = np.zeros(r)
+    for k in range(W):
+        yr = np.array([1.0, 0.5]) * (1.0 if k < 25 else 3.0)
+        m = mon.update(k, None, np.ones(2), np.zeros(2), yr, x)
+        x = Acl @ x + Bcl @ yr
+    assert m.rho_hat == pytest.approx(0.9, rel=1e-4)
+
+
+def test_quasi_static_window_gives_no_radius_and_zero_ref_is_nan() -> None:
+    A, B, C = _rom()
+    mon = WindowMonitor(A, B, C, window=10, overlap=0.0)
+    for k in range(10):
+        m = mon.update(k, None, np.ones(2), np.zeros(2), np.zeros(2), np.ones(4) * (1 + 1e-6 * k))
+    assert math.isnan(m.rho_hat) and math.isnan(m.e_bar)
+
+
+def test_bad_configuration_raises() -> None:
+    A, B, C = _rom()
+    with pytest.raises(ValueError):
+        WindowMonitor(A, B, C, window=2)
+    with pytest.raises(ValueError):
+        WindowMonitor(A, B, C, overlap=1.0)
+    with pytest.raises(ValueError):
+        WindowMonitor(A, B, C, np.ones((10, 4)))  # not orthonormal, no left basis
+    with pytest.raises(ValueError):
+        WindowMonitor(A, B, C, u_max=np.ones(3))

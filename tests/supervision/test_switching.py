@@ -1,0 +1,101 @@
+"""Theorem-1 switching: μ and τ_d formulas, dwell-time withholding, rejection/retry/revert."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from aurora_flow.algorithms.lqr import lyapunov_matrix
+from aurora_flow.supervision import SwitchSupervisor, dwell_time, switch_dwell
+
+
+def test_mu_and_tau_on_known_matrices() -> None:
+    mu, tau = dwell_time(2.0 * np.eye(3), np.diag([3.0, 6.0]), 0.9)
+    assert mu == pytest.approx(3.0)
+    assert tau == pytest.approx(math.log(3.0) / math.log(1 / 0.9))
+    assert dwell_time(np.eye(2), 0.5 * np.eye(2), 0.9) == (1.0, 0.0)  # μ clipped at 1
+    with pytest.raises(ValueError):
+        dwell_time(np.eye(2), np.eye(2), 1.0)
+
+
+@pytest.mark.parametrize(("lam", "mu", "steps"), [(0.94, 1.8, 10), (0.91, 2.1, 8), (0.96, 3.2, 29), (0.97, 4.1, 47)])
+def test_integer_dwell_reproduces_paper_table(lam: float, mu: float, steps: int) -> None:
+    bound = math.log(mu) / math.log(1 / lam)
+    assert math.floor(bound) + 1 == steps
+
+
+def test_switch_dwell_on_scaled_identity_loops() -> None:
+    # P = I/(1 − a²) for Acl = a I: μ = (1 − 0.9²)/(1 − 0.95²), λ̄ = 0.95
+    d = switch_dwell(0.9 * np.eye(3), 0.95 * np.eye(3))
+    assert d.lambda_bar == pytest.approx(0.95)
+    assert d.mu == pytest.approx((1 - 0.81) / (1 - 0.9025))
+    assert d.tau_d == pytest.approx(math.log(d.mu) / math.log(1 / 0.95))
+    assert d.steps == math.floor(d.tau_d) + 1
+    assert d.gamma == pytest.approx(1 - (1 - 0.9025))  # 1 − 1/λ_max(P_new)
+
+
+def test_too_fast_switch_is_withheld_until_dwell_elapses() -> None:
+    A0, A1 = 0.9 * np.eye(2), np.array([[0.95, 0.3], [0.0, 0.5]])
+    sup = SwitchSupervisor("K0", A0, step=100)
+    ev = sup.propose(103, "K1", A1)
+    d = switch_dwell(A0, A1)
+    assert ev.kind == "withheld" and ev.earliest_step == 100 + d.steps and d.steps > 3
+    assert sup.active == "K0"
+    for k in range(104, ev.earliest_step):
+        assert sup.poll(k) is None and sup.active == "K0"
+    dep = sup.poll(ev.earliest_step)
+    assert dep is not None and dep.kind == "deployed" and sup.active == "K1"
+    assert sup.last_switch_step == ev.earliest_step
+    # a proposal after the dwell deploys immediately
+    later = ev.earliest_step + switch_dwell(A1, A0).steps
+    assert sup.propose(later, "K2", A0).kind == "deployed"
+
+
+def test_dwell_enforced_switching_is_stable_where_fast_switching_diverges() -> None:
+    """Two Schur-stable non-normal loops whose every-step alternation is unstable; alternating
+    only after the certified dwell keeps the switched system exponentially stable."""
+    A1 = np.array([[0.6, 2.0], [0.0, 0.6]])
+    A2 = A1.T.copy()
+    assert max(abs(np.linalg.eigvals(A2 @ A1))) > 1.0  # fast switching diverges
+    d12, d21 = switch_dwell(A1, A2), switch_dwell(A2, A1)
+    tau = max(d12.steps_certified, d21.steps_certified)
+    cycle = np.linalg.matrix_power(A2, tau) @ np.linalg.matrix_power(A1, tau)
+    assert max(abs(np.linalg.eigvals(cycle))) < 1.0
+    # and the Lyapunov bound behind it: V_2 after the cycle ≤ μ γ^τ V_1 < V_1
+    P1, P2 = lyapunov_matrix(A1), lyapunov_matrix(A2)
+    assert d12.mu * d12.gamma ** d12.steps_certified < 1.0
+    assert d12.mu == pytest.approx(max(1.0, np.linalg.eigvalsh(P2)[-1] / np.linalg.eigvalsh(P1)[0]))
+    sup = SwitchSupervisor("K1", A1, rule="lyapunov")
+    ev = sup.propose(1, "K2", A2)
+    assert ev.kind == "withheld" and ev.earliest_step == d12.steps_certified
+
+
+def test_unstable_redesign_rejected_retried_then_reverted_with_escalation() -> None:
+    sup = SwitchSupervisor("K0", 0.5 * np.eye(2))
+    bad = np.diag([1.01, 0.2])
+    e1 = sup.propose(10, "bad1", bad)
+    assert e1.kind == "rejected" and e1.retry and not e1.escalate
+    e2 = sup.propose(20, "bad2", bad)
+    assert e2.kind == "reverted" and e2.escalate and sup.active == "K0"
+    # a good redesign after that is accepted normally
+    assert sup.propose(1000, "K1", 0.6 * np.eye(2)).kind == "deployed"
+
+
+def test_revert_on_instability_restores_previous_controller_immediately() -> None:
+    sup = SwitchSupervisor("K0", 0.5 * np.eye(2))
+    sup.propose(100, "K1", 0.6 * np.eye(2))
+    assert sup.active == "K1"
+    sup.propose(101, "K2", 0.9 * np.eye(2))  # withheld
+    ev = sup.revert(102)
+    assert ev.kind == "reverted" and ev.emergency and ev.escalate and sup.active == "K0"
+    assert not sup.has_pending and sup.poll(10_000) is None
+    ev2 = sup.revert(103)
+    assert ev2.emergency and sup.active == "K0" and "no earlier controller" in ev2.reason
+    assert [e.kind for e in sup.events] == ["deployed", "withheld", "reverted", "reverted"]
+
+
+def test_order_change_after_enrichment_is_supported() -> None:
+    d = switch_dwell(0.8 * np.eye(3), 0.85 * np.eye(5))
+    assert d.mu == pytest.approx((1 - 0.64) / (1 - 0.85**2)) and d.steps >= 1
