@@ -28,10 +28,16 @@ TRACKING_PNG = "tracking.png"
 
 
 def validate(source: str | Path | PipelineSpec, registry: Registry | None = None) -> Pipeline:
-    """Load and validate a pipeline (file path or spec); raises ``SpecError``."""
-    if isinstance(source, PipelineSpec):
-        return from_spec(source, registry)
-    return load_pipeline(source, registry)
+    """Load and validate a pipeline (file path or spec) and preflight its system plugin.
+
+    Raises ``SpecError`` for an invalid pipeline and ``FileNotFoundError`` (naming the file,
+    where it was looked for and where to get it) when the system's data is missing.
+    """
+    registry = registry or default_registry()
+    pipeline = from_spec(source, registry) if isinstance(source, PipelineSpec) else load_pipeline(source, registry)
+    system = registry.get("system", pipeline.spec.system.plugin)
+    system.preflight(pipeline.params[("system",)], data_dir=pipeline.data_dir())
+    return pipeline
 
 
 def _cache(pipeline: Pipeline, cache_dir: str | Path | None, no_cache: bool) -> ResultCache | None:

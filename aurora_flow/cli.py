@@ -27,7 +27,11 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"aurora-flow {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks")
     parser.add_argument("--quiet", "-q", action="store_true", help="no progress output")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    # the global flags are accepted after the command too (`aurora run f.yaml --debug`)
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
+    common.add_argument("--quiet", "-q", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_subparser(common))
 
     p = sub.add_parser("validate", help="check a pipeline file (nothing is run or written)")
     p.add_argument("file")
@@ -52,11 +56,62 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--no-cache", action="store_true", help="neither read nor write the cache")
     p.add_argument("--executor", help="serial | process | dask (or any executor plugin)")
 
+    p = sub.add_parser("design", help="Central Agent: natural-language description -> pipeline YAML")
+    p.add_argument("description")
+    p.add_argument("--out", required=True, help="pipeline YAML to write")
+    p.add_argument("--system", help="registered system plugin (default: recognized from the description)")
+    _llm_arguments(p, default_backend="rule_based")
+    p.add_argument("--single-agent", action="store_true", help="ablation A: one monolithic LLM call")
+    p.add_argument("--data-dir", help="benchmark data directory for building the system")
+
+    p = sub.add_parser("codegen", help="Code Agent: generate, judge (sandboxed) and revise a plugin module")
+    p.add_argument("kind", choices=["system", "excitation", "rom_method", "controller"])
+    p.add_argument("name", help="the plugin's registered name")
+    p.add_argument("requirement", help="what the plugin must do")
+    p.add_argument("--out", required=True, help="directory for the module (by content hash) and codegen.json")
+    _llm_arguments(p, default_backend="litellm")
+    p.add_argument("--max-iterations", type=int, default=4)
+    p.add_argument("--no-revision", action="store_true", help="ablation C: no judge-revision loop")
+
     p = sub.add_parser("cache", help="inspect or clear the result cache")
     p.add_argument("action", choices=["info", "clear"])
     p.add_argument("--cache-dir")
     p.add_argument("--json", action="store_true")
     return parser
+
+
+def _subparser(common: argparse.ArgumentParser) -> type[argparse.ArgumentParser]:
+    class SubParser(argparse.ArgumentParser):
+        def __init__(self, **kwargs: Any) -> None:
+            super().__init__(parents=[common], **kwargs)
+
+    return SubParser
+
+
+def _llm_arguments(p: argparse.ArgumentParser, default_backend: str) -> None:
+    p.add_argument("--backend", default=default_backend, help="llm_backend plugin (rule_based, litellm, replay)")
+    p.add_argument("--model", help="model for the litellm backend (e.g. openai/gpt-4o, ollama/llama3)")
+    p.add_argument("--api-base", help="server URL for the litellm backend (local Ollama / vLLM)")
+    p.add_argument("--llm-param", action="append", default=[], metavar="KEY=JSON",
+                   help="another backend param (e.g. temperature=0.2, transcript=\"run.jsonl\" for replay)")
+    p.add_argument("--transcript", help="write every LLM exchange to this JSON-lines file (replayable)")
+    p.add_argument("--cache-dir", help="LLM reply cache (default: $AURORA_CACHE_DIR or the user cache dir)")
+    p.add_argument("--json", action="store_true", help="print the result record as JSON")
+
+
+def _llm_params(args: argparse.Namespace) -> dict[str, Any]:
+    params: dict[str, Any] = {}
+    for item in args.llm_param:
+        key, _, raw = item.partition("=")
+        try:
+            params[key] = json.loads(raw)
+        except json.JSONDecodeError:
+            params[key] = raw
+    if args.model:
+        params["model"] = args.model
+    if args.api_base:
+        params["api_base"] = args.api_base
+    return params
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -216,6 +271,57 @@ def _cache(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _design(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from aurora_flow.cache import default_cache_dir
+    from aurora_flow.design import design
+
+    result = design(args.description, system=args.system, backend=args.backend, llm_params=_llm_params(args),
+                    single_agent=args.single_agent, cache_dir=args.cache_dir or default_cache_dir(),
+                    transcript=args.transcript, data_dir=args.data_dir)
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(result.yaml_text, encoding="utf-8")
+    if args.json:
+        _print_json(result.to_dict())
+    elif not args.quiet:
+        c = result.choice
+        print(f"system {result.profile.system}: rom {c.rom_method}, controller {c.controller}, excitation {c.excitation}"
+              + (f" (fallback: {result.fallback})" if result.fallback else ""))
+        print(f"wrote {args.out}")
+    return EXIT_OK
+
+
+def _codegen(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from aurora_flow.cache import default_cache_dir
+    from aurora_flow.code_agent import CodeTask, run_code_agent
+    from aurora_flow.llm import LLMCache, LLMClient, Transcript
+    from aurora_flow.registry import default_registry
+
+    plugin = default_registry().get("llm_backend", args.backend)
+    params = plugin.Params.model_validate(_llm_params(args))
+    client = LLMClient(plugin, params, LLMCache(args.cache_dir or default_cache_dir()),
+                       Transcript(args.transcript) if args.transcript else None)
+    task = CodeTask(kind=args.kind, name=args.name, requirement=args.requirement)
+    try:
+        result = run_code_agent(task, client, max_iterations=args.max_iterations, judge_revision=not args.no_revision,
+                                store_dir=args.out)
+    finally:
+        client.close()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "codegen.json").write_text(json.dumps(result.to_dict(), indent=2, default=str) + "\n", encoding="utf-8")
+    if args.json:
+        _print_json(result.to_dict())
+    elif not args.quiet:
+        for it in result.iterations:
+            print(f"iteration {it.index} ({it.phase}): {'passed' if it.passed else 'failed ' + ', '.join(it.failed_checks)}")
+        print(f"{result.status}: {result.module_path or '(no module stored)'}")
+    return EXIT_OK if result.ok else EXIT_FAILED
+
+
 _COMMANDS = {
     "validate": _validate,
     "schema": _schema,
@@ -223,6 +329,8 @@ _COMMANDS = {
     "plan": _plan,
     "run": _run,
     "cache": _cache,
+    "design": _design,
+    "codegen": _codegen,
 }
 
 

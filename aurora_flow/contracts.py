@@ -338,10 +338,14 @@ class LinearROM:
 
         return control.ss(self.Ad, self.Bd, self.Cr, self.Dr, self.sample_time)
 
-    def to_pymor(self) -> Any:
-        """Continuous-time pyMOR ``LTIModel`` (when pyMOR is installed)."""
+    def to_pymor(self, discrete: bool = False) -> Any:
+        """pyMOR ``LTIModel`` (when pyMOR is installed): continuous (Ar, Br, Cr, Dr, Er), or the
+        discrete (Ad, Bd, Cr, Dr) at ``sampling_time`` Ts when ``discrete`` or when the ROM has
+        no continuous operators (``Ar.size == 0``, e.g. a DMDc ROM without a real matrix log)."""
         from pymor.models.iosys import LTIModel
 
+        if discrete or self.Ar is None or self.Ar.size == 0:
+            return LTIModel.from_matrices(self.Ad, self.Bd, self.Cr, self.Dr, sampling_time=self.sample_time)
         return LTIModel.from_matrices(self.Ar, self.Br, self.Cr, self.Dr, self.Er)
 
 
@@ -400,6 +404,10 @@ class Plugin(ABC):
 class SystemPlugin(Plugin):
     kind = "system"
 
+    def preflight(self, params: PluginParams, data_dir: str | None = None) -> None:
+        """Cheap check, run when a pipeline is validated, that :meth:`build` can find what it
+        needs (e.g. data files); raise ``FileNotFoundError`` with where to get them. Default: nothing."""
+
     @abstractmethod
     def build(self, params: PluginParams, data_dir: str | None = None) -> LinearSystem:
         """Assemble the full-order model."""
@@ -408,6 +416,7 @@ class SystemPlugin(Plugin):
 class ExcitationPlugin(Plugin):
     kind = "excitation"
     suits: ClassVar[tuple[str, ...]] = ()  # ROM methods this excitation is matched to
+    randomized: ClassVar[bool] = True  # False for deterministic signals (step, impulse)
 
     @abstractmethod
     def generate(
@@ -438,10 +447,45 @@ class LLMBackendPlugin(Plugin):
     """Answers the Central Agent's questions; the rule-based one is the paper's Scripted Pipeline."""
 
     kind = "llm_backend"
+    #: True when the backend answers :meth:`complete_json` itself (no text, no repair loop).
+    structured_native: ClassVar[bool] = False
+    #: True when :meth:`complete_text` can write code for the Code Agent.
+    writes_code: ClassVar[bool] = False
 
     @abstractmethod
     def choose(self, question: str, options: Sequence[str], context: Mapping[str, Any], params: PluginParams) -> Decision:
         """Pick one of ``options`` for ``question`` given the system ``context``."""
+
+    def complete_text(self, messages: Sequence[Mapping[str, str]], params: PluginParams) -> tuple[str, Any]:
+        """Reply to a chat (``[{role, content}, …]``): ``(text, aurora_flow.llm.CallRecord)``.
+
+        Raises ``aurora_flow.llm.LLMError`` (``LLMUnavailable`` when unreachable after retries).
+        """
+        raise NotImplementedError(f"llm backend {self.name!r} does not answer free text")
+
+    def complete_json(self, messages: Sequence[Mapping[str, str]], schema: type[BaseModel], params: PluginParams,
+                      context: Mapping[str, Any] | None = None) -> tuple[BaseModel, Any]:
+        """A validated ``schema`` instance answering the chat, and its ``CallRecord``.
+
+        Default: :meth:`complete_text` with bounded repair retries on invalid JSON
+        (``aurora_flow.llm.json_with_repair``). ``context`` carries the structured facts the
+        messages were rendered from, for backends that answer without reading text.
+        """
+        from aurora_flow.llm import json_with_repair, totals
+
+        records: list[Any] = []
+
+        def text_fn(convo: list[dict[str, str]], purpose: str) -> str:
+            reply, record = self.complete_text(convo, params)
+            records.append(record)
+            return reply
+
+        value, _ = json_with_repair(text_fn, messages, schema, int(getattr(params, "json_repair_retries", 2)))
+        summary = totals(records)
+        last = records[-1]
+        return value, type(last)(last.backend, last.model, prompt_tokens=summary["prompt_tokens"],
+                                 completion_tokens=summary["completion_tokens"], cost_usd=summary["cost_usd"],
+                                 seconds=summary["seconds"], attempts=len(records))
 
 
 @dataclass(frozen=True)

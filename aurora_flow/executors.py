@@ -72,6 +72,8 @@ class DaskExecutor(ExecutorPlugin):
         except ImportError as exc:  # pragma: no cover - depends on the extra
             raise RuntimeError("the dask executor needs the 'dask' extra: pip install 'aurora-flow[dask]'") from exc
         assert isinstance(params, DaskParams)
+        if not tasks:  # do not start a cluster for nothing
+            return
         cluster = None
         if params.address:
             client = Client(params.address)

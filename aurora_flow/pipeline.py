@@ -47,6 +47,13 @@ class Pipeline:
     def filename(self) -> str:
         return self.source.filename
 
+    def data_dir(self) -> str | None:
+        """``data_dir`` of the spec, a relative one resolved against the pipeline file's folder."""
+        data_dir = self.spec.data_dir
+        if data_dir and not FsPath(data_dir).is_absolute() and self.filename not in ("<python>", "<string>"):
+            data_dir = str((FsPath(self.filename).resolve().parent / data_dir).resolve())
+        return data_dir
+
     def ref(self, slot: Path) -> PluginRef:
         obj: Any = self.spec
         for part in slot:

@@ -5,6 +5,12 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+# One BLAS thread per test process: on a 2-core machine, multithreaded BLAS under pytest
+# (and its subprocesses, which inherit the environment) oversubscribes the cores and makes
+# dense solves several times slower, not faster.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
 import pytest
 
 _REPO = Path(__file__).resolve().parents[1]

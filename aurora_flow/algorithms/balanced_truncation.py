@@ -100,6 +100,7 @@ def select_order(
     order: int | None = None,
     tol: float | None = None,
     rel_tol: float | None = None,
+    pair_rtol: float = 0.0,
 ) -> int:
     """Reduced order r from descending Hankel singular values; give exactly one criterion.
 
@@ -107,7 +108,9 @@ def select_order(
     tol: smallest r with ``2 sum_{i>r} sigma_i <= tol`` (absolute H-infinity error bound).
     rel_tol: smallest r with ``2 sum_{i>r} sigma_i <= rel_tol * sigma_1``; since
     ``||G||_inf >= sigma_1`` this bounds the relative error ||G - Gr||_inf / ||G||_inf.
-    Cost O(len(hsv)).
+    pair_rtol (tolerance criteria only): while sigma_{r+1} >= (1 - pair_rtol) sigma_r, r grows by
+    one, so a near-degenerate pair (the two HSVs of one lightly damped mode) is not split --
+    splitting one leaves a stable but spuriously slow real pole. Cost O(len(hsv)).
     """
     if sum(x is not None for x in (order, tol, rel_tol)) != 1:
         raise ValueError("give exactly one of order, tol, rel_tol")
@@ -119,8 +122,10 @@ def select_order(
         return int(order)
     bound = tol if tol is not None else rel_tol * s[0]
     tails = 2.0 * np.concatenate([np.cumsum(s[::-1])[::-1], [0.0]])  # tails[r] = 2 sum_{i>=r}
-    r = int(np.argmax(tails <= bound))
-    return min(max(r, 1), positive)
+    r = min(max(int(np.argmax(tails <= bound)), 1), positive)
+    while r < positive and s[r] >= (1.0 - pair_rtol) * s[r - 1]:
+        r += 1
+    return r
 
 
 def balanced_truncation(
@@ -136,6 +141,7 @@ def balanced_truncation(
     lowrank: bool | None = None,
     adi_tol: float = 1e-10,
     adi_maxiter: int = 500,
+    pair_rtol: float = 0.0,
 ) -> BTResult:
     """Balanced truncation: Gramian factors P = Lc Lc^T, Q = Lo Lo^T, SVD Lo^T E Lc = U S V^T.
 
@@ -152,7 +158,7 @@ def balanced_truncation(
     RuntimeWarning; ``BTResult.lowrank`` tells which path produced the result);
     True = :func:`lradi` factors (tolerance ``adi_tol``, at most ``adi_maxiter`` steps; a
     RuntimeWarning when ADI does not converge); False = dense Bartels--Stewart.
-    Order: one of order / tol / rel_tol, see :func:`select_order`.
+    Order: one of order / tol / rel_tol (with ``pair_rtol``), see :func:`select_order`.
 
     Shapes: A, E N x N (dense or scipy.sparse), B N x m, C p x N; D is taken as 0.
     Cost: dense O(N^3); modal O(N^2) solves + two eigh and one SVD of N x N (O(N^3), small
@@ -197,7 +203,7 @@ def balanced_truncation(
         solver = "dense"
 
     U, s, Vh = _hankel_svd(Lc, Lo, E)
-    r = select_order(s, order=order, tol=tol, rel_tol=rel_tol)
+    r = select_order(s, order=order, tol=tol, rel_tol=rel_tol, pair_rtol=pair_rtol)
     Vr = Lc @ Vh[:r].T
     Wr = Lo @ U[:, :r]
     if method == "sr":

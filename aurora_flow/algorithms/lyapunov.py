@@ -532,11 +532,21 @@ def modal_gramian_factor(
 ) -> np.ndarray:
     """Factor L (N x k) with X = L L^T from :func:`block_diagonal_lyapunov` (same arguments).
 
-    X = U diag(lam) U^T by ``eigh``; rounding-level negative eigenvalues are dropped,
-    L = U_+ diag(sqrt(lam_+)) -- as in :func:`dense_gramian_factor`. Cost: O(N^2) for X plus
-    one symmetric eigendecomposition O(N^3) (LAPACK syevd, a small constant; ~1 s at N = 1412).
+    Pivoted Cholesky (LAPACK ``dpstrf``, Higham 2009 "Cholesky factorization", WIREs Comp. Stat.
+    1(2)): Pi^T X Pi = R^T R stopped at the numerical rank k (pivot <= N eps max diag X), and
+    L = Pi R^T[:, :k]. Rank-revealing, so numerically null directions (many for lightly damped
+    structures) are dropped -- which also keeps the Hankel SVD of Lo^T Lc fast; an ``eigh``
+    factor with its ~1e-30 columns made LAPACK's gesvd 8x slower on ISS 12A.
+    Cost: O(N^2) for X plus O(N^2 k) for the factorization.
     """
+    from scipy.linalg import lapack
+
     X = block_diagonal_lyapunov(A, B, E, trans=trans, structure=structure)
-    lam, U = np.linalg.eigh(X)
-    keep = lam > 0.0
-    return U[:, keep] * np.sqrt(lam[keep])
+    if not np.any(X):
+        return np.zeros((X.shape[0], 0))
+    R, piv, rank, info = lapack.dpstrf(X, lower=1)
+    if info < 0:
+        raise RuntimeError(f"dpstrf failed with info {info}")
+    L = np.empty((X.shape[0], rank))
+    L[piv - 1] = np.tril(R)[:, :rank]
+    return L

@@ -25,6 +25,7 @@ import numpy as np
 __all__ = [
     "SISOMargins",
     "discrete_loop_frd",
+    "filter_loop_state_space",
     "frequency_grid",
     "loop_state_space",
     "mimo_min_singular_value",
@@ -94,6 +95,50 @@ def loop_state_space(
         CL = np.hstack([np.zeros((p, n)), C])
         return AL, BL, CL, np.zeros((p, p))
     raise ValueError(f"break_at must be 'input' or 'output', got {break_at!r}")
+
+
+def filter_loop_state_space(
+    Ad: np.ndarray,
+    Bd: np.ndarray,
+    Cd: np.ndarray,
+    K: np.ndarray,
+    M: np.ndarray,
+    *,
+    A_est: np.ndarray | None = None,
+    B_est: np.ndarray | None = None,
+    C_est: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Loop broken at the plant input for u = −K ŝ with a current-form (filter) estimator.
+
+    Plant x_{k+1} = Ad x + Bd v, y = Cd x. Estimator on the model (A_e, B_e, C_e) (default:
+    the plant's): ŝ_k = (I − M C_e) ξ_k + M y_k, ξ_{k+1} = A_e ŝ_k + B_e u_k (ξ the prior),
+    u = −K ŝ (Franklin, Powell & Workman, *Digital Control of Dynamic Systems*, §8.3, current
+    estimator). With the loop output −u = K ŝ and states [x; ξ]:
+
+        A_L = [[Ad, 0], [(A_e − B_e K) M Cd, (A_e − B_e K)(I − M C_e)]],
+        B_L = [Bd; 0],  C_L = [K M Cd, K (I − M C_e)],  D_L = 0.
+
+    A model with extra (e.g. disturbance) states is passed as A_e (q, q), B_e (q, m), C_e (p, q).
+    Shapes: Ad (n, n), Bd (n, m), Cd (p, n), K (m, q), M (q, p) → A_L (n+q, n+q), B_L (n+q, m),
+    C_L (m, n+q), D_L (m, m). Cost: O((n + q)² p).
+    """
+    A = np.atleast_2d(np.asarray(Ad, dtype=float))
+    n = A.shape[0]
+    B = np.asarray(Bd, dtype=float).reshape(n, -1)
+    C = np.atleast_2d(np.asarray(Cd, dtype=float))
+    m, p = B.shape[1], C.shape[0]
+    Ae = A if A_est is None else np.atleast_2d(np.asarray(A_est, dtype=float))
+    q = Ae.shape[0]
+    Be = B if B_est is None else np.asarray(B_est, dtype=float).reshape(q, m)
+    Ce = C if C_est is None else np.asarray(C_est, dtype=float).reshape(p, q)
+    K = np.asarray(K, dtype=float).reshape(m, q)
+    M = np.asarray(M, dtype=float).reshape(q, p)
+    I_MC = np.eye(q) - M @ Ce
+    Acl_e = Ae - Be @ K
+    AL = np.block([[A, np.zeros((n, q))], [Acl_e @ M @ C, Acl_e @ I_MC]])
+    BL = np.vstack([B, np.zeros((q, m))])
+    CL = np.hstack([K @ M @ C, K @ I_MC])
+    return AL, BL, CL, np.zeros((m, m))
 
 
 def discrete_loop_frd(

@@ -10,7 +10,6 @@ run.json. With the built-in ``rule_based`` backend this is the paper's Scripted 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import networkx as nx
@@ -60,13 +59,9 @@ def assemble(pipeline: Pipeline, registry: Registry | None = None) -> Assembly:
         pipeline = with_choice(pipeline, ("data", "excitation"), decision.choice, registry)
         spec = pipeline.spec
 
-    data_dir = spec.data_dir
-    if data_dir and not Path(data_dir).is_absolute() and pipeline.filename not in ("<python>", "<string>"):
-        data_dir = str((Path(pipeline.filename).resolve().parent / data_dir).resolve())
-
     graph = nx.DiGraph()
     system_cfg = _ref_config(pipeline, ("system",))
-    system_cfg["data_dir"] = data_dir
+    system_cfg["data_dir"] = pipeline.data_dir()
     system_cfg["perturbation"] = spec.system.perturbation.model_dump() if spec.system.perturbation else None
     add_node(graph, _node(registry, "system", "system", "system", spec.system.plugin, system_cfg))
 

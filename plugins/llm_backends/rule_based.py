@@ -1,17 +1,40 @@
 """``rule_based`` LLM backend: the deterministic, offline decision tree (paper: Scripted Pipeline).
 
-Rules (paper Sec. 3.1, Central and Data Agents):
+It answers the Central Agent's structured questions (:mod:`aurora_flow.agent_schemas`) from
+the facts in ``context`` — never from free text it would have to understand:
 
-- excitation matched to the ROM method: PRBS for POD-Galerkin, multisine for DMD, step or
-  impulse for balanced truncation — taken from the ROM plugin's ``preferred_excitation``
-  when it declares one, falling back to PRBS;
-- (later issues extend it to ROM method and controller selection from system metadata).
+Extraction (``SystemProfile``) from a plain description plus, when the system is known, its
+metadata (which wins over the text for numbers): the system is recognized by plugin name or
+an alias (``CD player`` → ``cdplayer``); PDE if the metadata says so or the text names a
+field equation (heat, thermal, diffusion, FEM, PDE…); nonlinear only if the text says
+"nonlinear"; dimensions and time constants from "N = 270", "48 states", "3 inputs",
+"time constant 2 s"; constraints only when the text asks for them ("constraint",
+"saturation", "must not exceed", "bounded input" — input limits in the metadata alone are
+handled by clipping and do not make a problem "constrained").
+
+Selection (``DesignChoice``, paper Sec. 3.1, Central and Data Agents):
+
+- ROM: Koopman / DMD cues → ``dmdc`` (or ``dmd``); nonlinear → ``sindy`` if registered;
+  PDE or energy-dominant → ``pod_galerkin``; linear ODE input–output problem →
+  ``balanced_truncation``; each falls back to ``pod_galerkin`` when its plugin is absent;
+- controller: LQR for unconstrained linear problems; MPC (``linear_mpc`` or ``mpc``) for
+  constrained or nonlinear ones, falling back to ``lqr`` (with clipping) when no MPC is registered;
+- excitation matched to the ROM: the ROM plugin's ``preferred_excitation`` if registered,
+  else PRBS for POD-Galerkin, multisine for DMD, impulse/step for balanced truncation, else PRBS;
+- params: only those the chosen plugin's ``Params`` declares (e.g. POD energy 0.995, the
+  paper's value); everything else keeps the plugin's defaults.
+
+``choose`` (for ``plugin: auto`` slots) applies the same rules to one question.
 """
 
 from __future__ import annotations
 
+import re
+import time
 from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
+
+from pydantic import BaseModel
 
 from aurora_flow.contracts import Decision, LLMBackendPlugin, NoParams, PluginParams
 from aurora_flow.hookspecs import hookimpl
@@ -19,25 +42,218 @@ from aurora_flow.hookspecs import hookimpl
 EXCITATION_FOR_METHOD = {
     "pod_galerkin": "prbs",
     "dmdc": "multisine",
+    "dmd": "multisine",
     "balanced_truncation": "impulse",
     "sindy": "prbs",
 }
+EXCITATION_FALLBACKS = {"impulse": ("step", "prbs"), "step": ("impulse", "prbs"), "multisine": ("prbs",)}
+
+#: aliases a plain description may use for a registered system plugin
+SYSTEM_ALIASES: dict[str, tuple[str, ...]] = {
+    "cdplayer": ("cd player", "cd-player", "compact disc"),
+    "building": ("building", "los angeles hospital"),
+    "iss1r": ("iss 1r", "iss-1r", "iss component 1r", "space station 1r", "iss1r"),
+    "iss12a": ("iss 12a", "iss-12a", "iss component 12a", "space station 12a", "iss12a"),
+    "steel_profile": ("steel profile", "steel-profile", "rail profile", "steel rail", "cooling of steel"),
+    "heat2d": ("heat plate", "2-d heat", "2d heat", "heated plate", "plate with heaters", "heat conduction on a plate"),
+    "msd_chain": ("mass-spring-damper", "mass spring damper", "spring-mass chain"),
+}
+PDE_WORDS = ("pde", "partial differential", "heat", "thermal", "diffusion", "conduction", "finite element", "fem",
+             "finite-element", "finite difference", "plate", "temperature field")
+CONSTRAINT_WORDS = ("constraint", "constrained", "saturat", "must not exceed", "must stay", "bounded input",
+                    "input bound", "hard limit", "state limit")
+KOOPMAN_WORDS = ("koopman", "dmd", "dynamic mode decomposition", "black-box", "black box", "data only",
+                 "only measured data")
+IO_WORDS = ("input-output", "input–output", "input/output", "transfer", "vibration", "attitude", "servo",
+            "disturbance rejection", "tracking")
+OBJECTIVES = (("vibration", "vibration suppression"), ("attitude", "attitude tracking"),
+              ("track", "tracking"), ("thermal", "thermal regulation"), ("temperature", "thermal regulation"),
+              ("regulat", "regulation"))
+
+
+def _number(text: str) -> int:
+    return int(text.replace(",", "").replace("_", ""))
+
+
+_TIME_UNITS = {"ms": 1e-3, "s": 1.0, "sec": 1.0, "second": 1.0, "seconds": 1.0, "min": 60.0, "minute": 60.0,
+               "minutes": 60.0, "h": 3600.0, "hour": 3600.0, "hours": 3600.0}
+
+
+def extract_profile(description: str, metadata: Mapping[str, Any] | None, systems: Sequence[str],
+                    forced_system: str | None = None) -> dict[str, Any]:
+    """The ``SystemProfile`` fields (as a dict) of a plain description (see module docstring)."""
+    text = description.lower()
+    evidence: list[str] = []
+    system = forced_system
+    if system is None:
+        for name in systems:
+            aliases = (name, name.replace("_", " ")) + SYSTEM_ALIASES.get(name, ())
+            hit = next((a for a in aliases if re.search(rf"(?<![a-z0-9]){re.escape(a)}(?![a-z0-9])", text)), None)
+            if hit:
+                system = name
+                evidence.append(f"system {name!r}: the description mentions {hit!r}")
+                break
+    profile: dict[str, Any] = {"system": system, "system_params": {}}
+
+    pde_hit = next((w for w in PDE_WORDS if re.search(rf"(?<![a-z]){re.escape(w)}", text)), None)
+    profile["origin"] = "PDE" if pde_hit else "ODE"
+    if pde_hit:
+        evidence.append(f"PDE: the description mentions {pde_hit!r}")
+    profile["linear"] = "nonlinear" not in text and "non-linear" not in text
+    if not profile["linear"]:
+        evidence.append("nonlinear: the description says so")
+
+    m = re.search(r"\bn\s*=\s*([\d,_]+)", description) or re.search(
+        r"([\d,]+)\s*(?:states|state variables|degrees of freedom|dofs?\b|-dimensional|unknowns)", text)
+    profile["n_states"] = _number(m.group(1)) if m else None
+    for key, word in (("n_inputs", "input"), ("n_outputs", "output")):
+        mm = re.search(rf"(\d+)\s*(?:\w+\s)?{word}s?\b", text)
+        profile[key] = int(mm.group(1)) if mm else None
+    if profile["n_inputs"] is None and ("siso" in text or "single-input" in text or "single input" in text):
+        profile["n_inputs"] = profile["n_outputs"] = 1
+    tm = re.search(r"time constants?\s*(?:of|is|≈|~|about|=)?\s*([\d.]+(?:e-?\d+)?)\s*([a-z]+)", text)
+    if tm and tm.group(2) in _TIME_UNITS:
+        profile["dominant_time_constant"] = float(tm.group(1)) * _TIME_UNITS[tm.group(2)]
+
+    constraint = next((w for w in CONSTRAINT_WORDS if w in text), None)
+    profile["constrained"] = constraint is not None
+    profile["constraints"] = [f"text: {constraint!r}"] if constraint else []
+    if constraint:
+        evidence.append(f"constrained: the description mentions {constraint!r}")
+    profile["objective"] = next((obj for cue, obj in OBJECTIVES if cue in text), "regulation")
+    koopman = next((w for w in KOOPMAN_WORDS if w in text), None)
+    profile["koopman_linearizable"] = koopman is not None
+    if koopman:
+        evidence.append(f"Koopman/DMD: the description mentions {koopman!r}")
+
+    if metadata:  # the built model's facts win over the text for numbers and class
+        for key in ("origin", "linear", "n_states", "n_inputs", "n_outputs", "dominant_time_constant",
+                    "fastest_time_constant"):
+            if metadata.get(key) is not None:
+                profile[key] = metadata[key]
+        if profile["objective"] == "regulation" and metadata.get("objective"):
+            profile["objective"] = str(metadata["objective"])
+        evidence.append(f"metadata of system {metadata.get('name')!r}: origin {metadata.get('origin')}, "
+                        f"N = {metadata.get('n_states')}, m = {metadata.get('n_inputs')}, p = {metadata.get('n_outputs')}")
+    io_hit = next((w for w in IO_WORDS if w in text), None)
+    profile["energy_dominant"] = profile["origin"] == "PDE" or "energy" in text or "snapshot" in text
+    profile["input_output"] = profile["linear"] and not profile["energy_dominant"] and (
+        io_hit is not None or profile["origin"] == "ODE")
+    profile["evidence"] = evidence
+    return profile
+
+
+def _first(candidates: Sequence[str], registered: Sequence[str]) -> str | None:
+    return next((c for c in candidates if c in registered), None)
+
+
+def select_rom(profile: Mapping[str, Any], registered: Sequence[str]) -> tuple[str, str]:
+    """(ROM method, rationale) by the Central Agent's decision tree."""
+    fallback = _first(("pod_galerkin",), registered) or registered[0]
+    if profile.get("koopman_linearizable"):
+        name, why = _first(("dmdc", "dmd"), registered), "Koopman-linearizable, data-driven dynamics → DMD"
+    elif not profile.get("linear", True):
+        name, why = _first(("sindy", "pod_deim", "dmdc"), registered), "nonlinear dynamics → SINDy / POD-DEIM"
+    elif profile.get("origin") == "PDE" or profile.get("energy_dominant"):
+        name, why = _first(("pod_galerkin",), registered), "energy-dominant PDE field → POD-Galerkin"
+    elif profile.get("input_output"):
+        name, why = _first(("balanced_truncation",), registered), "linear input–output ODE problem → balanced truncation"
+    else:
+        name, why = fallback, "no class-specific rule applies → POD-Galerkin"
+    if name is None:
+        return fallback, f"{why}, but that plugin is not registered; falling back to {fallback!r}"
+    return name, why
+
+
+def select_controller(profile: Mapping[str, Any], registered: Sequence[str]) -> tuple[str, str]:
+    """(controller, rationale): LQR for unconstrained linear, MPC for constrained or nonlinear."""
+    fallback = _first(("lqr",), registered) or registered[0]
+    if profile.get("constrained") or not profile.get("linear", True):
+        reason = "explicit constraints" if profile.get("constrained") else "nonlinear dynamics"
+        mpc = _first(("linear_mpc", "mpc", "nmpc"), registered)
+        if mpc:
+            return mpc, f"{reason} → MPC"
+        return fallback, f"{reason} → MPC, but no MPC plugin is registered; {fallback!r} with input clipping instead"
+    note = "" if fallback == "lqr" else f" (not registered; {fallback!r} instead)"
+    return fallback, f"unconstrained linear problem → LQR{note}"
+
+
+def select_excitation(rom_method: str, preferred: str | None, registered: Sequence[str]) -> tuple[str, str]:
+    wanted = preferred or EXCITATION_FOR_METHOD.get(rom_method, "prbs")
+    for candidate in (wanted, *EXCITATION_FALLBACKS.get(wanted, ()), "prbs"):
+        if candidate in registered:
+            note = "" if candidate == wanted else f" ({wanted!r} is not registered)"
+            return candidate, f"excitation {candidate!r} is matched to ROM method {rom_method!r} (Data Agent rule){note}"
+    return registered[0], f"no matched excitation registered; using {registered[0]!r}"
+
+
+#: parameter choices from the paper, applied only where the plugin's Params has the field
+PAPER_PARAMS: dict[str, dict[str, Any]] = {
+    "pod_galerkin": {"energy": 0.995},
+    "lqr": {"rho": 1.0, "integral": True},
+}
+
+
+def design_choice(profile: Mapping[str, Any], registered: Mapping[str, Sequence[str]],
+                  preferred_excitation: Mapping[str, str | None], param_fields: Mapping[str, Sequence[str]]) -> dict[str, Any]:
+    """The ``DesignChoice`` fields for a profile, among the registered plugins."""
+    rom, rom_why = select_rom(profile, registered["rom_method"])
+    ctrl, ctrl_why = select_controller(profile, registered["controller"])
+    exc, exc_why = select_excitation(rom, preferred_excitation.get(rom), registered["excitation"])
+
+    def params(name: str) -> dict[str, Any]:
+        fields = set(param_fields.get(name, ()))
+        return {k: v for k, v in PAPER_PARAMS.get(name, {}).items() if k in fields}
+
+    return {"rom_method": rom, "rom_params": params(rom), "rom_rationale": rom_why,
+            "controller": ctrl, "controller_params": params(ctrl), "controller_rationale": ctrl_why,
+            "excitation": exc, "excitation_params": {}, "excitation_rationale": exc_why}
 
 
 class RuleBasedBackend(LLMBackendPlugin):
     name: ClassVar[str] = "rule_based"
-    version: ClassVar[str] = "0.1.0"
+    version: ClassVar[str] = "0.2.0"
     Params: ClassVar[type[PluginParams]] = NoParams
     description: ClassVar[str] = "deterministic offline decision tree (the paper's Scripted Pipeline)"
+    structured_native: ClassVar[bool] = True
 
     def choose(self, question: str, options: Sequence[str], context: Mapping[str, Any], params: PluginParams) -> Decision:
+        options = list(options)
         if question == "excitation":
             method = context.get("rom_method", "")
-            wanted = context.get("preferred_excitation") or EXCITATION_FOR_METHOD.get(method, "prbs")
-            if wanted not in options:
-                wanted = "prbs" if "prbs" in options else options[0]
-            return Decision(question, wanted, f"excitation {wanted!r} is matched to ROM method {method!r} (Data Agent rule)")
+            choice, why = select_excitation(method, context.get("preferred_excitation"), options)
+            return Decision(question, choice, why)
+        if question == "rom_method":
+            choice, why = select_rom(context.get("profile", context), options)
+            return Decision(question, choice, why)
+        if question == "controller":
+            choice, why = select_controller(context.get("profile", context), options)
+            return Decision(question, choice, why)
         raise ValueError(f"the rule-based backend has no rule for {question!r}")
+
+    def complete_json(self, messages: Sequence[Mapping[str, str]], schema: type[BaseModel], params: PluginParams,
+                      context: Mapping[str, Any] | None = None) -> tuple[BaseModel, Any]:
+        from aurora_flow.llm import CallRecord
+
+        start = time.perf_counter()
+        ctx = context or {}
+        kind = schema.__name__
+        if kind == "SystemProfile":
+            answer = extract_profile(ctx.get("description", ""), ctx.get("metadata"), ctx.get("systems", ()),
+                                     ctx.get("system"))
+        elif kind == "DesignChoice":
+            answer = design_choice(ctx["profile"], ctx["registered"], ctx.get("preferred_excitation", {}),
+                                   ctx.get("param_fields", {}))
+        elif kind == "SingleAgentDesign":
+            profile = extract_profile(ctx.get("description", ""), ctx.get("metadata"), ctx.get("systems", ()),
+                                      ctx.get("system"))
+            answer = {"profile": profile, "choice": design_choice(profile, ctx["registered"],
+                                                                  ctx.get("preferred_excitation", {}),
+                                                                  ctx.get("param_fields", {}))}
+        else:
+            raise NotImplementedError(f"the rule-based backend cannot answer {kind!r}; use an LLM backend")
+        return schema.model_validate(answer), CallRecord(self.name, "decision-tree",
+                                                         seconds=time.perf_counter() - start)
 
 
 @hookimpl

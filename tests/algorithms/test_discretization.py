@@ -98,3 +98,17 @@ def test_continuous_poles_round_trip_and_principal_branch() -> None:
     np.testing.assert_allclose(np.sort(np.abs(s_alias.imag)), [abs(expected)] * 2, rtol=1e-10)
     np.testing.assert_allclose(s_alias.real, -0.2, rtol=1e-10)
     assert np.all(np.abs(s_alias.imag) <= np.pi / Ts)
+
+
+def test_zoh_inverse_round_trip_and_undefined_log():
+    from aurora_flow.algorithms.discretization import zoh_inverse
+
+    rng = np.random.default_rng(7)
+    A = rng.standard_normal((6, 6)) - 3.0 * np.eye(6)
+    B = rng.standard_normal((6, 2))
+    Ad, Bd = zoh(A, B, 0.1)
+    A2, B2 = zoh_inverse(Ad, Bd, 0.1)
+    np.testing.assert_allclose(A2, A, atol=1e-10)
+    np.testing.assert_allclose(B2, B, atol=1e-10)
+    assert zoh_inverse(np.diag([0.5, -0.3]), np.ones((2, 1)), 0.1) is None  # negative real eigenvalue
+    assert zoh_inverse(np.diag([0.5, 0.0]), np.ones((2, 1)), 0.1) is None  # deadbeat mode

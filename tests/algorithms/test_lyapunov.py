@@ -123,3 +123,75 @@ def test_penzl_select_prefers_spread_shifts():
     chosen = penzl_select(ritz + 0j, 8)
     assert 8 <= len(chosen) <= 9
     assert chosen.real.min() < -1e2 and chosen.real.max() > -1e-1  # covers the whole range
+
+
+# --------------------------------------------------------------------------- block-diagonal (modal)
+
+
+def _permuted_blocks(seed: int):
+    """Random stable 1x1 / 2x2 blocks (lightly damped pairs), block-diagonal E, random permutation."""
+    from scipy.linalg import block_diag
+
+    rng = np.random.default_rng(seed)
+    blocks, eblocks = [], []
+    for k in range(14):
+        if k % 3 == 0:
+            blocks.append(np.array([[-rng.uniform(0.1, 2.0)]]))
+        else:
+            w = rng.uniform(1.0, 20.0)
+            blocks.append(np.array([[-0.01 * w, w], [-1.3 * w, -0.02 * w]]))
+        eblocks.append(np.eye(blocks[-1].shape[0]) + 0.1 * rng.standard_normal(blocks[-1].shape))
+    A, E = block_diag(*blocks), block_diag(*eblocks)
+    perm = rng.permutation(A.shape[0])
+    return A[np.ix_(perm, perm)], E[np.ix_(perm, perm)], rng
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_block_diagonal_lyapunov_matches_dense(seed):
+    from aurora_flow.algorithms.lyapunov import block_diagonal_lyapunov, block_diagonal_structure, modal_gramian_factor
+
+    A, E, rng = _permuted_blocks(seed)
+    n = A.shape[0]
+    B, C = rng.standard_normal((n, 2)), rng.standard_normal((3, n))
+    structure = block_diagonal_structure(sp.csr_matrix(A), E)
+    assert structure is not None and set(structure.sizes) == {1, 2}
+    X = block_diagonal_lyapunov(sp.csr_matrix(A), B, sp.csr_matrix(E))
+    ref = _reference_x(A, B, E)
+    np.testing.assert_allclose(X, ref, rtol=0, atol=1e-10 * np.abs(ref).max())
+    Q = block_diagonal_lyapunov(A, C, E, trans=True)
+    refq = _reference_x(A.T, C.T, E.T)
+    np.testing.assert_allclose(Q, refq, rtol=0, atol=1e-10 * np.abs(refq).max())
+    L = modal_gramian_factor(A, B)
+    ref0 = sla.solve_continuous_lyapunov(A, -B @ B.T)
+    np.testing.assert_allclose(L @ L.T, ref0, rtol=0, atol=1e-10 * np.abs(ref0).max())
+
+
+def test_block_structure_detection():
+    from aurora_flow.algorithms.lyapunov import block_diagonal_lyapunov, block_diagonal_structure
+
+    A, _, _ = _modal_or_coupled()
+    assert block_diagonal_structure(A) is not None
+    coupled = A + sp.eye(A.shape[0], k=2)  # couples neighbouring blocks
+    assert block_diagonal_structure(coupled) is None
+    with pytest.raises(ValueError):
+        block_diagonal_lyapunov(coupled, np.ones((A.shape[0], 1)))
+
+
+def _modal_or_coupled():
+    A, B = _lightly_damped_modal(10, 0)
+    return A, B, None
+
+
+@pytest.mark.parametrize("name", ["cdplayer", "iss1r"])
+def test_modal_gramians_of_benchmarks(benchmark_dir, name):
+    import scipy.io as sio
+
+    from aurora_flow.algorithms.lyapunov import block_diagonal_lyapunov, block_diagonal_structure
+
+    mats = sio.loadmat(benchmark_dir / f"{name}.mat")
+    A = sp.csr_matrix(mats["A"])
+    B = np.asarray(sp.csr_matrix(mats["B"]).toarray())
+    assert block_diagonal_structure(A) is not None  # permuted 2x2 modal / [q; q'] form
+    X = block_diagonal_lyapunov(A, B)
+    ref = sla.solve_continuous_lyapunov(A.toarray(), -B @ B.T)
+    assert np.linalg.norm(X - ref) <= 1e-10 * np.linalg.norm(ref)

@@ -1,0 +1,276 @@
+"""The Central Agent's designer: natural-language description → a valid, commented pipeline YAML.
+
+Two questions are put to the LLM backend (paper Sec. 3.1, Central Agent), each a pydantic
+model (:mod:`aurora_flow.agent_schemas`):
+
+1. ``SystemProfile``: system type (PDE/ODE), linearity, dimension, time scales, constraints,
+   objective, and which registered system plugin is meant. When the system is known it is
+   built (default params) and its metadata — facts, not guesses — override the profile's numbers;
+2. ``DesignChoice``: ROM method, controller and excitation among the *registered* plugins
+   (the schema's enums), each with params and a rationale.
+
+With ``single_agent=True`` (paper Ablation A) both are asked in one monolithic call. The
+``rule_based`` backend answers from the facts (the Scripted Pipeline); LLM backends answer
+free text. If an LLM backend is unreachable after its retries and its ``fallback`` is
+``rule_based``, the decision tree answers instead and the result says so. Plugin params the
+chosen plugin rejects are dropped (its defaults apply) with a note. The YAML is validated
+with :func:`aurora_flow.pipeline.parse_pipeline` before it is returned.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import ValidationError
+
+from aurora_flow.agent_schemas import (
+    DesignChoice,
+    SystemProfile,
+    design_choice_model,
+    single_agent_model,
+)
+from aurora_flow.llm import CallRecord, LLMCache, LLMClient, LLMUnavailable, Transcript, redact, totals
+from aurora_flow.pipeline import Pipeline, parse_pipeline
+from aurora_flow.registry import Registry, default_registry
+
+PERTURBATION_SCALES = (0.8, 1.2)  # paper Sec. 4: ±20 % on the dominant physical parameter
+
+
+@dataclass
+class DesignResult:
+    yaml_text: str
+    pipeline: Pipeline
+    profile: SystemProfile
+    choice: DesignChoice
+    backend: str
+    model: str
+    notes: list[str] = field(default_factory=list)
+    calls: list[CallRecord] = field(default_factory=list)
+    fallback: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"backend": self.backend, "model": self.model, "fallback": self.fallback,
+                "profile": self.profile.model_dump(), "choice": self.choice.model_dump(), "notes": self.notes,
+                "calls": [c.to_dict() for c in self.calls], "totals": totals(self.calls)}
+
+
+def _system_facts(registry: Registry, name: str, data_dir: str | None) -> tuple[dict[str, Any] | None, list[str], str]:
+    """(metadata dict with parameter names, parameter names, note) of a registered system at default params."""
+    plugin = registry.get("system", name)
+    try:
+        system = plugin.build(plugin.Params(), data_dir=data_dir)
+    except Exception as exc:  # noqa: BLE001 - facts are optional; the design goes on from the text
+        return None, [], f"system {name!r} could not be built for its metadata ({type(exc).__name__}: {exc})"
+    meta = system.metadata.to_dict()
+    names = [p.name for p in system.parameters]
+    meta["parameters"] = names
+    return meta, names, ""
+
+
+def _context(registry: Registry) -> dict[str, Any]:
+    registered = {kind: registry.names(kind) for kind in ("rom_method", "controller", "excitation")}
+    preferred = {n: getattr(registry.get("rom_method", n), "preferred_excitation", None)
+                 for n in registered["rom_method"]}
+    fields = {n: sorted(registry.get(kind, n).Params.model_fields)
+              for kind in ("rom_method", "controller", "excitation") for n in registered[kind]}
+    return {"registered": registered, "preferred_excitation": preferred, "param_fields": fields}
+
+
+def _profile_messages(description: str, systems: Mapping[str, str], metadata: Mapping[str, Any] | None) -> list[dict[str, str]]:
+    facts = f"\nKnown facts from the built model: {json.dumps(metadata, default=str)}" if metadata else ""
+    listing = "\n".join(f"- {n}: {d}" for n, d in systems.items())
+    return [
+        {"role": "system", "content": "You are the Central Agent of AURORA. Extract the control problem's facts: "
+                                      "system type (PDE or ODE), linearity, dimension, time scales, constraints, "
+                                      "objective, and which registered system is meant (or null)."},
+        {"role": "user", "content": f"Problem description:\n{description}\n\nRegistered systems:\n{listing}{facts}"},
+    ]
+
+
+def _choice_messages(profile: SystemProfile, ctx: Mapping[str, Any]) -> list[dict[str, str]]:
+    return [
+        {"role": "system", "content": "You are the Central Agent of AURORA. Select the ROM method (POD-Galerkin for "
+                                      "energy-dominant/PDE systems, balanced truncation for input-output problems, "
+                                      "DMD for Koopman-linearizable dynamics), the controller (LQR for unconstrained "
+                                      "linear, MPC for constrained or nonlinear) and the matched excitation. Give "
+                                      "a rationale for each choice."},
+        {"role": "user", "content": f"Profile: {profile.model_dump_json()}\nRegistered plugins: "
+                                    f"{json.dumps(ctx['registered'])}\nParams each plugin accepts: "
+                                    f"{json.dumps(ctx['param_fields'])}"},
+    ]
+
+
+def _merge_facts(profile: SystemProfile, metadata: Mapping[str, Any] | None) -> SystemProfile:
+    if not metadata:
+        return profile
+    update = {k: metadata[k] for k in ("origin", "linear", "n_states", "n_inputs", "n_outputs",
+                                       "dominant_time_constant", "fastest_time_constant") if metadata.get(k) is not None}
+    return profile.model_copy(update=update)
+
+
+def _ask(client: LLMClient, description: str, systems: Mapping[str, str], system: str | None,
+         metadata: dict[str, Any] | None, ctx: dict[str, Any], single_agent: bool,
+         registry: Registry, data_dir: str | None) -> tuple[SystemProfile, DesignChoice, dict[str, Any] | None, list[str], list[str]]:
+    notes: list[str] = []
+    params_names: list[str] = []
+    choice_model = design_choice_model(ctx["registered"]["rom_method"], ctx["registered"]["controller"],
+                                       ctx["registered"]["excitation"])
+    base_ctx = {"description": description, "systems": list(systems), "system": system, "metadata": metadata, **ctx}
+    if single_agent:
+        msgs = _profile_messages(description, systems, metadata)
+        msgs[-1] = {"role": "user", "content": msgs[-1]["content"] + "\n\n" + _choice_messages(
+            SystemProfile(), ctx)[1]["content"].split("\n", 1)[1] + "\nAnswer both the profile and the choice."}
+        answer = client.json(msgs, single_agent_model(choice_model), purpose="design:single_agent", context=base_ctx)
+        profile, choice = answer.profile, answer.choice
+    else:
+        profile = client.json(_profile_messages(description, systems, metadata), SystemProfile,
+                              purpose="design:profile", context=base_ctx)
+    if system is not None:
+        profile = profile.model_copy(update={"system": system})
+    if metadata is None and profile.system in systems:
+        metadata, params_names, note = _system_facts(registry, profile.system, data_dir)
+        notes += [note] if note else []
+        if metadata is not None and client.backend.structured_native and not single_agent:
+            # the decision tree re-reads the description with the built model's facts
+            base_ctx = {**base_ctx, "system": profile.system, "metadata": metadata}
+            profile = client.json(_profile_messages(description, systems, metadata), SystemProfile,
+                                  purpose="design:profile", context=base_ctx)
+    elif metadata is not None:
+        params_names = list(metadata.get("parameters", []))
+    profile = _merge_facts(profile, metadata)
+    if not single_agent:
+        choice = client.json(_choice_messages(profile, ctx), choice_model, purpose="design:choice",
+                             context={**base_ctx, "profile": profile.model_dump()})
+    return profile, choice, metadata, params_names, notes
+
+
+def design(description: str, *, system: str | None = None, backend: str = "rule_based",
+           llm_params: Mapping[str, Any] | None = None, single_agent: bool = False,
+           cache_dir: str | Path | None = None, transcript: str | Path | None = None,
+           data_dir: str | None = None, name: str | None = None, registry: Registry | None = None) -> DesignResult:
+    """Design a pipeline for ``description`` (see module docstring)."""
+    registry = registry or default_registry()
+    systems = {n: registry.get("system", n).description for n in registry.names("system")}
+    if system is not None:
+        registry.get("system", system)  # unknown names fail here, with a did-you-mean
+    plugin = registry.get("llm_backend", backend)
+    params = plugin.Params.model_validate(dict(llm_params or {}))
+    if hasattr(plugin, "reset"):
+        plugin.reset()
+    client = LLMClient(plugin, params, LLMCache(cache_dir) if cache_dir else None,
+                       Transcript(transcript) if transcript else None)
+    metadata, param_names, notes = None, [], []
+    if system is not None:
+        metadata, param_names, note = _system_facts(registry, system, data_dir)
+        notes += [note] if note else []
+    ctx = _context(registry)
+    fallback = None
+    try:
+        try:
+            profile, choice, metadata, names, more = _ask(client, description, systems, system, metadata, ctx,
+                                                          single_agent, registry, data_dir)
+        except LLMUnavailable as exc:
+            if getattr(params, "fallback", "none") != "rule_based":
+                raise
+            fallback = "rule_based"
+            notes.append(f"LLM unavailable ({redact(str(exc))[:300]}); the rule-based decision tree answered")
+            rule = registry.get("llm_backend", "rule_based")
+            rule_client = LLMClient(rule, rule.Params(), records=client.records)
+            profile, choice, metadata, names, more = _ask(rule_client, description, systems, system, metadata, ctx,
+                                                          single_agent, registry, data_dir)
+    finally:
+        client.close()
+    param_names = param_names or names
+    notes += more
+    if profile.system is None or profile.system not in systems:
+        raise ValueError(f"no registered system matches the description (the agent said {profile.system!r}); "
+                         f"name one with --system (registered: {', '.join(systems)}) or write a system plugin")
+    spec, more_notes = _pipeline_dict(description, profile, choice, param_names, registry, name)
+    notes += more_notes
+    yaml_text = render_yaml(spec, profile, choice, plugin.name, str(getattr(params, "model", "") or plugin.name),
+                            fallback, notes)
+    pipeline = parse_pipeline(yaml_text, f"<design:{spec['name']}>", registry)
+    return DesignResult(yaml_text, pipeline, profile, choice, plugin.name,
+                        str(getattr(params, "model", "") or plugin.name), notes, list(client.records), fallback)
+
+
+def _valid_params(registry: Registry, kind: str, name: str, params: Mapping[str, Any], notes: list[str]) -> dict[str, Any]:
+    try:
+        registry.get(kind, name).Params.model_validate(dict(params))
+        return dict(params)
+    except ValidationError as exc:
+        notes.append(f"{kind} {name!r}: proposed params {dict(params)} rejected "
+                     f"({exc.error_count()} error(s)); the plugin's defaults apply")
+        return {}
+
+
+def _slug(text: str) -> str:
+    return re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-")[:40] or "pipeline"
+
+
+def _pipeline_dict(description: str, profile: SystemProfile, choice: DesignChoice, parameters: list[str],
+                   registry: Registry, name: str | None) -> tuple[dict[str, Any], list[str]]:
+    notes: list[str] = []
+    scenarios: list[dict[str, Any]] = [{"name": "nominal"}]
+    if parameters:
+        p = parameters[0]
+        scenarios += [{"name": f"{p}{'-' if s < 1 else '+'}{abs(round((s - 1) * 100))}pct", "perturbation": {p: s}}
+                      for s in PERTURBATION_SCALES]
+    spec = {
+        "name": name or f"{profile.system}-designed",
+        "description": " ".join(description.split())[:500],
+        "system": {"plugin": profile.system,
+                   "params": _valid_params(registry, "system", profile.system, profile.system_params, notes)},
+        "data": {"excitation": {"plugin": choice.excitation,
+                                "params": _valid_params(registry, "excitation", choice.excitation,
+                                                        choice.excitation_params, notes)}},
+        "rom": {"plugin": choice.rom_method,
+                "params": _valid_params(registry, "rom_method", choice.rom_method, choice.rom_params, notes)},
+        "control": {"plugin": choice.controller,
+                    "params": _valid_params(registry, "controller", choice.controller, choice.controller_params, notes)},
+        "evaluation": {"scenarios": scenarios},
+        "llm": {"plugin": "rule_based"},
+    }
+    return spec, notes
+
+
+def _comment(text: str, indent: str = "") -> str:
+    return "\n".join(f"{indent}# {line}".rstrip() for line in text.splitlines()) + "\n"
+
+
+def _block(key: str, value: Any) -> str:
+    if not isinstance(value, (dict, list)):
+        return yaml.safe_dump({key: value}, sort_keys=False, allow_unicode=True, default_flow_style=False, width=100)
+    return yaml.safe_dump({key: value}, sort_keys=False, allow_unicode=True, default_flow_style=None, width=100)
+
+
+def render_yaml(spec: Mapping[str, Any], profile: SystemProfile, choice: DesignChoice, backend: str, model: str,
+                fallback: str | None, notes: list[str]) -> str:
+    """The pipeline as YAML with a comment giving the rationale above each section."""
+    facts = (f"{profile.origin}, {'linear' if profile.linear else 'nonlinear'}, N = {profile.n_states}, "
+             f"m = {profile.n_inputs}, p = {profile.n_outputs}, τ_dom = {profile.dominant_time_constant}, "
+             f"constrained: {profile.constrained}, objective: {profile.objective}")
+    header = (f"Designed by `aurora design` (Central Agent, backend {backend}, model {model}"
+              f"{', fallback ' + fallback if fallback else ''}).\nProblem: {spec['description']}\nProfile: {facts}")
+    if profile.evidence:
+        header += "\nEvidence: " + "; ".join(profile.evidence)
+    out = _comment(header)
+    for note in notes:
+        out += _comment(f"Note: {note}")
+    out += "\n" + _block("name", spec["name"]) + _block("description", spec["description"]) + "\n"
+    out += _comment(f"System: {spec['system']['plugin']} (registered plugin; params default unless set)")
+    out += _block("system", spec["system"]) + "\n"
+    out += _comment(f"Excitation: {choice.excitation_rationale}") + _block("data", spec["data"]) + "\n"
+    out += _comment(f"ROM: {choice.rom_rationale}") + _block("rom", spec["rom"]) + "\n"
+    out += _comment(f"Controller: {choice.controller_rationale}") + _block("control", spec["control"]) + "\n"
+    out += _comment("Evaluation: nominal plant and ±20 % on the dominant physical parameter (paper Sec. 4)")
+    out += _block("evaluation", spec["evaluation"]) + "\n"
+    out += _comment("Open choices at run time (plugin: auto) use the offline decision tree")
+    out += _block("llm", spec["llm"])
+    return out

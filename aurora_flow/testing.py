@@ -1,0 +1,676 @@
+"""Reusable contract checks for plugins, for built-in and third-party authors alike.
+
+In the spirit of scikit-learn's ``check_estimator``/``parametrize_with_checks``: each check is
+a plain function ``check(plugin) -> None`` that raises :class:`ContractViolation` when the
+plugin breaks the contract of :mod:`aurora_flow.contracts`, or :class:`CheckSkipped` when it
+cannot be exercised here (benchmark data or an optional dependency missing). A plugin author
+writes::
+
+    from aurora_flow.testing import parametrize_with_checks
+    from my_package.reductor import MyReductor
+
+    @parametrize_with_checks([MyReductor()])
+    def test_contract(plugin, check):
+        check(plugin)
+
+or, outside pytest, ``problems = check_plugin(MyReductor())`` (an empty list means compliant).
+
+Checks, by kind (:func:`checks_for` lists them):
+
+- every plugin: class attributes ``name`` (lower-case identifier), ``version``, ``description``
+  and ``Params`` (a pydantic model with ``extra="forbid"``, default-constructible or with every
+  required field described, JSON round-trip), instance of its kind's base class;
+- ``system``: the default build is a :class:`~aurora_flow.contracts.LinearSystem` with
+  consistent shapes and metadata, finite matrices, positive time constants, a parameter model
+  whose terms fit their matrices, ``at({p: 1})`` is the identity and ``at({p: 1.2})`` changes
+  the model; it pickles;
+- ``excitation``: ``generate`` gives a finite (K, m) signal within the amplitude, deterministic
+  for a seed and different across seeds (a seed-free signal declares ``randomized = False``);
+- ``rom_method``: ``reduce`` on :func:`tiny_system`/:func:`tiny_dataset` gives a consistent,
+  finite, picklable :class:`~aurora_flow.contracts.LinearROM`;
+- ``controller``: ``design`` on :func:`tiny_rom` gives a picklable
+  :class:`~aurora_flow.contracts.Controller` whose policy returns (m,) inputs, fresh policies
+  are independent, ``closed_loop_matrix`` is square and ``loop_state_space`` is consistent;
+- ``llm_backend``: ``choose`` returns a :class:`~aurora_flow.contracts.Decision` among the options;
+- ``executor``: ``run_tasks`` yields every index exactly once with the right result.
+
+System plugins whose data files are missing (``FileNotFoundError`` from ``build``) and plugins
+whose optional dependency is missing (``ImportError``) are skipped with the reason.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+import os
+import pickle
+import re
+from collections.abc import Callable, Iterable, Mapping
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+from pydantic import BaseModel, ValidationError
+
+from aurora_flow.contracts import (
+    PLUGIN_BASES,
+    PLUGIN_KINDS,
+    SCALE_FUNCTIONS,
+    AffineTerm,
+    Controller,
+    Dataset,
+    Decision,
+    ExcitationSignal,
+    LinearROM,
+    LinearSystem,
+    PhysicalParameter,
+    Plugin,
+    PluginParams,
+    SystemMetadata,
+    Trajectory,
+)
+
+__all__ = [
+    "CheckSkipped",
+    "ContractViolation",
+    "check_plugin",
+    "checks_for",
+    "parametrize_with_checks",
+    "small_pipeline_yaml",
+    "tiny_dataset",
+    "tiny_rom",
+    "tiny_system",
+]
+
+_NAME_RE = re.compile(r"^[a-z][a-z0-9_]*$")
+
+Check = Callable[[Plugin], None]
+
+
+class ContractViolation(AssertionError):
+    """A plugin broke its contract; the message says which rule and how."""
+
+
+class CheckSkipped(Exception):
+    """A check cannot run here (missing benchmark data or optional dependency)."""
+
+
+def _require(condition: bool, message: str) -> None:
+    if not condition:
+        raise ContractViolation(message)
+
+
+def _label(plugin: Any) -> str:
+    return f"{getattr(plugin, 'kind', '?')} plugin {getattr(plugin, 'name', type(plugin).__name__)!r}"
+
+
+def _default_params(plugin: Plugin) -> PluginParams:
+    try:
+        return plugin.Params()
+    except ValidationError as exc:
+        required = [e["loc"][0] for e in exc.errors() if e["type"] == "missing"]
+        raise CheckSkipped(f"{_label(plugin)}: Params has required fields {required}; "
+                           "behavioural checks need default-constructible params") from None
+
+
+def _guard(plugin: Plugin, what: str, call: Callable[[], Any]) -> Any:
+    """Run a plugin method; missing data or optional dependencies become skips."""
+    try:
+        return call()
+    except FileNotFoundError as exc:
+        raise CheckSkipped(f"{_label(plugin)}: {what} needs data that is not available here: {exc}") from None
+    except ImportError as exc:
+        raise CheckSkipped(f"{_label(plugin)}: {what} needs an optional dependency: {exc}") from None
+
+
+# --------------------------------------------------------------------------- small fixtures
+
+
+def tiny_system(n: int = 40, m: int = 2, diffusivity: float = 0.1) -> LinearSystem:
+    """A small 1-D heat rod ``ẋ = α L x + B u``, ``y = C x`` (sparse, N = ``n``), m heaters
+    with collocated patch sensors and one physical parameter ``diffusivity`` (A ∝ α).
+
+    L is the Dirichlet second-difference matrix on h = 1/(n+1); slowest rate απ², so
+    τ_dom ≈ 1/(απ²) (≈ 1 s by default) and Ts = τ_dom / 50.
+    """
+    h = 1.0 / (n + 1)
+    L = sp.diags([np.ones(n - 1), -2.0 * np.ones(n), np.ones(n - 1)], [-1, 0, 1], format="csc") / h**2
+    A = (diffusivity * L).tocsc()
+    xi = np.arange(1, n + 1) * h
+    centers = (np.arange(m) + 0.5) / m
+    patches = np.column_stack([(np.abs(xi - c) <= 0.5 / m * 0.6).astype(float) for c in centers])
+    patches /= patches.sum(axis=0, keepdims=True)
+    B, C = patches * n, patches.T
+    tau_dom = 1.0 / (diffusivity * math.pi**2)
+    meta = SystemMetadata(
+        name="tiny_rod", linear=True, origin="PDE", n_states=n, n_inputs=m, n_outputs=m, descriptor=False,
+        sample_time=tau_dom / 50.0, dominant_time_constant=tau_dom,
+        fastest_time_constant=1.0 / (diffusivity * (5 * math.pi) ** 2),
+        input_limits=tuple((-5.0, 5.0) for _ in range(m)), objective="regulation",
+        description="1-D heat rod used by aurora_flow.testing",
+    )
+    parameter = PhysicalParameter("diffusivity", diffusivity, "m²/s", "A(α) = (α/α₀)·A₀", (AffineTerm("A", "linear", A),))
+    return LinearSystem(A=A, B=B, C=C, metadata=meta, parameters=(parameter,))
+
+
+def _experiment(system: LinearSystem, n_steps: int, seed: int) -> Trajectory:
+    from aurora_flow.algorithms.simulation import make_stepper, simulate
+
+    Ts = system.metadata.sample_time
+    rng = np.random.default_rng(seed)
+    hold = 5
+    U = np.repeat(rng.choice([-1.0, 1.0], size=(n_steps // hold + 1, system.m)), hold, axis=0)[:n_steps]
+    X = simulate(make_stepper(system.A, system.B, Ts, E=system.E), np.zeros(system.n), U).T
+    Y = np.asarray(system.C @ X).T
+    return Trajectory(np.arange(n_steps + 1) * Ts, U, X, Y)
+
+
+def tiny_dataset(system: LinearSystem | None = None, n_steps: int = 300, seed: int = 0) -> Dataset:
+    """Training (``seed``) and validation (``seed + 1``) experiments of ``system`` (default
+    :func:`tiny_system`) under a random binary input held 5 samples, from x₀ = 0, noise-free."""
+    system = system or tiny_system()
+    train, validation = _experiment(system, n_steps, seed), _experiment(system, n_steps, seed + 1)
+    return Dataset(train, validation, system.metadata.sample_time, "random_binary")
+
+
+def tiny_rom(system: LinearSystem | None = None, data: Dataset | None = None, order: int = 6) -> LinearROM:
+    """POD-Galerkin ROM of order ``order`` of ``system`` from ``data`` (defaults: the tiny ones),
+    ZOH-discretized at the data's sample time."""
+    from aurora_flow.algorithms.discretization import zoh
+    from aurora_flow.algorithms.pod import pod
+
+    system = system or tiny_system()
+    data = data or tiny_dataset(system)
+    Phi = pod(data.train.X, order=order, method="svd").basis
+    Ar = Phi.T @ np.asarray(system.A @ Phi)
+    Br = Phi.T @ np.asarray(system.B)
+    Cr = np.asarray(system.C @ Phi)
+    Ad, Bd = zoh(Ar, Br, data.sample_time)
+    return LinearROM("pod_galerkin", Phi, Phi, Ar, Br, Cr, system.dense_D(), Ad, Bd, data.sample_time)
+
+
+@functools.cache
+def _tiny() -> tuple[LinearSystem, Dataset, LinearROM]:
+    system = tiny_system()
+    data = tiny_dataset(system)
+    return system, data, tiny_rom(system, data)
+
+
+# --------------------------------------------------------------------------- generic checks
+
+
+def check_class_attributes(plugin: Plugin) -> None:
+    """``name`` (lower-case identifier), ``version`` and ``description`` strings on the class."""
+    cls = type(plugin)
+    for attr in ("name", "version", "Params"):
+        _require(hasattr(cls, attr), f"{_label(plugin)}: class attribute {attr!r} is missing")
+    _require(isinstance(plugin.name, str) and bool(_NAME_RE.match(plugin.name)),
+             f"{_label(plugin)}: name must be a lower-case identifier [a-z][a-z0-9_]*, got {plugin.name!r}")
+    _require(isinstance(plugin.version, str) and bool(plugin.version.strip()),
+             f"{_label(plugin)}: version must be a non-empty string, got {plugin.version!r}")
+    _require(isinstance(getattr(plugin, "description", ""), str), f"{_label(plugin)}: description must be a string")
+
+
+def check_kind_base(plugin: Plugin) -> None:
+    """The plugin is an instance (not the class) of its kind's base in :mod:`aurora_flow.contracts`."""
+    _require(not isinstance(plugin, type), f"{_label(plugin)}: pass an instance, not the class")
+    kind = getattr(plugin, "kind", None)
+    _require(kind in PLUGIN_KINDS, f"{_label(plugin)}: kind {kind!r} is not one of {PLUGIN_KINDS}")
+    base = PLUGIN_BASES[kind]
+    _require(isinstance(plugin, base), f"{_label(plugin)}: must be an instance of aurora_flow.contracts.{base.__name__}")
+
+
+def check_params_model(plugin: Plugin) -> None:
+    """``Params``: pydantic, ``extra='forbid'``, rejects unknown keys, defaults or documented
+    required fields, and its JSON dump validates back to the same value."""
+    params = getattr(plugin, "Params", None)
+    _require(isinstance(params, type) and issubclass(params, BaseModel),
+             f"{_label(plugin)}: Params must be a pydantic BaseModel subclass (use contracts.PluginParams)")
+    _require(params.model_config.get("extra") == "forbid",
+             f"{_label(plugin)}: Params must forbid unknown keys (model_config extra='forbid')")
+    try:
+        params.model_validate({"__surely_not_a_parameter__": 1})
+    except ValidationError:
+        pass
+    else:
+        raise ContractViolation(f"{_label(plugin)}: Params accepted an unknown key")
+    required = [name for name, f in params.model_fields.items() if f.is_required()]
+    undocumented = [name for name in required if not params.model_fields[name].description]
+    _require(not undocumented, f"{_label(plugin)}: required Params fields {undocumented} need a description")
+    if required:
+        return
+    default = params()
+    dumped = default.model_dump(mode="json")
+    try:
+        json.dumps(dumped, allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise ContractViolation(f"{_label(plugin)}: default Params are not JSON data: {exc}") from None
+    _require(params.model_validate(dumped) == default,
+             f"{_label(plugin)}: Params JSON dump does not validate back to the same params")
+
+
+# --------------------------------------------------------------------------- systems
+
+
+@functools.lru_cache(maxsize=8)
+def _built(plugin: Plugin) -> LinearSystem:
+    data_dir = os.environ.get("AURORA_DATA_DIR")
+    return _guard(plugin, "build", lambda: plugin.build(_default_params(plugin), data_dir=data_dir))
+
+
+def _shape(M: Any) -> tuple[int, ...]:
+    return tuple(int(s) for s in np.shape(M)) if not sp.issparse(M) else tuple(int(s) for s in M.shape)
+
+
+def _finite(M: Any) -> bool:
+    if M is None:
+        return True
+    data = M.data if sp.issparse(M) else np.asarray(M, dtype=float)
+    return bool(np.all(np.isfinite(data)))
+
+
+def _max_abs_diff(a: Any, b: Any) -> float:
+    """max |a − b| over the entries, without densifying sparse operands."""
+    d = a - b
+    if sp.issparse(d):
+        return float(abs(d).max()) if d.nnz else 0.0
+    d = np.asarray(d, dtype=float)
+    return float(np.max(np.abs(d))) if d.size else 0.0
+
+
+def check_system_build(plugin: Plugin) -> None:
+    """Default build: a LinearSystem with A (N×N), B (N×m), C (p×N), D, E, G consistent and finite."""
+    system = _built(plugin)
+    _require(isinstance(system, LinearSystem), f"{_label(plugin)}: build must return a LinearSystem, got {type(system).__name__}")
+    n, m, p = system.n, system.m, system.p
+    _require(_shape(system.A) == (n, n), f"{_label(plugin)}: A must be square, got {_shape(system.A)}")
+    _require(_shape(system.B)[0] == n, f"{_label(plugin)}: B has {_shape(system.B)[0]} rows, A has {n}")
+    _require(_shape(system.C)[1] == n, f"{_label(plugin)}: C has {_shape(system.C)[1]} columns, A has {n}")
+    _require(min(n, m, p) >= 1, f"{_label(plugin)}: empty system (n, m, p) = {(n, m, p)}")
+    if system.D is not None:
+        _require(_shape(system.D) == (p, m), f"{_label(plugin)}: D must be {(p, m)}, got {_shape(system.D)}")
+    if system.E is not None:
+        _require(_shape(system.E) == (n, n), f"{_label(plugin)}: E must be {(n, n)}, got {_shape(system.E)}")
+    if system.G is not None:
+        _require(_shape(system.G)[0] == n, f"{_label(plugin)}: G must have {n} rows, got {_shape(system.G)}")
+    for name in ("A", "B", "C", "D", "E", "G"):
+        _require(_finite(getattr(system, name)), f"{_label(plugin)}: {name} has non-finite entries")
+
+
+def check_system_metadata(plugin: Plugin) -> None:
+    """Metadata n/m/p match the matrices; positive finite time constants and sample time; limits per input."""
+    system = _built(plugin)
+    meta = system.metadata
+    _require(isinstance(meta, SystemMetadata), f"{_label(plugin)}: metadata must be a SystemMetadata")
+    _require((meta.n_states, meta.n_inputs, meta.n_outputs) == (system.n, system.m, system.p),
+             f"{_label(plugin)}: metadata (n, m, p) = {(meta.n_states, meta.n_inputs, meta.n_outputs)} "
+             f"but the matrices give {(system.n, system.m, system.p)}")
+    for attr in ("sample_time", "dominant_time_constant", "fastest_time_constant"):
+        value = getattr(meta, attr)
+        _require(isinstance(value, (int, float)) and math.isfinite(value) and value > 0,
+                 f"{_label(plugin)}: metadata.{attr} must be finite and > 0, got {value!r}")
+    _require(meta.fastest_time_constant <= meta.dominant_time_constant,
+             f"{_label(plugin)}: fastest_time_constant {meta.fastest_time_constant} exceeds "
+             f"dominant_time_constant {meta.dominant_time_constant}")
+    if system.E is None:
+        _require(not meta.descriptor, f"{_label(plugin)}: metadata.descriptor is True but E is None")
+    if meta.input_limits is not None:
+        _require(len(meta.input_limits) == system.m,
+                 f"{_label(plugin)}: {len(meta.input_limits)} input limits for {system.m} inputs")
+        for lo, hi in meta.input_limits:
+            _require(lo < hi, f"{_label(plugin)}: input limit ({lo}, {hi}) is empty")
+    for attr, count in (("input_names", system.m), ("output_names", system.p)):
+        names = getattr(meta, attr)
+        _require(not names or len(names) == count, f"{_label(plugin)}: {len(names)} {attr} for {count} channels")
+    json.dumps(meta.to_dict(), allow_nan=False)
+
+
+def check_system_parameters(plugin: Plugin) -> None:
+    """Parameter terms fit their matrices; ``at({p: 1})`` is the identity, ``at({p: 1.2})`` changes
+    the model and ``at({p: 1.2}).at({p: 1})`` returns to nominal."""
+    system = _built(plugin)
+    names = [p.name for p in system.parameters]
+    _require(len(set(names)) == len(names), f"{_label(plugin)}: duplicate parameter names {names}")
+    for param in system.parameters:
+        where = f"{_label(plugin)}: parameter {param.name!r}"
+        _require(isinstance(param, PhysicalParameter), f"{where}: must be a PhysicalParameter")
+        _require(math.isfinite(param.nominal), f"{where}: nominal value must be finite")
+        _require(len(param.terms) >= 1, f"{where}: declares no affine terms")
+        for term in param.terms:
+            _require(term.matrix in ("A", "B", "E"), f"{where}: term acts on unknown matrix {term.matrix!r}")
+            _require(term.function in SCALE_FUNCTIONS,
+                     f"{where}: unknown scale function {term.function!r} (known: {', '.join(SCALE_FUNCTIONS)})")
+            base = getattr(system, term.matrix)
+            _require(base is not None, f"{where}: term acts on {term.matrix} but the system has none")
+            _require(_shape(term.operator) == _shape(base),
+                     f"{where}: operator on {term.matrix} has shape {_shape(term.operator)}, {term.matrix} has {_shape(base)}")
+        same = system.at({param.name: 1.0})
+        for mat in ("A", "B", "E"):
+            if getattr(system, mat) is not None:
+                _require(_max_abs_diff(getattr(system, mat), getattr(same, mat)) == 0.0,
+                         f"{where}: at({{{param.name!r}: 1.0}}) changed {mat}")
+        moved = system.at({param.name: 1.2})
+        change = max(_max_abs_diff(getattr(system, mat), getattr(moved, mat))
+                     for mat in ("A", "B", "E") if getattr(system, mat) is not None)
+        _require(change > 0.0, f"{where}: at({{{param.name!r}: 1.2}}) left A, B and E unchanged")
+        back = moved.at({param.name: 1.0})
+        for mat in ("A", "B", "E"):
+            a = getattr(system, mat)
+            if a is not None:
+                scale = max(_max_abs_diff(a, 0 * a), 1e-300)
+                _require(_max_abs_diff(a, getattr(back, mat)) <= 1e-10 * scale,
+                         f"{where}: at(1.2) then at(1.0) does not return to nominal {mat}")
+
+
+def check_system_pickles(plugin: Plugin) -> None:
+    """The built system pickles and round-trips (the cache stores artifacts by pickle)."""
+    system = _built(plugin)
+    again = pickle.loads(pickle.dumps(system))
+    _require(again.metadata == system.metadata and _shape(again.A) == _shape(system.A),
+             f"{_label(plugin)}: system does not round-trip through pickle")
+
+
+# --------------------------------------------------------------------------- excitations
+
+
+def _generate(plugin: Plugin, n_inputs: int, n_steps: int, seed: int, amplitude: np.ndarray) -> ExcitationSignal:
+    params = _default_params(plugin)
+    return _guard(plugin, "generate", lambda: plugin.generate(params, n_inputs, n_steps, 0.05, seed, amplitude))
+
+
+def check_excitation_signal(plugin: Plugin) -> None:
+    """``generate`` returns an ExcitationSignal with finite U of shape (K, m), within the amplitude."""
+    amplitude = np.array([0.5, 2.0, 1.0])
+    for n_inputs, n_steps in ((3, 400), (1, 37)):
+        amp = amplitude[:n_inputs]
+        signal = _generate(plugin, n_inputs, n_steps, 0, amp)
+        _require(isinstance(signal, ExcitationSignal), f"{_label(plugin)}: generate must return an ExcitationSignal")
+        U = np.asarray(signal.U)
+        _require(U.shape == (n_steps, n_inputs), f"{_label(plugin)}: U must have shape {(n_steps, n_inputs)}, got {U.shape}")
+        _require(bool(np.all(np.isfinite(U))), f"{_label(plugin)}: U has non-finite entries")
+        _require(math.isclose(signal.sample_time, 0.05), f"{_label(plugin)}: sample_time changed to {signal.sample_time}")
+        peak = np.max(np.abs(U), axis=0)
+        _require(bool(np.all(peak <= amp * (1 + 1e-9))),
+                 f"{_label(plugin)}: |U| per channel {peak.tolist()} exceeds the amplitude {amp.tolist()}")
+        _require(bool(np.all(peak > 0)), f"{_label(plugin)}: some channel is identically zero")
+
+
+def check_excitation_seeds(plugin: Plugin) -> None:
+    """Same seed → the same signal; another seed → another signal. A seed-free signal (step,
+    impulse) declares ``randomized = False``; undeclared, it is a skip, with ``randomized = True`` a violation."""
+    amp = np.array([1.0, 1.0])
+    first, again = _generate(plugin, 2, 300, 3, amp), _generate(plugin, 2, 300, 3, amp)
+    _require(np.array_equal(first.U, again.U), f"{_label(plugin)}: generate is not deterministic for a fixed seed")
+    declared = getattr(plugin, "randomized", None)
+    if declared is False:
+        return
+    others = [_generate(plugin, 2, 300, seed, amp).U for seed in (4, 5)]
+    if all(np.array_equal(first.U, U) for U in others):
+        if declared is None:  # a step or impulse is legitimately seed-free: say so, do not fail
+            raise CheckSkipped(f"{_label(plugin)}: the signal does not depend on the seed; declare the class "
+                               "attribute randomized = False to confirm (True to require seed dependence)")
+        raise ContractViolation(f"{_label(plugin)}: seeds 3, 4 and 5 give the same signal although randomized = True")
+
+
+# --------------------------------------------------------------------------- ROM methods
+
+
+def _reduce(plugin: Plugin) -> tuple[LinearROM, LinearSystem, Dataset]:
+    system, data, _ = _tiny()
+    params = _default_params(plugin)
+    rom = _guard(plugin, "reduce", lambda: plugin.reduce(system, data, params, data.sample_time))
+    return rom, system, data
+
+
+def check_rom_reduce(plugin: Plugin) -> None:
+    """``reduce`` on the tiny rod gives a LinearROM with consistent shapes, finite Ad/Bd, the right Ts."""
+    rom, system, data = _reduce(plugin)
+    _require(isinstance(rom, LinearROM), f"{_label(plugin)}: reduce must return a LinearROM, got {type(rom).__name__}")
+    r, n, m, p = rom.order, system.n, system.m, system.p
+    _require(1 <= r <= n, f"{_label(plugin)}: order {r} outside [1, {n}]")
+    expected = {"Ad": (r, r), "Bd": (r, m), "Cr": (p, r), "Dr": (p, m)}
+    for attr, shape in expected.items():
+        _require(np.shape(getattr(rom, attr)) == shape, f"{_label(plugin)}: {attr} must be {shape}, got {np.shape(getattr(rom, attr))}")
+    if rom.Ar is not None and np.size(rom.Ar):
+        _require(np.shape(rom.Ar) == (r, r) and np.shape(rom.Br) == (r, m),
+                 f"{_label(plugin)}: continuous Ar/Br must be {(r, r)}/{(r, m)}")
+    if rom.Er is not None:
+        _require(np.shape(rom.Er) == (r, r), f"{_label(plugin)}: Er must be {(r, r)}")
+    for attr in ("basis", "left_basis"):
+        basis = getattr(rom, attr)
+        if basis is not None:
+            _require(np.shape(basis) == (n, r), f"{_label(plugin)}: {attr} must be {(n, r)}, got {np.shape(basis)}")
+    for attr in ("Ad", "Bd", "Cr", "Dr"):
+        _require(bool(np.all(np.isfinite(getattr(rom, attr)))), f"{_label(plugin)}: {attr} has non-finite entries")
+    _require(math.isclose(rom.sample_time, data.sample_time), f"{_label(plugin)}: ROM sample_time {rom.sample_time} "
+             f"differs from the requested {data.sample_time}")
+    _require(isinstance(rom.method, str) and bool(rom.method), f"{_label(plugin)}: ROM method must be named")
+
+
+def check_rom_artifact(plugin: Plugin) -> None:
+    """The ROM pickles exactly and its ``info`` is JSON-ready (arrays allowed) for run.json."""
+    rom, _, _ = _reduce(plugin)
+    again = pickle.loads(pickle.dumps(rom))
+    _require(np.array_equal(again.Ad, rom.Ad) and np.array_equal(again.Bd, rom.Bd),
+             f"{_label(plugin)}: ROM does not round-trip through pickle")
+    _require(isinstance(rom.info, Mapping), f"{_label(plugin)}: info must be a mapping")
+    try:
+        json.dumps({k: v.tolist() if isinstance(v, np.ndarray) else v for k, v in rom.info.items()})
+    except (TypeError, ValueError) as exc:
+        raise ContractViolation(f"{_label(plugin)}: ROM info is not JSON-ready: {exc}") from None
+
+
+# --------------------------------------------------------------------------- controllers
+
+
+def _design(plugin: Plugin) -> tuple[Controller, LinearSystem, LinearROM]:
+    system, data, rom = _tiny()
+    params = _default_params(plugin)
+    controller = _guard(plugin, "design", lambda: plugin.design(rom, data, system.metadata, params))
+    return controller, system, rom
+
+
+def check_controller_design(plugin: Plugin) -> None:
+    """``design`` returns a picklable Controller with a positive sample time and a JSON summary."""
+    controller, _, rom = _design(plugin)
+    _require(isinstance(controller, Controller), f"{_label(plugin)}: design must return a contracts.Controller")
+    _require(isinstance(controller.sample_time, float | int) and controller.sample_time > 0,
+             f"{_label(plugin)}: controller sample_time must be > 0")
+    again = pickle.loads(pickle.dumps(controller))
+    _require(type(again) is type(controller), f"{_label(plugin)}: controller does not round-trip through pickle")
+    try:
+        json.dumps(controller.summary(), default=lambda v: v.tolist() if hasattr(v, "tolist") else str(v))
+    except (TypeError, ValueError) as exc:
+        raise ContractViolation(f"{_label(plugin)}: summary() is not JSON-ready: {exc}") from None
+
+
+def _run_policy(controller: Controller, system: LinearSystem, steps: int) -> list[np.ndarray]:
+    policy = controller.policy()
+    for attr in ("reset", "step"):
+        _require(callable(getattr(policy, attr, None)), f"policy has no {attr}()")
+    x = np.zeros(system.n)
+    policy.reset(np.zeros(system.p), x)
+    y_ref = np.ones(system.p)
+    out = []
+    for _ in range(steps):
+        u = np.asarray(policy.step(np.asarray(system.C @ x).ravel(), y_ref, x))
+        out.append(u)
+        x = x + 0.01 * np.asarray(system.B @ u).ravel()
+    _ = policy.state_estimate
+    return out
+
+
+def check_controller_policy(plugin: Plugin) -> None:
+    """``policy().step`` returns finite (m,) inputs; two fresh policies start from the same state."""
+    controller, system, _ = _design(plugin)
+    first = _run_policy(controller, system, 5)
+    for u in first:
+        _require(u.shape == (system.m,), f"{_label(plugin)}: policy step returned shape {u.shape}, expected {(system.m,)}")
+        _require(bool(np.all(np.isfinite(u))), f"{_label(plugin)}: policy step returned non-finite input")
+    second = _run_policy(controller, system, 5)
+    _require(all(np.allclose(a, b, rtol=1e-9, atol=1e-12) for a, b in zip(first, second)),
+             f"{_label(plugin)}: policy() does not return fresh, independent runtime state")
+
+
+def check_controller_loop(plugin: Plugin) -> None:
+    """``closed_loop_matrix`` is square and finite; ``loop_state_space`` is (q×q, q×m, m×q, m×m)."""
+    controller, system, _ = _design(plugin)
+    Acl = np.asarray(controller.closed_loop_matrix())
+    _require(Acl.ndim == 2 and Acl.shape[0] == Acl.shape[1] and Acl.shape[0] >= 1,
+             f"{_label(plugin)}: closed_loop_matrix must be square, got {Acl.shape}")
+    _require(bool(np.all(np.isfinite(Acl))), f"{_label(plugin)}: closed_loop_matrix has non-finite entries")
+    AL, BL, CL, DL = (np.atleast_2d(np.asarray(M, dtype=float)) for M in controller.loop_state_space())
+    q, m = AL.shape[0], system.m
+    shapes = {"A_L": (AL.shape, (q, q)), "B_L": (BL.shape, (q, m)), "C_L": (CL.shape, (m, q)), "D_L": (DL.shape, (m, m))}
+    for name, (got, want) in shapes.items():
+        _require(got == want, f"{_label(plugin)}: loop_state_space {name} has shape {got}, expected {want}")
+
+
+# --------------------------------------------------------------------------- LLM backends
+
+
+def check_llm_choose(plugin: Plugin) -> None:
+    """``choose`` answers the excitation question with a Decision among the options, with a rationale."""
+    params = _default_params(plugin)
+    cases = [
+        (["prbs", "multisine", "chirp"], {"rom_method": "pod_galerkin", "preferred_excitation": "prbs"}),
+        (["multisine", "chirp"], {"rom_method": "pod_galerkin", "preferred_excitation": "prbs"}),
+    ]
+    for options, context in cases:
+        decision = _guard(plugin, "choose", lambda: plugin.choose("excitation", options, context, params))
+        _require(isinstance(decision, Decision), f"{_label(plugin)}: choose must return a Decision")
+        _require(decision.choice in options, f"{_label(plugin)}: choice {decision.choice!r} not among {options}")
+        _require(decision.question == "excitation", f"{_label(plugin)}: Decision.question must echo the question")
+        _require(isinstance(decision.rationale, str) and bool(decision.rationale.strip()),
+                 f"{_label(plugin)}: Decision needs a rationale")
+
+
+# --------------------------------------------------------------------------- executors
+
+
+def square_task(x: int) -> int:
+    """A picklable top-level task used by the executor check."""
+    return x * x
+
+
+def check_executor_run_tasks(plugin: Plugin) -> None:
+    """``run_tasks`` yields every index exactly once with ``fn(task)``; no tasks → nothing."""
+    params = _default_params(plugin)
+    tasks = list(range(5))
+    results = list(_guard(plugin, "run_tasks", lambda: list(plugin.run_tasks(square_task, tasks, params))))
+    indices = [i for i, _ in results]
+    _require(sorted(indices) == tasks, f"{_label(plugin)}: yielded indices {indices}, expected each of {tasks} once")
+    for index, value in results:
+        _require(value == square_task(tasks[index]), f"{_label(plugin)}: task {index} gave {value!r}")
+    _require(list(plugin.run_tasks(square_task, [], params)) == [], f"{_label(plugin)}: no tasks must yield nothing")
+
+
+# --------------------------------------------------------------------------- collection
+
+
+GENERIC_CHECKS: tuple[Check, ...] = (check_class_attributes, check_kind_base, check_params_model)
+
+KIND_CHECKS: dict[str, tuple[Check, ...]] = {
+    "system": (check_system_build, check_system_metadata, check_system_parameters, check_system_pickles),
+    "excitation": (check_excitation_signal, check_excitation_seeds),
+    "rom_method": (check_rom_reduce, check_rom_artifact),
+    "controller": (check_controller_design, check_controller_policy, check_controller_loop),
+    "llm_backend": (check_llm_choose,),
+    "executor": (check_executor_run_tasks,),
+}
+
+
+def checks_for(plugin: Plugin) -> list[Check]:
+    """The generic checks, then those of the plugin's kind."""
+    return list(GENERIC_CHECKS) + list(KIND_CHECKS.get(getattr(plugin, "kind", ""), ()))
+
+
+def check_plugin(plugin: Plugin) -> list[str]:
+    """Run every check on ``plugin``; the list of violations (empty when compliant).
+
+    Skipped checks (missing data or optional dependency) are reported as ``"skipped: …"``.
+    Unexpected exceptions from the plugin count as violations.
+    """
+    problems: list[str] = []
+    for check in checks_for(plugin):
+        try:
+            check(plugin)
+        except CheckSkipped as exc:
+            problems.append(f"skipped: {check.__name__}: {exc}")
+        except ContractViolation as exc:
+            problems.append(f"{check.__name__}: {exc}")
+        except Exception as exc:  # noqa: BLE001 - a crashing plugin violates its contract
+            problems.append(f"{check.__name__}: {_label(plugin)} raised {type(exc).__name__}: {exc}")
+    return problems
+
+
+def _pytest_check(check: Check) -> Check:
+    @functools.wraps(check)
+    def run(plugin: Plugin) -> None:
+        import pytest
+
+        try:
+            check(plugin)
+        except CheckSkipped as exc:
+            pytest.skip(str(exc))
+
+    return run
+
+
+def parametrize_with_checks(plugins: Iterable[Plugin]) -> Any:
+    """A ``pytest.mark.parametrize("plugin, check", ...)`` over every (plugin, check) pair,
+    with ids ``<kind>:<name>-<check>``; a :class:`CheckSkipped` becomes ``pytest.skip``."""
+    import pytest
+
+    cases = []
+    for plugin in plugins:
+        for check in checks_for(plugin):
+            ident = f"{getattr(plugin, 'kind', '?')}:{getattr(plugin, 'name', type(plugin).__name__)}-{check.__name__}"
+            cases.append(pytest.param(plugin, _pytest_check(check), id=ident))
+    return pytest.mark.parametrize("plugin, check", cases)
+
+
+# --------------------------------------------------------------------------- pipelines
+
+
+def small_pipeline_yaml(
+    name: str = "small-demo",
+    *,
+    n: int = 10,
+    excitation: str = "auto",
+    rom: str = "pod_galerkin",
+    rom_params: str = "{energy: 0.995}",
+    controller: str = "lqr",
+    data_duration: float = 10.0,
+    eval_duration: float = 10.0,
+    executor: str = "serial",
+) -> str:
+    """A fast variant of ``pipelines/demo.yaml`` (heat2d n×n, short experiments, three scenarios,
+    no plot) as YAML text, for trying a plugin in a whole pipeline; swap in your plugin's name."""
+    return f"""\
+name: {name}
+system:
+  plugin: heat2d
+  params: {{n: {n}, conductivity: 0.01}}
+data:
+  excitation: {{plugin: {excitation}}}
+  amplitude: 0.5
+  duration: {data_duration}
+rom:
+  plugin: {rom}
+  params: {rom_params}
+control:
+  plugin: {controller}
+  params: {{}}
+evaluation:
+  duration: {eval_duration}
+  reference: {{kind: step, amplitude: 1.0, start: 1.0}}
+  noise_std: 0.005
+  plot: false
+  scenarios:
+    - {{name: nominal}}
+    - {{name: conductivity-20pct, perturbation: {{conductivity: 0.8}}}}
+    - {{name: conductivity+20pct, perturbation: {{conductivity: 1.2}}}}
+executor: {{plugin: {executor}}}
+"""

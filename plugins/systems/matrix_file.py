@@ -1,0 +1,194 @@
+"""``matrix_file``: bring your own linear system E ẋ = A x + B u, y = C x + D u from a file.
+
+``path`` is a ``.mat`` file (``scipy.io.loadmat``), a ``.npz`` file (``numpy.savez``; dense
+arrays by key), or a directory of MatrixMarket files, one per matrix (``format: mtx``). The
+variable names ``a``, ``b``, ``c`` (required) and ``d``, ``e`` (optional) name the matrices:
+keys in a ``.mat``/``.npz``, file names in a directory (``A`` also finds ``A.mtx`` or a
+unique ``*.A`` such as ``rail_1357_c60.A``, or ``*.A.mtx``). Sparse stays sparse.
+
+A relative ``path`` is looked for under the pipeline's ``data_dir``, then under
+``AURORA_DATA_DIR``, then relative to the working directory.
+
+Metadata the file cannot say is declared in the YAML (``name``, ``origin``, time constants,
+``sample_time``, ``input_limits``, ``objective``); missing time constants are computed from the
+poles with the relevance rule of ``_structure`` (dense, so only for N ≤ 2000 — give them
+for larger systems). Physical parameters are declared as lists of affine terms whose
+operators are further matrices of the file::
+
+    parameters:
+      - {name: stiffness, nominal: 1.0, unit: relative,
+         terms: [{matrix: A, function: linear, variable: A_K}]}
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import ClassVar, Literal
+
+import numpy as np
+import scipy.sparse as sp
+from pydantic import Field
+
+from aurora_flow.contracts import AffineTerm, LinearSystem, PhysicalParameter, PluginParams, SystemMetadata, SystemPlugin
+from aurora_flow.datasets import DataNotFoundError, read_matrix_file
+from aurora_flow.hookspecs import hookimpl
+from aurora_flow_plugins.systems._structure import default_sample_time, time_scales
+
+DENSE_EIG_LIMIT = 2000
+
+
+class TermSpec(PluginParams):
+    matrix: Literal["A", "B", "E"]
+    function: Literal["linear", "inverse", "sqrt", "inv_sqrt"]
+    variable: str = Field(min_length=1, description="matrix of the file used as the term's operator")
+
+
+class ParameterSpec(PluginParams):
+    name: str = Field(min_length=1)
+    nominal: float = 1.0
+    unit: str = ""
+    description: str = ""
+    terms: list[TermSpec] = Field(min_length=1)
+
+
+class MatrixFileParams(PluginParams):
+    path: str = Field(min_length=1, description=".mat / .npz file, or a directory of MatrixMarket files")
+    format: Literal["auto", "mat", "npz", "mtx"] = "auto"
+    a: str = "A"
+    b: str = "B"
+    c: str = "C"
+    d: str | None = Field(default=None, description="default: 'D' if present, else zero")
+    e: str | None = Field(default=None, description="default: 'E' if present, else an ODE")
+    name: str = "matrix_file"
+    origin: Literal["ODE", "PDE"] = "ODE"
+    objective: str = "regulation"
+    sample_time: float | None = Field(default=None, gt=0.0)
+    dominant_time_constant: float | None = Field(default=None, gt=0.0)
+    fastest_time_constant: float | None = Field(default=None, gt=0.0)
+    input_limits: float | list[float] | None = Field(default=None, description="|u_j| ≤ limit (one or per input)")
+    parameters: list[ParameterSpec] = Field(default_factory=list)
+
+
+def resolve_path(path: str, data_dir: str | None) -> Path:
+    """The file or directory ``path`` (module docstring: search order)."""
+    p = Path(path).expanduser()
+    if p.is_absolute():
+        candidates = [p]
+    else:
+        bases = [Path(data_dir)] if data_dir else []
+        if os.environ.get("AURORA_DATA_DIR"):
+            bases.append(Path(os.environ["AURORA_DATA_DIR"]))
+        candidates = [base / p for base in bases] + [Path.cwd() / p]
+    for candidate in candidates:
+        if candidate.exists():
+            return candidate
+    raise DataNotFoundError(
+        f"matrix_file: '{path}' not found (looked for {', '.join(str(c) for c in candidates)}); give an absolute "
+        "path, or a path relative to the pipeline's data_dir or AURORA_DATA_DIR")
+
+
+class _Source:
+    """Variables of one file, or of a directory of MatrixMarket files, by name."""
+
+    def __init__(self, path: Path, fmt: str) -> None:
+        if fmt == "auto":
+            fmt = "mtx" if path.is_dir() else {".mat": "mat", ".npz": "npz"}.get(path.suffix.lower(), "mtx")
+        self.path, self.fmt = path, fmt
+        self._vars = read_matrix_file(path) if fmt in ("mat", "npz") else None
+
+    def _mtx_file(self, name: str) -> Path | None:
+        directory = self.path if self.path.is_dir() else self.path.parent
+        for candidate in (directory / name, directory / f"{name}.mtx"):
+            if candidate.is_file():
+                return candidate
+        hits = sorted(directory.glob(f"*.{name}")) or sorted(directory.glob(f"*.{name}.mtx"))
+        return hits[0] if len(hits) == 1 else None
+
+    def has(self, name: str) -> bool:
+        return name in self._vars if self._vars is not None else self._mtx_file(name) is not None
+
+    def get(self, name: str):
+        if not self.has(name):
+            known = ", ".join(sorted(self._vars)) if self._vars is not None else "MatrixMarket files in the directory"
+            raise KeyError(f"matrix_file: no matrix {name!r} in {self.path} (available: {known})")
+        M = self._vars[name] if self._vars is not None else read_matrix_file(self._mtx_file(name))["matrix"]
+        return sp.csr_matrix(M, dtype=float) if sp.issparse(M) else np.atleast_2d(np.asarray(M, dtype=float))
+
+
+class MatrixFile(SystemPlugin):
+    name: ClassVar[str] = "matrix_file"
+    version: ClassVar[str] = "0.1.0"
+    Params: ClassVar[type[PluginParams]] = MatrixFileParams
+    description: ClassVar[str] = "your own linear system from a .mat, .npz or MatrixMarket file"
+
+    def preflight(self, params: PluginParams, data_dir: str | None = None) -> None:
+        assert isinstance(params, MatrixFileParams)
+        resolve_path(params.path, data_dir)
+
+    def build(self, params: PluginParams, data_dir: str | None = None) -> LinearSystem:
+        assert isinstance(params, MatrixFileParams)
+        src = _Source(resolve_path(params.path, data_dir), params.format)
+        A, B, C = src.get(params.a), src.get(params.b), src.get(params.c)
+        D = _optional(src, params.d, "D")
+        E = _optional(src, params.e, "E")
+        n = A.shape[0]
+        if A.shape != (n, n) or B.shape[0] != n or C.shape[1] != n or (E is not None and E.shape != (n, n)):
+            raise ValueError(f"matrix_file: inconsistent shapes A {A.shape}, B {B.shape}, C {C.shape}"
+                             + (f", E {E.shape}" if E is not None else ""))
+        m, p = B.shape[1], C.shape[0]
+        if D is not None:
+            D = D.toarray() if sp.issparse(D) else D
+            if D.shape != (p, m):
+                raise ValueError(f"matrix_file: D has shape {D.shape}, expected {(p, m)}")
+        tau_dom, tau_fast = params.dominant_time_constant, params.fastest_time_constant
+        if tau_dom is None or tau_fast is None:
+            if n > DENSE_EIG_LIMIT:
+                raise ValueError(f"matrix_file: N = {n} > {DENSE_EIG_LIMIT}; declare dominant_time_constant and "
+                                 "fastest_time_constant in the params")
+            computed = time_scales(A, B, C, E)
+            tau_dom, tau_fast = tau_dom or computed[0], tau_fast or computed[1]
+        meta = SystemMetadata(
+            name=params.name, linear=True, origin=params.origin, n_states=n, n_inputs=m, n_outputs=p,
+            descriptor=E is not None, sample_time=params.sample_time or default_sample_time(tau_fast),
+            dominant_time_constant=tau_dom, fastest_time_constant=tau_fast,
+            input_limits=_limits(params.input_limits, m), objective=params.objective,
+            description=f"linear system from {src.path}",
+        )
+        parameters = tuple(
+            PhysicalParameter(ps.name, ps.nominal, ps.unit, ps.description,
+                              tuple(AffineTerm(t.matrix, t.function, _operator(src, t, n, m)) for t in ps.terms))
+            for ps in params.parameters
+        )
+        if E is None and any(t.matrix == "E" for ps in params.parameters for t in ps.terms):
+            raise ValueError("matrix_file: a parameter acts on E but the system has no E")
+        return LinearSystem(A=A, B=B, C=C, metadata=meta, D=D, E=E, parameters=parameters)
+
+
+def _optional(src: _Source, name: str | None, default: str):
+    if name is not None:
+        return src.get(name)
+    return src.get(default) if src.has(default) else None
+
+
+def _operator(src: _Source, term: TermSpec, n: int, m: int):
+    M = src.get(term.variable)
+    expected = (n, m) if term.matrix == "B" else (n, n)
+    if M.shape != expected:
+        raise ValueError(f"matrix_file: term operator {term.variable!r} has shape {M.shape}, "
+                         f"expected {expected} for matrix {term.matrix}")
+    return M
+
+
+def _limits(spec: float | list[float] | None, m: int) -> tuple[tuple[float, float], ...] | None:
+    if spec is None:
+        return None
+    values = [float(spec)] * m if isinstance(spec, (int, float)) else [float(v) for v in spec]
+    if len(values) != m or any(v <= 0 for v in values):
+        raise ValueError(f"matrix_file: input_limits needs {m} positive values")
+    return tuple((-v, v) for v in values)
+
+
+@hookimpl
+def aurora_systems() -> list[SystemPlugin]:
+    return [MatrixFile()]

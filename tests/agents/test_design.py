@@ -1,0 +1,62 @@
+"""Offline Central Agent: the rule-based backend designs valid pipelines that run."""
+
+import pytest
+
+from aurora_flow import api
+from aurora_flow.design import design
+from aurora_flow.pipeline import parse_pipeline
+from aurora_flow.registry import default_registry
+
+# plain descriptions of the paper's linear benchmarks (skipped when the system plugin is not registered)
+BENCHMARKS = [
+    ("heat2d", "Thermal regulation of a 2-D heat plate with four heaters."),
+    ("cdplayer", "Track the radial position of the CD player's swing arm (input-output problem)."),
+    ("building", "Suppress vibration of the building (Los Angeles hospital model)."),
+    ("iss1r", "Attitude tracking of the ISS 1R structural model."),
+    ("iss12a", "Robust attitude control of the ISS 12A component."),
+    ("steel_profile", "Thermal regulation during cooling of a steel profile (FEM heat equation), 7 inputs."),
+]
+
+
+@pytest.mark.parametrize("system, text", BENCHMARKS, ids=[b[0] for b in BENCHMARKS])
+def test_rule_based_design_recognizes_and_is_valid(system, text, benchmark_data_or_none):
+    if system not in default_registry().names("system"):
+        pytest.skip(f"system plugin {system!r} not registered")
+    result = design(text, data_dir=benchmark_data_or_none)
+    assert result.profile.system == system
+    assert result.pipeline.spec.rom.plugin in default_registry().names("rom_method")
+    parse_pipeline(result.yaml_text)  # the written YAML is itself valid
+    assert "# ROM:" in result.yaml_text and "# Controller:" in result.yaml_text
+
+
+def test_decision_tree_rules():
+    reg = default_registry()
+    pde = design("Thermal regulation of a 2-D heat plate with four heaters.")
+    assert pde.profile.origin == "PDE" and pde.choice.rom_method == "pod_galerkin"
+    constrained = design("Heat plate with heaters; the input is constrained, saturation must be respected.")
+    mpc = next((n for n in ("linear_mpc", "mpc") if n in reg.names("controller")), None)
+    assert constrained.choice.controller == (mpc or "lqr")
+    assert "MPC" in constrained.choice.controller_rationale
+
+
+def test_unknown_system_is_a_clear_error():
+    with pytest.raises(ValueError, match="no registered system"):
+        design("A submarine nobody registered.")
+
+
+def test_designed_heat_pipeline_runs(tmp_path):
+    result = design("Thermal regulation of a 2-D heat plate with four heaters.")
+    text = result.yaml_text.replace("plugin: heat2d\n  params: {}", "plugin: heat2d\n  params: {n: 12}")
+    path = tmp_path / "pipe.yaml"
+    path.write_text(text)
+    outcome = api.run(path, out=tmp_path / "out", no_cache=True)
+    assert outcome.ok, [n for n in outcome.result["nodes"] if n["status"] != "executed"]
+
+
+def test_cli_design_writes_a_valid_pipeline(tmp_path):
+    from aurora_flow.cli import main
+
+    out = tmp_path / "p.yaml"
+    rc = main(["-q", "design", "Thermal regulation of a 2-D heat plate with four heaters.", "--out", str(out),
+               "--cache-dir", str(tmp_path / "c")])
+    assert rc == 0 and main(["validate", str(out)]) == 0

@@ -1,0 +1,67 @@
+"""serial, process and dask executors give identical results on the demo's scenario grid."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from aurora_flow import api
+from aurora_flow.testing import small_pipeline_yaml
+
+
+@pytest.fixture(autouse=True)
+def _one_blas_thread():
+    """One BLAS thread per process: the suite runs on 2 cores beside subprocesses."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover
+        yield
+        return
+    with threadpool_limits(1):
+        yield
+
+
+def _signature(outcome: api.RunOutcome) -> tuple:
+    record = outcome.result
+    scenarios = {s["name"]: s["j_track"] for s in record["evaluation"]["scenarios"]}
+    prints = {n["id"]: n["fingerprint"] for n in record["nodes"]}
+    return scenarios, prints
+
+
+@pytest.fixture(scope="module")
+def grid(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("executors") / "grid.yaml"
+    path.write_text(small_pipeline_yaml("grid", n=10))
+    return path
+
+
+@pytest.fixture(scope="module")
+def serial(grid: Path) -> tuple:
+    outcome = api.run(grid, no_cache=True, executor="serial")
+    assert outcome.ok
+    return _signature(outcome)
+
+
+@pytest.mark.parametrize("executor", ["process", pytest.param("dask", marks=pytest.mark.slow)])  # LocalCluster: ~10-30 s
+def test_parallel_executors_match_serial(grid: Path, serial: tuple, executor: str):
+    if executor == "dask":
+        pytest.importorskip("distributed")
+    outcome = api.run(grid, no_cache=True, executor=executor)
+    assert outcome.ok and outcome.result["executor"] == executor
+    scenarios, prints = _signature(outcome)
+    assert prints == serial[1]
+    assert scenarios.keys() == serial[0].keys()
+    for name, value in scenarios.items():
+        assert value == pytest.approx(serial[0][name], rel=1e-10, abs=0.0), name
+    assert {n.status for n in outcome.nodes.values()} == {"executed"}
+
+
+def test_executor_from_the_pipeline_and_cache_across_executors(grid: Path, tmp_path: Path, serial: tuple):
+    pipe = tmp_path / "p.yaml"
+    pipe.write_text(small_pipeline_yaml("grid", n=10, executor="process"))
+    first = api.run(pipe, cache_dir=tmp_path / "cache")
+    assert first.result["executor"] == "process" and _signature(first)[1] == serial[1]
+    # the same nodes run by another executor are cache hits (executors are not part of fingerprints)
+    second = api.run(pipe, cache_dir=tmp_path / "cache", executor="serial")
+    assert {n.status for n in second.nodes.values()} == {"cached"}

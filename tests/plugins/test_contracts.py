@@ -1,0 +1,183 @@
+"""The plugin contract checks of :mod:`aurora_flow.testing`, run on every registered plugin.
+
+Plugins are taken from the registry at collection time, so a plugin added later (built-in or
+installed third-party) is checked automatically. System plugins whose benchmark data are
+absent skip with the reason. The second half shows the checks can fail: deliberately broken
+plugins are reported with the rule they break.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import ClassVar
+
+import numpy as np
+import pytest
+from pydantic import BaseModel
+
+from aurora_flow import testing
+from aurora_flow.contracts import ExcitationSignal, NoParams, PluginParams
+from aurora_flow.registry import default_registry
+
+_BENCHMARKS = Path(__file__).resolve().parents[2].parent / "shared" / "benchmarks"
+if "AURORA_DATA_DIR" not in os.environ and (_BENCHMARKS / "cdplayer.mat").is_file():
+    os.environ["AURORA_DATA_DIR"] = str(_BENCHMARKS)
+
+# Slow offline: the dask executor starts a LocalCluster (several seconds; exercised in
+# tests/engine too); the litellm backend retries an unreachable endpoint with backoff before
+# falling back.
+_SLOW = {("executor", "dask"), ("llm_backend", "litellm")}
+
+_PLUGINS = [info.plugin for info in default_registry().infos()]
+
+
+@pytest.fixture(autouse=True)
+def _one_blas_thread():
+    """One BLAS thread per process: the suite runs on 2 cores beside subprocesses."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover
+        yield
+        return
+    with threadpool_limits(1):
+        yield
+
+
+@testing.parametrize_with_checks([p for p in _PLUGINS if (p.kind, p.name) not in _SLOW])
+def test_registered_plugin_contract(plugin, check):
+    check(plugin)
+
+
+@pytest.mark.slow
+@testing.parametrize_with_checks([p for p in _PLUGINS if (p.kind, p.name) in _SLOW])
+def test_registered_plugin_contract_slow(plugin, check):
+    check(plugin)
+
+
+def test_every_kind_has_a_builtin_plugin():
+    kinds = {p.kind for p in _PLUGINS}
+    assert kinds == {"system", "excitation", "rom_method", "controller", "llm_backend", "executor"}
+
+
+def test_parametrize_ids_are_readable():
+    mark = testing.parametrize_with_checks([default_registry().get("excitation", "prbs")])
+    ids = [param.id for param in mark.args[1]]
+    assert "excitation:prbs-check_params_model" in ids
+    assert "excitation:prbs-check_excitation_seeds" in ids
+
+
+def test_tiny_fixtures_are_consistent():
+    system = testing.tiny_system()
+    data = testing.tiny_dataset(system)
+    rom = testing.tiny_rom(system, data, order=4)
+    assert data.train.X.shape == (system.n, 301) and data.train.U.shape == (300, system.m)
+    assert rom.Ad.shape == (4, 4) and rom.Bd.shape == (4, system.m)
+    assert np.max(np.abs(np.linalg.eigvals(rom.Ad))) < 1.0  # Galerkin of a symmetric negative A is stable
+    assert testing.check_plugin(default_registry().get("controller", "lqr")) == []
+
+
+# --------------------------------------------------------------------------- the checks can fail
+
+
+class _LoudParams(PluginParams):
+    band: float = 0.5
+
+
+class _LoudExcitation(testing.PLUGIN_BASES["excitation"]):  # ignores the amplitude and the seed
+    name: ClassVar[str] = "loud"
+    randomized: ClassVar[bool] = True
+    version: ClassVar[str] = "0.0.1"
+    Params: ClassVar[type[PluginParams]] = _LoudParams
+
+    def generate(self, params, n_inputs, n_steps, sample_time, seed, amplitude):
+        return ExcitationSignal(np.full((n_steps, n_inputs), 10.0), sample_time)
+
+
+class _LaxParams(BaseModel):  # no extra="forbid"
+    x: int = 1
+
+
+class _BadName(testing.PLUGIN_BASES["excitation"]):
+    name: ClassVar[str] = "Bad-Name"
+    version: ClassVar[str] = ""
+    Params: ClassVar[type[BaseModel]] = _LaxParams
+
+    def generate(self, params, n_inputs, n_steps, sample_time, seed, amplitude):
+        return ExcitationSignal(np.zeros((n_steps + 1, n_inputs)), sample_time)
+
+
+def test_check_plugin_reports_amplitude_and_seed_violations():
+    problems = testing.check_plugin(_LoudExcitation())
+    joined = "\n".join(problems)
+    assert "check_excitation_signal" in joined and "exceeds the amplitude" in joined
+    assert "check_excitation_seeds" in joined and "same signal" in joined
+    _LoudExcitation.randomized = False
+    try:
+        assert not any("check_excitation_seeds" in p for p in testing.check_plugin(_LoudExcitation()))
+    finally:
+        _LoudExcitation.randomized = True
+    assert not any(p.startswith("check_params_model") for p in problems)
+
+
+class _NoVersion(_LoudExcitation):
+    name: ClassVar[str] = "no_version"
+    version: ClassVar[str] = " "
+
+
+def test_check_plugin_reports_generic_violations():
+    joined = "\n".join(testing.check_plugin(_BadName()))
+    assert "lower-case identifier" in joined
+    assert "extra='forbid'" in joined
+    assert "U must have shape" in joined
+    assert "version must be a non-empty string" in "\n".join(testing.check_plugin(_NoVersion()))
+
+
+class _WrongMetaSystem(testing.PLUGIN_BASES["system"]):
+    name: ClassVar[str] = "wrong_meta"
+    version: ClassVar[str] = "0.0.1"
+    Params: ClassVar[type[PluginParams]] = NoParams
+
+    def build(self, params, data_dir=None):
+        from dataclasses import replace
+
+        system = testing.tiny_system()
+        meta = replace(system.metadata, n_states=system.n + params_shift(self))
+        param = system.parameters[0]
+        frozen = replace(param, terms=(replace(param.terms[0], operator=param.terms[0].operator * 0.0),))
+        return replace(system, metadata=meta, parameters=(frozen,))
+
+
+def params_shift(plugin) -> int:
+    return 0 if isinstance(plugin, _NegativeTauSystem) else 1
+
+
+class _NegativeTauSystem(_WrongMetaSystem):
+    name: ClassVar[str] = "negative_tau"
+
+    def build(self, params, data_dir=None):
+        from dataclasses import replace
+
+        system = super().build(params, data_dir)
+        return replace(system, metadata=replace(system.metadata, dominant_time_constant=-1.0))
+
+
+class _MissingDataSystem(_WrongMetaSystem):
+    name: ClassVar[str] = "missing_data"
+
+    def build(self, params, data_dir=None):
+        raise FileNotFoundError("cdplayer.mat not found")
+
+
+def test_system_checks_detect_inconsistent_metadata_and_inert_parameters():
+    joined = "\n".join(testing.check_plugin(_WrongMetaSystem()))
+    assert "metadata (n, m, p)" in joined
+    assert "left A, B and E unchanged" in joined
+    assert "dominant_time_constant must be finite and > 0" in "\n".join(testing.check_plugin(_NegativeTauSystem()))
+
+
+def test_missing_data_is_a_skip_not_a_violation():
+    problems = testing.check_plugin(_MissingDataSystem())
+    assert problems and all(p.startswith("skipped:") for p in problems if "system" in p)
+    with pytest.raises(testing.CheckSkipped, match="not available"):
+        testing.check_system_build(_MissingDataSystem())

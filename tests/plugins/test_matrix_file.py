@@ -1,0 +1,115 @@
+"""``matrix_file``: round trips through .npz, .mat and MatrixMarket; metadata; parameter declarations."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.io
+import scipy.sparse as sp
+from pydantic import ValidationError
+
+from aurora_flow.datasets import DataNotFoundError
+from aurora_flow.registry import default_registry
+from aurora_flow_plugins.systems._structure import time_scales
+
+
+def plugin():
+    return default_registry().get("system", "matrix_file")
+
+
+def build(data_dir=None, **params):
+    p = plugin()
+    return p.build(p.Params.model_validate(params), data_dir=str(data_dir) if data_dir else None)
+
+
+@pytest.fixture(scope="module")
+def chain():
+    """A 4-mass chain from msd_chain (sparse A) plus its stiffness operator."""
+    p = default_registry().get("system", "msd_chain")
+    system = p.build(p.Params(n_masses=4, mass=1.0, stiffness=30.0, damping=0.3, inputs=[0, 3], outputs=[1, 3]))
+    return system
+
+
+def dense(M):
+    return M.toarray() if sp.issparse(M) else np.asarray(M)
+
+
+def test_npz_round_trip_and_computed_time_scales(tmp_path, chain):
+    np.savez(tmp_path / "sys.npz", A=dense(chain.A), B=chain.B, C=chain.C)
+    system = build(path=str(tmp_path / "sys.npz"), name="chain4")
+    np.testing.assert_array_equal(dense(system.A), dense(chain.A))
+    assert system.E is None and system.D is None and system.metadata.name == "chain4"
+    assert system.metadata.dominant_time_constant == pytest.approx(chain.metadata.dominant_time_constant)
+    assert system.metadata.sample_time == chain.metadata.sample_time
+    assert system.metadata.input_limits is None
+
+
+def test_mat_round_trip_keeps_sparse_and_custom_names(tmp_path, chain):
+    E = sp.identity(chain.n, format="csc") * 2.0
+    scipy.io.savemat(tmp_path / "sys.mat", {"Amat": sp.csc_matrix(chain.A), "Bmat": chain.B, "Cmat": chain.C,
+                                            "Emat": E, "Dmat": np.zeros((2, 2))})
+    system = build(path=str(tmp_path / "sys.mat"), a="Amat", b="Bmat", c="Cmat", d="Dmat", e="Emat",
+                   dominant_time_constant=5.0, fastest_time_constant=0.01, sample_time=0.002,
+                   input_limits=[1.0, 3.0], origin="PDE")
+    assert sp.issparse(system.A) and sp.issparse(system.E)
+    assert system.metadata.descriptor and system.metadata.origin == "PDE"
+    assert (system.metadata.dominant_time_constant, system.metadata.sample_time) == (5.0, 0.002)
+    assert system.metadata.input_limits == ((-1.0, 1.0), (-3.0, 3.0))
+    np.testing.assert_array_equal(system.dense_D(), np.zeros((2, 2)))
+    # E = 2 I halves the poles: time scales of the pencil (computed when not declared)
+    computed = build(path=str(tmp_path / "sys.mat"), a="Amat", b="Bmat", c="Cmat", e="Emat")
+    assert computed.metadata.dominant_time_constant == pytest.approx(2 * chain.metadata.dominant_time_constant)
+
+
+def test_matrixmarket_directory_and_relative_path_via_data_dir(tmp_path, chain):
+    folder = tmp_path / "data" / "chain"
+    folder.mkdir(parents=True)
+    with open(folder / "chain_c60.A", "wb") as fh:  # named like the rail files (no .mtx suffix)
+        scipy.io.mmwrite(fh, sp.coo_matrix(chain.A), symmetry="general")
+    scipy.io.mmwrite(folder / "B.mtx", chain.B)
+    scipy.io.mmwrite(folder / "chain.C", sp.coo_matrix(chain.C))
+    system = build(tmp_path / "data", path="chain", format="mtx")
+    assert sp.issparse(system.A)
+    np.testing.assert_allclose(dense(system.A), dense(chain.A))
+    np.testing.assert_allclose(dense(system.B), chain.B)
+    assert system.p == 2
+
+
+def test_parameter_declaration_scales_the_named_operator(tmp_path, chain):
+    n2 = chain.n // 2
+    L = sp.lil_matrix(chain.A.shape)
+    L[n2:, :n2] = chain.A[n2:, :n2]
+    np.savez(tmp_path / "sys.npz", A=dense(chain.A), B=chain.B, C=chain.C, A_K=L.toarray())
+    system = build(path=str(tmp_path / "sys.npz"), parameters=[
+        {"name": "stiffness", "nominal": 30.0, "unit": "N/m",
+         "terms": [{"matrix": "A", "function": "linear", "variable": "A_K"}]}])
+    assert system.parameter("stiffness").nominal == 30.0
+    stiff = system.at({"stiffness": 1.5})
+    reference = chain.at({"stiffness": 1.5})
+    np.testing.assert_allclose(dense(stiff.A), dense(reference.A), atol=1e-12)
+    lam = np.linalg.eigvals(dense(stiff.A))
+    lam0 = np.linalg.eigvals(dense(system.A))
+    np.testing.assert_allclose(np.sort(np.abs(lam)), np.sort(np.abs(lam0)) * np.sqrt(1.5), rtol=1e-6)
+
+
+def test_bad_declarations_and_files_fail_clearly(tmp_path, chain):
+    np.savez(tmp_path / "sys.npz", A=dense(chain.A), B=chain.B, C=chain.C)
+    with pytest.raises(KeyError, match="no matrix 'A_K'"):
+        build(path=str(tmp_path / "sys.npz"),
+              parameters=[{"name": "k", "terms": [{"matrix": "A", "function": "linear", "variable": "A_K"}]}])
+    with pytest.raises(ValueError, match="inconsistent shapes"):
+        np.savez(tmp_path / "bad.npz", A=dense(chain.A), B=chain.B[:3], C=chain.C)
+        build(path=str(tmp_path / "bad.npz"))
+    with pytest.raises(ValidationError):
+        plugin().Params.model_validate({"path": "x.npz", "parameters": [{"name": "k", "terms": [
+            {"matrix": "A", "function": "cubic", "variable": "A"}]}]})
+    with pytest.raises(DataNotFoundError, match="nope.mat"):
+        plugin().preflight(plugin().Params(path="nope.mat"), str(tmp_path))
+
+
+def test_time_scales_helper_agrees_with_analytic_first_order_system():
+    A = np.diag([-1.0, -10.0, -1000.0])
+    B = np.ones((3, 1))
+    C = np.array([[1.0, 1.0, 1e-9]])  # the −1000 pole is invisible in the output
+    tau_dom, tau_fast = time_scales(A, B, C)
+    assert tau_dom == pytest.approx(1.0) and tau_fast == pytest.approx(0.1)
