@@ -304,15 +304,6 @@ def test_right_name_wrong_content_is_refused(isolated, benchmark_dir, tmp_path):
     assert datasets.load_matrices("cdplayer", fake)["A"].shape == (120, 120)
 
 
-def _framework_runs_preflight() -> bool:
-    import inspect
-
-    from aurora_flow import api
-    from aurora_flow.stages import central
-
-    return "preflight" in inspect.getsource(central) + inspect.getsource(api)
-
-
 @pytest.mark.parametrize("command", ["validate", "run"])
 def test_cli_missing_data_exits_cleanly(tmp_path, command):
     env = dict(os.environ)
@@ -326,8 +317,6 @@ def test_cli_missing_data_exits_cleanly(tmp_path, command):
     proc = subprocess.run([str(Path(sys.executable).parent / "aurora"), *args],
                           env=env, capture_output=True, text=True, timeout=120)
     assert "Traceback" not in proc.stderr
-    if not _framework_runs_preflight():
-        pytest.xfail("the framework does not call SystemPlugin.preflight yet (see datasets/slicot docs)")
     assert proc.returncode == 2, proc.stderr
     assert "cdplayer.mat" in proc.stderr and "AURORA_DATA_DIR" in proc.stderr and "github.com" in proc.stderr
     assert not out.exists()
