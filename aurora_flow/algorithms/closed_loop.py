@@ -1,8 +1,10 @@
 """Discrete closed-loop simulation of a controller on a full-order model.
 
 At step k: y_k = C x_k + v_k (seeded measurement noise v), u_k = π(y_k, y_ref,k[, x_k]),
-u_k clipped to the actuator limits, x_{k+1} = Φ(x_k, u_k + disturbance) by the stepper
-(exact ZOH or an implicit scheme, :mod:`aurora_flow.algorithms.simulation`). D = 0 is
+u_k clipped to the actuator limits, x_{k+1} = Φ(x_k, [u_k; w_k]) by the stepper (exact ZOH
+or an implicit scheme, :mod:`aurora_flow.algorithms.simulation`). The additive disturbance
+channel E ẋ = A x + B u + G w is the stepper's trailing q input columns: build it on
+[B, G] and pass w (K×q) as ``disturbance``; without one the stepper's inputs are u alone. D = 0 is
 assumed for the measured output (no algebraic loop). A state whose norm exceeds
 ``divergence_limit`` (or is not finite) stops the run and marks it unstable.
 Cost: one stepper step plus the policy per sample.
@@ -42,15 +44,19 @@ def run_closed_loop(
     u_min: np.ndarray | None = None,
     u_max: np.ndarray | None = None,
     noise: np.ndarray | None = None,
+    disturbance: np.ndarray | None = None,
     oracle_state: bool = False,
     divergence_limit: float = 1e12,
     on_step: Observer | None = None,
 ) -> ClosedLoopResult:
     """Simulate K = len(Y_ref) steps; see the module docstring for the loop."""
     K, p = Y_ref.shape
+    q = 0 if disturbance is None else disturbance.shape[1]
+    if disturbance is not None and disturbance.shape[0] < K:
+        raise ValueError(f"disturbance has {disturbance.shape[0]} samples, need {K}")
     x = np.zeros(stepper.n) if x0 is None else np.asarray(x0, dtype=float).copy()
     Y = np.full((K, p), np.nan)
-    U = np.full((K, stepper.m), np.nan)
+    U = np.full((K, stepper.m - q), np.nan)
     stepper.reset()
     y0 = np.asarray(C @ x).ravel()
     policy.reset(y0, x if oracle_state else None)
@@ -65,7 +71,7 @@ def run_closed_loop(
         Y[k], U[k] = y_true, u
         if on_step is not None:
             on_step(k, x, y_meas, u, Y_ref[k])
-        x = stepper.step(x, u)
+        x = stepper.step(x, u if disturbance is None else np.concatenate([u, disturbance[k]]))
         if not np.all(np.isfinite(x)) or np.linalg.norm(x) > divergence_limit:
             stable = False
             break
