@@ -349,6 +349,33 @@ class LinearROM:
         return LTIModel.from_matrices(self.Ar, self.Br, self.Cr, self.Dr, self.Er)
 
 
+class NonlinearROM(ABC):
+    """A nonlinear reduced-order model r_{k+1} = F(r_k, u_k), y ≈ h_r(r_k, u_k).
+
+    The interface the nonlinear methods implement (SINDy with a polynomial library of degree
+    ≥ 2, POD-DEIM for the robots): a one-step map, an output map and the linearization that
+    the linear Control Agent and the verification checks use. ``basis`` Φ / ``left_basis`` Ψ
+    relate r to the full state as for :class:`LinearROM`.
+    """
+
+    method: str
+    basis: np.ndarray | None
+    left_basis: np.ndarray | None
+    sample_time: float
+
+    @abstractmethod
+    def step(self, r: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """r_{k+1} from r_k (r,) and the held input u_k (m,)."""
+
+    @abstractmethod
+    def output(self, r: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """ŷ_k (p,) from r_k and u_k."""
+
+    @abstractmethod
+    def linearize(self, r0: np.ndarray, u0: np.ndarray) -> LinearROM:
+        """The LinearROM of the Jacobians of F and h_r at (r0, u0)."""
+
+
 # --------------------------------------------------------------------------- controllers
 
 
