@@ -5,6 +5,8 @@ Two passes, both reporting every problem with file, line, column and field path:
 1. the YAML is parsed safely (:mod:`aurora_flow.yamlsource`) and validated against the spec;
 2. each ``plugin:`` is looked up in the registry (unknown names list the registered ones with
    a did-you-mean) and its ``params:`` are validated against that plugin's own ``Params``.
+   A name declared in ``code.tasks`` (a plugin the Code Agent will write) is accepted; its
+   params can only be validated once the module exists, by the consuming stage.
 
 Nothing is written and no numerics run here.
 """
@@ -82,8 +84,39 @@ def parse_pipeline(text: str, filename: str = "<string>", registry: Registry | N
     try:
         spec = PipelineSpec.model_validate(data)
     except ValidationError as exc:
-        raise SpecError(issues_from_validation(exc, PipelineSpec, source)) from None
+        issues = issues_from_validation(exc, PipelineSpec, source)
+        raise SpecError(issues + _raw_plugin_issues(data, source, registry or default_registry(), issues)) from None
     return resolve(spec, source, registry)
+
+
+def _raw_plugin_issues(data: dict[str, Any], source: SourceMap, registry: Registry,
+                       known: list[SpecIssue]) -> list[SpecIssue]:
+    """Plugin-level problems of a pipeline whose spec pass failed, so one run reports them all.
+
+    Slots whose raw form is well-formed (a mapping with a string ``plugin``) are checked like
+    :func:`resolve` does; slots the spec pass already complained about are left out.
+    """
+    issues: list[SpecIssue] = []
+    reported = {i.path for i in known}
+    for slot, kind in PLUGIN_SLOTS:
+        raw: Any = data
+        for part in slot:
+            raw = raw.get(part) if isinstance(raw, dict) else None
+        if not isinstance(raw, dict) or not isinstance(raw.get("plugin"), str) or raw["plugin"] == AUTO:
+            continue
+        if any(path.startswith(dotted(slot)) for path in reported):
+            continue
+        try:
+            plugin = registry.get(kind, raw["plugin"])
+        except UnknownPluginError as exc:
+            line, col = source.locate(slot + ("plugin",))
+            issues.append(SpecIssue(source.filename, line, col, dotted(slot + ("plugin",)), str(exc)))
+            continue
+        try:
+            plugin.Params.model_validate(raw.get("params") or {})
+        except ValidationError as exc:
+            issues.extend(issues_from_validation(exc, plugin.Params, source, prefix=slot + ("params",)))
+    return issues
 
 
 def from_spec(spec: PipelineSpec, registry: Registry | None = None, name: str = "<python>") -> Pipeline:
@@ -105,6 +138,8 @@ def resolve(spec: PipelineSpec, source: SourceMap, registry: Registry | None = N
                 issues.append(SpecIssue(source.filename, line, col, dotted(slot + ("plugin",)),
                                         f"'auto' is not supported for {kind}; name a plugin"))
             continue
+        if ref.plugin in generated_names(spec, kind):
+            continue  # written by the Code Agent: its Params are validated in the stage, after the judge
         try:
             plugin = registry.get(kind, ref.plugin)
         except UnknownPluginError as exc:
@@ -115,9 +150,48 @@ def resolve(spec: PipelineSpec, source: SourceMap, registry: Registry | None = N
             params[slot] = plugin.Params.model_validate(ref.params)
         except ValidationError as exc:
             issues.extend(issues_from_validation(exc, plugin.Params, source, prefix=slot + ("params",)))
+    issues += _resolve_code_tasks(spec, source, registry, params)
     if issues:
         raise SpecError(issues)
     return Pipeline(spec, source, params)
+
+
+def generated_names(spec: PipelineSpec, kind: str) -> set[str]:
+    """Names of the ``kind`` plugins the pipeline's ``code.tasks`` generate."""
+    return {t.name for t in spec.code.tasks if t.kind == kind}
+
+
+def _resolve_code_tasks(spec: PipelineSpec, source: SourceMap, registry: Registry,
+                        params: dict[Path, PluginParams]) -> list[SpecIssue]:
+    """Each code task: a new name for its kind, and an LLM backend that writes code (params validated)."""
+    issues: list[SpecIssue] = []
+
+    def issue(path: Path, message: str) -> None:
+        line, col = source.locate(path)
+        issues.append(SpecIssue(source.filename, line, col, dotted(path), message))
+
+    for i, task in enumerate(spec.code.tasks):
+        where: Path = ("code", "tasks", i)
+        if task.name in registry.names(task.kind):
+            issue(where + ("name",), f"{task.kind} plugin {task.name!r} is already registered "
+                                     f"({registry.info(task.kind, task.name).module}); give the generated one a new name")
+        ref, ref_path = (task.llm, where + ("llm",)) if task.llm is not None else (spec.llm, ("llm",))
+        try:
+            backend = registry.get("llm_backend", ref.plugin)
+        except UnknownPluginError as exc:
+            issue(ref_path + ("plugin",), str(exc))
+            continue
+        if not getattr(backend, "writes_code", False):
+            writers = [n for n in registry.names("llm_backend") if getattr(registry.get("llm_backend", n), "writes_code", False)]
+            issue(ref_path + ("plugin",), f"code task {task.name!r}: llm backend {ref.plugin!r} cannot write code "
+                                          f"(use one of: {', '.join(writers) or 'none registered'})")
+            continue
+        if task.llm is not None:
+            try:
+                params[where + ("llm",)] = backend.Params.model_validate(ref.params)
+            except ValidationError as exc:
+                issues.extend(issues_from_validation(exc, backend.Params, source, prefix=ref_path + ("params",)))
+    return issues
 
 
 def with_choice(pipeline: Pipeline, slot: Path, plugin_name: str, registry: Registry | None = None) -> Pipeline:

@@ -148,3 +148,20 @@ def test_nested_positions_in_lists(tmp_path: Path):
     line = next(i for i, row in enumerate(text.splitlines(), 1) if "seed: x" in row)
     assert (issue.path, issue.line) == ("evaluation.scenarios[2].seed", line)
     assert issue.column == text.splitlines()[line - 1].index("x,") + 1
+
+
+def test_spec_and_plugin_problems_are_reported_together():
+    from aurora_flow.pipeline import parse_pipeline
+    from aurora_flow.spec import SpecError
+
+    text = (
+        "system: {plugin: heat2d, params: {n: 20}}\n"
+        "rom: {plugin: pod_galerkin, params: {order: -1}}\n"
+        "control: {plugin: lqr}\n"
+        "evaluation: {duraton: 3}\n"
+    )
+    with pytest.raises(SpecError) as info:
+        parse_pipeline(text, "p.yaml")
+    messages = [str(i) for i in info.value.issues]
+    assert any(m.startswith("p.yaml:4:14: evaluation.duraton: unknown key") for m in messages), messages
+    assert any(m.startswith("p.yaml:2:45: rom.params.order: must be ≥ 1") for m in messages), messages
