@@ -24,7 +24,10 @@ from aurora_flow.spec import PipelineSpec
 from aurora_flow.stages.central import Assembly, assemble
 
 RUN_JSON = "run.json"
+LLM_TRANSCRIPT = "llm-transcript.jsonl"  # Code nodes' LLM exchanges (replay backend input)
+GENERATED_STORE = "generated"  # validated generated modules, <cache dir>/generated/<sha256>.py
 TRACKING_PNG = "tracking.png"
+SUPERVISION_PNG = "supervision.png"
 
 
 def validate(source: str | Path | PipelineSpec, registry: Registry | None = None) -> Pipeline:
@@ -35,16 +38,21 @@ def validate(source: str | Path | PipelineSpec, registry: Registry | None = None
     """
     registry = registry or default_registry()
     pipeline = from_spec(source, registry) if isinstance(source, PipelineSpec) else load_pipeline(source, registry)
-    system = registry.get("system", pipeline.spec.system.plugin)
-    system.preflight(pipeline.params[("system",)], data_dir=pipeline.data_dir())
+    if ("system",) in pipeline.params:  # a generated system (code.tasks) has nothing to preflight yet
+        system = registry.get("system", pipeline.spec.system.plugin)
+        system.preflight(pipeline.params[("system",)], data_dir=pipeline.data_dir())
     return pipeline
 
 
-def _cache(pipeline: Pipeline, cache_dir: str | Path | None, no_cache: bool) -> ResultCache | None:
+def _cache_directory(pipeline: Pipeline, cache_dir: str | Path | None, no_cache: bool) -> Path | None:
     if no_cache or not pipeline.spec.cache.enabled:
         return None
-    directory = cache_dir or pipeline.spec.cache.dir or default_cache_dir()
-    return ResultCache(directory)
+    return Path(cache_dir or pipeline.spec.cache.dir or default_cache_dir())
+
+
+def _cache(pipeline: Pipeline, cache_dir: str | Path | None, no_cache: bool) -> ResultCache | None:
+    directory = _cache_directory(pipeline, cache_dir, no_cache)
+    return None if directory is None else ResultCache(directory)
 
 
 def plan(source: str | Path | PipelineSpec, *, cache_dir: str | Path | None = None,
@@ -85,7 +93,10 @@ def run(
     """Run a pipeline; write ``run.json`` (and ``tracking.png``) into ``out`` if given."""
     registry = registry or default_registry()
     pipeline = validate(source, registry)
-    assembly = assemble(pipeline, registry)
+    directory = _cache_directory(pipeline, cache_dir, no_cache)
+    transcript = str(Path(out).resolve() / LLM_TRANSCRIPT) if out is not None and pipeline.spec.code.tasks else None
+    assembly = assemble(pipeline, registry, llm_cache_dir=str(directory) if directory else None,
+                        transcript=transcript)
     rerun = list(rerun)
     from aurora_flow.graph import affected
 
@@ -96,6 +107,13 @@ def run(
         pipeline.params[("executor",)] if executor_name == pipeline.spec.executor.plugin else executor_plugin.Params()
     )
     cache = _cache(pipeline, cache_dir, no_cache)
+    attach_supervision_cache(assembly.graph, directory)
+    if pipeline.spec.code.tasks:  # where consuming stages put the validated generated modules
+        import tempfile
+
+        from aurora_flow.generated import add_store
+
+        add_store(directory / GENERATED_STORE if directory else tempfile.mkdtemp(prefix="aurora-generated-"))
     start = time.perf_counter()
     try:
         nodes = run_graph(assembly.graph, cache=cache, pipeline_name=pipeline.spec.name, executor=executor_plugin,
@@ -114,6 +132,11 @@ def run(
                 from aurora_flow.plots import plot_tracking
 
                 plot_tracking(scenarios, out / TRACKING_PNG, title=pipeline.spec.name)
+            supervised = [sc for sc in scenarios if getattr(sc, "series", None)]
+            if supervised:
+                from aurora_flow.plots import plot_supervision
+
+                plot_supervision(supervised, out / SUPERVISION_PNG, title=f"{pipeline.spec.name}: supervision")
     return RunOutcome(result, nodes, assembly)
 
 
@@ -154,7 +177,31 @@ def run_record(assembly: Assembly, nodes: dict[str, NodeResult], seconds: float,
     finite = [s for s in scores if isinstance(s, float)]
     mean = sum(finite) / len(finite) if finite and len(finite) == len(scores) else ("inf" if scores else None)
     record["evaluation"] = {"scenarios": scenarios, "j_track_mean": mean}
+    if spec.supervision.mode != "none":
+        record["supervision"] = {"mode": spec.supervision.mode, "settings": spec.supervision.model_dump(mode="json"),
+                                 "scenarios": {s["name"]: s.get("supervision") for s in scenarios}}
+    if spec.code.tasks:
+        record["code"] = code_record(nodes)
     return _finite(record)
+
+
+def code_record(nodes: dict[str, NodeResult]) -> dict[str, Any]:
+    """run.json ``code``: per Code node its status and every iteration (the paper's cost table), and totals."""
+    tasks = []
+    for n in nodes.values():
+        if n.stage != "code":
+            continue
+        entry: dict[str, Any] = {"node": n.id, "node_status": n.status}  # executed | cached | failed | skipped
+        if n.output is not None:
+            entry |= {k: v for k, v in n.output.report.items() if k != "calls"}  # status: validated
+        else:
+            entry |= {"status": "failed", "error": n.error, "failed_checks": n.checks}
+        tasks.append(entry)
+    keys = ("calls", "cache_hits", "prompt_tokens", "completion_tokens", "total_tokens")
+    totals = {k: sum(t.get("totals", {}).get(k, 0) for t in tasks) for k in keys}
+    totals["iterations"] = sum(len(t.get("iterations", [])) for t in tasks)
+    totals["seconds"] = round(sum(t.get("seconds", 0.0) for t in tasks), 4)
+    return {"tasks": tasks, "totals": totals}
 
 
 def plugin_table(registry: Registry | None = None) -> list[dict[str, str]]:
@@ -180,3 +227,153 @@ def cache_info(cache_dir: str | Path | None = None) -> dict[str, Any]:
 def cache_clear(cache_dir: str | Path | None = None) -> int:
     with ResultCache(cache_dir or default_cache_dir()) as cache:
         return cache.clear()
+
+
+# --------------------------------------------------------------------------- supervision (issue 6)
+
+
+def attach_supervision_cache(graph: Any, directory: Path | None) -> None:
+    """Tell supervised evaluation nodes where the pipeline cache is (runtime config, not
+    fingerprinted): their responses re-run subgraphs with it."""
+    from dataclasses import replace
+
+    if directory is None:
+        return
+    for node_id in graph:
+        node = graph.nodes[node_id]["node"]
+        if node.stage == "evaluation" and "supervision" in node.config:
+            graph.nodes[node_id]["node"] = replace(node, runtime={**node.runtime, "supervision_cache_dir": str(directory)})
+
+
+FAULT_CATEGORIES = ("C1", "C2", "C3", "mixed")
+
+
+def faults(
+    source: str | Path | PipelineSpec,
+    *,
+    categories: Iterable[str] = FAULT_CATEGORIES,
+    seeds: int = 5,
+    magnitudes: int = 2,
+    thresholds: dict[str, Any] | None = None,
+    options: dict[str, Any] | None = None,
+    cache_dir: str | Path | None = None,
+    no_cache: bool = False,
+    executor: str | None = None,
+    progress: ProgressHook | None = None,
+    registry: Registry | None = None,
+) -> dict[str, Any]:
+    """The routing experiment: every (category, seed, magnitude) trial is an evaluation node with
+    a ``fault`` config, supervised in ``aurora`` mode, run in parallel by the executor.
+
+    ``thresholds`` override the pipeline's SupervisorThresholds (threshold sweep); ``options``
+    are extra fault keys (``post_windows``, ``ramp_every``, ``settle_windows``, ``parameter``…).
+    Returns ``{pipeline, trials[], accuracy{C1, C2, C3, overall[, mixed]}, recovery, dwell}``.
+    """
+    from aurora_flow.graph import Node
+    from aurora_flow.stages.central import SUPERVISION_MODULE
+
+    registry = registry or default_registry()
+    pipeline = validate(source, registry)
+    sup = pipeline.spec.supervision.model_copy(update={"mode": "aurora",
+                                                       "thresholds": {**pipeline.spec.supervision.thresholds,
+                                                                      **(thresholds or {})}})
+    spec = pipeline.spec.model_copy(update={"supervision": sup})
+    pipeline = from_spec(spec, registry, name=pipeline.filename)
+    assembly = assemble(pipeline, registry)
+    graph = assembly.graph
+    template = next(n for n in graph if graph.nodes[n]["node"].stage == "evaluation")
+    base_cfg = dict(graph.nodes[template]["node"].config)
+    inputs = {graph.edges[u, template]["input"]: u for u in graph.predecessors(template)}
+    for node_id in [n for n in graph if graph.nodes[n]["node"].stage == "evaluation"]:
+        graph.remove_node(node_id)
+    from aurora_flow.graph import add_node
+
+    cats = list(categories)
+    for cat in cats:
+        if cat not in FAULT_CATEGORIES:
+            raise KeyError(f"unknown fault category {cat!r} (expected one of {', '.join(FAULT_CATEGORIES)})")
+        for seed in range(seeds):
+            for mag in range(1, magnitudes + 1):
+                nid = f"fault[{cat}:seed{seed}:mag{mag}]"
+                fault = {"category": cat, "seed": seed, "magnitude": mag, **(options or {})}
+                cfg = base_cfg | {"scenario": {"name": nid, "perturbation": {}, "reference": None, "seed": seed,
+                                               "disturbance": None}, "fault": fault}
+                add_node(graph, Node(nid, "evaluation", "", "", SUPERVISION_MODULE, cfg), inputs)
+    directory = _cache_directory(pipeline, cache_dir, no_cache)
+    attach_supervision_cache(graph, directory)
+    executor_name = executor or pipeline.spec.executor.plugin
+    executor_plugin = registry.get("executor", executor_name)
+    executor_params = (pipeline.params[("executor",)] if executor_name == pipeline.spec.executor.plugin
+                       else executor_plugin.Params())
+    cache = _cache(pipeline, cache_dir, no_cache)
+    start = time.perf_counter()
+    try:
+        nodes = run_graph(graph, cache=cache, pipeline_name=f"{pipeline.spec.name}/faults", executor=executor_plugin,
+                          executor_params=executor_params, progress=progress)
+    finally:
+        if cache is not None:
+            cache.close()
+    return _finite(fault_summary(pipeline.spec.name, nodes, time.perf_counter() - start, sup.thresholds))
+
+
+def fault_summary(name: str, nodes: dict[str, NodeResult], seconds: float, thresholds: dict[str, Any]) -> dict[str, Any]:
+    """Trials, accuracy per category and overall (fractions), recovery and dwell statistics."""
+    trials, failed = [], []
+    for n in nodes.values():
+        if not n.id.startswith("fault["):
+            continue
+        if n.output is None:
+            failed.append({"id": n.id, "error": (n.error or "").splitlines()[0] if n.error else n.status})
+            continue
+        rep = n.output.report
+        f = rep["fault"]
+        deployed = [s for e in rep["supervision"]["events"] for s in e["switch"] if s.get("kind") == "deployed"]
+        trials.append({"id": n.id, "category": f["category"], "seed": f["seed"], "magnitude": f["magnitude"],
+                       "truth": f["truth"], "predicted": f["predicted"], "correct": f["truth"] == f["predicted"],
+                       "detected_after_windows": f["detected_after_windows"], "sequence": f["decisive_sequence"],
+                       "recovered": f["recovered"], "recovery_windows": f["recovery_windows"],
+                       "j_track": rep["j_track"], "status": n.status,
+                       "dwell": [s["dwell"] for s in deployed if s.get("dwell")]})
+    accuracy: dict[str, Any] = {}
+    for cat in ("C1", "C2", "C3", "mixed"):
+        sel = [t for t in trials if t["category"] == cat]
+        if sel:
+            accuracy[cat] = sum(t["correct"] for t in sel) / len(sel)
+    single = [t for t in trials if t["category"] != "mixed"]
+    accuracy["overall"] = sum(t["correct"] for t in single) / len(single) if single else None
+    routed = [t for t in trials if t["correct"]]
+    rec = [t for t in routed if t["recovered"]]
+    dwell = [d for t in trials for d in t["dwell"]]
+    mixed = [t for t in trials if t["category"] == "mixed"]
+    return {
+        "pipeline": name,
+        "seconds": round(seconds, 3),
+        "thresholds": thresholds,
+        "trials": trials,
+        "failed": failed,
+        "accuracy": accuracy,
+        "recovery": {"routed": len(routed), "recovered": len(rec),
+                     "median_windows": float(sorted(t["recovery_windows"] for t in rec)[len(rec) // 2]) if rec else None},
+        "mixed": {"trials": len(mixed), "primary_C1": sum(t["predicted"] == "C1" for t in mixed),
+                  "then_C2": sum(t["predicted"] == "C1" and "C2" in t["sequence"][1:] for t in mixed)} if mixed else None,
+        "dwell": {"switches": len(dwell),
+                  "lambda_bar": _median([d["lambda_bar"] for d in dwell]), "mu": _median([d["mu"] for d in dwell]),
+                  "tau_d": _median([d["tau_d"] for d in dwell]), "steps": _median([d["steps"] for d in dwell])},
+    }
+
+
+def _median(values: list[float]) -> float | None:
+    vals = sorted(v for v in values if isinstance(v, (int, float)) and math.isfinite(v))
+    return float(vals[len(vals) // 2]) if vals else None
+
+
+def threshold_sweep(source: str | Path | PipelineSpec, *, rho_hi: Iterable[float] = (0.10, 0.15, 0.20),
+                    theta_thr_deg: Iterable[float] = (10.0, 15.0, 20.0), categories: Iterable[str] = ("C1", "C2"),
+                    **kwargs: Any) -> list[dict[str, Any]]:
+    """Routing accuracy when one threshold moves (the other at its default), paper Sec. 5."""
+    rows = []
+    for key, values in (("rho_hi", rho_hi), ("theta_thr_deg", theta_thr_deg)):
+        for v in values:
+            res = faults(source, categories=list(categories), thresholds={key: v}, **kwargs)
+            rows.append({"parameter": key, "value": v, "accuracy": res["accuracy"]})
+    return rows

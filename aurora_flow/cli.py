@@ -72,6 +72,21 @@ def _parser() -> argparse.ArgumentParser:
     _llm_arguments(p, default_backend="litellm")
     p.add_argument("--max-iterations", type=int, default=4)
     p.add_argument("--no-revision", action="store_true", help="ablation C: no judge-revision loop")
+    p.add_argument("--single-agent", action="store_true",
+                   help="ablation A: one monolithic call writes and self-checks the module (judged once, no revision)")
+
+    p = sub.add_parser("faults", help="fault-injection routing experiment (supervision, paper Sec. 5)")
+    p.add_argument("file")
+    p.add_argument("--category", default="all", choices=["C1", "C2", "C3", "mixed", "all"])
+    p.add_argument("--seeds", type=int, default=5)
+    p.add_argument("--magnitudes", type=int, default=2)
+    p.add_argument("--sweep", action="store_true", help="threshold sweep ρ_hi ∈ {0.10, 0.15, 0.20}, θ_thr ∈ {10, 15, 20}°")
+    p.add_argument("--option", action="append", default=[], metavar="KEY=JSON",
+                   help="fault option (post_windows, settle_windows, ramp_every, ramp_windows, parameter)")
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--cache-dir")
+    p.add_argument("--no-cache", action="store_true")
+    p.add_argument("--executor", help="serial | process | dask (or any executor plugin)")
 
     p = sub.add_parser("cache", help="inspect or clear the result cache")
     p.add_argument("action", choices=["info", "clear"])
@@ -307,7 +322,7 @@ def _codegen(args: argparse.Namespace) -> int:
     task = CodeTask(kind=args.kind, name=args.name, requirement=args.requirement)
     try:
         result = run_code_agent(task, client, max_iterations=args.max_iterations, judge_revision=not args.no_revision,
-                                store_dir=args.out)
+                                single_agent=args.single_agent, store_dir=args.out)
     finally:
         client.close()
     out = Path(args.out)
@@ -322,6 +337,46 @@ def _codegen(args: argparse.Namespace) -> int:
     return EXIT_OK if result.ok else EXIT_FAILED
 
 
+def _faults(args: argparse.Namespace) -> int:
+    from aurora_flow import api
+
+    options: dict[str, Any] = {}
+    for item in args.option:
+        key, _, raw = item.partition("=")
+        try:
+            options[key] = json.loads(raw)
+        except json.JSONDecodeError:
+            options[key] = raw
+    cats = list(api.FAULT_CATEGORIES) if args.category == "all" else [args.category]
+    kw = dict(seeds=args.seeds, magnitudes=args.magnitudes, options=options, cache_dir=args.cache_dir,
+              no_cache=args.no_cache, executor=args.executor)
+    with _progress(quiet=args.quiet) as hook:
+        result = api.faults(args.file, categories=cats, progress=hook, **kw)
+        if args.sweep:
+            result["sweep"] = api.threshold_sweep(args.file, categories=[c for c in cats if c in ("C1", "C2")] or cats,
+                                                  **kw)
+    if args.json:
+        _print_json(result)
+        return EXIT_OK
+    for t in result["trials"]:
+        mark = "ok " if t["correct"] else "MISS"
+        rec = f"recovered after {t['recovery_windows']} windows" if t["recovered"] else "not recovered"
+        print(f"{mark} {t['id']:<28} truth {t['truth']:<4} predicted {t['predicted']:<13} {rec}")
+    for f in result["failed"]:
+        print(f"FAILED {f['id']}: {f['error']}")
+    acc = result["accuracy"]
+    print("accuracy: " + "  ".join(f"{k} {100 * v:.0f} %" for k, v in acc.items() if v is not None))
+    r = result["recovery"]
+    print(f"recovery: {r['recovered']}/{r['routed']} correctly routed trials (median {r['median_windows']} windows)")
+    d = result["dwell"]
+    if d["switches"]:
+        print(f"dwell: λ̄ {d['lambda_bar']:.4g}  μ {d['mu']:.4g}  τ_d {d['tau_d']:.4g}  ({d['steps']} steps), "
+              f"{d['switches']} switches")
+    for row in result.get("sweep", []):
+        print(f"sweep {row['parameter']} = {row['value']}: overall {row['accuracy'].get('overall')}")
+    return EXIT_OK
+
+
 _COMMANDS = {
     "validate": _validate,
     "schema": _schema,
@@ -329,6 +384,7 @@ _COMMANDS = {
     "plan": _plan,
     "run": _run,
     "cache": _cache,
+    "faults": _faults,
     "design": _design,
     "codegen": _codegen,
 }

@@ -13,9 +13,16 @@
   judged bytes are ever imported). :class:`CodeAgentResult` records every iteration — calls,
   tokens, seconds, failed checks — the input of the paper's cost table.
 
-Ablation switch (paper Table "Ablation C"): ``judge_revision=False`` generates once; the
-judge's verdict is recorded but nothing is revised. (Ablation A, a single monolithic agent,
-is the Central Agent's ``single_agent`` switch in :mod:`aurora_flow.design`.)
+Ablation switches (paper Table "Ablation"):
+
+- C, ``judge_revision=False``: the staged generation runs once; the judge's verdict is
+  recorded but nothing is revised;
+- A, ``single_agent=True``: the sub-modules collapse into one monolithic call — a single user
+  message carries the contract, the requirement and the judge's criteria, and asks the LLM to
+  write *and* self-check the module in one reply (phase ``single_agent``); no judge feedback,
+  no revision. The judge still runs once afterwards as the acceptance test: it is the trust
+  boundary (an unjudged module never leaves the sandbox), and its verdict is the ablation's
+  score. (The Central Agent's own single-agent switch is in :mod:`aurora_flow.design`.)
 """
 
 from __future__ import annotations
@@ -97,6 +104,7 @@ class CodeAgentResult:
     checks: list[contracts.Check] = field(default_factory=list)
     seconds: float = 0.0
     judge_revision: bool = True
+    single_agent: bool = False
 
     @property
     def ok(self) -> bool:
@@ -105,6 +113,7 @@ class CodeAgentResult:
     def to_dict(self) -> dict[str, Any]:
         return {"task": self.task.model_dump(), "status": self.status, "sha256": self.sha256,
                 "module_path": self.module_path, "judge_revision": self.judge_revision,
+                "single_agent": self.single_agent,
                 "iterations": [i.to_dict() for i in self.iterations], "totals": totals(self.calls),
                 "calls": [c.to_dict() for c in self.calls], "checks": [c.to_dict() for c in self.checks],
                 "seconds": round(self.seconds, 4)}
@@ -151,9 +160,23 @@ def extract_code(reply: str) -> str:
 # --------------------------------------------------------------------------- loop
 
 
+_SELF_CHECK = ("Work as a single agent: plan the module, write it, and check it yourself before replying — "
+               "it must import, satisfy the contract, run on a small fixture with the shapes the contract "
+               "promises and finite values, be stable (Re λ < 0, or ρ(A_d) < 1 for a discrete model), and pass "
+               "the stage's physics checks. You get no feedback and no second attempt; reply once, with the "
+               "final module.")
+
+
+def single_agent_messages(task: CodeTask) -> list[dict[str, str]]:
+    """Ablation A: contract, requirement and the judge's criteria in one monolithic request."""
+    return [{"role": "user", "content": f"{contract_prompt(task.kind)}\n\nWrite the {task.kind} plugin named "
+                                        f"{task.name!r}.\n{task.requirement}\n\n{_SELF_CHECK}"}]
+
+
 def run_code_agent(task: CodeTask, client: LLMClient, *, max_iterations: int = 4, judge_revision: bool = True,
-                   limits: Limits = Limits(), store_dir: str | Path | None = None) -> CodeAgentResult:
-    """Generate → judge → revise → summary for ``task`` (see module docstring)."""
+                   single_agent: bool = False, limits: Limits = Limits(),
+                   store_dir: str | Path | None = None) -> CodeAgentResult:
+    """Generate → judge → revise → summary for ``task`` (see module docstring; ablations A and C)."""
     if task.kind not in KINDS:
         raise ValueError(f"unknown plugin kind {task.kind!r} (kinds: {', '.join(KINDS)})")
     if hasattr(client.backend, "reset"):
@@ -163,10 +186,13 @@ def run_code_agent(task: CodeTask, client: LLMClient, *, max_iterations: int = 4
         {"role": "system", "content": contract_prompt(task.kind)},
         {"role": "user", "content": f"Write the {task.kind} plugin named {task.name!r}.\n{task.requirement}"},
     ]
-    result = CodeAgentResult(task, "failed", judge_revision=judge_revision)
-    rounds = max_iterations if judge_revision else 1
+    if single_agent:
+        messages = single_agent_messages(task)
+    result = CodeAgentResult(task, "failed", judge_revision=judge_revision and not single_agent,
+                             single_agent=single_agent)
+    rounds = max_iterations if judge_revision and not single_agent else 1
     for index in range(rounds):
-        phase = "generate" if index == 0 else "revise"
+        phase = "single_agent" if single_agent else ("generate" if index == 0 else "revise")
         n_before = len(client.records)
         t0 = time.perf_counter()
         try:

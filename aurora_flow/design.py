@@ -70,7 +70,24 @@ def _system_facts(registry: Registry, name: str, data_dir: str | None) -> tuple[
     meta = system.metadata.to_dict()
     names = [p.name for p in system.parameters]
     meta["parameters"] = names
+    meta["dc_gain_sigma_min"], meta["dc_gain_sigma_max"] = _dc_gain_sigmas(system)
     return meta, names, ""
+
+
+def _dc_gain_sigmas(system: Any) -> tuple[float | None, float | None]:
+    """(σ_min, σ_max) of G(0) = D − C A⁻¹ B (one sparse LU solve, m right-hand sides); None if A is singular."""
+    import numpy as np
+
+    from aurora_flow.algorithms.frequency import frequency_response
+
+    try:
+        G0 = frequency_response(system.A, system.B, system.C, system.D, system.E, np.array([0.0]))[0]
+        sigma = np.linalg.svd(np.atleast_2d(G0), compute_uv=False)
+    except Exception:  # noqa: BLE001 - a singular A (integrator) has no finite DC gain
+        return None, None
+    if not sigma.size or not np.all(np.isfinite(sigma)):
+        return None, None
+    return float(sigma.min()), float(sigma.max())
 
 
 def _context(registry: Registry) -> dict[str, Any]:
@@ -192,6 +209,8 @@ def design(description: str, *, system: str | None = None, backend: str = "rule_
         raise ValueError(f"no registered system matches the description (the agent said {profile.system!r}); "
                          f"name one with --system (registered: {', '.join(systems)}) or write a system plugin")
     spec, more_notes = _pipeline_dict(description, profile, choice, param_names, registry, name)
+    more_notes += _dc_gain_rule(spec, (metadata or {}).get("dc_gain_sigma_min"),
+                                (metadata or {}).get("dc_gain_sigma_max"), registry)
     notes += more_notes
     yaml_text = render_yaml(spec, profile, choice, plugin.name, str(getattr(params, "model", "") or plugin.name),
                             fallback, notes)
@@ -212,6 +231,33 @@ def _valid_params(registry: Registry, kind: str, name: str, params: Mapping[str,
 
 def _slug(text: str) -> str:
     return re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-")[:40] or "pipeline"
+
+
+def _dc_gain_rule(spec: dict[str, Any], sigma_min: float | None, sigma_max: float | None,
+                  registry: Registry) -> list[str]:
+    """Integral action needs a nonsingular DC gain (full model and ROM); adjust the design accordingly.
+
+    - rank-deficient G(0) (σ_min ≤ 1e-9 σ_max: a transmission zero at s = 0, e.g. velocity
+      outputs): the integrator-augmented plant is not stabilizable, so integral action is dropped;
+    - balanced truncation: ‖G(0) − G_r(0)‖₂ ≤ ‖G − G_r‖_∞ ≤ 2 Σ_{i>r} σᵢ ≤ tol, so tol = σ_min(G(0))/2
+      gives σ_min(G_r(0)) ≥ σ_min(G(0))/2 > 0 (Weyl): the augmented ROM is stabilizable. Applied
+      only when no truncation criterion was chosen.
+    """
+    rom, ctrl = spec["rom"], spec["control"]
+    if not ctrl["params"].get("integral") or sigma_min is None or sigma_max is None:
+        return []
+    if sigma_min <= 1e-9 * max(sigma_max, 1e-300):
+        ctrl["params"] = {**ctrl["params"], "integral": False}
+        return [f"integral action dropped: the DC gain G(0) is rank-deficient (σ_min = {sigma_min:.3g}, "
+                f"σ_max = {sigma_max:.3g}), so no integrator-augmented design is stabilizable"]
+    if rom["plugin"] != "balanced_truncation":
+        return []
+    fields = registry.get("rom_method", rom["plugin"]).Params.model_fields
+    if "tol" not in fields or any(rom["params"].get(k) is not None for k in ("tol", "rel_tol", "order")):
+        return []
+    rom["params"] = {**rom["params"], "tol": float(f"{sigma_min / 2:.4g}")}
+    return [f"balanced_truncation tol = σ_min(G(0))/2 = {sigma_min / 2:.4g}: the H∞ bound then keeps the ROM's DC "
+            "gain nonsingular, which the LQR's integral action needs"]
 
 
 def _pipeline_dict(description: str, profile: SystemProfile, choice: DesignChoice, parameters: list[str],

@@ -21,6 +21,7 @@ from typing import Any
 
 import networkx as nx
 
+from aurora_flow import generated as _generated  # noqa: F401 - imports pickled artifacts of generated plugins
 from aurora_flow.cache import ResultCache
 from aurora_flow.contracts import ExecutorPlugin, PluginParams, StageFailure
 from aurora_flow.fingerprint import Fingerprint, fingerprint
@@ -30,7 +31,11 @@ STAGES = ("system", "data", "rom", "control", "evaluation", "supervision", "code
 
 @dataclass(frozen=True)
 class Node:
-    """One stage invocation. ``config`` is JSON data: all the node depends on besides its inputs."""
+    """One stage invocation. ``config`` is JSON data: all the node depends on besides its inputs.
+
+    ``runtime`` holds where side stores live (e.g. the Code stage's LLM cache and transcript):
+    merged into the config the stage receives, but not fingerprinted.
+    """
 
     id: str
     stage: str
@@ -38,6 +43,7 @@ class Node:
     plugin_version: str
     plugin_module: str
     config: Mapping[str, Any]
+    runtime: Mapping[str, Any] = field(default_factory=dict)
 
     @property
     def code_modules(self) -> tuple[str, ...]:
@@ -245,7 +251,7 @@ def run_graph(
                         progress("cached", node_id, done, total)
                     continue
             inputs = {graph.edges[u, node_id]["input"]: results[u].output.artifact for u in upstream_ids}
-            pending.append(Task(node_id, node.stage, dict(node.config), inputs))
+            pending.append(Task(node_id, node.stage, {**node.config, **node.runtime}, inputs))
         if not pending:
             continue
         for index, outcome in executor.run_tasks(execute_task, pending, executor_params):

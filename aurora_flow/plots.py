@@ -30,3 +30,37 @@ def plot_tracking(scenarios: Sequence[Any], path: Path, title: str = "") -> None
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def plot_supervision(scenarios: Sequence[Any], path: Path, title: str = "") -> None:
+    """The four monitored metrics (ē_w, ρ̄_w, s̄_w, ρ̂_w) per window for each supervised scenario,
+    with the triggers (red dashed) and deployments (green) marked; τ on the ē_w panel."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = (("e_bar", "ē_w"), ("rho_bar", "ρ̄_w"), ("s_bar", "s̄_w"), ("rho_hat", "ρ̂_w"))
+    n = len(scenarios)
+    fig, axes = plt.subplots(4, n, figsize=(4.2 * n + 0.6, 7.5), sharex="col", squeeze=False)
+    for j, sc in enumerate(scenarios):
+        s = sc.series
+        t = [k * s["Ts"] for k in s["step"]]
+        for i, (key, label) in enumerate(names):
+            ax = axes[i, j]
+            ax.plot(t, [float("nan") if v is None else v for v in s[key]], lw=1.1)
+            for tt in sc.triggers:
+                ax.axvline(tt, color="tab:red", ls="--", lw=0.8)
+            for tt in sc.deployments:
+                ax.axvline(tt, color="tab:green", lw=0.8)
+            if key == "e_bar" and s.get("tau"):
+                ax.axhline(s["tau"], color="gray", ls=":", lw=0.8)
+            ax.set_ylabel(label, fontsize=8)
+            ax.grid(alpha=0.3)
+        axes[0, j].set_title(sc.name, fontsize=9)
+        axes[-1, j].set_xlabel("time [s]")
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -88,6 +88,8 @@ class ControlVerificationSpec(_Model):
     gain_margin_db_min: float = 6.0
     phase_margin_deg_min: float = 30.0
     sigma_min_min: float = 0.5
+    full_order: bool = Field(default=True, description="also check the loop closed on the full-order model")
+    time_limit: float = Field(default=120.0, gt=0.0, description="seconds per expensive check (named failure on excess)")
     enforce: bool = False
 
 
@@ -104,10 +106,27 @@ class ReferenceSpec(_Model):
     period: float | None = Field(default=None, gt=0.0)
 
 
+class DisturbanceSpec(_Model):
+    """Additive disturbance w(t) of a scenario: E ẋ = A x + B u + G w.
+
+    ``channel: input`` enters through B (an input disturbance, e.g. a load force at the
+    actuators; amplitude a fraction of the input limit); ``channel: system`` through the
+    system's own G (absolute amplitude). ``kind``: step / square / sine (``period`` s) or
+    ``noise``: seeded Gaussian samples held for ``period`` s (band-limited excitation).
+    """
+
+    kind: Literal["step", "square", "sine", "noise"] = "noise"
+    amplitude: float | list[float] = 0.5
+    channel: Literal["input", "system"] = "input"
+    start: float = Field(default=0.0, ge=0.0)
+    period: float | None = Field(default=None, gt=0.0)
+
+
 class ScenarioSpec(_Model):
     name: str = Field(min_length=1)
     perturbation: dict[str, float] = Field(default_factory=dict)
     reference: ReferenceSpec | None = None
+    disturbance: DisturbanceSpec | None = None
     seed: int = 0
 
     @model_validator(mode="after")
@@ -125,18 +144,98 @@ def _default_scenarios() -> list[ScenarioSpec]:
 class EvaluationSpec(_Model):
     duration: float | None = Field(default=None, gt=0.0, description="seconds; default 12 τ_dom")
     reference: ReferenceSpec = Field(default_factory=ReferenceSpec)
+    disturbance: DisturbanceSpec | None = Field(default=None, description="default for scenarios without one")
     scenarios: list[ScenarioSpec] = Field(default_factory=_default_scenarios, min_length=1)
     noise_std: float = Field(default=0.0, ge=0.0, description="measurement noise, relative to max |y_ref|")
     plot: bool = True
 
 
 class SupervisionSpec(_Model):
+    """Online supervision of each evaluation scenario (paper Sec. 4.4; issue 5 baselines).
+
+    ``mode``: ``none`` (static design), ``gain_scheduled`` (designs precomputed at
+    ``gs_scales``·θ₀ of ``gs_parameter``, scheduled on the measured parameter),
+    ``rls`` (RLS-A: continuous RLS of [A_d B_d], controller recomputed each window when the
+    estimate moved), ``aurora`` (Definition-1 routing of C1/C2/C3 to enrichment / RLS /
+    retuning, Theorem-1 dwell). ``thresholds`` are :class:`SupervisorThresholds` fields
+    (paper defaults; validated when the run starts).
+    """
+
     mode: Literal["none", "gain_scheduled", "rls", "aurora"] = "none"
+    window: int = Field(default=50, ge=3, description="W samples per window")
+    overlap: float = Field(default=0.8, ge=0.0, lt=1.0)
+    thresholds: dict[str, Any] = Field(default_factory=dict, description="SupervisorThresholds overrides")
+    redesign_latency: int = Field(default=20, ge=0, description="steps the old controller keeps running while a redesign is computed offline")
+    snapshot_noise: float = Field(default=0.0, ge=0.0, description="per-entry noise std of the state snapshots")
+    rank_rtol: float = Field(default=1e-2, ge=1e-6, lt=1.0)
+    rls_forgetting: float = Field(default=0.99, gt=0.0, le=1.0)
+    rls_p0: float = Field(default=100.0, gt=0.0)
+    rls_redesign_tol: float = Field(default=0.01, gt=0.0, description="RLS-A: redesign when ‖ΔΘ‖/‖Θ‖ exceeds this")
+    gs_parameter: str | None = Field(default=None, description="scheduled parameter; default: the scenario's perturbed one, else the first")
+    gs_scales: list[float] = Field(default_factory=lambda: [0.8, 0.9, 1.0, 1.1, 1.2], min_length=1)
+    c1_energy: float = Field(default=0.99, gt=0.0, le=1.0, description="energy of the orthogonal snapshot part added")
+    c1_max_new: int | None = Field(default=None, ge=1)
+    c1_snapshots: int = Field(default=100, ge=2, description="recent snapshots used for enrichment")
+    c3_decrease: float = Field(default=0.7, gt=0.0, lt=1.0, description="ρ ← c3_decrease·ρ when saturation limits")
+    c3_increase: float = Field(default=1.3, gt=1.0, description="ρ ← c3_increase·ρ when margins do")
+    c3_max_attempts: int = Field(default=2, ge=1, description="escalate after this many retunings")
+    monitor_start: float | None = Field(default=None, ge=0.0, description="seconds; default: after the reference transient")
+
+    @model_validator(mode="after")
+    def _known_thresholds(self) -> SupervisionSpec:
+        if self.thresholds:
+            from aurora_flow.supervision.classifier import SupervisorThresholds  # lazy: keeps spec light
+
+            SupervisorThresholds.model_validate(self.thresholds)
+        return self
 
 
 class CacheSpec(_Model):
     enabled: bool = True
     dir: str | None = None
+
+
+class CodeTaskSpec(_Model):
+    """One plugin the Code Agent writes before the stages that use it (paper Sec. 3.2).
+
+    The generated plugin is named ``name``; a pipeline slot of the same kind naming it
+    (e.g. ``rom: {plugin: my_rom}``) uses the validated module. ``llm`` defaults to the
+    pipeline's ``llm`` section (the backend must write code: ``litellm`` or ``replay``).
+    Ablations: ``judge_revision: false`` generates once (C); ``single_agent: true`` asks one
+    monolithic call to write and self-check the module, without the staged loop (A).
+    """
+
+    kind: Literal["system", "excitation", "rom_method", "controller"]
+    name: str = Field(pattern=r"^[a-z][a-z0-9_]*$", description="the generated plugin's registered name")
+    requirement: str = Field(min_length=1, description="what the plugin must do (natural language)")
+    llm: PluginRef | None = Field(default=None, description="default: the pipeline's llm section")
+    max_iterations: int = Field(default=4, ge=1, le=20)
+    judge_revision: bool = True
+    single_agent: bool = False
+    fixture: dict[str, Any] = Field(default_factory=dict, description="judge fixture overrides")
+
+
+class SandboxLimitsSpec(_Model):
+    """Resource limits of each sandboxed judge run."""
+
+    cpu_seconds: int = Field(default=30, ge=1)
+    wall_seconds: float = Field(default=60.0, gt=0.0)
+    memory_mb: int = Field(default=2048, ge=64)
+
+
+class CodeSpec(_Model):
+    """``code: {tasks: [...]}``: plugins generated, judged and cached as DAG nodes ``code[<name>]``."""
+
+    tasks: list[CodeTaskSpec] = Field(default_factory=list)
+    limits: SandboxLimitsSpec = Field(default_factory=SandboxLimitsSpec)
+
+    @model_validator(mode="after")
+    def _unique_names(self) -> CodeSpec:
+        names = [t.name for t in self.tasks]
+        duplicates = sorted({n for n in names if names.count(n) > 1})
+        if duplicates:
+            raise ValueError(f"code task names must be unique (repeated: {', '.join(duplicates)})")
+        return self
 
 
 class PipelineSpec(_Model):
@@ -152,6 +251,7 @@ class PipelineSpec(_Model):
     control: ControlSpec
     evaluation: EvaluationSpec = Field(default_factory=EvaluationSpec)
     supervision: SupervisionSpec = Field(default_factory=SupervisionSpec)
+    code: CodeSpec = Field(default_factory=CodeSpec)
     llm: PluginRef = Field(default_factory=lambda: PluginRef(plugin="rule_based"))
     executor: PluginRef = Field(default_factory=lambda: PluginRef(plugin="serial"))
     cache: CacheSpec = Field(default_factory=CacheSpec)

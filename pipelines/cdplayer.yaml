@@ -1,19 +1,20 @@
 # CD player (SLICOT, N = 120, m = p = 2): radial tracking — a unit step on both outputs.
-# Data: AURORA_DATA_DIR, or `data_dir:` here, else downloaded into the user cache.
+# Expert design (paper "Expert Baselines"): balanced truncation + LQR with integral action.
+# 8 scenarios: 4 nominal (measurement-noise seeds 0-3, reference ±1 / ±0.5) and ±20 % mass, damping.
 #   AURORA_DATA_DIR=/path/to/benchmarks aurora run pipelines/cdplayer.yaml --out out/cdplayer
 name: cdplayer
-description: CD player radial tracking with a POD-Galerkin ROM and LQR (paper Table 1).
+description: CD player radial tracking with a balanced-truncation ROM and LQR (paper Table 1).
 
 system:
   plugin: cdplayer                 # Ts = 1 ms (f_s ≥ 20 f_max), |u| ≤ 0.01, τ_dom = 4.4 s
 
-data:
+data:                              # BT needs no data; the LQR weight Q_x = diag(1/Var x) does
   excitation: {plugin: prbs, params: {band: 0.2}}
   amplitude: 0.5                   # fraction of the input limit
 
 rom:
-  plugin: pod_galerkin
-  params: {order: 10}               # the 0.995-energy POD keeps only the dominant mode (r = 2)
+  plugin: balanced_truncation
+  params: {rel_tol: 1.0e-3}        # 2 Σ_{i>r} σᵢ ≤ 1e-3 σ₁ (at 1e-2 the ROM DC gain is singular: no integral action)
 
 control:
   plugin: lqr
@@ -21,9 +22,13 @@ control:
 
 evaluation:
   reference: {kind: step, amplitude: 1.0, start: 0.5}
-  scenarios:                       # ±20 % mass and damping (paper Sec. 4)
-    - {name: nominal}
-    - {name: mass+20pct, perturbation: {mass: 1.2}}
-    - {name: mass-20pct, perturbation: {mass: 0.8}}
-    - {name: damping+20pct, perturbation: {damping: 1.2}}
-    - {name: damping-20pct, perturbation: {damping: 0.8}}
+  noise_std: 0.01                  # measurement noise, × max |y_ref|
+  scenarios:
+    - {name: nominal-1, seed: 0}
+    - {name: nominal-2, seed: 1, reference: {kind: step, amplitude: -1.0, start: 0.5}}
+    - {name: nominal-3, seed: 2, reference: {kind: step, amplitude: 0.5, start: 0.5}}
+    - {name: nominal-4, seed: 3, reference: {kind: step, amplitude: -0.5, start: 0.5}}
+    - {name: mass+20pct, seed: 4, perturbation: {mass: 1.2}}
+    - {name: mass-20pct, seed: 5, perturbation: {mass: 0.8}}
+    - {name: damping+20pct, seed: 6, perturbation: {damping: 1.2}}
+    - {name: damping-20pct, seed: 7, perturbation: {damping: 0.8}}

@@ -1,32 +1,39 @@
-# ISS component 12A (SLICOT, N = 1412, m = p = 3): robust attitude tracking — rate outputs,
-# slow sine references (period 50 s), no integrator; horizons shortened as for iss1r
-# (τ_dom = 485 s). Dense ZOH of N = 1412 is used by the simulator (N ≤ 1500).
+# ISS 12A (SLICOT, N = 1412, m = p = 3): attitude(-rate) tracking. The outputs are angular
+# rates (zero DC gain), so each follows a sine of period 50 s (below the first flexible mode)
+# and the LQR uses the harmonic feedforward at that frequency (reference_period), no
+# integrator. τ_dom = 485 s would make the default horizons (10 τ_dom of data, 12 τ_dom of
+# evaluation) far too long at Ts = 10 ms — they are shortened here.
+# 8 scenarios: 4 nominal (noise seeds 0-3, reference ±1 / ±0.5) and ±20 % mass, damping.
 #   AURORA_DATA_DIR=/path/to/benchmarks aurora run pipelines/iss12a.yaml --out out/iss12a
 name: iss12a
-description: ISS 12A robust attitude-rate tracking with a POD-Galerkin ROM and LQR (paper Table 1).
+description: ISS 12A attitude-rate tracking with a balanced-truncation ROM and LQR (paper Table 1).
 
 system:
-  plugin: iss12a                   # Ts = 10 ms
+  plugin: iss12a
 
 data:
-  excitation: {plugin: prbs, params: {band: 0.05}}   # band 0.1 gives κ ≈ 1.0e3 (check limit) at 40 s
+  excitation: {plugin: prbs, params: {band: 0.05}}
   amplitude: 0.5
-  duration: 40.0                   # seconds (4 000 samples; N = 1412 dense steps are the cost)
+  duration: 40.0
 
 rom:
-  plugin: pod_galerkin
-  params: {order: 20}              # the 0.9999-energy basis (r ≈ 74 for 1R) saturates the LQR
+  plugin: balanced_truncation
 
 control:
-  plugin: lqr
-  params: {rho: 1.0e-6, integral: false, estimator: kalman}
+  plugin: lqr                      # ρ = 1e3 in limit units: robust to ±20 % mass (full-order check)
+  params: {rho: 1000.0, input_weighting: limits, integral: false, estimator: kalman,
+           measurement_noise: 0.3, reference_period: 50.0}
 
 evaluation:
-  duration: 60.0
+  duration: 150.0
   reference: {kind: sine, amplitude: 1.0, start: 0.0, period: 50.0}
+  noise_std: 0.01
   scenarios:
-    - {name: nominal}
-    - {name: mass+20pct, perturbation: {mass: 1.2}}
-    - {name: mass-20pct, perturbation: {mass: 0.8}}
-    - {name: damping+20pct, perturbation: {damping: 1.2}}
-    - {name: damping-20pct, perturbation: {damping: 0.8}}
+    - {name: nominal-1, seed: 0}
+    - {name: nominal-2, seed: 1, reference: {kind: sine, amplitude: -1.0, start: 0.0, period: 50.0}}
+    - {name: nominal-3, seed: 2, reference: {kind: sine, amplitude: 0.5, start: 0.0, period: 50.0}}
+    - {name: nominal-4, seed: 3, reference: {kind: sine, amplitude: -0.5, start: 0.0, period: 50.0}}
+    - {name: mass+20pct, seed: 4, perturbation: {mass: 1.2}}
+    - {name: mass-20pct, seed: 5, perturbation: {mass: 0.8}}
+    - {name: damping+20pct, seed: 6, perturbation: {damping: 1.2}}
+    - {name: damping-20pct, seed: 7, perturbation: {damping: 0.8}}

@@ -1,10 +1,12 @@
 # Steel profile cooling (Oberwolfach rail, E ẋ = A x + B u): thermal regulation of the six
 # sensor temperatures to a common set-point step. refinement 1357 keeps the run short;
 # the paper's N = 5177 is `refinement: 5177` (Ts becomes 0.5 s; expect minutes, not seconds).
-# τ_dom = 15.5 h, so the horizons are set explicitly (the LQR closed loop is much faster).
+# τ_dom = 15.5 h, so the horizons are set explicitly (the closed loop is much faster).
+# Design: balanced truncation (r = 20, the paper's rail order) + LQR with integral action.
+# 8 scenarios: 4 nominal (noise seeds, set-point ±1 / ±0.5) and ±20 % conductivity (2 seeds each).
 #   AURORA_DATA_DIR=/path/to/benchmarks aurora run pipelines/steel_profile.yaml --out out/steel
 name: steel_profile
-description: Steel profile thermal regulation with a POD-Galerkin ROM and LQR (paper Table 1).
+description: Steel profile thermal regulation with a balanced-truncation ROM and LQR (paper Table 1).
 
 system:
   plugin: steel_profile
@@ -16,17 +18,23 @@ data:
   duration: 6000.0                 # seconds (3 000 samples)
 
 rom:
-  plugin: pod_galerkin
-  params: {energy: 0.9999}
+  plugin: balanced_truncation
+  params: {order: 20}
 
 control:
   plugin: lqr
-  params: {rho: 1.0, integral: true, estimator: kalman}   # smaller ρ saturates the nozzles (windup)
+  params: {rho: 1.0, integral: true, estimator: kalman}
 
 evaluation:
   duration: 6000.0
   reference: {kind: step, amplitude: 1.0, start: 100.0}
-  scenarios:                       # ±20 % thermal conductivity (paper Sec. 4)
-    - {name: nominal}
-    - {name: conductivity+20pct, perturbation: {conductivity: 1.2}}
-    - {name: conductivity-20pct, perturbation: {conductivity: 0.8}}
+  noise_std: 0.01
+  scenarios:
+    - {name: nominal-1, seed: 0}
+    - {name: nominal-2, seed: 1, reference: {kind: step, amplitude: -1.0, start: 100.0}}
+    - {name: nominal-3, seed: 2, reference: {kind: step, amplitude: 0.5, start: 100.0}}
+    - {name: nominal-4, seed: 3, reference: {kind: step, amplitude: -0.5, start: 100.0}}
+    - {name: conductivity+20pct-a, seed: 4, perturbation: {conductivity: 1.2}}
+    - {name: conductivity+20pct-b, seed: 5, perturbation: {conductivity: 1.2}, reference: {kind: step, amplitude: -1.0, start: 100.0}}
+    - {name: conductivity-20pct-a, seed: 6, perturbation: {conductivity: 0.8}}
+    - {name: conductivity-20pct-b, seed: 7, perturbation: {conductivity: 0.8}, reference: {kind: step, amplitude: -1.0, start: 100.0}}

@@ -382,6 +382,13 @@ class LinearMPC:
             else:  # unconstrained: the QP is a linear solve
                 self._H_chol = sla.cho_factor(qp.H)
 
+    def reset(self) -> None:
+        """Forget the run: empty ``events``, step counter 0, no previous input (QP data and solver kept)."""
+        self.events = []
+        self._step = 0
+        self._u_last = None
+        self.last_inputs, self.last_slack = None, None
+
     def is_dpp(self) -> bool:
         """Whether the cvxpy reference problem is DPP (compiled once, re-solved by Parameters)."""
         return bool(self.problem.is_dpp())

@@ -2,17 +2,39 @@
 
 from __future__ import annotations
 
+import tempfile
 from collections.abc import Mapping
 from typing import Any
 
-from aurora_flow.contracts import Plugin, PluginParams
+from pydantic import ValidationError
+
+from aurora_flow import generated
+from aurora_flow.contracts import Check, Plugin, PluginParams, StageFailure
 from aurora_flow.registry import default_registry
 
 
-def plugin_and_params(kind: str, config: Mapping[str, Any]) -> tuple[Any, PluginParams]:
-    """The registered plugin named by ``config['plugin']`` and its validated ``config['params']``."""
-    plugin: Plugin = default_registry().get(kind, config["plugin"])
-    return plugin, plugin.Params.model_validate(config.get("params", {}))
+def plugin_and_params(kind: str, config: Mapping[str, Any],
+                      inputs: Mapping[str, Any] | None = None) -> tuple[Any, PluginParams]:
+    """The plugin named by ``config['plugin']`` and its validated ``config['params']``.
+
+    A plugin written by an upstream Code node (a ``GeneratedModule`` among ``inputs``) is
+    loaded from its validated module (:func:`aurora_flow.generated.plugin_of`); its params,
+    which could not be checked before it existed, are validated here.
+    """
+    name = config["plugin"]
+    made = [a for a in (inputs or {}).values()
+            if isinstance(a, generated.GeneratedModule) and (a.kind, a.name) == (kind, name)]
+    if not made:
+        plugin: Plugin = default_registry().get(kind, name)
+        return plugin, plugin.Params.model_validate(config.get("params", {}))
+    stores = generated._stores()
+    plugin = generated.plugin_of(made[0], stores[0] if stores else tempfile.mkdtemp(prefix="aurora-generated-"))
+    try:
+        return plugin, plugin.Params.model_validate(config.get("params", {}))
+    except ValidationError as exc:
+        raise StageFailure(kind, f"params of the generated plugin {name!r} are invalid: "
+                                 f"{exc.error_count()} error(s): {exc.errors(include_url=False)[0]['msg']}",
+                           [Check("params", 0.0, 1.0, False, ">=", str(exc)[:500])]) from None
 
 
 def plugin_config(kind: str, name: str, params: PluginParams) -> dict[str, Any]:

@@ -1,7 +1,10 @@
 """The Central Agent: turns a validated pipeline into the DAG of stage nodes.
 
 Graph: ``system → data → rom → control → evaluation[<scenario>]`` (one evaluation node per
-scenario, so the scenario grid runs in parallel on the executor). Open choices in the
+scenario, so the scenario grid runs in parallel on the executor). Each ``code.tasks`` entry
+is a node ``code[<name>]`` (the Code Agent) upstream of the node whose slot names the
+generated plugin (system, data for an excitation, rom, control), feeding it input
+``code[<name>]``; a generated controller also feeds the evaluation nodes. Open choices in the
 pipeline (``plugin: auto``) are put to the pipeline's ``llm_backend``; its
 :class:`~aurora_flow.contracts.Decision` values (choice and rationale) are kept for
 run.json. With the built-in ``rule_based`` backend this is the paper's Scripted Pipeline.
@@ -16,8 +19,9 @@ import networkx as nx
 
 from aurora_flow.contracts import Decision, Plugin
 from aurora_flow.graph import Node, add_node
-from aurora_flow.pipeline import AUTO, Pipeline, with_choice
+from aurora_flow.pipeline import AUTO, Pipeline, generated_names, with_choice
 from aurora_flow.registry import Registry, default_registry
+from aurora_flow.stages import code as code_stage
 
 
 @dataclass(frozen=True)
@@ -29,25 +33,53 @@ class Assembly:
     decisions: tuple[Decision, ...]
 
 
+GENERATED_VERSION = "generated"
+
+
 def _node(registry: Registry, node_id: str, stage: str, kind: str, plugin_name: str, config: dict[str, Any]) -> Node:
-    info = registry.info(kind, plugin_name)
+    try:
+        info = registry.info(kind, plugin_name)
+    except KeyError:  # written by an upstream Code node: identified by that node's fingerprint
+        return Node(node_id, stage, plugin_name, GENERATED_VERSION, "", config)
     return Node(node_id, stage, plugin_name, info.version, info.module, config)
 
 
 def _ref_config(pipeline: Pipeline, slot: tuple[str, ...]) -> dict[str, Any]:
     ref = pipeline.ref(slot)
-    return {"plugin": ref.plugin, "params": pipeline.params[slot].model_dump(mode="json")}
+    params = pipeline.params[slot].model_dump(mode="json") if slot in pipeline.params else dict(ref.params)
+    return {"plugin": ref.plugin, "params": params}
 
 
-def assemble(pipeline: Pipeline, registry: Registry | None = None) -> Assembly:
-    """Build the stage graph of ``pipeline`` (see module docstring)."""
+def _code_nodes(graph: nx.DiGraph, pipeline: Pipeline, registry: Registry, runtime: dict[str, Any]) -> None:
+    spec = pipeline.spec
+    for i, task in enumerate(spec.code.tasks):
+        ref = task.llm or spec.llm
+        params = pipeline.params.get(("code", "tasks", i, "llm")) if task.llm else pipeline.params[("llm",)]
+        llm_cfg = {"plugin": ref.plugin, "params": params.model_dump(mode="json")}
+        cfg = code_stage.node_config(task.model_dump(mode="json"), llm_cfg, spec.code.limits.model_dump(mode="json"))
+        info = registry.info("llm_backend", ref.plugin)
+        add_node(graph, Node(f"code[{task.name}]", "code", ref.plugin, info.version, info.module, cfg, runtime))
+
+
+def _code_inputs(spec: Any, kind: str, plugin_name: str) -> dict[str, str]:
+    return {f"code[{t.name}]": f"code[{t.name}]" for t in spec.code.tasks if (t.kind, t.name) == (kind, plugin_name)}
+
+
+def assemble(pipeline: Pipeline, registry: Registry | None = None, *, llm_cache_dir: str | None = None,
+             transcript: str | None = None) -> Assembly:
+    """Build the stage graph of ``pipeline`` (see module docstring).
+
+    ``llm_cache_dir`` and ``transcript`` are where Code nodes keep LLM replies and the
+    exchange log (runtime only: not part of any fingerprint).
+    """
     registry = registry or default_registry()
     spec = pipeline.spec
     llm = registry.get("llm_backend", spec.llm.plugin)
     llm_params = pipeline.params[("llm",)]
     decisions: list[Decision] = []
 
-    rom_plugin: Plugin = registry.get("rom_method", spec.rom.plugin)
+    generated_rom = spec.rom.plugin in generated_names(spec, "rom_method")
+    rom_plugin: Plugin | None = None if generated_rom else registry.get("rom_method", spec.rom.plugin)
     if spec.data.excitation.plugin == AUTO:
         decision = llm.choose(
             "excitation",
@@ -60,28 +92,52 @@ def assemble(pipeline: Pipeline, registry: Registry | None = None) -> Assembly:
         spec = pipeline.spec
 
     graph = nx.DiGraph()
+    runtime = {k: v for k, v in {"llm_cache_dir": llm_cache_dir, "transcript": transcript}.items() if v}
+    _code_nodes(graph, pipeline, registry, runtime)
     system_cfg = _ref_config(pipeline, ("system",))
     system_cfg["data_dir"] = pipeline.data_dir()
     system_cfg["perturbation"] = spec.system.perturbation.model_dump() if spec.system.perturbation else None
-    add_node(graph, _node(registry, "system", "system", "system", spec.system.plugin, system_cfg))
+    add_node(graph, _node(registry, "system", "system", "system", spec.system.plugin, system_cfg),
+             _code_inputs(spec, "system", spec.system.plugin))
 
     data_cfg = spec.data.model_dump(mode="json", exclude={"excitation"})
     data_cfg["excitation"] = _ref_config(pipeline, ("data", "excitation"))
     data_cfg["sample_time"] = spec.sample_time
     add_node(graph, _node(registry, "data", "data", "excitation", spec.data.excitation.plugin, data_cfg),
-             {"system": "system"})
+             {"system": "system"} | _code_inputs(spec, "excitation", spec.data.excitation.plugin))
 
     rom_cfg = _ref_config(pipeline, ("rom",)) | {"validation": spec.rom.validation.model_dump(mode="json")}
     add_node(graph, _node(registry, "rom", "rom", "rom_method", spec.rom.plugin, rom_cfg),
-             {"system": "system", "data": "data"})
+             {"system": "system", "data": "data"} | _code_inputs(spec, "rom_method", spec.rom.plugin))
 
     control_cfg = _ref_config(pipeline, ("control",)) | {"verification": spec.control.verification.model_dump(mode="json")}
     add_node(graph, _node(registry, "control", "control", "controller", spec.control.plugin, control_cfg),
-             {"system": "system", "data": "data", "rom": "rom"})
+             {"system": "system", "data": "data", "rom": "rom"} | _code_inputs(spec, "controller", spec.control.plugin))
 
     evaluation = spec.evaluation.model_dump(mode="json", exclude={"scenarios", "plot"})
+    supervised = _supervision_config(graph, pipeline)
     for scenario in spec.evaluation.scenarios:
         cfg = evaluation | {"scenario": scenario.model_dump(mode="json")}
-        node = Node(f"evaluation[{scenario.name}]", "evaluation", "", "", "", cfg)
-        add_node(graph, node, {"system": "system", "control": "control"})
+        inputs = _code_inputs(spec, "controller", spec.control.plugin) | {"system": "system", "control": "control"}
+        module = ""
+        if supervised:  # the supervised loop re-runs subgraphs of these nodes (supervision.responses)
+            cfg["supervision"] = supervised
+            inputs |= {"rom": "rom", "data": "data"}
+            module = SUPERVISION_MODULE
+        add_node(graph, Node(f"evaluation[{scenario.name}]", "evaluation", "", "", module, cfg), inputs)
     return Assembly(graph, pipeline, tuple(decisions))
+
+
+SUPERVISION_MODULE = "aurora_flow.supervision.runtime"
+
+
+def _supervision_config(graph: nx.DiGraph, pipeline: Pipeline) -> dict[str, Any] | None:
+    """``supervision`` config of supervised evaluation nodes: the spec section, the pipeline name
+    and the definitions of the nodes a response rebuilds (None when ``mode: none``)."""
+    spec = pipeline.spec
+    if spec.supervision.mode == "none":
+        return None
+    from aurora_flow.supervision.responses import BASE_NODES, node_definition
+
+    upstream = {nid: node_definition(graph.nodes[nid]["node"]) for nid in BASE_NODES}
+    return spec.supervision.model_dump(mode="json") | {"pipeline": spec.name, "upstream": upstream}

@@ -8,6 +8,23 @@ Named checks, thresholds from ``control.verification`` (paper Sec. 3.1; READING-
 - MIMO: ``sigma_min_return_difference`` = min_ω σ_min(I + L(e^{jωTs})) > 0.5, the loop L
   broken at the plant input on a log grid refined at the loop's resonances.
 
+- ``full_order_spectral_radius``: the observer-based controller closed around the *full-order*
+  plant (E, A, B, C) sampled at Ts — states [x; ξ], x_{k+1} = Φ x_k + Γ u_k,
+  ξ_{k+1} = A_K ξ_k + B_K y_k, u_k = C_K ξ_k + D_K y_k (``compensator_state_space`` of the
+  controller, y_ref = 0, no saturation) — with the same sample-time-consistent bound. Φ, Γ are
+  the exact ZOH for N ≤ 1500 (dense eigenvalues), else the Crank–Nicolson step (A-stable, so
+  an O(Ts²) approximation of the ZOH loop) and ARPACK's largest-magnitude
+  eigenvalues of the closed-loop operator (matrix-free). Threshold ρ < 1 (the true loop is
+  asymptotically stable); the detail says whether it also meets the ROM-loop bound, which an
+  open-loop mode slower than τ_dom that the controller cannot reach (CD player: Re λ = −0.024,
+  modal weight 1e-7) legitimately misses. Skipped (reported, passed) for a
+  controller without an output-feedback compensator (e.g. the oracle projection estimator).
+
+The expensive checks (margins / σ_min sweep, full-order loop) run under
+``verification.time_limit`` seconds each (:func:`~aurora_flow.algorithms.timelimit.call_with_time_limit`,
+a killed child process); a run-away call is a failed check named after it with the
+detail "time limit exceeded", never a hang.
+
 With ``verification.enforce`` a failed check is a :class:`StageFailure`.
 """
 
@@ -16,22 +33,30 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+import math
+
 import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
 from aurora_flow.algorithms.frequency import discrete_frequency_response
 from aurora_flow.algorithms.margins import frequency_grid, mimo_min_singular_value, siso_margins
 from aurora_flow.algorithms.metrics import continuous_eigenvalues, spectral_radius
+from aurora_flow.algorithms.simulation import DenseZOHStepper, make_stepper
 from aurora_flow.algorithms.stability import consistent_radius_bound
+from aurora_flow.algorithms.timelimit import TimeLimitExceeded, call_with_time_limit
 from aurora_flow.contracts import Check, Controller, Dataset, LinearROM, LinearSystem, StageFailure
 from aurora_flow.graph import StageOutput
 from aurora_flow.stages._common import plugin_and_params
+
+DENSE_LIMIT = 1500
 
 
 def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     rom: LinearROM = inputs["rom"]
     data: Dataset = inputs["data"]
     system: LinearSystem = inputs["system"]
-    plugin, params = plugin_and_params("controller", config)
+    plugin, params = plugin_and_params("controller", config, inputs)
     controller = plugin.design(rom, data, system.metadata, params)
     checks = verify(controller, rom, system, config["verification"])
     if config["verification"].get("enforce") and not all(c.passed for c in checks):
@@ -46,18 +71,75 @@ def verify(controller: Controller, rom: LinearROM, system: LinearSystem, limits:
     bound, reason = consistent_radius_bound(limits["spectral_radius_max"], Ts, 1.0 / system.metadata.dominant_time_constant)
     Acl = controller.closed_loop_matrix()
     checks = [Check.compare("closed_loop_spectral_radius", spectral_radius(Acl), bound, "<", reason)]
+    seconds = float(limits.get("time_limit", 120.0))
 
     AL, BL, CL, DL = controller.loop_state_space()
-    if BL.shape[1] == 1 and CL.shape[0] == 1 and system.p == 1:
-        margins = siso_margins(AL, BL, CL, DL, Ts)
-        checks.append(Check.compare("gain_margin_db", margins.gain_margin_db, limits["gain_margin_db_min"], ">"))
-        checks.append(Check.compare("phase_margin_deg", margins.phase_margin_deg, limits["phase_margin_deg_min"], ">"))
+    siso = BL.shape[1] == 1 and CL.shape[0] == 1 and system.p == 1
+    names = ["gain_margin_db", "phase_margin_deg"] if siso else ["sigma_min_return_difference"]
+    try:
+        values, detail = call_with_time_limit(robustness_measures, AL, BL, CL, DL, Ts, siso, seconds=seconds)
+    except TimeLimitExceeded:
+        values, detail = [math.nan] * len(names), f"time limit exceeded ({seconds:g} s)"
+    if siso:
+        checks.append(Check.compare("gain_margin_db", values[0], limits["gain_margin_db_min"], ">", detail))
+        checks.append(Check.compare("phase_margin_deg", values[1], limits["phase_margin_deg_min"], ">", detail))
     else:
-        poles = continuous_eigenvalues(np.linalg.eigvals(AL), Ts)
-        poles = poles[np.isfinite(poles) & (np.abs(poles) > 0)]
-        omegas = frequency_grid(poles=poles if poles.size else None, Ts=Ts,
-                                w_min=None if poles.size else 1e-3 / Ts)
-        L = discrete_frequency_response(AL, BL, CL, DL, Ts, omegas)
-        checks.append(Check.compare("sigma_min_return_difference", mimo_min_singular_value(L),
-                                    limits["sigma_min_min"], ">", f"min over {omegas.size} frequencies of σ_min(I + L)"))
+        checks.append(Check.compare("sigma_min_return_difference", values[0], limits["sigma_min_min"], ">", detail))
+
+    if limits.get("full_order", True):
+        compensator = getattr(controller, "compensator_state_space", None)
+        if compensator is None or controller.needs_full_state:
+            checks.append(Check("full_order_spectral_radius", math.nan, bound, True, "<",
+                                "skipped: the controller has no output-feedback compensator (oracle state)"))
+        else:
+            try:
+                rho, how = call_with_time_limit(full_order_spectral_radius, system, compensator(), Ts, seconds=seconds)
+                meets = "meets" if rho < bound else "does not meet"
+                checks.append(Check.compare("full_order_spectral_radius", rho, 1.0, "<",
+                                            f"{how}; {meets} the ROM-loop bound {bound:.8g} (modes the "
+                                            "controller cannot reach keep their open-loop rate)"))
+            except TimeLimitExceeded:
+                checks.append(Check("full_order_spectral_radius", math.nan, 1.0, False, "<",
+                                    f"time limit exceeded ({seconds:g} s)"))
     return checks
+
+
+def robustness_measures(AL: np.ndarray, BL: np.ndarray, CL: np.ndarray, DL: np.ndarray, Ts: float,
+                        siso: bool) -> tuple[list[float], str]:
+    """SISO: [gain margin dB, phase margin °]; MIMO: [min_ω σ_min(I + L)] on the loop's grid."""
+    if siso:
+        margins = siso_margins(AL, BL, CL, DL, Ts)
+        return [margins.gain_margin_db, margins.phase_margin_deg], ""
+    poles = continuous_eigenvalues(np.linalg.eigvals(AL), Ts)
+    poles = poles[np.isfinite(poles) & (np.abs(poles) > 0)]
+    omegas = frequency_grid(poles=poles if poles.size else None, Ts=Ts, w_min=None if poles.size else 1e-3 / Ts)
+    L = discrete_frequency_response(AL, BL, CL, DL, Ts, omegas)
+    return [mimo_min_singular_value(L)], f"min over {omegas.size} frequencies of σ_min(I + L)"
+
+
+def full_order_spectral_radius(system: LinearSystem, compensator: tuple[np.ndarray, ...], Ts: float,
+                               dense_limit: int = DENSE_LIMIT) -> tuple[float, str]:
+    """Spectral radius of the full-order sampled closed loop (module docstring) and how it was computed.
+
+    Cost: dense O((N + n_ξ)³) for N ≤ ``dense_limit``; else one sparse LU plus ARPACK iterations
+    of one Crank–Nicolson step and the compensator each."""
+    AK, BK, CK, DK = (np.atleast_2d(np.asarray(M, dtype=float)) for M in compensator)
+    stepper = make_stepper(system.A, system.B, Ts, E=system.E, method="zoh" if system.n <= dense_limit else "crank_nicolson")
+    C = system.C
+    n, nk = system.n, AK.shape[0]
+    if isinstance(stepper, DenseZOHStepper):
+        Cd = C.toarray() if sp.issparse(C) else np.asarray(C, dtype=float)
+        Phi, Gam = stepper.Ad, stepper.Bd
+        Acl = np.block([[Phi + Gam @ DK @ Cd, Gam @ CK], [BK @ Cd, AK]])
+        return float(np.max(np.abs(np.linalg.eigvals(Acl)))), f"dense eigenvalues of the N+{nk} ZOH closed loop"
+
+    def matvec(v: np.ndarray) -> np.ndarray:
+        v = np.asarray(v).ravel()
+        x, xi = v[:n], v[n:]
+        y = np.asarray(C @ x).ravel()
+        u = CK @ xi + DK @ y
+        return np.concatenate([stepper.step(x, u), AK @ xi + BK @ y])
+
+    op = spla.LinearOperator((n + nk, n + nk), matvec=matvec, dtype=float)
+    vals = spla.eigs(op, k=6, which="LM", ncv=40, tol=1e-10, maxiter=5000, return_eigenvectors=False)
+    return float(np.max(np.abs(vals))), f"ARPACK largest-magnitude eigenvalues of the N+{nk} Crank–Nicolson closed loop"

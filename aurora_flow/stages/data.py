@@ -45,7 +45,7 @@ def input_amplitude(system: LinearSystem, fraction: float) -> np.ndarray:
 
 def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     system: LinearSystem = inputs["system"]
-    plugin, params = plugin_and_params("excitation", config["excitation"])
+    plugin, params = plugin_and_params("excitation", config["excitation"], inputs)
     Ts = sample_time(config, system)
     duration = config.get("duration") or 10.0 * system.metadata.dominant_time_constant
     n_steps = max(int(math.ceil(duration / Ts)), 10)

@@ -7,6 +7,18 @@ the system's actuator limits. The score is J_track (paper Eq. (jtrack)) with
 T_trans = 2 τ_dom after the reference starts, τ_dom the slowest time constant of the ROM
 closed loop A_d − B_d K (READING-NOTES 11), capped at half the horizon so a run always
 keeps a scoring window.
+
+Disturbance scenarios (``disturbance``, per scenario or the evaluation default): w(t) enters
+E ẋ = A x + B u + G w through B (``channel: input``, amplitude × input limit) or the system's
+G (``channel: system``); see :func:`disturbance_signal`. *Regulation* (the reference is zero
+over the window, e.g. vibration suppression): the paper's J_track divides by ‖y_ref‖ = 0, so
+the score is reported relative to the open loop under the same disturbance,
+J = 100·sqrt(∫‖y − y_ref‖² / ∫‖y_ol‖²) over the same window (``j_track_kind:
+relative_to_open_loop``; 100 % = no better than no control). Otherwise the paper's J_track.
+
+Flags: ``stable``; ``input_constraint_violation`` — the policy commanded an input outside the
+actuator limits (the loop clips it; MPC should never do this); ``controller_events`` —
+counts by kind of the policy's ``events`` (MPC solver fallbacks), when it has them.
 """
 
 from __future__ import annotations
@@ -17,6 +29,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import scipy.sparse as sp
 
 from aurora_flow.algorithms.closed_loop import run_closed_loop
 from aurora_flow.algorithms.metrics import continuous_eigenvalues, dominant_time_constant, j_track
@@ -54,7 +67,69 @@ def reference_signal(spec: Mapping[str, Any], t: np.ndarray, p: int) -> np.ndarr
     return active * shape[:, None] * amp[None, :]
 
 
+def disturbance_signal(spec: Mapping[str, Any], t: np.ndarray, scale: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """w(t) (K×q), zero before ``start``: step / square / sine of period ``period`` or seeded
+    Gaussian ``noise`` held for ``period`` s (default one sample), times ``amplitude``·scale."""
+    q = scale.size
+    amp = np.broadcast_to(np.asarray(spec["amplitude"], dtype=float), (q,)) * scale
+    active = (t >= spec["start"]).astype(float)[:, None]
+    kind = spec["kind"]
+    if kind == "noise":
+        Ts = t[1] - t[0] if t.size > 1 else 1.0
+        hold = max(1, int(round((spec.get("period") or Ts) / Ts)))
+        blocks = rng.standard_normal((t.size // hold + 1, q))
+        shape = np.repeat(blocks, hold, axis=0)[: t.size]
+    else:
+        shape = reference_signal({**spec, "amplitude": 1.0}, t, 1)
+        shape = np.broadcast_to(shape, (t.size, q))
+    return active * shape * amp[None, :]
+
+
+class _ZeroPolicy:
+    """u = 0: the open loop, for the regulation score."""
+
+    def __init__(self, m: int) -> None:
+        self.u = np.zeros(m)
+        self.state_estimate = np.zeros(0)
+
+    def reset(self, y0: np.ndarray, x0: np.ndarray | None = None) -> None:
+        pass
+
+    def step(self, y: np.ndarray, y_ref: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
+        return self.u
+
+
+class _Recording:
+    """Wraps a policy; records how far its commanded inputs left the box [u_min, u_max]."""
+
+    def __init__(self, policy: Any, u_min: np.ndarray | None, u_max: np.ndarray | None) -> None:
+        self.policy, self.u_min, self.u_max = policy, u_min, u_max
+        self.excess = 0.0
+
+    def reset(self, y0: np.ndarray, x0: np.ndarray | None = None) -> None:
+        self.policy.reset(y0, x0)
+
+    @property
+    def state_estimate(self) -> np.ndarray:
+        return self.policy.state_estimate
+
+    def step(self, y: np.ndarray, y_ref: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
+        u = np.asarray(self.policy.step(y, y_ref, x), dtype=float)
+        if self.u_max is not None:
+            width = np.maximum(self.u_max - self.u_min, 1e-300)
+            self.excess = max(self.excess, float(np.max(np.maximum(u - self.u_max, self.u_min - u) / width)))
+        return u
+
+
+def _with_channel(B: Any, G: Any) -> Any:
+    return sp.hstack([B, G]).tocsr() if sp.issparse(B) or sp.issparse(G) else np.hstack([B, G])
+
+
 def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
+    if (config.get("supervision") or {}).get("mode", "none") != "none":  # online supervision (issue 6)
+        from aurora_flow.supervision import scenario as supervised
+
+        return supervised.run(config, inputs)
     system: LinearSystem = inputs["system"]
     controller: Controller = inputs["control"]
     scenario = config["scenario"]
@@ -73,14 +148,38 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     u_min = np.array([lo for lo, _ in limits]) if limits else None
     u_max = np.array([hi for _, hi in limits]) if limits else None
 
-    stepper = make_stepper(plant.A, plant.B, Ts, E=plant.E)
-    result = run_closed_loop(stepper, plant.C, controller.policy(), Y_ref, u_min=u_min, u_max=u_max,
-                             noise=noise, oracle_state=controller.needs_full_state)
+    dist_spec = scenario.get("disturbance") or config.get("disturbance")
+    W, B_run = None, plant.B
+    if dist_spec:
+        if dist_spec["channel"] == "system":
+            if plant.G is None:
+                raise ValueError(f"scenario {scenario['name']!r}: channel 'system' but the system has no G")
+            G, scale = plant.G, np.ones(plant.G.shape[1])
+        else:
+            G, scale = plant.B, (u_max if u_max is not None else np.ones(system.m))
+        W = disturbance_signal(dist_spec, t, np.asarray(scale, dtype=float),
+                               np.random.default_rng([scenario["seed"], 1]))
+        B_run = _with_channel(plant.B, G)
+    stepper = make_stepper(plant.A, B_run, Ts, E=plant.E)
+    policy = _Recording(controller.policy(), u_min, u_max)
+    result = run_closed_loop(stepper, plant.C, policy, Y_ref, u_min=u_min, u_max=u_max,
+                             noise=noise, disturbance=W, oracle_state=controller.needs_full_state)
 
     eig = continuous_eigenvalues(np.linalg.eigvals(controller.closed_loop_matrix()), Ts)
     tau = dominant_time_constant(eig[np.isfinite(eig)])
     t_trans = min(ref_spec["start"] + 2.0 * tau, 0.5 * duration)
-    score = j_track(result.t, result.Y, result.Y_ref, t_trans=t_trans) if result.stable else math.inf
+    window = result.t >= t_trans
+    regulation = W is not None and not np.any(result.Y_ref[window])
+    kind = "paper"
+    if not result.stable:
+        score = math.inf
+    elif regulation:  # ∫‖y − y_ref‖² / ∫‖y_ol‖², via j_track's windowing (see module docstring)
+        open_loop = run_closed_loop(stepper, plant.C, _ZeroPolicy(system.m), Y_ref, disturbance=W)
+        err = result.Y - result.Y_ref
+        score = j_track(result.t, open_loop.Y + err, open_loop.Y, t_trans=t_trans)
+        kind = "relative_to_open_loop"
+    else:
+        score = j_track(result.t, result.Y, result.Y_ref, t_trans=t_trans)
     saturated = 0.0
     if limits:
         sat = (np.abs(result.U - u_max) < 1e-12) | (np.abs(result.U - u_min) < 1e-12)
@@ -93,10 +192,19 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
         "name": scenario["name"],
         "perturbation": dict(scenario["perturbation"]),
         "j_track": score if math.isfinite(score) else "inf",
+        "j_track_kind": kind,
         "stable": result.stable,
+        "input_constraint_violation": policy.excess > 1e-9,
+        "disturbance": dict(dist_spec) if dist_spec else None,
         "t_trans": t_trans,
         "duration": duration,
         "saturation_fraction": saturated,
         "max_abs_input": float(np.nanmax(np.abs(result.U))),
     }
+    events = getattr(policy.policy, "events", None)
+    if events is not None:
+        counts: dict[str, int] = {}
+        for event in events:
+            counts[event.get("kind", "event")] = counts.get(event.get("kind", "event"), 0) + 1
+        report["controller_events"] = counts
     return StageOutput(artifact, report)

@@ -42,7 +42,7 @@ N_POLES = 5
 def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     system: LinearSystem = inputs["system"]
     data: Dataset = inputs["data"]
-    plugin, params = plugin_and_params("rom_method", config)
+    plugin, params = plugin_and_params("rom_method", config, inputs)
     rom = plugin.reduce(system, data, params, data.sample_time)
     checks = validate(rom, system, data, config["validation"])
     if config["validation"].get("enforce") and not all(c.passed for c in checks):

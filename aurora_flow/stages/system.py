@@ -15,7 +15,7 @@ from aurora_flow.stages._common import plugin_and_params
 
 
 def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
-    plugin, params = plugin_and_params("system", config)
+    plugin, params = plugin_and_params("system", config, inputs)
     system = plugin.build(params, data_dir=config.get("data_dir"))
     perturbation = config.get("perturbation")
     if perturbation:

@@ -35,6 +35,7 @@ the LQR approximation of it.
 
 from __future__ import annotations
 
+import copy
 from typing import Any, ClassVar, Literal
 
 import numpy as np
@@ -119,6 +120,24 @@ class LinearMPCController(Controller):
             slack_weight=self.params.slack_weight, backend=self.params.backend,
         )  # fmt: skip
 
+    def solver(self) -> LinearMPC:
+        """The QP solver, built once per controller instance and reused by every policy (the
+        condensing, cvxpy problem and Clarabel set-up cost tens of ms). Not pickled: a copy of
+        the controller (cache, executor worker) rebuilds it on first use. Each policy gets a
+        shallow copy with its own event log and step counter, sharing the QP data and solver
+        workspace — policies must not step concurrently within one process."""
+        cached = getattr(self, "_solver", None)
+        if cached is None:
+            cached = self._solver = self.make_solver()
+        fresh = copy.copy(cached)
+        fresh.reset()
+        return fresh
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state.pop("_solver", None)
+        return state
+
     def policy(self) -> LinearMPCPolicy:
         return LinearMPCPolicy(self)
 
@@ -158,7 +177,7 @@ class LinearMPCPolicy:
 
     def __init__(self, design: LinearMPCController) -> None:
         self.d = design
-        self.mpc = design.make_solver()
+        self.mpc = design.solver()
         self.solve_seconds: list[float] = []
         self.reset(np.zeros(design.Cr.shape[0]))
 

@@ -13,6 +13,15 @@ clipped to the actuator limits; the integrator is frozen while the input saturat
 r̂_k = r̂_k⁻ + M (y_k − C_r r̂_k⁻), r̂_{k+1}⁻ = A_d r̂_k + B_d u_k (noise covariances
 ``process_noise``²·diag(Var(Ψᵀx)) and (``measurement_noise``·RMS(y))²·I from the data), or
 with ``estimator: projection`` the oracle r̂ = Ψᵀx of the full state.
+
+Sinusoidal references (``reference_period`` T, ω = 2π/T): the zero-frequency maps are wrong
+there (for velocity outputs they do not even exist — zero DC gain). The feedforward is then
+the steady-state response at the reference frequency (regulator equations for a harmonic
+exosystem, Francis 1977): with z = e^{jωTs}, [[zI − A_d, −B_d], [C_r, D_r]] [X; U] = [0; I]
+gives complex maps; the reference phasor a_k (y_ref,k = Im a_k) is recovered from two
+consecutive samples, Re a_k = (y_ref,k cos ωTs − y_ref,k−1) / sin ωTs, and
+r_ff = Im(X a_k), u_ff = Im(U a_k) satisfy r_ff,k+1 = A_d r_ff,k + B_d u_ff,k exactly. The law
+is u_k = u_ff − K_x (r̂_k − r_ff) (− K_z z_k). ``reference_period: null`` is the step case.
 """
 
 from __future__ import annotations
@@ -30,11 +39,36 @@ from aurora_flow.hookspecs import hookimpl
 
 class LQRParams(PluginParams):
     rho: float = Field(default=1.0, gt=0.0, description="input weight R = ρ I")
+    input_weighting: Literal["identity", "limits"] = Field(
+        default="identity", description="R = ρ I (paper) or ρ diag(1/u_max²) (Bryson's rule, inputs in limit units)")
     integral: bool = True
     integral_weight: float = Field(default=10.0, gt=0.0)
     estimator: Literal["kalman", "projection"] = "kalman"
     process_noise: float = Field(default=0.1, gt=0.0)
     measurement_noise: float = Field(default=0.1, gt=0.0)
+    reference_period: float | None = Field(default=None, gt=0.0,
+                                           description="period (s) of a sinusoidal reference: harmonic feedforward")
+
+
+def harmonic_feedforward(Ad: np.ndarray, Bd: np.ndarray, Cr: np.ndarray, Dr: np.ndarray,
+                         omega: float, Ts: float) -> tuple[np.ndarray, np.ndarray]:
+    """Complex steady-state maps at frequency ω: [[zI − A_d, −B_d], [C_r, D_r]] [X; U] = [0; I],
+    z = e^{jωTs} (least squares / minimum norm when not square). Shapes: X (r, p), U (m, p)."""
+    r, m = Bd.shape
+    p = Cr.shape[0]
+    z = np.exp(1j * omega * Ts)
+    M = np.block([[z * np.eye(r) - Ad, -Bd], [Cr, Dr]]).astype(complex)
+    rhs = np.vstack([np.zeros((r, p)), np.eye(p)]).astype(complex)
+    sol, *_ = np.linalg.lstsq(M, rhs, rcond=None)
+    return sol[:r], sol[r:]
+
+
+def input_weight(system: SystemMetadata, m: int, weighting: str) -> np.ndarray:
+    """R/ρ: I, or diag(1/u_max,j²) from the actuator limits (Bryson's rule; I without limits)."""
+    if weighting == "identity" or not system.input_limits:
+        return np.eye(m)
+    span = np.array([max(abs(lo), abs(hi)) for lo, hi in system.input_limits], dtype=float)
+    return np.diag(1.0 / span**2)
 
 
 class LQRController(Controller):
@@ -43,7 +77,8 @@ class LQRController(Controller):
     name = "lqr"
 
     def __init__(self, rom: LinearROM, K: np.ndarray, P: np.ndarray, Nx: np.ndarray, Nu: np.ndarray, M: np.ndarray,
-                 u_limits: tuple[np.ndarray, np.ndarray] | None, integral: bool, estimator: str, rho: float) -> None:
+                 u_limits: tuple[np.ndarray, np.ndarray] | None, integral: bool, estimator: str, rho: float,
+                 reference_period: float | None = None) -> None:
         self.Ad, self.Bd, self.Cr, self.Dr = rom.Ad, rom.Bd, rom.Cr, rom.Dr
         self.left_basis = rom.left_basis
         self.sample_time = rom.sample_time
@@ -55,6 +90,12 @@ class LQRController(Controller):
         self.rho = rho
         r = rom.order
         self.Kx, self.Kz = K[:, :r], K[:, r:]
+        self.reference_period = reference_period
+        self.omega_ref = 0.0 if reference_period is None else 2.0 * np.pi / reference_period
+        self.Xh = self.Uh = None
+        if reference_period is not None:
+            self.Xh, self.Uh = harmonic_feedforward(self.Ad, self.Bd, self.Cr, self.Dr, self.omega_ref,
+                                                    self.sample_time)
 
     def policy(self) -> LQRPolicy:
         return LQRPolicy(self)
@@ -98,10 +139,34 @@ class LQRController(Controller):
         CL = np.hstack([Kx @ self.M @ C, Kx @ I_MC, Kz])
         return AL, BL, CL, np.zeros((m, m))
 
+    def compensator_state_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(A_K, B_K, C_K, D_K) of the output-feedback law for y_ref = 0, no saturation:
+        ξ_{k+1} = A_K ξ_k + B_K y_k, u_k = C_K ξ_k + D_K y_k, with ξ = [r̂⁻; z] (Kalman prior,
+        integrator). Used for the full-order closed-loop check. Not defined for the oracle
+        estimator (it reads the full state, not y)."""
+        if self.needs_full_state:
+            raise ValueError("the projection estimator reads the full state; no output-feedback compensator")
+        A, B, C = self.Ad, self.Bd, self.Cr
+        r, m = B.shape
+        p = C.shape[0]
+        nz = p if self.integral else 0
+        Kz = self.Kz if self.integral else np.zeros((m, 0))
+        I_MC = np.eye(r) - self.M @ C
+        Acl = A - B @ self.Kx
+        AK = np.zeros((r + nz, r + nz))
+        AK[:r, :r] = Acl @ I_MC
+        AK[:r, r:] = -B @ Kz
+        AK[r:, r:] = np.eye(nz)
+        BK = np.vstack([Acl @ self.M, -self.sample_time * np.eye(p)[:nz]])
+        CK = np.hstack([-self.Kx @ I_MC, -Kz])
+        DK = -self.Kx @ self.M
+        return AK, BK, CK, DK
+
     def summary(self) -> dict[str, Any]:
         return {
             "rho": self.rho,
             "integral": self.integral,
+            "reference_period": self.reference_period,
             "estimator": self.estimator,
             "order": int(self.Ad.shape[0]),
             "gain_norm": float(np.linalg.norm(self.K, 2)),
@@ -116,11 +181,23 @@ class LQRPolicy:
         self.prior = np.zeros(design.Ad.shape[0])
         self.r_hat = self.prior.copy()
         self.z = np.zeros(design.Cr.shape[0])
+        self.ref_prev = np.zeros(design.Cr.shape[0])
 
     def reset(self, y0: np.ndarray, x0: np.ndarray | None = None) -> None:
         self.prior = np.zeros(self.d.Ad.shape[0]) if x0 is None else self.d.left_basis.T @ x0
         self.r_hat = self.prior.copy()
         self.z = np.zeros(self.d.Cr.shape[0])
+        self.ref_prev = np.zeros(self.d.Cr.shape[0])
+
+    def feedforward(self, y_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(r_ff, u_ff) for the current reference sample (module docstring)."""
+        d = self.d
+        if d.Xh is None:
+            return d.Nx @ y_ref, d.Nu @ y_ref
+        theta = d.omega_ref * d.sample_time
+        phasor = (y_ref * np.cos(theta) - self.ref_prev) / np.sin(theta) + 1j * y_ref
+        self.ref_prev = np.array(y_ref, dtype=float)
+        return (d.Xh @ phasor).imag, (d.Uh @ phasor).imag
 
     @property
     def state_estimate(self) -> np.ndarray:
@@ -132,7 +209,8 @@ class LQRPolicy:
             self.r_hat = d.left_basis.T @ x
         else:
             self.r_hat = self.prior + d.M @ (y - d.Cr @ self.prior)
-        u = d.Nu @ y_ref - d.Kx @ (self.r_hat - d.Nx @ y_ref)
+        r_ff, u_ff = self.feedforward(np.asarray(y_ref, dtype=float))
+        u = u_ff - d.Kx @ (self.r_hat - r_ff)
         if d.integral:
             u = u - d.Kz @ self.z
         saturated = False
@@ -158,7 +236,7 @@ class LQR(ControllerPlugin):
         X, Y = data.train.X, data.train.Y
         Qr = state_weight_from_snapshots(X, rom.basis) if rom.basis is not None else rom.Cr.T @ rom.Cr
         m, p, r = rom.Bd.shape[1], rom.Cr.shape[0], rom.order
-        R = params.rho * np.eye(m)
+        R = params.rho * input_weight(system, m, params.input_weighting)
         if params.integral:
             Aa, Ba = integral_augment(rom.Ad, rom.Bd, rom.Cr, rom.sample_time)
             var_y = np.maximum(Y.var(axis=0), 1e-12 * max(float(Y.var(axis=0).max()), 1e-300))
@@ -180,7 +258,8 @@ class LQR(ControllerPlugin):
         limits = None
         if system.input_limits:
             limits = (np.array([lo for lo, _ in system.input_limits]), np.array([hi for _, hi in system.input_limits]))
-        return LQRController(rom, gain.K, gain.P, Nx, Nu, M, limits, params.integral, params.estimator, params.rho)
+        return LQRController(rom, gain.K, gain.P, Nx, Nu, M, limits, params.integral, params.estimator, params.rho,
+                             params.reference_period)
 
 
 @hookimpl

@@ -95,6 +95,7 @@ FIXED_EXCITATION = BAD_EXCITATION.replace("np.outer(amplitude, u)", "np.outer(u,
                                 'description: ClassVar[str] = "linear chirp"\n    randomized: ClassVar[bool] = False')
 
 
+@pytest.mark.slow  # four judge runs; tests/llm/test_code_stage.py covers the revision loop in the quick suite
 def test_code_agent_revises_after_judge_failure_and_replay_reproduces(server, fake_key, tmp_path):
     server.script = [{"content": BAD_EXCITATION}, {"content": "Root cause: transposed.\n" + FIXED_EXCITATION}]
     backend = default_registry().get("llm_backend", "litellm")

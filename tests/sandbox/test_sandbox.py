@@ -66,7 +66,7 @@ from aurora_flow.hookspecs import hookimpl
 
 
 @pytest.mark.parametrize("body, expected", [
-    ("while True:\n    pass\n", "killed"),
+    pytest.param("while True:\n    pass\n", "killed", marks=pytest.mark.slow),  # ~10 s: waits for the CPU limit
     ("import socket\nsocket.socket()\n", "network"),
     ("open('/tmp/aurora-judge-escape.txt', 'w')\n", "filesystem"),
 ])

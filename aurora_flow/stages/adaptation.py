@@ -1,0 +1,108 @@
+"""Adaptation stage: the ROM variants the supervisor asks the graph for (paper Sec. 4.4
+responses; the gain-scheduling baseline of issue 5).
+
+One node derives a new :class:`~aurora_flow.contracts.LinearROM` from an upstream ROM
+(input ``rom``) and the full model (input ``system``); ``config["operation"]`` says how:
+
+- ``reproject``: the ROM's bases on the plant at θ = s·θ₀ (``config["scales"]``):
+  A_r(θ) = Ψᵀ A(θ) Φ, B_r(θ) = Ψᵀ B(θ), E_r(θ) = Ψᵀ E(θ) Φ (:meth:`LinearSystem.at`), then ZOH.
+  For a Galerkin ROM Ψ = Φ; for balanced truncation Ψᵀ Φ = I (Petrov–Galerkin).
+- ``rls_update`` (C2, RLS-A): (A_d, B_d) replaced by the RLS estimate carried in the config;
+  the continuous operators no longer match and are dropped (``Ar`` empty, as for DMDc).
+- ``enrichment`` (C1): Φ_new = [Φ, orth((I − ΦΦᵀ) POD((I − ΦΦᵀ) X_new))]
+  (:func:`~aurora_flow.algorithms.enrichment.enrich_basis`) from the recent snapshots in the
+  config, then the Galerkin ROM on Φ_new of the nominal model, ZOH. A Petrov–Galerkin ROM is
+  first given the orthonormal basis orth(Φ) (its span is kept; the enriched ROM is Galerkin).
+
+Arrays travel inside the config as base64 float64 with their SHA-256 (:func:`encode_array`),
+so a node's fingerprint is the content hash of the new data: identical redesigns are cache hits.
+The named check ``spectral_radius`` (ρ(A_d) < 1) is reported.
+"""
+
+from __future__ import annotations
+
+import base64
+import hashlib
+from collections.abc import Mapping
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from aurora_flow.algorithms.discretization import zoh
+from aurora_flow.algorithms.enrichment import enrich_basis
+from aurora_flow.algorithms.metrics import spectral_radius
+from aurora_flow.contracts import Check, LinearROM, LinearSystem, StageFailure
+from aurora_flow.graph import StageOutput
+
+OPERATIONS = ("reproject", "rls_update", "enrichment")
+
+
+def encode_array(a: np.ndarray) -> dict[str, Any]:
+    """JSON form of a float array: shape, SHA-256 of the bytes, base64 data."""
+    arr = np.ascontiguousarray(np.asarray(a, dtype=np.float64))
+    raw = arr.tobytes()
+    return {"shape": list(arr.shape), "sha256": hashlib.sha256(raw).hexdigest(),
+            "data": base64.b64encode(raw).decode("ascii")}
+
+
+def decode_array(obj: Mapping[str, Any]) -> np.ndarray:
+    """Inverse of :func:`encode_array` (checks the hash)."""
+    raw = base64.b64decode(obj["data"])
+    if hashlib.sha256(raw).hexdigest() != obj["sha256"]:
+        raise ValueError("array payload does not match its sha256")
+    return np.frombuffer(raw, dtype=np.float64).reshape(obj["shape"]).copy()
+
+
+def _dense(M: Any) -> np.ndarray:
+    return M.toarray() if hasattr(M, "toarray") else np.asarray(M, dtype=float)
+
+
+def _galerkin(system: LinearSystem, Phi: np.ndarray, Psi: np.ndarray, rom: LinearROM) -> LinearROM:
+    """Ψᵀ(A, B, E)Φ of ``system`` on the given bases, ZOH at the ROM's sample time. O(nnz(A) r + N r²)."""
+    Ar = Psi.T @ _dense(system.A @ Phi)
+    Br = Psi.T @ _dense(system.B)
+    Er = None if system.E is None else Psi.T @ _dense(system.E @ Phi)
+    Ad, Bd = zoh(Ar, Br, rom.sample_time, Er)
+    Cr = _dense(system.C @ Phi)
+    return replace(rom, basis=Phi, left_basis=Psi, Ar=Ar, Br=Br, Cr=Cr, Ad=Ad, Bd=Bd, Er=Er)
+
+
+def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
+    system: LinearSystem = inputs["system"]
+    base: LinearROM = inputs["rom"]
+    op = config["operation"]
+    report: dict[str, Any] = {"operation": op, "base_order": base.order}
+    if op == "reproject":
+        if base.basis is None or base.left_basis is None:
+            raise StageFailure("adaptation", f"{base.method} ROM has no projection bases to re-project")
+        scales = {k: float(v) for k, v in config["scales"].items()}
+        rom = _galerkin(system.at(scales), base.basis, base.left_basis, base)
+        rom = replace(rom, info={**base.info, "scales": scales})
+        report["scales"] = scales
+    elif op == "rls_update":
+        Ad, Bd = decode_array(config["Ad"]), decode_array(config["Bd"])
+        if Ad.shape != base.Ad.shape or Bd.shape != base.Bd.shape:
+            raise StageFailure("adaptation", f"RLS estimate shapes {Ad.shape}, {Bd.shape} do not match the ROM")
+        rom = replace(base, Ad=Ad, Bd=Bd, Ar=np.zeros((0, 0)), Br=np.zeros((0, base.Bd.shape[1])), Er=None,
+                      info={**base.info, "rls_samples": int(config.get("samples", 0))})
+        report["relative_change"] = float(np.linalg.norm(np.hstack([Ad - base.Ad, Bd - base.Bd]))
+                                          / max(np.linalg.norm(np.hstack([base.Ad, base.Bd])), 1e-300))
+    elif op == "enrichment":
+        if base.basis is None:
+            raise StageFailure("adaptation", f"{base.method} ROM has no basis to enrich")
+        Phi = base.basis
+        if base.left_basis is None or not np.allclose(Phi.T @ Phi, np.eye(base.order), atol=1e-8):
+            Phi = np.linalg.qr(Phi)[0]
+        X = decode_array(config["snapshots"])
+        Phi_new, added = enrich_basis(Phi, X, energy=float(config.get("energy", 0.99)),
+                                      max_new=config.get("max_new"))
+        rom = _galerkin(system, Phi_new, Phi_new, base)
+        rom = replace(rom, info={**base.info, "enriched_modes": added})
+        report["added_modes"] = added
+    else:
+        raise ValueError(f"unknown adaptation operation {op!r} (expected one of {OPERATIONS})")
+    rho = spectral_radius(rom.Ad)
+    checks = [Check.compare("spectral_radius", rho, 1.0, "<", "ρ(A_d) of the adapted ROM")]
+    report |= {"method": rom.method, "order": rom.order, "checks": [c.to_dict() for c in checks]}
+    return StageOutput(rom, report)

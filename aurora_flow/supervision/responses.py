@@ -1,0 +1,290 @@
+"""Responses: a diagnosis becomes graph work (paper Sec. 4.4 "Condition 1/2/3 Response").
+
+The supervisor never calls a plugin. Each response builds a small graph: the pipeline's own
+``system``, ``data``, ``rom`` and ``control`` nodes (same configs, hence the same
+fingerprints) plus the new nodes the response needs, and runs it with
+:func:`aurora_flow.graph.run_graph` and the pipeline cache:
+
+- C1 (subspace): ``rom@enrich[<hash>]`` (stage ``adaptation``, ``enrichment`` of the current
+  ROM with the recent snapshots — the data collected under current operating conditions) →
+  ``control@…`` (the pipeline's controller, redesigned on the enriched ROM; a new order needs
+  new gains and a new estimator anyway, and the pole shift is reported);
+- C2 (drift): ``rom@rls[<hash>]`` (``rls_update`` with the RLS estimate of [A_d B_d]) →
+  ``control@…`` (certainty equivalence);
+- C3 (controller): ``control@rho=<value>[…]`` on the current ROM node with ρ ← 0.7ρ
+  (saturation) or ρ ← 1.3ρ (margins);
+- gain scheduling: ``rom@<param>=<s>`` (``reproject``) → ``control@…`` for every scheduled s;
+- RLS-A: the C2 pair, every window the estimate moved.
+
+Node ids carry a content hash, so the new data decides the fingerprint: a repeated identical
+redesign is served from the cache. Nodes already known in this run (the pipeline's artifacts,
+and every node computed by an earlier response) sit in an in-memory layer above the disk
+cache, so their status is ``cached``; per event the runtime records which nodes executed and
+which were cached. Redesigned controllers are verified on the ROM (the Theorem-1 quantities
+are ROM closed loops); the full-order check of the control stage is switched off for them.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import networkx as nx
+import numpy as np
+
+from aurora_flow.cache import ResultCache
+from aurora_flow.contracts import Controller, LinearROM, NoParams
+from aurora_flow.executors import SerialExecutor
+from aurora_flow.fingerprint import Fingerprint
+from aurora_flow.graph import Node, NodeResult, StageOutput, add_node, fingerprints, run_graph
+from aurora_flow.stages.adaptation import encode_array
+
+BASE_NODES = ("system", "data", "rom", "control")
+MARGIN_CHECKS = frozenset({"gain_margin_db", "phase_margin_deg", "sigma_min_return_difference"})
+
+
+def node_definition(node: Node) -> dict[str, Any]:
+    """JSON form of a pipeline node (stored in supervised evaluation configs)."""
+    return {"id": node.id, "stage": node.stage, "plugin": node.plugin, "plugin_version": node.plugin_version,
+            "plugin_module": node.plugin_module, "config": dict(node.config)}
+
+
+def _node(d: Mapping[str, Any]) -> Node:
+    return Node(d["id"], d["stage"], d["plugin"], d["plugin_version"], d["plugin_module"], d["config"])
+
+
+def _tag(obj: Any) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:10]
+
+
+@dataclass(frozen=True)
+class Design:
+    """A ROM + controller pair the runtime can deploy, and where it came from."""
+
+    label: str
+    rom: LinearROM
+    controller: Controller
+    rom_node: str
+    control_params: Mapping[str, Any]
+    margins_ok: bool | None = None
+    verification: tuple[dict[str, Any], ...] = ()
+
+
+@dataclass(frozen=True)
+class GraphWork:
+    """What one response asked of the graph."""
+
+    executed: tuple[str, ...]
+    cached: tuple[str, ...]
+    failed: tuple[str, ...]
+    seconds: float
+    error: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"executed": list(self.executed), "cached": list(self.cached), "failed": list(self.failed),
+                "seconds": round(self.seconds, 6), **({"error": self.error} if self.error else {})}
+
+
+class _LayeredCache:
+    """In-memory outputs of this run above the (optional) disk cache; the ResultCache interface."""
+
+    def __init__(self, disk: ResultCache | None) -> None:
+        self.memory: dict[str, StageOutput] = {}
+        self.disk = disk
+
+    def get(self, fp: Fingerprint) -> Any | None:
+        if fp.key in self.memory:
+            return self.memory[fp.key]
+        out = self.disk.get(fp) if self.disk is not None else None
+        if out is not None:
+            self.memory[fp.key] = out
+        return out
+
+    def put(self, fp: Fingerprint, output: Any, seconds: float) -> None:
+        self.memory[fp.key] = output
+        if self.disk is not None:
+            self.disk.put(fp, output, seconds)
+
+    def contains(self, fp: Fingerprint) -> bool:
+        return fp.key in self.memory or (self.disk is not None and self.disk.contains(fp))
+
+    def remember(self, pipeline: str, fp: Fingerprint) -> None:
+        if self.disk is not None:
+            self.disk.remember(pipeline, fp)
+
+
+def margins_ok(checks: Any) -> bool | None:
+    """False when a robustness-margin check failed, True when all passed, None without any."""
+    found = [c for c in checks if c["name"] in MARGIN_CHECKS]
+    return None if not found else all(c["passed"] for c in found)
+
+
+class Redesigner:
+    """Runs response subgraphs for one supervised scenario (see the module docstring).
+
+    Args:
+        upstream: node definitions (:func:`node_definition`) of the pipeline's system, data,
+            rom and control nodes.
+        artifacts: their artifacts, as the evaluation node received them.
+        cache_dir: the pipeline's result cache (None: in-memory only).
+        pipeline_name: index namespace of the nested runs.
+    """
+
+    def __init__(self, upstream: Mapping[str, Mapping[str, Any]], artifacts: Mapping[str, Any], *,
+                 cache_dir: str | None = None, pipeline_name: str = "pipeline") -> None:
+        self._defs: dict[str, tuple[Node, dict[str, str]]] = {}
+        base_inputs = {"system": {}, "data": {"system": "system"}, "rom": {"system": "system", "data": "data"},
+                       "control": {"system": "system", "data": "data", "rom": "rom"}}
+        for nid in BASE_NODES:
+            self._defs[nid] = (_node(upstream[nid]), base_inputs[nid])
+        self._cache = _LayeredCache(ResultCache(cache_dir) if cache_dir else None)
+        self._pipeline = f"{pipeline_name}/supervision"
+        fps = fingerprints(self._graph(BASE_NODES))
+        for nid in BASE_NODES:
+            self._cache.memory[fps[nid].key] = StageOutput(artifacts[nid], {})
+        self._artifacts = dict(artifacts)
+        ctrl_cfg = self._defs["control"][0].config
+        self._control_plugin = ctrl_cfg["plugin"]
+        self._control_params = dict(ctrl_cfg.get("params", {}))
+        verification = dict(ctrl_cfg.get("verification", {}))
+        if "full_order" in verification:
+            verification["full_order"] = False
+        self._verification = verification
+
+    def close(self) -> None:
+        if self._cache.disk is not None:
+            self._cache.disk.close()
+
+    # ------------------------------------------------------------------ graph plumbing
+    def _graph(self, targets: Any) -> nx.DiGraph:
+        needed: set[str] = set()
+        stack = list(targets)
+        while stack:
+            nid = stack.pop()
+            if nid in needed:
+                continue
+            needed.add(nid)
+            stack.extend(self._defs[nid][1].values())
+        g = nx.DiGraph()
+        for nid in nx.topological_sort(self._dependency_graph(needed)):
+            node, inputs = self._defs[nid]
+            add_node(g, node, inputs)
+        return g
+
+    def _dependency_graph(self, ids: set[str]) -> nx.DiGraph:
+        d = nx.DiGraph()
+        d.add_nodes_from(ids)
+        for nid in ids:
+            for up in self._defs[nid][1].values():
+                d.add_edge(up, nid)
+        return d
+
+    def _run(self, new: list[tuple[Node, dict[str, str]]]) -> tuple[dict[str, NodeResult], GraphWork]:
+        for node, inputs in new:
+            self._defs[node.id] = (node, inputs)
+        graph = self._graph([n.id for n, _ in new])
+        start = time.perf_counter()
+        results = run_graph(graph, cache=self._cache, pipeline_name=self._pipeline, executor=SerialExecutor(),
+                            executor_params=NoParams())
+        by = {s: tuple(r.id for r in results.values() if r.status == s) for s in ("executed", "cached", "failed", "skipped")}
+        errors = [r.error.splitlines()[0] for r in results.values() if r.error and r.status == "failed"]
+        work = GraphWork(by["executed"], by["cached"], by["failed"] + by["skipped"], time.perf_counter() - start,
+                         "; ".join(errors) or None)
+        return results, work
+
+    def _control_node(self, rom_node: str, params: Mapping[str, Any], label: str) -> Node:
+        base = self._defs["control"][0]
+        cfg = {"plugin": self._control_plugin, "params": dict(params), "verification": self._verification}
+        nid = f"control@{label}[{_tag([rom_node, cfg])}]"
+        return Node(nid, "control", base.plugin, base.plugin_version, base.plugin_module, cfg)
+
+    def _adaptation_node(self, label: str, config: dict[str, Any], base_rom: str) -> Node:
+        return Node(f"rom@{label}[{_tag([base_rom, config])}]", "adaptation", "", "", "", config)
+
+    def _design_from(self, results: dict[str, NodeResult], rom_node: str, control_node: str, params: Mapping[str, Any],
+                     label: str) -> Design | None:
+        ctrl = results.get(control_node)
+        rom = results.get(rom_node)
+        if ctrl is None or ctrl.output is None or rom is None or rom.output is None:
+            return None
+        checks = tuple(ctrl.output.report.get("verification", ()))
+        return Design(label, rom.output.artifact, ctrl.output.artifact, rom_node, dict(params), margins_ok(checks), checks)
+
+    def _rom_and_control(self, label: str, config: dict[str, Any], base: Design) -> tuple[Design | None, GraphWork]:
+        rom_node = self._adaptation_node(label, config, base.rom_node)
+        ctrl_node = self._control_node(rom_node.id, base.control_params, label)
+        results, work = self._run([(rom_node, {"system": "system", "rom": base.rom_node}),
+                                   (ctrl_node, {"system": "system", "data": "data", "rom": rom_node.id})])
+        return self._design_from(results, rom_node.id, ctrl_node.id, base.control_params, label), work
+
+    # ------------------------------------------------------------------ responses
+    def initial(self, margins: bool | None) -> Design:
+        """The deployed pipeline design."""
+        return Design("initial", self._artifacts["rom"], self._artifacts["control"], "rom", self._control_params, margins)
+
+    def rls_update(self, base: Design, Ad: np.ndarray, Bd: np.ndarray, samples: int) -> tuple[Design | None, GraphWork]:
+        """C2 / RLS-A: ROM with the RLS estimate (A_d, B_d), controller recomputed."""
+        cfg = {"operation": "rls_update", "Ad": encode_array(Ad), "Bd": encode_array(Bd), "samples": int(samples)}
+        return self._rom_and_control("rls", cfg, base)
+
+    def enrich(self, base: Design, snapshots: np.ndarray, energy: float, max_new: int | None) -> tuple[Design | None, GraphWork]:
+        """C1: basis enrichment with recent snapshots (N × K), controller redesigned."""
+        cfg = {"operation": "enrichment", "snapshots": encode_array(snapshots), "energy": energy, "max_new": max_new}
+        return self._rom_and_control("enrich", cfg, base)
+
+    def retune(self, base: Design, factor: float) -> tuple[Design | None, GraphWork]:
+        """C3: the same ROM, input weight ρ ← factor·ρ (None design if the controller has no ρ)."""
+        if "rho" not in base.control_params:
+            return None, GraphWork((), (), (), 0.0, f"controller {self._control_plugin!r} has no 'rho' to retune")
+        params = dict(base.control_params) | {"rho": float(base.control_params["rho"]) * factor}
+        label = f"rho={params['rho']:.4g}"
+        node = self._control_node(base.rom_node, params, label)
+        results, work = self._run([(node, {"system": "system", "data": "data", "rom": base.rom_node})])
+        return self._design_from(results, base.rom_node, node.id, params, label), work
+
+    def schedule(self, parameter: str, scales: list[float]) -> tuple[list[tuple[float, Design]], GraphWork]:
+        """Gain scheduling: a design at every θ = s·θ₀ (ROM re-projected on A(θ)), one graph run."""
+        base = self.initial(None)
+        new, pairs = [], []
+        for s in scales:
+            label = f"{parameter}={s:g}"
+            rom_node = self._adaptation_node(label, {"operation": "reproject", "scales": {parameter: float(s)}}, "rom")
+            ctrl_node = self._control_node(rom_node.id, base.control_params, label)
+            new += [(rom_node, {"system": "system", "rom": "rom"}),
+                    (ctrl_node, {"system": "system", "data": "data", "rom": rom_node.id})]
+            pairs.append((s, rom_node.id, ctrl_node.id, label))
+        results, work = self._run(new)
+        designs = []
+        for s, rom_id, ctrl_id, label in pairs:
+            d = self._design_from(results, rom_id, ctrl_id, base.control_params, label)
+            if d is not None:
+                designs.append((float(s), d))
+        return designs, work
+
+
+@dataclass
+class Event:
+    """One supervisory event for run.json."""
+
+    window: int
+    step: int
+    diagnosis: str
+    response: str
+    evidence: dict[str, Any] = field(default_factory=dict)
+    graph: dict[str, Any] | None = None
+    switch: list[dict[str, Any]] = field(default_factory=list)
+    pole_shift: float | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        ev = {k: v for k, v in self.evidence.items() if isinstance(v, (int, float, str, bool)) or v is None}
+        out = {"window": self.window, "step": self.step, "diagnosis": self.diagnosis, "response": self.response,
+               "evidence": {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in ev.items()},
+               "nodes": self.graph, "switch": self.switch}
+        if self.pole_shift is not None:
+            out["pole_shift"] = self.pole_shift
+        return out

@@ -1,0 +1,438 @@
+"""The supervised closed loop (paper Algorithm 1, Phase 2) and the supervised evaluation scenario.
+
+Per step k, on the full-order plant (possibly time-varying, :class:`FaultPlan`):
+
+1. the active policy computes u_k (clipped to the current actuator limits);
+2. the :class:`~aurora_flow.supervision.monitor.WindowMonitor` gets (x_k, y_k, u_k, y_ref,k,
+   r̂_k) — x_k is the plant's full-state snapshot (READING-NOTES 4); an RLS estimator of
+   [A_d B_d] gets (Ψᵀx_{k−1}, u_{k−1}, Ψᵀx_k) (modes ``rls`` and ``aurora``);
+3. at a window boundary the mode acts:
+   - ``aurora``: the Definition-1 :class:`DegradationClassifier` diagnoses; C1/C2/C3 go to
+     :class:`~aurora_flow.supervision.responses.Redesigner` (graph work), ``instability``
+     reverts at once (emergency), ``escalate`` is recorded (the Central Agent's redesign is
+     offline and not modelled);
+   - ``rls`` (RLS-A): when ‖Θ − Θ_design‖/‖Θ_design‖ > ``rls_redesign_tol`` the ROM with the
+     estimate and a recomputed controller are asked for;
+   - ``gain_scheduled``: the design precomputed at the scale nearest the *measured* parameter
+     (the plant's true θ(t)) is selected — measured, not estimated, so GS is the baseline with
+     perfect scheduling information;
+4. a redesign becomes available ``redesign_latency`` steps after it was asked for (offline
+   redesign; the old controller keeps running), then the
+   :class:`~aurora_flow.supervision.switching.SwitchSupervisor` deploys, withholds (dwell τ_d
+   of Theorem 1) or rejects it (λ̄ ≥ 1: one retry, then revert and escalate).
+
+The swap is bumpless: the new policy is reset from the current full state (its estimate starts
+at Ψ_newᵀ x_k) and takes over an integrator state ``z`` of the same shape from the old policy.
+After a deployment the monitor gets the new ROM and the classifier restarts its counters (τ is
+kept: re-calibrating on a degraded loop would hide the degradation).
+
+C3 attempts: ρ ← 0.7ρ (saturation) or 1.3ρ (margins); after ``c3_max_attempts`` retunings a
+further C3 escalates. The classifier sees ``margins_ok`` of the deployed design (control-stage
+verification).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+
+from aurora_flow.algorithms.closed_loop import ClosedLoopResult, run_closed_loop
+from aurora_flow.algorithms.metrics import continuous_eigenvalues, dominant_time_constant, j_track
+from aurora_flow.algorithms.rls import RLSOperatorEstimator
+from aurora_flow.algorithms.simulation import make_stepper
+from aurora_flow.contracts import LinearSystem
+from aurora_flow.supervision.classifier import DegradationClassifier, Diagnosis, SupervisorThresholds
+from aurora_flow.supervision.monitor import WindowMetrics, WindowMonitor
+from aurora_flow.supervision.responses import Design, Event, GraphWork, Redesigner
+from aurora_flow.supervision.switching import SwitchSupervisor
+
+
+@dataclass(frozen=True)
+class FaultPlan:
+    """What happens to the plant during a run (fault injection, :mod:`aurora_flow.supervision.faults`).
+
+    From step ``onset``: forcing W (K×q) through G (N×q) on the disturbance channel;
+    a ramp θ(t) = θ₀(1 + rate·(t − t_onset)) of ``ramp_parameter`` (operators updated every
+    ``ramp_every`` steps, held after ``ramp_steps``); actuator limits × ``limit_factor``; reference × ``reference_factor``.
+    """
+
+    category: str
+    onset: int
+    G: Any = None
+    W: np.ndarray | None = None
+    ramp_parameter: str | None = None
+    ramp_rate: float = 0.0
+    ramp_every: int = 10
+    ramp_steps: int | None = None
+    limit_factor: float = 1.0
+    reference_factor: float = 1.0
+
+
+@dataclass
+class SupervisedRun:
+    """Outcome of one supervised loop."""
+
+    loop: ClosedLoopResult
+    metrics: list[WindowMetrics]
+    diagnoses: list[Diagnosis]
+    events: list[Event]
+    switches: list[dict[str, Any]]
+    deployments: list[int]
+    tau: float | None
+    monitor_start: int
+    designs_deployed: list[str] = field(default_factory=list)
+
+
+def _transfer(old: Any, new: Any, y: np.ndarray, x: np.ndarray, needs_x: bool) -> None:
+    """Bumpless hand-over: estimate from the projected state, integrator state carried over."""
+    new.reset(y, x)
+    z_old, z_new = getattr(old, "z", None), getattr(new, "z", None)
+    if isinstance(z_old, np.ndarray) and isinstance(z_new, np.ndarray) and z_old.shape == z_new.shape:
+        new.z = z_old.copy()
+
+
+class _SwitchedPolicy:
+    """The policy run_closed_loop sees: the active design's policy, clipped to the current limits."""
+
+    def __init__(self, design: Design, u_min: np.ndarray | None, u_max: np.ndarray | None) -> None:
+        self.design = design
+        self.policy = design.controller.policy()
+        self.pending: Design | None = None
+        self.u_min, self.u_max = u_min, u_max
+
+    def reset(self, y0: np.ndarray, x0: np.ndarray | None = None) -> None:
+        self.policy.reset(y0, x0 if self.design.controller.needs_full_state else None)
+
+    @property
+    def state_estimate(self) -> np.ndarray:
+        return self.policy.state_estimate
+
+    def step(self, y: np.ndarray, y_ref: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
+        if self.pending is not None:
+            new = self.pending.controller.policy()
+            _transfer(self.policy, new, y, x, self.pending.controller.needs_full_state)
+            self.design, self.policy, self.pending = self.pending, new, None
+        u = np.asarray(self.policy.step(y, y_ref, x if self.design.controller.needs_full_state else None), dtype=float)
+        if self.u_min is not None or self.u_max is not None:
+            u = np.clip(u, self.u_min, self.u_max)
+        return u
+
+
+def _hstack(B: Any, G: Any) -> Any:
+    return sp.hstack([B, G]).tocsr() if sp.issparse(B) or sp.issparse(G) else np.hstack([B, G])
+
+
+def monitor_start_step(controller: Any, ref_start: float, Ts: float, n_steps: int, explicit: float | None) -> int:
+    """First monitored step: ``explicit`` seconds, else after the reference transient
+    (start + 2 τ_cl of the ROM closed loop), at most a quarter of the run."""
+    if explicit is not None:
+        return min(int(round(explicit / Ts)), n_steps - 1)
+    eig = continuous_eigenvalues(np.linalg.eigvals(controller.closed_loop_matrix()), Ts)
+    tau = dominant_time_constant(eig[np.isfinite(eig)])
+    return min(int(math.ceil((ref_start + 2.0 * tau) / Ts)), n_steps // 4)
+
+
+class SupervisedLoop:
+    """One supervised run (module docstring). ``settings``: a SupervisionSpec as a dict."""
+
+    def __init__(self, plant: LinearSystem, redesigner: Redesigner, initial: Design, settings: Mapping[str, Any], *,
+                 Ts: float, u_min: np.ndarray | None, u_max: np.ndarray | None, monitor_start: int,
+                 fault: FaultPlan | None = None, schedule_parameter: str | None = None) -> None:
+        self.plant, self.rd, self.s = plant, redesigner, dict(settings)
+        self.mode = self.s["mode"]
+        self.Ts = Ts
+        self.fault = fault
+        self.u_min0, self.u_max0 = u_min, u_max
+        self.monitor_start = monitor_start
+        self.thresholds = SupervisorThresholds.model_validate(self.s.get("thresholds") or {})
+        self.classifier = DegradationClassifier(self.thresholds)
+        self.design = initial
+        self.policy = _SwitchedPolicy(initial, u_min, u_max)
+        self.monitor = self._monitor(initial)
+        self.switch = SwitchSupervisor(initial, initial.controller.closed_loop_matrix(), label=initial.label)
+        self.rls = self._rls(initial)
+        self.theta_design = np.hstack([initial.rom.Ad, initial.rom.Bd])
+        self.snapshots: deque[np.ndarray] = deque(maxlen=int(self.s["c1_snapshots"]))
+        self.metrics: list[WindowMetrics] = []
+        self.diagnoses: list[Diagnosis] = []
+        self.events: list[Event] = []
+        self.deployments: list[int] = []
+        self.deployed_labels: list[str] = []
+        self._inflight: tuple[int, Design | None, Event, str, int] | None = None  # ready step, design, event, kind, tries
+        self._prev: tuple[np.ndarray, np.ndarray] | None = None
+        self._c3_attempts = 0
+        self._withheld: Event | None = None
+        self._scales = dict(plant.scales)
+        self._param = schedule_parameter
+        self._schedule: list[tuple[float, Design]] = []
+        if self.mode == "gain_scheduled":
+            self._schedule, work = self.rd.schedule(self._param, list(self.s["gs_scales"]))
+            self.events.append(Event(-1, 0, "none", "gain_schedule_precompute", graph=work.to_dict()))
+        self._stepper = None
+        self._B_run = None
+
+    # ------------------------------------------------------------------ helpers
+    def _monitor(self, d: Design) -> WindowMonitor:
+        rom = d.rom
+        left = None if rom.left_basis is rom.basis else rom.left_basis
+        basis = rom.basis
+        if basis is not None and left is None and not np.allclose(basis.T @ basis, np.eye(rom.order), atol=1e-8):
+            left = basis
+        return WindowMonitor(rom.Ad, rom.Bd, rom.Cr, basis, left_basis=left, window=int(self.s["window"]),
+                             overlap=float(self.s["overlap"]), u_max=self.u_max0, u_min=self.u_min0,
+                             snapshot_noise=float(self.s["snapshot_noise"]), rank_rtol=float(self.s["rank_rtol"]))
+
+    def _rls(self, d: Design) -> RLSOperatorEstimator | None:
+        if self.mode not in ("rls", "aurora") or d.rom.left_basis is None:
+            return None
+        return RLSOperatorEstimator(d.rom.Ad, d.rom.Bd, forgetting=float(self.s["rls_forgetting"]),
+                                    p0=float(self.s["rls_p0"]))
+
+    def _limits(self, k: int) -> tuple[np.ndarray | None, np.ndarray | None]:
+        f = self.fault
+        if f is None or k < f.onset or f.limit_factor == 1.0 or self.u_max0 is None:
+            return self.u_min0, self.u_max0
+        return self.u_min0 * f.limit_factor, self.u_max0 * f.limit_factor
+
+    # ------------------------------------------------------------------ run
+    def run(self, Y_ref: np.ndarray, noise: np.ndarray | None, disturbance: tuple[Any, np.ndarray] | None = None) -> SupervisedRun:
+        """Simulate len(Y_ref) steps. ``disturbance``: (G, W) of the scenario (added to a fault's)."""
+        K = Y_ref.shape[0]
+        f = self.fault
+        Gs, Ws = [], []
+        if disturbance is not None:
+            Gs.append(disturbance[0]), Ws.append(disturbance[1])
+        if f is not None and f.G is not None:
+            Gs.append(f.G), Ws.append(f.W)
+        G = None
+        if Gs:
+            G = Gs[0] if len(Gs) == 1 else _hstack(Gs[0], Gs[1])
+        W = np.hstack(Ws) if Ws else None
+        self._G = G
+        if f is not None and f.reference_factor != 1.0:
+            Y_ref = Y_ref.copy()
+            Y_ref[f.onset:] *= f.reference_factor
+        plant = self.plant
+        self._B_run = plant.B if G is None else _hstack(plant.B, G)
+        self._stepper = make_stepper(plant.A, self._B_run, self.Ts, E=plant.E)
+        if self.mode == "gain_scheduled":
+            self._gs_select(0, initial=True)
+        loop = run_closed_loop(self._stepper, plant.C, self.policy, Y_ref, noise=noise, disturbance=W,
+                               oracle_state=True, u_min=None, u_max=None, on_step=self._on_step)
+        return SupervisedRun(loop, self.metrics, self.diagnoses, self.events, [e.to_dict() for e in self.switch.events],
+                             self.deployments, self.classifier.tau, self.monitor_start, self.deployed_labels)
+
+    def _on_step(self, k: int, x: np.ndarray, y: np.ndarray, u: np.ndarray, y_ref: np.ndarray) -> None:
+        f = self.fault
+        if (f is not None and f.ramp_parameter and k >= f.onset and (k - f.onset) % f.ramp_every == 0
+                and (f.ramp_steps is None or k - f.onset <= f.ramp_steps)):
+            scale = max(1e-3, 1.0 + f.ramp_rate * (k - f.onset) * self.Ts)
+            self._scales[f.ramp_parameter] = scale
+            p = self.plant.at({f.ramp_parameter: scale})
+            self._stepper.update_operators(p.A, p.B if self._G is None else _hstack(p.B, self._G), p.E)
+        self.policy.u_min, self.policy.u_max = self._limits(k + 1)
+        rom = self.design.rom
+        if self.rls is not None:
+            r = rom.left_basis.T @ x
+            if self._prev is not None:
+                self.rls.update(self._prev[0], self._prev[1], r)
+            self._prev = (r, np.asarray(u, dtype=float).copy())
+        if self.mode == "aurora":
+            self.snapshots.append(np.asarray(x, dtype=float).copy())
+        # pending redesign becomes available, or a withheld one may now deploy
+        if self._inflight is not None and k >= self._inflight[0]:
+            self._offer(k)
+        ev = self.switch.poll(k)
+        if ev is not None:
+            self._deploy(k, self.switch.active, ev)
+        if k < self.monitor_start:
+            return
+        r_hat = self.policy.state_estimate
+        if self.policy.pending is not None or np.size(r_hat) != self.monitor.r:
+            r_hat = None  # the new policy takes over at the next step
+        m = self.monitor.update(k, x, y, u, y_ref, r_hat=r_hat)
+        if m is None:
+            return
+        self.metrics.append(m)
+        d = self.classifier.update(m, margins_ok=self.design.margins_ok)
+        self.diagnoses.append(d)
+        if self.mode == "aurora":
+            self._route(k, d)
+        elif self.mode == "rls":
+            self._rls_window(k, m)
+        elif self.mode == "gain_scheduled":
+            self._gs_select(k)
+
+    # ------------------------------------------------------------------ modes
+    def _ask(self, k: int, kind: str, event: Event, tries: int = 0) -> None:
+        design, work = self._respond(kind)
+        event.graph = work.to_dict()
+        if design is not None:
+            acl_old = self.design.controller.closed_loop_matrix()
+            acl_new = design.controller.closed_loop_matrix()
+            if acl_old.shape == acl_new.shape:
+                lo, ln = np.sort(np.abs(np.linalg.eigvals(acl_old))), np.sort(np.abs(np.linalg.eigvals(acl_new)))
+                event.pole_shift = float(np.max(np.abs(lo - ln)))
+        self._inflight = (k + int(self.s["redesign_latency"]), design, event, kind, tries)
+
+    def _respond(self, kind: str) -> tuple[Design | None, GraphWork]:
+        if kind == "C1":
+            X = np.array(self.snapshots).T
+            return self.rd.enrich(self.design, X, float(self.s["c1_energy"]), self.s.get("c1_max_new"))
+        if kind in ("C2", "rls"):
+            return self.rd.rls_update(self.design, self.rls.Ad, self.rls.Bd, self.rls.n_updates)
+        factor = float(self.s["c3_decrease"] if kind == "C3:saturation" else self.s["c3_increase"])
+        return self.rd.retune(self.design, factor)
+
+    def _offer(self, k: int) -> None:
+        _, design, event, kind, tries = self._inflight
+        self._inflight = None
+        if design is None:
+            event.switch.append({"kind": "failed", "step": k, "reason": (event.graph or {}).get("error", "redesign failed")})
+            return
+        ev = self.switch.propose(k, design, design.controller.closed_loop_matrix(), label=design.label)
+        event.switch.append(ev.to_dict())
+        if ev.kind == "deployed":
+            self._deploy(k, design, ev)
+        elif ev.kind == "withheld":
+            self._withheld = event
+        elif ev.kind == "rejected" and ev.retry:
+            self._ask(k, kind, event, tries + 1)
+
+    def _deploy(self, k: int, design: Design, ev: Any) -> None:
+        if self._withheld is not None and ev.kind == "deployed":
+            self._withheld.switch.append(ev.to_dict())
+        self._withheld = None
+        old = self.design
+        self.design = design
+        self.policy.pending = design
+        self.deployments.append(k)
+        self.deployed_labels.append(design.label)
+        if design.rom is not old.rom:
+            self.monitor = self._monitor(design)
+            if self.rls is None or design.rom.order != old.rom.order or design.rom.left_basis is not old.rom.left_basis:
+                self.rls = self._rls(design)
+                self._prev = None
+        self.theta_design = np.hstack([design.rom.Ad, design.rom.Bd])
+        self.classifier.reset()
+
+    def _route(self, k: int, d: Diagnosis) -> None:
+        cat = d.category
+        if cat not in ("C1", "C2", "C3", "escalate", "instability"):
+            return
+        if cat == "instability":
+            ev = self.switch.revert(k)
+            self.events.append(Event(d.window, k, cat, "revert", d.evidence, switch=[ev.to_dict()]))
+            self._inflight = None
+            self._deploy(k, self.switch.active, ev)
+            return
+        if cat == "escalate" or self._inflight is not None or self.switch.has_pending:
+            self.events.append(Event(d.window, k, cat, "escalate" if cat == "escalate" else "busy", d.evidence))
+            return
+        kind = cat
+        if cat == "C2" and self.rls is None:
+            self.events.append(Event(d.window, k, cat, "escalate", d.evidence | {"reason": "no projection basis for RLS"}))
+            return
+        if cat == "C3":
+            if self._c3_attempts >= int(self.s["c3_max_attempts"]):
+                self.events.append(Event(d.window, k, cat, "escalate", d.evidence | {"reason": "C3 persists after retuning"}))
+                return
+            self._c3_attempts += 1
+            kind = "C3:saturation" if d.evidence.get("cause") == "saturation" else "C3:margins"
+        response = {"C1": "enrichment", "C2": "rls_update", "C3:saturation": "retune_rho_down",
+                    "C3:margins": "retune_rho_up"}[kind]
+        event = Event(d.window, k, cat, response, d.evidence)
+        self.events.append(event)
+        self._ask(k, kind, event)
+
+    def _rls_window(self, k: int, m: WindowMetrics) -> None:
+        if self.rls is None or self._inflight is not None or self.switch.has_pending:
+            return
+        theta = np.hstack([self.rls.Ad, self.rls.Bd])
+        change = float(np.linalg.norm(theta - self.theta_design) / max(np.linalg.norm(self.theta_design), 1e-300))
+        if change <= float(self.s["rls_redesign_tol"]):
+            return
+        event = Event(m.index, k, "none", "rls_redesign", {"relative_change": change})
+        self.events.append(event)
+        self._ask(k, "rls", event)
+
+    def _gs_select(self, k: int, initial: bool = False) -> None:
+        if not self._schedule:
+            return
+        theta = self._scales.get(self._param, 1.0)
+        s, design = min(self._schedule, key=lambda sd: abs(sd[0] - theta))
+        if design.label == self.design.label:
+            return
+        if initial:  # the schedule is known before the run: start on the scheduled design
+            self.design = design
+            self.policy = _SwitchedPolicy(design, self.u_min0, self.u_max0)
+            self.monitor = self._monitor(design)
+            self.switch = SwitchSupervisor(design, design.controller.closed_loop_matrix(), label=design.label)
+            self.deployed_labels.append(design.label)
+            return
+        if self.switch.has_pending:
+            return
+        event = Event(len(self.metrics) - 1, k, "none", "gain_schedule", {"theta_scale": theta, "scheduled": s})
+        ev = self.switch.propose(k, design, design.controller.closed_loop_matrix(), label=design.label)
+        event.switch.append(ev.to_dict())
+        self.events.append(event)
+        if ev.kind == "deployed":
+            self._deploy(k, design, ev)
+        elif ev.kind == "withheld":
+            self._withheld = event
+
+
+def window_series(metrics: list[WindowMetrics], diagnoses: list[Diagnosis]) -> dict[str, list[Any]]:
+    """The four monitored metrics (and θ_prin, rank, diagnosis) per window, JSON-ready."""
+    def f(v: Any) -> Any:
+        return None if v is None or (isinstance(v, float) and not math.isfinite(v)) else v
+    return {
+        "step": [m.step for m in metrics],
+        "e_bar": [f(m.e_bar) for m in metrics],
+        "rho_bar": [f(m.rho_bar) for m in metrics],
+        "s_bar": [f(m.s_bar) for m in metrics],
+        "rho_hat": [f(m.rho_hat) for m in metrics],
+        "theta_deg": [f(m.theta_deg) for m in metrics],
+        "rank": [m.rank for m in metrics],
+        "order": [m.order for m in metrics],
+        "diagnosis": [d.category for d in diagnoses],
+    }
+
+
+def first_decisive(run: SupervisedRun, after_step: int) -> Diagnosis | None:
+    """The first decisive diagnosis (C1, C2, C3, escalate, instability) at or after ``after_step``."""
+    for d in run.diagnoses:
+        if d.step >= after_step and d.decisive:
+            return d
+    return None
+
+
+def recovery(run: SupervisedRun, after_step: int) -> tuple[bool, int | None]:
+    """Whether ē_w returns to ≤ τ after the first deployment following ``after_step``, and
+    after how many windows (counted from that deployment)."""
+    deployed = [k for k in run.deployments if k >= after_step]
+    if not deployed or run.tau is None:
+        return False, None
+    n = 0
+    for m in run.metrics:
+        if m.step <= deployed[0]:
+            continue
+        n += 1
+        if math.isfinite(m.e_bar) and m.e_bar <= run.tau:
+            return True, n
+    return False, None
+
+
+def score(loop: ClosedLoopResult, t_trans: float) -> float:
+    """J_track over t ≥ t_trans (inf for a diverged run)."""
+    if not loop.stable:
+        return math.inf
+    return j_track(loop.t, loop.Y, loop.Y_ref, t_trans=t_trans)
+
+

@@ -1,0 +1,197 @@
+"""A supervised evaluation scenario: what the evaluation stage runs when ``supervision.mode`` is
+not ``none`` (and every fault-injection trial of ``aurora faults``).
+
+Same plant, reference, noise, actuator limits and J_track window as the static evaluation
+(:mod:`aurora_flow.stages.evaluation`), but the loop is :class:`~aurora_flow.supervision.runtime.SupervisedLoop`
+with the pipeline's artifacts and node definitions (config ``supervision.upstream``), so
+responses re-run subgraphs through the engine with the pipeline cache (runtime config
+``supervision_cache_dir``, not fingerprinted).
+
+A fault trial (config ``fault``: category, seed, magnitude, …) fixes its own horizon: monitoring
+starts after the reference transient (at most ``settle_windows`` windows), the classifier
+calibrates τ on ``calibration_windows`` healthy windows, the fault starts two hops later and the
+run continues ``post_windows`` hops. ``reference_period_windows`` replaces the reference by a
+square wave of that period (in windows): under a step, integral action hides a drift from ē_w.
+A regulation pipeline (zero reference) gets a unit step for its trials (ē_w is relative to y_ref).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from aurora_flow.algorithms.metrics import continuous_eigenvalues, dominant_time_constant
+from aurora_flow.contracts import Controller, LinearROM, LinearSystem
+from aurora_flow.graph import StageOutput
+from aurora_flow.stages.evaluation import MAX_PLOT_SAMPLES, ScenarioResult, reference_signal
+from aurora_flow.supervision import faults as fault_mod
+from aurora_flow.supervision.responses import Redesigner, margins_ok
+from aurora_flow.supervision.runtime import (
+    SupervisedLoop,
+    first_decisive,
+    monitor_start_step,
+    recovery,
+    score,
+    window_series,
+)
+
+
+@dataclass(frozen=True)
+class SupervisedScenarioResult(ScenarioResult):
+    """ScenarioResult plus the per-window monitored metrics and the event steps (for plots)."""
+
+    series: Mapping[str, Any] = field(default_factory=dict)
+    triggers: tuple[float, ...] = ()
+    deployments: tuple[float, ...] = ()
+
+
+def _schedule_parameter(settings: Mapping[str, Any], scenario: Mapping[str, Any], fault: Mapping[str, Any] | None,
+                        system: LinearSystem) -> str | None:
+    if settings.get("gs_parameter"):
+        return settings["gs_parameter"]
+    if fault and fault.get("parameter"):
+        return fault["parameter"]
+    if scenario.get("perturbation"):
+        return next(iter(scenario["perturbation"]))
+    return system.parameters[0].name if system.parameters else None
+
+
+def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
+    system: LinearSystem = inputs["system"]
+    controller: Controller = inputs["control"]
+    rom: LinearROM = inputs["rom"]
+    sup = dict(config["supervision"])
+    scenario = config["scenario"]
+    fault = config.get("fault")
+    plant = system.at(scenario["perturbation"]) if scenario["perturbation"] else system
+    Ts = controller.sample_time
+    W = int(sup["window"])
+    hop = max(1, int(round(W * (1.0 - float(sup["overlap"])))))
+    ref_spec = scenario.get("reference") or config["reference"]
+    limits = system.metadata.input_limits
+    u_min = np.array([lo for lo, _ in limits]) if limits else None
+    u_max = np.array([hi for _, hi in limits]) if limits else None
+
+    if fault and not np.any(np.asarray(ref_spec["amplitude"], dtype=float)):  # regulation pipeline: ē_w needs y_ref ≠ 0
+        ref_spec = {**ref_spec, "kind": "step", "amplitude": 1.0}
+    if fault and fault.get("reference_period_windows"):  # a persistently exciting reference for the trial
+        ref_spec = {**ref_spec, "kind": "square", "period": float(fault["reference_period_windows"]) * W * Ts}
+    if fault:
+        settle = monitor_start_step(controller, ref_spec["start"], Ts, 2**62, sup.get("monitor_start"))
+        start = min(settle, int(fault.get("settle_windows", 20)) * W)
+        calib = int((sup.get("thresholds") or {}).get("calibration_windows", 3))
+        onset = start + W + (calib + 2) * hop
+        n_steps = onset + int(fault.get("post_windows", 80)) * hop
+        duration = n_steps * Ts
+    else:
+        duration = config.get("duration") or 12.0 * system.metadata.dominant_time_constant
+        n_steps = max(int(math.ceil(duration / Ts)), 20)
+        start = monitor_start_step(controller, ref_spec["start"], Ts, n_steps, sup.get("monitor_start"))
+        onset = None
+    t = np.arange(n_steps) * Ts
+    Y_ref = reference_signal(ref_spec, t, system.p)
+    rng = np.random.default_rng([scenario["seed"], int(fault.get("seed", 0)) if fault else 0])
+    scale = config["noise_std"] * float(np.max(np.abs(Y_ref))) if Y_ref.size else 0.0
+    noise = rng.standard_normal(Y_ref.shape) * scale if scale > 0 else None
+
+    plan = None
+    if fault:
+        plan = fault_mod.build_plan(fault, system=plant, rom=rom, controller=controller, Ts=Ts, n_steps=n_steps,
+                                    onset=onset, window=W, Y_ref=Y_ref, u_max=u_max)
+
+    from aurora_flow.stages.control import verify  # the Control Agent's margin checks of the deployed design
+
+    ctrl_cfg = sup["upstream"]["control"]["config"]
+    limits_cfg = dict(ctrl_cfg.get("verification", {})) | {"full_order": False}
+    initial_margins = margins_ok([c.to_dict() for c in verify(controller, rom, system, limits_cfg)])
+    redesigner = Redesigner(sup["upstream"], inputs, cache_dir=config.get("supervision_cache_dir"),
+                            pipeline_name=sup.get("pipeline", "pipeline"))
+    try:
+        loop = SupervisedLoop(plant, redesigner, redesigner.initial(initial_margins), sup, Ts=Ts, u_min=u_min,
+                              u_max=u_max, monitor_start=start, fault=plan,
+                              schedule_parameter=_schedule_parameter(sup, scenario, fault, system))
+        outcome = loop.run(Y_ref, noise, _scenario_disturbance(config, scenario, plant, t, u_max))
+    finally:
+        redesigner.close()
+    res = outcome.loop
+    if fault:
+        t_trans = onset * Ts
+    else:  # as the static evaluation: 2 τ_dom of the initial ROM closed loop after the reference starts
+        eig = continuous_eigenvalues(np.linalg.eigvals(controller.closed_loop_matrix()), Ts)
+        t_trans = min(ref_spec["start"] + 2.0 * dominant_time_constant(eig[np.isfinite(eig)]), 0.5 * duration)
+    try:
+        j = score(res, t_trans)
+    except ValueError:  # zero reference over the window (regulation): the paper's J_track is undefined
+        j = math.nan
+
+    series = window_series(outcome.metrics, outcome.diagnoses)
+    triggers = tuple(e.step * Ts for e in outcome.events if e.diagnosis in ("C1", "C2", "C3", "instability"))
+    step = max(1, n_steps // MAX_PLOT_SAMPLES)
+    artifact = SupervisedScenarioResult(scenario["name"], res.t[::step], res.Y[::step], res.Y_ref[::step],
+                                        res.U[::step], j, res.stable, series=series | {"Ts": Ts, "tau": outcome.tau},
+                                        triggers=triggers, deployments=tuple(k * Ts for k in outcome.deployments))
+    report: dict[str, Any] = {
+        "name": scenario["name"],
+        "perturbation": dict(scenario["perturbation"]),
+        "j_track": j if math.isfinite(j) else ("nan" if math.isnan(j) else "inf"),
+        "stable": res.stable,
+        "t_trans": t_trans,
+        "duration": duration,
+        "supervision": {
+            "mode": sup["mode"],
+            "tau": outcome.tau,
+            "monitor_start": start * Ts,
+            "windows": len(outcome.metrics),
+            "events": [e.to_dict() for e in outcome.events],
+            "switches": outcome.switches,
+            "deployed": outcome.designs_deployed,
+            "metrics": _summary(series),
+        },
+    }
+    if fault:
+        first = first_decisive(outcome, onset)
+        rec, n_rec = recovery(outcome, onset)
+        later = [d.category for d in outcome.diagnoses if d.step >= onset and d.decisive]
+        report["fault"] = {
+            **{k: v for k, v in fault.items()},
+            "onset": onset * Ts,
+            "truth": fault_mod.truth(fault["category"]),
+            "predicted": first.category if first else "none",
+            "detected_after_windows": None if first is None else (first.step - onset) // hop,
+            "decisive_sequence": later[:6],
+            "recovered": rec,
+            "recovery_windows": n_rec,
+            "limit_factor": plan.limit_factor,
+            "reference_factor": plan.reference_factor,
+        }
+    return StageOutput(artifact, report)
+
+
+def _summary(series: Mapping[str, list[Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key in ("e_bar", "rho_bar", "s_bar", "rho_hat", "theta_deg"):
+        vals = [v for v in series[key] if v is not None]
+        out[key] = {"min": min(vals), "max": max(vals), "mean": float(np.mean(vals)), "last": vals[-1]} if vals else None
+    return out
+
+
+def _scenario_disturbance(config: Mapping[str, Any], scenario: Mapping[str, Any], plant: LinearSystem, t: np.ndarray,
+                          u_max: np.ndarray | None) -> tuple[Any, np.ndarray] | None:
+    """(G, W) of the scenario's ``disturbance`` as the static evaluation builds it, or None."""
+    spec = scenario.get("disturbance") or config.get("disturbance")
+    if not spec:
+        return None
+    from aurora_flow.stages.evaluation import disturbance_signal
+
+    if spec["channel"] == "system":
+        if plant.G is None:
+            raise ValueError(f"scenario {scenario['name']!r}: channel 'system' but the system has no G")
+        G, scale = plant.G, np.ones(plant.G.shape[1])
+    else:
+        G, scale = plant.B, (u_max if u_max is not None else np.ones(plant.m))
+    W = disturbance_signal(spec, t, np.asarray(scale, dtype=float), np.random.default_rng([scenario["seed"], 1]))
+    return G, W

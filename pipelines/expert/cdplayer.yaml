@@ -1,0 +1,36 @@
+# Expert static baseline (paper "Expert Baselines"): balanced truncation + LQR. Supervision off;
+# the GS / RLS-A columns use the same file with `supervision.mode: gain_scheduled | rls`.
+# CD player (SLICOT, N = 120, m = p = 2): radial tracking — a unit step on both outputs.
+# Expert design (paper "Expert Baselines"): balanced truncation + LQR with integral action.
+# 8 scenarios: 4 nominal (measurement-noise seeds 0-3, reference ±1 / ±0.5) and ±20 % mass, damping.
+#   AURORA_DATA_DIR=/path/to/benchmarks aurora run pipelines/expert/cdplayer.yaml --out out/expert-cdplayer
+name: expert-cdplayer
+description: CD player radial tracking with a balanced-truncation ROM and LQR (paper Table 1).
+
+system:
+  plugin: cdplayer                 # Ts = 1 ms (f_s ≥ 20 f_max), |u| ≤ 0.01, τ_dom = 4.4 s
+
+data:                              # BT needs no data; the LQR weight Q_x = diag(1/Var x) does
+  excitation: {plugin: prbs, params: {band: 0.2}}
+  amplitude: 0.5                   # fraction of the input limit
+
+rom:
+  plugin: balanced_truncation
+  params: {rel_tol: 1.0e-3}        # 2 Σ_{i>r} σᵢ ≤ 1e-3 σ₁ (at 1e-2 the ROM DC gain is singular: no integral action)
+
+control:
+  plugin: lqr
+  params: {rho: 1.0e-3, integral: true, estimator: kalman}
+
+evaluation:
+  reference: {kind: step, amplitude: 1.0, start: 0.5}
+  noise_std: 0.01                  # measurement noise, × max |y_ref|
+  scenarios:
+    - {name: nominal-1, seed: 0}
+    - {name: nominal-2, seed: 1, reference: {kind: step, amplitude: -1.0, start: 0.5}}
+    - {name: nominal-3, seed: 2, reference: {kind: step, amplitude: 0.5, start: 0.5}}
+    - {name: nominal-4, seed: 3, reference: {kind: step, amplitude: -0.5, start: 0.5}}
+    - {name: mass+20pct, seed: 4, perturbation: {mass: 1.2}}
+    - {name: mass-20pct, seed: 5, perturbation: {mass: 0.8}}
+    - {name: damping+20pct, seed: 6, perturbation: {damping: 1.2}}
+    - {name: damping-20pct, seed: 7, perturbation: {damping: 0.8}}

@@ -1,0 +1,130 @@
+"""The Code stage as a cached DAG node: a pipeline whose ROM method the Code Agent writes (litellm
+against the scripted OpenAI server), judged in the sandbox, revised once, cached, and used by the
+ROM stage; the single-agent ablation; and the spec rules for generated plugin names."""
+
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+
+pytest.importorskip("litellm")
+
+from aurora_flow import api  # noqa: E402
+from aurora_flow.pipeline import parse_pipeline  # noqa: E402
+from aurora_flow.spec import SpecError  # noqa: E402
+
+GOOD = (Path(__file__).parent / "generated_rom_module.py").read_text()
+BAD = GOOD.replace("Cr = np.asarray(system.C @ Phi)", "Cr = np.asarray(system.C @ Phi)[:, :-1]  # drops a column")
+assert BAD != GOOD
+REQUIREMENT = "Snapshot POD of the training states (energy criterion) with Galerkin projection and ZOH."
+
+
+def _fence(source: str) -> str:
+    return f"Here is the module.\n```python\n{source}```\n"
+
+
+def _pipeline(server, tmp_path: Path, **task) -> Path:
+    doc = {
+        "name": "generated-rom",
+        "system": {"plugin": "heat2d", "params": {"n": 8}},
+        "data": {"excitation": {"plugin": "prbs"}},
+        "rom": {"plugin": "my_rom", "params": {"energy": 0.995}},
+        "control": {"plugin": "lqr"},
+        "evaluation": {"plot": False},
+        "llm": {"plugin": "litellm", "params": {"model": "openai/fake-model", "api_base": server.api_base,
+                                                "timeout": 5.0, "backoff": 0.0, "max_retries": 1}},
+        "code": {"tasks": [{"kind": "rom_method", "name": "my_rom", "requirement": REQUIREMENT,
+                            "max_iterations": 3} | task],
+                 "limits": {"cpu_seconds": 30, "wall_seconds": 60}},
+    }
+    path = tmp_path / "pipe.yaml"
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return path
+
+
+def test_generated_rom_pipeline_revises_runs_and_is_cached(server, fake_key, tmp_path):
+    server.script = [{"content": _fence(BAD)}, {"content": _fence(GOOD)}]
+    path = _pipeline(server, tmp_path)
+    cache = tmp_path / "cache"
+    first = api.run(path, out=tmp_path / "o1", cache_dir=cache)
+    assert first.ok, [n for n in first.result["nodes"] if n["status"] != "executed"]
+    statuses = {n["id"]: n["status"] for n in first.result["nodes"]}
+    assert statuses["code[my_rom]"] == "executed" and statuses["rom"] == "executed"
+    assert first.assembly.graph.has_edge("code[my_rom]", "rom")
+    assert first.result["rom"]["method"] == "my_rom"  # the generated plugin built the ROM
+    code = json.loads((tmp_path / "o1" / "run.json").read_text())["code"]
+    (task,) = code["tasks"]
+    assert task["node_status"] == "executed" and task["status"] == "validated" and [i["passed"] for i in task["iterations"]] == [False, True]
+    assert "dimensions:Cr" in task["iterations"][0]["failed_checks"]
+    assert all(i["total_tokens"] > 0 and i["judge_seconds"] > 0 for i in task["iterations"])
+    assert code["totals"]["calls"] == 2 and code["totals"]["iterations"] == 2
+    assert "dimensions:Cr" in server.requests[1]["messages"][-1]["content"]  # judge feedback was sent back
+    stored = cache / "generated" / f"{task['sha256']}.py"
+    assert stored.read_text() == GOOD
+    assert (tmp_path / "o1" / "llm-transcript.jsonl").is_file()
+
+    second = api.run(path, out=tmp_path / "o2", cache_dir=cache)
+    assert second.ok and len(server.requests) == 2, "the code node must be served from the result cache"
+    assert {n["status"] for n in second.result["nodes"]} == {"cached"}
+    assert second.result["code"]["tasks"][0]["sha256"] == task["sha256"]
+
+
+@pytest.mark.slow  # four more judge runs
+def test_rerun_code_node_uses_llm_cache_and_replay_reproduces_the_module(server, fake_key, tmp_path):
+    server.script = [{"content": _fence(BAD)}, {"content": _fence(GOOD)}]
+    path = _pipeline(server, tmp_path)
+    cache = tmp_path / "cache"
+    first = api.run(path, out=tmp_path / "o1", cache_dir=cache)
+    sha = first.result["code"]["tasks"][0]["sha256"]
+    again = api.run(path, out=tmp_path / "o2", cache_dir=cache, rerun=["code"])
+    assert again.ok and len(server.requests) == 2, "a re-run code node gets its replies from the LLM cache"
+    (task,) = again.result["code"]["tasks"]
+    assert task["node_status"] == "executed" and task["totals"]["calls"] == 0 and task["totals"]["cache_hits"] == 2
+
+    doc = yaml.safe_load(path.read_text())
+    doc["llm"] = {"plugin": "replay", "params": {"transcript": str(tmp_path / "o1" / "llm-transcript.jsonl")}}
+    path.write_text(yaml.safe_dump(doc))
+    replayed = api.run(path, out=tmp_path / "o3", no_cache=True)
+    assert replayed.ok and replayed.result["code"]["tasks"][0]["sha256"] == sha and len(server.requests) == 2
+
+
+def test_code_node_failure_is_reported_and_downstream_skipped(server, fake_key, tmp_path):
+    server.script = [{"content": _fence(BAD)}]
+    outcome = api.run(_pipeline(server, tmp_path, judge_revision=False), out=tmp_path / "o", no_cache=True)
+    statuses = {n["id"]: n["status"] for n in outcome.result["nodes"]}
+    assert statuses["code[my_rom]"] == "failed" and statuses["rom"] == "skipped" and not outcome.ok
+    (task,) = outcome.result["code"]["tasks"]
+    assert "dimensions:Cr" in task["error"] and any(c["name"] == "dimensions:Cr" for c in task["failed_checks"])
+    assert len(server.requests) == 1
+
+
+def test_cli_codegen_single_agent_makes_one_monolithic_call(server, fake_key, tmp_path):
+    from aurora_flow.cli import main
+
+    server.script = [{"content": _fence(GOOD)}]
+    rc = main(["-q", "codegen", "rom_method", "my_rom", REQUIREMENT, "--out", str(tmp_path / "gen"), "--single-agent",
+               "--backend", "litellm", "--model", "openai/fake-model", "--api-base", server.api_base,
+               "--llm-param", "backoff=0", "--cache-dir", str(tmp_path / "c")])
+    assert rc == 0
+    record = json.loads((tmp_path / "gen" / "codegen.json").read_text())
+    assert record["single_agent"] and not record["judge_revision"]
+    assert [i["phase"] for i in record["iterations"]] == ["single_agent"] and len(server.requests) == 1
+    (message,) = server.requests[0]["messages"]
+    assert message["role"] == "user" and "single agent" in message["content"] and REQUIREMENT in message["content"]
+
+
+def test_spec_accepts_generated_names_and_rejects_the_rest(tmp_path):
+    base = {"system": {"plugin": "heat2d"}, "rom": {"plugin": "my_rom"}, "control": {"plugin": "lqr"},
+            "llm": {"plugin": "replay", "params": {"transcript": "t.jsonl"}}}
+    task = {"kind": "rom_method", "name": "my_rom", "requirement": "POD"}
+    parse_pipeline(yaml.safe_dump(base | {"code": {"tasks": [task]}}))
+    with pytest.raises(SpecError, match="unknown rom_method plugin 'my_rom'"):
+        parse_pipeline(yaml.safe_dump(base))  # not declared in code.tasks
+    with pytest.raises(SpecError, match="cannot write code"):
+        parse_pipeline(yaml.safe_dump(base | {"llm": {"plugin": "rule_based"}, "code": {"tasks": [task]}}))
+    clash = base | {"rom": {"plugin": "pod_galerkin"}, "code": {"tasks": [task | {"name": "pod_galerkin"}]}}
+    with pytest.raises(SpecError, match="already registered"):
+        parse_pipeline(yaml.safe_dump(clash))
+    with pytest.raises(SpecError, match="unique"):
+        parse_pipeline(yaml.safe_dump(base | {"code": {"tasks": [task, task]}}))

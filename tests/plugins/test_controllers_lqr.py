@@ -1,0 +1,74 @@
+"""``lqr`` controller: harmonic (sinusoidal-reference) feedforward, Bryson input weight and the
+output-feedback compensator used by the full-order check."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from aurora_flow.algorithms.closed_loop import run_closed_loop
+from aurora_flow.algorithms.simulation import make_stepper
+from aurora_flow.contracts import LinearSystem
+from aurora_flow.testing import tiny_dataset, tiny_rom, tiny_system
+from aurora_flow_plugins.controllers.lqr import LQR, LQRParams, harmonic_feedforward, input_weight
+
+
+def _setup():
+    system = tiny_system()
+    data = tiny_dataset(system)
+    rom = tiny_rom(system, data)
+    # the ROM itself as the plant: an exact model, so exact feedforward means zero steady error
+    plant = LinearSystem(A=rom.Ar, B=rom.Br, C=rom.Cr, metadata=system.metadata)
+    return system, data, rom, plant
+
+
+def _sine_error(params: LQRParams, period: float) -> float:
+    system, data, rom, plant = _setup()
+    c = LQR().design(rom, data, system.metadata, params)
+    Ts = rom.sample_time
+    t = np.arange(1500) * Ts
+    Y_ref = 0.3 * np.sin(2 * math.pi * t / period)[:, None] * np.ones((1, system.p))
+    res = run_closed_loop(make_stepper(plant.A, plant.B, Ts), plant.C, c.policy(), Y_ref)
+    tail = slice(1000, None)
+    return float(np.linalg.norm(res.Y[tail] - Y_ref[tail]) / np.linalg.norm(Y_ref[tail]))
+
+
+def test_harmonic_maps_solve_the_regulator_equations():
+    _, _, rom, _ = _setup()
+    w = 2.0
+    X, U = harmonic_feedforward(rom.Ad, rom.Bd, rom.Cr, rom.Dr, w, rom.sample_time)
+    z = np.exp(1j * w * rom.sample_time)
+    np.testing.assert_allclose(rom.Ad @ X + rom.Bd @ U, z * X, atol=1e-10)
+    np.testing.assert_allclose(rom.Cr @ X + rom.Dr @ U, np.eye(rom.Cr.shape[0]), atol=1e-10)
+
+
+def test_sine_reference_tracked_exactly_with_harmonic_feedforward():
+    period = 4.0  # tiny_system: τ_dom ≈ 1 s, Ts = 0.02 s
+    base = dict(rho=1.0, integral=False, estimator="kalman")
+    with_ff = _sine_error(LQRParams(**base, reference_period=period), period)
+    without = _sine_error(LQRParams(**base), period)
+    assert with_ff < 1e-6
+    assert without > 1e-2  # the zero-frequency maps lag a sine
+
+
+def test_input_weight_bryson():
+    system = tiny_system()
+    R = input_weight(system.metadata, system.m, "limits")
+    hi = np.array([h for _, h in system.metadata.input_limits])
+    np.testing.assert_allclose(np.diag(R), 1.0 / hi**2)
+    np.testing.assert_array_equal(input_weight(system.metadata, system.m, "identity"), np.eye(system.m))
+
+
+def test_compensator_closes_the_same_loop_as_loop_state_space():
+    system, data, rom, _ = _setup()
+    for integral in (False, True):
+        c = LQR().design(rom, data, system.metadata, LQRParams(integral=integral))
+        AK, BK, CK, DK = c.compensator_state_space()
+        A, B, C = rom.Ad, rom.Bd, rom.Cr
+        Acl = np.block([[A + B @ DK @ C, B @ CK], [BK @ C, AK]])
+        # separation principle: eig = eig(A − B K) ∪ eig(estimator error) ∪ …; compare with the
+        # loop of loop_state_space closed by unit negative feedback
+        AL, BL, CL, _ = c.loop_state_space()
+        ref = np.sort_complex(np.linalg.eigvals(AL - BL @ CL))
+        np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(Acl)), ref, atol=1e-8)

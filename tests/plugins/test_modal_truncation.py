@@ -1,0 +1,56 @@
+"""``modal_truncation``: kept modes, the H∞ bound, and structure (2×2 oscillator blocks)."""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg as sla
+
+from aurora_flow.algorithms.frequency import frequency_response, log_grid
+from aurora_flow.contracts import LinearSystem
+from aurora_flow.testing import check_plugin, tiny_system
+from aurora_flow_plugins.rom_methods.modal_truncation import ModalParams, ModalTruncation
+
+
+def _oscillators(n_modes=12, seed=0):
+    """Random second-order system M q'' + D q' + K q = F u, y = q' (velocity, zero DC gain)."""
+    rng = np.random.default_rng(seed)
+    k = rng.uniform(1.0, 50.0, n_modes)
+    Q, _ = np.linalg.qr(rng.standard_normal((n_modes, n_modes)))
+    K = Q @ np.diag(k) @ Q.T
+    D = 0.02 * K + 0.01 * np.eye(n_modes)
+    F = rng.standard_normal((n_modes, 2))
+    A = np.block([[np.zeros((n_modes, n_modes)), np.eye(n_modes)], [-K, -D]])
+    B = np.vstack([np.zeros((n_modes, 2)), F])
+    C = np.hstack([np.zeros((2, n_modes)), F.T])
+    meta = tiny_system().metadata
+    return LinearSystem(A=A, B=B, C=C, metadata=meta)
+
+
+def test_contract():
+    assert check_plugin(ModalTruncation()) == []
+
+
+def test_bound_holds_and_structure_is_modal():
+    system = _oscillators()
+    rom = ModalTruncation().reduce(system, None, ModalParams(order=10), 0.01)
+    assert rom.order == 10
+    np.testing.assert_allclose(rom.left_basis.T @ rom.basis, np.eye(10), atol=1e-8)
+    # block diagonal: decoupled 2×2 oscillators
+    mask = sla.block_diag(*[np.ones((2, 2))] * 5).astype(bool)
+    assert np.max(np.abs(rom.Ar[~mask])) < 1e-8 * np.max(np.abs(rom.Ar))
+    w = log_grid(1e-2, 1e2, 400)
+    G = frequency_response(system.A, system.B, system.C, omegas=w)
+    Gr = frequency_response(rom.Ar, rom.Br, rom.Cr, omegas=w)
+    err = np.linalg.svd(G - Gr, compute_uv=False)[:, 0].max()
+    assert err <= rom.info["error_bound"] * (1 + 1e-6)
+    full = ModalTruncation().reduce(system, None, ModalParams(order=24), 0.01)
+    Gf = frequency_response(full.Ar, full.Br, full.Cr, omegas=w)
+    np.testing.assert_allclose(Gf, G, atol=1e-8 * np.abs(G).max())
+
+
+def test_rel_tol_orders_by_contribution():
+    system = _oscillators()
+    loose = ModalTruncation().reduce(system, None, ModalParams(rel_tol=0.3), 0.01)
+    tight = ModalTruncation().reduce(system, None, ModalParams(rel_tol=0.01), 0.01)
+    assert loose.order < tight.order and loose.order % 2 == 0
+    assert tight.info["error_bound"] < loose.info["error_bound"]

@@ -1,0 +1,56 @@
+"""Evaluation-stage scenario features used by the control designs: disturbance scenarios with
+the open-loop-relative regulation score, the input-constraint flag and MPC event counts."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from aurora_flow.spec import EvaluationSpec, ScenarioSpec
+from aurora_flow.stages import evaluation
+from aurora_flow.testing import tiny_dataset, tiny_rom, tiny_system
+from aurora_flow_plugins.controllers.linear_mpc import LinearMPCParams, LinearMPCPlugin
+from aurora_flow_plugins.controllers.lqr import LQR, LQRParams
+
+
+def _config(**scenario):
+    spec = EvaluationSpec(duration=6.0, reference={"kind": "step", "amplitude": 0.0},
+                          scenarios=[ScenarioSpec(name="s", **scenario)])
+    cfg = spec.model_dump(mode="json", exclude={"scenarios", "plot"})
+    cfg["scenario"] = spec.scenarios[0].model_dump(mode="json")
+    return cfg
+
+
+def _inputs(controller_plugin, params):
+    system = tiny_system()
+    data = tiny_dataset(system)
+    rom = tiny_rom(system, data)
+    return {"system": system, "control": controller_plugin.design(rom, data, system.metadata, params)}
+
+
+def test_disturbance_signal_kinds():
+    t = np.arange(100) * 0.1
+    rng = np.random.default_rng(0)
+    w = evaluation.disturbance_signal({"kind": "noise", "amplitude": 0.5, "start": 1.0, "period": 0.5},
+                                      t, np.array([2.0, 4.0]), rng)
+    assert w.shape == (100, 2) and np.all(w[t < 1.0] == 0)
+    assert np.all(w[10:15] == w[10])  # held 5 samples
+    step = evaluation.disturbance_signal({"kind": "step", "amplitude": 1.0, "start": 0.0}, t, np.array([3.0]), rng)
+    np.testing.assert_array_equal(step, 3.0)
+
+
+def test_regulation_scored_against_open_loop():
+    dist = {"kind": "noise", "amplitude": 0.5, "period": 0.1}
+    inputs = _inputs(LQR(), LQRParams(rho=1e-3, integral=False))
+    out = evaluation.run(_config(disturbance=dist), inputs).report
+    assert out["j_track_kind"] == "relative_to_open_loop"
+    assert out["stable"] and 0.0 < out["j_track"] < 100.0  # feedback beats no control
+    weak = evaluation.run(_config(disturbance=dist), _inputs(LQR(), LQRParams(rho=1e6, integral=False))).report
+    assert out["j_track"] < weak["j_track"] <= 100.5  # barely any control ≈ open loop
+    assert not out["input_constraint_violation"]
+
+
+def test_mpc_reports_events_and_no_input_violation():
+    inputs = _inputs(LinearMPCPlugin(), LinearMPCParams(horizon=10))
+    out = evaluation.run(_config(disturbance={"kind": "step", "amplitude": 0.8}), inputs).report
+    assert out["controller_events"] == {} or out["controller_events"].get("fallback", 0) == 0
+    assert not out["input_constraint_violation"]

@@ -1,0 +1,64 @@
+"""Control stage verification: full-order closed-loop check (dense vs matrix-free paths) and
+the time limit turning a run-away check into a named failure."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from aurora_flow.spec import ControlVerificationSpec
+from aurora_flow.stages import control
+from aurora_flow.testing import tiny_dataset, tiny_rom, tiny_system
+from aurora_flow_plugins.controllers.lqr import LQR, LQRParams
+
+
+def _design(**params):
+    system = tiny_system()
+    data = tiny_dataset(system)
+    rom = tiny_rom(system, data)
+    return system, rom, LQR().design(rom, data, system.metadata, LQRParams(**params))
+
+
+def test_full_order_radius_dense_matches_matrix_free():
+    system, rom, c = _design(integral=True)
+    dense, how_d = control.full_order_spectral_radius(system, c.compensator_state_space(), rom.sample_time)
+    sparse, how_s = control.full_order_spectral_radius(system, c.compensator_state_space(), rom.sample_time,
+                                                       dense_limit=10)
+    assert "dense" in how_d and "ARPACK" in how_s
+    assert dense < 1.0
+    # Crank–Nicolson vs exact ZOH of the slow dominant modes: O((λ Ts)³) per step
+    assert abs(dense - sparse) < 1e-3
+
+
+def test_full_order_check_flags_an_unstable_loop():
+    system, rom, c = _design(integral=False)
+    AK, BK, CK, DK = c.compensator_state_space()
+    rho, _ = control.full_order_spectral_radius(system, (AK, BK, -50.0 * CK, -50.0 * DK), rom.sample_time)
+    assert rho > 1.0  # positive feedback of large gain
+
+
+def test_verify_reports_full_order_check():
+    system, rom, c = _design()
+    checks = {ch.name: ch for ch in control.verify(c, rom, system, ControlVerificationSpec().model_dump())}
+    assert checks["full_order_spectral_radius"].passed
+    assert checks["full_order_spectral_radius"].value < 1.0
+
+
+def test_forced_hang_is_a_named_failed_check(monkeypatch):
+    system, rom, c = _design()
+
+    def hang(*args, **kwargs):
+        time.sleep(60)
+
+    monkeypatch.setattr(control, "robustness_measures", hang)
+    monkeypatch.setattr(control, "full_order_spectral_radius", hang)
+    limits = ControlVerificationSpec(time_limit=0.5).model_dump()
+    t0 = time.perf_counter()
+    checks = {ch.name: ch for ch in control.verify(c, rom, system, limits)}
+    assert time.perf_counter() - t0 < 10.0
+    for name in ("sigma_min_return_difference", "full_order_spectral_radius"):
+        assert not checks[name].passed
+        assert "time limit exceeded" in checks[name].detail
+        assert np.isnan(checks[name].value)
+    assert checks["closed_loop_spectral_radius"].passed

@@ -1,0 +1,100 @@
+"""Supervised runtime end to end on a small heat plate: modes, graph work per event, faults CLI."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from aurora_flow import api
+from aurora_flow.cli import main
+from aurora_flow.spec import PipelineSpec
+
+PIPELINE = {
+    "name": "heat-supervised",
+    "system": {"plugin": "heat2d", "params": {"n": 10, "conductivity": 0.01}},
+    "data": {"excitation": {"plugin": "prbs"}, "amplitude": 0.5},
+    "rom": {"plugin": "pod_galerkin", "params": {"energy": 0.995}},
+    "control": {"plugin": "lqr", "params": {"rho": 1.0, "integral": True, "integral_weight": 100.0,
+                                            "estimator": "kalman", "measurement_noise": 0.3}},
+    "evaluation": {"reference": {"kind": "step", "amplitude": 1.0, "start": 1.0}, "noise_std": 0.005,
+                   "duration": 40.0, "scenarios": [{"name": "conductivity+20pct", "perturbation": {"conductivity": 1.2}}]},
+}
+
+
+def _spec(mode: str, **sup) -> PipelineSpec:
+    return PipelineSpec.model_validate(PIPELINE | {"supervision": {"mode": mode, **sup}})
+
+
+@pytest.fixture(scope="module")
+def cache_dir(tmp_path_factory):
+    return tmp_path_factory.mktemp("sup-cache")
+
+
+@pytest.mark.parametrize("mode", ["gain_scheduled", "rls", "aurora"])
+def test_modes_run_and_report(mode, cache_dir, tmp_path):
+    out = api.run(_spec(mode), out=tmp_path, cache_dir=cache_dir)
+    assert out.ok, [n.error for n in out.nodes.values() if n.error]
+    record = json.loads((tmp_path / "run.json").read_text())
+    sup = record["supervision"]
+    assert sup["mode"] == mode
+    sc = sup["scenarios"]["conductivity+20pct"]
+    assert sc["windows"] > 10 and sc["metrics"]["e_bar"] is not None
+    assert (tmp_path / "supervision.png").stat().st_size > 1000
+    j = record["evaluation"]["scenarios"][0]["j_track"]
+    assert isinstance(j, float) and math.isfinite(j)
+    if mode == "gain_scheduled":
+        pre = sc["events"][0]
+        assert pre["response"] == "gain_schedule_precompute"
+        # 5 re-projected ROMs and 5 controllers; the pipeline's own nodes come from memory
+        assert len(pre["nodes"]["executed"]) + len([n for n in pre["nodes"]["cached"] if "@" in n]) == 10
+        assert set(pre["nodes"]["cached"]) >= {"system", "data", "rom"}
+        assert sc["deployed"][0] == "conductivity=1.2"  # scheduled on the measured θ from the start
+
+
+def test_repeated_redesign_is_served_from_cache(cache_dir):
+    """Gain-schedule designs are content-addressed: a second run finds them in the cache."""
+    spec = _spec("gain_scheduled")
+    first = api.run(spec, cache_dir=cache_dir, rerun=["evaluation"])
+    second = api.run(spec, cache_dir=cache_dir, rerun=["evaluation"])
+    ev1 = first.nodes["evaluation[conductivity+20pct]"].output.report["supervision"]["events"][0]["nodes"]
+    ev2 = second.nodes["evaluation[conductivity+20pct]"].output.report["supervision"]["events"][0]["nodes"]
+    assert ev2["executed"] == [] and len([n for n in ev2["cached"] if "@" in n]) == 10
+    assert len(ev1["executed"]) + len(ev1["cached"]) == len(ev2["cached"])
+
+
+def test_c2_ramp_raises_the_residual_monotonically(cache_dir):
+    """The C2 injection drives ρ̄_w up window after window (the C2 signature) with the state in span Φ."""
+    from aurora_flow.supervision import scenario as supervised
+
+    out = api.run(_spec("aurora"), cache_dir=cache_dir)
+    node = out.assembly.graph.nodes["evaluation[conductivity+20pct]"]["node"]
+    inputs = {k: out.nodes[k].output.artifact for k in ("system", "data", "rom", "control")}
+    cfg = dict(node.config) | {"fault": {"category": "C2", "seed": 0, "magnitude": 2, "post_windows": 60},
+                               "scenario": {"name": "c2", "perturbation": {}, "reference": None, "seed": 0}}
+    res = supervised.run(cfg, inputs)
+    fault = res.report["fault"]
+    s = res.artifact.series
+    onset = fault["onset"] / s["Ts"]
+    after = [r for k, r in zip(s["step"], s["rho_bar"]) if k > onset + 50 and r is not None]
+    before = [r for k, r in zip(s["step"], s["rho_bar"]) if k < onset and r is not None]
+    assert max(before) < 0.05 and after[-1] > 5 * max(before)
+    assert sum(b > a for a, b in zip(after, after[1:])) > 0.6 * (len(after) - 1)
+    theta = [th for k, th in zip(s["step"], s["theta_deg"]) if k > onset and th is not None]
+    assert max(theta) < 15.0
+
+
+def test_faults_cli_json(tmp_path, capsys):
+    path = tmp_path / "p.yaml"
+    import yaml
+
+    path.write_text(yaml.safe_dump(PIPELINE | {"supervision": {"mode": "aurora"}}))
+    code = main(["faults", str(path), "--category", "C3", "--seeds", "1", "--magnitudes", "1", "--json",
+                 "--cache-dir", str(tmp_path / "c"), "--option", "post_windows=30"])
+    assert code == 0
+    result = json.loads(capsys.readouterr().out)
+    assert set(result["accuracy"]) >= {"C3", "overall"}
+    trial = result["trials"][0]
+    assert trial["truth"] == "C3" and "predicted" in trial
+    assert 0.0 <= result["accuracy"]["overall"] <= 1.0
