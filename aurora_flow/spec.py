@@ -244,6 +244,8 @@ class PipelineSpec(_Model):
     name: str = Field(default="pipeline", min_length=1)
     description: str = ""
     sample_time: float | None = Field(default=None, gt=0.0, description="seconds; default from the system")
+    simulation: Literal["auto", "zoh", "crank_nicolson", "bdf2"] = Field(
+        default="auto", description="full-order stepping: exact ZOH (small N) or an implicit sparse scheme; auto picks")
     data_dir: str | None = None
     system: SystemSpec
     data: DataSpec = Field(default_factory=DataSpec)

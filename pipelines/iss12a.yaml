@@ -17,7 +17,8 @@ data:
   duration: 40.0
 
 rom:
-  plugin: balanced_truncation
+  plugin: balanced_truncation    # r = 60: the default 1 % HSV tail keeps r = 528, whose σ_min sweep
+  params: {order: 60}              # overruns the 120 s verification limit; 60 keeps every scenario in seconds
 
 control:
   plugin: lqr                      # ρ = 1e3 in limit units: robust to ±20 % mass (full-order check)

@@ -21,6 +21,8 @@ __all__ = [
     "LQRGain",
     "dlqr",
     "integral_augment",
+    "internal_model",
+    "internal_model_augment",
     "is_stabilizable",
     "lyapunov_matrix",
     "state_variance_weights",
@@ -188,6 +190,52 @@ def integral_augment(
     p = C.shape[0]
     Aa = np.block([[A, np.zeros((n, p))], [-Ts * C, np.eye(p)]])
     Ba = np.vstack([B, np.zeros((p, m))])
+    return Aa, Ba
+
+
+def internal_model(p: int, Ts: float, *, integral: bool, omega: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """Discrete internal model of the reference/disturbance exosystem for p error channels
+    (internal model principle, Francis & Wonham 1976): w_{k+1} = A_w w_k + B_w e_k, e = y_ref − y.
+
+    Integrator (constant signals): A_w = I_p, B_w = Ts I_p. Resonator at ω (sinusoids of
+    frequency ω): per channel A_w = [[cos θ, sin θ], [−sin θ, cos θ]], θ = ωTs, B_w = Ts [0; 1],
+    poles e^{±jθ}, so any stabilizing loop has zero steady-state error at ω. With both, the
+    integrator block comes first. Shapes: A_w (nw, nw), B_w (nw, p), nw = p·(integral + 2·resonator).
+    Cost: O(nw²).
+    """
+    blocks_a, blocks_b = [], []
+    if integral:
+        blocks_a.append(np.eye(p))
+        blocks_b.append(Ts * np.eye(p))
+    if omega is not None:
+        c, s = np.cos(omega * Ts), np.sin(omega * Ts)
+        rot = np.array([[c, s], [-s, c]])
+        blocks_a.append(np.kron(np.eye(p), rot))
+        blocks_b.append(Ts * np.kron(np.eye(p), np.array([[0.0], [1.0]])))
+    if not blocks_a:
+        return np.zeros((0, 0)), np.zeros((0, p))
+    nw = sum(b.shape[0] for b in blocks_a)
+    Aw = np.zeros((nw, nw))
+    i = 0
+    for b in blocks_a:
+        Aw[i:i + b.shape[0], i:i + b.shape[0]] = b
+        i += b.shape[0]
+    return Aw, np.vstack(blocks_b)
+
+
+def internal_model_augment(
+    Ad: np.ndarray, Bd: np.ndarray, Cd: np.ndarray, Aw: np.ndarray, Bw: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Plant in series with the internal model w_{k+1} = A_w w_k + B_w (y_ref − Cd x_k):
+    Aa = [[Ad, 0], [−B_w Cd, A_w]], Ba = [[Bd], [0]] (:func:`integral_augment` is A_w = I, B_w = Ts I).
+
+    Shapes: Ad (n, n), Bd (n, m), Cd (p, n), Aw (nw, nw), Bw (nw, p) → Aa (n+nw, n+nw), Ba (n+nw, m).
+    Cost: O((n+nw)²)."""
+    A, B, C = _as_2d(Ad, "Ad"), _as_2d(Bd, "Bd"), _as_2d(Cd, "Cd")
+    n, m = B.shape
+    nw = Aw.shape[0]
+    Aa = np.block([[A, np.zeros((n, nw))], [-Bw @ C, Aw]])
+    Ba = np.vstack([B, np.zeros((nw, m))])
     return Aa, Ba
 
 

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import pickle
+import subprocess
+import sys
 import traceback
 from typing import Any, Callable
 
@@ -22,17 +24,7 @@ class TimeLimitExceeded(RuntimeError):
 
 def _child(conn, fn, args, kwargs) -> None:
     try:
-        payload = ("ok", fn(*args, **kwargs))
-    except BaseException as exc:  # noqa: BLE001 - everything is reported to the parent
-        try:
-            blob = pickle.dumps(exc)
-        except Exception:  # exception type not picklable: send its name and message only
-            blob = None
-        payload = ("err", blob, type(exc).__name__, str(exc), traceback.format_exc())
-    try:
-        conn.send(payload)
-    except Exception as exc:  # the result is not picklable
-        conn.send(("err", None, type(exc).__name__, f"result not picklable: {exc}", ""))
+        conn.send(_child_payload(fn, args, kwargs))
     finally:
         conn.close()
 
@@ -56,11 +48,16 @@ def call_with_time_limit(
     ``RuntimeError`` with its exit code.
 
     The child is a daemon process (it cannot start processes of its own and never outlives
-    the caller). Cost: process start-up (~ms with fork, ~0.1–1 s with spawn) plus pickling of
-    the result.
+    the caller). A caller that is itself a daemon process (a dask or multiprocessing pool
+    worker), which multiprocessing forbids to have children, gets a fresh interpreter through
+    :mod:`subprocess` instead (``fn`` and its arguments must then pickle by reference).
+    Cost: process start-up (~ms with fork, ~0.1–1 s with spawn or a fresh interpreter) plus
+    pickling of the result.
     """
     if not seconds > 0:
         raise ValueError(f"seconds must be positive, got {seconds}")
+    if mp.current_process().daemon:
+        return _decode(_call_in_interpreter(fn, args, kwargs, seconds))
     if context is None:
         context = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
     ctx = mp.get_context(context)
@@ -88,6 +85,50 @@ def call_with_time_limit(
             if proc.is_alive():
                 proc.kill()
         proc.join()
+    return _decode(payload)
+
+
+_INTERPRETER_CHILD = (
+    "import pickle, sys\n"
+    "from aurora_flow.algorithms.timelimit import _child_payload\n"
+    "fn, args, kwargs = pickle.load(sys.stdin.buffer)\n"
+    "sys.stdout.buffer.write(pickle.dumps(_child_payload(fn, args, kwargs)))\n"
+)
+
+
+def _child_payload(fn: Callable[..., Any], args: tuple, kwargs: dict) -> tuple:
+    """``("ok", result)`` or ``("err", pickled exception or None, type name, message, traceback)``."""
+    try:
+        result = ("ok", fn(*args, **kwargs))
+        pickle.dumps(result)  # an unpicklable result is reported as an error here, in the child
+        return result
+    except BaseException as exc:  # noqa: BLE001 - everything is reported to the parent
+        try:
+            blob = pickle.dumps(exc)
+        except Exception:
+            blob = None
+        return ("err", blob, type(exc).__name__, str(exc), traceback.format_exc())
+
+
+def _call_in_interpreter(fn: Callable[..., Any], args: tuple, kwargs: dict, seconds: float) -> tuple:
+    """The call in a fresh ``python`` process fed through stdin, killed at the deadline."""
+    proc = subprocess.Popen([sys.executable, "-c", _INTERPRETER_CHILD], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        out, err = proc.communicate(pickle.dumps((fn, args, kwargs)), timeout=seconds)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
+        name = getattr(fn, "__qualname__", repr(fn))
+        raise TimeLimitExceeded(f"{name} exceeded its time limit of {seconds:g} s") from None
+    if proc.returncode != 0 or not out:
+        raise RuntimeError(f"child process died without a result (exit code {proc.returncode}): "
+                           f"{err.decode(errors='replace')[-2000:]}")
+    return pickle.loads(out)
+
+
+def _decode(payload: tuple) -> Any:
+    """The child's result, or its exception re-raised here with the child's traceback."""
     if payload[0] == "ok":
         return payload[1]
     _, blob, type_name, message, remote_tb = payload

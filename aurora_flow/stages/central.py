@@ -103,6 +103,7 @@ def assemble(pipeline: Pipeline, registry: Registry | None = None, *, llm_cache_
     data_cfg = spec.data.model_dump(mode="json", exclude={"excitation"})
     data_cfg["excitation"] = _ref_config(pipeline, ("data", "excitation"))
     data_cfg["sample_time"] = spec.sample_time
+    data_cfg["simulation_method"] = spec.simulation
     add_node(graph, _node(registry, "data", "data", "excitation", spec.data.excitation.plugin, data_cfg),
              {"system": "system"} | _code_inputs(spec, "excitation", spec.data.excitation.plugin))
 
@@ -115,6 +116,7 @@ def assemble(pipeline: Pipeline, registry: Registry | None = None, *, llm_cache_
              {"system": "system", "data": "data", "rom": "rom"} | _code_inputs(spec, "controller", spec.control.plugin))
 
     evaluation = spec.evaluation.model_dump(mode="json", exclude={"scenarios", "plot"})
+    evaluation["simulation_method"] = spec.simulation
     supervised = _supervision_config(graph, pipeline)
     for scenario in spec.evaluation.scenarios:
         cfg = evaluation | {"scenario": scenario.model_dump(mode="json")}

@@ -160,7 +160,7 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
         W = disturbance_signal(dist_spec, t, np.asarray(scale, dtype=float),
                                np.random.default_rng([scenario["seed"], 1]))
         B_run = _with_channel(plant.B, G)
-    stepper = make_stepper(plant.A, B_run, Ts, E=plant.E)
+    stepper = make_stepper(plant.A, B_run, Ts, E=plant.E, method=config.get("simulation_method", "auto"))
     policy = _Recording(controller.policy(), u_min, u_max)
     result = run_closed_loop(stepper, plant.C, policy, Y_ref, u_min=u_min, u_max=u_max,
                              noise=noise, disturbance=W, oracle_state=controller.needs_full_state)

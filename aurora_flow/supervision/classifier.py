@@ -3,7 +3,9 @@
 
 Rules, in the order they are checked for each window (r = ROM order of the window):
 
-1. Instability: ρ̂_w > 1.02 for 2 consecutive windows → ``instability`` (revert + emergency).
+1. Instability: ρ̂_w > 1.02 for 2 consecutive windows → ``instability`` (revert + emergency);
+   a first such window, if degraded, reports ``pending`` (no other route is taken while
+   instability is being confirmed).
 2. Calibration (READING-NOTES 5): if τ is not configured, it is set from the first
    ``calibration_windows`` windows after deployment, τ = max(tau_factor · median ē_w, tau_floor);
    those windows report ``none``.
@@ -149,6 +151,8 @@ class DegradationClassifier:
         if not (math.isfinite(m.e_bar) and m.e_bar > self._tau):
             self._restart()
             return out("none")
+        if self._n_unstable > 0:  # instability takes precedence: await its confirmation
+            return out("pending", candidate="instability", unstable_windows=self._n_unstable)
 
         rho, r = m.rho_bar, m.order
         if math.isfinite(rho) and rho > t.rho_hi:

@@ -6,7 +6,7 @@ window closes every hop = W(1 − overlap) = 10 steps once W samples exist, READ
 * ē_w  = mean_k ‖W_y(y_k − y_ref,k)‖ / ‖W_y y_ref,k‖            normalized tracking error
 * ρ̄_w  = mean_k ‖y_k − C_r r̂_k‖ / ‖y_k‖                          normalized ROM residual
 * s̄_w  = mean_k |{i : u_i,k saturated}| / m                       saturation index
-* ρ̂_w  = max|λ(Â_cl)|,  r_{k+1} − r̄₊ ≈ Â_cl (r_k − r̄)  (least squares)  closed-loop radius
+* ρ̂_w  = max|λ(M̂)|^{1/L}, r_{k+L} − r̄₊ ≈ M̂ (r_k − r̄)  (least squares, L = hop)  closed-loop radius
 * rank(X_recent) (noise-aware) and θ_prin(span Φ, span X_recent)   subspace diagnostics
 
 **Which prediction r̂_k the residual uses (READING-NOTES 3).** r̂_k is the ROM's *open-loop
@@ -32,9 +32,20 @@ why the angle is not computed by :func:`aurora_flow.algorithms.subspace.principa
 :func:`rank_threshold`. Squaring loses accuracy only below σ_i/σ₁ ≈ 1e-8, far below the
 relative rank tolerance used (``rank_rtol`` ≥ 1e-6 is enforced).
 
-**Closed-loop radius.** The fit regresses r_{k+1} on [r_k; y_ref,k] with an intercept (centred
-data): the reference drives the closed loop, r_{k+1} = A_cl r_k + B_cl y_ref,k + c, and a window
-holding a set-point change would otherwise fit a spurious growth. Regressor directions below
+**Closed-loop radius.** The fit regresses r_{k+L} on [r_k; y_ref,k] with an intercept (centred
+data) and reports ρ̂_w = ρ(M̂)^{1/L}: for the closed loop r_{k+1} = A_cl r_k + B_cl y_ref,k + c + e_k
+(e_k: the estimator's innovation, i.e. noise) r_{k+L} = A_cl^L r_k + (Σ_j A_cl^j B_cl) y_ref + c' +
+Σ_j A_cl^j e, so ρ(A_cl^L)^{1/L} = ρ(A_cl) exactly. The lag is L = min(hop, W/5). Why not L = 1: at a sample time far below the loop's time constants
+(Building: Ts = 2 ms, τ ≈ 4 s, so λ ≈ 0.9995) the one-step motion is of the order of the
+innovation noise and the one-step fit scatters by ±0.04 around 1 — a nominal, stable loop then
+read ``instability`` (ρ̂ > 1.02 twice) in every trial. Over L steps the signal grows ∝ L and the
+noise ∝ √L, and the L-th root divides the remaining error by L. Pairs whose interval (k, k+L]
+holds a change of y_ref are left out (the forced response to a set-point change inside the
+interval is not a function of y_ref,k), so a set-point change does not fake a growth. The fit
+uses the k dominant directions of the window's centred motion (singular values above ``rcond``
+of the largest, and k ≤ (pairs − p − 1)/3 so the regression stays 3× overdetermined): with a
+high-order estimator state (Building's Kalman ROM state, r = 32, in a W = 50 window) the full
+fit is nearly square and its eigenvalues are noise. Regressor directions below
 ``rcond`` (default 1 %) of the dominant one are dropped (min-norm solution), so weakly excited
 directions give zero eigenvalues rather than spurious ones; a window whose centred motion is
 below ``excitation_tol`` (default 3 %) of the largest ‖r_k‖ seen reports NaN (quasi-static:
@@ -347,7 +358,8 @@ class WindowMonitor:
         )
 
     def _closed_loop_radius(self, R: np.ndarray, Yr: np.ndarray) -> float:
-        """ρ(Â) from the min-norm LS fit of (R₊ − r̄₊) ≈ [Â B̂] [(R − r̄); (Y_ref − ȳ_ref)].
+        """ρ(M̂)^{1/L} from the min-norm LS fit of (R₊L − r̄₊L) ≈ [M̂ B̂] [(R − r̄); (Y_ref − ȳ_ref)]
+        (lag L, module docstring).
 
         NaN when the window is not informative: the centred motion is below
         ``excitation_tol`` times the largest ‖r_k‖ seen (a quasi-static window, e.g. a slow
@@ -355,14 +367,30 @@ class WindowMonitor:
         """
         if not np.all(np.isfinite(R)):
             return np.nan
-        X0 = np.hstack([R[:-1], Yr[:-1]])
-        X0 = X0 - X0.mean(axis=0)
-        X1 = R[1:] - R[1:].mean(axis=0)
-        motion = np.linalg.norm(X0[:, : self.r]) / math.sqrt(X0.shape[0])
+        W, r, p = R.shape[0], self.r, Yr.shape[1]
+        L = max(1, min(self.hop, W // 5))
+        steady = np.ones(W - L, dtype=bool)  # no set-point change inside (k, k+L]
+        change = np.any(Yr[1:] != Yr[:-1], axis=1)  # change[i]: y_ref,i+1 ≠ y_ref,i
+        for j in range(L):
+            steady &= ~change[j : j + W - L]
+        if np.count_nonzero(steady) < r + p + 2:
+            return np.nan
+        R0 = R[:-L][steady]
+        R0 = R0 - R0.mean(axis=0)
+        R1 = R[L:][steady]
+        R1 = R1 - R1.mean(axis=0)
+        n_pairs = R0.shape[0]
+        motion = np.linalg.norm(R0) / math.sqrt(n_pairs)
         if not motion > self._excitation_tol * self._r_scale:
             return np.nan
-        At, *_ = np.linalg.lstsq(X0, X1, rcond=self._rcond)
-        return float(np.max(np.abs(np.linalg.eigvals(At[: self.r]))))
+        # dominant directions of the window's motion, few enough for a 3× overdetermined fit
+        _, sv, Vt = np.linalg.svd(R0, full_matrices=False)
+        k = min(int(np.sum(sv > self._rcond * sv[0])), max(1, (n_pairs - p - 1) // 3))
+        V = Vt[:k].T
+        Yc = Yr[:-L][steady]
+        X0 = np.hstack([R0 @ V, Yc - Yc.mean(axis=0)])
+        Mt, *_ = np.linalg.lstsq(X0, R1 @ V, rcond=self._rcond)
+        return float(np.max(np.abs(np.linalg.eigvals(Mt[:k]))) ** (1.0 / L))
 
     def _rank_and_angle(self) -> tuple[int, float]:
         """Noise-aware rank of X (W×N ring) from λ(G), and the largest principal angle between

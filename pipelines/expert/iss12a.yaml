@@ -20,8 +20,8 @@ data:
   duration: 40.0
 
 rom:
-  plugin: modal_truncation        # dropped Σ ‖Rᵢ‖/|Re λᵢ| ≤ 1 % of the total (H∞ bound)
-  params: {rel_tol: 0.01}
+  plugin: modal_truncation        # the 60 modal states (30 oscillators) of largest H∞ contribution
+  params: {order: 60}
 
 control:
   plugin: lqr                      # ρ = 1e3 in limit units: robust to ±20 % mass (full-order check)

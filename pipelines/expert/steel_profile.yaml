@@ -23,8 +23,8 @@ rom:
   params: {order: 20}              # r = 20 as the paper's rail benchmark
 
 control:
-  plugin: linear_mpc               # offset-free (output-disturbance Kalman filter), Np = 60 (capped), Nc = 20
-  params: {rho: 1.0, estimator: kalman, disturbance: output}
+  plugin: linear_mpc               # offset-free (output-disturbance Kalman filter); Np = 20, Nc = 5 keep the
+  params: {rho: 1.0, estimator: kalman, disturbance: output, horizon: 20, control_horizon: 5}  # 24 000 QPs short
 
 evaluation:
   duration: 6000.0

@@ -22,6 +22,10 @@ gives complex maps; the reference phasor a_k (y_ref,k = Im a_k) is recovered fro
 consecutive samples, Re a_k = (y_ref,k cos ωTs − y_ref,k−1) / sin ωTs, and
 r_ff = Im(X a_k), u_ff = Im(U a_k) satisfy r_ff,k+1 = A_d r_ff,k + B_d u_ff,k exactly. The law
 is u_k = u_ff − K_x (r̂_k − r_ff) (− K_z z_k). ``reference_period: null`` is the step case.
+With ``resonator: true`` the internal model also holds a discrete resonator at ω per output
+(:func:`~aurora_flow.algorithms.lqr.internal_model`, weighted like the integrator), so the
+tracking error at the reference frequency is driven to zero despite model error; z then
+stands for the whole internal-model state, z_{k+1} = A_w z_k + B_w (y_ref − y_k).
 """
 
 from __future__ import annotations
@@ -29,10 +33,11 @@ from __future__ import annotations
 from typing import Any, ClassVar, Literal
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from aurora_flow.algorithms.estimation import steady_state_kalman
-from aurora_flow.algorithms.lqr import dlqr, integral_augment, state_weight_from_snapshots, tracking_feedforward
+from aurora_flow.algorithms.lqr import (dlqr, internal_model, internal_model_augment, state_weight_from_snapshots,
+                                        tracking_feedforward)
 from aurora_flow.contracts import Controller, ControllerPlugin, Dataset, LinearROM, PluginParams, SystemMetadata
 from aurora_flow.hookspecs import hookimpl
 
@@ -48,6 +53,14 @@ class LQRParams(PluginParams):
     measurement_noise: float = Field(default=0.1, gt=0.0)
     reference_period: float | None = Field(default=None, gt=0.0,
                                            description="period (s) of a sinusoidal reference: harmonic feedforward")
+    resonator: bool = Field(default=False, description="internal model of the reference: resonator at "
+                                                        "2π/reference_period per output (needs reference_period)")
+
+    @model_validator(mode="after")
+    def _resonator_needs_period(self) -> LQRParams:
+        if self.resonator and self.reference_period is None:
+            raise ValueError("resonator: true needs reference_period")
+        return self
 
 
 def harmonic_feedforward(Ad: np.ndarray, Bd: np.ndarray, Cr: np.ndarray, Dr: np.ndarray,
@@ -78,13 +91,14 @@ class LQRController(Controller):
 
     def __init__(self, rom: LinearROM, K: np.ndarray, P: np.ndarray, Nx: np.ndarray, Nu: np.ndarray, M: np.ndarray,
                  u_limits: tuple[np.ndarray, np.ndarray] | None, integral: bool, estimator: str, rho: float,
-                 reference_period: float | None = None) -> None:
+                 reference_period: float | None = None, resonator: bool = False) -> None:
         self.Ad, self.Bd, self.Cr, self.Dr = rom.Ad, rom.Bd, rom.Cr, rom.Dr
         self.left_basis = rom.left_basis
         self.sample_time = rom.sample_time
         self.K, self.P, self.Nx, self.Nu, self.M = K, P, Nx, Nu, M
         self.u_limits = u_limits
         self.integral = integral
+        self.resonator = resonator
         self.estimator = estimator
         self.needs_full_state = estimator == "projection"
         self.rho = rho
@@ -93,6 +107,9 @@ class LQRController(Controller):
         self.reference_period = reference_period
         self.omega_ref = 0.0 if reference_period is None else 2.0 * np.pi / reference_period
         self.Xh = self.Uh = None
+        self.Aw, self.Bw = internal_model(rom.Cr.shape[0], self.sample_time, integral=integral,
+                                          omega=self.omega_ref if resonator else None)
+        self.nz = self.Aw.shape[0]
         if reference_period is not None:
             self.Xh, self.Uh = harmonic_feedforward(self.Ad, self.Bd, self.Cr, self.Dr, self.omega_ref,
                                                     self.sample_time)
@@ -101,8 +118,8 @@ class LQRController(Controller):
         return LQRPolicy(self)
 
     def closed_loop_matrix(self) -> np.ndarray:
-        if self.integral:
-            Aa, Ba = integral_augment(self.Ad, self.Bd, self.Cr, self.sample_time)
+        if self.nz:
+            Aa, Ba = internal_model_augment(self.Ad, self.Bd, self.Cr, self.Aw, self.Bw)
             return Aa - Ba @ self.K
         return self.Ad - self.Bd @ self.K
 
@@ -114,16 +131,16 @@ class LQRController(Controller):
         p = C.shape[0]
         Ts = self.sample_time
         if self.needs_full_state:
-            if self.integral:  # controller state z driven by −y = −C x
-                AL = np.block([[A, np.zeros((r, p))], [-Ts * C, np.eye(p)]])
-                return AL, np.vstack([B, np.zeros((p, m))]), np.hstack([self.Kx, self.Kz]), np.zeros((m, m))
+            if self.nz:  # controller state z driven by −y = −C x
+                AL, BL = internal_model_augment(A, B, C, self.Aw, self.Bw)
+                return AL, BL, np.hstack([self.Kx, self.Kz]), np.zeros((m, m))
             return A, B, self.Kx, np.zeros((m, m))
         # compensator states: ξ = r̂⁻ (prior), z (integral). With v the loop input (plant input):
         #   r̂ = (I − M C) ξ + M y ;  −u = Kx r̂ + Kz z ;  ξ⁺ = A r̂ + B u ;  z⁺ = z − Ts y
         I_MC = np.eye(r) - self.M @ C
         Kx, Kz = self.Kx, self.Kz
-        nz = p if self.integral else 0
-        Kz = Kz if self.integral else np.zeros((m, 0))
+        nz = self.nz
+        Kz = Kz if nz else np.zeros((m, 0))
         # states [x (plant); ξ; z]
         n_tot = 2 * r + nz
         AL = np.zeros((n_tot, n_tot))
@@ -133,8 +150,8 @@ class LQRController(Controller):
         AL[r:2 * r, r:2 * r] = (A - B @ Kx) @ I_MC
         AL[r:2 * r, 2 * r:] = -B @ Kz
         if nz:
-            AL[2 * r:, :r] = -Ts * C
-            AL[2 * r:, 2 * r:] = np.eye(p)
+            AL[2 * r:, :r] = -self.Bw @ C
+            AL[2 * r:, 2 * r:] = self.Aw
         BL = np.vstack([B, np.zeros((r + nz, m))])
         CL = np.hstack([Kx @ self.M @ C, Kx @ I_MC, Kz])
         return AL, BL, CL, np.zeros((m, m))
@@ -149,15 +166,15 @@ class LQRController(Controller):
         A, B, C = self.Ad, self.Bd, self.Cr
         r, m = B.shape
         p = C.shape[0]
-        nz = p if self.integral else 0
-        Kz = self.Kz if self.integral else np.zeros((m, 0))
+        nz = self.nz
+        Kz = self.Kz if nz else np.zeros((m, 0))
         I_MC = np.eye(r) - self.M @ C
         Acl = A - B @ self.Kx
         AK = np.zeros((r + nz, r + nz))
         AK[:r, :r] = Acl @ I_MC
         AK[:r, r:] = -B @ Kz
-        AK[r:, r:] = np.eye(nz)
-        BK = np.vstack([Acl @ self.M, -self.sample_time * np.eye(p)[:nz]])
+        AK[r:, r:] = self.Aw
+        BK = np.vstack([Acl @ self.M, -self.Bw])
         CK = np.hstack([-self.Kx @ I_MC, -Kz])
         DK = -self.Kx @ self.M
         return AK, BK, CK, DK
@@ -167,6 +184,7 @@ class LQRController(Controller):
             "rho": self.rho,
             "integral": self.integral,
             "reference_period": self.reference_period,
+            "resonator": self.resonator,
             "estimator": self.estimator,
             "order": int(self.Ad.shape[0]),
             "gain_norm": float(np.linalg.norm(self.K, 2)),
@@ -180,13 +198,13 @@ class LQRPolicy:
         self.d = design
         self.prior = np.zeros(design.Ad.shape[0])
         self.r_hat = self.prior.copy()
-        self.z = np.zeros(design.Cr.shape[0])
+        self.z = np.zeros(design.nz)
         self.ref_prev = np.zeros(design.Cr.shape[0])
 
     def reset(self, y0: np.ndarray, x0: np.ndarray | None = None) -> None:
         self.prior = np.zeros(self.d.Ad.shape[0]) if x0 is None else self.d.left_basis.T @ x0
         self.r_hat = self.prior.copy()
-        self.z = np.zeros(self.d.Cr.shape[0])
+        self.z = np.zeros(self.d.nz)
         self.ref_prev = np.zeros(self.d.Cr.shape[0])
 
     def feedforward(self, y_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -211,7 +229,7 @@ class LQRPolicy:
             self.r_hat = self.prior + d.M @ (y - d.Cr @ self.prior)
         r_ff, u_ff = self.feedforward(np.asarray(y_ref, dtype=float))
         u = u_ff - d.Kx @ (self.r_hat - r_ff)
-        if d.integral:
+        if d.nz:
             u = u - d.Kz @ self.z
         saturated = False
         if d.u_limits is not None:
@@ -219,8 +237,8 @@ class LQRPolicy:
             clipped = np.clip(u, lo, hi)
             saturated = bool(np.any(clipped != u))
             u = clipped
-        if d.integral and not saturated:
-            self.z = self.z + d.sample_time * (y_ref - y)
+        if d.nz and not saturated:
+            self.z = d.Aw @ self.z + d.Bw @ (y_ref - y)
         self.prior = d.Ad @ self.r_hat + d.Bd @ u
         return u
 
@@ -237,12 +255,18 @@ class LQR(ControllerPlugin):
         Qr = state_weight_from_snapshots(X, rom.basis) if rom.basis is not None else rom.Cr.T @ rom.Cr
         m, p, r = rom.Bd.shape[1], rom.Cr.shape[0], rom.order
         R = params.rho * input_weight(system, m, params.input_weighting)
-        if params.integral:
-            Aa, Ba = integral_augment(rom.Ad, rom.Bd, rom.Cr, rom.sample_time)
+        omega = 2.0 * np.pi / params.reference_period if params.resonator else None
+        Aw, Bw = internal_model(p, rom.sample_time, integral=params.integral, omega=omega)
+        nz = Aw.shape[0]
+        if nz:
+            Aa, Ba = internal_model_augment(rom.Ad, rom.Bd, rom.Cr, Aw, Bw)
             var_y = np.maximum(Y.var(axis=0), 1e-12 * max(float(Y.var(axis=0).max()), 1e-300))
-            Q = np.zeros((r + p, r + p))
+            per_block = np.diag(1.0 / var_y)  # the integrator, then each output's resonator pair
+            w = ([np.diag(per_block)] if params.integral else []) + \
+                ([np.repeat(np.diag(per_block), 2)] if params.resonator else [])
+            Q = np.zeros((r + nz, r + nz))
             Q[:r, :r] = Qr
-            Q[r:, r:] = params.integral_weight * np.diag(1.0 / var_y)
+            Q[r:, r:] = params.integral_weight * np.diag(np.concatenate(w))
             gain = dlqr(Aa, Ba, Q, R)
         else:
             gain = dlqr(rom.Ad, rom.Bd, Qr, R)
@@ -259,7 +283,7 @@ class LQR(ControllerPlugin):
         if system.input_limits:
             limits = (np.array([lo for lo, _ in system.input_limits]), np.array([hi for _, hi in system.input_limits]))
         return LQRController(rom, gain.K, gain.P, Nx, Nu, M, limits, params.integral, params.estimator, params.rho,
-                             params.reference_period)
+                             params.reference_period, params.resonator)
 
 
 @hookimpl

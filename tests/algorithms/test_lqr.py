@@ -9,6 +9,8 @@ import scipy.sparse as sps
 from aurora_flow.algorithms.lqr import (
     dlqr,
     integral_augment,
+    internal_model,
+    internal_model_augment,
     is_stabilizable,
     lyapunov_matrix,
     state_variance_weights,
@@ -183,3 +185,46 @@ def test_lyapunov_matrix_solves_equation():
     np.testing.assert_allclose(P, S, rtol=1e-8)
     with pytest.raises(ValueError, match="not Schur stable"):
         lyapunov_matrix(np.diag([1.1, 0.5]))
+
+
+def test_internal_model_integrator_matches_integral_augment():
+    rng = np.random.default_rng(5)
+    A, B, C = _random_system(rng, 4, 2, 3)
+    Aw, Bw = internal_model(3, 0.1, integral=True, omega=None)
+    for got, ref in zip(internal_model_augment(A, B, C, Aw, Bw), integral_augment(A, B, C, 0.1)):
+        np.testing.assert_allclose(got, ref)
+    Aw, Bw = internal_model(3, 0.1, integral=True, omega=2.0)
+    assert Aw.shape == (9, 9) and Bw.shape == (9, 3)
+    lam = np.linalg.eigvals(Aw[3:, 3:])
+    np.testing.assert_allclose(np.abs(lam), 1.0)
+    np.testing.assert_allclose(np.sort(np.angle(lam)), np.repeat([-0.2, 0.2], 3), atol=1e-12)
+
+
+def test_resonator_tracks_sine_under_model_error():
+    """LQR on plant + resonator tracks y_ref = sin(ωt) with zero steady-state error on a
+    perturbed plant; feedback without the resonator keeps an error (the test can fail)."""
+    rng = np.random.default_rng(6)
+    n, m, p, Ts, omega = 4, 2, 2, 0.1, 0.7
+    A, B, C = _random_system(rng, n, m, p, rho=0.95)
+    Aw, Bw = internal_model(p, Ts, integral=False, omega=omega)
+    Aa, Ba = internal_model_augment(A, B, C, Aw, Bw)
+    Ka = dlqr(Aa, Ba, np.eye(n + 2 * p), 0.1 * np.eye(m)).K
+    Kx, Kz = Ka[:, :n], Ka[:, n:]
+    amp = np.array([1.0, -0.5])
+    Ap = 1.1 * A  # model error: the loop is designed on A, runs on 1.1 A
+    assert max(abs(np.linalg.eigvals(np.block([[Ap - B @ Kx, -B @ Kz], [-Bw @ C, Aw]])))) < 1.0
+    x, z, err = np.zeros(n), np.zeros(2 * p), []
+    x0 = np.zeros(n)
+    K0 = dlqr(A, B, np.eye(n), 0.1 * np.eye(m)).K
+    err0 = []
+    for k in range(6000):
+        y_ref = amp * np.sin(omega * Ts * k)
+        e = y_ref - C @ x
+        u = -Kx @ x - Kz @ z
+        z = Aw @ z + Bw @ e
+        x = Ap @ x + B @ u
+        err0.append(y_ref - C @ x0)
+        x0 = Ap @ x0 - B @ (K0 @ x0)
+        err.append(e)
+    assert np.max(np.abs(np.array(err[-500:]))) < 1e-6
+    assert np.max(np.abs(np.array(err0[-500:]))) > 0.1

@@ -60,3 +60,38 @@ def test_exception_that_cannot_be_rebuilt_keeps_its_message():
 def test_invalid_limit():
     with pytest.raises(ValueError):
         call_with_time_limit(_add, 1, 2, seconds=0)
+
+
+def _in_daemon(conn, seconds, sleep_for):
+    import math
+    import time as _time
+
+    from aurora_flow.algorithms.timelimit import TimeLimitExceeded as _Exceeded, call_with_time_limit as _call
+
+    try:
+        value = _call(math.factorial, 7, seconds=seconds) if sleep_for == 0 else _call(_time.sleep, sleep_for, seconds=seconds)
+        conn.send(("ok", value))
+    except _Exceeded as exc:
+        conn.send(("limit", str(exc)))
+    except Exception as exc:  # noqa: BLE001
+        conn.send(("error", f"{type(exc).__name__}: {exc}"))
+
+
+@pytest.mark.parametrize("sleep_for, expected", [(0, ("ok", 5040)), (60, "limit")])
+def test_works_inside_a_daemon_worker(sleep_for, expected):
+    """Pool / dask workers are daemonic and may not fork multiprocessing children."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("fork")
+    recv, send = ctx.Pipe(duplex=False)
+    worker = ctx.Process(target=_in_daemon, args=(send, 5.0, sleep_for), daemon=True)
+    start = time.monotonic()
+    worker.start()
+    assert recv.poll(30), "the daemon worker did not answer"
+    answer = recv.recv()
+    worker.join(5)
+    if expected == "limit":
+        assert answer[0] == "limit", answer
+        assert time.monotonic() - start < 25
+    else:
+        assert answer == expected, answer

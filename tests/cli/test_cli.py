@@ -20,18 +20,6 @@ from aurora_flow.testing import small_pipeline_yaml
 BASE = small_pipeline_yaml("cli-test", n=8)
 
 
-@pytest.fixture(autouse=True)
-def _one_blas_thread():
-    """One BLAS thread per process: the suite runs on 2 cores beside subprocesses."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover
-        yield
-        return
-    with threadpool_limits(1):
-        yield
-
-
 def _locate(text: str, line_contains: str, token: str, occurrence: int = 0) -> tuple[int, int]:
     """1-based (line, column) of ``token`` on the ``occurrence``-th line containing ``line_contains``."""
     hits = [i for i, line in enumerate(text.splitlines()) if line_contains in line]

@@ -18,18 +18,6 @@ from aurora_flow.graph import StageOutput
 from aurora_flow.testing import small_pipeline_yaml, tiny_system
 
 
-@pytest.fixture(autouse=True)
-def _one_blas_thread():
-    """One BLAS thread per process: the suite runs on 2 cores beside subprocesses."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover
-        yield
-        return
-    with threadpool_limits(1):
-        yield
-
-
 def _fp(node_id: str = "rom", config: dict | None = None):
     return fingerprint(node_id, "rom", "pod_galerkin", "0.1.0", ("aurora_flow.stages.rom",), config or {"a": 1}, {})
 

@@ -10,18 +10,6 @@ from aurora_flow import api
 from aurora_flow.testing import small_pipeline_yaml
 
 
-@pytest.fixture(autouse=True)
-def _one_blas_thread():
-    """One BLAS thread per process: the suite runs on 2 cores beside subprocesses."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover
-        yield
-        return
-    with threadpool_limits(1):
-        yield
-
-
 def _signature(outcome: api.RunOutcome) -> tuple:
     record = outcome.result
     scenarios = {s["name"]: s["j_track"] for s in record["evaluation"]["scenarios"]}

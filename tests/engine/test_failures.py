@@ -21,18 +21,6 @@ from aurora_flow.testing import small_pipeline_yaml
 EVALUATIONS = ["evaluation[nominal]", "evaluation[conductivity-20pct]", "evaluation[conductivity+20pct]"]
 
 
-@pytest.fixture(autouse=True)
-def _one_blas_thread():
-    """One BLAS thread per process: the suite runs on 2 cores beside subprocesses."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover
-        yield
-        return
-    with threadpool_limits(1):
-        yield
-
-
 class ExplodingController(ControllerPlugin):
     name: ClassVar[str] = "exploding_test_controller"
     version: ClassVar[str] = "0.0.1"

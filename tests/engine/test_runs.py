@@ -25,18 +25,6 @@ EVALUATIONS = ["evaluation[nominal]", "evaluation[conductivity-20pct]", "evaluat
 ALL_NODES = ["system", "data", "rom", "control", *EVALUATIONS]
 
 
-@pytest.fixture(autouse=True)
-def _one_blas_thread():
-    """One BLAS thread per process: the suite runs on 2 cores beside subprocesses."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover
-        yield
-        return
-    with threadpool_limits(1):
-        yield
-
-
 def _statuses(outcome: api.RunOutcome) -> dict[str, str]:
     return {node_id: node.status for node_id, node in outcome.nodes.items()}
 

@@ -32,18 +32,6 @@ _SLOW = {("executor", "dask"), ("llm_backend", "litellm")}
 _PLUGINS = [info.plugin for info in default_registry().infos()]
 
 
-@pytest.fixture(autouse=True)
-def _one_blas_thread():
-    """One BLAS thread per process: the suite runs on 2 cores beside subprocesses."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover
-        yield
-        return
-    with threadpool_limits(1):
-        yield
-
-
 @testing.parametrize_with_checks([p for p in _PLUGINS if (p.kind, p.name) not in _SLOW])
 def test_registered_plugin_contract(plugin, check):
     check(plugin)

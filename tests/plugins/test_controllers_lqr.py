@@ -23,8 +23,9 @@ def _setup():
     return system, data, rom, plant
 
 
-def _sine_error(params: LQRParams, period: float) -> float:
+def _sine_error(params: LQRParams, period: float, plant_scale: float = 1.0) -> float:
     system, data, rom, plant = _setup()
+    plant = LinearSystem(A=plant_scale * plant.A, B=plant.B, C=plant.C, metadata=system.metadata)
     c = LQR().design(rom, data, system.metadata, params)
     Ts = rom.sample_time
     t = np.arange(1500) * Ts
@@ -62,8 +63,9 @@ def test_input_weight_bryson():
 
 def test_compensator_closes_the_same_loop_as_loop_state_space():
     system, data, rom, _ = _setup()
-    for integral in (False, True):
-        c = LQR().design(rom, data, system.metadata, LQRParams(integral=integral))
+    for integral, resonator in ((False, False), (True, False), (False, True), (True, True)):
+        c = LQR().design(rom, data, system.metadata,
+                         LQRParams(integral=integral, resonator=resonator, reference_period=4.0))
         AK, BK, CK, DK = c.compensator_state_space()
         A, B, C = rom.Ad, rom.Bd, rom.Cr
         Acl = np.block([[A + B @ DK @ C, B @ CK], [BK @ C, AK]])
@@ -72,3 +74,12 @@ def test_compensator_closes_the_same_loop_as_loop_state_space():
         AL, BL, CL, _ = c.loop_state_space()
         ref = np.sort_complex(np.linalg.eigvals(AL - BL @ CL))
         np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(Acl)), ref, atol=1e-8)
+
+
+def test_resonator_removes_sine_error_under_model_error():
+    period = 4.0
+    base = dict(rho=1.0, integral=False, estimator="kalman", reference_period=period)
+    ff_only = _sine_error(LQRParams(**base), period, plant_scale=1.3)
+    with_res = _sine_error(LQRParams(**base, resonator=True), period, plant_scale=1.3)
+    assert ff_only > 1e-2  # the harmonic feedforward alone relies on the exact model
+    assert with_res < 1e-3 * ff_only

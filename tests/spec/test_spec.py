@@ -30,18 +30,6 @@ REPO = Path(__file__).resolve().parents[2]
 SECTIONS = {"system", "data", "rom", "control", "evaluation", "supervision", "llm", "executor", "cache"}
 
 
-@pytest.fixture(autouse=True)
-def _one_blas_thread():
-    """One BLAS thread per process: the suite runs on 2 cores beside subprocesses."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover
-        yield
-        return
-    with threadpool_limits(1):
-        yield
-
-
 def _refs(node):
     if isinstance(node, dict):
         for key, value in node.items():

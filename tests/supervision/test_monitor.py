@@ -148,3 +148,26 @@ def test_bad_configuration_raises() -> None:
         WindowMonitor(A, B, C, np.ones((10, 4)))  # not orthonormal, no left basis
     with pytest.raises(ValueError):
         WindowMonitor(A, B, C, u_max=np.ones(3))
+
+
+def test_nominal_slow_loop_with_high_order_estimate_never_reads_instability() -> None:
+    """Ts ≪ loop time constants (per-step λ ≈ 0.999) and a 32-state estimate in a W = 50 window,
+    driven by innovation noise and a square reference: the one-step fit on the full state is
+    nearly square and scattered above 1.02; the lagged, reduced fit must stay below it."""
+    rng = np.random.default_rng(21)
+    r, W = 32, 50
+    Q = np.linalg.qr(rng.standard_normal((r, r)))[0]
+    lam = np.concatenate([[0.999, 0.998, 0.995], rng.uniform(0.2, 0.95, r - 3)])
+    Acl, Bcl = Q @ np.diag(lam) @ Q.T, rng.standard_normal((r, 1))
+    A, B, C = _rom(r, m=1, p=1)
+    mon = WindowMonitor(A, B, C, window=W)
+    x = np.zeros(r)
+    rho = []
+    for k in range(4000):
+        yr = np.array([1.0 if (k // 400) % 2 == 0 else -1.0])
+        m = mon.update(k, None, np.ones(1), np.zeros(1), yr, x)
+        if m is not None and np.isfinite(m.rho_hat):
+            rho.append(m.rho_hat)
+        x = Acl @ x + 0.05 * Bcl @ yr + 0.02 * rng.standard_normal(r)
+    assert len(rho) > 300
+    assert max(rho) < 1.02
