@@ -2,10 +2,7 @@
 # sensor temperatures to a common set-point step. refinement 1357 keeps the run short;
 # the paper's N = 5177 is `refinement: 5177` (Ts becomes 0.5 s; expect minutes, not seconds).
 # τ_dom = 15.5 h, so the horizons are set explicitly (the closed loop is much faster).
-# Design: balanced truncation (r = 40) + LQR with integral action. r = 20 (the paper's rail order)
-# puts the weakest DC direction of the 6 sensors 5x too strong (σ_min(G(0)) 6e-4 vs 1.2e-4 for
-# the full model), and the integrator then destabilizes the full-order loop (ρ = 1.0000006);
-# r = 40 matches σ_min(G(0)) within 4 % and the full-order loop is stable.
+# Design: balanced truncation (r = 20, the paper's rail order) + LQR with integral action.
 # 8 scenarios: 4 nominal (noise seeds, set-point ±1 / ±0.5) and ±20 % conductivity (2 seeds each).
 #   AURORA_DATA_DIR=/path/to/benchmarks aurora run pipelines/steel_profile.yaml --out out/steel
 name: steel_profile
@@ -22,7 +19,7 @@ data:
 
 rom:
   plugin: balanced_truncation
-  params: {order: 40}
+  params: {order: 20}
 
 control:
   plugin: lqr

@@ -50,7 +50,7 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     duration = config.get("duration") or 10.0 * system.metadata.dominant_time_constant
     n_steps = max(int(math.ceil(duration / Ts)), 10)
     amplitude = input_amplitude(system, config["amplitude"])
-    stepper = make_stepper(system.A, system.B, Ts, E=system.E, method=config["simulation_method"])
+    stepper = make_stepper(system.A, system.B, Ts, E=system.E, method=config.get("simulation_method", "auto"))
     max_snapshots = int(config["max_snapshots"])
 
     experiments = []
