@@ -23,8 +23,11 @@ def test_sleeping_forever_is_killed_at_the_wall_clock():
 
 
 def test_unbounded_allocation_hits_the_address_space_limit():
-    r = run_python(ARM + "x = []\nwhile True:\n    x.append(bytearray(64 * 2**20))\n", limits=FAST)
-    assert not r.ok and ("MemoryError" in r.stderr or r.signal == "SIGKILL")
+    # a generous CPU budget, so that under load the address-space limit (not RLIMIT_CPU, which
+    # counts the page-zeroing time) is what stops the loop
+    limits = Limits(cpu_seconds=30, wall_seconds=30, memory_mb=512, file_size_mb=4)
+    r = run_python(ARM + "x = []\nwhile True:\n    x.append(bytearray(64 * 2**20))\n", limits=limits)
+    assert not r.ok and ("MemoryError" in r.stderr or r.signal == "SIGKILL"), r
 
 
 def test_socket_is_blocked_and_reported():
