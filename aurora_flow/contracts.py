@@ -480,8 +480,10 @@ class LLMBackendPlugin(Plugin):
     writes_code: ClassVar[bool] = False
 
     @abstractmethod
-    def choose(self, question: str, options: Sequence[str], context: Mapping[str, Any], params: PluginParams) -> Decision:
-        """Pick one of ``options`` for ``question`` given the system ``context``."""
+    def choose(self, question: str, options: Sequence[str], context: Mapping[str, Any], params: PluginParams,
+               *, cache_dir: str | None = None) -> Decision:
+        """Pick one of ``options`` for ``question`` given the system ``context``; a backend that
+        calls a model caches its reply in ``cache_dir`` (the pipeline cache; ``None``: no cache)."""
 
     def complete_text(self, messages: Sequence[Mapping[str, str]], params: PluginParams) -> tuple[str, Any]:
         """Reply to a chat (``[{role, content}, …]``): ``(text, aurora_flow.llm.CallRecord)``.

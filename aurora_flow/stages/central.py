@@ -86,6 +86,7 @@ def assemble(pipeline: Pipeline, registry: Registry | None = None, *, llm_cache_
             registry.names("excitation"),
             {"rom_method": spec.rom.plugin, "preferred_excitation": getattr(rom_plugin, "preferred_excitation", None)},
             llm_params,
+            cache_dir=llm_cache_dir,
         )
         decisions.append(decision)
         pipeline = with_choice(pipeline, ("data", "excitation"), decision.choice, registry)

@@ -121,12 +121,12 @@ class LiteLLMBackend(LLMBackendPlugin):
         error.attempts = params.max_retries + 1  # type: ignore[attr-defined]
         raise error
 
-    def choose(self, question: str, options: Sequence[str], context: Mapping[str, Any], params: PluginParams) -> Decision:
+    def choose(self, question: str, options: Sequence[str], context: Mapping[str, Any], params: PluginParams,
+               *, cache_dir: str | None = None) -> Decision:
         from aurora_flow.agent_schemas import choice_reply_model
-        from aurora_flow.cache import default_cache_dir
         from aurora_flow.llm import LLMCache, LLMClient, LLMUnavailable, choice_messages
 
-        client = LLMClient(self, params, cache=LLMCache(default_cache_dir()))
+        client = LLMClient(self, params, cache=LLMCache(cache_dir) if cache_dir else None)
         try:
             reply = client.json(choice_messages(question, options, context), choice_reply_model(list(options)),
                                 purpose=f"choose:{question}")

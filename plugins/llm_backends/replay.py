@@ -73,7 +73,8 @@ class ReplayBackend(LLMBackendPlugin):
         raise LLMError(f"replay: no recorded reply for this request in {params.transcript} "
                        "(the pipeline or prompts changed since the recording)")
 
-    def choose(self, question: str, options: Sequence[str], context: Mapping[str, Any], params: PluginParams) -> Decision:
+    def choose(self, question: str, options: Sequence[str], context: Mapping[str, Any], params: PluginParams,
+               *, cache_dir: str | None = None) -> Decision:
         from aurora_flow.llm import choose_via_json
 
         return choose_via_json(self, question, options, context, params)

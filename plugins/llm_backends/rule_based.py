@@ -217,7 +217,8 @@ class RuleBasedBackend(LLMBackendPlugin):
     description: ClassVar[str] = "deterministic offline decision tree (the paper's Scripted Pipeline)"
     structured_native: ClassVar[bool] = True
 
-    def choose(self, question: str, options: Sequence[str], context: Mapping[str, Any], params: PluginParams) -> Decision:
+    def choose(self, question: str, options: Sequence[str], context: Mapping[str, Any], params: PluginParams,
+               *, cache_dir: str | None = None) -> Decision:
         options = list(options)
         if question == "excitation":
             method = context.get("rom_method", "")

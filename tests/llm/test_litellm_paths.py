@@ -153,3 +153,23 @@ def test_api_key_never_written(server, fake_key, tmp_path, caplog):
         if path.is_file():
             assert fake_key.encode() not in path.read_bytes(), path
     assert fake_key not in caplog.text
+
+
+def test_central_agent_choice_is_cached_in_the_pipeline_cache(server, fake_key, tmp_path, monkeypatch):
+    """``excitation: auto`` asked of the litellm backend: the reply lives in the run's cache dir."""
+    from aurora_flow import api
+    from aurora_flow.testing import small_pipeline_yaml
+
+    reply = json.dumps({"choice": "multisine", "rationale": "test"})
+    server.script = [{"content": reply}]
+    text = small_pipeline_yaml("auto-choice", n=6, excitation="auto")
+    text += "llm:\n  plugin: litellm\n  params: " + json.dumps(_params(server)) + "\n"
+    pipe = tmp_path / "p.yaml"
+    pipe.write_text(text)
+    monkeypatch.setenv("AURORA_CACHE_DIR", str(tmp_path / "elsewhere-1"))  # not the run's cache
+    a = api.run(pipe, cache_dir=tmp_path / "cache", out=tmp_path / "o1")
+    assert a.result["decisions"][0]["choice"] == "multisine" and len(server.requests) == 1
+    monkeypatch.setenv("AURORA_CACHE_DIR", str(tmp_path / "elsewhere-2"))
+    b = api.run(pipe, cache_dir=tmp_path / "cache", out=tmp_path / "o2")
+    assert b.result["decisions"][0]["choice"] == "multisine"
+    assert len(server.requests) == 1, "the second run must be answered from the pipeline's LLM cache"
