@@ -1,8 +1,13 @@
 """Node fingerprints: what a cached result depends on, hashed and readable.
 
 ``fingerprint = SHA-256(stage, plugin name, plugin version, code hash, canonical config,
-upstream fingerprints)``. The code hash covers the plugin's module and the stage's module,
-parsed and unparsed with :mod:`ast` so comments, docstrings and formatting do not count.
+upstream fingerprints)``. The code hash covers the plugin's module and the stage's module and,
+transitively, the numerics they use (:func:`code_closure`: modules of the plugin's own
+package, the built-in plugins, ``aurora_flow.algorithms``, ``.stages``, ``.supervision``,
+``.contracts`` and ``.datasets`` reached through module globals; engine modules such as the
+graph or the cache do not change results and are left out), each parsed and unparsed with
+:mod:`ast` so comments, docstrings and formatting do not count. Imports made inside function
+bodies are not seen.
 Cache keys spell their parts out (``rom/pod_galerkin@0.1.0/<sha256>``) so a key can be
 decoded by eye or by :func:`decode_key` (Hamilton's habit of readable cache keys).
 """
@@ -12,9 +17,11 @@ from __future__ import annotations
 import ast
 import functools
 import hashlib
+import importlib
 import inspect
 import json
 import sys
+import types
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -42,6 +49,44 @@ def module_code_hash(module_name: str) -> str:
     except (OSError, TypeError):
         return sha256_text(f"<no source for {module_name}>")
     return sha256_text(_strip_docstrings(source))
+
+
+#: Modules (and their submodules) whose code can change a node's result.
+RESULT_PACKAGES = (
+    "aurora_flow_plugins",
+    "aurora_flow.algorithms",
+    "aurora_flow.stages",
+    "aurora_flow.supervision",
+    "aurora_flow.contracts",
+    "aurora_flow.datasets",
+)
+
+
+def _counts(name: str, own: str) -> bool:
+    return name.split(".")[0] == own or any(name == p or name.startswith(p + ".") for p in RESULT_PACKAGES)
+
+
+@functools.cache
+def code_closure(module_name: str) -> tuple[str, ...]:
+    """``module_name`` and, transitively, the result-relevant modules its globals refer to."""
+    own = module_name.split(".")[0]
+    own = "" if own == "aurora_flow" else own  # the engine package itself is filtered by RESULT_PACKAGES
+    seen: set[str] = set()
+    stack = [module_name]
+    while stack:
+        name = stack.pop()
+        if name in seen:
+            continue
+        seen.add(name)
+        module = sys.modules.get(name) or importlib.import_module(name)
+        for value in list(vars(module).values()):
+            try:
+                dep = value.__name__ if isinstance(value, types.ModuleType) else getattr(value, "__module__", None)
+            except Exception:  # noqa: BLE001 - exotic objects in a module namespace
+                continue
+            if isinstance(dep, str) and dep not in seen and dep in sys.modules and _counts(dep, own):
+                stack.append(dep)
+    return tuple(sorted(seen))
 
 
 def _strip_docstrings(source: str) -> str:
@@ -96,7 +141,8 @@ def fingerprint(
     upstream: Mapping[str, str],
 ) -> Fingerprint:
     """Fingerprint of one node from its parts (see module docstring)."""
-    code_hash = sha256_text("|".join(module_code_hash(m) for m in sorted(code_modules)))
+    modules = sorted({m for root in code_modules for m in code_closure(root)})
+    code_hash = sha256_text("|".join(f"{m}:{module_code_hash(m)}" for m in modules))
     config_hash = sha256_text(canonical_json(config))
     digest = sha256_text(
         canonical_json(

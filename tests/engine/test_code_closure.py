@@ -1,0 +1,40 @@
+"""A node's code hash follows the numerics its plugin uses, not just the plugin's own file."""
+
+import importlib
+import sys
+
+from aurora_flow import fingerprint as fpm
+
+
+def test_builtin_plugin_closure_reaches_its_algorithms():
+    closure = fpm.code_closure("aurora_flow_plugins.rom_methods.pod_galerkin")
+    assert "aurora_flow.algorithms.pod" in closure and "aurora_flow.algorithms.discretization" in closure
+    assert "aurora_flow.graph" not in closure  # the engine does not change results
+
+
+def test_editing_a_helper_module_changes_the_fingerprint(tmp_path, monkeypatch):
+    pkg = tmp_path / "fpdemo"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    (pkg / "numerics.py").write_text("def gain():\n    return 1.0\n")
+    (pkg / "plugin.py").write_text("from fpdemo.numerics import gain\n\ndef reduce():\n    return gain()\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    importlib.import_module("fpdemo.plugin")
+
+    def digest() -> str:
+        fpm.code_closure.cache_clear()
+        fpm.module_code_hash.cache_clear()
+        return fpm.fingerprint("rom", "rom", "demo", "1", ("fpdemo.plugin",), {}, {}).digest
+
+    before = digest()
+    assert fpm.code_closure("fpdemo.plugin") == ("fpdemo.numerics", "fpdemo.plugin")
+    (pkg / "numerics.py").write_text("def gain():\n    # a comment does not count\n    return 1.0\n")
+    importlib.reload(sys.modules["fpdemo.numerics"])
+    assert digest() == before
+    (pkg / "numerics.py").write_text("def gain():\n    return 2.0\n")
+    importlib.reload(sys.modules["fpdemo.numerics"])
+    assert digest() != before
+    for name in ("fpdemo.plugin", "fpdemo.numerics", "fpdemo"):
+        sys.modules.pop(name, None)
+    fpm.code_closure.cache_clear()
+    fpm.module_code_hash.cache_clear()
