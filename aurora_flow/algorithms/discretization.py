@@ -76,29 +76,6 @@ def zoh(
     return F[:n, :n].copy(), F[:n, n:].copy()
 
 
-def continuous_poles_from_discrete(Ad: np.ndarray, Ts: float) -> np.ndarray:
-    """Continuous-time poles ``s_i = log(λ_i(Ad)) / Ts`` (principal branch of the log).
-
-    Inverse of the ZOH pole map ``λ = e^{s Ts}``; the imaginary parts are only known
-    modulo ``2π/Ts`` (aliasing), the principal branch gives ``|Im s| ≤ π/Ts``. A zero
-    eigenvalue (no continuous preimage) maps to ``-inf``.
-
-    Args:
-        Ad: (n, n) dense discrete-time state matrix.
-        Ts: sample time, > 0.
-
-    Returns:
-        (n,) complex array of continuous poles, in the order of ``scipy.linalg.eigvals``.
-
-    Cost: O(n^3) (dense eigenvalues).
-    """
-    if not Ts > 0:
-        raise ValueError(f"sample time Ts must be positive, got {Ts!r}")
-    lam = sla.eigvals(_dense(Ad)).astype(complex)
-    with np.errstate(divide="ignore"):
-        return np.log(lam) / Ts
-
-
 def zoh_inverse(
     Ad: np.ndarray, Bd: np.ndarray, Ts: float, *, rtol: float = 1e-8
 ) -> tuple[np.ndarray, np.ndarray] | None:

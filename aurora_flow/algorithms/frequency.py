@@ -44,13 +44,23 @@ def frequency_response(A, B, C, D=None, E=None, omegas: np.ndarray = np.array([1
     return out
 
 
-def discrete_frequency_response(Ad, Bd, Cd, Dd, sample_time: float, omegas: np.ndarray) -> np.ndarray:
-    """G_d(e^{jωTs}) for each ω: shape (len(omegas), p, m)."""
-    n = Ad.shape[0]
-    z = np.exp(1j * omegas * sample_time)
-    out = np.empty((len(omegas), Cd.shape[0], Bd.shape[1]), dtype=complex)
-    for i, zi in enumerate(z):
-        out[i] = Cd @ np.linalg.solve(zi * np.eye(n) - Ad, Bd) + Dd
+def discrete_frequency_response(Ad, Bd, Cd, Dd, sample_time: float, omegas: np.ndarray, chunk: int = 256) -> np.ndarray:
+    """G_d(e^{jωTs}) = C_d (e^{jωTs} I − A_d)⁻¹ B_d + D_d for each ω: shape (len(omegas), p, m).
+
+    Batched LU solves, ``chunk`` frequencies at a time (memory chunk·n² complex numbers).
+    Cost: O(F n³).
+    """
+    w = np.asarray(omegas, dtype=float).ravel()
+    A = np.atleast_2d(np.asarray(Ad, dtype=float))
+    B = np.asarray(Bd, dtype=float).reshape(A.shape[0], -1)
+    C = np.atleast_2d(np.asarray(Cd, dtype=float))
+    D = np.asarray(Dd, dtype=float).reshape(C.shape[0], B.shape[1])
+    out = np.empty((w.size, C.shape[0], B.shape[1]), dtype=complex)
+    eye = np.eye(A.shape[0])
+    for start in range(0, w.size, chunk):
+        z = np.exp(1j * w[start : start + chunk] * sample_time)
+        X = np.linalg.solve(z[:, None, None] * eye - A, np.broadcast_to(B, (z.size,) + B.shape))
+        out[start : start + chunk] = C @ X + D
     return out
 
 

@@ -22,6 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from aurora_flow.algorithms.frequency import discrete_frequency_response
+from aurora_flow.algorithms.metrics import continuous_eigenvalues
+
 __all__ = [
     "SISOMargins",
     "discrete_loop_frd",
@@ -161,7 +164,7 @@ def discrete_loop_frd(
     Shapes: omegas (F,) → (F, k, k), k = m (input) or p (output). Cost: O(F n_L³).
     """
     AL, BL, CL, DL = loop_state_space(Ad, Bd, K, Cd=Cd, L_obs=L_obs, break_at=break_at)
-    return _loop_response(AL, BL, CL, DL, Ts, omegas, chunk=chunk)
+    return discrete_frequency_response(AL, BL, CL, DL, Ts, omegas, chunk=chunk)
 
 
 def mimo_min_singular_value(L_frd: np.ndarray) -> float:
@@ -179,20 +182,6 @@ def mimo_min_singular_value(L_frd: np.ndarray) -> float:
         raise ValueError(f"L_frd must have shape (F, k, k), got {Lf.shape}")
     sv = np.linalg.svd(np.eye(Lf.shape[1]) + Lf, compute_uv=False)
     return float(sv[:, -1].min())
-
-
-def _loop_response(AL, BL, CL, DL, Ts, w, chunk=256) -> np.ndarray:
-    """C_L (e^{jωTs} I − A_L)⁻¹ B_L + D_L for each ω, shape (F, k_out, k_in)."""
-    w = np.asarray(w, dtype=float).ravel()
-    nL = AL.shape[0]
-    out = np.empty((w.size, CL.shape[0], BL.shape[1]), dtype=complex)
-    eye = np.eye(nL)
-    for start in range(0, w.size, chunk):
-        z = np.exp(1j * w[start : start + chunk] * Ts)
-        M = z[:, None, None] * eye - AL
-        X = np.linalg.solve(M, np.broadcast_to(BL, (z.size,) + BL.shape))
-        out[start : start + chunk] = CL @ X + DL
-    return out
 
 
 def siso_margins(
@@ -231,10 +220,9 @@ def siso_margins(
     w_nyq = np.pi / Ts
 
     def L(w: float) -> complex:
-        return complex(_loop_response(AL, BL, CL, DL, Ts, [w])[0, 0, 0])
+        return complex(discrete_frequency_response(AL, BL, CL, DL, Ts, [w])[0, 0, 0])
 
-    with np.errstate(divide="ignore"):
-        poles = np.log(np.linalg.eigvals(AL).astype(complex)) / Ts
+    poles = continuous_eigenvalues(np.linalg.eigvals(AL), Ts)
     poles = poles[np.isfinite(poles)]
     w_lo = w_nyq * 1e-6
     if np.any(np.abs(poles) > 0):
@@ -247,7 +235,7 @@ def siso_margins(
             ]
         )
     )
-    resp = _loop_response(AL, BL, CL, DL, Ts, grid)[:, 0, 0]
+    resp = discrete_frequency_response(AL, BL, CL, DL, Ts, grid)[:, 0, 0]
 
     gms, w_pcs, pms, w_gcs = [], [], [], []
     mag1 = np.abs(resp) - 1.0

@@ -29,7 +29,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from aurora_flow.algorithms.frequency import discrete_frequency_response, frequency_response, grid_hinf_error, log_grid
-from aurora_flow.algorithms.metrics import spectral_radius
+from aurora_flow.algorithms.metrics import continuous_eigenvalues, spectral_radius
 from aurora_flow.algorithms.stability import consistent_radius_bound
 from aurora_flow.contracts import Check, Dataset, LinearROM, LinearSystem, StageFailure
 from aurora_flow.graph import StageOutput
@@ -129,6 +129,6 @@ def pole_matching_error(rom: LinearROM, system: LinearSystem) -> float:
     if rom.Ar is not None and rom.Ar.size:
         rom_poles = sla.eigvals(rom.Ar, rom.Er) if rom.Er is not None else np.linalg.eigvals(rom.Ar)
     else:
-        rom_poles = np.log(np.linalg.eigvals(rom.Ad).astype(complex)) / rom.sample_time
+        rom_poles = continuous_eigenvalues(np.linalg.eigvals(rom.Ad), rom.sample_time)
     full = slowest_poles(system, min(rom.order, N_POLES))
     return float(max(np.min(np.abs(rom_poles - lam)) / abs(lam) for lam in full))

@@ -8,7 +8,8 @@ import scipy.linalg as sla
 import scipy.signal as sig
 import scipy.sparse as sp
 
-from aurora_flow.algorithms.discretization import continuous_poles_from_discrete, zoh
+from aurora_flow.algorithms.discretization import zoh
+from aurora_flow.algorithms.metrics import continuous_eigenvalues
 
 
 def _random_stable(rng: np.random.Generator, n: int, m: int) -> tuple[np.ndarray, np.ndarray]:
@@ -89,11 +90,11 @@ def test_continuous_poles_round_trip_and_principal_branch() -> None:
     A[0, 0], A[3, 3] = -1.0, -20.0
     A[1:3, 1:3] = [[-0.5, 3.0], [-3.0, -0.5]]
     Ad, _ = zoh(A, np.ones((4, 1)), Ts)
-    s = continuous_poles_from_discrete(Ad, Ts)
+    s = continuous_eigenvalues(np.linalg.eigvals(Ad), Ts)
     np.testing.assert_allclose(np.sort_complex(s), np.sort_complex(poles), rtol=1e-10)
     # an oscillation above the Nyquist rate aliases: Im s = 40 -> 40 - 2π/Ts
     Ad_alias, _ = zoh(np.array([[-0.2, 40.0], [-40.0, -0.2]]), np.ones((2, 1)), Ts)
-    s_alias = continuous_poles_from_discrete(Ad_alias, Ts)
+    s_alias = continuous_eigenvalues(np.linalg.eigvals(Ad_alias), Ts)
     expected = 40.0 - 2 * np.pi / Ts
     np.testing.assert_allclose(np.sort(np.abs(s_alias.imag)), [abs(expected)] * 2, rtol=1e-10)
     np.testing.assert_allclose(s_alias.real, -0.2, rtol=1e-10)
