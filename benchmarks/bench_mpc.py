@@ -1,7 +1,11 @@
 """Linear MPC solve time per closed-loop step: direct Clarabel vs cvxpy (compiled once / rebuilt).
 
 Usage: ``python benchmarks/bench_mpc.py [--system random|rail] [--steps 250] [--sparse-steps 50]
-[--seed 0]``. Both constraint sets are run: input box + soft output bounds, and input box only.
+[--seed 0] [--constraint-horizon 10]``. Three constraint sets are run: input box + soft output
+bounds at every prediction step 1..Np (``box_and_soft_outputs_full``), input box + soft output
+bounds on the constraint horizon, steps {1..N_y} ∪ {Np} (``box_and_soft_outputs_Ny``, default
+N_y = Nc, :func:`aurora_flow.algorithms.mpc.output_constraint_steps`), and input box only.
+Every mode of one constraint set solves the same QP (same constrained steps).
 Sizes: r = 20 states, m = 7 inputs, p = 6 soft-constrained outputs, Np = 30, Nc = 10.
 
 Systems:
@@ -14,14 +18,24 @@ Systems:
 Each mode runs the same closed loop (piecewise-constant output references through the
 tracking feed-forward, input box ±u_lim active in the transients, soft output bounds,
 small process noise) and times every MPC call:
-- ``direct``: :class:`LinearMPC` fast path (Clarabel set up once, q/b updated per step);
+- ``direct``: :class:`LinearMPC` production path (Clarabel on the input box plus a working
+  set of soft output rows, constraint generation; q/b updated per step, set up anew only when
+  the working set changes);
+- ``direct_all_rows``: the same with every output row in every solve (the full QP, Clarabel
+  set up once) — shows what the dense output rows cost;
 - ``cvxpy_param``: the same condensed QP as a DPP cvxpy Problem with Parameters, compiled once
   (first solve excluded from the statistics and reported as ``compile_seconds``);
 - ``cvxpy_rebuilt``: the condensed QP rebuilt as a new cvxpy Problem (constants) every step;
 - ``cvxpy_sparse_param``: the textbook non-condensed form (states as variables, dynamics as
   equality constraints, same move blocking), Parameters, compiled once.
-Prints one JSON object with median / p95 / max milliseconds per step and the largest input
-difference of each mode against ``direct`` over the run.
+All Clarabel solves use :data:`CLARABEL_SETTINGS`. Prints one JSON object with median / p95 /
+max milliseconds per step, the largest input difference of each mode against ``direct`` over
+the run and, for the direct modes, the median Clarabel iterations per step, mean solves per
+step and median / max output rows in the final QP. For the soft-output sets, ``band_violation``
+gives the price of the constrained steps: the closed-loop violation dist(y_k, [−y_lim, y_lim])
+of the true (model) outputs, max over outputs, then max / mean over the run, and the steps with
+a violation; and, for N_y < Np, the violation of the direct mode's *plans* at the
+unconstrained prediction steps N_y+1..Np−1 beyond the slack ε (max / mean over plans).
 """
 
 from __future__ import annotations
@@ -38,7 +52,12 @@ import numpy as np
 import scipy.linalg as sla
 
 from aurora_flow.algorithms.lqr import state_weight_from_snapshots, tracking_feedforward
-from aurora_flow.algorithms.mpc import LinearMPC
+from aurora_flow.algorithms.mpc import (
+    CLARABEL_SETTINGS,
+    LinearMPC,
+    condense_prediction,
+    output_constraint_steps,
+)
 
 R_ORDER, M_IN, P_OUT, NP, NC = 20, 7, 6, 30, 10
 
@@ -102,8 +121,10 @@ def scenario(sys: dict, steps: int, rng: np.random.Generator) -> dict:
     return {"Nx": Nx, "Nu": Nu, "refs": refs, "u_lim": u_lim, "y_lim": y_lim, "noise": noise}
 
 
-def sparse_param_problem(sys: dict, R: np.ndarray, P: np.ndarray, sc: dict, rho: float):
-    """Non-condensed DPP form: states as variables, dynamics as equalities, same blocking."""
+def sparse_param_problem(sys: dict, R: np.ndarray, P: np.ndarray, sc: dict, rho: float,
+                         steps: np.ndarray):
+    """Non-condensed DPP form: states as variables, dynamics as equalities, same blocking,
+    soft output bounds at the same prediction steps ``steps`` (1-based)."""
     Ad, Bd, Cd, Q = sys["Ad"], sys["Bd"], sys["Cd"], sys["Q"]
     n, m = Bd.shape
     X, U = cp.Variable((NP + 1, n)), cp.Variable((NC, m))
@@ -119,7 +140,7 @@ def sparse_param_problem(sys: dict, R: np.ndarray, P: np.ndarray, sc: dict, rho:
     for i in range(NP):
         ui = U[min(i, NC - 1)]
         cons += [X[i + 1] == Ad @ X[i] + Bd @ ui]
-        if sc["with_outputs"]:
+        if sc["with_outputs"] and i + 1 in steps:
             cons += [cp.abs(Cd @ X[i + 1]) <= sc["y_lim"] + eps]
         cost += cp.sum_squares(Qh @ (X[i] - rss)) + cp.sum_squares(Rh @ (ui - uss))
     cons += [cp.abs(U) <= sc["u_lim"]]
@@ -133,34 +154,37 @@ def run(sys: dict, sc: dict, mode: str, steps: int) -> dict:
     """Closed loop of ``steps`` MPC calls in ``mode``; per-step wall times and inputs."""
     Ad, Bd, Cd, Q = sys["Ad"], sys["Bd"], sys["Cd"], sys["Q"]
     R, rho = 0.1 * np.eye(M_IN), 1e4
-    backend = "direct" if mode == "direct" else "cvxpy"
+    direct = mode in ("direct", "direct_all_rows")
     soft = {"output_matrix": Cd, "y_min": -sc["y_lim"], "y_max": sc["y_lim"]}
     mpc = LinearMPC(Ad, Bd, Q, R, Np=NP, Nc=NC, u_min=-sc["u_lim"], u_max=sc["u_lim"],
-                    slack_weight=rho, backend=backend,
+                    slack_weight=rho, backend="direct" if direct else "cvxpy",
+                    working_set=mode != "direct_all_rows", constraint_horizon=sc["N_y"],
                     **(soft if sc["with_outputs"] else {}))  # fmt: skip
     sparse = None
     if mode == "cvxpy_sparse_param":
-        sparse = sparse_param_problem(sys, R, mpc.P_terminal, sc, rho)
+        sparse = sparse_param_problem(sys, R, mpc.P_terminal, sc, rho, set(mpc.qp.output_steps.tolist()))
     qp = mpc.qp
+    free = np.setdiff1d(np.arange(1, NP + 1), qp.output_steps)  # unconstrained prediction steps
     r = np.zeros(Ad.shape[0])
-    times, inputs, active, compile_s = [], [], 0, float("nan")
+    times, inputs, active, compile_s, diag = [], [], 0, float("nan"), []
+    y_viol, plan_viol = [], []
     for k in range(steps + 1):  # step 0 is a warm-up (cvxpy compiles there)
         y_ref = sc["refs"][k // 50]
         r_ss, u_ss = sc["Nx"] @ y_ref, sc["Nu"] @ y_ref
         t0 = time.perf_counter()
-        if mode in ("direct", "cvxpy_param"):
+        if mode in ("direct", "direct_all_rows", "cvxpy_param"):
             u = mpc.solve(r, r_ss, u_ss)
         elif mode == "cvxpy_rebuilt":
             z = cp.Variable(qp.H.shape[0])
             g = qp.linear_term(r, r_ss, u_ss, None)
             prob = cp.Problem(cp.Minimize(0.5 * cp.quad_form(z, cp.psd_wrap(qp.H)) + g @ z),
                               [qp.A_ineq @ z <= qp.rhs(r)])  # fmt: skip
-            prob.solve(solver="CLARABEL")
+            prob.solve(solver="CLARABEL", **CLARABEL_SETTINGS)
             u = z.value[:M_IN]
         else:
             prob, (p_r0, p_rss, p_uss), U = sparse
             p_r0.value, p_rss.value, p_uss.value = r, r_ss, u_ss
-            prob.solve(solver="CLARABEL")
+            prob.solve(solver="CLARABEL", **CLARABEL_SETTINGS)
             u = U.value[0]
         dt = time.perf_counter() - t0
         if k == 0:
@@ -168,10 +192,18 @@ def run(sys: dict, sc: dict, mode: str, steps: int) -> dict:
         else:
             times.append(dt)
             inputs.append(u)
+            diag.append((mpc.last_iterations, mpc.last_rounds, mpc.last_working_set))
             active += bool(np.any(np.abs(u) >= sc["u_lim"] * (1 - 1e-6)))
+            if direct and sc["with_outputs"] and free.size and mpc.last_inputs is not None:
+                Sx, Gamma = sc["prediction"]
+                Y = (Sx @ r + Gamma @ mpc.last_inputs.ravel()).reshape(NP, -1) @ Cd.T
+                excess = np.abs(Y[free - 1]) - sc["y_lim"] - mpc.last_slack
+                plan_viol.append(max(float(excess.max()), 0.0))
         r = Ad @ r + Bd @ (u + sc["noise"][k % steps])
+        if k:
+            y_viol.append(max(float(np.abs(Cd @ r).max() - sc["y_lim"]), 0.0))
     ms = 1e3 * np.array(times)
-    return {
+    out = {
         "median_ms": round(float(np.median(ms)), 3),
         "p95_ms": round(float(np.percentile(ms, 95)), 3),
         "max_ms": round(float(ms.max()), 3),
@@ -181,6 +213,23 @@ def run(sys: dict, sc: dict, mode: str, steps: int) -> dict:
         "fallback_events": len([e for e in mpc.events if e["kind"] == "fallback"]),
         "_inputs": np.array(inputs),
     }
+    if sc["with_outputs"] and mode == "direct":  # the other modes follow it to solver tolerance
+        yv = np.array(y_viol)
+        out["band_violation"] = {"closed_loop_max": round(float(yv.max()), 4),
+                                 "closed_loop_mean": round(float(yv.mean()), 4),
+                                 "closed_loop_steps_violated": int(np.sum(yv > 1e-9)),
+                                 "y_lim": round(float(sc["y_lim"]), 4)}  # fmt: skip
+        if plan_viol:
+            out["band_violation"].update({"plan_unconstrained_steps_max": round(max(plan_viol), 4),
+                                          "plan_unconstrained_steps_mean": round(float(np.mean(plan_viol)), 4)})  # fmt: skip
+    if direct:
+        it, rounds, ws = np.array(diag).T
+        out.update({"clarabel_iterations_median": float(np.median(it)),
+                    "solves_per_step_mean": round(float(rounds.mean()), 3),
+                    "output_rows_in_qp_median": float(np.median(ws)),
+                    "output_rows_in_qp_max": int(ws.max()),
+                    "output_rows_total": mpc.qp.n_output_rows})  # fmt: skip
+    return out
 
 
 def main() -> None:
@@ -190,6 +239,8 @@ def main() -> None:
     parser.add_argument("--sparse-steps", type=int, default=50,
                         help="timed steps of the (slow) non-condensed cvxpy form")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--constraint-horizon", type=int, default=NC,
+                        help="N_y of the constrained-horizon set (bounds at steps 1..N_y and Np)")
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     if args.system == "random":
@@ -201,25 +252,32 @@ def main() -> None:
         sys = rail_rom(rng, data)
         sys["rom_build_seconds"] = round(time.perf_counter() - t0, 2)
     sc = scenario(sys, args.steps, rng)
+    sc["prediction"] = condense_prediction(sys["Ad"], sys["Bd"], NP, NC)
     results = {}
-    for with_outputs in (True, False):
-        label = "box_and_soft_outputs" if with_outputs else "box_only"
-        sc["with_outputs"] = with_outputs
+    for label, with_outputs, N_y in (("box_and_soft_outputs_full", True, None),
+                                     (f"box_and_soft_outputs_Ny{args.constraint_horizon}", True,
+                                      args.constraint_horizon),
+                                     ("box_only", False, None)):  # fmt: skip
+        sc["with_outputs"], sc["N_y"] = with_outputs, N_y
         res = {}
-        for mode in ("direct", "cvxpy_param", "cvxpy_rebuilt", "cvxpy_sparse_param"):
+        for mode in ("direct", "direct_all_rows", "cvxpy_param", "cvxpy_rebuilt", "cvxpy_sparse_param"):
             steps = args.sparse_steps if mode == "cvxpy_sparse_param" else args.steps
             res[mode] = run(sys, sc, mode, steps)
         ref = res["direct"].pop("_inputs")
-        for name in ("cvxpy_param", "cvxpy_rebuilt", "cvxpy_sparse_param"):
+        for name in ("direct_all_rows", "cvxpy_param", "cvxpy_rebuilt", "cvxpy_sparse_param"):
             u = res[name].pop("_inputs")
             res[name]["max_input_diff_vs_direct"] = float(np.abs(u - ref[: len(u)]).max())
+        if with_outputs:
+            steps = output_constraint_steps(NP, N_y)
+            res["constrained_steps"] = f"{steps.size} of {NP}: " + (
+                "all" if steps.size == NP else f"1..{N_y} and {NP}")
         results[label] = res
     out = {
         "benchmark": "linear MPC solve time per closed-loop step",
         "system": sys["description"],
         "sizes": {"r": R_ORDER, "m": M_IN, "p_soft": P_OUT, "Np": NP, "Nc": NC,
                   "decision_variables": f"{NC * M_IN} inputs (+{P_OUT} slacks)",
-                  "inequality_rows": f"{2 * NC * M_IN} box (+{2 * NP * P_OUT + P_OUT} soft)"},
+                  "inequality_rows": f"{2 * NC * M_IN} box (+{P_OUT} + 2·{P_OUT}·(constrained steps) soft)"},
         "load_average_1min": round(os.getloadavg()[0], 2),  # fmt: skip
         "spectral_radius_Ad": round(float(np.abs(np.linalg.eigvals(sys["Ad"])).max()), 6),
         "target_median_ms": 2.0,

@@ -1,20 +1,5 @@
 """Condensed linear MPC on a discrete (reduced) model, solved by Clarabel.
 
-Why hand-written: a generic modelling layer (sparse cvxpy form with the dynamics as equality
-constraints) costs ~6 ms per step at n = 10, Np = 30 and ~120 ms when rebuilt each step. Here
-the prediction is condensed once (r = Sx r0 + Γ U), move blocking keeps only Nc·m input
-decisions, and per step only the QP's linear term and constraint right-hand side change.
-Two solver paths share the same QP data (:class:`CondensedQP`):
-
-- ``backend="cvxpy"``: the reference formulation, a DPP-compliant ``cvxpy.Problem`` built once
-  with ``cp.Parameter`` for r0, r_ss, u_ss (and u_prev), compiled on the first solve;
-- ``backend="direct"`` (default with ``solver="CLARABEL"``): a ``clarabel.DefaultSolver`` set up
-  once; each step calls ``solver.update(q=..., b=...)`` and ``solve()`` — no modelling overhead.
-
-Cost (benchmarks/bench_mpc.py, r = 20, m = 7, Np = 30, Nc = 10, 2 loaded cores): input box only,
-direct ≈ 1.6 ms median per step vs ≈ 3.3 ms through cvxpy; with soft bounds on 6 outputs at
-every step (2·Np·q = 360 dense rows) the interior-point factorisations dominate (≈ 20 ms).
-
 Problem (Rawlings, Mayne & Diehl, *Model Predictive Control*, 2nd ed., §1.3 and §2.4; paper
 Eq. (mpc) with V_f(r) = rᵀ P∞ r):
 
@@ -23,13 +8,47 @@ Eq. (mpc) with V_f(r) = rᵀ P∞ r):
                 + (r_Np − r_ss)ᵀ P∞ (r_Np − r_ss) + ρ (1ᵀε + εᵀε)
     s.t.        r_{i+1} = Ad r_i + Bd u_i,  u_i = u_{Nc-1} for i ≥ Nc  (move blocking),
                 u_min ≤ u_i ≤ u_max                                   (hard),
-                y_min − ε ≤ Cy r_i ≤ y_max + ε,  i = 1..Np,  ε ≥ 0   (soft, a slack per row of Cy).
+                y_min − ε ≤ Cy r_i ≤ y_max + ε,  i ∈ I_y,  ε ≥ 0     (soft, a slack per row of Cy),
 
-The slack is shared over the horizon (it bounds the worst violation of each constrained row),
-so the QP stays small and is always feasible when the input box is non-empty. The L1 term makes
-the penalty exact for large enough ρ (constraints are met whenever they can be); the quadratic
-term keeps the slack unique. Polyhedral state constraints G Φ r ≤ h (Φr ∈ X) are passed as
-``output_matrix = G Φ``, ``y_max = h``.
+I_y = {1..Np} by default; with a constraint horizon N_y (``constraint_horizon``),
+I_y = {1..N_y} ∪ {Np} (:func:`output_constraint_steps`).
+
+The slack is shared over the horizon (ε_j bounds the worst violation of output j: an L∞ exact
+penalty), so there are only q slacks and the QP is feasible whenever the input box is
+non-empty. The L1 term makes the penalty exact for large enough ρ (constraints are met
+whenever they can be); the quadratic term keeps the slack unique. Polyhedral state
+constraints G Φ r ≤ h (Φr ∈ X) are passed as ``output_matrix = G Φ``, ``y_max = h``.
+Condensed (r = Sx r0 + Γ U), this is the QP of :class:`CondensedQP` in z = [U; ε] with a
+constant Hessian H; per step only its linear term g and the right-hand side b change.
+
+Why hand-written: a modelling layer (cvxpy) re-sets the solver up on every solve and always
+passes all constraint rows. In the condensed QP every soft output row couples all Nc·m inputs
+(after step Nc the held input drives every later output), so the interior-point KKT
+factorisation costs ≈ Σ_rows nnz(row)² per iteration: with 2·Np·q = 360 output rows at
+r = 20, m = 7, Np = 30, Nc = 10 that is ≈ 1.4·10⁶ flops against ≈ 1.1·10⁵ for the dense
+70 × 70 Hessian alone, i.e. ≈ 25 ms per step instead of ≈ 1.5 ms. Only the few *active*
+output rows determine the optimum, so the direct path (``backend="direct"``) solves the QP by
+constraint generation on a working set (:meth:`LinearMPC._solve_direct`): Clarabel on the input
+box, ε ≥ 0 and the output rows of the working set; output rows the solution violates are added
+and the QP re-solved. Once nothing is violated the relaxed optimum is feasible, hence the
+unique optimum of the full QP (exact, not an approximation). The working set of the next step
+is the set of rows with a positive multiplier; while it does not change, the Clarabel solver
+set up once is only updated (``solver.update(q=g, b=b)``). ``backend="cvxpy"`` is the
+reference: the full QP as a DPP ``cvxpy.Problem`` with ``cp.Parameter`` r0, r_ss, u_ss (and
+u_prev), compiled on the first solve.
+
+Cost (benchmarks/bench_mpc.py, r = 20, m = 7, Np = 30, Nc = 10, 6 two-sided soft outputs, 2
+loaded cores): random system, output bounds mostly inactive: direct ≈ 1.8 ms median per step
+(≈ 1.6 ms box only; one Clarabel solve of ≈ 9 iterations, a set-up ≈ 0.5 ms and a second
+solve when the active set changes) against ≈ 16 ms for the full QP (``working_set=False``)
+and ≈ 19 ms through cvxpy. rail_1357 ROM, band violated through the transients (≈ 25 active
+output rows): ≈ 5 ms against ≈ 21 ms — the cost then grows with the active rows.
+A constraint horizon N_y = Nc (11 of 30 steps, 132 instead of 360 rows) cuts the full-QP and
+cvxpy paths ≈ 2.5–4× (rail: 38 → 9 ms full QP, 39 → 16 ms cvxpy compiled once) but not the
+working-set path: on rail its Clarabel iterations drop (≈ 20 → 12) while the active rows grow
+(≈ 25 → 30, the early steps bind harder) and the median stays ≈ 6–7 ms (load ≈ 6 on 2 cores),
+because that scenario's band is out of reach nearly all the time (slack active in ≈ 98 % of
+the steps, many rows tied at the L∞ slack). Hence the default remains every step.
 """
 
 from __future__ import annotations
@@ -44,7 +63,20 @@ import scipy.sparse as sps
 
 from aurora_flow.algorithms.lqr import dlqr
 
-__all__ = ["CondensedQP", "LinearMPC", "build_condensed_qp", "condense_prediction", "horizons"]
+__all__ = [
+    "CLARABEL_SETTINGS",
+    "CondensedQP",
+    "LinearMPC",
+    "build_condensed_qp",
+    "condense_prediction",
+    "horizons",
+    "output_constraint_steps",
+]
+
+#: Clarabel settings of both backends. Iterative refinement is off: the KKT solves then use the
+#: statically regularised (1e-8) matrix, but termination is still tested on the true residuals,
+#: so the tolerances (1e-8) are unchanged; it saves ≈ 30 % per step here.
+CLARABEL_SETTINGS: dict = {"verbose": False, "iterative_refinement_enable": False}
 
 
 def horizons(tau_settle: float, Ts: float) -> tuple[int, int]:
@@ -59,6 +91,27 @@ def horizons(tau_settle: float, Ts: float) -> tuple[int, int]:
     Np = max(1, math.ceil(ratio * (1.0 - 1e-9)))
     Nc = max(1, math.ceil(Np / 3.0))
     return Np, Nc
+
+
+def output_constraint_steps(Np: int, constraint_horizon: int | None) -> np.ndarray:
+    """Prediction steps carrying the soft output bounds: {1, …, N_y} ∪ {Np}, N_y = constraint_horizon.
+
+    Constraint horizon (Maciejowski, *Predictive Control with Constraints*, 2002, ch. 3:
+    output constraints need only be enforced at a subset of the prediction steps; the
+    slack keeps the QP feasible whatever the subset). With N_y = Nc the bounds hold where the
+    input still moves plus at the end of the horizon; between N_y and Np the plan is free to
+    leave the band, which the next steps' plans see again at steps ≤ N_y (receding horizon).
+    None (or N_y = Np): every step 1..Np. Shapes: → (N_y + 1,) or (Np,) int. Cost: O(Np).
+    """
+    Np = int(Np)
+    if constraint_horizon is None:
+        return np.arange(1, Np + 1)
+    if isinstance(constraint_horizon, bool) or int(constraint_horizon) != constraint_horizon:
+        raise ValueError(f"constraint_horizon must be an integer, got {constraint_horizon!r}")
+    Ny = int(constraint_horizon)
+    if not 1 <= Ny <= Np:
+        raise ValueError(f"need 1 <= constraint_horizon <= Np = {Np}, got {Ny}")
+    return np.union1d(np.arange(1, Ny + 1), [Np])
 
 
 def condense_prediction(
@@ -101,9 +154,11 @@ class CondensedQP:
         min ½ zᵀ H z + gᵀ z,   g = G_r0 r0 + G_rss r_ss + G_uss u_ss + G_up u_prev + g_const
         s.t. A_ineq z ≤ b0 + B_r0 r0
 
-    ``G_up`` is None when there is no input-rate weight. Rows of A_ineq: input upper bounds,
-    input lower bounds (finite entries only, for each of the Nc blocks), soft output upper and
-    lower bounds (finite entries only, for i = 1..Np), then ε ≥ 0.
+    ``G_up`` is None when there is no input-rate weight. Rows of A_ineq: first the
+    ``n_fixed_rows`` rows that every solve keeps — input upper bounds, input lower bounds
+    (finite entries only, for each of the Nc blocks), then ε ≥ 0 — followed by the soft output
+    rows, upper then lower bounds (finite entries only; rows ordered step-major over the
+    constrained prediction steps ``output_steps``, by default i = 1..Np).
     """
 
     H: np.ndarray
@@ -117,6 +172,13 @@ class CondensedQP:
     B_r0: np.ndarray
     n_inputs: int
     n_slack: int
+    n_fixed_rows: int
+    output_steps: np.ndarray
+
+    @property
+    def n_output_rows(self) -> int:
+        """Number of soft output rows (the trailing rows of A_ineq)."""
+        return self.A_ineq.shape[0] - self.n_fixed_rows
 
     def linear_term(
         self, r0: np.ndarray, r_ss: np.ndarray, u_ss: np.ndarray, u_prev: np.ndarray | None
@@ -156,6 +218,7 @@ def build_condensed_qp(
     y_max: np.ndarray | None = None,
     slack_weight: float = 1e4,
     R_delta: np.ndarray | None = None,
+    output_steps: np.ndarray | None = None,
 ) -> CondensedQP:
     """Assemble the :class:`CondensedQP` of the module-level problem (see module docstring).
 
@@ -164,8 +227,11 @@ def build_condensed_qp(
     H = 2 (ΓᵀQ̄Γ + TᵀR̄T + DᵀR̄_ΔD) ⊕ 2ρI,
     g = 2 ΓᵀQ̄ e − 2 TᵀR̄ (1⊗u_ss) − 2 DᵀR̄_Δ E0 u_prev ⊕ ρ1.
 
+    ``output_steps``: the prediction steps i (1-based, increasing, within 1..Np) at which the
+    soft output rows are imposed (see :func:`output_constraint_steps`); None: every step 1..Np.
+
     Shapes: Ad (n, n), Bd (n, m), Q, P_terminal (n, n), R (m, m), output_matrix (q, n),
-    bounds broadcastable to (m,) / (q,). Cost: O(Np² n² Nc m) once.
+    bounds broadcastable to (m,) / (q,), output_steps (N_s,). Cost: O(Np² n² Nc m) once.
     """
     A = np.atleast_2d(np.asarray(Ad, dtype=float))
     B = np.asarray(Bd, dtype=float).reshape(A.shape[0], -1)
@@ -220,8 +286,15 @@ def build_condensed_qp(
             rows_b0.append(sign * np.tile(val, Nc))
             rows_Br.append(np.zeros((k, n)))
 
-    # Soft output constraints y_min − ε ≤ Cy r_i ≤ y_max + ε, i = 1..Np.
+    # Soft output constraints y_min − ε ≤ Cy r_i ≤ y_max + ε, i ∈ output_steps (after ε ≥ 0).
+    steps = np.arange(1, Np + 1) if output_steps is None else np.asarray(output_steps, dtype=int)
+    if steps.ndim != 1 or not steps.size or np.any(np.diff(steps) <= 0) or steps[0] < 1 or steps[-1] > Np:
+        raise ValueError(f"output_steps must be increasing steps within 1..{Np}, got {steps}")
+    Ns = steps.size
     n_slack = 0
+    soft_A: list[sps.spmatrix] = []
+    soft_b0: list[np.ndarray] = []
+    soft_Br: list[np.ndarray] = []
     if output_matrix is not None:
         Cy = np.atleast_2d(np.asarray(output_matrix, dtype=float))
         if Cy.shape[1] != n:
@@ -232,21 +305,23 @@ def build_condensed_qp(
         soft = np.union1d(yhi_idx, ylo_idx)
         n_slack = soft.size
         slot = {int(row): s for s, row in enumerate(soft)}
-        CyG = np.einsum("ab,ibk->iak", Cy, Gr)  # (Np, q, nu)
-        CyS = np.einsum("ab,ibk->iak", Cy, Sx.reshape(Np, n, n))  # (Np, q, n)
+        CyG = np.einsum("ab,ibk->iak", Cy, Gr[steps - 1])  # (Ns, q, nu)
+        CyS = np.einsum("ab,ibk->iak", Cy, Sx.reshape(Np, n, n)[steps - 1])  # (Ns, q, n)
         for idx, val, sign in ((yhi_idx, yhi_val, 1.0), (ylo_idx, ylo_val, -1.0)):
             if not idx.size:
                 continue
             Au = sign * CyG[:, idx, :].reshape(-1, nu)
             Ae = np.zeros((Au.shape[0], n_slack))
-            Ae[np.arange(Au.shape[0]), np.tile([slot[int(i)] for i in idx], Np)] = -1.0
-            rows_A.append(sps.csr_matrix(np.hstack([Au, Ae])))
-            rows_b0.append(sign * np.tile(val, Np))
-            rows_Br.append(-sign * CyS[:, idx, :].reshape(-1, n))
+            Ae[np.arange(Au.shape[0]), np.tile([slot[int(i)] for i in idx], Ns)] = -1.0
+            soft_A.append(sps.csr_matrix(np.hstack([Au, Ae])))
+            soft_b0.append(sign * np.tile(val, Ns))
+            soft_Br.append(-sign * CyS[:, idx, :].reshape(-1, n))
         if n_slack:
             rows_A.append(sps.hstack([sps.csr_matrix((n_slack, nu)), -sps.eye(n_slack)]))
             rows_b0.append(np.zeros(n_slack))
             rows_Br.append(np.zeros((n_slack, n)))
+    n_fixed_rows = sum(a.shape[0] for a in rows_A)
+    rows_A, rows_b0, rows_Br = rows_A + soft_A, rows_b0 + soft_b0, rows_Br + soft_Br
 
     nz = nu + n_slack
     rows_A = [
@@ -278,6 +353,8 @@ def build_condensed_qp(
         B_r0=B_r0,
         n_inputs=nu,
         n_slack=n_slack,
+        n_fixed_rows=n_fixed_rows,
+        output_steps=steps,
     )
 
 
@@ -286,7 +363,14 @@ class LinearMPC:
 
     Built once: condensing, the QP data, the cvxpy Problem with Parameters r0, r_ss, u_ss
     (and u_prev when ``R_delta`` is given; ``problem.is_dpp()`` holds), and — on the direct
-    path — a Clarabel solver whose q and b are updated each step.
+    path — a Clarabel solver whose q and b are updated each step (set up anew only when the
+    working set of soft output rows changes; ``working_set=False`` keeps all rows, the full
+    QP). ``feas_tol``: relative violation 1 + |b_k| above which an output row left out of the
+    working set is added. Diagnostics of the last step: ``last_iterations`` (Clarabel
+    iterations, all rounds), ``last_rounds`` (solves), ``last_working_set`` (output rows).
+    ``constraint_horizon`` N_y: soft output bounds only at the steps {1..N_y} ∪ {Np}
+    (:func:`output_constraint_steps`; None: every step) — for both backends, so that the
+    cvxpy reference solves the same QP; the chosen steps are ``qp.output_steps``.
 
     ``solve(r0, r_ss, u_ss)`` returns the first input u_0. If the solver raises or does not
     report an optimal solution, the input is u = clip(u_ss − K (r0 − r_ss), u_min, u_max)
@@ -295,7 +379,8 @@ class LinearMPC:
     usable solution is used and logged with ``kind = "inaccurate"``.
 
     ``warm_start`` is passed to cvxpy (Clarabel, an interior-point method, starts cold).
-    Cost per step: one QP with Nc·m + n_slack variables; O((Nc m)³) worst case.
+    Cost per step: QPs with Nc·m + n_slack variables; per interior-point iteration
+    O((Nc m)³ + Σ nnz(row)²) over the rows in the solve.
     """
 
     def __init__(
@@ -319,6 +404,9 @@ class LinearMPC:
         warm_start: bool = True,
         R_delta: np.ndarray | None = None,
         backend: str = "auto",
+        working_set: bool = True,
+        feas_tol: float = 1e-7,
+        constraint_horizon: int | None = None,
     ) -> None:
         import cvxpy as cp
 
@@ -334,10 +422,12 @@ class LinearMPC:
         self.K_fallback = np.asarray(K_fallback, dtype=float).reshape(m, n)
         self.u_min = None if u_min is None else np.broadcast_to(np.asarray(u_min, float), (m,))
         self.u_max = None if u_max is None else np.broadcast_to(np.asarray(u_max, float), (m,))
+        self.constraint_horizon = constraint_horizon
         self.qp = build_condensed_qp(
             self.Ad, self.Bd, Q, R, self.P_terminal, Np=self.Np, Nc=self.Nc,
             u_min=u_min, u_max=u_max, output_matrix=output_matrix, y_min=y_min, y_max=y_max,
             slack_weight=slack_weight, R_delta=R_delta,
+            output_steps=output_constraint_steps(self.Np, constraint_horizon),
         )  # fmt: skip
         if backend == "auto":
             backend = "direct" if solver.upper() == "CLARABEL" else "cvxpy"
@@ -348,6 +438,7 @@ class LinearMPC:
         self.backend = backend
         self.solver = solver
         self.warm_start = warm_start
+        self.feas_tol = float(feas_tol)
         self.events: list[dict] = []
         self.last_solve_seconds: float = float("nan")
         self.last_status: str = ""
@@ -376,50 +467,101 @@ class LinearMPC:
 
         self._clarabel = None
         self._H_chol = None
+        self.working_set = bool(working_set) and qp.n_output_rows > 0
+        self._P_upper = sps.triu(sps.csc_matrix(qp.H)).tocsc()
+        self._out_rows = sps.csr_matrix(qp.A_ineq[qp.n_fixed_rows :])
+        self._W = np.zeros(0, dtype=int)  # output rows to start the next solve with
+        self._W_built: np.ndarray | None = None  # output rows of the current Clarabel solver
+        self.last_iterations = 0  # Clarabel iterations of the last step (all rounds)
+        self.last_rounds = 0  # Clarabel solves of the last step
+        self.last_working_set = 0  # output rows in the final QP of the last step
         if backend == "direct":
             if qp.A_ineq.shape[0]:
-                self._clarabel = self._make_clarabel(np.zeros(nz), qp.b0)
+                self._build_clarabel(self._initial_rows(), np.zeros(nz), qp.b0)
             else:  # unconstrained: the QP is a linear solve
                 self._H_chol = sla.cho_factor(qp.H)
 
     def reset(self) -> None:
-        """Forget the run: empty ``events``, step counter 0, no previous input (QP data and solver kept)."""
+        """Forget the run: empty ``events``, step counter 0, no previous input, empty working set
+        (QP data and solver kept)."""
         self.events = []
         self._step = 0
         self._u_last = None
+        self._W = np.zeros(0, dtype=int)
         self.last_inputs, self.last_slack = None, None
 
     def is_dpp(self) -> bool:
         """Whether the cvxpy reference problem is DPP (compiled once, re-solved by Parameters)."""
         return bool(self.problem.is_dpp())
 
-    def _make_clarabel(self, q: np.ndarray, b: np.ndarray):
+    def _initial_rows(self) -> np.ndarray:
+        if self.working_set:
+            return self._W
+        return np.arange(self.qp.n_output_rows)
+
+    def _build_clarabel(self, W: np.ndarray, q: np.ndarray, b: np.ndarray) -> None:
+        """Set up Clarabel on the fixed rows plus output rows W (b: all rows of A_ineq)."""
         import clarabel
 
         settings = clarabel.DefaultSettings()
-        settings.verbose = False
-        P = sps.triu(sps.csc_matrix(self.qp.H)).tocsc()
-        cones = [clarabel.NonnegativeConeT(self.qp.A_ineq.shape[0])]
-        solver = clarabel.DefaultSolver(P, q, self.qp.A_ineq, b, cones, settings)
-        self._clarabel_update = solver.is_data_update_allowed()
-        return solver
+        for key, value in CLARABEL_SETTINGS.items():
+            setattr(settings, key, value)
+        rows = np.concatenate([np.arange(self.qp.n_fixed_rows), self.qp.n_fixed_rows + W])
+        A = self.qp.A_ineq[rows] if rows.size < self.qp.A_ineq.shape[0] else self.qp.A_ineq
+        cones = [clarabel.NonnegativeConeT(rows.size)]
+        self._clarabel = clarabel.DefaultSolver(self._P_upper, q, sps.csc_matrix(A), b[rows], cones, settings)
+        self._clarabel_update = self._clarabel.is_data_update_allowed()
+        self._W_built, self._rows_built = W, rows
+
+    def _clarabel_round(self, W: np.ndarray, g: np.ndarray, b: np.ndarray):
+        """One Clarabel solve of the QP restricted to the fixed rows and output rows W."""
+        if self._W_built is None or not np.array_equal(W, self._W_built) or not self._clarabel_update:
+            self._build_clarabel(W, g, b)
+        else:
+            self._clarabel.update(q=g, b=b[self._rows_built])
+        sol = self._clarabel.solve()
+        self.last_rounds += 1
+        self.last_iterations += int(getattr(sol, "iterations", 0))
+        return sol
 
     def _solve_direct(self, g: np.ndarray, b: np.ndarray) -> tuple[np.ndarray | None, str]:
+        """Direct Clarabel solve; with ``working_set`` the output rows are added lazily.
+
+        Working set (constraint generation): solve with the fixed rows and the output rows W;
+        add every output row the solution violates by more than ``feas_tol``·(1 + |b_k|) and
+        re-solve, until none is violated. The relaxed optimum is then feasible for the full QP,
+        hence its (unique, H ≻ 0) optimum. The next step starts from the rows of W with a
+        positive multiplier (the active set). Each change of W sets Clarabel up anew
+        (≈ 0.5 ms); at most n_output_rows + 1 rounds, the last being the full QP.
+        """
         import clarabel
 
         if self._H_chol is not None:
             return -sla.cho_solve(self._H_chol, g), "optimal"
-        if self._clarabel_update:
-            self._clarabel.update(q=g, b=b)
-        else:
-            self._clarabel = self._make_clarabel(g, b)
-        sol = self._clarabel.solve()
-        status = sol.status
+        self.last_iterations, self.last_rounds = 0, 0
+        W = self._initial_rows()
+        nf = self.qp.n_fixed_rows
+        while True:
+            sol = self._clarabel_round(W, g, b)
+            status = sol.status
+            if status not in (clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved):
+                return None, str(status)
+            x = np.asarray(sol.x)
+            if not self.working_set:
+                break
+            excess = self._out_rows @ x - b[nf:]
+            excess[W] = 0.0  # rows in the QP hold to the solver's tolerance
+            violated = np.flatnonzero(excess > self.feas_tol * (1.0 + np.abs(b[nf:])))
+            if not violated.size:
+                duals = np.asarray(sol.z)[nf:]
+                scale = max(1.0, float(np.max(np.asarray(sol.z), initial=0.0)))
+                self._W = W[duals > 1e-7 * scale]
+                break
+            W = np.union1d(W, violated)
+        self.last_working_set = int(W.size)
         if status == clarabel.SolverStatus.Solved:
-            return np.asarray(sol.x), "optimal"
-        if status == clarabel.SolverStatus.AlmostSolved:
-            return np.asarray(sol.x), "optimal_inaccurate"
-        return None, str(status)
+            return x, "optimal"
+        return x, "optimal_inaccurate"
 
     def _solve_cvxpy(self, r0, r_ss, u_ss, u_prev) -> tuple[np.ndarray | None, str]:
         import cvxpy as cp
@@ -429,7 +571,8 @@ class LinearMPC:
         self._uss.value = u_ss
         if self._up is not None:
             self._up.value = u_prev
-        self.problem.solve(solver=self.solver, warm_start=self.warm_start)
+        opts = CLARABEL_SETTINGS if self.solver.upper() == "CLARABEL" else {}
+        self.problem.solve(solver=self.solver, warm_start=self.warm_start, **opts)
         status = self.problem.status
         if status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and self._z.value is not None:
             return np.asarray(self._z.value), status

@@ -20,8 +20,13 @@ projection's output error but is not offset-free under model error. ``disturbanc
 Per step: targets from the steady-state maps of ``tracking_feedforward``,
 r_ss = N_x (y_ref − d̂), u_ss = N_u (y_ref − d̂); then the QP is solved on the augmented model
 s = [r; d] (d constant over the horizon, weight zero on it), so that the soft bounds
-``y_min`` ≤ C_r r_i + d̂ ≤ ``y_max`` (``slack_weight``) apply to the predicted *measured* output.
-Input limits from ``SystemMetadata.input_limits`` are hard. A solver error or non-optimal
+``y_min`` ≤ C_r r_i + d̂ ≤ ``y_max`` (``slack_weight``) apply to the predicted *measured* output,
+at every prediction step i = 1..Np or, with ``constraint_horizon`` N_y, at i ∈ {1..N_y} ∪ {Np}
+(:func:`aurora_flow.algorithms.mpc.output_constraint_steps`).
+Input limits from ``SystemMetadata.input_limits`` are hard. The QP is solved on the direct
+Clarabel path with a working set of soft output rows (constraint generation, exact: see
+:mod:`aurora_flow.algorithms.mpc`), so that output bounds cost little while they are inactive;
+``backend: cvxpy`` solves the full QP through cvxpy instead. A solver error or non-optimal
 status gives u = clip(u_ss − K (r̂ − r_ss)) and an event in ``LinearMPC.events``
 (exposed as ``policy.events``).
 
@@ -65,6 +70,11 @@ class LinearMPCParams(PluginParams):
     y_min: Bound = Field(default=None, description="soft lower output bound (scalar or one per output)")
     y_max: Bound = Field(default=None, description="soft upper output bound (scalar or one per output)")
     slack_weight: float = Field(default=1e4, gt=0.0)
+    constraint_horizon: int | None = Field(
+        default=None, ge=1,
+        description="N_y ≤ Np: soft output bounds only at prediction steps 1..N_y and Np (constraint "
+        "horizon, e.g. N_y = Nc: where the input still moves); default: every step 1..Np. Speeds up the "
+        "full-QP cvxpy backend (rows 2·q·Np → 2·q·(N_y+1)); the direct path's cost follows the active rows")
     backend: Literal["auto", "direct", "cvxpy"] = "auto"
 
 
@@ -118,6 +128,7 @@ class LinearMPCController(Controller):
             K_fallback=np.hstack([self.K, np.zeros((m, p))]),
             output_matrix=Ca if has_bounds else None, y_min=self.y_min, y_max=self.y_max,
             slack_weight=self.params.slack_weight, backend=self.params.backend,
+            constraint_horizon=self.params.constraint_horizon,
         )  # fmt: skip
 
     def solver(self) -> LinearMPC:
@@ -166,6 +177,7 @@ class LinearMPCController(Controller):
             "estimator": self.estimator,
             "disturbance": self.params.disturbance,
             "output_bounds": self.y_min is not None or self.y_max is not None,
+            "constraint_horizon": self.params.constraint_horizon or self.Np,
             "backend": self.params.backend,
             "order": int(self.Ad.shape[0]),
             "fallback_gain_norm": float(np.linalg.norm(self.K, 2)),
@@ -236,6 +248,8 @@ class LinearMPCPlugin(ControllerPlugin):
         Nc = params.control_horizon or -(-Np // 3)
         if Nc > Np:
             raise ValueError(f"control_horizon {Nc} exceeds horizon {Np}")
+        if params.constraint_horizon is not None and params.constraint_horizon > Np:
+            raise ValueError(f"constraint_horizon {params.constraint_horizon} exceeds horizon {Np}")
 
         M = np.zeros((r + p, p))
         if params.estimator == "kalman":

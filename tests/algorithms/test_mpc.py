@@ -12,6 +12,7 @@ from aurora_flow.algorithms.mpc import (  # noqa: E402
     LinearMPC,
     condense_prediction,
     horizons,
+    output_constraint_steps,
 )
 
 
@@ -57,8 +58,9 @@ def test_problem_is_dpp_with_all_parameters():
 
 
 def _reference_sparse_mpc(A, B, Q, R, P, r0, r_ss, u_ss, Np, Nc, u_lim, C, y_lim, rho, u_prev,
-                          R_delta):  # fmt: skip
-    """Independent non-condensed formulation (dynamics as equality constraints)."""
+                          R_delta, steps=None):  # fmt: skip
+    """Independent non-condensed formulation (dynamics as equality constraints); output bounds
+    at the prediction steps ``steps`` (1-based; None: all)."""
     n, m = B.shape
     U = cp.Variable((Nc, m))
     X = cp.Variable((Np + 1, n))
@@ -68,7 +70,8 @@ def _reference_sparse_mpc(A, B, Q, R, P, r0, r_ss, u_ss, Np, Nc, u_lim, C, y_lim
     for i in range(Np):
         ui = U[min(i, Nc - 1)]
         cons += [X[i + 1] == A @ X[i] + B @ ui, ui <= u_lim, ui >= -u_lim]
-        cons += [C @ X[i + 1] <= y_lim + eps, C @ X[i + 1] >= -y_lim - eps]
+        if steps is None or i + 1 in steps:
+            cons += [C @ X[i + 1] <= y_lim + eps, C @ X[i + 1] >= -y_lim - eps]
         cost += cp.quad_form(X[i] - r_ss, Q) + cp.quad_form(ui - u_ss, R)
     for j in range(Nc):
         du = U[j] - (u_prev if j == 0 else U[j - 1])
@@ -236,3 +239,144 @@ def test_fallback_on_direct_solver_exception_and_bad_status(monkeypatch):
     mpc.solve(r)
     assert mpc.events[-1]["step"] == 2 and "MaxIterations" in mpc.events[-1]["reason"]
     assert mpc.last_solve_seconds >= 0.0
+
+
+def _tracking_case(seed=10, p=3):
+    """Stable system, two-sided output band that is active in the transient."""
+    rng = np.random.default_rng(seed)
+    n, m = 8, 3
+    A = rng.standard_normal((n, n))
+    A *= 0.95 / max(abs(np.linalg.eigvals(A)))
+    B, C = rng.standard_normal((n, m)), rng.standard_normal((p, n))
+    return A, B, C, rng
+
+
+@pytest.mark.parametrize("with_rate", [False, True])
+def test_working_set_equals_full_qp_and_cvxpy_over_closed_loop(with_rate):
+    """Constraint generation returns the full QP's optimum; the working set stays small."""
+    A, B, C, rng = _tracking_case()
+    kw = dict(Np=18, Nc=6, u_min=-0.6, u_max=0.6, output_matrix=C, y_min=-0.8, y_max=0.8,
+              slack_weight=1e3, R_delta=0.05 * np.eye(3) if with_rate else None)  # fmt: skip
+    ws = LinearMPC(A, B, np.eye(8), 0.1 * np.eye(3), **kw)
+    full = LinearMPC(A, B, np.eye(8), 0.1 * np.eye(3), working_set=False, **kw)
+    ref = LinearMPC(A, B, np.eye(8), 0.1 * np.eye(3), backend="cvxpy", **kw)
+    assert ws.working_set and not full.working_set
+    H = ws.qp.H
+
+    def objective(mpc, r0, u_prev):
+        z = np.concatenate([mpc.last_inputs.ravel(), mpc.last_slack])
+        return 0.5 * z @ H @ z + mpc.qp.linear_term(r0, np.zeros(8), np.zeros(3), u_prev) @ z
+
+    r, u_prev, sizes, rounds = 3 * rng.standard_normal(8), np.zeros(3), [], []
+    for _ in range(25):
+        u = ws.solve(r, u_prev=u_prev)
+        sizes.append(ws.last_working_set)
+        rounds.append(ws.last_rounds)
+        for other in (full, ref):
+            np.testing.assert_allclose(other.solve(r, u_prev=u_prev), u, atol=1e-5)
+            # same optimal value; the tail of the plan is weakly determined (flat objective)
+            J, J_ws = objective(other, r, u_prev), objective(ws, r, u_prev)
+            assert abs(J - J_ws) <= 1e-7 * max(1.0, abs(J))
+            np.testing.assert_allclose(other.last_inputs, ws.last_inputs, atol=5e-4)
+            np.testing.assert_allclose(other.last_slack, ws.last_slack, atol=1e-5)
+        assert full.last_working_set == full.qp.n_output_rows
+        r, u_prev = A @ r + B @ u, u
+    assert max(sizes) > 0  # output rows were active ...
+    assert max(rounds) > 1  # ... and had to be generated
+    assert np.median(sizes) < 0.2 * ws.qp.n_output_rows  # but only a few of them
+    assert not ws.events and not full.events and not ref.events
+
+
+def test_working_set_result_satisfies_every_output_row():
+    A, B, C, rng = _tracking_case(11)
+    mpc = LinearMPC(A, B, np.eye(8), 0.1 * np.eye(3), Np=15, Nc=5, u_min=-2, u_max=2,
+                    output_matrix=C, y_min=-0.3, y_max=0.3)  # fmt: skip
+    Sx, Gamma = condense_prediction(A, B, 15, 5)
+    for _ in range(5):
+        r0 = 3 * rng.standard_normal(8)
+        mpc.solve(r0)
+        Y = (Sx @ r0 + Gamma @ mpc.last_inputs.ravel()).reshape(15, 8) @ C.T
+        eps = mpc.last_slack
+        assert np.all(Y <= 0.3 + eps + 1e-6) and np.all(Y >= -0.3 - eps - 1e-6)
+        assert mpc.last_working_set < mpc.qp.n_output_rows
+
+
+def test_infeasible_band_is_violated_only_by_the_minimal_slack():
+    """One output, band out of reach: ε equals the least achievable worst violation
+    min_U max_i dist(Cy r_i, [y_min, y_max]) (an independent LP) for a large slack weight."""
+    A, B, _, rng = _tracking_case(12)
+    C = rng.standard_normal((1, 8))
+    Np, Nc, lo, hi = 12, 4, 40.0, 41.0
+    Sx, Gamma = condense_prediction(A, B, Np, Nc)
+    r0 = rng.standard_normal(8)
+    mpc = LinearMPC(A, B, np.eye(8), 0.01 * np.eye(3), Np=Np, Nc=Nc, u_min=-0.5, u_max=0.5,
+                    output_matrix=C, y_min=lo, y_max=hi, slack_weight=1e6)  # fmt: skip
+    u = mpc.solve(r0)
+    U, t = cp.Variable(Nc * 3), cp.Variable()
+    y = (np.kron(np.eye(Np), C) @ Gamma) @ U + np.kron(np.eye(Np), C) @ Sx @ r0
+    cp.Problem(cp.Minimize(t), [y >= lo - t, y <= hi + t, cp.abs(U) <= 0.5]).solve(solver="CLARABEL")
+    assert t.value > 1.0  # the band is unreachable
+    np.testing.assert_allclose(mpc.last_slack[0], t.value, rtol=1e-4)
+    assert np.all(np.abs(u) <= 0.5 + 1e-7)
+    assert not mpc.events
+
+
+def test_output_constraint_steps_and_validation():
+    np.testing.assert_array_equal(output_constraint_steps(8, None), np.arange(1, 9))
+    np.testing.assert_array_equal(output_constraint_steps(8, 3), [1, 2, 3, 8])
+    np.testing.assert_array_equal(output_constraint_steps(8, 8), np.arange(1, 9))
+    np.testing.assert_array_equal(output_constraint_steps(1, 1), [1])
+    for bad in (0, 9, -1, 2.5, True):
+        with pytest.raises(ValueError):
+            output_constraint_steps(8, bad)
+    A, B, C, _ = _system()
+    with pytest.raises(ValueError):
+        LinearMPC(A, B, np.eye(6), np.eye(2), Np=10, Nc=4, output_matrix=C, y_max=1.0,
+                  constraint_horizon=11)  # fmt: skip
+
+
+def test_constraint_horizon_np_is_the_full_horizon_qp():
+    A, B, C, rng = _tracking_case(13)
+    kw = dict(Np=12, Nc=4, u_min=-0.6, u_max=0.6, output_matrix=C, y_min=-0.8, y_max=0.8)
+    full = LinearMPC(A, B, np.eye(8), 0.1 * np.eye(3), **kw)
+    same = LinearMPC(A, B, np.eye(8), 0.1 * np.eye(3), constraint_horizon=12, **kw)
+    assert (full.qp.A_ineq != same.qp.A_ineq).nnz == 0
+    np.testing.assert_array_equal(full.qp.b0, same.qp.b0)
+    r = 3 * rng.standard_normal(8)
+    for _ in range(8):
+        u = full.solve(r)
+        np.testing.assert_allclose(same.solve(r), u, atol=1e-9)
+        r = A @ r + B @ u
+
+
+@pytest.mark.parametrize("backend", ["direct", "cvxpy"])
+def test_constraint_horizon_matches_sparse_reference_and_holds_on_its_steps(backend):
+    """Bounds at {1..N_y} ∪ {Np} only: equals an independent sparse QP with the same constrained
+    steps, the constrained steps hold within the slack, and the band binds (the result differs
+    from the full-horizon QP, which constrains more steps)."""
+    A, B, C, rng = _system(2)
+    Q, R, Rd = np.eye(6), 0.5 * np.eye(2), 0.2 * np.eye(2)
+    P = dlqr(A, B, Q, R).P
+    Np, Nc, Ny, rho, y_lim = 12, 4, 2, 1e3, 0.5
+    r0 = 3 * rng.standard_normal(6)
+    r_ss, u_ss, u_prev = 0.1 * rng.standard_normal(6), np.array([0.1, -0.1]), np.array([0.3, 0])
+    kw = dict(Np=Np, Nc=Nc, u_min=-0.8, u_max=0.8, output_matrix=C, y_min=-y_lim, y_max=y_lim,
+              slack_weight=rho, R_delta=Rd, backend=backend)  # fmt: skip
+    mpc = LinearMPC(A, B, Q, R, constraint_horizon=Ny, **kw)
+    np.testing.assert_array_equal(mpc.qp.output_steps, [1, 2, 12])
+    assert mpc.qp.n_output_rows == 2 * 3
+    mpc.solve(r0, r_ss, u_ss, u_prev=u_prev)
+    U_ref, eps_ref = _reference_sparse_mpc(
+        A, B, Q, R, P, r0, r_ss, u_ss, Np, Nc, 0.8, C, y_lim, rho, u_prev, Rd, steps={1, 2, 12}
+    )
+    np.testing.assert_allclose(mpc.last_inputs, U_ref, atol=1e-5)
+    np.testing.assert_allclose(mpc.last_slack, eps_ref, atol=1e-5)
+    Sx, Gamma = condense_prediction(A, B, Np, Nc)
+    Y = ((Sx @ r0 + Gamma @ mpc.last_inputs.ravel()).reshape(Np, 6) @ C.T)[:, 0]
+    on = np.abs(Y[[0, 1, 11]])
+    assert np.all(on <= y_lim + mpc.last_slack[0] + 1e-6)
+    assert np.max(on) > y_lim - 1e-4  # the band is active on the constrained steps
+    full = LinearMPC(A, B, Q, R, **kw)
+    full.solve(r0, r_ss, u_ss, u_prev=u_prev)
+    assert np.abs(full.last_inputs - mpc.last_inputs).max() > 1e-3
+    assert not mpc.events

@@ -139,6 +139,18 @@ def test_cvxpy_backend_matches_direct(tiny):
     np.testing.assert_allclose(a.U, b.U, atol=1e-4 * LIMIT)
 
 
+def test_soft_bounds_working_set_matches_cvxpy_full_qp(tiny):
+    """With an active soft bound the production path (working set) equals the full QP."""
+    system, _, _ = tiny
+    direct = _design(tiny, horizon=20, y_max=0.9, backend="direct").policy()
+    full = _design(tiny, horizon=20, y_max=0.9, backend="cvxpy").policy()
+    a = _loop(system, direct, 1.0, 25)
+    b = _loop(system, full, 1.0, 25)
+    np.testing.assert_allclose(a.U, b.U, atol=1e-4 * LIMIT)
+    assert direct.mpc.working_set and 0 < direct.mpc.last_working_set < direct.mpc.qp.n_output_rows
+    assert direct.events == [] and full.events == []
+
+
 @pytest.mark.parametrize("disturbance", ["none", "output"])
 def test_loop_state_space_closed_loop_poles(tiny, disturbance):
     """Closing the loop, A_L − B_L C_L, gives the separation-principle poles
@@ -177,3 +189,25 @@ def test_demo_pipeline_with_linear_mpc(tmp_path):
     for s in scenarios:
         assert s["stable"]
         assert isinstance(s["j_track"], float) and math.isfinite(s["j_track"])
+
+
+def test_constraint_horizon_param_validates_and_reaches_the_qp(tiny):
+    system, _, _ = tiny
+    with pytest.raises(ValueError):  # pydantic: ge=1
+        LinearMPCParams(constraint_horizon=0)
+    with pytest.raises(ValueError, match="constraint_horizon"):
+        _design(tiny, horizon=20, constraint_horizon=21)
+    full = _design(tiny, horizon=20, y_max=0.9)
+    assert full.summary()["constraint_horizon"] == 20
+    np.testing.assert_array_equal(full.make_solver().qp.output_steps, np.arange(1, 21))
+    c = _design(tiny, horizon=20, y_max=0.9, constraint_horizon=7)  # Nc = 7
+    assert c.summary()["constraint_horizon"] == 7
+    solver = c.make_solver()
+    np.testing.assert_array_equal(solver.qp.output_steps, [1, 2, 3, 4, 5, 6, 7, 20])
+    assert solver.qp.n_output_rows == 8 * system.p  # upper bounds only
+    # same constraint set on both backends, and the bound still limits the overshoot
+    direct = c.policy()
+    ref = _design(tiny, horizon=20, y_max=0.9, constraint_horizon=7, backend="cvxpy").policy()
+    a, b = _loop(system, direct, 1.0, 25), _loop(system, ref, 1.0, 25)
+    np.testing.assert_allclose(a.U, b.U, atol=1e-4 * LIMIT)
+    assert a.Y.max() < 0.95 and direct.events == [] and ref.events == []
