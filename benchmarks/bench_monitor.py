@@ -1,12 +1,23 @@
 """Amortized cost per step of ``WindowMonitor.update`` (W = 50, 80 % overlap, N = 2000).
 
-Usage: ``python benchmarks/bench_monitor.py [--steps 2000] [--N 2000] [--seed 0]``. Prints one
-JSON object: for r = 10, 20, 40 (m = p = 3) the mean wall time per step over ``steps`` steps
-(window boundaries included, so the every-10-steps work is amortized), the median per-step
-time of non-boundary steps and the mean time of a boundary step, each without snapshots
-(O(r²) part: ē, ρ̄ open-loop predictions, s̄, ρ̂ fit) and with full-state snapshots
-(adds the ring buffer, Gram row O(N W), projection O(N r), and at boundaries rank/angle
-O(W³ + W r²)). The fitted exponent p of the amortized time ∝ r^p is given for both.
+Usage: ``python benchmarks/bench_monitor.py [--steps 2000] [--N 2000] [--repeat 3] [--seed 0]``.
+Prints one JSON object: for r = 10, 20, 40, 80 (m = p = 3), each without snapshots (the O(r²)
+monitoring work: ē, ρ̄ open-loop predictions, s̄, and the ρ̂ fit at window boundaries) and with
+full-state snapshots (adds one GEMV of the (W + r)×N block per step — Gram row O(N W),
+projection O(N r) — and at boundaries the W×W eigendecomposition for rank/angle, O(W³ + W r²)):
+
+* ``amortized_us``: mean over steps (window boundaries included, so the every-hop work is
+  amortized) of the per-step wall time, each step's time the minimum over ``repeat`` runs on the
+  same data (removes preemption spikes on a loaded machine, as ``timeit`` takes the minimum);
+* ``amortized_cpu_us``: thread CPU time of the whole run / steps, minimum over the runs;
+* ``median_plain_step_us`` / ``mean_boundary_step_us``: steps that close no window / that do;
+* ``rho_hat_fitted``: windows with a finite ρ̂ — the fit needs r + p + 2 steady pairs among
+  W − L = 40, so for r ≥ 36 it reports NaN early and the boundary work shrinks (visible in the
+  exponent; ``exponent_plain_step_vs_r`` isolates the per-step O(r²) part).
+
+The exponent p of time ∝ r^p is a least-squares fit in log–log. The issue's target
+(≤ 50 µs amortized at r = 20) is about the O(r²) monitoring work, i.e. ``without_snapshots``;
+with snapshots at N = 2000 the O(N W) Gram row and the O(W³) eigendecomposition dominate.
 BLAS runs single-threaded (set before numpy is imported, unless already set).
 """
 
@@ -25,47 +36,69 @@ import numpy as np
 from aurora_flow.supervision import WindowMonitor
 
 M = P = 3
+ORDERS = (10, 20, 40, 80)
+WARMUP = 100
+TARGET_US_R20 = 50.0
 
 
-def run(r: int, N: int, steps: int, snapshots: bool, rng: np.random.Generator) -> dict[str, float]:
+def run(r: int, N: int, steps: int, repeat: int, snapshots: bool, rng: np.random.Generator) -> dict[str, float]:
     A = 0.95 * np.linalg.qr(rng.standard_normal((r, r)))[0]
     B, C = rng.standard_normal((r, M)), rng.standard_normal((P, r))
     Phi = np.linalg.qr(rng.standard_normal((N, r)))[0]
-    mon = WindowMonitor(A, B, C, Phi if snapshots else None, u_max=np.ones(M))
     X = rng.standard_normal((steps, N)) if snapshots else None
     Y, U, R = rng.standard_normal((steps, P)), rng.uniform(-1, 1, (steps, M)), rng.standard_normal((steps, r))
     yref = np.ones(P)
-    t = np.empty(steps)
+    t = np.empty((repeat, steps))
+    cpu = np.empty(repeat)
     boundary = np.zeros(steps, dtype=bool)
-    for k in range(steps):
-        x = X[k] if snapshots else None
-        t0 = time.perf_counter()
-        out = mon.update(k, x, Y[k], U[k], yref, R[k])
-        t[k] = time.perf_counter() - t0
-        boundary[k] = out is not None
-    t, boundary = t[100:], boundary[100:]  # warm-up
+    fitted = 0
+    for rep in range(repeat):
+        mon = WindowMonitor(A, B, C, Phi if snapshots else None, u_max=np.ones(M))
+        c0 = time.thread_time()
+        for k in range(steps):
+            x = X[k] if snapshots else None
+            t0 = time.perf_counter()
+            out = mon.update(k, x, Y[k], U[k], yref, R[k])
+            t[rep, k] = time.perf_counter() - t0
+            if rep == 0 and out is not None:
+                boundary[k] = True
+                fitted += bool(np.isfinite(out.rho_hat))
+        cpu[rep] = time.thread_time() - c0
+    tk, bk = t.min(axis=0)[WARMUP:], boundary[WARMUP:]
     return {
-        "amortized_us": float(t.mean() * 1e6),
-        "median_plain_step_us": float(np.median(t[~boundary]) * 1e6),
-        "mean_boundary_step_us": float(t[boundary].mean() * 1e6),
+        "amortized_us": float(tk.mean() * 1e6),
+        "amortized_cpu_us": float(cpu.min() / steps * 1e6),
+        "median_plain_step_us": float(np.median(tk[~bk]) * 1e6),
+        "mean_boundary_step_us": float(tk[bk].mean() * 1e6),
+        "windows": int(boundary.sum()),
+        "rho_hat_fitted": fitted,
     }
+
+
+def _exponent(orders: tuple[int, ...], values: list[float]) -> float:
+    return float(np.polyfit(np.log(orders), np.log(values), 1)[0])
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--N", type=int, default=2000)
+    ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     rng = np.random.default_rng(args.seed)
-    orders = [10, 20, 40]
     res: dict[str, object] = {"N": args.N, "window": 50, "overlap": 0.8, "steps": args.steps,
-                              "target_us_r20": 50.0}
+                              "repeat": args.repeat, "target_us_r20": TARGET_US_R20,
+                              "load_average_1min": os.getloadavg()[0], "cpus": os.cpu_count()}
     for label, snap in (("without_snapshots", False), ("with_snapshots", True)):
-        rows = {str(r): run(r, args.N, args.steps, snap, rng) for r in orders}
-        amort = [rows[str(r)]["amortized_us"] for r in orders]
-        p = float(np.polyfit(np.log(orders), np.log(amort), 1)[0])
-        res[label] = {"per_order": rows, "exponent_amortized_vs_r": p}
+        rows = {str(r): run(r, args.N, args.steps, args.repeat, snap, rng) for r in ORDERS}
+        res[label] = {
+            "per_order": rows,
+            "exponent_amortized_vs_r": _exponent(ORDERS, [rows[str(r)]["amortized_us"] for r in ORDERS]),
+            "exponent_plain_step_vs_r": _exponent(ORDERS, [rows[str(r)]["median_plain_step_us"] for r in ORDERS]),
+        }
+    no_snap = res["without_snapshots"]["per_order"]["20"]  # type: ignore[index]
+    res["r20_without_snapshots_within_target"] = bool(no_snap["amortized_us"] <= TARGET_US_R20)
     print(json.dumps(res, indent=2))
 
 

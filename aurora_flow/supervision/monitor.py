@@ -15,12 +15,16 @@ true projected state r̂_{k₀} = Ψᵀ x_{k₀} (or the controller's estimate w
 snapshot is available), then propagated with the ROM and the inputs actually applied,
 r̂_{k+1} = A_d r̂_k + B_d u_k. Then y_k − C_r r̂_k = C x⊥,k + C_r(Ψᵀx_k − r̂_k) + v_k, the two
 terms of the paper's proof: the subspace part and the operator part accumulated over W steps.
+Anchoring at the controller's Kalman estimate instead was measured and rejected: the estimate
+absorbs part of an unmodelled forcing into r̂ (hiding C x⊥), and on a ROM that is inaccurate at
+the operating point it is worse, not better (CD player, BT r = 6, whose DC gain is off by tens of
+per cent: healthy ρ̄ 0.60 with the estimate, 0.11 with Ψᵀx; BT r = 9: 0.010 and 0.009).
 The one-step-ahead alternative C_r(A_d r̂_{k−1} + B_d u_{k−1}) was rejected: re-anchoring at every
 step leaves only one step of operator error, which scales with the sample time
 (ΔA_d ≈ ΔA·T_s), so a 20 % parameter drift can stay far below ρ_lo = 0.05 and C2 would read as
 C3. Because the applied (clipped) inputs drive the prediction, saturation does not enter the
 residual, which is what separates C3 from C1/C2. With 80 % overlap, W/hop = 5 predictions run at
-once, stacked as one r×5 block: per-step cost O(r²).
+once, stacked in one 5×r block: per-step cost O(r²).
 
 **Snapshots.** rank and angle need full-state snapshots (READING-NOTES 4; a digital twin or
 full-field sensing). The last W snapshots sit in a ring buffer (W×N) together with their Gram
@@ -31,6 +35,17 @@ why the angle is not computed by :func:`aurora_flow.algorithms.subspace.principa
 (the tests use it as the reference); the noise-aware rank threshold is that module's
 :func:`rank_threshold`. Squaring loses accuracy only below σ_i/σ₁ ≈ 1e-8, far below the
 relative rank tolerance used (``rank_rtol`` ≥ 1e-6 is enforced).
+
+**Reference subspace of the angle.** θ_prin is measured against span(Φ) (orthogonal projection,
+the paper's Assumption 1). A Petrov–Galerkin ROM validated on its healthy trajectories may
+leave part of those trajectories outside span(Φ) — weakly observable directions that do not
+affect the outputs (CD player, BT r = 6: θ ≈ 28° on a healthy loop) —, so a fixed θ_thr would read
+every window as C1. :meth:`set_healthy_snapshots` adds the dominant (noise-aware rank)
+directions of snapshots taken while the loop was healthy to the reference subspace: θ_prin then
+asks whether the trajectory left both span(Φ) and the directions it occupied in healthy
+operation. With an orthogonal-projection ROM whose basis holds the healthy trajectory, the
+added directions are empty (nothing outside span(Φ) passes the rank threshold) and θ_prin is the
+paper's angle.
 
 **Closed-loop radius.** The fit regresses r_{k+L} on [r_k; y_ref,k] with an intercept (centred
 data) and reports ρ̂_w = ρ(M̂)^{1/L}: for the closed loop r_{k+1} = A_cl r_k + B_cl y_ref,k + c + e_k
@@ -54,6 +69,14 @@ tests, 1 % instead of 3 % gave two consecutive fits above 1.02 at the drift onse
 controller's state estimate when passed, else Ψᵀ x_k. Controller dynamics (observer,
 integrator) outside r make ρ̂_w a proxy, as in the paper.
 
+**Cost.** A plain step is O(r² + p r + m) — one (5×r)·(r×(r+p)) product propagates the five
+predictions and gives their outputs — plus, with a snapshot, one GEMV of the contiguous
+(W + r_a [+ r])×N block [X; Q_aᵀ; Ψᵀ] against x_k (Gram row, projections; O(N (W + r))). All
+per-step buffers are preallocated, so a step allocates no arrays. The window work (ρ̂_w:
+O(W (r + p)² + r³); rank/angle: O(W³ + W r²)) runs every hop steps only and calls the LAPACK
+drivers numpy.linalg uses (gesdd, gelsd, geev, syevd) directly, skipping the wrapper overhead
+that dominates on these tiny matrices (benchmarks/bench_monitor.py: amortized µs/step vs r).
+
 Hand-written: no library monitors these windowed metrics; the numerics are numpy/scipy.
 """
 
@@ -63,12 +86,15 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
+from scipy.linalg import lapack
 
 from aurora_flow.algorithms.subspace import rank_threshold
 
 #: Tolerated deviation of ΦᵀΦ from I before Φ is re-orthonormalized for the angle.
 _ORTHONORMALITY_TOL = 1e-8
+#: Smallest ``rcond`` for which the ρ̂_w directions come from λ(R₀ᵀR₀) (squared singular
+#: values, accurate above σ_i/σ₁ ≈ 1e-8) instead of an SVD of R₀.
+_GRAM_RCOND_MIN = 1e-6
 
 
 @dataclass(frozen=True)
@@ -102,6 +128,16 @@ class WindowMetrics:
             "rho_bar": self.rho_bar, "s_bar": self.s_bar, "rho_hat": self.rho_hat,
             "rank": self.rank, "theta_deg": self.theta_deg,
         }
+
+
+def _lapack_ok(info: int, what: str) -> None:
+    if info != 0:
+        raise np.linalg.LinAlgError(f"{what} failed (LAPACK info = {info})")
+
+
+def _mean0(a: np.ndarray) -> np.ndarray:
+    """Column means, as ``a.mean(axis=0)`` (same summation and division) without its wrapper."""
+    return np.add.reduce(a, axis=0) / a.shape[0]
 
 
 def _mat(a: np.ndarray, name: str) -> np.ndarray:
@@ -176,11 +212,21 @@ class WindowMonitor:
         self._rcond = float(rcond)
         self._excitation_tol = float(excitation_tol)
         self._W_y = None if W_y is None else (np.diag(W_y) if np.ndim(W_y) == 1 else _mat(W_y, "W_y"))
+        self.set_input_limits(u_min, u_max)
+        self.set_rom(Ad, Bd, Cr, basis, left_basis=left_basis)
+
+    def set_input_limits(self, u_min: np.ndarray | None, u_max: np.ndarray | None) -> None:
+        """Actuator limits the saturation index s̄_w counts against (the limits in force: a cut
+        of the actuator authority is reported by the actuators). u_min defaults to −u_max. O(m)."""
         self._u_max = None if u_max is None else np.asarray(u_max, dtype=float).ravel()
         self._u_min = None
+        self._sat_hi = self._sat_lo = None
         if self._u_max is not None:
             self._u_min = -self._u_max if u_min is None else np.asarray(u_min, dtype=float).ravel()
-        self.set_rom(Ad, Bd, Cr, basis, left_basis=left_basis)
+            # u_i saturated ⇔ u_i > hi_i or u_i < lo_i; a limit of the wrong sign never counts
+            f = self._sat_frac
+            self._sat_hi = np.where(self._u_max > 0, f * self._u_max, np.inf)
+            self._sat_lo = np.where(self._u_min < 0, f * self._u_min, -np.inf)
 
     # ------------------------------------------------------------------ configuration
     def set_rom(
@@ -202,8 +248,10 @@ class WindowMonitor:
             raise ValueError(f"inconsistent ROM shapes Ad {A.shape}, Bd {B.shape}, Cr {C.shape}")
         if self._u_max is not None and self._u_max.size != B.shape[1]:
             raise ValueError(f"u_max has {self._u_max.size} entries, ROM has m = {B.shape[1]}")
-        self._Ad, self._Bd, self._Cr = A, B, C
+        self._Ad, self._Bd, self._Cr = A, np.ascontiguousarray(B), C
         self.r, self.m, self.p = r, B.shape[1], C.shape[0]
+        # predictions are rows r̂_jᵀ: [r̂_jᵀ A_dᵀ, r̂_jᵀ C_rᵀ] = r̂_jᵀ [A_dᵀ C_rᵀ] in one product
+        self._prop = np.ascontiguousarray(np.hstack([A.T, C.T]))
         self._Q = self._Psi = None
         self.N: int | None = None
         if basis is not None:
@@ -219,29 +267,86 @@ class WindowMonitor:
                 raise ValueError(f"left_basis shape {self._Psi.shape} differs from basis {Phi.shape}")
             self._same_psi = left_basis is None
             self.N = Phi.shape[0]
+        self._Qa = self._Q
         self.reset()
+
+    def set_healthy_snapshots(self, X: np.ndarray) -> int:
+        """Add the dominant directions of healthy-operation snapshots X (N×K) to the reference
+        subspace of θ_prin (module docstring) and return how many were added.
+
+        The directions are the left singular vectors of X above the noise-aware rank threshold
+        (:func:`rank_threshold` with ``snapshot_noise`` and ``rank_rtol``), with their span(Φ)
+        part removed (two Gram–Schmidt passes); directions whose remainder is below ``rank_rtol``
+        of their norm are already in span(Φ) and are dropped. A new ROM (:meth:`set_rom`)
+        clears them. Cost O(N K² + N K r).
+        """
+        if self._Q is None:
+            raise ValueError("healthy snapshots need a basis (the monitor was built without one)")
+        Xh = _mat(X, "healthy snapshots")
+        if Xh.shape[0] != self.N:
+            raise ValueError(f"healthy snapshots have {Xh.shape[0]} rows, the basis has N = {self.N}")
+        U, sv, _ = np.linalg.svd(Xh, full_matrices=False)
+        if sv.size == 0 or sv[0] == 0.0:
+            return 0
+        thr = rank_threshold(Xh.shape, sv[0], noise_level=self._snapshot_noise, rtol=self._rank_rtol)
+        U = U[:, sv > thr]
+        for _ in range(2):
+            U = U - self._Q @ (self._Q.T @ U)
+        keep = np.linalg.norm(U, axis=0) > self._rank_rtol
+        if not np.any(keep):
+            self._Qa = self._Q
+        else:
+            self._Qa = np.hstack([self._Q, np.linalg.qr(U[:, keep])[0]])
+        self._stack_snapshot_block(keep_ring=True)
+        if self._n:
+            self._QX = self._X @ self._Qa
+        else:
+            self._QX = np.zeros((self.window, self._Qa.shape[1]))
+        return self._Qa.shape[1] - self.r
+
+    def _stack_snapshot_block(self, *, keep_ring: bool) -> None:
+        """(Re)build the contiguous block [X; Q_aᵀ; Ψᵀ] ((W + r_a [+ r])×N) whose product with a
+        snapshot gives its Gram row and projections in one GEMV; keep_ring keeps the ring X."""
+        ra, W = self._Qa.shape[1], self.window
+        rows = ra if self._same_psi else ra + self.r
+        block = np.empty((W + rows, self.N))
+        block[:W] = self._X if keep_ring else 0.0
+        block[W : W + ra] = self._Qa.T
+        if not self._same_psi:
+            block[W + ra :] = self._Psi.T
+        self._block = block
+        self._X = block[:W]  # the ring buffer: a view, rows contiguous
+        self._block_out = np.empty(W + rows)
 
     def reset(self) -> None:
         """Forget all samples (the next window closes W steps from now). Cost O(N W)."""
-        W, r = self.window, self.r
+        W, r, p = self.window, self.r, self.p
         self._n = 0
         self._n_windows = 0
         self._e = np.full(W, np.nan)
         self._s = np.zeros(W)
         self._R = np.zeros((W, r))
-        self._Yr = np.zeros((W, self.p))
+        self._Yr = np.zeros((W, p))
         self._r_scale = 0.0
         self._has_x = np.zeros(W, dtype=bool)
-        self._pred = np.zeros((r, self._n_pred))
+        self._pred = np.zeros((self._n_pred, r))  # row j: prediction j
         self._pred_start = np.full(self._n_pred, -1)
         self._pred_sum = np.zeros(self._n_pred)
-        self._pred_cnt = np.zeros(self._n_pred, dtype=int)
+        self._n_scored = 0  # scored steps since reset; prediction j counts n_scored − its start value
+        self._pred_cnt0 = np.zeros(self._n_pred, dtype=int)
         self._ref_scale = 0.0
         self._y_scale = 0.0
+        # per-step scratch: [A_d r̂_j, C_r r̂_j] rows, residuals, ratios, B_d u, y − y_ref
+        self._prod = np.empty((self._n_pred, r + p))
+        self._prod_next, self._prod_out = self._prod[:, :r], self._prod[:, r:]
+        self._res = np.empty((self._n_pred, p))
+        self._ratio = np.empty(self._n_pred)
+        self._bu = np.empty(r)
+        self._d = np.empty(p)
         if self.N is not None:
-            self._X = np.zeros((W, self.N))
+            self._stack_snapshot_block(keep_ring=False)
             self._G = np.zeros((W, W))
-            self._QX = np.zeros((W, r))
+            self._QX = np.zeros((W, self._Qa.shape[1]))
 
     # ------------------------------------------------------------------ per step
     def update(
@@ -265,95 +370,105 @@ class WindowMonitor:
         a snapshot is given; at a window boundary O(W r² + r³) (ρ̂_w) and O(W³ + W r²) (rank,
         angle).
         """
-        W, n = self.window, self._n
+        W, n, r = self.window, self._n, self.r
         slot = n % W
         y = np.asarray(y_meas, dtype=float).ravel()
         uu = np.asarray(u, dtype=float).ravel()
         yr = np.asarray(y_ref, dtype=float).ravel()
 
         # tracking error sample
-        d, ref = y - yr, yr
-        if self._W_y is not None:
-            d, ref = self._W_y @ d, self._W_y @ ref
+        if self._W_y is None:
+            d, ref = np.subtract(y, yr, out=self._d), yr
+        else:
+            d, ref = self._W_y @ (y - yr), self._W_y @ yr
         ref_n = math.sqrt(float(ref @ ref))
-        self._ref_scale = max(self._ref_scale, ref_n)
+        if ref_n > self._ref_scale:
+            self._ref_scale = ref_n
         if self._ref_scale > self._abs_floor:
             self._e[slot] = math.sqrt(float(d @ d)) / max(ref_n, self._rel_floor * self._ref_scale)
         else:
             self._e[slot] = np.nan
 
         # saturation sample
-        if self._u_max is not None:
-            hi = (self._u_max > 0) & (uu > self._sat_frac * self._u_max)
-            lo = (self._u_min < 0) & (uu < self._sat_frac * self._u_min)
-            self._s[slot] = np.count_nonzero(hi | lo) / self.m
+        if self._sat_hi is not None:
+            n_sat = np.count_nonzero(uu > self._sat_hi) + np.count_nonzero(uu < self._sat_lo)
+            self._s[slot] = n_sat / self.m
 
-        # snapshot: ring buffer, Gram row, projections
+        # snapshot: ring buffer row, then Gram row and projections in one GEMV
         r_proj = None
         if x is not None and self.N is not None:
-            xv = np.asarray(x, dtype=float).ravel()
-            self._X[slot] = xv
-            g = self._X @ xv
+            row = self._X[slot]
+            row[:] = np.asarray(x, dtype=float).ravel()
+            out = np.dot(self._block, row, out=self._block_out)
+            g, ra = out[:W], self._QX.shape[1]
             self._G[slot, :] = g
             self._G[:, slot] = g
-            qx = self._Q.T @ xv
-            self._QX[slot] = qx
+            self._QX[slot] = out[W : W + ra]
             self._has_x[slot] = True
-            r_proj = qx if self._same_psi else self._Psi.T @ xv
+            r_proj = out[W : W + r] if self._same_psi else out[W + ra :]
         else:
             self._has_x[slot] = False
-        r_now = r_hat if r_hat is not None else r_proj
-        if r_now is None:
-            self._R[slot] = np.nan
+        if r_hat is not None:
+            self._R[slot] = np.asarray(r_hat, dtype=float).ravel()
+        elif r_proj is not None:
+            self._R[slot] = r_proj
         else:
-            rv = np.asarray(r_now, dtype=float).ravel()
-            self._R[slot] = rv
-            self._r_scale = max(self._r_scale, math.sqrt(float(rv @ rv)))
+            self._R[slot] = np.nan
+        if r_hat is not None or r_proj is not None:
+            rv = self._R[slot]
+            r_n = math.sqrt(float(rv @ rv))
+            if r_n > self._r_scale:
+                self._r_scale = r_n
         self._Yr[slot] = yr
 
-        # window predictions: start one every hop steps, score, propagate
+        # window predictions: start one every hop steps, score, propagate. Rows of inactive
+        # predictions (start −1) are scored and propagated too; their sums are never read.
         if n % self.hop == 0:
             j = (n // self.hop) % self._n_pred
-            anchor = r_proj if r_proj is not None else r_now
-            self._pred[:, j] = 0.0 if anchor is None else anchor
+            anchor = r_proj if r_proj is not None else (None if r_hat is None else self._R[slot])
+            self._pred[j] = 0.0 if anchor is None else anchor
             self._pred_start[j] = n if anchor is not None else -1
             self._pred_sum[j] = 0.0
-            self._pred_cnt[j] = 0
+            self._pred_cnt0[j] = self._n_scored
         y_n = math.sqrt(float(y @ y))
-        self._y_scale = max(self._y_scale, y_n)
-        active = self._pred_start >= 0
-        if self._y_scale > self._abs_floor and np.any(active):
-            res = y[:, None] - self._Cr @ self._pred
-            ratios = np.sqrt(np.einsum("ij,ij->j", res, res)) / max(y_n, self._rel_floor * self._y_scale)
-            self._pred_sum[active] += ratios[active]
-            self._pred_cnt[active] += 1
-        self._pred = self._Ad @ self._pred + (self._Bd @ uu)[:, None]
+        if y_n > self._y_scale:
+            self._y_scale = y_n
+        np.dot(self._pred, self._prop, out=self._prod)  # rows [A_d r̂_j, C_r r̂_j]
+        if self._y_scale > self._abs_floor:
+            res = np.subtract(self._prod_out, y, out=self._res)
+            ratio = np.vecdot(res, res, out=self._ratio)
+            np.sqrt(ratio, out=ratio)
+            np.divide(ratio, max(y_n, self._rel_floor * self._y_scale), out=ratio)
+            np.add(self._pred_sum, ratio, out=self._pred_sum)
+            self._n_scored += 1
+        np.add(self._prod_next, np.dot(self._Bd, uu, out=self._bu), out=self._pred)
 
         self._n = n + 1
         if n + 1 < W or (n + 1 - W) % self.hop != 0:
             return None
         j_done = ((n + 1 - W) // self.hop) % self._n_pred
-        rho_bar = np.nan
-        if self._pred_start[j_done] == n + 1 - W and self._pred_cnt[j_done] > 0:
-            rho_bar = float(self._pred_sum[j_done] / self._pred_cnt[j_done])
+        rho_bar, cnt = np.nan, self._n_scored - int(self._pred_cnt0[j_done])
+        if self._pred_start[j_done] == n + 1 - W and cnt > 0:
+            rho_bar = float(self._pred_sum[j_done] / cnt)
         self._pred_start[j_done] = -1
-        self._pred[:, j_done] = 0.0
+        self._pred[j_done] = 0.0
         metrics = self._close_window(k, rho_bar)
         self._n_windows += 1
         return metrics
 
     # ------------------------------------------------------------------ window boundary
     def _close_window(self, k: int, rho_bar: float) -> WindowMetrics:
-        W = self.window
-        order = (np.arange(W) + self._n) % W  # chronological: oldest first
+        s0 = self._n % self.window  # slot of the oldest sample
         e = self._e[np.isfinite(self._e)]
-        e_bar = float(np.mean(e)) if e.size else np.nan
+        e_bar = float(_mean0(e)) if e.size else np.nan
         rank = theta = None
         if self.N is not None and np.all(self._has_x):
             rank, theta = self._rank_and_angle()
+        R = np.concatenate((self._R[s0:], self._R[:s0]))  # chronological: oldest first
+        Yr = np.concatenate((self._Yr[s0:], self._Yr[:s0]))
         return WindowMetrics(
             index=self._n_windows, step=int(k), order=self.r, e_bar=e_bar, rho_bar=rho_bar,
-            s_bar=float(np.mean(self._s)), rho_hat=self._closed_loop_radius(self._R[order], self._Yr[order]),
+            s_bar=float(_mean0(self._s)), rho_hat=self._closed_loop_radius(R, Yr),
             rank=rank, theta_max=theta,
         )
 
@@ -365,37 +480,50 @@ class WindowMonitor:
         ``excitation_tol`` times the largest ‖r_k‖ seen (a quasi-static window, e.g. a slow
         drift of the set point, makes any growth rate fit). Cost O(W (r + p)² + r³).
         """
-        if not np.all(np.isfinite(R)):
+        if not np.isfinite(R).all():
             return np.nan
         W, r, p = R.shape[0], self.r, Yr.shape[1]
         L = max(1, min(self.hop, W // 5))
-        steady = np.ones(W - L, dtype=bool)  # no set-point change inside (k, k+L]
-        change = np.any(Yr[1:] != Yr[:-1], axis=1)  # change[i]: y_ref,i+1 ≠ y_ref,i
-        for j in range(L):
-            steady &= ~change[j : j + W - L]
-        if np.count_nonzero(steady) < r + p + 2:
+        # pair i is steady iff no set-point change inside (i, i+L]: changes counted by a cumsum
+        n_change = np.zeros(W, dtype=np.intp)
+        np.cumsum(np.any(Yr[1:] != Yr[:-1], axis=1), out=n_change[1:])
+        steady = n_change[L:] == n_change[:-L]
+        n_pairs = int(np.count_nonzero(steady))
+        if n_pairs < r + p + 2:
             return np.nan
-        R0 = R[:-L][steady]
-        R0 = R0 - R0.mean(axis=0)
-        R1 = R[L:][steady]
-        R1 = R1 - R1.mean(axis=0)
-        n_pairs = R0.shape[0]
+        if n_pairs == W - L:
+            R0, R1, Yc = R[:-L], R[L:], Yr[:-L]
+        else:
+            R0, R1, Yc = R[:-L][steady], R[L:][steady], Yr[:-L][steady]
+        R0 = R0 - _mean0(R0)
+        R1 = R1 - _mean0(R1)
         motion = np.linalg.norm(R0) / math.sqrt(n_pairs)
         if not motion > self._excitation_tol * self._r_scale:
             return np.nan
         # dominant directions of the window's motion, few enough for a 3× overdetermined fit
-        _, sv, Vt = np.linalg.svd(R0, full_matrices=False)
-        k = min(int(np.sum(sv > self._rcond * sv[0])), max(1, (n_pairs - p - 1) // 3))
-        V = Vt[:k].T
-        Yc = Yr[:-L][steady]
-        X0 = np.hstack([R0 @ V, Yc - Yc.mean(axis=0)])
-        Mt, *_ = np.linalg.lstsq(X0, R1 @ V, rcond=self._rcond)
-        return float(np.max(np.abs(np.linalg.eigvals(Mt[:k]))) ** (1.0 / L))
+        if self._rcond >= _GRAM_RCOND_MIN:  # σ², V from the r×r Gram matrix: 2-3× cheaper
+            lam, V, info = lapack.dsyevd(R0.T @ R0, compute_v=1, lower=1)
+            sv, V = np.sqrt(np.clip(lam[::-1], 0.0, None)), V[:, ::-1]
+        else:
+            _, sv, Vt, info = lapack.dgesdd(R0, compute_uv=1, full_matrices=0)
+            V = Vt.T
+        _lapack_ok(info, "decomposition of the window motion")
+        k = min(int(np.count_nonzero(sv > self._rcond * sv[0])), max(1, (n_pairs - p - 1) // 3))
+        V = V[:, :k]
+        X0 = np.concatenate((R0 @ V, Yc - _mean0(Yc)), axis=1)
+        lwork, liwork, info = lapack.dgelsd_lwork(n_pairs, k + p, k, cond=self._rcond)
+        _lapack_ok(info, "least-squares workspace query")
+        Mt, _, _, info = lapack.dgelsd(X0, R1 @ V, int(lwork), int(liwork), cond=self._rcond)
+        _lapack_ok(info, "least-squares fit of the closed-loop map")
+        wr, wi, _, _, info = lapack.dgeev(Mt[:k], compute_vl=0, compute_vr=0)
+        _lapack_ok(info, "eigenvalues of the closed-loop map")
+        return float(np.max(np.hypot(wr, wi)) ** (1.0 / L))
 
     def _rank_and_angle(self) -> tuple[int, float]:
         """Noise-aware rank of X (W×N ring) from λ(G), and the largest principal angle between
         span(Φ) and the rank-k dominant left singular subspace of X. O(W³ + W r²)."""
-        lam, V = np.linalg.eigh(self._G)
+        lam, V, info = lapack.dsyevd(self._G, compute_v=1, lower=1)
+        _lapack_ok(info, "eigendecomposition of the snapshot Gram matrix")
         lam, V = lam[::-1], V[:, ::-1]
         sig = np.sqrt(np.clip(lam, 0.0, None))
         if sig[0] == 0.0:
@@ -408,5 +536,6 @@ class WindowMonitor:
         if self.r == 0:
             return kk, math.pi / 2
         # min(r, k) principal angles, as scipy.linalg.subspace_angles(Φ, U_k); largest first
-        cosines = sla.svdvals((self._QX.T @ V[:, :kk]) / sig[:kk])
+        _, cosines, _, info = lapack.dgesdd((self._QX.T @ V[:, :kk]) / sig[:kk], compute_uv=0)
+        _lapack_ok(info, "SVD of the projected singular vectors")
         return kk, float(np.arccos(np.clip(cosines.min(), 0.0, 1.0)))
