@@ -14,7 +14,7 @@ data:                              # BT needs no data; the LQR weight Q_x = diag
 
 rom:
   plugin: balanced_truncation
-  params: {rel_tol: 1.0e-3}        # 2 Σ_{i>r} σᵢ ≤ 1e-3 σ₁ (at 1e-2 the ROM DC gain is singular: no integral action)
+  params: {rel_tol: 1.0e-4}        # 2 Σ_{i>r} σᵢ ≤ 1e-4 σ₁ (r = 9; at 1e-3, r = 6, the healthy ROM residual ρ̄_w is ≈ 0.11: indeterminate zone)
 
 control:
   plugin: lqr

@@ -7,8 +7,11 @@ Rules, in the order they are checked for each window (r = ROM order of the windo
    a first such window, if degraded, reports ``pending`` (no other route is taken while
    instability is being confirmed).
 2. Calibration (READING-NOTES 5): if τ is not configured, it is set from the first
-   ``calibration_windows`` windows after deployment, τ = max(tau_factor · median ē_w, tau_floor);
-   those windows report ``none``.
+   ``calibration_windows`` windows after deployment,
+   τ = max(tau_factor · q_{tau_quantile}(ē_w), tau_floor) — a high quantile, not the median:
+   a healthy loop's ē_w breathes with noise-driven lightly damped modes (CD player: 0.02–0.11
+   over 25 windows), and a threshold at a multiple of the median fires on those swings. Those
+   windows report ``none``.
 3. No degradation (ē_w ≤ τ or NaN) → ``none``; all persistence counters restart.
 4. ρ̄_w > ρ_hi (ROM-related):
    - C1 evidence: rank ≥ r + max(2, ⌈0.2 r⌉) or θ_prin > θ_thr; ``C1`` once it holds for
@@ -52,9 +55,10 @@ class SupervisorThresholds(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     tau: float | None = Field(None, gt=0, description="degradation threshold on ē_w; None: calibrate")
-    tau_factor: float = Field(3.0, gt=1, description="τ = tau_factor · nominal ē_w (calibration)")
+    tau_factor: float = Field(2.0, gt=1, description="τ = tau_factor · q(ē_w) of the healthy windows (calibration)")
+    tau_quantile: float = Field(0.9, gt=0, le=1, description="the quantile q of the calibration windows' ē_w")
     tau_floor: float = Field(0.01, ge=0, description="lower bound on a calibrated τ")
-    calibration_windows: int = Field(3, ge=1)
+    calibration_windows: int = Field(20, ge=1)
     e_hi: float = Field(0.10, gt=0)
     rho_lo: float = Field(0.05, gt=0)
     rho_hi: float = Field(0.15, gt=0)
@@ -145,7 +149,7 @@ class DegradationClassifier:
             if math.isfinite(m.e_bar):
                 self._calib.append(m.e_bar)
             if len(self._calib) >= t.calibration_windows:
-                self._tau = max(t.tau_factor * float(np.median(self._calib)), t.tau_floor)
+                self._tau = max(t.tau_factor * float(np.quantile(self._calib, t.tau_quantile)), t.tau_floor)
             return out("none", calibrating=True, tau=self._tau)
 
         if not (math.isfinite(m.e_bar) and m.e_bar > self._tau):

@@ -5,14 +5,23 @@ starting at ``onset`` (after the classifier has calibrated τ on the healthy loo
 measurement noise, the forcing direction and the ramp's sign; ``magnitude`` ∈ {1, 2, …} scales
 the injection:
 
-- **C1**: forcing w(t) = a sin(ω t) through G = (I − ΦΦᵀ) g / ‖(I − ΦΦᵀ) g‖ (g Gaussian, seeded),
-  so the forcing enters only directions orthogonal to span(Φ). ω = 2π / (4 W Ts) (a period of
-  four windows); a is set so that the forced output amplitude ‖C (jωE − A)⁻¹ G‖ a equals
-  0.5·magnitude·max|y_ref| (one complex solve of the full model).
-- **C2**: θ(t) = θ₀ (1 ± α (t − t_onset)) on a physical parameter (``parameter``, default the
-  system's first), α such that the deviation reaches 0.2·magnitude after ``ramp_windows``
-  windows, then held; the operators are updated every ``ramp_every`` steps. No forcing: the
-  trajectory stays where the loop keeps it (the paper: "within span(Φ)").
+- **C1**: a persistent forcing w(t) = a·h(t − t_onset) through G = P⊥ g / ‖P⊥ g‖, P⊥ = I − Φ(ΨᵀΦ)⁻¹Ψᵀ
+  (g Gaussian, seeded), so the forcing enters only the directions the ROM's projection discards
+  (ΨᵀG = 0; for an orthogonal projection, G ⟂ span Φ — for a Petrov–Galerkin ROM such as balanced
+  truncation, G ⟂ span Φ alone still enters r = Ψᵀx through ΨᵀG and the ROM tracks it);
+  h rises smoothly over one window, h(s) = ½(1 − cos(π s / T_w)) for s < T_w, then h = 1 (an
+  external load switched on; the smooth rise keeps it from ringing the lightly damped modes).
+  a is set so that the forced *closed-loop* output deviation peaks at 0.5·magnitude·max|y_ref|:
+  the loop is linear, so one simulation of the deployed controller on the full model from rest,
+  zero reference and no noise, under the unit forcing h through G, gives the peak deviation per
+  unit of a (:func:`closed_loop_peak`). Sized on the open-loop gain instead, the forcing is off
+  by the loop's amplification of the truncated directions (spillover): on the CD player (BT
+  r = 9) an open-loop-sized forcing drove the closed-loop error to 170 times the reference.
+- **C2**: the paper's ramp θ(t) = θ₀ (1 ± α (t − t_onset)) on a physical parameter (``parameter``,
+  default the system's first), α = magnitude · ``ramp_per_window`` (default 1 %) per window
+  length T_w = W·T_s — slow relative to the window, as Assumption 1 requires —, continued to the
+  end of the run (not held); the operators are updated every ``ramp_every`` steps. No forcing:
+  the trajectory stays where the loop keeps it (the paper: "within span(Φ)").
 - **C3**: actuator limits × 0.6 and, where the cut alone leaves the steady-state input
   u_ss = N_u y_ref inside the new limits, a reference shift y_ref ← c·y_ref so that u_ss needs
   (1 + 0.5·magnitude) times the remaining authority — the controller lacks the gain to track.
@@ -39,21 +48,42 @@ CATEGORIES = ("C1", "C2", "C3", "mixed")
 
 
 def orthogonal_forcing(rom: LinearROM, N: int, seed: int) -> np.ndarray:
-    """G = (I − QQᵀ) g normalized, Q = orth(Φ), g ~ N(0, I) seeded. (N, 1). Cost O(N r)."""
+    """G = (I − Φ(ΨᵀΦ)⁻¹Ψᵀ) g normalized, g ~ N(0, I) seeded: ΨᵀG = 0, so the forcing does not
+    enter the ROM's coordinates r = Ψᵀx and drives only the directions the projection discards
+    (for an orthogonal projection, Ψ = Φ orthonormal, G ⟂ span Φ). (N, 1). Cost O(N r + r³)."""
     g = np.random.default_rng([seed, 101]).standard_normal(N)
     if rom.basis is not None:
-        Q = np.linalg.qr(rom.basis)[0]
+        Phi = rom.basis
+        Psi = Phi if rom.left_basis is None else rom.left_basis
+        lu = np.linalg.inv(Psi.T @ Phi)
         for _ in range(2):
-            g = g - Q @ (Q.T @ g)
+            g = g - Phi @ (lu @ (Psi.T @ g))
     return (g / np.linalg.norm(g))[:, None]
 
 
 def forced_gain(system: LinearSystem, G: np.ndarray, omega: float) -> float:
-    """‖C (jωE − A)⁻¹ G‖₂ (one sparse LU of the complex pencil)."""
+    """‖C (jωE − A)⁻¹ G‖₂ (one sparse LU of the complex pencil; ω = 0: the static gain)."""
     A = sp.csc_matrix(system.A, dtype=complex)
     E = sp.identity(system.n, format="csc", dtype=complex) if system.E is None else sp.csc_matrix(system.E, dtype=complex)
     x = spla.spsolve((1j * omega) * E - A, G[:, 0].astype(complex))
     return float(np.linalg.norm(np.asarray(system.C @ x).ravel()))
+
+
+def closed_loop_peak(system: LinearSystem, controller: Controller, G: np.ndarray, profile: np.ndarray,
+                     Ts: float) -> float:
+    """max_k ‖y_k‖₂ of the deployed loop on the full model driven only by w_k = profile_k through
+    G (N×q): from rest, y_ref = 0, no noise, no limits beyond the controller's own. profile:
+    (K, q). Cost: K closed-loop steps (one stepper on [B G])."""
+    from aurora_flow.algorithms.closed_loop import run_closed_loop
+    from aurora_flow.algorithms.simulation import make_stepper
+
+    B = sp.hstack([system.B, G]).tocsr() if sp.issparse(system.B) else np.hstack([np.asarray(system.B), G])
+    stepper = make_stepper(system.A, B, Ts, E=system.E)
+    res = run_closed_loop(stepper, system.C, controller.policy(), np.zeros((profile.shape[0], system.p)),
+                          disturbance=profile, oracle_state=controller.needs_full_state)
+    if not res.stable:
+        return math.inf
+    return float(np.max(np.linalg.norm(res.Y[: res.steps], axis=1)))
 
 
 def build_plan(fault: Mapping[str, Any], *, system: LinearSystem, rom: LinearROM, controller: Controller,
@@ -67,20 +97,22 @@ def build_plan(fault: Mapping[str, Any], *, system: LinearSystem, rom: LinearROM
     ref_amp = float(np.max(np.abs(Y_ref))) or 1.0
     if cat in ("C1", "mixed"):
         G = orthogonal_forcing(rom, system.n, seed)
-        omega = 2.0 * math.pi / (4 * window * Ts)
-        gain = forced_gain(system, G, omega)
-        a = 0.5 * mag * ref_amp / max(gain, 1e-300)
-        t = np.arange(n_steps) * Ts
-        W = np.where(np.arange(n_steps)[:, None] >= onset, a * np.sin(omega * (t - onset * Ts))[:, None], 0.0)
-        kw |= {"G": G, "W": W}
+        s = (np.arange(n_steps) - onset) / float(window)
+        h = np.where(s < 0, 0.0, np.where(s < 1, 0.5 * (1.0 - np.cos(math.pi * np.clip(s, 0, 1))), 1.0))
+        # a small probe keeps the controller's own input clipping out of the (linear) response
+        probe = 1e-6 * ref_amp / max(forced_gain(system, G, 0.0), 1e-300)
+        peak = closed_loop_peak(system, controller, G, probe * h[onset:, None], Ts) / probe
+        if not math.isfinite(peak) or peak <= 0.0:
+            raise ValueError(f"C1 forcing: the deployed loop's response to the forcing is {peak} (cannot size it)")
+        kw |= {"G": G, "W": (0.5 * mag * ref_amp / peak) * h[:, None]}
     if cat in ("C2", "mixed"):
         param = fault.get("parameter") or (system.parameters[0].name if system.parameters else None)
         if param is None:
             raise ValueError(f"system {system.metadata.name!r} declares no physical parameter to ramp")
         sign = 1.0 if seed % 2 == 0 else -1.0
-        ramp_steps = int(fault.get("ramp_windows", 40)) * max(1, window // 5)
-        kw |= {"ramp_parameter": param, "ramp_rate": sign * 0.2 * mag / (ramp_steps * Ts),
-               "ramp_every": int(fault.get("ramp_every", 10)), "ramp_steps": ramp_steps}
+        per_window = float(fault.get("ramp_per_window", 0.01)) * mag
+        kw |= {"ramp_parameter": param, "ramp_rate": sign * per_window / (window * Ts),
+               "ramp_every": int(fault.get("ramp_every", 10)), "ramp_steps": None}
     if cat == "C3":
         if u_max is None:
             raise ValueError("C3 injection needs actuator limits (the system declares none)")

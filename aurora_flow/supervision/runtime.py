@@ -128,14 +128,15 @@ def _hstack(B: Any, G: Any) -> Any:
     return sp.hstack([B, G]).tocsr() if sp.issparse(B) or sp.issparse(G) else np.hstack([B, G])
 
 
-def monitor_start_step(controller: Any, ref_start: float, Ts: float, n_steps: int, explicit: float | None) -> int:
+def monitor_start_step(controller: Any, ref_start: float, Ts: float, n_steps: int, explicit: float | None,
+                       *, time_constants: float = 2.0) -> int:
     """First monitored step: ``explicit`` seconds, else after the reference transient
-    (start + 2 τ_cl of the ROM closed loop), at most a quarter of the run."""
+    (start + ``time_constants`` · τ_cl of the ROM closed loop), at most a quarter of the run."""
     if explicit is not None:
         return min(int(round(explicit / Ts)), n_steps - 1)
     eig = continuous_eigenvalues(np.linalg.eigvals(controller.closed_loop_matrix()), Ts)
     tau = dominant_time_constant(eig[np.isfinite(eig)])
-    return min(int(math.ceil((ref_start + 2.0 * tau) / Ts)), n_steps // 4)
+    return min(int(math.ceil((ref_start + time_constants * tau) / Ts)), n_steps // 4)
 
 
 class SupervisedLoop:
@@ -159,6 +160,8 @@ class SupervisedLoop:
         self.rls = self._rls(initial)
         self.theta_design = np.hstack([initial.rom.Ad, initial.rom.Bd])
         self.snapshots: deque[np.ndarray] = deque(maxlen=int(self.s["c1_snapshots"]))
+        self._healthy: list[np.ndarray] | None = []  # snapshots of the calibration windows
+        self._healthy_X: np.ndarray | None = None
         self.metrics: list[WindowMetrics] = []
         self.diagnoses: list[Diagnosis] = []
         self.events: list[Event] = []
@@ -184,8 +187,9 @@ class SupervisedLoop:
         basis = rom.basis
         if basis is not None and left is None and not np.allclose(basis.T @ basis, np.eye(rom.order), atol=1e-8):
             left = basis
+        u_min, u_max = self.policy.u_min, self.policy.u_max  # the limits in force
         return WindowMonitor(rom.Ad, rom.Bd, rom.Cr, basis, left_basis=left, window=int(self.s["window"]),
-                             overlap=float(self.s["overlap"]), u_max=self.u_max0, u_min=self.u_min0,
+                             overlap=float(self.s["overlap"]), u_max=u_max, u_min=u_min,
                              snapshot_noise=float(self.s["snapshot_noise"]), rank_rtol=float(self.s["rank_rtol"]))
 
     def _rls(self, d: Design) -> RLSOperatorEstimator | None:
@@ -236,7 +240,10 @@ class SupervisedLoop:
             self._scales[f.ramp_parameter] = scale
             p = self.plant.at({f.ramp_parameter: scale})
             self._stepper.update_operators(p.A, p.B if self._G is None else _hstack(p.B, self._G), p.E)
-        self.policy.u_min, self.policy.u_max = self._limits(k + 1)
+        limits = self._limits(k + 1)
+        if limits[1] is not self.policy.u_max:
+            self.policy.u_min, self.policy.u_max = limits
+            self.monitor.set_input_limits(*limits)
         rom = self.design.rom
         if self.rls is not None:
             r = rom.left_basis.T @ x
@@ -253,6 +260,8 @@ class SupervisedLoop:
             self._deploy(k, self.switch.active, ev)
         if k < self.monitor_start:
             return
+        if self._healthy is not None:
+            self._healthy.append(np.asarray(x, dtype=float).copy())
         r_hat = self.policy.state_estimate
         if self.policy.pending is not None or np.size(r_hat) != self.monitor.r:
             r_hat = None  # the new policy takes over at the next step
@@ -260,6 +269,11 @@ class SupervisedLoop:
         if m is None:
             return
         self.metrics.append(m)
+        if self._healthy is not None and len(self.metrics) >= self.thresholds.calibration_windows:
+            self._healthy_X = np.array(self._healthy).T
+            self._healthy = None
+            if self.monitor.N is not None:
+                self.monitor.set_healthy_snapshots(self._healthy_X)
         d = self.classifier.update(m, margins_ok=self.design.margins_ok)
         self.diagnoses.append(d)
         if self.mode == "aurora":
@@ -316,6 +330,8 @@ class SupervisedLoop:
         self.deployed_labels.append(design.label)
         if design.rom is not old.rom:
             self.monitor = self._monitor(design)
+            if self._healthy_X is not None and self.monitor.N is not None:
+                self.monitor.set_healthy_snapshots(self._healthy_X)
             if self.rls is None or design.rom.order != old.rom.order or design.rom.left_basis is not old.rom.left_basis:
                 self.rls = self._rls(design)
                 self._prev = None

@@ -29,6 +29,7 @@ from aurora_flow.contracts import Controller, LinearROM, LinearSystem
 from aurora_flow.graph import StageOutput
 from aurora_flow.stages.evaluation import MAX_PLOT_SAMPLES, ScenarioResult, reference_signal
 from aurora_flow.supervision import faults as fault_mod
+from aurora_flow.supervision.classifier import SupervisorThresholds
 from aurora_flow.supervision.responses import Redesigner, margins_ok
 from aurora_flow.supervision.runtime import (
     SupervisedLoop,
@@ -81,11 +82,11 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     if fault and fault.get("reference_period_windows"):  # a persistently exciting reference for the trial
         ref_spec = {**ref_spec, "kind": "square", "period": float(fault["reference_period_windows"]) * W * Ts}
     if fault:
-        settle = monitor_start_step(controller, ref_spec["start"], Ts, 2**62, sup.get("monitor_start"))
-        start = min(settle, int(fault.get("settle_windows", 20)) * W)
-        calib = int((sup.get("thresholds") or {}).get("calibration_windows", 3))
+        start = monitor_start_step(controller, ref_spec["start"], Ts, 2**62, sup.get("monitor_start"),
+                                   time_constants=float(fault.get("settle_time_constants", 6.0)))
+        calib = SupervisorThresholds.model_validate(sup.get("thresholds") or {}).calibration_windows
         onset = start + W + (calib + 2) * hop
-        n_steps = onset + int(fault.get("post_windows", 80)) * hop
+        n_steps = onset + int(fault.get("post_windows", 150)) * hop
         duration = n_steps * Ts
     else:
         duration = config.get("duration") or 12.0 * system.metadata.dominant_time_constant

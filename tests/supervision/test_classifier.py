@@ -7,6 +7,7 @@ import math
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -16,7 +17,8 @@ from aurora_flow.supervision import DegradationClassifier, SupervisorThresholds,
 
 
 def _diagnose(metrics, **kw):
-    clf = DegradationClassifier(SupervisorThresholds(**kw))
+    """The synthetic faults start at window 5: calibrate τ on the 3 windows before."""
+    clf = DegradationClassifier(SupervisorThresholds(**({"calibration_windows": 3} | kw)))
     return clf, [clf.update(m) for m in metrics]
 
 
@@ -147,12 +149,15 @@ def test_c3_by_margin_deficit_and_e_hi_gate() -> None:
 
 
 def test_calibration_sets_tau_from_nominal_windows() -> None:
-    clf = DegradationClassifier(SupervisorThresholds(tau_factor=3.0, tau_floor=0.0))
-    for i, e in enumerate([0.02, 0.03, 0.025]):
+    """τ = tau_factor · q_0.9(ē) of the calibration windows: a swing to 0.05 among 0.02s sets it."""
+    calib = [0.02, 0.03, 0.025, 0.02, 0.05, 0.02, 0.03, 0.02, 0.025, 0.02]
+    clf = DegradationClassifier(SupervisorThresholds(calibration_windows=len(calib), tau_floor=0.0))
+    for i, e in enumerate(calib):
         assert clf.update(_m(i, e=e)).evidence.get("calibrating")
-    assert clf.tau == pytest.approx(0.075)
-    assert clf.update(_m(3, e=0.07)).category == "none"
-    assert clf.update(_m(4, e=0.08)).category == "indeterminate"
+    expected = 2.0 * float(np.quantile(calib, 0.9))
+    assert clf.tau == pytest.approx(expected) and 0.06 < expected < 0.07
+    assert clf.update(_m(len(calib), e=0.9 * expected)).category == "none"
+    assert clf.update(_m(len(calib) + 1, e=1.1 * expected)).category == "indeterminate"
 
 
 def test_thresholds_validate() -> None:
