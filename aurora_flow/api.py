@@ -377,3 +377,56 @@ def threshold_sweep(source: str | Path | PipelineSpec, *, rho_hi: Iterable[float
             res = faults(source, categories=list(categories), thresholds={key: v}, **kwargs)
             rows.append({"parameter": key, "value": v, "accuracy": res["accuracy"]})
     return rows
+
+
+SUPERVISION_MODES = ("none", "gain_scheduled", "rls", "aurora")
+
+
+def compare(
+    source: str | Path | PipelineSpec,
+    *,
+    modes: Iterable[str] = SUPERVISION_MODES,
+    cache_dir: str | Path | None = None,
+    no_cache: bool = False,
+    executor: str | None = None,
+    progress: ProgressHook | None = None,
+    registry: Registry | None = None,
+) -> dict[str, Any]:
+    """The baselines side by side (issue 5/6): the pipeline's scenarios run once per
+    ``supervision.mode`` — ``none`` is the static expert design, ``gain_scheduled`` GS,
+    ``rls`` RLS-A, ``aurora`` the diagnostic supervisor —, everything upstream of the
+    evaluation shared through the cache.
+
+    Returns ``{pipeline, modes, scenarios: [{name, perturbation, <mode>: {j_track, stable}}],
+    mean: {<mode>: {all, nominal, perturbed}}, failed: [...]}``; a mode whose run fails is
+    reported in ``failed`` with its first error line, the others still run.
+    """
+    registry = registry or default_registry()
+    pipeline = validate(source, registry)
+    modes = list(modes)
+    for mode in modes:
+        if mode not in SUPERVISION_MODES:
+            raise KeyError(f"unknown supervision mode {mode!r} (expected one of {', '.join(SUPERVISION_MODES)})")
+    rows: dict[str, dict[str, Any]] = {}
+    failed: list[dict[str, str]] = []
+    start = time.perf_counter()
+    for mode in modes:
+        spec = pipeline.spec.model_copy(update={"supervision": pipeline.spec.supervision.model_copy(update={"mode": mode})})
+        outcome = run(spec, cache_dir=cache_dir, no_cache=no_cache, executor=executor, progress=progress,
+                      registry=registry)
+        errors = [n.error.splitlines()[0] for n in outcome.nodes.values() if n.error]
+        if errors:
+            failed.append({"mode": mode, "error": errors[0]})
+        for sc in outcome.result["evaluation"]["scenarios"]:
+            row = rows.setdefault(sc["name"], {"name": sc["name"], "perturbation": sc["perturbation"]})
+            row[mode] = {"j_track": sc["j_track"], "stable": sc["stable"]}
+    mean: dict[str, dict[str, float | None]] = {}
+    for mode in modes:
+        def avg(sel: list[dict[str, Any]]) -> float | None:
+            vals = [r[mode]["j_track"] for r in sel if mode in r]
+            return sum(vals) / len(vals) if vals and all(isinstance(v, float) for v in vals) else None
+        all_rows = list(rows.values())
+        mean[mode] = {"all": avg(all_rows), "nominal": avg([r for r in all_rows if not r["perturbation"]]),
+                      "perturbed": avg([r for r in all_rows if r["perturbation"]])}
+    return _finite({"pipeline": pipeline.spec.name, "modes": modes, "seconds": round(time.perf_counter() - start, 3),
+                    "scenarios": list(rows.values()), "mean": mean, "failed": failed})

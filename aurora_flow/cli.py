@@ -88,6 +88,15 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--no-cache", action="store_true")
     p.add_argument("--executor", help="serial | process | dask (or any executor plugin)")
 
+    p = sub.add_parser("compare", help="J_track per scenario: static expert, GS, RLS-A and AURORA side by side")
+    p.add_argument("file")
+    p.add_argument("--modes", default="none,gain_scheduled,rls,aurora",
+                   help="comma-separated supervision modes (none = the static expert design)")
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--cache-dir")
+    p.add_argument("--no-cache", action="store_true")
+    p.add_argument("--executor", help="serial | process | dask (or any executor plugin)")
+
     p = sub.add_parser("cache", help="inspect or clear the result cache")
     p.add_argument("action", choices=["info", "clear"])
     p.add_argument("--cache-dir")
@@ -377,6 +386,36 @@ def _faults(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _compare(args: argparse.Namespace) -> int:
+    from aurora_flow import api
+
+    modes = [m.strip() for m in args.modes.split(",") if m.strip()]
+    with _progress(quiet=args.quiet) as hook:
+        result = api.compare(args.file, modes=modes, cache_dir=args.cache_dir, no_cache=args.no_cache,
+                             executor=args.executor, progress=hook)
+    if args.json:
+        _print_json(result)
+        return EXIT_OK if not result["failed"] else EXIT_FAILED
+    names = {"none": "expert", "gain_scheduled": "GS", "rls": "RLS-A", "aurora": "AURORA"}
+
+    def cell(entry: dict[str, Any] | None) -> str:
+        if entry is None:
+            return "—"
+        j = entry["j_track"]
+        text = f"{j:.3g} %" if isinstance(j, float) else str(j)
+        return text if entry["stable"] else text + " (unstable)"
+
+    print(f"{'scenario':<18}" + "".join(f"{names.get(m, m):>16}" for m in modes))
+    for row in result["scenarios"]:
+        print(f"{row['name']:<18}" + "".join(f"{cell(row.get(m)):>16}" for m in modes))
+    for key in ("nominal", "perturbed", "all"):
+        vals = [result["mean"][m][key] for m in modes]
+        print(f"{'mean ' + key:<18}" + "".join(f"{('—' if v is None else f'{v:.3g} %'):>16}" for v in vals))
+    for f in result["failed"]:
+        print(f"FAILED {f['mode']}: {f['error']}")
+    return EXIT_OK if not result["failed"] else EXIT_FAILED
+
+
 _COMMANDS = {
     "validate": _validate,
     "schema": _schema,
@@ -385,6 +424,7 @@ _COMMANDS = {
     "run": _run,
     "cache": _cache,
     "faults": _faults,
+    "compare": _compare,
     "design": _design,
     "codegen": _codegen,
 }

@@ -98,3 +98,24 @@ def test_faults_cli_json(tmp_path, capsys):
     trial = result["trials"][0]
     assert trial["truth"] == "C3" and "predicted" in trial
     assert 0.0 <= result["accuracy"]["overall"] <= 1.0
+
+
+def test_compare_cli_runs_every_mode_on_the_same_scenarios(cache_dir, tmp_path, capsys):
+    """`aurora compare`: one row per scenario, one column per mode, the static design shared."""
+    path = tmp_path / "p.yaml"
+    import yaml
+
+    path.write_text(yaml.safe_dump(PIPELINE))
+    code = main(["compare", str(path), "--modes", "none,gain_scheduled", "--json", "--cache-dir", str(cache_dir)])
+    assert code == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["modes"] == ["none", "gain_scheduled"] and not result["failed"]
+    (row,) = result["scenarios"]
+    assert row["name"] == "conductivity+20pct" and row["perturbation"] == {"conductivity": 1.2}
+    static = api.run(PipelineSpec.model_validate(PIPELINE), cache_dir=cache_dir).result["evaluation"]["scenarios"][0]
+    assert row["none"]["j_track"] == pytest.approx(static["j_track"])
+    assert row["gain_scheduled"]["stable"] and math.isfinite(row["gain_scheduled"]["j_track"])
+    assert result["mean"]["none"]["perturbed"] == pytest.approx(static["j_track"])
+    assert result["mean"]["none"]["nominal"] is None
+    with pytest.raises(KeyError, match="unknown supervision mode"):
+        api.compare(PipelineSpec.model_validate(PIPELINE), modes=["fast"], cache_dir=cache_dir)
