@@ -1,8 +1,16 @@
-# Steel profile cooling (Oberwolfach rail, E ẋ = A x + B u): thermal regulation of the six
-# sensor temperatures to a common set-point step. refinement 1357 keeps the run short;
-# the paper's N = 5177 is `refinement: 5177` (Ts becomes 0.5 s; expect minutes, not seconds).
+# Steel profile cooling (Oberwolfach rail, E ẋ = A x + B u): thermal regulation. The six outputs
+# are not six temperatures: the rows of C are 3x59 − x3 − x21 (row sum 1: a temperature level)
+# and five temperature DIFFERENCES (row sums 0, e.g. x50 − x42). A common set-point on all six
+# (the former reference) asks for five unit gradients and lies 45 % in the weakest DC-gain
+# direction (σ(G(0)) = 0.35 … 1.2e-4). The regulation objective here is the physical one: step
+# the level output y0 to ±1 / ±0.5 and hold the five differences at 0 (amplitude vectors below;
+# e0 is 99.8 % along the strongest DC direction, LS steady-state input ≤ 20 ≪ |u| ≤ 2e4).
+# refinement 1357 keeps the run short; the paper's N = 5177 is `refinement: 5177` (Ts 0.5 s).
 # τ_dom = 15.5 h, so the horizons are set explicitly (the closed loop is much faster).
-# Design: balanced truncation (r = 20, the paper's rail order) + LQR with integral action.
+# Design: balanced truncation (r = 20, the paper's rail order) + LQR with integral action on the
+# ROM DC-gain directions with σᵢ ≥ 1e-2 σ₁ only (integral_rcond): at r = 20 the ROM's weakest DC
+# direction has the WRONG sign (ROM −1.7e-4 vs full +1.2e-4; eig(G(0) G_r(0)⁺) ∋ −0.055), so an
+# integrator there made the full-order loop unstable (ρ = 1.0000006).
 # 8 scenarios: 4 nominal (noise seeds, set-point ±1 / ±0.5) and ±20 % conductivity (2 seeds each).
 #   AURORA_DATA_DIR=/path/to/benchmarks aurora run pipelines/steel_profile.yaml --out out/steel
 name: steel_profile
@@ -23,18 +31,18 @@ rom:
 
 control:
   plugin: lqr
-  params: {rho: 1.0, integral: true, estimator: kalman}
+  params: {rho: 1.0, integral: true, integral_rcond: 1.0e-2, estimator: kalman}
 
 evaluation:
   duration: 6000.0
-  reference: {kind: step, amplitude: 1.0, start: 100.0}
+  reference: {kind: step, amplitude: [1.0, 0, 0, 0, 0, 0], start: 100.0}
   noise_std: 0.01
   scenarios:
     - {name: nominal-1, seed: 0}
-    - {name: nominal-2, seed: 1, reference: {kind: step, amplitude: -1.0, start: 100.0}}
-    - {name: nominal-3, seed: 2, reference: {kind: step, amplitude: 0.5, start: 100.0}}
-    - {name: nominal-4, seed: 3, reference: {kind: step, amplitude: -0.5, start: 100.0}}
+    - {name: nominal-2, seed: 1, reference: {kind: step, amplitude: [-1.0, 0, 0, 0, 0, 0], start: 100.0}}
+    - {name: nominal-3, seed: 2, reference: {kind: step, amplitude: [0.5, 0, 0, 0, 0, 0], start: 100.0}}
+    - {name: nominal-4, seed: 3, reference: {kind: step, amplitude: [-0.5, 0, 0, 0, 0, 0], start: 100.0}}
     - {name: conductivity+20pct-a, seed: 4, perturbation: {conductivity: 1.2}}
-    - {name: conductivity+20pct-b, seed: 5, perturbation: {conductivity: 1.2}, reference: {kind: step, amplitude: -1.0, start: 100.0}}
+    - {name: conductivity+20pct-b, seed: 5, perturbation: {conductivity: 1.2}, reference: {kind: step, amplitude: [-1.0, 0, 0, 0, 0, 0], start: 100.0}}
     - {name: conductivity-20pct-a, seed: 6, perturbation: {conductivity: 0.8}}
-    - {name: conductivity-20pct-b, seed: 7, perturbation: {conductivity: 0.8}, reference: {kind: step, amplitude: -1.0, start: 100.0}}
+    - {name: conductivity-20pct-b, seed: 7, perturbation: {conductivity: 0.8}, reference: {kind: step, amplitude: [-1.0, 0, 0, 0, 0, 0], start: 100.0}}

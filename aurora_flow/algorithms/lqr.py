@@ -19,6 +19,7 @@ import scipy.sparse as sps
 
 __all__ = [
     "LQRGain",
+    "dc_gain_directions",
     "dlqr",
     "integral_augment",
     "internal_model",
@@ -193,20 +194,26 @@ def integral_augment(
     return Aa, Ba
 
 
-def internal_model(p: int, Ts: float, *, integral: bool, omega: float | None) -> tuple[np.ndarray, np.ndarray]:
+def internal_model(p: int, Ts: float, *, integral: bool, omega: float | None,
+                   directions: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Discrete internal model of the reference/disturbance exosystem for p error channels
     (internal model principle, Francis & Wonham 1976): w_{k+1} = A_w w_k + B_w e_k, e = y_ref − y.
 
-    Integrator (constant signals): A_w = I_p, B_w = Ts I_p. Resonator at ω (sinusoids of
+    Integrator (constant signals): A_w = I_p, B_w = Ts I_p; with ``directions`` P (p, k),
+    orthonormal columns, only the error components Pᵀe are integrated: A_w = I_k, B_w = Ts Pᵀ
+    (see :func:`dc_gain_directions`). Resonator at ω (sinusoids of
     frequency ω): per channel A_w = [[cos θ, sin θ], [−sin θ, cos θ]], θ = ωTs, B_w = Ts [0; 1],
     poles e^{±jθ}, so any stabilizing loop has zero steady-state error at ω. With both, the
-    integrator block comes first. Shapes: A_w (nw, nw), B_w (nw, p), nw = p·(integral + 2·resonator).
-    Cost: O(nw²).
+    integrator block comes first. Shapes: A_w (nw, nw), B_w (nw, p), nw = k·integral + 2p·resonator
+    (k = p without ``directions``). Cost: O(nw²).
     """
     blocks_a, blocks_b = [], []
     if integral:
-        blocks_a.append(np.eye(p))
-        blocks_b.append(Ts * np.eye(p))
+        P = np.eye(p) if directions is None else _as_2d(directions, "directions")
+        if P.shape[0] != p:
+            raise ValueError(f"directions must have {p} rows, got shape {P.shape}")
+        blocks_a.append(np.eye(P.shape[1]))
+        blocks_b.append(Ts * P.T)
     if omega is not None:
         c, s = np.cos(omega * Ts), np.sin(omega * Ts)
         rot = np.array([[c, s], [-s, c]])
@@ -221,6 +228,38 @@ def internal_model(p: int, Ts: float, *, integral: bool, omega: float | None) ->
         Aw[i:i + b.shape[0], i:i + b.shape[0]] = b
         i += b.shape[0]
     return Aw, np.vstack(blocks_b)
+
+
+def dc_gain_directions(
+    Ad: np.ndarray, Bd: np.ndarray, Cd: np.ndarray, Dd: np.ndarray | None, rcond: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Output directions in which the model's DC gain is well conditioned.
+
+    G(1) = Cd (I − Ad)⁻¹ Bd + Dd = U Σ Vᵀ (SVD); returns U_k, the left singular vectors with
+    σᵢ ≥ rcond·σ₁, and all σ. Integral action is only sound in directions where the model's
+    DC gain has the right sign on the true plant (integral controllability needs the
+    eigenvalues of G_true(1) G(1)⁺ in the right half plane; Morari & Zafiriou, *Robust Process
+    Control*, §6.5): a singular value below the model's error cannot be trusted in sign.
+
+    Shapes: Ad (n, n), Bd (n, m), Cd (p, n), Dd (p, m) or None → U_k (p, k), σ (min(p, m),).
+    Cost: O(n³ + p m min(p, m)).
+
+    Raises:
+        ValueError: if Ad has an eigenvalue at 1 (no DC gain) or rcond is not in (0, 1).
+    """
+    if not 0.0 < rcond < 1.0:
+        raise ValueError(f"rcond must be in (0, 1), got {rcond}")
+    A, B, C = _as_2d(Ad, "Ad"), _as_2d(Bd, "Bd"), _as_2d(Cd, "Cd")
+    n = A.shape[0]
+    try:
+        G = C @ np.linalg.solve(np.eye(n) - A, B)
+    except np.linalg.LinAlgError as exc:
+        raise ValueError("Ad has an eigenvalue at 1: the DC gain is undefined") from exc
+    if Dd is not None:
+        G = G + _as_2d(Dd, "Dd")
+    U, s, _ = np.linalg.svd(G)
+    k = int(np.sum(s >= rcond * s[0])) if s.size and s[0] > 0 else 0
+    return U[:, :k], s
 
 
 def internal_model_augment(

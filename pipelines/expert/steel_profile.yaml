@@ -1,7 +1,10 @@
 # Expert static baseline (paper "Expert Baselines"): POD-Galerkin + linear MPC (input box hard, Clarabel, LQR fallback). Supervision off;
 # the GS / RLS-A columns use the same file with `supervision.mode: gain_scheduled | rls`.
-# Steel profile cooling (Oberwolfach rail, E ẋ = A x + B u): thermal regulation of the six
-# sensor temperatures to a common set-point step. refinement 1357 keeps the run short;
+# Steel profile cooling (Oberwolfach rail, E ẋ = A x + B u): thermal regulation of the
+# level output y0 (C row 3x59 − x3 − x21) to a set-point step while holding the five temperature
+# differences y1..y5 at 0 (a common set-point on all six asks for five unit gradients and lies
+# 45 % in the weakest DC direction, σ₆/σ₁ = 3e-4; see pipelines/steel_profile.yaml).
+# refinement 1357 keeps the run short;
 # the paper's N = 5177 is `refinement: 5177` (Ts becomes 0.5 s; expect minutes, not seconds).
 # τ_dom = 15.5 h, so the horizons are set explicitly (the closed loop is much faster).
 # 8 scenarios: 4 nominal (noise seeds, set-point ±1 / ±0.5) and ±20 % conductivity (2 seeds each).
@@ -28,14 +31,14 @@ control:
 
 evaluation:
   duration: 6000.0
-  reference: {kind: step, amplitude: 1.0, start: 100.0}
+  reference: {kind: step, amplitude: [1.0, 0, 0, 0, 0, 0], start: 100.0}
   noise_std: 0.01
   scenarios:
     - {name: nominal-1, seed: 0}
-    - {name: nominal-2, seed: 1, reference: {kind: step, amplitude: -1.0, start: 100.0}}
-    - {name: nominal-3, seed: 2, reference: {kind: step, amplitude: 0.5, start: 100.0}}
-    - {name: nominal-4, seed: 3, reference: {kind: step, amplitude: -0.5, start: 100.0}}
+    - {name: nominal-2, seed: 1, reference: {kind: step, amplitude: [-1.0, 0, 0, 0, 0, 0], start: 100.0}}
+    - {name: nominal-3, seed: 2, reference: {kind: step, amplitude: [0.5, 0, 0, 0, 0, 0], start: 100.0}}
+    - {name: nominal-4, seed: 3, reference: {kind: step, amplitude: [-0.5, 0, 0, 0, 0, 0], start: 100.0}}
     - {name: conductivity+20pct-a, seed: 4, perturbation: {conductivity: 1.2}}
-    - {name: conductivity+20pct-b, seed: 5, perturbation: {conductivity: 1.2}, reference: {kind: step, amplitude: -1.0, start: 100.0}}
+    - {name: conductivity+20pct-b, seed: 5, perturbation: {conductivity: 1.2}, reference: {kind: step, amplitude: [-1.0, 0, 0, 0, 0, 0], start: 100.0}}
     - {name: conductivity-20pct-a, seed: 6, perturbation: {conductivity: 0.8}}
-    - {name: conductivity-20pct-b, seed: 7, perturbation: {conductivity: 0.8}, reference: {kind: step, amplitude: -1.0, start: 100.0}}
+    - {name: conductivity-20pct-b, seed: 7, perturbation: {conductivity: 0.8}, reference: {kind: step, amplitude: [-1.0, 0, 0, 0, 0, 0], start: 100.0}}

@@ -3,7 +3,12 @@ steady-state Kalman filter (paper Sec. 2.2 and 3.1, Control Agent).
 
 Weights: Q_r = ΦᵀQ_xΦ with Q_x = diag(1/Var(xᵢ)) from the Data stage's snapshots, R = ρ I.
 With integral action the ROM is augmented with z_{k+1} = z_k + Ts (y_ref − C_r r_k),
-weighted by ``integral_weight``·diag(1/Var(yᵢ)). Gain K from the DARE; steady-state maps
+weighted by ``integral_weight``·diag(1/Var(yᵢ)). With ``integral_rcond`` only the error along
+the left singular vectors U_k of the ROM DC gain with σᵢ ≥ integral_rcond·σ₁ is integrated,
+z_{k+1} = z_k + Ts U_kᵀ(y_ref − C_r r_k) (weight U_kᵀ diag(1/Var y) U_k): in a DC direction
+weaker than the ROM error the model may have the wrong sign, and an integrator there
+destabilises the true plant (:func:`~aurora_flow.algorithms.lqr.dc_gain_directions`); the
+feedforward still serves those directions, without integral correction. Gain K from the DARE; steady-state maps
 (N_x, N_u) from [[A_d − I, B_d], [C_r, D_r]] [N_x; N_u] = [0; I]. The control law
 
     u_k = N_u y_ref − K_x (r̂_k − N_x y_ref) − K_z z_k,
@@ -33,11 +38,12 @@ from __future__ import annotations
 from typing import Any, ClassVar, Literal
 
 import numpy as np
+from scipy.linalg import block_diag
 from pydantic import Field, model_validator
 
 from aurora_flow.algorithms.estimation import steady_state_kalman
-from aurora_flow.algorithms.lqr import (dlqr, internal_model, internal_model_augment, state_weight_from_snapshots,
-                                        tracking_feedforward)
+from aurora_flow.algorithms.lqr import (dc_gain_directions, dlqr, internal_model, internal_model_augment,
+                                        state_weight_from_snapshots, tracking_feedforward)
 from aurora_flow.contracts import Controller, ControllerPlugin, Dataset, LinearROM, PluginParams, SystemMetadata
 from aurora_flow.hookspecs import hookimpl
 
@@ -48,6 +54,10 @@ class LQRParams(PluginParams):
         default="identity", description="R = ρ I (paper) or ρ diag(1/u_max²) (Bryson's rule, inputs in limit units)")
     integral: bool = True
     integral_weight: float = Field(default=10.0, gt=0.0)
+    integral_rcond: float | None = Field(
+        default=None, gt=0.0, lt=1.0,
+        description="integrate only the error along ROM DC-gain directions with σᵢ ≥ integral_rcond·σ₁ "
+                    "(None: every output)")
     estimator: Literal["kalman", "projection"] = "kalman"
     process_noise: float = Field(default=0.1, gt=0.0)
     measurement_noise: float = Field(default=0.1, gt=0.0)
@@ -91,7 +101,8 @@ class LQRController(Controller):
 
     def __init__(self, rom: LinearROM, K: np.ndarray, P: np.ndarray, Nx: np.ndarray, Nu: np.ndarray, M: np.ndarray,
                  u_limits: tuple[np.ndarray, np.ndarray] | None, integral: bool, estimator: str, rho: float,
-                 reference_period: float | None = None, resonator: bool = False) -> None:
+                 reference_period: float | None = None, resonator: bool = False,
+                 integral_directions: np.ndarray | None = None) -> None:
         self.Ad, self.Bd, self.Cr, self.Dr = rom.Ad, rom.Bd, rom.Cr, rom.Dr
         self.left_basis = rom.left_basis
         self.sample_time = rom.sample_time
@@ -107,8 +118,10 @@ class LQRController(Controller):
         self.reference_period = reference_period
         self.omega_ref = 0.0 if reference_period is None else 2.0 * np.pi / reference_period
         self.Xh = self.Uh = None
+        self.integral_directions = integral_directions
         self.Aw, self.Bw = internal_model(rom.Cr.shape[0], self.sample_time, integral=integral,
-                                          omega=self.omega_ref if resonator else None)
+                                          omega=self.omega_ref if resonator else None,
+                                          directions=integral_directions)
         self.nz = self.Aw.shape[0]
         if reference_period is not None:
             self.Xh, self.Uh = harmonic_feedforward(self.Ad, self.Bd, self.Cr, self.Dr, self.omega_ref,
@@ -183,6 +196,7 @@ class LQRController(Controller):
         return {
             "rho": self.rho,
             "integral": self.integral,
+            "integral_directions": None if self.integral_directions is None else int(self.integral_directions.shape[1]),
             "reference_period": self.reference_period,
             "resonator": self.resonator,
             "estimator": self.estimator,
@@ -256,17 +270,20 @@ class LQR(ControllerPlugin):
         m, p, r = rom.Bd.shape[1], rom.Cr.shape[0], rom.order
         R = params.rho * input_weight(system, m, params.input_weighting)
         omega = 2.0 * np.pi / params.reference_period if params.resonator else None
-        Aw, Bw = internal_model(p, rom.sample_time, integral=params.integral, omega=omega)
+        directions = None
+        if params.integral and params.integral_rcond is not None:
+            directions, _ = dc_gain_directions(rom.Ad, rom.Bd, rom.Cr, rom.Dr, params.integral_rcond)
+        Aw, Bw = internal_model(p, rom.sample_time, integral=params.integral, omega=omega, directions=directions)
         nz = Aw.shape[0]
         if nz:
             Aa, Ba = internal_model_augment(rom.Ad, rom.Bd, rom.Cr, Aw, Bw)
             var_y = np.maximum(Y.var(axis=0), 1e-12 * max(float(Y.var(axis=0).max()), 1e-300))
-            per_block = np.diag(1.0 / var_y)  # the integrator, then each output's resonator pair
-            w = ([np.diag(per_block)] if params.integral else []) + \
-                ([np.repeat(np.diag(per_block), 2)] if params.resonator else [])
+            W_y = np.diag(1.0 / var_y)  # the integrator (projected on its directions), then the resonator pairs
+            blocks = ([W_y if directions is None else directions.T @ W_y @ directions] if params.integral else []) + \
+                ([np.diag(np.repeat(1.0 / var_y, 2))] if params.resonator else [])
             Q = np.zeros((r + nz, r + nz))
             Q[:r, :r] = Qr
-            Q[r:, r:] = params.integral_weight * np.diag(np.concatenate(w))
+            Q[r:, r:] = params.integral_weight * block_diag(*blocks)
             gain = dlqr(Aa, Ba, Q, R)
         else:
             gain = dlqr(rom.Ad, rom.Bd, Qr, R)
@@ -283,7 +300,7 @@ class LQR(ControllerPlugin):
         if system.input_limits:
             limits = (np.array([lo for lo, _ in system.input_limits]), np.array([hi for _, hi in system.input_limits]))
         return LQRController(rom, gain.K, gain.P, Nx, Nu, M, limits, params.integral, params.estimator, params.rho,
-                             params.reference_period, params.resonator)
+                             params.reference_period, params.resonator, directions)
 
 
 @hookimpl

@@ -83,3 +83,46 @@ def test_resonator_removes_sine_error_under_model_error():
     with_res = _sine_error(LQRParams(**base, resonator=True), period, plant_scale=1.3)
     assert ff_only > 1e-2  # the harmonic feedforward alone relies on the exact model
     assert with_res < 1e-3 * ff_only
+
+
+def test_dc_gain_directions_match_the_summed_impulse_response():
+    from aurora_flow.algorithms.lqr import dc_gain_directions
+
+    _, _, rom, _ = _setup()
+    # independent reference: G(1) = Σ_k C A^k B + D (the discrete step response's limit)
+    G, Ak = rom.Dr.astype(float).copy(), np.eye(rom.order)
+    for _ in range(20000):
+        G += rom.Cr @ Ak @ rom.Bd
+        Ak = Ak @ rom.Ad
+    s_ref = np.linalg.svd(G, compute_uv=False)
+    U, s = dc_gain_directions(rom.Ad, rom.Bd, rom.Cr, rom.Dr, 1e-9)
+    np.testing.assert_allclose(s, s_ref, rtol=1e-6)
+    np.testing.assert_allclose(U.T @ U, np.eye(U.shape[1]), atol=1e-12)
+    cut = 0.5 * (s[0] + s[1]) / s[0]
+    U1, _ = dc_gain_directions(rom.Ad, rom.Bd, rom.Cr, rom.Dr, cut)
+    assert U1.shape == (rom.Cr.shape[0], 1)
+    np.testing.assert_allclose(np.abs(U1[:, 0] @ np.linalg.svd(G)[0][:, 0]), 1.0, atol=1e-8)
+
+
+def test_integral_rcond_drops_a_wrong_sign_weak_direction():
+    import dataclasses
+
+    system, data, rom, _ = _setup()
+    # true plant: output 2 weak (gain × 0.01); the model has that weak output with the wrong sign
+    C_true = np.diag([1.0, 0.01]) @ rom.Cr
+    model = dataclasses.replace(rom, Cr=np.diag([1.0, -0.01]) @ rom.Cr)
+
+    def true_radius(c):  # oracle state feedback on the true plant, integrator on the true error
+        Acl = np.block([[rom.Ad - rom.Bd @ c.Kx, -rom.Bd @ c.Kz], [-c.Bw @ C_true, c.Aw]])
+        return float(np.max(np.abs(np.linalg.eigvals(Acl))))
+
+    base = dict(integral=True, estimator="projection")
+    full = LQR().design(model, data, system.metadata, LQRParams(**base))
+    every = LQR().design(model, data, system.metadata, LQRParams(**base, integral_rcond=1e-9))
+    strong = LQR().design(model, data, system.metadata, LQRParams(**base, integral_rcond=0.1))
+    assert true_radius(full) > 1.0  # integral action in the wrong-sign direction diverges
+    assert strong.nz == 1 and true_radius(strong) < 1.0
+    # keeping every direction is the full integrator in rotated coordinates: same loop
+    np.testing.assert_allclose(np.sort(np.abs(np.linalg.eigvals(every.closed_loop_matrix()))),
+                               np.sort(np.abs(np.linalg.eigvals(full.closed_loop_matrix()))), atol=1e-9)
+    assert strong.summary()["integral_directions"] == 1
