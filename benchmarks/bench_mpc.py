@@ -1,11 +1,27 @@
 """Linear MPC solve time per closed-loop step: direct Clarabel vs cvxpy (compiled once / rebuilt).
 
 Usage: ``python benchmarks/bench_mpc.py [--system random|rail] [--steps 250] [--sparse-steps 50]
-[--seed 0] [--constraint-horizon 10]``. Three constraint sets are run: input box + soft output
-bounds at every prediction step 1..Np (``box_and_soft_outputs_full``), input box + soft output
-bounds on the constraint horizon, steps {1..N_y} ∪ {Np} (``box_and_soft_outputs_Ny``, default
-N_y = Nc, :func:`aurora_flow.algorithms.mpc.output_constraint_steps`), and input box only.
-Every mode of one constraint set solves the same QP (same constrained steps).
+[--seed 0] [--constraint-horizon 10]``. Constraint sets: input box only (``box_only``), and for
+each of two output bands (below) input box + soft output bounds at every prediction step 1..Np
+(``box_and_soft_outputs_full``) and on the constraint horizon, steps {1..N_y} ∪ {Np}
+(``box_and_soft_outputs_Ny``, default N_y = Nc, :func:`aurora_flow.algorithms.mpc.output_constraint_steps`).
+Every mode of one constraint set solves the same QP (same constrained steps, same band).
+
+Output bands (the same rule for both systems; neither is tuned to the timing target):
+- ``band_steady_1.2x``: y_lim = 1.2 × the largest steady output |Cd Nx y_ref| over all
+  references, the same for every output. On rail the saturating transients overshoot it
+  nearly all the time (violated in ≈ 98 % of the closed-loop steps): the L∞ slack is then
+  always positive and many rows sit at it — an honest worst case, but a degenerate one.
+- ``band_clip_0.8x_box_only_peak``: y_lim_j = 0.8 × max_k |y_j,k| of the box-only direct
+  closed loop of the same scenario (same references, noise and input box), per output j
+  (:func:`clipping_band`). By construction the band binds exactly where output constraints
+  usually matter — at the transient peaks, cut by 20 % — and is inactive in between, so it
+  measures the usual case. Whether the cut peaks can be met with the input box is reported,
+  not assumed (``plan_slack_positive_fraction``, ``closed_loop_*``): on random the plans meet
+  it (slack 0; closed-loop excursions ≤ 0.07 come from the process noise), on rail the peaks
+  (≈ 10× the steady outputs, input-limited) cannot be cut by 20 % within the input box, so
+  whenever it binds (≈ 40 % of the steps) the slack is positive — but the working set is
+  empty in most steps.
 Sizes: r = 20 states, m = 7 inputs, p = 6 soft-constrained outputs, Np = 30, Nc = 10.
 
 Systems:
@@ -31,11 +47,15 @@ small process noise) and times every MPC call:
 All Clarabel solves use :data:`CLARABEL_SETTINGS`. Prints one JSON object with median / p95 /
 max milliseconds per step, the largest input difference of each mode against ``direct`` over
 the run and, for the direct modes, the median Clarabel iterations per step, mean solves per
-step and median / max output rows in the final QP. For the soft-output sets, ``band_violation``
-gives the price of the constrained steps: the closed-loop violation dist(y_k, [−y_lim, y_lim])
-of the true (model) outputs, max over outputs, then max / mean over the run, and the steps with
-a violation; and, for N_y < Np, the violation of the direct mode's *plans* at the
-unconstrained prediction steps N_y+1..Np−1 beyond the slack ε (max / mean over plans).
+step and median / max output rows in the final QP (the working set). For the soft-output sets,
+``band_violation`` (direct mode) gives: ``plan_bound_active_fraction``, the fraction of steps
+whose plan has some output row at its bound (|y_j,i| ≥ y_lim_j + ε_j − 1e-5·(1 + y_lim_j) at a
+constrained step i); ``plan_slack_positive_fraction``, the fraction with ε > 1e-5·(1 + y_lim)
+(band out of reach in the plan); the closed-loop violation dist(y_k, [−y_lim, y_lim]) of the
+true (model) outputs, max over outputs, then max / mean over the run, the number and fraction
+of steps with a violation; and, for N_y < Np, the violation of the plans at the unconstrained
+prediction steps N_y+1..Np−1 beyond the slack ε (max / mean over plans). ``summary_median_ms``
+collects the medians of every mode and the direct path's diagnostics per set.
 """
 
 from __future__ import annotations
@@ -60,6 +80,9 @@ from aurora_flow.algorithms.mpc import (
 )
 
 R_ORDER, M_IN, P_OUT, NP, NC = 20, 7, 6, 30, 10
+STEADY_FACTOR = 1.2  # band a: 1.2 × the largest steady output over all references
+CLIP_FACTOR = 0.8  # band b: 0.8 × the per-output peak of the box-only closed loop
+ACTIVE_TOL = 1e-5  # a planned output is "at its limit" within ACTIVE_TOL·(1 + y_lim)
 
 
 def random_system(rng: np.random.Generator) -> dict:
@@ -116,9 +139,19 @@ def scenario(sys: dict, steps: int, rng: np.random.Generator) -> dict:
     u_ss_all = np.array([Nu @ r for r in refs])
     u_lim = 0.6 * np.abs(u_ss_all).max()  # steady inputs feasible, transients saturate
     y_ss = np.array([Cd @ (Nx @ r) for r in refs])
-    y_lim = 1.2 * np.abs(y_ss).max()
+    y_lim_steady = np.full(Cd.shape[0], STEADY_FACTOR * np.abs(y_ss).max())
     noise = 0.02 * np.abs(u_ss_all).max() * rng.standard_normal((steps, Bd.shape[1]))
-    return {"Nx": Nx, "Nu": Nu, "refs": refs, "u_lim": u_lim, "y_lim": y_lim, "noise": noise}
+    return {"Nx": Nx, "Nu": Nu, "refs": refs, "u_lim": u_lim, "y_lim_steady": y_lim_steady,
+            "noise": noise}  # fmt: skip
+
+
+def clipping_band(box_only_outputs: np.ndarray) -> np.ndarray:
+    """Band b: y_lim_j = CLIP_FACTOR · max_k |y_j,k| of the box-only closed loop, per output j.
+
+    ``box_only_outputs`` (steps, p): model outputs of the direct box-only run of the same
+    scenario (same references, noise, input box). Shape → (p,).
+    """
+    return CLIP_FACTOR * np.abs(box_only_outputs).max(axis=0)
 
 
 def sparse_param_problem(sys: dict, R: np.ndarray, P: np.ndarray, sc: dict, rho: float,
@@ -155,11 +188,11 @@ def run(sys: dict, sc: dict, mode: str, steps: int) -> dict:
     Ad, Bd, Cd, Q = sys["Ad"], sys["Bd"], sys["Cd"], sys["Q"]
     R, rho = 0.1 * np.eye(M_IN), 1e4
     direct = mode in ("direct", "direct_all_rows")
-    soft = {"output_matrix": Cd, "y_min": -sc["y_lim"], "y_max": sc["y_lim"]}
+    soft = {"output_matrix": Cd, "y_min": -sc["y_lim"], "y_max": sc["y_lim"]} if sc["with_outputs"] else {}
     mpc = LinearMPC(Ad, Bd, Q, R, Np=NP, Nc=NC, u_min=-sc["u_lim"], u_max=sc["u_lim"],
                     slack_weight=rho, backend="direct" if direct else "cvxpy",
                     working_set=mode != "direct_all_rows", constraint_horizon=sc["N_y"],
-                    **(soft if sc["with_outputs"] else {}))  # fmt: skip
+                    **soft)  # fmt: skip
     sparse = None
     if mode == "cvxpy_sparse_param":
         sparse = sparse_param_problem(sys, R, mpc.P_terminal, sc, rho, set(mpc.qp.output_steps.tolist()))
@@ -167,7 +200,8 @@ def run(sys: dict, sc: dict, mode: str, steps: int) -> dict:
     free = np.setdiff1d(np.arange(1, NP + 1), qp.output_steps)  # unconstrained prediction steps
     r = np.zeros(Ad.shape[0])
     times, inputs, active, compile_s, diag = [], [], 0, float("nan"), []
-    y_viol, plan_viol = [], []
+    y_viol, plan_viol, outputs, plan_active, slack_active = [], [], [], 0, 0
+    con = qp.output_steps
     for k in range(steps + 1):  # step 0 is a warm-up (cvxpy compiles there)
         y_ref = sc["refs"][k // 50]
         r_ss, u_ss = sc["Nx"] @ y_ref, sc["Nu"] @ y_ref
@@ -194,14 +228,21 @@ def run(sys: dict, sc: dict, mode: str, steps: int) -> dict:
             inputs.append(u)
             diag.append((mpc.last_iterations, mpc.last_rounds, mpc.last_working_set))
             active += bool(np.any(np.abs(u) >= sc["u_lim"] * (1 - 1e-6)))
-            if direct and sc["with_outputs"] and free.size and mpc.last_inputs is not None:
+            if direct and sc["with_outputs"] and mpc.last_inputs is not None:
                 Sx, Gamma = sc["prediction"]
                 Y = (Sx @ r + Gamma @ mpc.last_inputs.ravel()).reshape(NP, -1) @ Cd.T
-                excess = np.abs(Y[free - 1]) - sc["y_lim"] - mpc.last_slack
-                plan_viol.append(max(float(excess.max()), 0.0))
+                reach = sc["y_lim"] + mpc.last_slack  # the plan's bound, slack included
+                gap = reach - np.abs(Y[con - 1])
+                plan_active += bool(np.any(gap <= ACTIVE_TOL * (1.0 + sc["y_lim"])))
+                slack_active += bool(np.any(mpc.last_slack > ACTIVE_TOL * (1.0 + sc["y_lim"])))
+                if free.size:
+                    excess = np.abs(Y[free - 1]) - reach
+                    plan_viol.append(max(float(excess.max()), 0.0))
         r = Ad @ r + Bd @ (u + sc["noise"][k % steps])
         if k:
-            y_viol.append(max(float(np.abs(Cd @ r).max() - sc["y_lim"]), 0.0))
+            outputs.append(Cd @ r)
+            if sc["with_outputs"]:
+                y_viol.append(max(float((np.abs(outputs[-1]) - sc["y_lim"]).max()), 0.0))
     ms = 1e3 * np.array(times)
     out = {
         "median_ms": round(float(np.median(ms)), 3),
@@ -212,13 +253,16 @@ def run(sys: dict, sc: dict, mode: str, steps: int) -> dict:
         "steps_with_saturated_input": int(active),
         "fallback_events": len([e for e in mpc.events if e["kind"] == "fallback"]),
         "_inputs": np.array(inputs),
+        "_outputs": np.array(outputs),
     }
     if sc["with_outputs"] and mode == "direct":  # the other modes follow it to solver tolerance
         yv = np.array(y_viol)
         out["band_violation"] = {"closed_loop_max": round(float(yv.max()), 4),
                                  "closed_loop_mean": round(float(yv.mean()), 4),
                                  "closed_loop_steps_violated": int(np.sum(yv > 1e-9)),
-                                 "y_lim": round(float(sc["y_lim"]), 4)}  # fmt: skip
+                                 "closed_loop_fraction_violated": round(float(np.mean(yv > 1e-9)), 3),
+                                 "plan_bound_active_fraction": round(plan_active / len(times), 3),
+                                 "plan_slack_positive_fraction": round(slack_active / len(times), 3)}  # fmt: skip
         if plan_viol:
             out["band_violation"].update({"plan_unconstrained_steps_max": round(max(plan_viol), 4),
                                           "plan_unconstrained_steps_mean": round(float(np.mean(plan_viol)), 4)})  # fmt: skip
@@ -253,25 +297,50 @@ def main() -> None:
         sys["rom_build_seconds"] = round(time.perf_counter() - t0, 2)
     sc = scenario(sys, args.steps, rng)
     sc["prediction"] = condense_prediction(sys["Ad"], sys["Bd"], NP, NC)
-    results = {}
-    for label, with_outputs, N_y in (("box_and_soft_outputs_full", True, None),
-                                     (f"box_and_soft_outputs_Ny{args.constraint_horizon}", True,
-                                      args.constraint_horizon),
-                                     ("box_only", False, None)):  # fmt: skip
-        sc["with_outputs"], sc["N_y"] = with_outputs, N_y
+    modes = ("direct", "direct_all_rows", "cvxpy_param", "cvxpy_rebuilt", "cvxpy_sparse_param")
+
+    def run_set(with_outputs: bool, N_y: int | None, y_lim: np.ndarray | None) -> tuple[dict, np.ndarray]:
+        sc["with_outputs"], sc["N_y"], sc["y_lim"] = with_outputs, N_y, y_lim
         res = {}
-        for mode in ("direct", "direct_all_rows", "cvxpy_param", "cvxpy_rebuilt", "cvxpy_sparse_param"):
+        for mode in modes:
             steps = args.sparse_steps if mode == "cvxpy_sparse_param" else args.steps
             res[mode] = run(sys, sc, mode, steps)
         ref = res["direct"].pop("_inputs")
-        for name in ("direct_all_rows", "cvxpy_param", "cvxpy_rebuilt", "cvxpy_sparse_param"):
+        outputs = res["direct"].pop("_outputs")
+        for name in modes[1:]:
             u = res[name].pop("_inputs")
+            res[name].pop("_outputs")
             res[name]["max_input_diff_vs_direct"] = float(np.abs(u - ref[: len(u)]).max())
         if with_outputs:
             steps = output_constraint_steps(NP, N_y)
             res["constrained_steps"] = f"{steps.size} of {NP}: " + (
                 "all" if steps.size == NP else f"1..{N_y} and {NP}")
-        results[label] = res
+        return res, outputs
+
+    box, box_outputs = run_set(False, None, None)
+    bands = {
+        f"band_steady_{STEADY_FACTOR}x": (
+            sc["y_lim_steady"], f"y_lim = {STEADY_FACTOR} x max |steady output| over the references "
+            "(same for every output); out of reach through the saturating transients on rail"),
+        f"band_clip_{CLIP_FACTOR}x_box_only_peak": (
+            clipping_band(box_outputs), f"y_lim_j = {CLIP_FACTOR} x max_k |y_j,k| of the box-only "
+            "closed loop (per output): clips the transient peaks"),
+    }  # fmt: skip
+    results, summary = {"box_only": box}, {"box_only": {m: box[m]["median_ms"] for m in modes}}
+    for band, (y_lim, rule) in bands.items():
+        results[band] = {"rule": rule, "y_lim": [round(float(v), 4) for v in y_lim]}
+        for label, N_y in (("box_and_soft_outputs_full", None),
+                           (f"box_and_soft_outputs_Ny{args.constraint_horizon}", args.constraint_horizon)):  # fmt: skip
+            res, _ = run_set(True, N_y, y_lim)
+            results[band][label] = res
+            summary[f"{band}/{label}"] = {m: res[m]["median_ms"] for m in modes} | {
+                "direct_p95_ms": res["direct"]["p95_ms"],
+                "direct_iterations_median": res["direct"]["clarabel_iterations_median"],
+                "direct_solves_per_step": res["direct"]["solves_per_step_mean"],
+                "direct_rows_median": res["direct"]["output_rows_in_qp_median"],
+                "plan_bound_active_fraction": res["direct"]["band_violation"]["plan_bound_active_fraction"],
+                "closed_loop_fraction_violated": res["direct"]["band_violation"]["closed_loop_fraction_violated"],
+            }  # fmt: skip
     out = {
         "benchmark": "linear MPC solve time per closed-loop step",
         "system": sys["description"],
@@ -281,6 +350,7 @@ def main() -> None:
         "load_average_1min": round(os.getloadavg()[0], 2),  # fmt: skip
         "spectral_radius_Ad": round(float(np.abs(np.linalg.eigvals(sys["Ad"])).max()), 6),
         "target_median_ms": 2.0,
+        "summary_median_ms": summary,
         "results": results,
         "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
                     "cvxpy": cp.__version__},  # fmt: skip

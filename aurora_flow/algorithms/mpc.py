@@ -33,22 +33,28 @@ box, ε ≥ 0 and the output rows of the working set; output rows the solution v
 and the QP re-solved. Once nothing is violated the relaxed optimum is feasible, hence the
 unique optimum of the full QP (exact, not an approximation). The working set of the next step
 is the set of rows with a positive multiplier; while it does not change, the Clarabel solver
-set up once is only updated (``solver.update(q=g, b=b)``). ``backend="cvxpy"`` is the
+set up once is only updated (``solver.update(q=g, b=b)``), and the solvers of the last
+:data:`SOLVER_CACHE_SIZE` working sets are kept for when one recurs. ``backend="cvxpy"`` is the
 reference: the full QP as a DPP ``cvxpy.Problem`` with ``cp.Parameter`` r0, r_ss, u_ss (and
 u_prev), compiled on the first solve.
 
 Cost (benchmarks/bench_mpc.py, r = 20, m = 7, Np = 30, Nc = 10, 6 two-sided soft outputs, 2
-loaded cores): random system, output bounds mostly inactive: direct ≈ 1.8 ms median per step
-(≈ 1.6 ms box only; one Clarabel solve of ≈ 9 iterations, a set-up ≈ 0.5 ms and a second
-solve when the active set changes) against ≈ 16 ms for the full QP (``working_set=False``)
-and ≈ 19 ms through cvxpy. rail_1357 ROM, band violated through the transients (≈ 25 active
-output rows): ≈ 5 ms against ≈ 21 ms — the cost then grows with the active rows.
+cores at load ≈ 8, so ± 30 %): box only, direct ≈ 1.1–1.2 ms median per step (one Clarabel solve
+of ≈ 9 iterations). Band 1.2 × the largest steady output: random system ≈ 1.8 ms (bounds active
+in 22 % of the steps; set-up ≈ 1.5 ms and a second solve when the working set changes) against
+≈ 13 ms for the full QP (``working_set=False``) and ≈ 21 ms through cvxpy; rail_1357 ROM, where
+that band is out of reach in ≈ 98 % of the steps (L∞ slack always active, ≈ 25 rows tied at
+it): ≈ 7 ms against ≈ 33 ms — the cost grows with the active rows. Band clipping the box-only
+closed loop's peaks by 20 % (binding in 40–46 % of the steps, working set empty in the median
+step): ≈ 2.1–3.2 ms (rail and random, both horizons) against 8–28 ms for the full QP and
+12–45 ms through cvxpy. There ≈ 75 % of the time is Clarabel iterations (≈ 0.13 ms each with
+no output rows, ≈ 0.2–0.25 ms with 10–40), ≈ 15 % set-ups (≈ 0.45 per step: working sets
+rarely recur; the solver cache saves ≈ 10 % of them on random), ≈ 8 % Python.
 A constraint horizon N_y = Nc (11 of 30 steps, 132 instead of 360 rows) cuts the full-QP and
-cvxpy paths ≈ 2.5–4× (rail: 38 → 9 ms full QP, 39 → 16 ms cvxpy compiled once) but not the
-working-set path: on rail its Clarabel iterations drop (≈ 20 → 12) while the active rows grow
-(≈ 25 → 30, the early steps bind harder) and the median stays ≈ 6–7 ms (load ≈ 6 on 2 cores),
-because that scenario's band is out of reach nearly all the time (slack active in ≈ 98 % of
-the steps, many rows tied at the L∞ slack). Hence the default remains every step.
+cvxpy paths ≈ 2.5–4× (rail, steady band: 33 → 9 ms full QP, 42 → 13 ms cvxpy compiled once)
+but not the working-set path (≈ 7 ms either way on that band: iterations drop ≈ 20 → 12, the
+active rows grow ≈ 25 → 30; clipping band: no consistent change). Hence the default remains
+every step.
 """
 
 from __future__ import annotations
@@ -65,6 +71,7 @@ from aurora_flow.algorithms.lqr import dlqr
 
 __all__ = [
     "CLARABEL_SETTINGS",
+    "SOLVER_CACHE_SIZE",
     "CondensedQP",
     "LinearMPC",
     "build_condensed_qp",
@@ -77,6 +84,10 @@ __all__ = [
 #: statically regularised (1e-8) matrix, but termination is still tested on the true residuals,
 #: so the tolerances (1e-8) are unchanged; it saves ≈ 30 % per step here.
 CLARABEL_SETTINGS: dict = {"verbose": False, "iterative_refinement_enable": False}
+
+#: Clarabel solvers kept per working set (least recently used dropped): a set-up costs ≈ 10
+#: interior-point iterations, and working sets recur (the empty one after every transient).
+SOLVER_CACHE_SIZE = 4
 
 
 def horizons(tau_settle: float, Ts: float) -> tuple[int, int]:
@@ -364,8 +375,8 @@ class LinearMPC:
     Built once: condensing, the QP data, the cvxpy Problem with Parameters r0, r_ss, u_ss
     (and u_prev when ``R_delta`` is given; ``problem.is_dpp()`` holds), and — on the direct
     path — a Clarabel solver whose q and b are updated each step (set up anew only when the
-    working set of soft output rows changes; ``working_set=False`` keeps all rows, the full
-    QP). ``feas_tol``: relative violation 1 + |b_k| above which an output row left out of the
+    working set of soft output rows changes to one not among the last
+    :data:`SOLVER_CACHE_SIZE`; ``working_set=False`` keeps all rows, the full QP). ``feas_tol``: relative violation 1 + |b_k| above which an output row left out of the
     working set is added. Diagnostics of the last step: ``last_iterations`` (Clarabel
     iterations, all rounds), ``last_rounds`` (solves), ``last_working_set`` (output rows).
     ``constraint_horizon`` N_y: soft output bounds only at the steps {1..N_y} ∪ {Np}
@@ -469,9 +480,11 @@ class LinearMPC:
         self._H_chol = None
         self.working_set = bool(working_set) and qp.n_output_rows > 0
         self._P_upper = sps.triu(sps.csc_matrix(qp.H)).tocsc()
-        self._out_rows = sps.csr_matrix(qp.A_ineq[qp.n_fixed_rows :])
+        self._A_rows = qp.A_ineq.tocsr()  # row slicing for the working-set QPs
+        self._out_rows = self._A_rows[qp.n_fixed_rows :]
         self._W = np.zeros(0, dtype=int)  # output rows to start the next solve with
         self._W_built: np.ndarray | None = None  # output rows of the current Clarabel solver
+        self._solver_cache: dict[bytes, tuple] = {}  # W → (solver, rows, update allowed), LRU order
         self.last_iterations = 0  # Clarabel iterations of the last step (all rounds)
         self.last_rounds = 0  # Clarabel solves of the last step
         self.last_working_set = 0  # output rows in the final QP of the last step
@@ -507,16 +520,31 @@ class LinearMPC:
         for key, value in CLARABEL_SETTINGS.items():
             setattr(settings, key, value)
         rows = np.concatenate([np.arange(self.qp.n_fixed_rows), self.qp.n_fixed_rows + W])
-        A = self.qp.A_ineq[rows] if rows.size < self.qp.A_ineq.shape[0] else self.qp.A_ineq
+        A = self._A_rows[rows].tocsc() if rows.size < self.qp.A_ineq.shape[0] else self.qp.A_ineq
         cones = [clarabel.NonnegativeConeT(rows.size)]
-        self._clarabel = clarabel.DefaultSolver(self._P_upper, q, sps.csc_matrix(A), b[rows], cones, settings)
+        self._clarabel = clarabel.DefaultSolver(self._P_upper, q, A, b[rows], cones, settings)
         self._clarabel_update = self._clarabel.is_data_update_allowed()
         self._W_built, self._rows_built = W, rows
+        if self._clarabel_update:
+            cache = self._solver_cache
+            cache[W.tobytes()] = (self._clarabel, rows, W)
+            while len(cache) > SOLVER_CACHE_SIZE:
+                del cache[next(iter(cache))]
 
     def _clarabel_round(self, W: np.ndarray, g: np.ndarray, b: np.ndarray):
-        """One Clarabel solve of the QP restricted to the fixed rows and output rows W."""
+        """One Clarabel solve of the QP restricted to the fixed rows and output rows W.
+
+        The current solver is updated (q, b) when W is its working set; otherwise a solver
+        set up earlier for W is taken from the cache, else Clarabel is set up anew.
+        """
         if self._W_built is None or not np.array_equal(W, self._W_built) or not self._clarabel_update:
-            self._build_clarabel(W, g, b)
+            hit = self._solver_cache.pop(W.tobytes(), None) if self._clarabel_update else None
+            if hit is None:
+                self._build_clarabel(W, g, b)
+            else:
+                self._solver_cache[W.tobytes()] = hit  # most recently used last
+                self._clarabel, self._rows_built, self._W_built = hit
+                self._clarabel.update(q=g, b=b[self._rows_built])
         else:
             self._clarabel.update(q=g, b=b[self._rows_built])
         sol = self._clarabel.solve()

@@ -287,6 +287,36 @@ def test_working_set_equals_full_qp_and_cvxpy_over_closed_loop(with_rate):
     assert not ws.events and not full.events and not ref.events
 
 
+def test_recurring_working_sets_reuse_cached_solvers(monkeypatch):
+    """A repeated sequence of states meets the same working sets: the second pass sets no
+    Clarabel solver up (cache), and every input still equals the cvxpy reference."""
+    import aurora_flow.algorithms.mpc as mpc_mod
+
+    monkeypatch.setattr(mpc_mod, "SOLVER_CACHE_SIZE", 100)
+    A, B, C, rng = _tracking_case(13)
+    kw = dict(Np=18, Nc=6, u_min=-0.6, u_max=0.6, output_matrix=C, y_min=-0.8, y_max=0.8,
+              slack_weight=1e3)  # fmt: skip
+    ws = LinearMPC(A, B, np.eye(8), 0.1 * np.eye(3), **kw)
+    ref = LinearMPC(A, B, np.eye(8), 0.1 * np.eye(3), backend="cvxpy", **kw)
+    builds = []
+    original = LinearMPC._build_clarabel
+    monkeypatch.setattr(LinearMPC, "_build_clarabel",
+                        lambda self, *a: (builds.append(1), original(self, *a))[1])  # fmt: skip
+    r_active, r_quiet = 3 * rng.standard_normal(8), 1e-3 * rng.standard_normal(8)
+    per_pass, sizes = [], []
+    for _ in range(2):
+        n0 = len(builds)
+        for r0 in (r_active, r_active, r_quiet, r_quiet):
+            u_prev = np.zeros(3)
+            u = ws.solve(r0, u_prev=u_prev)
+            sizes.append(ws.last_working_set)
+            np.testing.assert_allclose(ref.solve(r0, u_prev=u_prev), u, atol=1e-5)
+        per_pass.append(len(builds) - n0)
+    assert max(sizes) > 0 and min(sizes) == 0  # working sets changed within a pass
+    assert per_pass[0] > 0 and per_pass[1] == 0
+    assert not ws.events
+
+
 def test_working_set_result_satisfies_every_output_row():
     A, B, C, rng = _tracking_case(11)
     mpc = LinearMPC(A, B, np.eye(8), 0.1 * np.eye(3), Np=15, Nc=5, u_min=-2, u_max=2,
