@@ -15,6 +15,12 @@ projection O(N r) — and at boundaries the W×W eigendecomposition for rank/ang
   W − L = 40, so for r ≥ 36 it reports NaN early and the boundary work shrinks (visible in the
   exponent; ``exponent_plain_step_vs_r`` isolates the per-step O(r²) part).
 
+``stride10_r20`` repeats r = 20 with a supervisory stride M = 10 (a sample every 10 control
+steps, so a window spans 500 steps and closes every 100): ``update`` still runs every step
+(ē, s̄ terms; the ρ̄ predictions, O(r²)), the sample, snapshot GEMV and window work run once per
+block, so with snapshots the amortized cost drops by about M while without them it stays near
+the O(r²) plain step. (The window count is then ``(steps − 500) / 100 + 1``.)
+
 The exponent p of time ∝ r^p is a least-squares fit in log–log. The issue's target
 (≤ 50 µs amortized at r = 20) is about the O(r²) monitoring work, i.e. ``without_snapshots``;
 with snapshots at N = 2000 the O(N W) Gram row and the O(W³) eigendecomposition dominate.
@@ -41,7 +47,8 @@ WARMUP = 100
 TARGET_US_R20 = 50.0
 
 
-def run(r: int, N: int, steps: int, repeat: int, snapshots: bool, rng: np.random.Generator) -> dict[str, float]:
+def run(r: int, N: int, steps: int, repeat: int, snapshots: bool, rng: np.random.Generator,
+        stride: int = 1) -> dict[str, float]:
     A = 0.95 * np.linalg.qr(rng.standard_normal((r, r)))[0]
     B, C = rng.standard_normal((r, M)), rng.standard_normal((P, r))
     Phi = np.linalg.qr(rng.standard_normal((N, r)))[0]
@@ -53,7 +60,7 @@ def run(r: int, N: int, steps: int, repeat: int, snapshots: bool, rng: np.random
     boundary = np.zeros(steps, dtype=bool)
     fitted = 0
     for rep in range(repeat):
-        mon = WindowMonitor(A, B, C, Phi if snapshots else None, u_max=np.ones(M))
+        mon = WindowMonitor(A, B, C, Phi if snapshots else None, u_max=np.ones(M), stride=stride)
         c0 = time.thread_time()
         for k in range(steps):
             x = X[k] if snapshots else None
@@ -97,6 +104,8 @@ def main() -> None:
             "exponent_amortized_vs_r": _exponent(ORDERS, [rows[str(r)]["amortized_us"] for r in ORDERS]),
             "exponent_plain_step_vs_r": _exponent(ORDERS, [rows[str(r)]["median_plain_step_us"] for r in ORDERS]),
         }
+    res["stride10_r20"] = {label: run(20, args.N, args.steps, args.repeat, snap, rng, stride=10)
+                           for label, snap in (("without_snapshots", False), ("with_snapshots", True))}
     no_snap = res["without_snapshots"]["per_order"]["20"]  # type: ignore[index]
     res["r20_without_snapshots_within_target"] = bool(no_snap["amortized_us"] <= TARGET_US_R20)
     print(json.dumps(res, indent=2))

@@ -1,20 +1,43 @@
 """Online windowed monitoring for supervisory adaptation (paper Sec. 4.4, Algorithm 1 Phase 2).
 
 The Evaluation Agent's metrics over a window of W samples (W = 50, 80 % overlap, so a new
-window closes every hop = W(1 − overlap) = 10 steps once W samples exist, READING-NOTES 6):
+window closes every hop = W(1 − overlap) = 10 samples once W samples exist, READING-NOTES 6),
+one sample every M control steps (the stride, below), so a window spans W·M control steps:
 
 * ē_w  = mean_k ‖W_y(y_k − y_ref,k)‖ / ‖W_y y_ref,k‖            normalized tracking error
 * ρ̄_w  = mean_k ‖y_k − C_r r̂_k‖ / ‖y_k‖                          normalized ROM residual
 * s̄_w  = mean_k |{i : u_i,k saturated}| / m                       saturation index
-* ρ̂_w  = max|λ(M̂)|^{1/L}, r_{k+L} − r̄₊ ≈ M̂ (r_k − r̄)  (least squares, L = hop)  closed-loop radius
+* ρ̂_w  = max|λ(M̂)|^{1/(L M)}, r_{j+L} − r̄₊ ≈ M̂ (r_j − r̄)  (LS over samples j)  closed-loop radius
 * rank(X_recent) (noise-aware) and θ_prin(span Φ, span X_recent)   subspace diagnostics
+
+(means over k: over all W·M control steps of the window; j: the W samples.)
+
+**Stride: a supervisory sampling period.** :meth:`WindowMonitor.update` is called every control
+step; a *block* is M consecutive calls (counted from the last reset), a sample is taken at the
+first step of each block, a window is W blocks and closes every hop blocks, at the last step of
+its last block. Why: the metrics must see the closed loop's dynamics, and at the benchmarks'
+control sample times W = 50 steps are far shorter than the loop's time constants (CD player:
+T_s = 1 ms, τ_cl = 8 s; ISS: T_s = 5 ms, τ_cl ≈ 27 s): an open-loop ROM prediction over W T_s
+(50 ms on the CD player) cannot drift away from a plant whose parameters changed, and ρ̂_w has
+no motion to fit. With a stride the window spans W·M steps while the window work (fit, rank,
+angle) and its buffers stay sized by W. ē_w, s̄_w and ρ̄_w still use every control step: a ring
+of W per-block sums and counts keeps the sliding mean O(1) per step, and the ρ̄_w predictions
+are anchored at the first step of every hop-th block and propagated every step with the applied
+input (the residual ratio is accumulated every step). The samples of ρ̂_w and the snapshots of
+rank/angle are taken once per block, and the lag L is counted in samples, so
+ρ̂_w = ρ(M̂)^{1/(L M)} is a per-control-step radius; a pair (j, j+L) is left out when y_ref
+changed at any control step between the two samples (a per-block flag), so a set-point pulse
+shorter than a block is not missed. stride = 1 is the per-step monitor. Per-step cost with
+stride M: O(r²) (the ρ̄_w predictions) plus, amortized, O(N W)/M for the snapshots and the
+window work divided by hop·M.
 
 **Which prediction r̂_k the residual uses (READING-NOTES 3).** r̂_k is the ROM's *open-loop
 prediction over the window*: at the window's first sample k₀ the prediction is anchored at the
 true projected state r̂_{k₀} = Ψᵀ x_{k₀} (or the controller's estimate when no full-state
 snapshot is available), then propagated with the ROM and the inputs actually applied,
-r̂_{k+1} = A_d r̂_k + B_d u_k. Then y_k − C_r r̂_k = C x⊥,k + C_r(Ψᵀx_k − r̂_k) + v_k, the two
-terms of the paper's proof: the subspace part and the operator part accumulated over W steps.
+r̂_{k+1} = A_d r̂_k + B_d u_k (every control step, whatever the stride). Then
+y_k − C_r r̂_k = C x⊥,k + C_r(Ψᵀx_k − r̂_k) + v_k, the two terms of the paper's proof: the
+subspace part and the operator part accumulated over the window's W·M steps.
 Anchoring at the controller's Kalman estimate instead was measured and rejected: the estimate
 absorbs part of an unmodelled forcing into r̂ (hiding C x⊥), and on a ROM that is inaccurate at
 the operating point it is worse, not better (CD player, BT r = 6, whose DC gain is off by tens of
@@ -27,8 +50,9 @@ residual, which is what separates C3 from C1/C2. With 80 % overlap, W/hop = 5 pr
 once, stacked in one 5×r block: per-step cost O(r²).
 
 **Snapshots.** rank and angle need full-state snapshots (READING-NOTES 4; a digital twin or
-full-field sensing). The last W snapshots sit in a ring buffer (W×N) together with their Gram
-matrix G = XᵀX (W×W), updated by one row per step (O(N W)), and their projections Q_Φᵀx
+full-field sensing), taken at the first step of each block (snapshots passed at other steps are
+not used). The last W snapshots sit in a ring buffer (W×N) together with their Gram
+matrix G = XᵀX (W×W), updated by one row per block (O(N W)), and their projections Q_Φᵀx
 (O(N r)). At a window boundary the singular values of X are √λ(G) and the principal angles
 come from σ(Q_Φᵀ U_k) with U_k = X V_k Σ_k⁻¹ — O(W³ + W r²) instead of an O(N W²) SVD. This is
 why the angle is not computed by :func:`aurora_flow.algorithms.subspace.principal_angles`
@@ -48,12 +72,14 @@ added directions are empty (nothing outside span(Φ) passes the rank threshold) 
 paper's angle.
 
 **Closed-loop radius.** The fit regresses r_{k+L} on [r_k; y_ref,k] with an intercept (centred
-data) and reports ρ̂_w = ρ(M̂)^{1/L}: for the closed loop r_{k+1} = A_cl r_k + B_cl y_ref,k + c + e_k
-(e_k: the estimator's innovation, i.e. noise) r_{k+L} = A_cl^L r_k + (Σ_j A_cl^j B_cl) y_ref + c' +
-Σ_j A_cl^j e, so ρ(A_cl^L)^{1/L} = ρ(A_cl) exactly. The lag is L = min(hop, W/5). Why not L = 1: at a sample time far below the loop's time constants
-(Building: Ts = 2 ms, τ ≈ 4 s, so λ ≈ 0.9995) the one-step motion is of the order of the
-innovation noise and the one-step fit scatters by ±0.04 around 1 — a nominal, stable loop then
-read ``instability`` (ρ̂ > 1.02 twice) in every trial. Over L steps the signal grows ∝ L and the
+data) and reports ρ̂_w = ρ(M̂)^{1/L} (written here for stride 1; with stride M the samples are
+M steps apart and the root is 1/(L M)): for the closed loop
+r_{k+1} = A_cl r_k + B_cl y_ref,k + c + e_k (e_k: the estimator's innovation, i.e. noise)
+r_{k+L} = A_cl^L r_k + (Σ_j A_cl^j B_cl) y_ref + c' + Σ_j A_cl^j e, so ρ(A_cl^L)^{1/L} = ρ(A_cl)
+exactly. The lag is L = min(hop, W/5). Why not L = 1: at a sample time far below the loop's
+time constants (Building: Ts = 2 ms, τ ≈ 4 s, so λ ≈ 0.9995) the one-step motion is of the
+order of the innovation noise and the one-step fit scatters by ±0.04 around 1 — a nominal,
+stable loop then read ``instability`` (ρ̂ > 1.02 twice) in every trial. Over L steps the signal grows ∝ L and the
 noise ∝ √L, and the L-th root divides the remaining error by L. Pairs whose interval (k, k+L]
 holds a change of y_ref are left out (the forced response to a set-point change inside the
 interval is not a function of y_ref,k), so a set-point change does not fake a growth. The fit
@@ -70,12 +96,13 @@ controller's state estimate when passed, else Ψᵀ x_k. Controller dynamics (ob
 integrator) outside r make ρ̂_w a proxy, as in the paper.
 
 **Cost.** A plain step is O(r² + p r + m) — one (5×r)·(r×(r+p)) product propagates the five
-predictions and gives their outputs — plus, with a snapshot, one GEMV of the contiguous
-(W + r_a [+ r])×N block [X; Q_aᵀ; Ψᵀ] against x_k (Gram row, projections; O(N (W + r))). All
-per-step buffers are preallocated, so a step allocates no arrays. The window work (ρ̂_w:
-O(W (r + p)² + r³); rank/angle: O(W³ + W r²)) runs every hop steps only and calls the LAPACK
-drivers numpy.linalg uses (gesdd, gelsd, geev, syevd) directly, skipping the wrapper overhead
-that dominates on these tiny matrices (benchmarks/bench_monitor.py: amortized µs/step vs r).
+predictions and gives their outputs — plus, at the first step of a block with a snapshot, one
+GEMV of the contiguous (W + r_a [+ r])×N block [X; Q_aᵀ; Ψᵀ] against x_k (Gram row,
+projections; O(N (W + r))). All per-step buffers are preallocated, so a step allocates no
+arrays. The window work (ρ̂_w: O(W (r + p)² + r³); rank/angle: O(W³ + W r²)) runs every hop
+blocks only and calls the LAPACK drivers numpy.linalg uses (gesdd, gelsd, geev, syevd)
+directly, skipping the wrapper overhead that dominates on these tiny matrices
+(benchmarks/bench_monitor.py: amortized µs/step vs r, and at stride 10).
 
 Hand-written: no library monitors these windowed metrics; the numerics are numpy/scipy.
 """
@@ -101,9 +128,10 @@ _GRAM_RCOND_MIN = 1e-6
 class WindowMetrics:
     """Metrics of one closed window.
 
-    index: window counter since the last reset (0-based); step: global step of its last sample;
+    index: window counter since the last reset (0-based); step: global step of its last control
+    step (the last step of its last block);
     order: ROM order r; rank/theta_max: None when the window lacks full-state snapshots;
-    theta_max in radians. ē_w and ρ̄_w are NaN when no sample of the window had a usable
+    theta_max in radians. ē_w and ρ̄_w are NaN when no step of the window had a usable
     normalizer (reference or output identically zero so far).
     """
 
@@ -157,7 +185,9 @@ class WindowMonitor:
         basis: (N, r) Φ (lifting basis); needed for snapshots. None: no rank/angle metrics.
         left_basis: (N, r) Ψ with r = Ψᵀx (Petrov–Galerkin); default Ψ = Φ (must then be
             orthonormal).
-        window: W ≥ 3 samples; overlap in [0, 1): hop = max(1, round(W (1 − overlap))).
+        window: W ≥ 3 samples; overlap in [0, 1): hop = max(1, round(W (1 − overlap))) samples.
+        stride: M ≥ 1 control steps per sample (supervisory sampling period, module docstring):
+            a window spans W·M control steps and closes every hop·M steps.
         u_max, u_min: (m,) actuator limits; channel i counts as saturated when
             u_i > frac·u_max,i (u_max,i > 0) or u_i < frac·u_min,i (u_min,i < 0); u_min defaults
             to −u_max. None: s̄_w = 0.
@@ -192,7 +222,10 @@ class WindowMonitor:
         abs_floor: float = 1e-12,
         rcond: float = 1e-2,
         excitation_tol: float = 3e-2,
+        stride: int = 1,
     ) -> None:
+        if isinstance(stride, bool) or int(stride) != stride or stride < 1:
+            raise ValueError(f"stride must be an integer ≥ 1, got {stride!r}")
         if window < 3:
             raise ValueError(f"window must be ≥ 3, got {window}")
         if not 0.0 <= overlap < 1.0:
@@ -202,6 +235,7 @@ class WindowMonitor:
         if snapshot_noise < 0 or rel_floor < 0 or abs_floor < 0:
             raise ValueError("snapshot_noise, rel_floor and abs_floor must be non-negative")
         self.window = int(window)
+        self._stride = int(stride)
         self.hop = max(1, int(round(window * (1.0 - overlap))))
         self._n_pred = -(-self.window // self.hop)
         self._sat_frac = float(saturation_frac)
@@ -209,11 +243,25 @@ class WindowMonitor:
         self._rank_rtol = float(rank_rtol)
         self._rel_floor = float(rel_floor)
         self._abs_floor = float(abs_floor)
+        self._error_scale = 0.0
         self._rcond = float(rcond)
         self._excitation_tol = float(excitation_tol)
         self._W_y = None if W_y is None else (np.diag(W_y) if np.ndim(W_y) == 1 else _mat(W_y, "W_y"))
         self.set_input_limits(u_min, u_max)
         self.set_rom(Ad, Bd, Cr, basis, left_basis=left_basis)
+
+    @property
+    def stride(self) -> int:
+        """M: control steps per sample (a window spans window·stride control steps)."""
+        return self._stride
+
+    def set_error_scale(self, scale: float) -> None:
+        """A floor on the normalizer of ē_w: ‖W_y(y − y_ref)‖ / max(‖W_y y_ref‖, rel_floor·max‖W_y y_ref‖,
+        scale). For a regulation loop (y_ref ≡ 0) ē_w is otherwise undefined; with its healthy RMS
+        output as ``scale`` it reads the output level relative to healthy operation. O(1)."""
+        if not (math.isfinite(scale) and scale >= 0.0):
+            raise ValueError(f"error scale must be finite and ≥ 0, got {scale}")
+        self._error_scale = float(scale)
 
     def set_input_limits(self, u_min: np.ndarray | None, u_max: np.ndarray | None) -> None:
         """Actuator limits the saturation index s̄_w counts against (the limits in force: a cut
@@ -298,7 +346,7 @@ class WindowMonitor:
         else:
             self._Qa = np.hstack([self._Q, np.linalg.qr(U[:, keep])[0]])
         self._stack_snapshot_block(keep_ring=True)
-        if self._n:
+        if self._n:  # at least one block sample taken
             self._QX = self._X @ self._Qa
         else:
             self._QX = np.zeros((self.window, self._Qa.shape[1]))
@@ -319,14 +367,24 @@ class WindowMonitor:
         self._block_out = np.empty(W + rows)
 
     def reset(self) -> None:
-        """Forget all samples (the next window closes W steps from now). Cost O(N W)."""
+        """Forget all samples (the next window closes W·stride steps from now). Cost O(N W)."""
         W, r, p = self.window, self.r, self.p
-        self._n = 0
+        self._n = 0  # control steps since reset; block b = n // stride
         self._n_windows = 0
-        self._e = np.full(W, np.nan)
-        self._s = np.zeros(W)
+        # per-block ring (slot b % W): sums/counts of the per-step ē and s̄ terms of complete
+        # blocks, the block's sample (r, y_ref) and whether y_ref changed at a step in
+        # (b M, (b+1) M]
+        self._e_sum = np.zeros(W)
+        self._e_cnt = np.zeros(W, dtype=np.intp)
+        self._s_sum = np.zeros(W)
         self._R = np.zeros((W, r))
         self._Yr = np.zeros((W, p))
+        self._chg = np.zeros(W, dtype=bool)
+        self._yr_prev = np.zeros(p)
+        self._yr_prev_b = b""  # bytes of _yr_prev; b"" until the first step
+        self._neq = np.empty(p, dtype=bool)
+        # sums of the current block (written to the rings at its last step)
+        self._blk_e, self._blk_ne, self._blk_s, self._blk_chg = 0.0, 0, 0.0, False
         self._r_scale = 0.0
         self._has_x = np.zeros(W, dtype=bool)
         self._pred = np.zeros((self._n_pred, r))  # row j: prediction j
@@ -357,26 +415,48 @@ class WindowMonitor:
         u: np.ndarray,
         y_ref: np.ndarray,
         r_hat: np.ndarray | None = None,
+        u_model: np.ndarray | None = None,
     ) -> WindowMetrics | None:
-        """Feed sample k (consecutive calls); returns the metrics when a window closes.
+        """Feed control step k (consecutive calls); returns the metrics when a window closes
+        (at the last step of a window's last block).
 
         Args:
             k: global step index (reported in the metrics).
-            x: (N,) full-state snapshot x_k or None.
+            x: (N,) full-state snapshot x_k or None (used at the first step of a block only).
             y_meas: (p,) measured output y_k; u: (m,) applied input u_k; y_ref: (p,) reference.
-            r_hat: (r,) controller state estimate r̂_k, or None (then Ψᵀ x_k is used).
+            r_hat: (r,) controller state estimate r̂_k, or None (then Ψᵀ x_k is used); used at
+                the first step of a block only.
+            u_model: (m,) input that drives the ρ̄_w predictions, e.g. u_k plus a measured
+                disturbance entering through B; default u_k. s̄_w always counts u_k.
 
-        Cost per step: O(r² + p r) with 5 concurrent window predictions, plus O(N (W + r)) when
-        a snapshot is given; at a window boundary O(W r² + r³) (ρ̂_w) and O(W³ + W r²) (rank,
-        angle).
+        Cost per step: O(r² + p r) with 5 concurrent window predictions, plus O(N (W + r)) at
+        the first step of a block when a snapshot is given; at a window boundary
+        O(W r² + r³) (ρ̂_w) and O(W³ + W r²) (rank, angle).
         """
-        W, n, r = self.window, self._n, self.r
-        slot = n % W
+        W, n, r, M = self.window, self._n, self.r, self._stride
+        b, t = divmod(n, M)  # block, step within the block
+        slot = b % W
         y = np.asarray(y_meas, dtype=float).ravel()
         uu = np.asarray(u, dtype=float).ravel()
         yr = np.asarray(y_ref, dtype=float).ravel()
 
-        # tracking error sample
+        # set-point change at the transition n−1 → n; it belongs to block (n − 1) // M. Equal
+        # bytes settle the common case (~50 ns instead of ~2 µs for a ufunc and any()); the
+        # float comparison decides otherwise (±0 are equal, as in `!=`; a NaN set point repeated
+        # bit for bit counts as unchanged)
+        if t == 0:
+            self._blk_e, self._blk_ne, self._blk_s, self._blk_chg = 0.0, 0, 0.0, False
+        yr_b = yr.tobytes()
+        if yr_b != self._yr_prev_b:
+            if n > 0 and np.not_equal(yr, self._yr_prev, out=self._neq).any():
+                if t == 0:
+                    self._chg[(slot - 1) % W] = True
+                else:
+                    self._blk_chg = True
+            self._yr_prev[:] = yr
+            self._yr_prev_b = yr_b
+
+        # tracking error term
         if self._W_y is None:
             d, ref = np.subtract(y, yr, out=self._d), yr
         else:
@@ -384,52 +464,56 @@ class WindowMonitor:
         ref_n = math.sqrt(float(ref @ ref))
         if ref_n > self._ref_scale:
             self._ref_scale = ref_n
-        if self._ref_scale > self._abs_floor:
-            self._e[slot] = math.sqrt(float(d @ d)) / max(ref_n, self._rel_floor * self._ref_scale)
-        else:
-            self._e[slot] = np.nan
+        if self._ref_scale > self._abs_floor or self._error_scale > 0.0:
+            e = math.sqrt(float(d @ d)) / max(ref_n, self._rel_floor * self._ref_scale, self._error_scale)
+            if math.isfinite(e):
+                self._blk_e += e
+                self._blk_ne += 1
 
-        # saturation sample
+        # saturation term
         if self._sat_hi is not None:
             n_sat = np.count_nonzero(uu > self._sat_hi) + np.count_nonzero(uu < self._sat_lo)
-            self._s[slot] = n_sat / self.m
+            self._blk_s += n_sat / self.m
 
-        # snapshot: ring buffer row, then Gram row and projections in one GEMV
         r_proj = None
-        if x is not None and self.N is not None:
-            row = self._X[slot]
-            row[:] = np.asarray(x, dtype=float).ravel()
-            out = np.dot(self._block, row, out=self._block_out)
-            g, ra = out[:W], self._QX.shape[1]
-            self._G[slot, :] = g
-            self._G[:, slot] = g
-            self._QX[slot] = out[W : W + ra]
-            self._has_x[slot] = True
-            r_proj = out[W : W + r] if self._same_psi else out[W + ra :]
-        else:
-            self._has_x[slot] = False
-        if r_hat is not None:
-            self._R[slot] = np.asarray(r_hat, dtype=float).ravel()
-        elif r_proj is not None:
-            self._R[slot] = r_proj
-        else:
-            self._R[slot] = np.nan
-        if r_hat is not None or r_proj is not None:
-            rv = self._R[slot]
-            r_n = math.sqrt(float(rv @ rv))
-            if r_n > self._r_scale:
-                self._r_scale = r_n
-        self._Yr[slot] = yr
+        if t == 0:
+            # block sample. Snapshot: ring buffer row, then Gram row and projections in one GEMV
+            if x is not None and self.N is not None:
+                row = self._X[slot]
+                row[:] = np.asarray(x, dtype=float).ravel()
+                out = np.dot(self._block, row, out=self._block_out)
+                g, ra = out[:W], self._QX.shape[1]
+                self._G[slot, :] = g
+                self._G[:, slot] = g
+                self._QX[slot] = out[W : W + ra]
+                self._has_x[slot] = True
+                r_proj = out[W : W + r] if self._same_psi else out[W + ra :]
+            else:
+                self._has_x[slot] = False
+            if r_hat is not None:
+                self._R[slot] = np.asarray(r_hat, dtype=float).ravel()
+            elif r_proj is not None:
+                self._R[slot] = r_proj
+            else:
+                self._R[slot] = np.nan
+            if r_hat is not None or r_proj is not None:
+                rv = self._R[slot]
+                r_n = math.sqrt(float(rv @ rv))
+                if r_n > self._r_scale:
+                    self._r_scale = r_n
+            self._Yr[slot] = yr
 
-        # window predictions: start one every hop steps, score, propagate. Rows of inactive
-        # predictions (start −1) are scored and propagated too; their sums are never read.
-        if n % self.hop == 0:
-            j = (n // self.hop) % self._n_pred
-            anchor = r_proj if r_proj is not None else (None if r_hat is None else self._R[slot])
-            self._pred[j] = 0.0 if anchor is None else anchor
-            self._pred_start[j] = n if anchor is not None else -1
-            self._pred_sum[j] = 0.0
-            self._pred_cnt0[j] = self._n_scored
+            # window predictions: start one every hop blocks (at the block's first step)
+            if b % self.hop == 0:
+                j = (b // self.hop) % self._n_pred
+                anchor = r_proj if r_proj is not None else (None if r_hat is None else self._R[slot])
+                self._pred[j] = 0.0 if anchor is None else anchor
+                self._pred_start[j] = n if anchor is not None else -1
+                self._pred_sum[j] = 0.0
+                self._pred_cnt0[j] = self._n_scored
+
+        # score and propagate every step. Rows of inactive predictions (start −1) are scored and
+        # propagated too; their sums are never read.
         y_n = math.sqrt(float(y @ y))
         if y_n > self._y_scale:
             self._y_scale = y_n
@@ -441,14 +525,20 @@ class WindowMonitor:
             np.divide(ratio, max(y_n, self._rel_floor * self._y_scale), out=ratio)
             np.add(self._pred_sum, ratio, out=self._pred_sum)
             self._n_scored += 1
-        np.add(self._prod_next, np.dot(self._Bd, uu, out=self._bu), out=self._pred)
+        um = uu if u_model is None else np.asarray(u_model, dtype=float).ravel()
+        np.add(self._prod_next, np.dot(self._Bd, um, out=self._bu), out=self._pred)
 
         self._n = n + 1
-        if n + 1 < W or (n + 1 - W) % self.hop != 0:
+        if t != M - 1:
             return None
-        j_done = ((n + 1 - W) // self.hop) % self._n_pred
+        # block complete: its sums and flag into the ring
+        self._e_sum[slot], self._e_cnt[slot], self._s_sum[slot] = self._blk_e, self._blk_ne, self._blk_s
+        self._chg[slot] = self._blk_chg
+        if b + 1 < W or (b + 1 - W) % self.hop != 0:
+            return None
+        j_done = ((b + 1 - W) // self.hop) % self._n_pred
         rho_bar, cnt = np.nan, self._n_scored - int(self._pred_cnt0[j_done])
-        if self._pred_start[j_done] == n + 1 - W and cnt > 0:
+        if self._pred_start[j_done] == n + 1 - W * M and cnt > 0:
             rho_bar = float(self._pred_sum[j_done] / cnt)
         self._pred_start[j_done] = -1
         self._pred[j_done] = 0.0
@@ -458,23 +548,27 @@ class WindowMonitor:
 
     # ------------------------------------------------------------------ window boundary
     def _close_window(self, k: int, rho_bar: float) -> WindowMetrics:
-        s0 = self._n % self.window  # slot of the oldest sample
-        e = self._e[np.isfinite(self._e)]
-        e_bar = float(_mean0(e)) if e.size else np.nan
+        W = self.window
+        s0 = (self._n // self._stride) % W  # slot of the oldest block
+        n_e = int(self._e_cnt.sum())
+        e_bar = float(np.add.reduce(self._e_sum[self._e_cnt > 0]) / n_e) if n_e else np.nan
+        s_bar = float(np.add.reduce(self._s_sum) / (W * self._stride))
         rank = theta = None
         if self.N is not None and np.all(self._has_x):
             rank, theta = self._rank_and_angle()
         R = np.concatenate((self._R[s0:], self._R[:s0]))  # chronological: oldest first
         Yr = np.concatenate((self._Yr[s0:], self._Yr[:s0]))
+        chg = np.concatenate((self._chg[s0:], self._chg[:s0]))
         return WindowMetrics(
             index=self._n_windows, step=int(k), order=self.r, e_bar=e_bar, rho_bar=rho_bar,
-            s_bar=float(_mean0(self._s)), rho_hat=self._closed_loop_radius(R, Yr),
-            rank=rank, theta_max=theta,
+            s_bar=s_bar, rho_hat=self._closed_loop_radius(R, Yr, chg), rank=rank, theta_max=theta,
         )
 
-    def _closed_loop_radius(self, R: np.ndarray, Yr: np.ndarray) -> float:
-        """ρ(M̂)^{1/L} from the min-norm LS fit of (R₊L − r̄₊L) ≈ [M̂ B̂] [(R − r̄); (Y_ref − ȳ_ref)]
-        (lag L, module docstring).
+    def _closed_loop_radius(self, R: np.ndarray, Yr: np.ndarray, chg: np.ndarray) -> float:
+        """ρ(M̂)^{1/(L M)} from the min-norm LS fit of
+        (R₊L − r̄₊L) ≈ [M̂ B̂] [(R − r̄); (Y_ref − ȳ_ref)] over the window's W block samples (lag L
+        samples, stride M, module docstring); chg[j]: y_ref changed at a control step between
+        samples j and j + 1.
 
         NaN when the window is not informative: the centred motion is below
         ``excitation_tol`` times the largest ‖r_k‖ seen (a quasi-static window, e.g. a slow
@@ -484,9 +578,9 @@ class WindowMonitor:
             return np.nan
         W, r, p = R.shape[0], self.r, Yr.shape[1]
         L = max(1, min(self.hop, W // 5))
-        # pair i is steady iff no set-point change inside (i, i+L]: changes counted by a cumsum
+        # pair i is steady iff no set-point change between samples i and i+L (flags i..i+L−1)
         n_change = np.zeros(W, dtype=np.intp)
-        np.cumsum(np.any(Yr[1:] != Yr[:-1], axis=1), out=n_change[1:])
+        np.cumsum(chg[:-1], out=n_change[1:])
         steady = n_change[L:] == n_change[:-L]
         n_pairs = int(np.count_nonzero(steady))
         if n_pairs < r + p + 2:
@@ -517,7 +611,7 @@ class WindowMonitor:
         _lapack_ok(info, "least-squares fit of the closed-loop map")
         wr, wi, _, _, info = lapack.dgeev(Mt[:k], compute_vl=0, compute_vr=0)
         _lapack_ok(info, "eigenvalues of the closed-loop map")
-        return float(np.max(np.hypot(wr, wi)) ** (1.0 / L))
+        return float(np.max(np.hypot(wr, wi)) ** (1.0 / (L * self._stride)))
 
     def _rank_and_angle(self) -> tuple[int, float]:
         """Noise-aware rank of X (W×N ring) from λ(G), and the largest principal angle between

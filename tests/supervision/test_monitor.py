@@ -265,3 +265,220 @@ def test_every_window_matches_direct_computation(snapshots: bool, rcond: float) 
             assert m_.theta_max == pytest.approx(largest_principal_angle(Phi, block), abs=1e-7)
     assert math.isnan(mets[0].e_bar) is False and n_rho_hat > 10  # the run exercises the fit
     assert n_rho_bar_nan == (0 if snapshots else 2)  # windows anchored at a missing estimate
+
+
+# ---------------------------------------------------------------------------------- stride
+def _reference_strided(M, W, hop, ROM, X, Psi, Y, U, Yref, Rhat, opts):
+    """Every window of a stride-M monitor from the definitions: blocks of M control steps,
+    samples at each block's first step, ē/s̄/ρ̄ over all W·M steps of the window, ρ̂ on the W
+    samples with lag L samples and root 1/(L M), pairs dropped when y_ref changed at any step
+    between the two samples. Chronological arrays, no rings, numpy.linalg SVD/lstsq/eigvals."""
+    A, B, C = ROM
+    Wy, u_lo, u_hi, rel, absf, rcond, exc = opts
+    K, r, p = Y.shape[0], A.shape[0], Y.shape[1]
+    ref_n = np.linalg.norm(Yref @ Wy.T, axis=1)
+    ref_scale = np.maximum.accumulate(ref_n)
+    e = np.full(K, np.nan)
+    ok = ref_scale > absf
+    e[ok] = np.linalg.norm((Y - Yref) @ Wy.T, axis=1)[ok] / np.maximum(ref_n, rel * ref_scale)[ok]
+    y_n = np.linalg.norm(Y, axis=1)
+    y_scale = np.maximum.accumulate(y_n)
+    sat = ((u_hi > 0) & (U > 0.95 * u_hi)) | ((u_lo < 0) & (U < 0.95 * u_lo))
+    n_blocks = K // M
+    S = np.arange(n_blocks) * M  # sample steps
+    proj = [None if X[k] is None else Psi.T @ X[k] for k in range(K)]
+    Rs = np.array([Rhat[k] if Rhat[k] is not None else proj[k] if proj[k] is not None
+                   else np.full(r, np.nan) for k in S])
+    r_norm = np.where(np.isfinite(Rs).all(axis=1), np.linalg.norm(np.nan_to_num(Rs), axis=1), 0.0)
+    r_scale = np.maximum.accumulate(r_norm)
+    L = max(1, min(hop, W // 5))
+    out = []
+    for b1 in range(W - 1, n_blocks, hop):
+        b0 = b1 - W + 1
+        k0, k1 = b0 * M, (b1 + 1) * M - 1
+        anchor = proj[k0] if proj[k0] is not None else Rhat[k0]
+        rho_bar = np.nan
+        if anchor is not None:
+            rs, ratios = np.array(anchor, dtype=float), []
+            for k in range(k0, k1 + 1):
+                if y_scale[k] > absf:
+                    ratios.append(np.linalg.norm(Y[k] - C @ rs) / max(y_n[k], rel * y_scale[k]))
+                rs = A @ rs + B @ U[k]
+            rho_bar = np.mean(ratios) if ratios else np.nan
+        ew = e[k0 : k1 + 1]
+        e_bar = np.mean(ew[np.isfinite(ew)]) if np.any(np.isfinite(ew)) else np.nan
+        s_bar = np.mean(sat[k0 : k1 + 1].sum(axis=1) / U.shape[1])
+        Rw, Sw = Rs[b0 : b1 + 1], S[b0 : b1 + 1]
+        Yw = Yref[Sw]
+        pairs = [i for i in range(W - L)
+                 if all(np.array_equal(Yref[k], Yref[Sw[i]]) for k in range(Sw[i], Sw[i + L] + 1))]
+        rho_hat = np.nan
+        if np.all(np.isfinite(Rw)) and len(pairs) >= r + p + 2:
+            R0 = Rw[pairs] - Rw[pairs].mean(axis=0)
+            R1 = Rw[[i + L for i in pairs]] - Rw[[i + L for i in pairs]].mean(axis=0)
+            Yc = Yw[pairs] - Yw[pairs].mean(axis=0)
+            if np.linalg.norm(R0) / math.sqrt(len(pairs)) > exc * r_scale[b1]:
+                _, sv, Vt = np.linalg.svd(R0)
+                kk = min(int(np.sum(sv > rcond * sv[0])), max(1, (len(pairs) - p - 1) // 3))
+                Mt = np.linalg.lstsq(np.hstack([R0 @ Vt[:kk].T, Yc]), R1 @ Vt[:kk].T, rcond=rcond)[0]
+                rho_hat = np.max(np.abs(np.linalg.eigvals(Mt[:kk]))) ** (1.0 / (L * M))
+        snaps = [X[k] for k in Sw]
+        block = None if any(s is None for s in snaps) else np.array(snaps).T
+        out.append((k1, e_bar, rho_bar, s_bar, rho_hat, block, pairs))
+    return out
+
+
+@pytest.mark.parametrize("M", [1, 4])
+def test_strided_windows_match_direct_computation(M: int) -> None:
+    """A random closed loop (N = 40 plant, estimate-feedback controller with clipping, process
+    and measurement noise) seen by a stride-M monitor: every window's ē_w, ρ̄_w, s̄_w (1e-12),
+    ρ̂_w (1e-9), rank and angle (subspace module on the block snapshots) against the definitions.
+    The run has set-point steps off the block grid, a set-point pulse inside one block (visible
+    at no sample), missing estimates and snapshots (at block starts and inside blocks),
+    Petrov–Galerkin projection, output weight, asymmetric limits and a trailing partial block."""
+    rng = np.random.default_rng(41)
+    N, r, m, p, W = 40, 5, 3, 2, 20
+    Qp = np.linalg.qr(rng.standard_normal((N, N)))[0]
+    Ap = Qp @ np.diag(rng.uniform(0.6, 0.97, N)) @ Qp.T
+    Bp = 0.3 * rng.standard_normal((N, m))
+    Phi = Qp[:, :r] @ rng.standard_normal((r, r))  # not orthonormal: Ψ = Φ(ΦᵀΦ)⁻¹
+    Psi = Phi @ np.linalg.inv(Phi.T @ Phi)
+    A, B, C = Psi.T @ Ap @ Phi, Psi.T @ Bp, rng.standard_normal((p, N)) @ Phi
+    Kfb, Kff = 0.2 * rng.standard_normal((m, r)), rng.standard_normal((m, p))
+    Wy = rng.standard_normal((3, p))
+    u_hi, u_lo = np.array([1.0, 2.0, -0.5]), np.array([-1.5, 0.5, -3.0])
+    opts = (Wy, u_lo, u_hi, 0.3, 1e-9, 1e-2, 3e-2)
+    mon = WindowMonitor(A, B, C, Phi, left_basis=Psi, window=W, overlap=0.75, u_max=u_hi, u_min=u_lo,
+                        W_y=Wy, rel_floor=0.3, abs_floor=1e-9, stride=M)
+    assert mon.stride == M and mon.hop == 5
+    K = 97 * 4 + 3
+    Yref = np.repeat(rng.standard_normal((K // 97 + 1, p)), 97, axis=0)[:K]
+    Yref[:3] = 0.0
+    pulse = 35 * M + 1  # a two-step pulse strictly inside block 35 (M = 4)
+    Yref[pulse : pulse + 2] += 2.0
+    x = np.zeros(N)
+    X, Y, U, Rhat = [], np.empty((K, p)), np.empty((K, m)), []
+    for k in range(K):
+        rh = Psi.T @ x + 0.01 * rng.standard_normal(r)
+        U[k] = np.clip(Kff @ Yref[k] - Kfb @ rh + 0.5 * rng.standard_normal(m), -3.5, 3.5)
+        Y[k] = C @ (Psi.T @ x) + 0.05 * rng.standard_normal(p)
+        Y[k] *= k > 1  # y_scale still 0: not counted in ρ̄
+        # no snapshot at the start of block 10 (a ρ̄ anchor: the estimate anchors) and inside blocks
+        X.append(None if k in (10 * M, 13 * M + 1, 18 * M + 2) else x + 1e-3 * rng.standard_normal(N))
+        Rhat.append(None if k % 37 == 0 else rh)
+        x = Ap @ x + Bp @ U[k] + 0.1 * rng.standard_normal(N)
+    mets = [mon.update(k, X[k], Y[k], U[k], Yref[k], Rhat[k]) for k in range(K)]
+    mets = [m_ for m_ in mets if m_ is not None]
+    ref = _reference_strided(M, W, mon.hop, (A, B, C), X, Psi, Y, U, Yref, Rhat, opts)
+    assert [m_.step for m_ in mets] == [row[0] for row in ref]
+    n_hat = n_rank = 0
+    for m_, (_, e_bar, rho_bar, s_bar, rho_hat, block, _) in zip(mets, ref):
+        assert m_.e_bar == pytest.approx(e_bar, rel=1e-12, nan_ok=True)
+        assert m_.rho_bar == pytest.approx(rho_bar, rel=1e-12, nan_ok=True)
+        assert m_.s_bar == pytest.approx(s_bar, rel=1e-12, abs=1e-15)
+        assert m_.rho_hat == pytest.approx(rho_hat, rel=1e-9, nan_ok=True)
+        n_hat += not math.isnan(rho_hat)
+        if block is None:
+            assert m_.rank is None and m_.theta_max is None
+        else:
+            # angle against the rank-k dominant left singular subspace of the block snapshots
+            n_rank += 1
+            kk = numerical_rank(block, rtol=1e-2)
+            Uk = np.linalg.svd(block, full_matrices=False)[0][:, :kk]
+            assert m_.rank == kk
+            assert m_.theta_max == pytest.approx(largest_principal_angle(Phi, Uk), abs=1e-7)
+    assert n_hat > 5 and 0 < n_rank < len(mets)
+    assert all(np.isfinite(m_.rho_bar) for m_ in mets) and np.isfinite(mets[0].e_bar)
+    if M == 4:  # the in-block pulse is invisible at the samples, yet its pairs are left out
+        S = np.arange(K // M) * M
+        assert np.array_equal(Yref[S[35]], Yref[S[36]]) and not np.array_equal(Yref[pulse], Yref[S[35]])
+        L = min(mon.hop, W // 5)
+        b0 = ref[5][0] // M - W + 1  # window 5 spans blocks 25..44 and fits ρ̂ without the
+        assert b0 == 25 and np.isfinite(ref[5][4])  # L pairs whose interval holds block 35
+        assert all(35 - b0 - i not in ref[5][6] for i in range(L)) and 35 - b0 - L in ref[5][6]
+
+
+@pytest.mark.parametrize("noise", [0.0, 1e-3])
+def test_stride_on_faster_sampled_system_reports_per_step_radius(noise: float) -> None:
+    """The same loop sampled M = 5 times faster (per-step eigenvalues λ^{1/M}) and seen with
+    stride M gives the same fit on the same samples as a stride-1 monitor of the slow loop, so
+    ρ̂_fast^M = ρ̂_slow, and ρ̂_fast ≈ the fast loop's per-step spectral radius. Set-point steps
+    fall between samples."""
+    rng = np.random.default_rng(13)
+    r, W, M = 4, 50, 5
+    Q = np.linalg.qr(rng.standard_normal((r, r)))[0]
+    lam_fast = np.array([0.995, 0.97, 0.9, 0.6])
+    A_fast, B_fast = Q @ np.diag(lam_fast) @ Q.T, 0.01 * rng.standard_normal((r, 1))
+    A, B, C = _rom(r, m=1, p=1)
+    fast = WindowMonitor(A, B, C, window=W, stride=M)
+    slow = WindowMonitor(A, B, C, window=W)
+    x = rng.standard_normal(r)
+    rho_fast, rho_slow = [], []
+    for k in range(12 * W * M):
+        yr = np.array([1.0 if (k // 1003) % 2 == 0 else -1.0])
+        m_f = fast.update(k, None, np.ones(1), np.zeros(1), yr, x)
+        if k % M == 0:
+            m_s = slow.update(k // M, None, np.ones(1), np.zeros(1), yr, x)
+            if m_s is not None:
+                rho_slow.append(m_s.rho_hat)
+        if m_f is not None:
+            assert m_f.step == k and (k + 1) % (fast.hop * M) == 0
+            rho_fast.append(m_f.rho_hat)
+        x = A_fast @ x + B_fast @ yr + noise * rng.standard_normal(r)
+    rho_fast, rho_slow = np.array(rho_fast), np.array(rho_slow)
+    assert rho_fast.size == rho_slow.size > 50 and np.isfinite(rho_fast).sum() > 30  # NaN: settled
+    np.testing.assert_allclose(rho_fast**M, rho_slow, rtol=1e-12)
+    fin = rho_fast[np.isfinite(rho_fast)]
+    dev = np.abs(fin - lam_fast[0])  # largest right after a set-point step (fewer pairs)
+    assert np.max(dev) < (1e-3 if noise == 0.0 else 3e-3)
+    assert np.median(dev) < (1e-6 if noise == 0.0 else 1e-3)
+
+
+def test_stride_validation_window_timing_and_reset() -> None:
+    A, B, C = _rom()
+    for bad in (0, -2, 2.5, True):
+        with pytest.raises(ValueError):
+            WindowMonitor(A, B, C, stride=bad)
+    mon = WindowMonitor(A, B, C, window=50, overlap=0.8, stride=4)
+    assert mon.stride == 4 and mon.hop == 10
+
+    def closes(n):
+        return [k for k in range(n) if mon.update(k, None, np.ones(2), np.zeros(2), np.ones(2), np.zeros(4))]
+
+    assert closes(300) == [199, 239, 279]
+    mon.reset()
+    assert closes(7) == [] and closes(200) == [192]  # 200 steps after the reset
+    mon.set_rom(A, B, C)
+    assert closes(200) == [199]
+
+
+def test_u_model_drives_the_prediction_and_u_the_saturation() -> None:
+    rng = np.random.default_rng(17)
+    A, B, C = _rom()
+    K, W = 90, 20
+    Y, U, Yr = rng.standard_normal((K, 2)) + 2.0, rng.uniform(-1.5, 1.5, (K, 2)), np.ones((K, 2))
+    Um = U + rng.standard_normal((K, 2))  # e.g. a measured input disturbance
+    Rh = rng.standard_normal((K, 4))
+    kw = dict(window=W, u_max=np.ones(2), stride=2)
+    mon, ref_rho, ref_sat = WindowMonitor(A, B, C, **kw), WindowMonitor(A, B, C, **kw), WindowMonitor(A, B, C, **kw)
+    for k in range(K):
+        m = mon.update(k, None, Y[k], U[k], Yr[k], Rh[k], u_model=Um[k])
+        m1 = ref_rho.update(k, None, Y[k], Um[k], Yr[k], Rh[k])
+        m2 = ref_sat.update(k, None, Y[k], U[k], Yr[k], Rh[k])
+        if m is not None:
+            assert m.rho_bar == m1.rho_bar != m2.rho_bar and m.s_bar == m2.s_bar != m1.s_bar
+
+
+def test_error_scale_defines_the_regulation_error():
+    """y_ref ≡ 0: ē_w is NaN without a scale and ‖y‖ / scale with one."""
+    rng = np.random.default_rng(5)
+    A, B, C = 0.9 * np.eye(3), rng.standard_normal((3, 1)), rng.standard_normal((2, 3))
+    mon = WindowMonitor(A, B, C, window=10, overlap=0.0)
+    Y = rng.standard_normal((20, 2))
+    out = [mon.update(k, None, Y[k], np.zeros(1), np.zeros(2)) for k in range(10)]
+    assert math.isnan(out[-1].e_bar)
+    mon.set_error_scale(2.0)
+    out = [mon.update(k, None, Y[k], np.zeros(1), np.zeros(2)) for k in range(10, 20)]
+    assert out[-1].e_bar == pytest.approx(np.mean(np.linalg.norm(Y[10:], axis=1)) / 2.0, rel=1e-12)
+    with pytest.raises(ValueError):
+        mon.set_error_scale(-1.0)
