@@ -390,6 +390,16 @@ class Policy(Protocol):
     def state_estimate(self) -> np.ndarray: ...
 
 
+def report_applied(policy: Policy, u_computed: np.ndarray, u_applied: np.ndarray) -> None:
+    """Tell ``policy`` the input the actuators applied when a limit outside the controller's own
+    knowledge changed it (actuator-feedback anti-windup). A policy with an internal model
+    implements the optional ``applied(u)`` to predict and integrate with the applied input —
+    its estimator would otherwise run on an input the plant never received."""
+    hook = getattr(policy, "applied", None)
+    if hook is not None and not np.array_equal(u_computed, u_applied):
+        hook(u_applied)
+
+
 class Controller(ABC):
     """A designed controller (picklable artifact). ``policy()`` returns fresh runtime state."""
 

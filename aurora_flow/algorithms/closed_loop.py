@@ -1,7 +1,8 @@
 """Discrete closed-loop simulation of a controller on a full-order model.
 
 At step k: y_k = C x_k + v_k (seeded measurement noise v), u_k = π(y_k, y_ref,k[, x_k]),
-u_k clipped to the actuator limits, x_{k+1} = Φ(x_k, [u_k; w_k]) by the stepper (exact ZOH
+u_k clipped to the actuator limits (a policy with an optional ``applied(u)`` hears of a clip it did
+not make itself, so its estimator predicts with the input the plant got), x_{k+1} = Φ(x_k, [u_k; w_k]) by the stepper (exact ZOH
 or an implicit scheme, :mod:`aurora_flow.algorithms.simulation`). The additive disturbance
 channel E ẋ = A x + B u + G w is the stepper's trailing q input columns: build it on
 [B, G] and pass w (K×q) as ``disturbance``; without one the stepper's inputs are u alone. D = 0 is
@@ -67,7 +68,10 @@ def run_closed_loop(
         y_meas = y_true if noise is None else y_true + noise[k]
         u = np.asarray(policy.step(y_meas, Y_ref[k], x if oracle_state else None), dtype=float)
         if u_min is not None or u_max is not None:
-            u = np.clip(u, u_min, u_max)
+            u_policy, u = u, np.clip(u, u_min, u_max)
+            applied = getattr(policy, "applied", None)
+            if applied is not None and not np.array_equal(u, u_policy):
+                applied(u)
         Y[k], U[k] = y_true, u
         if on_step is not None:
             on_step(k, x, y_meas, u, Y_ref[k])

@@ -226,6 +226,11 @@ class LinearMPCPolicy:
         self.prior = Aa @ self.s_hat + Ba @ u
         return u
 
+    def applied(self, u: np.ndarray) -> None:
+        """The actuators applied ``u`` instead (a limit outside the design): predict with it."""
+        Aa, Ba, _ = self.d.augmented_model()
+        self.prior = Aa @ self.s_hat + Ba @ np.asarray(u, dtype=float)
+
 
 class LinearMPCPlugin(ControllerPlugin):
     name: ClassVar[str] = "linear_mpc"

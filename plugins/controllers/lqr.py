@@ -1,7 +1,12 @@
 """``lqr``: discrete LQR on the ROM with reference feedforward, integral action and a
 steady-state Kalman filter (paper Sec. 2.2 and 3.1, Control Agent).
 
-Weights: Q_r = ΦᵀQ_xΦ with Q_x = diag(1/Var(xᵢ)) from the Data stage's snapshots, R = ρ I.
+Weights: Q_r = ΦᵀQ_xΦ with Q_x = diag(1/Var(xᵢ)) from the Data stage's snapshots, R = ρ I
+(``state_weight: variance``, the paper's). ``state_weight: output`` weights what is tracked,
+Q_r = C_rᵀ diag(1/Var(yᵢ)) C_r + ``state_weight_floor``·ΦᵀQ_xΦ: the variance weight spreads the
+cost over every state direction in proportion to how much it moved in the data, so with
+few outputs it may barely penalise the outputs themselves; the small floor keeps (A_d, Q_r^{1/2})
+detectable so the DARE has its stabilising solution (C_r alone may not see every mode).
 With integral action the ROM is augmented with z_{k+1} = z_k + Ts (y_ref − C_r r_k),
 weighted by ``integral_weight``·diag(1/Var(yᵢ)). With ``integral_rcond`` only the error along
 the left singular vectors U_k of the ROM DC gain with σᵢ ≥ integral_rcond·σ₁ is integrated,
@@ -58,6 +63,12 @@ class LQRParams(PluginParams):
         default=None, gt=0.0, lt=1.0,
         description="integrate only the error along ROM DC-gain directions with σᵢ ≥ integral_rcond·σ₁ "
                     "(None: every output)")
+    state_weight: Literal["variance", "output"] = Field(
+        default="variance", description="Q_r = ΦᵀQ_xΦ, Q_x = diag(1/Var x) (paper), or "
+        "C_rᵀ diag(1/Var y) C_r + state_weight_floor·ΦᵀQ_xΦ (outputs weighted)")
+    state_weight_floor: float = Field(
+        default=1e-3, ge=0.0, description="multiple of the variance weight added to the output weight "
+                                          "(detectability of (A_d, Q_r)); state_weight: output only")
     estimator: Literal["kalman", "projection"] = "kalman"
     process_noise: float = Field(default=0.1, gt=0.0)
     measurement_noise: float = Field(default=0.1, gt=0.0)
@@ -213,12 +224,14 @@ class LQRPolicy:
         self.prior = np.zeros(design.Ad.shape[0])
         self.r_hat = self.prior.copy()
         self.z = np.zeros(design.nz)
+        self._z_before = self.z
         self.ref_prev = np.zeros(design.Cr.shape[0])
 
     def reset(self, y0: np.ndarray, x0: np.ndarray | None = None) -> None:
         self.prior = np.zeros(self.d.Ad.shape[0]) if x0 is None else self.d.left_basis.T @ x0
         self.r_hat = self.prior.copy()
         self.z = np.zeros(self.d.nz)
+        self._z_before = self.z
         self.ref_prev = np.zeros(self.d.Cr.shape[0])
 
     def feedforward(self, y_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -251,10 +264,18 @@ class LQRPolicy:
             clipped = np.clip(u, lo, hi)
             saturated = bool(np.any(clipped != u))
             u = clipped
+        self._z_before = self.z
         if d.nz and not saturated:
             self.z = d.Aw @ self.z + d.Bw @ (y_ref - y)
         self.prior = d.Ad @ self.r_hat + d.Bd @ u
         return u
+
+    def applied(self, u: np.ndarray) -> None:
+        """The actuators applied ``u`` instead (a limit outside the design): predict with it and,
+        as under the design's own limits, do not integrate this step (conditional integration)."""
+        d = self.d
+        self.z = self._z_before
+        self.prior = d.Ad @ self.r_hat + d.Bd @ np.asarray(u, dtype=float)
 
 
 class LQR(ControllerPlugin):
@@ -268,6 +289,11 @@ class LQR(ControllerPlugin):
         X, Y = data.train.X, data.train.Y
         Qr = state_weight_from_snapshots(X, rom.basis) if rom.basis is not None else rom.Cr.T @ rom.Cr
         m, p, r = rom.Bd.shape[1], rom.Cr.shape[0], rom.order
+        var_y = np.maximum(Y.var(axis=0), 1e-12 * max(float(Y.var(axis=0).max()), 1e-300))
+        W_y = np.diag(1.0 / var_y)
+        if params.state_weight == "output":
+            Qr = rom.Cr.T @ W_y @ rom.Cr + params.state_weight_floor * Qr
+            Qr = 0.5 * (Qr + Qr.T)
         R = params.rho * input_weight(system, m, params.input_weighting)
         omega = 2.0 * np.pi / params.reference_period if params.resonator else None
         directions = None
@@ -277,8 +303,7 @@ class LQR(ControllerPlugin):
         nz = Aw.shape[0]
         if nz:
             Aa, Ba = internal_model_augment(rom.Ad, rom.Bd, rom.Cr, Aw, Bw)
-            var_y = np.maximum(Y.var(axis=0), 1e-12 * max(float(Y.var(axis=0).max()), 1e-300))
-            W_y = np.diag(1.0 / var_y)  # the integrator (projected on its directions), then the resonator pairs
+            # the integrator (projected on its directions), then the resonator pairs
             blocks = ([W_y if directions is None else directions.T @ W_y @ directions] if params.integral else []) + \
                 ([np.diag(np.repeat(1.0 / var_y, 2))] if params.resonator else [])
             Q = np.zeros((r + nz, r + nz))

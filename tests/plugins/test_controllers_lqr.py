@@ -126,3 +126,88 @@ def test_integral_rcond_drops_a_wrong_sign_weak_direction():
     np.testing.assert_allclose(np.sort(np.abs(np.linalg.eigvals(every.closed_loop_matrix()))),
                                np.sort(np.abs(np.linalg.eigvals(full.closed_loop_matrix()))), atol=1e-9)
     assert strong.summary()["integral_directions"] == 1
+
+
+def test_estimator_and_integrator_follow_the_applied_input_under_an_outer_limit():
+    """Actuator authority cut below the design's limits: with the applied-input feedback the Kalman
+    prior predicts with the input the plant received and the integrator does not wind up."""
+    system, data, rom, plant = _setup()
+    c = LQR().design(rom, data, system.metadata, LQRParams(rho=1.0, integral=True, estimator="kalman"))
+    Ts = rom.sample_time
+    hi = np.array([h for _, h in system.metadata.input_limits])
+    Y_ref = np.ones((600, system.p)) * 2.0  # beyond what 0.3 × the authority can reach
+    seen = []
+
+    class Spy:
+        def __init__(self, policy):
+            self.policy = policy
+
+        def __getattr__(self, name):
+            return getattr(self.policy, name)
+
+        def step(self, y, y_ref, x=None):
+            self.z_before = self.policy.z.copy()
+            return self.policy.step(y, y_ref, x)
+
+        def applied(self, u):
+            self.policy.applied(u)
+            seen.append((u.copy(), self.policy.prior.copy(), self.policy.r_hat.copy(), self.z_before,
+                         self.policy.z.copy()))
+
+    spy = Spy(c.policy())
+    res = run_closed_loop(make_stepper(plant.A, plant.B, Ts), plant.C, spy, Y_ref, u_min=-0.3 * hi, u_max=0.3 * hi)
+    assert res.stable and len(seen) > 10
+    assert np.all(np.abs(res.U) <= 0.3 * hi + 1e-12)
+    for u, prior, r_hat, z_before, z_after in seen:
+        np.testing.assert_allclose(prior, c.Ad @ r_hat + c.Bd @ u, atol=1e-12)  # predicts with the applied u
+        np.testing.assert_array_equal(z_after, z_before)  # conditional integration: no wind-up
+
+
+def test_output_state_weight_is_the_documented_riccati_weight():
+    """state_weight: output — K is the DARE gain for Q_r = C_rᵀ diag(1/Var y) C_r + floor·ΦᵀQ_xΦ,
+    checked against scipy's dense DARE with the weight built here from the data."""
+    import scipy.linalg as sla
+
+    from aurora_flow.algorithms.lqr import state_weight_from_snapshots
+
+    system, data, rom, _ = _setup()
+    floor = 1e-2
+    c = LQR().design(rom, data, system.metadata, LQRParams(rho=0.5, integral=False, estimator="projection",
+                                                           state_weight="output", state_weight_floor=floor))
+    Y = data.train.Y
+    Q = rom.Cr.T @ np.diag(1.0 / Y.var(axis=0)) @ rom.Cr + floor * state_weight_from_snapshots(data.train.X, rom.basis)
+    R = 0.5 * np.eye(system.m)
+    P = sla.solve_discrete_are(rom.Ad, rom.Bd, Q, R)
+    K = np.linalg.solve(R + rom.Bd.T @ P @ rom.Bd, rom.Bd.T @ P @ rom.Ad)
+    np.testing.assert_allclose(c.K, K, rtol=1e-7, atol=1e-10)
+    # and it is a different design from the paper's variance weight (the default)
+    v = LQR().design(rom, data, system.metadata, LQRParams(rho=0.5, integral=False, estimator="projection"))
+    assert np.linalg.norm(v.K - c.K) > 1e-3 * np.linalg.norm(v.K)
+
+
+def test_output_state_weight_minimises_the_output_cost():
+    """floor 0: the gain minimises Σ yᵀ diag(1/Var y) y + uᵀRu from any initial state (LQR
+    optimality, the cost is x0ᵀ P x0), so the paper's variance-weight gain does no better on it;
+    and the loop is stable without the floor (the tiny ROM is stable)."""
+    system, data, rom, _ = _setup()
+    W = np.diag(1.0 / data.train.Y.var(axis=0))
+    R = 10.0 * np.eye(system.m)
+    rng = np.random.default_rng(0)
+
+    def output_cost(K, x0):
+        Acl, x, e = rom.Ad - rom.Bd @ K, x0.copy(), 0.0
+        for _ in range(20000):
+            y, u = rom.Cr @ x, -K @ x
+            e += float(y @ W @ y + u @ R @ u)
+            x = Acl @ x
+        return e
+
+    base = dict(rho=10.0, integral=False, estimator="projection")
+    var = LQR().design(rom, data, system.metadata, LQRParams(**base))
+    out = LQR().design(rom, data, system.metadata, LQRParams(**base, state_weight="output", state_weight_floor=0.0))
+    assert np.max(np.abs(np.linalg.eigvals(out.closed_loop_matrix()))) < 1.0
+    for _ in range(3):
+        x0 = rng.standard_normal(rom.order)
+        cost = output_cost(out.K, x0)
+        np.testing.assert_allclose(cost, x0 @ out.P @ x0, rtol=1e-6)
+        assert cost < output_cost(var.K, x0)
