@@ -98,12 +98,15 @@ class ControlSpec(PluginRef):
 
 
 class ReferenceSpec(_Model):
-    """Reference trajectory y_ref(t): a step (or square wave / sine) per output."""
+    """Reference trajectory y_ref(t): a step (or square wave / sine) per output, optionally
+    faded in over ``ramp`` seconds after ``start`` (raised cosine; see
+    :func:`aurora_flow.stages.evaluation.reference_signal`)."""
 
     kind: Literal["step", "square", "sine"] = "step"
     amplitude: float | list[float] = 1.0
     start: float = Field(default=0.0, ge=0.0)
     period: float | None = Field(default=None, gt=0.0)
+    ramp: float | None = Field(default=None, ge=0.0, description="raised-cosine fade-in (s) after start")
 
 
 class DisturbanceSpec(_Model):
@@ -164,11 +167,14 @@ class SupervisionSpec(_Model):
     mode: Literal["none", "gain_scheduled", "rls", "aurora"] = "none"
     window: int = Field(default=50, ge=3, description="W samples per window")
     overlap: float = Field(default=0.8, ge=0.0, lt=1.0)
+    stride: int | None = Field(default=None, ge=1, description="control steps per monitoring sample; default: "
+                               "the window spans window_time_constants closed-loop time constants")
+    window_time_constants: float = Field(default=1.0, gt=0.0, description="automatic stride: W·stride·Ts ≈ this × τ_cl")
     thresholds: dict[str, Any] = Field(default_factory=dict, description="SupervisorThresholds overrides")
     redesign_latency: int = Field(default=20, ge=0, description="steps the old controller keeps running while a redesign is computed offline")
     snapshot_noise: float = Field(default=0.0, ge=0.0, description="per-entry noise std of the state snapshots")
     rank_rtol: float = Field(default=1e-2, ge=1e-6, lt=1.0)
-    rls_forgetting: float = Field(default=0.99, gt=0.0, le=1.0)
+    rls_forgetting: float = Field(default=0.99, gt=0.0, le=1.0, description="λ_f per RLS update (RLS-A: every control step; AURORA's C2: every monitoring sample)")
     rls_p0: float = Field(default=100.0, gt=0.0)
     rls_redesign_tol: float = Field(default=0.01, gt=0.0, description="RLS-A: redesign when ‖ΔΘ‖/‖Θ‖ exceeds this")
     gs_parameter: str | None = Field(default=None, description="scheduled parameter; default: the scenario's perturbed one, else the first")

@@ -3,6 +3,10 @@
 # and the LQR uses the harmonic feedforward at that frequency (reference_period), no
 # integrator. τ_dom = 321 s would make the default horizons (10 τ_dom of data, 12 τ_dom of
 # evaluation) far too long at Ts = 5 ms — they are shortened here.
+# The reference fades in over one period (ramp: 50 s, raised cosine): a sine switched on at full
+# slope excites lightly damped flexible modes (open-loop time constants up to the τ_dom above) that
+# the low-gain LQR cannot damp, and their decay, not the tracking, then dominated J_track
+# (the scoring window starts after the ramp, at 2 τ of the ROM closed loop).
 # 8 scenarios: 4 nominal (noise seeds 0-3, reference ±1 / ±0.5) and ±20 % mass, damping.
 #   AURORA_DATA_DIR=/path/to/benchmarks aurora run pipelines/iss1r.yaml --out out/iss1r
 name: iss1r
@@ -26,13 +30,13 @@ control:
 
 evaluation:
   duration: 150.0
-  reference: {kind: sine, amplitude: 1.0, start: 0.0, period: 50.0}
+  reference: {kind: sine, amplitude: 1.0, start: 0.0, period: 50.0, ramp: 50.0}
   noise_std: 0.01
   scenarios:
     - {name: nominal-1, seed: 0}
-    - {name: nominal-2, seed: 1, reference: {kind: sine, amplitude: -1.0, start: 0.0, period: 50.0}}
-    - {name: nominal-3, seed: 2, reference: {kind: sine, amplitude: 0.5, start: 0.0, period: 50.0}}
-    - {name: nominal-4, seed: 3, reference: {kind: sine, amplitude: -0.5, start: 0.0, period: 50.0}}
+    - {name: nominal-2, seed: 1, reference: {kind: sine, amplitude: -1.0, start: 0.0, period: 50.0, ramp: 50.0}}
+    - {name: nominal-3, seed: 2, reference: {kind: sine, amplitude: 0.5, start: 0.0, period: 50.0, ramp: 50.0}}
+    - {name: nominal-4, seed: 3, reference: {kind: sine, amplitude: -0.5, start: 0.0, period: 50.0, ramp: 50.0}}
     - {name: mass+20pct, seed: 4, perturbation: {mass: 1.2}}
     - {name: mass-20pct, seed: 5, perturbation: {mass: 0.8}}
     - {name: damping+20pct, seed: 6, perturbation: {damping: 1.2}}

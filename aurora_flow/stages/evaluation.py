@@ -54,9 +54,21 @@ class ScenarioResult:
 
 
 def reference_signal(spec: Mapping[str, Any], t: np.ndarray, p: int) -> np.ndarray:
-    """y_ref(t) for every output: step, square wave or sine of the given amplitude(s), from ``start``."""
+    """y_ref(t) for every output: step, square wave or sine of the given amplitude(s), from ``start``.
+
+    With ``ramp`` = T_r > 0 the signal is faded in by the raised-cosine envelope
+    ½(1 − cos(π (t − start)/T_r)) for start ≤ t < start + T_r (1 afterwards): a reference
+    switched on at full amplitude (a sine's slope, a step's jump) excites the lightly damped
+    modes the controller cannot reach (truncated or weakly controllable), and their decay — not
+    the tracking — then dominates the score. ``ramp`` absent, None or 0: switched on at once.
+    """
     amp = np.broadcast_to(np.asarray(spec["amplitude"], dtype=float), (p,))
-    active = (t >= spec["start"]).astype(float)[:, None]
+    active = (t >= spec["start"]).astype(float)
+    ramp = spec.get("ramp") or 0.0
+    if ramp > 0.0:
+        rising = (t >= spec["start"]) & (t < spec["start"] + ramp)
+        active[rising] = 0.5 * (1.0 - np.cos(math.pi * (t[rising] - spec["start"]) / ramp))
+    active = active[:, None]
     kind = spec["kind"]
     if kind == "step":
         shape = np.ones_like(t)
@@ -85,7 +97,7 @@ def disturbance_signal(spec: Mapping[str, Any], t: np.ndarray, scale: np.ndarray
     return active * shape * amp[None, :]
 
 
-class _ZeroPolicy:
+class ZeroPolicy:
     """u = 0: the open loop, for the regulation score."""
 
     def __init__(self, m: int) -> None:
@@ -174,7 +186,7 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     if not result.stable:
         score = math.inf
     elif regulation:  # ∫‖y − y_ref‖² / ∫‖y_ol‖², via j_track's windowing (see module docstring)
-        open_loop = run_closed_loop(stepper, plant.C, _ZeroPolicy(system.m), Y_ref, disturbance=W)
+        open_loop = run_closed_loop(stepper, plant.C, ZeroPolicy(system.m), Y_ref, disturbance=W)
         err = result.Y - result.Y_ref
         score = j_track(result.t, open_loop.Y + err, open_loop.Y, t_trans=t_trans)
         kind = "relative_to_open_loop"
