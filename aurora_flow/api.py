@@ -261,15 +261,43 @@ def faults(
     executor: str | None = None,
     progress: ProgressHook | None = None,
     registry: Registry | None = None,
+    out: str | Path | None = None,
 ) -> dict[str, Any]:
     """The routing experiment: every (category, seed, magnitude) trial is an evaluation node with
     a ``fault`` config, supervised in ``aurora`` mode, run in parallel by the executor.
 
     ``thresholds`` override the pipeline's SupervisorThresholds (threshold sweep); ``options``
-    are extra fault keys (``post_windows``, ``ramp_every``, ``settle_windows``, ``parameter``…).
+    are extra fault keys (``post_windows``, ``ramp_every``, ``settle_time_constants``, ``ramp_per_window``,
+    ``parameter``, ``respond``…).
     Returns ``{pipeline, trials[], accuracy{C1, C2, C3, overall[, mixed]}, recovery, dwell}``.
+    ``out``: a directory for ``faults.json`` and, per category, ``supervision-<category>.png``
+    (the monitored metrics of its first trial, triggers and deployments marked).
     """
-    from aurora_flow.graph import Node
+    cats = list(categories)
+    name, sup, nodes, seconds = _fault_trials(source, cats, seeds, magnitudes, thresholds, options, cache_dir,
+                                              no_cache, executor, progress, registry)
+    summary = _finite(fault_summary(name, nodes, seconds, sup.thresholds))
+    if out is not None:
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "faults.json").write_text(json.dumps(summary, indent=2, allow_nan=False, default=_json_default) + "\n")
+        from aurora_flow.plots import plot_supervision
+
+        for cat in cats:
+            first = next((n for n in nodes.values() if n.id.startswith(f"fault[{cat}:") and n.output is not None), None)
+            if first is not None:
+                f = first.output.report["fault"]
+                plot_supervision([first.output.artifact], out / f"supervision-{cat}.png",
+                                 title=f"{name}: {cat} injected at t = {f['onset']:.4g} s, diagnosed {f['predicted']}")
+    return summary
+
+
+def _fault_trials(source: str | Path | PipelineSpec, cats: list[str], seeds: int, magnitudes: int,
+                  thresholds: dict[str, Any] | None, options: dict[str, Any] | None, cache_dir: str | Path | None,
+                  no_cache: bool, executor: str | None, progress: ProgressHook | None,
+                  registry: Registry | None) -> tuple[str, Any, dict[str, NodeResult], float]:
+    """Build and run the trial graph; (pipeline name, supervision spec, nodes, seconds)."""
+    from aurora_flow.graph import Node, add_node
     from aurora_flow.stages.central import SUPERVISION_MODULE
 
     registry = registry or default_registry()
@@ -286,9 +314,6 @@ def faults(
     inputs = {graph.edges[u, template]["input"]: u for u in graph.predecessors(template)}
     for node_id in [n for n in graph if graph.nodes[n]["node"].stage == "evaluation"]:
         graph.remove_node(node_id)
-    from aurora_flow.graph import add_node
-
-    cats = list(categories)
     for cat in cats:
         if cat not in FAULT_CATEGORIES:
             raise KeyError(f"unknown fault category {cat!r} (expected one of {', '.join(FAULT_CATEGORIES)})")
@@ -313,7 +338,7 @@ def faults(
     finally:
         if cache is not None:
             cache.close()
-    return _finite(fault_summary(pipeline.spec.name, nodes, time.perf_counter() - start, sup.thresholds))
+    return pipeline.spec.name, sup, nodes, time.perf_counter() - start
 
 
 def fault_summary(name: str, nodes: dict[str, NodeResult], seconds: float, thresholds: dict[str, Any]) -> dict[str, Any]:
@@ -369,14 +394,52 @@ def _median(values: list[float]) -> float | None:
 
 def threshold_sweep(source: str | Path | PipelineSpec, *, rho_hi: Iterable[float] = (0.10, 0.15, 0.20),
                     theta_thr_deg: Iterable[float] = (10.0, 15.0, 20.0), categories: Iterable[str] = ("C1", "C2"),
-                    **kwargs: Any) -> list[dict[str, Any]]:
-    """Routing accuracy when one threshold moves (the other at its default), paper Sec. 5."""
+                    seeds: int = 5, magnitudes: int = 2, options: dict[str, Any] | None = None,
+                    cache_dir: str | Path | None = None, no_cache: bool = False, executor: str | None = None,
+                    progress: ProgressHook | None = None, registry: Registry | None = None) -> list[dict[str, Any]]:
+    """Routing accuracy when one threshold moves (the other at its default), paper Sec. 5.
+
+    Exact and cheap: the trials run once diagnosing only (``respond: false``, so no response
+    changes the loop), and the Definition-1 classifier is replayed on the recorded windows for
+    every threshold value — the metrics do not depend on the thresholds until a response acts.
+    """
+    from aurora_flow.supervision.classifier import DegradationClassifier, SupervisorThresholds
+    from aurora_flow.supervision.faults import truth
+
+    cats = list(categories)
+    _, sup, nodes, _ = _fault_trials(source, cats, seeds, magnitudes, None, {**(options or {}), "respond": False},
+                                     cache_dir, no_cache, executor, progress, registry)
+    trials = [(n.output.report["fault"], _window_metrics(n.output.artifact.series)) for n in nodes.values()
+              if n.id.startswith("fault[") and n.output is not None]
     rows = []
     for key, values in (("rho_hi", rho_hi), ("theta_thr_deg", theta_thr_deg)):
         for v in values:
-            res = faults(source, categories=list(categories), thresholds={key: v}, **kwargs)
-            rows.append({"parameter": key, "value": v, "accuracy": res["accuracy"]})
+            thr = SupervisorThresholds.model_validate({**sup.thresholds, key: v})
+            hits: dict[str, list[bool]] = {}
+            for fault, metrics in trials:
+                clf = DegradationClassifier(thr)
+                first = next((d for d in (clf.update(m, margins_ok=fault.get("margins_ok")) for m in metrics)
+                              if d.step >= fault["onset_step"] and d.decisive), None)
+                hits.setdefault(fault["category"], []).append((first.category if first else "none") == truth(fault["category"]))
+            acc = {c: sum(h) / len(h) for c, h in hits.items()}
+            single = [x for c, h in hits.items() if c != "mixed" for x in h]
+            acc["overall"] = sum(single) / len(single) if single else None
+            rows.append({"parameter": key, "value": v, "accuracy": acc})
     return rows
+
+
+def _window_metrics(series: dict[str, Any]) -> list[Any]:
+    """WindowMetrics back from a scenario's JSON-ready window series (None → NaN / no snapshots)."""
+    from aurora_flow.supervision.monitor import WindowMetrics
+
+    def num(v: Any) -> float:
+        return math.nan if v is None else float(v)
+
+    return [WindowMetrics(index=i, step=int(series["step"][i]), order=int(series["order"][i]),
+                          e_bar=num(series["e_bar"][i]), rho_bar=num(series["rho_bar"][i]), s_bar=num(series["s_bar"][i]),
+                          rho_hat=num(series["rho_hat"][i]), rank=series["rank"][i],
+                          theta_max=None if series["theta_deg"][i] is None else math.radians(series["theta_deg"][i]))
+            for i in range(len(series["step"]))]
 
 
 SUPERVISION_MODES = ("none", "gain_scheduled", "rls", "aurora")

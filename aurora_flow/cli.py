@@ -82,8 +82,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--magnitudes", type=int, default=2)
     p.add_argument("--sweep", action="store_true", help="threshold sweep ρ_hi ∈ {0.10, 0.15, 0.20}, θ_thr ∈ {10, 15, 20}°")
     p.add_argument("--option", action="append", default=[], metavar="KEY=JSON",
-                   help="fault option (post_windows, settle_windows, ramp_every, ramp_windows, parameter)")
+                   help="fault option (post_windows, settle_time_constants, ramp_per_window, ramp_every, parameter)")
     p.add_argument("--json", action="store_true")
+    p.add_argument("--out", help="directory for faults.json and one supervision-<category>.png per category")
     p.add_argument("--cache-dir")
     p.add_argument("--no-cache", action="store_true")
     p.add_argument("--executor", help="serial | process | dask (or any executor plugin)")
@@ -360,10 +361,10 @@ def _faults(args: argparse.Namespace) -> int:
     kw = dict(seeds=args.seeds, magnitudes=args.magnitudes, options=options, cache_dir=args.cache_dir,
               no_cache=args.no_cache, executor=args.executor)
     with _progress(quiet=args.quiet) as hook:
-        result = api.faults(args.file, categories=cats, progress=hook, **kw)
+        result = api.faults(args.file, categories=cats, progress=hook, out=args.out, **kw)
         if args.sweep:
             result["sweep"] = api.threshold_sweep(args.file, categories=[c for c in cats if c in ("C1", "C2")] or cats,
-                                                  **kw)
+                                                  progress=hook, **kw)
     if args.json:
         _print_json(result)
         return EXIT_OK

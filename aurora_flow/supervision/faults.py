@@ -20,11 +20,16 @@ the injection:
 - **C2**: the paper's ramp θ(t) = θ₀ (1 ± α (t − t_onset)) on a physical parameter (``parameter``,
   default the system's first), α = magnitude · ``ramp_per_window`` (default 1 %) per window
   length T_w = W·T_s — slow relative to the window, as Assumption 1 requires —, continued to the
-  end of the run (not held); the operators are updated every ``ramp_every`` steps. No forcing:
+  end of the run (not held); the operators are updated every ``ramp_every`` steps (default one
+  window, piecewise constant per window as the slow-drift assumption allows; each update of an
+  exact-ZOH stepper costs one block expm). No forcing:
   the trajectory stays where the loop keeps it (the paper: "within span(Φ)").
-- **C3**: actuator limits × 0.6 and, where the cut alone leaves the steady-state input
-  u_ss = N_u y_ref inside the new limits, a reference shift y_ref ← c·y_ref so that u_ss needs
-  (1 + 0.5·magnitude) times the remaining authority — the controller lacks the gain to track.
+- **C3**: actuator limits × 0.6 and, where the cut alone leaves the healthy loop's peak inputs
+  inside the new limits, a demand shift so that they need (1 + 0.5·magnitude) times the remaining
+  authority — the controller lacks the gain to track: the reference is scaled (a tracking loop)
+  or, y_ref ≡ 0, the scenario's disturbance (a regulation loop; "a shift of the operating point").
+  The peak inputs come from a simulation of the healthy loop (any reference kind: a sine's
+  feed-forward input is not N_u y_ref).
 - **mixed**: C1 and C2 together (truth: C1, the primary source; whether C2 follows is reported).
 
 Ground truth is the injected category; the prediction is the classifier's first decisive
@@ -70,7 +75,7 @@ def forced_gain(system: LinearSystem, G: np.ndarray, omega: float) -> float:
 
 
 def closed_loop_peak(system: LinearSystem, controller: Controller, G: np.ndarray, profile: np.ndarray,
-                     Ts: float) -> float:
+                     Ts: float, method: str = "auto") -> float:
     """max_k ‖y_k‖₂ of the deployed loop on the full model driven only by w_k = profile_k through
     G (N×q): from rest, y_ref = 0, no noise, no limits beyond the controller's own. profile:
     (K, q). Cost: K closed-loop steps (one stepper on [B G])."""
@@ -78,7 +83,7 @@ def closed_loop_peak(system: LinearSystem, controller: Controller, G: np.ndarray
     from aurora_flow.algorithms.simulation import make_stepper
 
     B = sp.hstack([system.B, G]).tocsr() if sp.issparse(system.B) else np.hstack([np.asarray(system.B), G])
-    stepper = make_stepper(system.A, B, Ts, E=system.E)
+    stepper = make_stepper(system.A, B, Ts, E=system.E, method=method)
     res = run_closed_loop(stepper, system.C, controller.policy(), np.zeros((profile.shape[0], system.p)),
                           disturbance=profile, oracle_state=controller.needs_full_state)
     if not res.stable:
@@ -88,20 +93,24 @@ def closed_loop_peak(system: LinearSystem, controller: Controller, G: np.ndarray
 
 def build_plan(fault: Mapping[str, Any], *, system: LinearSystem, rom: LinearROM, controller: Controller,
                Ts: float, n_steps: int, onset: int, window: int, Y_ref: np.ndarray,
-               u_max: np.ndarray | None) -> FaultPlan:
-    """The :class:`FaultPlan` of one trial (see the module docstring for the protocol)."""
+               u_max: np.ndarray | None, output_scale: float | None = None, simulation: str = "auto",
+               healthy_input_peak: np.ndarray | None = None) -> FaultPlan:
+    """The :class:`FaultPlan` of one trial (see the module docstring for the protocol).
+    ``window`` in control steps; ``output_scale`` replaces max|y_ref| as the size of the
+    outputs (a regulation loop, y_ref ≡ 0: its healthy RMS output); ``healthy_input_peak``
+    (m,): max_k |u_k,i| of the healthy loop, what C3 sizes its demand shift on."""
     cat, seed, mag = fault["category"], int(fault.get("seed", 0)), float(fault.get("magnitude", 1))
     if cat not in CATEGORIES:
         raise ValueError(f"unknown fault category {cat!r} (expected one of {CATEGORIES})")
     kw: dict[str, Any] = {"category": cat, "onset": onset}
-    ref_amp = float(np.max(np.abs(Y_ref))) or 1.0
+    ref_amp = output_scale if output_scale is not None else (float(np.max(np.abs(Y_ref))) or 1.0)
     if cat in ("C1", "mixed"):
         G = orthogonal_forcing(rom, system.n, seed)
         s = (np.arange(n_steps) - onset) / float(window)
         h = np.where(s < 0, 0.0, np.where(s < 1, 0.5 * (1.0 - np.cos(math.pi * np.clip(s, 0, 1))), 1.0))
         # a small probe keeps the controller's own input clipping out of the (linear) response
         probe = 1e-6 * ref_amp / max(forced_gain(system, G, 0.0), 1e-300)
-        peak = closed_loop_peak(system, controller, G, probe * h[onset:, None], Ts) / probe
+        peak = closed_loop_peak(system, controller, G, probe * h[onset:, None], Ts, simulation) / probe
         if not math.isfinite(peak) or peak <= 0.0:
             raise ValueError(f"C1 forcing: the deployed loop's response to the forcing is {peak} (cannot size it)")
         kw |= {"G": G, "W": (0.5 * mag * ref_amp / peak) * h[:, None]}
@@ -112,20 +121,19 @@ def build_plan(fault: Mapping[str, Any], *, system: LinearSystem, rom: LinearROM
         sign = 1.0 if seed % 2 == 0 else -1.0
         per_window = float(fault.get("ramp_per_window", 0.01)) * mag
         kw |= {"ramp_parameter": param, "ramp_rate": sign * per_window / (window * Ts),
-               "ramp_every": int(fault.get("ramp_every", 10)), "ramp_steps": None}
+               "ramp_every": int(fault.get("ramp_every", window)), "ramp_steps": None}
     if cat == "C3":
         if u_max is None:
             raise ValueError("C3 injection needs actuator limits (the system declares none)")
         factor = 0.6
-        Nu = getattr(controller, "Nu", None)
-        ref = 1.0
-        if Nu is not None:
-            u_ss = np.abs(np.asarray(Nu) @ Y_ref[-1])
-            need = float(np.max(u_ss / (factor * np.abs(u_max))))
+        demand = 1.0
+        if healthy_input_peak is not None:
+            need = float(np.max(healthy_input_peak / (factor * np.abs(u_max))))
             target = 1.0 + 0.5 * mag
-            if need < target and need > 0:
-                ref = target / need
-        kw |= {"limit_factor": factor, "reference_factor": ref}
+            if 0 < need < target:
+                demand = target / need
+        key = "disturbance_factor" if output_scale is not None else "reference_factor"
+        kw |= {"limit_factor": factor, key: demand}
     return FaultPlan(**kw)
 
 

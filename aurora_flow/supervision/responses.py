@@ -145,6 +145,7 @@ class Redesigner:
         self._cache = _LayeredCache(ResultCache(cache_dir) if cache_dir else None)
         self._pipeline = f"{pipeline_name}/supervision"
         fps = fingerprints(self._graph(BASE_NODES))
+        self._deployed_control = fps["control"]
         for nid in BASE_NODES:
             self._cache.memory[fps[nid].key] = StageOutput(artifacts[nid], {})
         self._artifacts = dict(artifacts)
@@ -221,6 +222,14 @@ class Redesigner:
         results, work = self._run([(rom_node, {"system": "system", "rom": base.rom_node}),
                                    (ctrl_node, {"system": "system", "data": "data", "rom": rom_node.id})])
         return self._design_from(results, rom_node.id, ctrl_node.id, base.control_params, label), work
+
+    def deployed_checks(self) -> tuple[dict[str, Any], ...] | None:
+        """The control stage's verification of the deployed design as the pipeline run stored it
+        (the disk cache), or None when it is not there; saves re-computing the margins per trial."""
+        if self._cache.disk is None:
+            return None
+        out = self._cache.disk.get(self._deployed_control)
+        return None if out is None else tuple(out.report.get("verification", ()))
 
     # ------------------------------------------------------------------ responses
     def initial(self, margins: bool | None) -> Design:

@@ -2,10 +2,15 @@
 
 Per step k, on the full-order plant (possibly time-varying, :class:`FaultPlan`):
 
-1. the active policy computes u_k (clipped to the current actuator limits);
+1. the active policy computes u_k, clipped to the actuator limits in force (a clip the policy did
+   not make is reported back to it, ``applied(u)``, so its estimator predicts with what the plant got);
 2. the :class:`~aurora_flow.supervision.monitor.WindowMonitor` gets (x_k, y_k, u_k, y_ref,k,
-   r̂_k) — x_k is the plant's full-state snapshot (READING-NOTES 4); an RLS estimator of
-   [A_d B_d] gets (Ψᵀx_{k−1}, u_{k−1}, Ψᵀx_k) (modes ``rls`` and ``aurora``);
+   r̂_k) — x_k is the plant's full-state snapshot (READING-NOTES 4); it samples every ``stride``
+   control steps (:func:`monitor_stride`: by default a window of W samples spans one closed-loop
+   time constant). An RLS estimator of [A_d B_d] gets (Ψᵀx_{k−1}, u_{k−1}, Ψᵀx_k) every control
+   step (mode ``rls``, the classical continuous RLS-A) or every monitoring sample (``aurora``).
+   A scenario disturbance on the input channel counts as measured: the ROM prediction and the
+   RLS regressor use u + w (a fault's forcing is never measured);
 3. at a window boundary the mode acts:
    - ``aurora``: the Definition-1 :class:`DegradationClassifier` diagnoses; C1/C2/C3 go to
      :class:`~aurora_flow.supervision.responses.Redesigner` (graph work), ``instability``
@@ -24,7 +29,9 @@ Per step k, on the full-order plant (possibly time-varying, :class:`FaultPlan`):
 The swap is bumpless: the new policy is reset from the current full state (its estimate starts
 at Ψ_newᵀ x_k) and takes over an integrator state ``z`` of the same shape from the old policy.
 After a deployment the monitor gets the new ROM and the classifier restarts its counters (τ is
-kept: re-calibrating on a degraded loop would hide the degradation).
+kept: re-calibrating on a degraded loop would hide the degradation). The calibration windows also
+fix the monitor's healthy reference subspace for θ_prin and, for a regulation loop (y_ref ≡ 0),
+the output scale ē_w is measured against (its healthy RMS output).
 
 C3 attempts: ρ ← 0.7ρ (saturation) or 1.3ρ (margins); after ``c3_max_attempts`` retunings a
 further C3 escalates. The classifier sees ``margins_ok`` of the deployed design (control-stage
@@ -46,7 +53,7 @@ from aurora_flow.algorithms.closed_loop import ClosedLoopResult, run_closed_loop
 from aurora_flow.algorithms.metrics import continuous_eigenvalues, dominant_time_constant, j_track
 from aurora_flow.algorithms.rls import RLSOperatorEstimator
 from aurora_flow.algorithms.simulation import make_stepper
-from aurora_flow.contracts import LinearSystem
+from aurora_flow.contracts import LinearSystem, report_applied
 from aurora_flow.supervision.classifier import DegradationClassifier, Diagnosis, SupervisorThresholds
 from aurora_flow.supervision.monitor import WindowMetrics, WindowMonitor
 from aurora_flow.supervision.responses import Design, Event, GraphWork, Redesigner
@@ -59,7 +66,8 @@ class FaultPlan:
 
     From step ``onset``: forcing W (K×q) through G (N×q) on the disturbance channel;
     a ramp θ(t) = θ₀(1 + rate·(t − t_onset)) of ``ramp_parameter`` (operators updated every
-    ``ramp_every`` steps, held after ``ramp_steps``); actuator limits × ``limit_factor``; reference × ``reference_factor``.
+    ``ramp_every`` steps, held after ``ramp_steps``); actuator limits × ``limit_factor``; reference × ``reference_factor``;
+    the scenario's disturbance × ``disturbance_factor``.
     """
 
     category: str
@@ -72,6 +80,7 @@ class FaultPlan:
     ramp_steps: int | None = None
     limit_factor: float = 1.0
     reference_factor: float = 1.0
+    disturbance_factor: float = 1.0
 
 
 @dataclass
@@ -120,7 +129,8 @@ class _SwitchedPolicy:
             self.design, self.policy, self.pending = self.pending, new, None
         u = np.asarray(self.policy.step(y, y_ref, x if self.design.controller.needs_full_state else None), dtype=float)
         if self.u_min is not None or self.u_max is not None:
-            u = np.clip(u, self.u_min, self.u_max)
+            u_policy, u = u, np.clip(u, self.u_min, self.u_max)
+            report_applied(self.policy, u_policy, u)
         return u
 
 
@@ -139,13 +149,28 @@ def monitor_start_step(controller: Any, ref_start: float, Ts: float, n_steps: in
     return min(int(math.ceil((ref_start + time_constants * tau) / Ts)), n_steps // 4)
 
 
+def monitor_stride(controller: Any, Ts: float, window: int, explicit: int | None, time_constants: float) -> int:
+    """Control steps per monitoring sample: ``explicit``, else so that a window of ``window``
+    samples spans ``time_constants`` · τ_cl of the ROM closed loop (at least 1). The paper's
+    W = 50 is in samples of the supervisor; at the benchmarks' control rates 50 control steps
+    are a small fraction of the loop's time constants (CD player: 50 ms against τ_cl ≈ 8 s), and
+    a window that short cannot show a drift in the ROM residual."""
+    if explicit is not None:
+        return int(explicit)
+    eig = continuous_eigenvalues(np.linalg.eigvals(controller.closed_loop_matrix()), Ts)
+    tau = dominant_time_constant(eig[np.isfinite(eig)])
+    return max(1, int(round(time_constants * tau / (window * Ts))))
+
+
 class SupervisedLoop:
     """One supervised run (module docstring). ``settings``: a SupervisionSpec as a dict."""
 
     def __init__(self, plant: LinearSystem, redesigner: Redesigner, initial: Design, settings: Mapping[str, Any], *,
                  Ts: float, u_min: np.ndarray | None, u_max: np.ndarray | None, monitor_start: int,
-                 fault: FaultPlan | None = None, schedule_parameter: str | None = None) -> None:
+                 fault: FaultPlan | None = None, schedule_parameter: str | None = None,
+                 simulation: str = "auto") -> None:
         self.plant, self.rd, self.s = plant, redesigner, dict(settings)
+        self.simulation = simulation  # the pipeline's full-order stepping method
         self.mode = self.s["mode"]
         self.Ts = Ts
         self.fault = fault
@@ -157,11 +182,23 @@ class SupervisedLoop:
         self.policy = _SwitchedPolicy(initial, u_min, u_max)
         self.monitor = self._monitor(initial)
         self.switch = SwitchSupervisor(initial, initial.controller.closed_loop_matrix(), label=initial.label)
+        self._stride = int(self.s.get("stride") or 1)
+        # RLS-A (mode rls) is the classical continuous estimator: one update per control step. AURORA's
+        # C2 response regresses one step pair (r_k, u_k) → r_{k+1} per monitoring sample. λ_f per
+        # update either way (the paper's 0.99: a memory of 100 updates).
+        self._rls_every = 1 if self.mode == "rls" else self._stride
+        self._forgetting = float(self.s["rls_forgetting"])
         self.rls = self._rls(initial)
+        # samples older than a few forgetting memories 1/(1 − λ) carry no weight in the estimate
+        self._rls_memory = self._rls_every * int(math.ceil(5.0 / max(1.0 - self._forgetting, 1e-6)))
         self.theta_design = np.hstack([initial.rom.Ad, initial.rom.Bd])
         self.snapshots: deque[np.ndarray] = deque(maxlen=int(self.s["c1_snapshots"]))
         self._healthy: list[np.ndarray] | None = []  # snapshots of the calibration windows
         self._healthy_X: np.ndarray | None = None
+        self._y_sq, self._y_n = 0.0, 0  # output energy of the calibration windows
+        self._error_scale: float | None = None
+        self._w_measured: np.ndarray | None = None
+        self._regulation = False
         self.metrics: list[WindowMetrics] = []
         self.diagnoses: list[Diagnosis] = []
         self.events: list[Event] = []
@@ -169,6 +206,7 @@ class SupervisedLoop:
         self.deployed_labels: list[str] = []
         self._inflight: tuple[int, Design | None, Event, str, int] | None = None  # ready step, design, event, kind, tries
         self._prev: tuple[np.ndarray, np.ndarray] | None = None
+        self._cut: tuple[np.ndarray, np.ndarray] | None = None  # the fault's reduced actuator limits
         self._c3_attempts = 0
         self._withheld: Event | None = None
         self._scales = dict(plant.scales)
@@ -189,20 +227,23 @@ class SupervisedLoop:
             left = basis
         u_min, u_max = self.policy.u_min, self.policy.u_max  # the limits in force
         return WindowMonitor(rom.Ad, rom.Bd, rom.Cr, basis, left_basis=left, window=int(self.s["window"]),
-                             overlap=float(self.s["overlap"]), u_max=u_max, u_min=u_min,
+                             overlap=float(self.s["overlap"]), stride=int(self.s.get("stride") or 1),
+                             u_max=u_max, u_min=u_min,
                              snapshot_noise=float(self.s["snapshot_noise"]), rank_rtol=float(self.s["rank_rtol"]))
 
     def _rls(self, d: Design) -> RLSOperatorEstimator | None:
         if self.mode not in ("rls", "aurora") or d.rom.left_basis is None:
             return None
-        return RLSOperatorEstimator(d.rom.Ad, d.rom.Bd, forgetting=float(self.s["rls_forgetting"]),
+        return RLSOperatorEstimator(d.rom.Ad, d.rom.Bd, forgetting=self._forgetting,
                                     p0=float(self.s["rls_p0"]))
 
     def _limits(self, k: int) -> tuple[np.ndarray | None, np.ndarray | None]:
         f = self.fault
         if f is None or k < f.onset or f.limit_factor == 1.0 or self.u_max0 is None:
             return self.u_min0, self.u_max0
-        return self.u_min0 * f.limit_factor, self.u_max0 * f.limit_factor
+        if self._cut is None:
+            self._cut = (self.u_min0 * f.limit_factor, self.u_max0 * f.limit_factor)
+        return self._cut
 
     # ------------------------------------------------------------------ run
     def run(self, Y_ref: np.ndarray, noise: np.ndarray | None, disturbance: tuple[Any, np.ndarray] | None = None) -> SupervisedRun:
@@ -211,7 +252,12 @@ class SupervisedLoop:
         f = self.fault
         Gs, Ws = [], []
         if disturbance is not None:
-            Gs.append(disturbance[0]), Ws.append(disturbance[1])
+            w = disturbance[1]
+            if f is not None and f.disturbance_factor != 1.0:
+                w = w.copy()
+                w[f.onset:] *= f.disturbance_factor
+            Gs.append(disturbance[0]), Ws.append(w)
+            disturbance = (disturbance[0], w)
         if f is not None and f.G is not None:
             Gs.append(f.G), Ws.append(f.W)
         G = None
@@ -223,8 +269,12 @@ class SupervisedLoop:
             Y_ref = Y_ref.copy()
             Y_ref[f.onset:] *= f.reference_factor
         plant = self.plant
+        # a scenario disturbance on the input channel is measured (like a building's ground
+        # acceleration): the ROM prediction and the RLS regressor use u + w; a fault's forcing is not
+        self._w_measured = disturbance[1] if disturbance is not None and disturbance[0] is plant.B else None
+        self._regulation = not np.any(Y_ref)
         self._B_run = plant.B if G is None else _hstack(plant.B, G)
-        self._stepper = make_stepper(plant.A, self._B_run, self.Ts, E=plant.E)
+        self._stepper = make_stepper(plant.A, self._B_run, self.Ts, E=plant.E, method=self.simulation)
         if self.mode == "gain_scheduled":
             self._gs_select(0, initial=True)
         loop = run_closed_loop(self._stepper, plant.C, self.policy, Y_ref, noise=noise, disturbance=W,
@@ -245,12 +295,13 @@ class SupervisedLoop:
             self.policy.u_min, self.policy.u_max = limits
             self.monitor.set_input_limits(*limits)
         rom = self.design.rom
-        if self.rls is not None:
-            r = rom.left_basis.T @ x
-            if self._prev is not None:
-                self.rls.update(self._prev[0], self._prev[1], r)
-            self._prev = (r, np.asarray(u, dtype=float).copy())
-        if self.mode == "aurora":
+        sample = k % self._stride == 0  # a monitoring sample (every stride control steps)
+        u_model = np.asarray(u, dtype=float) if self._w_measured is None else u + self._w_measured[k]
+        if self.rls is not None and k + self._rls_memory >= self.monitor_start:
+            if self._prev is not None and k % self._rls_every == 0:
+                self.rls.update(self._prev[0], self._prev[1], rom.left_basis.T @ x)
+            self._prev = (rom.left_basis.T @ x, u_model.copy()) if (k + 1) % self._rls_every == 0 else None
+        if self.mode == "aurora" and sample:
             self.snapshots.append(np.asarray(x, dtype=float).copy())
         # pending redesign becomes available, or a withheld one may now deploy
         if self._inflight is not None and k >= self._inflight[0]:
@@ -261,11 +312,14 @@ class SupervisedLoop:
         if k < self.monitor_start:
             return
         if self._healthy is not None:
-            self._healthy.append(np.asarray(x, dtype=float).copy())
+            if sample:
+                self._healthy.append(np.asarray(x, dtype=float).copy())
+            self._y_sq += float(y @ y)
+            self._y_n += 1
         r_hat = self.policy.state_estimate
         if self.policy.pending is not None or np.size(r_hat) != self.monitor.r:
             r_hat = None  # the new policy takes over at the next step
-        m = self.monitor.update(k, x, y, u, y_ref, r_hat=r_hat)
+        m = self.monitor.update(k, x, y, u, y_ref, r_hat=r_hat, u_model=u_model)
         if m is None:
             return
         self.metrics.append(m)
@@ -274,9 +328,12 @@ class SupervisedLoop:
             self._healthy = None
             if self.monitor.N is not None:
                 self.monitor.set_healthy_snapshots(self._healthy_X)
+            if self._regulation:  # ē_w relative to the healthy output level (y_ref ≡ 0)
+                self._error_scale = math.sqrt(self._y_sq / max(self._y_n, 1))
+                self.monitor.set_error_scale(self._error_scale)
         d = self.classifier.update(m, margins_ok=self.design.margins_ok)
         self.diagnoses.append(d)
-        if self.mode == "aurora":
+        if self.mode == "aurora" and self.s.get("respond", True):
             self._route(k, d)
         elif self.mode == "rls":
             self._rls_window(k, m)
@@ -332,6 +389,8 @@ class SupervisedLoop:
             self.monitor = self._monitor(design)
             if self._healthy_X is not None and self.monitor.N is not None:
                 self.monitor.set_healthy_snapshots(self._healthy_X)
+            if self._error_scale is not None:
+                self.monitor.set_error_scale(self._error_scale)
             if self.rls is None or design.rom.order != old.rom.order or design.rom.left_basis is not old.rom.left_basis:
                 self.rls = self._rls(design)
                 self._prev = None

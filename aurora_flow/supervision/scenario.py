@@ -8,11 +8,13 @@ responses re-run subgraphs through the engine with the pipeline cache (runtime c
 ``supervision_cache_dir``, not fingerprinted).
 
 A fault trial (config ``fault``: category, seed, magnitude, …) fixes its own horizon: monitoring
-starts after the reference transient (at most ``settle_windows`` windows), the classifier
-calibrates τ on ``calibration_windows`` healthy windows, the fault starts two hops later and the
-run continues ``post_windows`` hops. ``reference_period_windows`` replaces the reference by a
-square wave of that period (in windows): under a step, integral action hides a drift from ē_w.
-A regulation pipeline (zero reference) gets a unit step for its trials (ē_w is relative to y_ref).
+starts once the loop has settled, ``settle_time_constants`` (default 6) closed-loop time constants
+τ_cl after the reference starts; the classifier calibrates τ on ``calibration_windows`` healthy
+windows (a regulation loop, y_ref ≡ 0, first spends as many on the output scale of ē_w, its
+healthy RMS output, :func:`_healthy_levels` sizes the injections on it); the fault starts
+two hops later and the run continues ``post_windows`` hops (default 150). Windows are W
+monitoring samples of ``stride`` control steps (:func:`~aurora_flow.supervision.runtime.monitor_stride`).
+``reference_period_windows`` replaces the reference by a square wave of that period (in windows).
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import scipy.sparse as sp
 
 from aurora_flow.algorithms.metrics import continuous_eigenvalues, dominant_time_constant
 from aurora_flow.contracts import Controller, LinearROM, LinearSystem
@@ -35,6 +38,7 @@ from aurora_flow.supervision.runtime import (
     SupervisedLoop,
     first_decisive,
     monitor_start_step,
+    monitor_stride,
     recovery,
     score,
     window_series,
@@ -68,24 +72,28 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     sup = dict(config["supervision"])
     scenario = config["scenario"]
     fault = config.get("fault")
+    if fault is not None:  # ``respond: false``: diagnose only (the threshold sweep replays the windows)
+        sup["respond"] = bool(fault.get("respond", True))
     plant = system.at(scenario["perturbation"]) if scenario["perturbation"] else system
     Ts = controller.sample_time
-    W = int(sup["window"])
-    hop = max(1, int(round(W * (1.0 - float(sup["overlap"])))))
+    stride = monitor_stride(controller, Ts, int(sup["window"]), sup.get("stride"), float(sup["window_time_constants"]))
+    sup["stride"] = stride
+    W = int(sup["window"]) * stride  # control steps per window
+    hop = max(1, int(round(int(sup["window"]) * (1.0 - float(sup["overlap"]))))) * stride
     ref_spec = scenario.get("reference") or config["reference"]
     limits = system.metadata.input_limits
     u_min = np.array([lo for lo, _ in limits]) if limits else None
     u_max = np.array([hi for _, hi in limits]) if limits else None
 
-    if fault and not np.any(np.asarray(ref_spec["amplitude"], dtype=float)):  # regulation pipeline: ē_w needs y_ref ≠ 0
-        ref_spec = {**ref_spec, "kind": "step", "amplitude": 1.0}
+    regulation = not np.any(np.asarray(ref_spec["amplitude"], dtype=float))
     if fault and fault.get("reference_period_windows"):  # a persistently exciting reference for the trial
         ref_spec = {**ref_spec, "kind": "square", "period": float(fault["reference_period_windows"]) * W * Ts}
     if fault:
         start = monitor_start_step(controller, ref_spec["start"], Ts, 2**62, sup.get("monitor_start"),
                                    time_constants=float(fault.get("settle_time_constants", 6.0)))
         calib = SupervisorThresholds.model_validate(sup.get("thresholds") or {}).calibration_windows
-        onset = start + W + (calib + 2) * hop
+        # a regulation loop spends its first calibration windows on the output scale of ē_w
+        onset = start + W + ((2 if regulation else 1) * calib + 2) * hop
         n_steps = onset + int(fault.get("post_windows", 150)) * hop
         duration = n_steps * Ts
     else:
@@ -99,23 +107,35 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     scale = config["noise_std"] * float(np.max(np.abs(Y_ref))) if Y_ref.size else 0.0
     noise = rng.standard_normal(Y_ref.shape) * scale if scale > 0 else None
 
+    disturbance = _scenario_disturbance(config, scenario, plant, t, u_max)
+    simulation = config.get("simulation_method", "auto")
     plan = None
     if fault:
+        level = peak = None
+        if regulation or fault["category"] == "C3":
+            level, peak = _healthy_levels(plant, controller, Y_ref, noise, disturbance, u_min, u_max, start, onset,
+                                          simulation)
         plan = fault_mod.build_plan(fault, system=plant, rom=rom, controller=controller, Ts=Ts, n_steps=n_steps,
-                                    onset=onset, window=W, Y_ref=Y_ref, u_max=u_max)
+                                    onset=onset, window=W, Y_ref=Y_ref, u_max=u_max,
+                                    output_scale=level if regulation else None, simulation=simulation,
+                                    healthy_input_peak=peak)
 
     from aurora_flow.stages.control import verify  # the Control Agent's margin checks of the deployed design
 
-    ctrl_cfg = sup["upstream"]["control"]["config"]
-    limits_cfg = dict(ctrl_cfg.get("verification", {})) | {"full_order": False}
-    initial_margins = margins_ok([c.to_dict() for c in verify(controller, rom, system, limits_cfg)])
     redesigner = Redesigner(sup["upstream"], inputs, cache_dir=config.get("supervision_cache_dir"),
                             pipeline_name=sup.get("pipeline", "pipeline"))
+    checks = redesigner.deployed_checks()
+    if checks is None:
+        ctrl_cfg = sup["upstream"]["control"]["config"]
+        limits_cfg = dict(ctrl_cfg.get("verification", {})) | {"full_order": False}
+        checks = [c.to_dict() for c in verify(controller, rom, system, limits_cfg)]
+    initial_margins = margins_ok(checks)
     try:
         loop = SupervisedLoop(plant, redesigner, redesigner.initial(initial_margins), sup, Ts=Ts, u_min=u_min,
                               u_max=u_max, monitor_start=start, fault=plan,
-                              schedule_parameter=_schedule_parameter(sup, scenario, fault, system))
-        outcome = loop.run(Y_ref, noise, _scenario_disturbance(config, scenario, plant, t, u_max))
+                              schedule_parameter=_schedule_parameter(sup, scenario, fault, system),
+                              simulation=simulation)
+        outcome = loop.run(Y_ref, noise, disturbance)
     finally:
         redesigner.close()
     res = outcome.loop
@@ -124,10 +144,13 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     else:  # as the static evaluation: 2 τ_dom of the initial ROM closed loop after the reference starts
         eig = continuous_eigenvalues(np.linalg.eigvals(controller.closed_loop_matrix()), Ts)
         t_trans = min(ref_spec["start"] + 2.0 * dominant_time_constant(eig[np.isfinite(eig)]), 0.5 * duration)
-    try:
-        j = score(res, t_trans)
-    except ValueError:  # zero reference over the window (regulation): the paper's J_track is undefined
-        j = math.nan
+    if regulation and disturbance is not None and res.stable and not fault:
+        j = _regulation_score(plant, disturbance, res, t_trans, simulation)
+    else:
+        try:
+            j = score(res, t_trans)
+        except ValueError:  # zero reference and no disturbance: J_track is undefined
+            j = math.nan
 
     series = window_series(outcome.metrics, outcome.diagnoses)
     triggers = tuple(e.step * Ts for e in outcome.events if e.diagnosis in ("C1", "C2", "C3", "instability"))
@@ -146,6 +169,8 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
             "mode": sup["mode"],
             "tau": outcome.tau,
             "monitor_start": start * Ts,
+            "stride": stride,
+            "window_seconds": W * Ts,
             "windows": len(outcome.metrics),
             "events": [e.to_dict() for e in outcome.events],
             "switches": outcome.switches,
@@ -166,8 +191,11 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
             "decisive_sequence": later[:6],
             "recovered": rec,
             "recovery_windows": n_rec,
+            "onset_step": onset,
+            "margins_ok": initial_margins,
             "limit_factor": plan.limit_factor,
             "reference_factor": plan.reference_factor,
+            "disturbance_factor": plan.disturbance_factor,
         }
     return StageOutput(artifact, report)
 
@@ -178,6 +206,45 @@ def _summary(series: Mapping[str, list[Any]]) -> dict[str, Any]:
         vals = [v for v in series[key] if v is not None]
         out[key] = {"min": min(vals), "max": max(vals), "mean": float(np.mean(vals)), "last": vals[-1]} if vals else None
     return out
+
+
+def _regulation_score(plant: LinearSystem, disturbance: tuple[Any, np.ndarray], res: Any, t_trans: float,
+                      simulation: str) -> float:
+    """J of a regulation scenario as the static evaluation scores it: ∫‖y − y_ref‖² relative to the
+    open loop's ∫‖y_ol‖² under the same disturbance (:mod:`aurora_flow.stages.evaluation`)."""
+    from aurora_flow.algorithms.closed_loop import run_closed_loop
+    from aurora_flow.algorithms.metrics import j_track
+    from aurora_flow.algorithms.simulation import make_stepper
+    from aurora_flow.stages.evaluation import ZeroPolicy
+
+    G, W = disturbance
+    B = sp.hstack([plant.B, G]).tocsr() if sp.issparse(plant.B) or sp.issparse(G) else np.hstack([plant.B, G])
+    stepper = make_stepper(plant.A, B, res.t[1] - res.t[0], E=plant.E, method=simulation)
+    open_loop = run_closed_loop(stepper, plant.C, ZeroPolicy(plant.m), res.Y_ref, disturbance=W)
+    return j_track(res.t, open_loop.Y + (res.Y - res.Y_ref), open_loop.Y, t_trans=t_trans)
+
+
+def _healthy_levels(plant: LinearSystem, controller: Controller, Y_ref: np.ndarray, noise: np.ndarray | None,
+                    disturbance: tuple[Any, np.ndarray] | None, u_min: np.ndarray | None, u_max: np.ndarray | None,
+                    start: int, onset: int, simulation: str = "auto") -> tuple[float, np.ndarray]:
+    """(RMS ‖y‖, max_k |u_k| per input) of the healthy loop over [start, onset): the output scale a
+    regulation trial sizes its injections on (y_ref ≡ 0 gives none) and the input demand C3
+    sizes its shift on. One closed-loop simulation of ``onset`` steps."""
+    from aurora_flow.algorithms.closed_loop import run_closed_loop
+    from aurora_flow.algorithms.simulation import make_stepper
+
+    G, W = disturbance if disturbance is not None else (None, None)
+    B = plant.B if G is None else (sp.hstack([plant.B, G]).tocsr() if sp.issparse(plant.B) or sp.issparse(G)
+                                   else np.hstack([plant.B, G]))
+    stepper = make_stepper(plant.A, B, controller.sample_time, E=plant.E, method=simulation)
+    res = run_closed_loop(stepper, plant.C, controller.policy(), Y_ref[:onset], u_min=u_min, u_max=u_max,
+                          noise=None if noise is None else noise[:onset], disturbance=None if W is None else W[:onset],
+                          oracle_state=controller.needs_full_state)
+    Y, U = res.Y[start:res.steps], res.U[start:res.steps]
+    level = float(np.sqrt(np.mean(np.sum(Y * Y, axis=1)))) if Y.size else 0.0
+    if not (res.stable and level > 0):
+        raise ValueError("fault trial: the healthy loop has no output to size the injection on")
+    return level, np.max(np.abs(U), axis=0)
 
 
 def _scenario_disturbance(config: Mapping[str, Any], scenario: Mapping[str, Any], plant: LinearSystem, t: np.ndarray,

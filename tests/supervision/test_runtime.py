@@ -119,3 +119,18 @@ def test_compare_cli_runs_every_mode_on_the_same_scenarios(cache_dir, tmp_path, 
     assert result["mean"]["none"]["nominal"] is None
     with pytest.raises(KeyError, match="unknown supervision mode"):
         api.compare(PipelineSpec.model_validate(PIPELINE), modes=["fast"], cache_dir=cache_dir)
+
+
+def test_regulation_scenario_is_scored_against_the_open_loop(cache_dir):
+    """y_ref ≡ 0 with a disturbance: the supervised run scores J relative to the open loop, as the
+    static evaluation does (not NaN)."""
+    spec = PIPELINE | {"evaluation": {"reference": {"kind": "step", "amplitude": 0.0}, "duration": 30.0,
+                                      "disturbance": {"kind": "noise", "amplitude": 0.3, "period": 0.5,
+                                                      "channel": "input"},
+                                      "scenarios": [{"name": "nominal"}]}}
+    static = api.run(PipelineSpec.model_validate(spec), cache_dir=cache_dir).result["evaluation"]["scenarios"][0]
+    sup = api.run(PipelineSpec.model_validate(spec | {"supervision": {"mode": "rls"}}), cache_dir=cache_dir)
+    (sc,) = sup.result["evaluation"]["scenarios"]
+    assert static["j_track_kind"] == "relative_to_open_loop"
+    assert isinstance(sc["j_track"], float) and math.isfinite(sc["j_track"])
+    assert 0.0 < sc["j_track"] < 100.0 and sc["j_track"] == pytest.approx(static["j_track"], rel=0.5)

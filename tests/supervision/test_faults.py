@@ -1,0 +1,68 @@
+"""Fault-injection protocol pieces: the C1 forcing direction and its closed-loop sizing."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from aurora_flow.contracts import LinearSystem
+from aurora_flow.supervision.faults import build_plan, closed_loop_peak, orthogonal_forcing
+from aurora_flow.testing import tiny_dataset, tiny_rom, tiny_system
+from aurora_flow_plugins.controllers.lqr import LQR, LQRParams
+
+
+@pytest.fixture(scope="module")
+def loop():
+    base = tiny_system()
+    # no actuator limits: the loop stays linear at the injection's full size
+    system = dataclasses.replace(base, metadata=dataclasses.replace(base.metadata, input_limits=None))
+    data = tiny_dataset(system)
+    rom = tiny_rom(system, data)
+    controller = LQR().design(rom, data, system.metadata, LQRParams(rho=1.0, integral=True, estimator="kalman"))
+    return system, rom, controller
+
+
+def test_forcing_is_in_the_kernel_of_the_projection(loop):
+    system, rom, _ = loop
+    G = orthogonal_forcing(rom, system.n, seed=3)
+    assert G.shape == (system.n, 1) and np.linalg.norm(G) == pytest.approx(1.0)
+    np.testing.assert_allclose(rom.basis.T @ G, 0.0, atol=1e-12)  # Galerkin ROM: Ψ = Φ
+    # Petrov–Galerkin: a left basis different from Φ is the one the forcing must avoid
+    rng = np.random.default_rng(0)
+    Psi = rom.basis + 0.3 * rng.standard_normal(rom.basis.shape)
+    Psi = Psi @ np.linalg.inv(Phi_T_Psi := rom.basis.T @ Psi).T  # biorthogonal: ΨᵀΦ = I
+    oblique = dataclasses.replace(rom, left_basis=Psi)
+    G2 = orthogonal_forcing(oblique, system.n, seed=3)
+    np.testing.assert_allclose(Psi.T @ G2, 0.0, atol=1e-10)
+    assert np.linalg.norm(rom.basis.T @ G2) > 1e-3  # not orthogonal to span Φ: a different direction
+    assert Phi_T_Psi.shape == (rom.order, rom.order)
+
+
+def test_closed_loop_peak_scales_linearly_and_sizes_the_injection(loop):
+    system, rom, controller = loop
+    Ts = controller.sample_time
+    G = orthogonal_forcing(rom, system.n, seed=1)
+    h = np.minimum(np.arange(400) / 50.0, 1.0)[:, None]
+    p1 = closed_loop_peak(system, controller, G, 1e-4 * h, Ts)
+    p2 = closed_loop_peak(system, controller, G, 2e-4 * h, Ts)
+    assert p1 > 0 and p2 == pytest.approx(2 * p1, rel=1e-9)
+    Y_ref = np.ones((1000, system.p))
+    plan = build_plan({"category": "C1", "seed": 1, "magnitude": 2}, system=system, rom=rom, controller=controller,
+                      Ts=Ts, n_steps=1000, onset=600, window=50, Y_ref=Y_ref, u_max=None)
+    assert np.all(plan.W[:600] == 0) and plan.W[-1, 0] == pytest.approx(plan.W[700, 0])
+    # sized so that the forced closed-loop deviation peaks at 0.5 · magnitude · max|y_ref| = 1
+    peak = closed_loop_peak(system, controller, plan.G, plan.W[600:], Ts)
+    assert peak == pytest.approx(1.0, rel=1e-6)
+
+
+def test_c2_ramp_continues_at_the_per_window_rate(loop):
+    system, rom, controller = loop
+    Ts = controller.sample_time
+    plan = build_plan({"category": "C2", "seed": 1, "magnitude": 2}, system=system, rom=rom, controller=controller,
+                      Ts=Ts, n_steps=1000, onset=100, window=50, Y_ref=np.ones((1000, system.p)), u_max=None)
+    assert plan.ramp_parameter == system.parameters[0].name and plan.ramp_steps is None
+    assert plan.ramp_rate * 50 * Ts == pytest.approx(-0.02)  # odd seed: decreasing, 1 % × magnitude per window
+    assert plan.ramp_every == 50
+    assert isinstance(system, LinearSystem)
