@@ -5,10 +5,13 @@ starting at ``onset`` (after the classifier has calibrated τ on the healthy loo
 measurement noise, the forcing direction and the ramp's sign; ``magnitude`` ∈ {1, 2, …} scales
 the injection:
 
-- **C1**: a persistent forcing w(t) = a·h(t − t_onset) through G = P⊥ g / ‖P⊥ g‖, P⊥ = I − Φ(ΨᵀΦ)⁻¹Ψᵀ
-  (g Gaussian, seeded), so the forcing enters only the directions the ROM's projection discards
-  (ΨᵀG = 0; for an orthogonal projection, G ⟂ span Φ — for a Petrov–Galerkin ROM such as balanced
-  truncation, G ⟂ span Φ alone still enters r = Ψᵀx through ΨᵀG and the ROM tracks it);
+- **C1**: a persistent forcing w(t) = a·h(t − t_onset) through G = −A d, where d = P⊥Cᵀv/‖P⊥Cᵀv‖
+  (P⊥ = I − Φ(ΨᵀΦ)⁻¹Ψᵀ, v Gaussian, seeded) is a state direction the ROM's projection discards
+  (Ψᵀd = 0; for an orthogonal projection d ⟂ span Φ) and the outputs see: the forcing moves the
+  equilibrium by d·w, out of the ROM subspace. Measured on the CD player (BT r = 9): a random
+  direction in the discarded space instead (G = P⊥ g) drove the principal angle to 88° but left
+  the ROM residual at 0.01–0.05 — the outputs barely see such directions, the loop degraded
+  through the estimator, and Definition 1 (C1 needs ρ̄_w > ρ_hi) escalated 8 of 10 trials;
   h rises smoothly over one window, h(s) = ½(1 − cos(π s / T_w)) for s < T_w, then h = 1 (an
   external load switched on; the smooth rise keeps it from ringing the lightly damped modes).
   a is set so that the forced *closed-loop* output deviation peaks at 0.5·magnitude·max|y_ref|:
@@ -19,7 +22,7 @@ the injection:
   r = 9) an open-loop-sized forcing drove the closed-loop error to 170 times the reference.
 - **C2**: the paper's ramp θ(t) = θ₀ (1 ± α (t − t_onset)) on a physical parameter (``parameter``,
   default the system's first), α = magnitude · ``ramp_per_window`` (default 1 %) per window
-  length T_w = W·T_s — slow relative to the window, as Assumption 1 requires —, continued to the
+  length T_w = W·stride·T_s — slow relative to the window, as Assumption 1 requires —, continued to the
   end of the run (not held); the operators are updated every ``ramp_every`` steps (default one
   window, piecewise constant per window as the slow-drift assumption allows; each update of an
   exact-ZOH stepper costs one block expm). No forcing:
@@ -52,18 +55,28 @@ from aurora_flow.supervision.runtime import FaultPlan
 CATEGORIES = ("C1", "C2", "C3", "mixed")
 
 
-def orthogonal_forcing(rom: LinearROM, N: int, seed: int) -> np.ndarray:
-    """G = (I − Φ(ΨᵀΦ)⁻¹Ψᵀ) g normalized, g ~ N(0, I) seeded: ΨᵀG = 0, so the forcing does not
-    enter the ROM's coordinates r = Ψᵀx and drives only the directions the projection discards
-    (for an orthogonal projection, Ψ = Φ orthonormal, G ⟂ span Φ). (N, 1). Cost O(N r + r³)."""
-    g = np.random.default_rng([seed, 101]).standard_normal(N)
+def out_of_subspace_direction(rom: LinearROM, C: Any, seed: int) -> np.ndarray:
+    """d = P⊥ Cᵀ v normalized, P⊥ = I − Φ(ΨᵀΦ)⁻¹Ψᵀ, v ~ N(0, I_p) seeded: a state direction the ROM's
+    projection discards (Ψᵀd = 0; for an orthogonal projection d ⟂ span Φ) that the outputs see
+    (C d ≠ 0 — a random direction in the discarded space is mostly unobservable, and the ROM
+    residual could not show it). (N,). Cost O(N (p + r) + r³)."""
+    v = np.random.default_rng([seed, 101]).standard_normal(C.shape[0])
+    d = np.asarray(C.T @ v).ravel()
     if rom.basis is not None:
         Phi = rom.basis
         Psi = Phi if rom.left_basis is None else rom.left_basis
-        lu = np.linalg.inv(Psi.T @ Phi)
+        inv = np.linalg.inv(Psi.T @ Phi)
         for _ in range(2):
-            g = g - Phi @ (lu @ (Psi.T @ g))
-    return (g / np.linalg.norm(g))[:, None]
+            d = d - Phi @ (inv @ (Psi.T @ d))
+    return d / np.linalg.norm(d)
+
+
+def orthogonal_forcing(system: LinearSystem, rom: LinearROM, seed: int) -> np.ndarray:
+    """G = −A d (N, 1) with d from :func:`out_of_subspace_direction`: a constant forcing w through G
+    moves the equilibrium of E ẋ = A x + G w by exactly d·w, out of the ROM subspace. Cost: one
+    sparse product."""
+    d = out_of_subspace_direction(rom, system.C, seed)
+    return -np.asarray(system.A @ d).reshape(-1, 1)
 
 
 def forced_gain(system: LinearSystem, G: np.ndarray, omega: float) -> float:
@@ -105,7 +118,7 @@ def build_plan(fault: Mapping[str, Any], *, system: LinearSystem, rom: LinearROM
     kw: dict[str, Any] = {"category": cat, "onset": onset}
     ref_amp = output_scale if output_scale is not None else (float(np.max(np.abs(Y_ref))) or 1.0)
     if cat in ("C1", "mixed"):
-        G = orthogonal_forcing(rom, system.n, seed)
+        G = orthogonal_forcing(system, rom, seed)
         s = (np.arange(n_steps) - onset) / float(window)
         h = np.where(s < 0, 0.0, np.where(s < 1, 0.5 * (1.0 - np.cos(math.pi * np.clip(s, 0, 1))), 1.0))
         # a small probe keeps the controller's own input clipping out of the (linear) response

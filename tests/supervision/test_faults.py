@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from aurora_flow.contracts import LinearSystem
-from aurora_flow.supervision.faults import build_plan, closed_loop_peak, orthogonal_forcing
+from aurora_flow.supervision.faults import build_plan, closed_loop_peak, orthogonal_forcing, out_of_subspace_direction
 from aurora_flow.testing import tiny_dataset, tiny_rom, tiny_system
 from aurora_flow_plugins.controllers.lqr import LQR, LQRParams
 
@@ -24,26 +24,33 @@ def loop():
     return system, rom, controller
 
 
-def test_forcing_is_in_the_kernel_of_the_projection(loop):
+def test_forcing_moves_the_equilibrium_out_of_the_subspace_along_an_observed_direction(loop):
     system, rom, _ = loop
-    G = orthogonal_forcing(rom, system.n, seed=3)
-    assert G.shape == (system.n, 1) and np.linalg.norm(G) == pytest.approx(1.0)
-    np.testing.assert_allclose(rom.basis.T @ G, 0.0, atol=1e-12)  # Galerkin ROM: Ψ = Φ
-    # Petrov–Galerkin: a left basis different from Φ is the one the forcing must avoid
+    d = out_of_subspace_direction(rom, system.C, seed=3)
+    assert np.linalg.norm(d) == pytest.approx(1.0)
+    np.testing.assert_allclose(rom.basis.T @ d, 0.0, atol=1e-12)  # Galerkin ROM: Ψ = Φ
+    # the outputs see it far better than a random discarded direction
+    C = np.asarray(system.C.todense() if hasattr(system.C, "todense") else system.C)
+    P = np.eye(system.n) - rom.basis @ rom.basis.T
+    rand = P @ np.random.default_rng(1).standard_normal((system.n, 50))
+    seen = np.linalg.norm(C @ rand, axis=0) / np.linalg.norm(rand, axis=0)
+    assert np.linalg.norm(C @ d) > 3 * np.median(seen)
+    G = orthogonal_forcing(system, rom, seed=3)
+    x_eq = np.linalg.solve(np.asarray(system.A.todense() if hasattr(system.A, "todense") else system.A), -G[:, 0])
+    np.testing.assert_allclose(x_eq, d, atol=1e-10)  # constant w = 1 moves the equilibrium by d
+    # Petrov–Galerkin: the direction avoids the left basis Ψ, not Φ
     rng = np.random.default_rng(0)
     Psi = rom.basis + 0.3 * rng.standard_normal(rom.basis.shape)
-    Psi = Psi @ np.linalg.inv(Phi_T_Psi := rom.basis.T @ Psi).T  # biorthogonal: ΨᵀΦ = I
-    oblique = dataclasses.replace(rom, left_basis=Psi)
-    G2 = orthogonal_forcing(oblique, system.n, seed=3)
-    np.testing.assert_allclose(Psi.T @ G2, 0.0, atol=1e-10)
-    assert np.linalg.norm(rom.basis.T @ G2) > 1e-3  # not orthogonal to span Φ: a different direction
-    assert Phi_T_Psi.shape == (rom.order, rom.order)
+    Psi = Psi @ np.linalg.inv(rom.basis.T @ Psi).T  # biorthogonal: ΨᵀΦ = I
+    d2 = out_of_subspace_direction(dataclasses.replace(rom, left_basis=Psi), system.C, seed=3)
+    np.testing.assert_allclose(Psi.T @ d2, 0.0, atol=1e-10)
+    assert np.linalg.norm(rom.basis.T @ d2) > 1e-3
 
 
 def test_closed_loop_peak_scales_linearly_and_sizes_the_injection(loop):
     system, rom, controller = loop
     Ts = controller.sample_time
-    G = orthogonal_forcing(rom, system.n, seed=1)
+    G = orthogonal_forcing(system, rom, seed=1)
     h = np.minimum(np.arange(400) / 50.0, 1.0)[:, None]
     p1 = closed_loop_peak(system, controller, G, 1e-4 * h, Ts)
     p2 = closed_loop_peak(system, controller, G, 2e-4 * h, Ts)
