@@ -131,7 +131,9 @@ def assemble(pipeline: Pipeline, registry: Registry | None = None, *, llm_cache_
     return Assembly(graph, pipeline, tuple(decisions))
 
 
-SUPERVISION_MODULE = "aurora_flow.supervision.runtime"
+#: The code a supervised evaluation node runs: the scenario module and, through its globals, the
+#: runtime, monitor, classifier, responses and fault protocol (the node's code fingerprint).
+SUPERVISION_MODULE = "aurora_flow.supervision.scenario"
 
 
 def _supervision_config(graph: nx.DiGraph, pipeline: Pipeline) -> dict[str, Any] | None:

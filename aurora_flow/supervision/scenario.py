@@ -30,6 +30,7 @@ import scipy.sparse as sp
 from aurora_flow.algorithms.metrics import continuous_eigenvalues, dominant_time_constant
 from aurora_flow.contracts import Controller, LinearROM, LinearSystem
 from aurora_flow.graph import StageOutput
+from aurora_flow.stages.control import verify  # the Control Agent's margin checks of the deployed design
 from aurora_flow.stages.evaluation import MAX_PLOT_SAMPLES, ScenarioResult, reference_signal
 from aurora_flow.supervision import faults as fault_mod
 from aurora_flow.supervision.classifier import SupervisorThresholds
@@ -119,8 +120,6 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
                                     onset=onset, window=W, Y_ref=Y_ref, u_max=u_max,
                                     output_scale=level if regulation else None, simulation=simulation,
                                     healthy_input_peak=peak)
-
-    from aurora_flow.stages.control import verify  # the Control Agent's margin checks of the deployed design
 
     redesigner = Redesigner(sup["upstream"], inputs, cache_dir=config.get("supervision_cache_dir"),
                             pipeline_name=sup.get("pipeline", "pipeline"))

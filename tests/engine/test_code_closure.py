@@ -38,3 +38,16 @@ def test_editing_a_helper_module_changes_the_fingerprint(tmp_path, monkeypatch):
         sys.modules.pop(name, None)
     fpm.code_closure.cache_clear()
     fpm.module_code_hash.cache_clear()
+
+
+def test_supervised_evaluation_fingerprint_covers_the_fault_protocol():
+    """A supervised evaluation node runs the scenario, the loop and the fault protocol: editing any
+    of them must invalidate its cached results (they used to be missing: the evaluation stage
+    imports the scenario lazily, so a changed fault protocol was served stale from the cache)."""
+    from aurora_flow.fingerprint import code_closure
+    from aurora_flow.stages.central import SUPERVISION_MODULE
+
+    closure = set(code_closure(SUPERVISION_MODULE))
+    assert {"aurora_flow.supervision.scenario", "aurora_flow.supervision.faults", "aurora_flow.supervision.runtime",
+            "aurora_flow.supervision.monitor", "aurora_flow.supervision.classifier",
+            "aurora_flow.stages.control"} <= closure
