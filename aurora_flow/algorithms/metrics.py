@@ -144,3 +144,11 @@ def spectral_radius(A: np.ndarray | sps.spmatrix) -> float:
     if M.size == 0:
         return 0.0
     return float(np.max(np.abs(np.linalg.eigvals(M))))
+
+
+def closed_loop_time_constant(Acl: np.ndarray, Ts: float) -> float:
+    """τ_cl = 1 / min |Re λ| of a discrete closed loop A_cl sampled at Ts (its eigenvalues mapped
+    to continuous time, :func:`continuous_eigenvalues`; non-finite images — λ = 0 — left out).
+    Shapes: Acl (n, n) → float (s). Cost O(n³)."""
+    eig = continuous_eigenvalues(np.linalg.eigvals(Acl), Ts)
+    return dominant_time_constant(eig[np.isfinite(eig)])

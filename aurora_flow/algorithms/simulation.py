@@ -254,6 +254,14 @@ class BDF2Stepper(_SparseImplicitStepper):
         return x_new
 
 
+def stack_inputs(B: Matrix, G: Matrix | None) -> Matrix:
+    """[B G]: an input matrix with a trailing disturbance channel (the stepper steps [u; w]);
+    sparse CSR if either part is sparse, B itself when G is None. Cost O(nnz)."""
+    if G is None:
+        return B
+    return sp.hstack([B, G]).tocsr() if sp.issparse(B) or sp.issparse(G) else np.hstack([B, G])
+
+
 def make_stepper(
     A: Matrix,
     B: Matrix,

@@ -29,11 +29,10 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import scipy.sparse as sp
 
 from aurora_flow.algorithms.closed_loop import run_closed_loop
-from aurora_flow.algorithms.metrics import continuous_eigenvalues, dominant_time_constant, j_track
-from aurora_flow.algorithms.simulation import make_stepper
+from aurora_flow.algorithms.metrics import closed_loop_time_constant, j_track
+from aurora_flow.algorithms.simulation import make_stepper, stack_inputs
 from aurora_flow.contracts import Controller, LinearSystem
 from aurora_flow.graph import StageOutput
 
@@ -133,8 +132,28 @@ class _Recording:
         return u
 
 
-def _with_channel(B: Any, G: Any) -> Any:
-    return sp.hstack([B, G]).tocsr() if sp.issparse(B) or sp.issparse(G) else np.hstack([B, G])
+def scenario_disturbance(config: Mapping[str, Any], scenario: Mapping[str, Any], plant: LinearSystem,
+                         t: np.ndarray, u_max: np.ndarray | None) -> tuple[Any, np.ndarray] | None:
+    """(G, W) of the scenario's ``disturbance`` (else the evaluation's), or None: channel ``system``
+    is the plant's G, channel ``input`` enters through B scaled by the input limits."""
+    spec = scenario.get("disturbance") or config.get("disturbance")
+    if not spec:
+        return None
+    if spec["channel"] == "system":
+        if plant.G is None:
+            raise ValueError(f"scenario {scenario['name']!r}: channel 'system' but the system has no G")
+        G, scale = plant.G, np.ones(plant.G.shape[1])
+    else:
+        G, scale = plant.B, (u_max if u_max is not None else np.ones(plant.m))
+    W = disturbance_signal(spec, t, np.asarray(scale, dtype=float), np.random.default_rng([scenario["seed"], 1]))
+    return G, W
+
+
+def regulation_score(stepper: Any, plant: LinearSystem, result: Any, W: np.ndarray, t_trans: float) -> float:
+    """∫‖y − y_ref‖² relative to the open loop's ∫‖y_ol‖² under the same disturbance W (stepper on
+    [B G]), through j_track's windowing (module docstring). One open-loop simulation."""
+    open_loop = run_closed_loop(stepper, plant.C, ZeroPolicy(plant.m), result.Y_ref, disturbance=W)
+    return j_track(result.t, open_loop.Y + (result.Y - result.Y_ref), open_loop.Y, t_trans=t_trans)
 
 
 def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
@@ -161,34 +180,23 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     u_max = np.array([hi for _, hi in limits]) if limits else None
 
     dist_spec = scenario.get("disturbance") or config.get("disturbance")
-    W, B_run = None, plant.B
-    if dist_spec:
-        if dist_spec["channel"] == "system":
-            if plant.G is None:
-                raise ValueError(f"scenario {scenario['name']!r}: channel 'system' but the system has no G")
-            G, scale = plant.G, np.ones(plant.G.shape[1])
-        else:
-            G, scale = plant.B, (u_max if u_max is not None else np.ones(system.m))
-        W = disturbance_signal(dist_spec, t, np.asarray(scale, dtype=float),
-                               np.random.default_rng([scenario["seed"], 1]))
-        B_run = _with_channel(plant.B, G)
+    disturbance = scenario_disturbance(config, scenario, plant, t, u_max)
+    G, W = disturbance if disturbance is not None else (None, None)
+    B_run = stack_inputs(plant.B, G)
     stepper = make_stepper(plant.A, B_run, Ts, E=plant.E, method=config.get("simulation_method", "auto"))
     policy = _Recording(controller.policy(), u_min, u_max)
     result = run_closed_loop(stepper, plant.C, policy, Y_ref, u_min=u_min, u_max=u_max,
                              noise=noise, disturbance=W, oracle_state=controller.needs_full_state)
 
-    eig = continuous_eigenvalues(np.linalg.eigvals(controller.closed_loop_matrix()), Ts)
-    tau = dominant_time_constant(eig[np.isfinite(eig)])
+    tau = closed_loop_time_constant(controller.closed_loop_matrix(), Ts)
     t_trans = min(ref_spec["start"] + 2.0 * tau, 0.5 * duration)
     window = result.t >= t_trans
     regulation = W is not None and not np.any(result.Y_ref[window])
     kind = "paper"
     if not result.stable:
         score = math.inf
-    elif regulation:  # ∫‖y − y_ref‖² / ∫‖y_ol‖², via j_track's windowing (see module docstring)
-        open_loop = run_closed_loop(stepper, plant.C, ZeroPolicy(system.m), Y_ref, disturbance=W)
-        err = result.Y - result.Y_ref
-        score = j_track(result.t, open_loop.Y + err, open_loop.Y, t_trans=t_trans)
+    elif regulation:
+        score = regulation_score(stepper, plant, result, W, t_trans)
         kind = "relative_to_open_loop"
     else:
         score = j_track(result.t, result.Y, result.Y_ref, t_trans=t_trans)

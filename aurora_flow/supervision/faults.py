@@ -93,10 +93,9 @@ def closed_loop_peak(system: LinearSystem, controller: Controller, G: np.ndarray
     G (N×q): from rest, y_ref = 0, no noise, no limits beyond the controller's own. profile:
     (K, q). Cost: K closed-loop steps (one stepper on [B G])."""
     from aurora_flow.algorithms.closed_loop import run_closed_loop
-    from aurora_flow.algorithms.simulation import make_stepper
+    from aurora_flow.algorithms.simulation import make_stepper, stack_inputs
 
-    B = sp.hstack([system.B, G]).tocsr() if sp.issparse(system.B) else np.hstack([np.asarray(system.B), G])
-    stepper = make_stepper(system.A, B, Ts, E=system.E, method=method)
+    stepper = make_stepper(system.A, stack_inputs(system.B, G), Ts, E=system.E, method=method)
     res = run_closed_loop(stepper, system.C, controller.policy(), np.zeros((profile.shape[0], system.p)),
                           disturbance=profile, oracle_state=controller.needs_full_state)
     if not res.stable:

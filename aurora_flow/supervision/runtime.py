@@ -47,12 +47,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import scipy.sparse as sp
 
 from aurora_flow.algorithms.closed_loop import ClosedLoopResult, run_closed_loop
-from aurora_flow.algorithms.metrics import continuous_eigenvalues, dominant_time_constant, j_track
+from aurora_flow.algorithms.metrics import closed_loop_time_constant, j_track
 from aurora_flow.algorithms.rls import RLSOperatorEstimator
-from aurora_flow.algorithms.simulation import make_stepper
+from aurora_flow.algorithms.simulation import make_stepper, stack_inputs
 from aurora_flow.contracts import LinearSystem, report_applied
 from aurora_flow.supervision.classifier import DegradationClassifier, Diagnosis, SupervisorThresholds
 from aurora_flow.supervision.monitor import WindowMetrics, WindowMonitor
@@ -134,18 +133,13 @@ class _SwitchedPolicy:
         return u
 
 
-def _hstack(B: Any, G: Any) -> Any:
-    return sp.hstack([B, G]).tocsr() if sp.issparse(B) or sp.issparse(G) else np.hstack([B, G])
-
-
 def monitor_start_step(controller: Any, ref_start: float, Ts: float, n_steps: int, explicit: float | None,
                        *, time_constants: float = 2.0) -> int:
     """First monitored step: ``explicit`` seconds, else after the reference transient
     (start + ``time_constants`` · τ_cl of the ROM closed loop), at most a quarter of the run."""
     if explicit is not None:
         return min(int(round(explicit / Ts)), n_steps - 1)
-    eig = continuous_eigenvalues(np.linalg.eigvals(controller.closed_loop_matrix()), Ts)
-    tau = dominant_time_constant(eig[np.isfinite(eig)])
+    tau = closed_loop_time_constant(controller.closed_loop_matrix(), Ts)
     return min(int(math.ceil((ref_start + time_constants * tau) / Ts)), n_steps // 4)
 
 
@@ -157,8 +151,7 @@ def monitor_stride(controller: Any, Ts: float, window: int, explicit: int | None
     a window that short cannot show a drift in the ROM residual."""
     if explicit is not None:
         return int(explicit)
-    eig = continuous_eigenvalues(np.linalg.eigvals(controller.closed_loop_matrix()), Ts)
-    tau = dominant_time_constant(eig[np.isfinite(eig)])
+    tau = closed_loop_time_constant(controller.closed_loop_matrix(), Ts)
     return max(1, int(round(time_constants * tau / (window * Ts))))
 
 
@@ -248,7 +241,6 @@ class SupervisedLoop:
     # ------------------------------------------------------------------ run
     def run(self, Y_ref: np.ndarray, noise: np.ndarray | None, disturbance: tuple[Any, np.ndarray] | None = None) -> SupervisedRun:
         """Simulate len(Y_ref) steps. ``disturbance``: (G, W) of the scenario (added to a fault's)."""
-        K = Y_ref.shape[0]
         f = self.fault
         Gs, Ws = [], []
         if disturbance is not None:
@@ -262,7 +254,7 @@ class SupervisedLoop:
             Gs.append(f.G), Ws.append(f.W)
         G = None
         if Gs:
-            G = Gs[0] if len(Gs) == 1 else _hstack(Gs[0], Gs[1])
+            G = Gs[0] if len(Gs) == 1 else stack_inputs(Gs[0], Gs[1])
         W = np.hstack(Ws) if Ws else None
         self._G = G
         if f is not None and f.reference_factor != 1.0:
@@ -273,7 +265,7 @@ class SupervisedLoop:
         # acceleration): the ROM prediction and the RLS regressor use u + w; a fault's forcing is not
         self._w_measured = disturbance[1] if disturbance is not None and disturbance[0] is plant.B else None
         self._regulation = not np.any(Y_ref)
-        self._B_run = plant.B if G is None else _hstack(plant.B, G)
+        self._B_run = stack_inputs(plant.B, G)
         self._stepper = make_stepper(plant.A, self._B_run, self.Ts, E=plant.E, method=self.simulation)
         if self.mode == "gain_scheduled":
             self._gs_select(0, initial=True)
@@ -289,7 +281,7 @@ class SupervisedLoop:
             scale = max(1e-3, 1.0 + f.ramp_rate * (k - f.onset) * self.Ts)
             self._scales[f.ramp_parameter] = scale
             p = self.plant.at({f.ramp_parameter: scale})
-            self._stepper.update_operators(p.A, p.B if self._G is None else _hstack(p.B, self._G), p.E)
+            self._stepper.update_operators(p.A, stack_inputs(p.B, self._G), p.E)
         limits = self._limits(k + 1)
         if limits[1] is not self.policy.u_max:
             self.policy.u_min, self.policy.u_max = limits

@@ -25,13 +25,20 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import scipy.sparse as sp
 
-from aurora_flow.algorithms.metrics import continuous_eigenvalues, dominant_time_constant
+from aurora_flow.algorithms.closed_loop import run_closed_loop
+from aurora_flow.algorithms.metrics import closed_loop_time_constant
+from aurora_flow.algorithms.simulation import make_stepper, stack_inputs
 from aurora_flow.contracts import Controller, LinearROM, LinearSystem
 from aurora_flow.graph import StageOutput
 from aurora_flow.stages.control import verify  # the Control Agent's margin checks of the deployed design
-from aurora_flow.stages.evaluation import MAX_PLOT_SAMPLES, ScenarioResult, reference_signal
+from aurora_flow.stages.evaluation import (
+    MAX_PLOT_SAMPLES,
+    ScenarioResult,
+    reference_signal,
+    regulation_score,
+    scenario_disturbance,
+)
 from aurora_flow.supervision import faults as fault_mod
 from aurora_flow.supervision.classifier import SupervisorThresholds
 from aurora_flow.supervision.responses import Redesigner, margins_ok
@@ -108,7 +115,7 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     scale = config["noise_std"] * float(np.max(np.abs(Y_ref))) if Y_ref.size else 0.0
     noise = rng.standard_normal(Y_ref.shape) * scale if scale > 0 else None
 
-    disturbance = _scenario_disturbance(config, scenario, plant, t, u_max)
+    disturbance = scenario_disturbance(config, scenario, plant, t, u_max)
     simulation = config.get("simulation_method", "auto")
     plan = None
     if fault:
@@ -141,10 +148,12 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     if fault:
         t_trans = onset * Ts
     else:  # as the static evaluation: 2 τ_dom of the initial ROM closed loop after the reference starts
-        eig = continuous_eigenvalues(np.linalg.eigvals(controller.closed_loop_matrix()), Ts)
-        t_trans = min(ref_spec["start"] + 2.0 * dominant_time_constant(eig[np.isfinite(eig)]), 0.5 * duration)
+        t_trans = min(ref_spec["start"] + 2.0 * closed_loop_time_constant(controller.closed_loop_matrix(), Ts),
+                      0.5 * duration)
     if regulation and disturbance is not None and res.stable and not fault:
-        j = _regulation_score(plant, disturbance, res, t_trans, simulation)
+        G, W_d = disturbance
+        j = regulation_score(make_stepper(plant.A, stack_inputs(plant.B, G), Ts, E=plant.E, method=simulation),
+                             plant, res, W_d, t_trans)
     else:
         try:
             j = score(res, t_trans)
@@ -207,35 +216,14 @@ def _summary(series: Mapping[str, list[Any]]) -> dict[str, Any]:
     return out
 
 
-def _regulation_score(plant: LinearSystem, disturbance: tuple[Any, np.ndarray], res: Any, t_trans: float,
-                      simulation: str) -> float:
-    """J of a regulation scenario as the static evaluation scores it: ∫‖y − y_ref‖² relative to the
-    open loop's ∫‖y_ol‖² under the same disturbance (:mod:`aurora_flow.stages.evaluation`)."""
-    from aurora_flow.algorithms.closed_loop import run_closed_loop
-    from aurora_flow.algorithms.metrics import j_track
-    from aurora_flow.algorithms.simulation import make_stepper
-    from aurora_flow.stages.evaluation import ZeroPolicy
-
-    G, W = disturbance
-    B = sp.hstack([plant.B, G]).tocsr() if sp.issparse(plant.B) or sp.issparse(G) else np.hstack([plant.B, G])
-    stepper = make_stepper(plant.A, B, res.t[1] - res.t[0], E=plant.E, method=simulation)
-    open_loop = run_closed_loop(stepper, plant.C, ZeroPolicy(plant.m), res.Y_ref, disturbance=W)
-    return j_track(res.t, open_loop.Y + (res.Y - res.Y_ref), open_loop.Y, t_trans=t_trans)
-
-
 def _healthy_levels(plant: LinearSystem, controller: Controller, Y_ref: np.ndarray, noise: np.ndarray | None,
                     disturbance: tuple[Any, np.ndarray] | None, u_min: np.ndarray | None, u_max: np.ndarray | None,
                     start: int, onset: int, simulation: str = "auto") -> tuple[float, np.ndarray]:
     """(RMS ‖y‖, max_k |u_k| per input) of the healthy loop over [start, onset): the output scale a
     regulation trial sizes its injections on (y_ref ≡ 0 gives none) and the input demand C3
     sizes its shift on. One closed-loop simulation of ``onset`` steps."""
-    from aurora_flow.algorithms.closed_loop import run_closed_loop
-    from aurora_flow.algorithms.simulation import make_stepper
-
     G, W = disturbance if disturbance is not None else (None, None)
-    B = plant.B if G is None else (sp.hstack([plant.B, G]).tocsr() if sp.issparse(plant.B) or sp.issparse(G)
-                                   else np.hstack([plant.B, G]))
-    stepper = make_stepper(plant.A, B, controller.sample_time, E=plant.E, method=simulation)
+    stepper = make_stepper(plant.A, stack_inputs(plant.B, G), controller.sample_time, E=plant.E, method=simulation)
     res = run_closed_loop(stepper, plant.C, controller.policy(), Y_ref[:onset], u_min=u_min, u_max=u_max,
                           noise=None if noise is None else noise[:onset], disturbance=None if W is None else W[:onset],
                           oracle_state=controller.needs_full_state)
@@ -244,21 +232,3 @@ def _healthy_levels(plant: LinearSystem, controller: Controller, Y_ref: np.ndarr
     if not (res.stable and level > 0):
         raise ValueError("fault trial: the healthy loop has no output to size the injection on")
     return level, np.max(np.abs(U), axis=0)
-
-
-def _scenario_disturbance(config: Mapping[str, Any], scenario: Mapping[str, Any], plant: LinearSystem, t: np.ndarray,
-                          u_max: np.ndarray | None) -> tuple[Any, np.ndarray] | None:
-    """(G, W) of the scenario's ``disturbance`` as the static evaluation builds it, or None."""
-    spec = scenario.get("disturbance") or config.get("disturbance")
-    if not spec:
-        return None
-    from aurora_flow.stages.evaluation import disturbance_signal
-
-    if spec["channel"] == "system":
-        if plant.G is None:
-            raise ValueError(f"scenario {scenario['name']!r}: channel 'system' but the system has no G")
-        G, scale = plant.G, np.ones(plant.G.shape[1])
-    else:
-        G, scale = plant.B, (u_max if u_max is not None else np.ones(plant.m))
-    W = disturbance_signal(spec, t, np.asarray(scale, dtype=float), np.random.default_rng([scenario["seed"], 1]))
-    return G, W

@@ -152,8 +152,6 @@ class LQRController(Controller):
         compensator y ↦ −u (filter + gains + integrator) — or K(zI − A_d)⁻¹B_d for the oracle."""
         A, B, C = self.Ad, self.Bd, self.Cr
         r, m = B.shape
-        p = C.shape[0]
-        Ts = self.sample_time
         if self.needs_full_state:
             if self.nz:  # controller state z driven by −y = −C x
                 AL, BL = internal_model_augment(A, B, C, self.Aw, self.Bw)
@@ -189,7 +187,6 @@ class LQRController(Controller):
             raise ValueError("the projection estimator reads the full state; no output-feedback compensator")
         A, B, C = self.Ad, self.Bd, self.Cr
         r, m = B.shape
-        p = C.shape[0]
         nz = self.nz
         Kz = self.Kz if nz else np.zeros((m, 0))
         I_MC = np.eye(r) - self.M @ C

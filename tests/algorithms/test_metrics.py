@@ -93,3 +93,11 @@ def test_spectral_radius_dense_and_sparse():
     D = sps.diags(np.linspace(-0.5, 0.97, 200), format="csr")
     assert spectral_radius(D) == pytest.approx(0.97, rel=1e-8)
     assert spectral_radius(np.array([[0.0, 1.0], [-1.0, 0.0]])) == pytest.approx(1.0)
+
+
+def test_closed_loop_time_constant_of_a_sampled_loop():
+    from aurora_flow.algorithms.metrics import closed_loop_time_constant
+
+    Ts = 0.1
+    Acl = np.diag([np.exp(-Ts / 5.0), np.exp(-Ts / 0.5), 0.0])  # τ = 5 s, 0.5 s, and a deadbeat mode
+    assert closed_loop_time_constant(Acl, Ts) == pytest.approx(5.0, rel=1e-12)
