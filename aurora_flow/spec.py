@@ -174,8 +174,10 @@ class SupervisionSpec(_Model):
     redesign_latency: int = Field(default=20, ge=0, description="steps the old controller keeps running while a redesign is computed offline")
     snapshot_noise: float = Field(default=0.0, ge=0.0, description="per-entry noise std of the state snapshots")
     rank_rtol: float = Field(default=1e-2, ge=1e-6, lt=1.0)
-    rls_forgetting: float = Field(default=0.99, gt=0.0, le=1.0, description="λ_f per RLS update (RLS-A: every control step; AURORA's C2: every monitoring sample)")
+    rls_forgetting: float = Field(default=0.99, gt=0.0, le=1.0, description="λ_f per monitoring sample (RLS-A, updating every control step, uses λ_f^(1/stride): the same memory in time)")
     rls_p0: float = Field(default=100.0, gt=0.0)
+    rls_rcond: float = Field(default=1e-2, ge=0.0, le=1.0, description="the RLS estimate moves from the design ROM only "
+                             "in directions excited to at least this fraction of the best-excited one (0: raw estimate)")
     rls_redesign_tol: float = Field(default=0.01, gt=0.0, description="RLS-A: redesign when ‖ΔΘ‖/‖Θ‖ exceeds this")
     gs_parameter: str | None = Field(default=None, description="scheduled parameter; default: the scenario's perturbed one, else the first")
     gs_scales: list[float] = Field(default_factory=lambda: [0.8, 0.9, 1.0, 1.1, 1.2], min_length=1)

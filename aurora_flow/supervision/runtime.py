@@ -18,6 +18,9 @@ Per step k, on the full-order plant (possibly time-varying, :class:`FaultPlan`):
      offline and not modelled);
    - ``rls`` (RLS-A): when ‖Θ − Θ_design‖/‖Θ_design‖ > ``rls_redesign_tol`` the ROM with the
      estimate and a recomputed controller are asked for;
+   Both RLS users (RLS-A and AURORA's C2) take the estimate only in the directions the data
+   excited (``rls_rcond``, :meth:`~aurora_flow.algorithms.rls.RLSOperatorEstimator.excited_estimate`):
+   closed-loop data do not determine [A_d B_d] along the feedback law's graph;
    - ``gain_scheduled``: the design precomputed at the scale nearest the *measured* parameter
      (the plant's true θ(t)) is selected — measured, not estimated, so GS is the baseline with
      perfect scheduling information;
@@ -177,10 +180,12 @@ class SupervisedLoop:
         self.switch = SwitchSupervisor(initial, initial.controller.closed_loop_matrix(), label=initial.label)
         self._stride = int(self.s.get("stride") or 1)
         # RLS-A (mode rls) is the classical continuous estimator: one update per control step. AURORA's
-        # C2 response regresses one step pair (r_k, u_k) → r_{k+1} per monitoring sample. λ_f per
-        # update either way (the paper's 0.99: a memory of 100 updates).
+        # C2 response regresses one step pair (r_k, u_k) → r_{k+1} per monitoring sample. λ_f is per
+        # monitoring sample (the paper's 0.99: a memory of 100 samples, two windows); RLS-A forgets
+        # λ_f^{1/M} per control step, the same memory in time — 0.99 per 1 ms step of the CD player is
+        # a memory of 0.1 s against τ_cl ≈ 8 s, and its redesigns drove J_track to 10⁴ %.
         self._rls_every = 1 if self.mode == "rls" else self._stride
-        self._forgetting = float(self.s["rls_forgetting"])
+        self._forgetting = float(self.s["rls_forgetting"]) ** (self._rls_every / self._stride)
         self.rls = self._rls(initial)
         # samples older than a few forgetting memories 1/(1 − λ) carry no weight in the estimate
         self._rls_memory = self._rls_every * int(math.ceil(5.0 / max(1.0 - self._forgetting, 1e-6)))
@@ -349,7 +354,8 @@ class SupervisedLoop:
             X = np.array(self.snapshots).T
             return self.rd.enrich(self.design, X, float(self.s["c1_energy"]), self.s.get("c1_max_new"))
         if kind in ("C2", "rls"):
-            return self.rd.rls_update(self.design, self.rls.Ad, self.rls.Bd, self.rls.n_updates)
+            Ad, Bd = self.rls.excited_estimate(float(self.s["rls_rcond"]))
+            return self.rd.rls_update(self.design, Ad, Bd, self.rls.n_updates)
         factor = float(self.s["c3_decrease"] if kind == "C3:saturation" else self.s["c3_increase"])
         return self.rd.retune(self.design, factor)
 
@@ -421,7 +427,7 @@ class SupervisedLoop:
     def _rls_window(self, k: int, m: WindowMetrics) -> None:
         if self.rls is None or self._inflight is not None or self.switch.has_pending:
             return
-        theta = np.hstack([self.rls.Ad, self.rls.Bd])
+        theta = np.hstack(self.rls.excited_estimate(float(self.s["rls_rcond"])))
         change = float(np.linalg.norm(theta - self.theta_design) / max(np.linalg.norm(self.theta_design), 1e-300))
         if change <= float(self.s["rls_redesign_tol"]):
             return

@@ -150,3 +150,36 @@ def test_bad_arguments_raise() -> None:
         est.update(np.ones(2), np.ones(2), np.ones(2))
     with pytest.raises(ValueError):
         est.update(np.ones(2), np.ones(1), np.array([1.0, np.nan]))
+
+
+def test_excited_estimate_keeps_the_prior_where_closed_loop_data_carry_no_information() -> None:
+    """u = −K r + small dither: z = [r; u] nearly lies in the graph of −K, so [Ad Bd] is not
+    identifiable along it (closed-loop identifiability). The raw estimate wanders there, the
+    gated one stays at the prior; in the excited directions both follow the data."""
+    r, m = 4, 2
+    A, B = _stable_system(r, m, 0.9, seed=7)
+    K = 0.05 * np.random.default_rng(12).standard_normal((m, r))
+    assert np.max(np.abs(np.linalg.eigvals(A - B @ K))) < 0.97
+    rng = np.random.default_rng(9)
+    A0, B0 = A + 0.05 * rng.standard_normal((r, r)), B + 0.05 * rng.standard_normal((r, m))
+    est = RLSOperatorEstimator(A0, B0, forgetting=0.995)
+    x = np.zeros(r)
+    for _ in range(4000):
+        u = -K @ x + 1e-4 * rng.standard_normal(m)
+        x_next = A @ x + B @ u + 1e-2 * rng.standard_normal(r)
+        est.update(x, u, x_next)
+        x = x_next
+    raw = np.hstack([est.Ad, est.Bd])
+    Ad, Bd = est.excited_estimate(1e-2)
+    gated, theta0 = np.hstack([Ad, Bd]), np.hstack([A0, B0])
+    # the unidentifiable directions: z = [x; −K x] is orthogonal to the columns of [Kᵀ; I] up to the dither
+    N = np.vstack([K.T, np.eye(m)])
+    N /= np.linalg.norm(N, axis=0)
+    assert np.linalg.norm((gated - theta0) @ N) < 0.2 * np.linalg.norm((raw - theta0) @ N)
+    # the closed-loop map A − B K is what the data determine: both estimates get it right
+    Acl_true = A - B @ K
+    for th in (raw, gated):
+        assert np.linalg.norm(th[:, :r] - th[:, r:] @ K - Acl_true) < 0.05 * np.linalg.norm(Acl_true)
+    assert np.array_equal(np.hstack(est.excited_estimate(0.0)), raw)
+    with pytest.raises(ValueError, match="rcond"):
+        est.excited_estimate(1.5)
