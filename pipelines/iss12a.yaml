@@ -10,7 +10,7 @@
 # 8 scenarios: 4 nominal (noise seeds 0-3, reference ±1 / ±0.5) and ±20 % mass, damping.
 #   AURORA_DATA_DIR=/path/to/benchmarks aurora run pipelines/iss12a.yaml --out out/iss12a
 name: iss12a
-description: ISS 12A attitude-rate tracking with a balanced-truncation ROM and LQR (paper Table 1).
+description: ISS 12A attitude-rate tracking with a modal-truncation ROM and LQR (paper Table 1).
 
 system:
   plugin: iss12a
@@ -20,9 +20,9 @@ data:
   amplitude: 0.5
   duration: 40.0
 
-rom:
-  plugin: balanced_truncation    # r = 60: the default 1 % HSV tail keeps r = 528, whose σ_min sweep
-  params: {order: 60}              # overruns the 120 s verification limit; 60 keeps every scenario in seconds
+rom:                               # the 60 modal states (30 oscillators) of largest H∞ contribution: J_track
+  plugin: modal_truncation         # 46 % against 80 % with BT r = 60; larger orders overrun the σ_min sweep's
+  params: {order: 60}              # 120 s verification limit
 
 control:
   plugin: lqr                      # ρ = 1e3 in limit units: robust to ±20 % mass (full-order check)

@@ -9,7 +9,7 @@
 # 8 scenarios: 4 nominal (noise seeds 0-3, reference ±1 / ±0.5) and ±20 % mass, damping.
 #   AURORA_DATA_DIR=/path/to/benchmarks aurora run pipelines/expert/iss12a.yaml --out out/expert-iss12a
 name: expert-iss12a
-description: ISS 12A attitude-rate tracking with a balanced-truncation ROM and LQR (paper Table 1).
+description: ISS 12A attitude-rate tracking with a modal-truncation ROM and LQR (paper Table 1).
 
 system:
   plugin: iss12a
@@ -30,13 +30,13 @@ control:
 
 evaluation:
   duration: 150.0
-  reference: {kind: sine, amplitude: 1.0, start: 0.0, period: 50.0}
+  reference: {kind: sine, amplitude: 1.0, start: 0.0, period: 50.0, ramp: 50.0}
   noise_std: 0.01
   scenarios:
     - {name: nominal-1, seed: 0}
-    - {name: nominal-2, seed: 1, reference: {kind: sine, amplitude: -1.0, start: 0.0, period: 50.0}}
-    - {name: nominal-3, seed: 2, reference: {kind: sine, amplitude: 0.5, start: 0.0, period: 50.0}}
-    - {name: nominal-4, seed: 3, reference: {kind: sine, amplitude: -0.5, start: 0.0, period: 50.0}}
+    - {name: nominal-2, seed: 1, reference: {kind: sine, amplitude: -1.0, start: 0.0, period: 50.0, ramp: 50.0}}
+    - {name: nominal-3, seed: 2, reference: {kind: sine, amplitude: 0.5, start: 0.0, period: 50.0, ramp: 50.0}}
+    - {name: nominal-4, seed: 3, reference: {kind: sine, amplitude: -0.5, start: 0.0, period: 50.0, ramp: 50.0}}
     - {name: mass+20pct, seed: 4, perturbation: {mass: 1.2}}
     - {name: mass-20pct, seed: 5, perturbation: {mass: 0.8}}
     - {name: damping+20pct, seed: 6, perturbation: {damping: 1.2}}

@@ -10,7 +10,7 @@
 # 8 scenarios: 4 nominal (noise seeds, set-point ±1 / ±0.5) and ±20 % conductivity (2 seeds each).
 #   AURORA_DATA_DIR=/path/to/benchmarks aurora run pipelines/expert/steel_profile.yaml --out out/expert-steel
 name: expert-steel_profile
-description: Steel profile thermal regulation with a balanced-truncation ROM and LQR (paper Table 1).
+description: Steel profile thermal regulation with a POD-Galerkin ROM and linear MPC (paper Table 1).
 
 system:
   plugin: steel_profile
