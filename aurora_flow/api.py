@@ -355,17 +355,15 @@ def fault_summary(name: str, nodes: dict[str, NodeResult], seconds: float, thres
         deployed = [s for e in rep["supervision"]["events"] for s in e["switch"] if s.get("kind") == "deployed"]
         trials.append({"id": n.id, "category": f["category"], "seed": f["seed"], "magnitude": f["magnitude"],
                        "truth": f["truth"], "predicted": f["predicted"], "correct": f["truth"] == f["predicted"],
+                       "degraded": f.get("degraded"), "peak_e_bar_over_tau": f.get("peak_e_bar_over_tau"),
                        "detected_after_windows": f["detected_after_windows"], "sequence": f["decisive_sequence"],
                        "recovered": f["recovered"], "recovery_windows": f["recovery_windows"],
                        "j_track": rep["j_track"], "status": n.status,
                        "dwell": [s["dwell"] for s in deployed if s.get("dwell")]})
-    accuracy: dict[str, Any] = {}
-    for cat in ("C1", "C2", "C3", "mixed"):
-        sel = [t for t in trials if t["category"] == cat]
-        if sel:
-            accuracy[cat] = sum(t["correct"] for t in sel) / len(sel)
-    single = [t for t in trials if t["category"] != "mixed"]
-    accuracy["overall"] = sum(t["correct"] for t in single) / len(single) if single else None
+    accuracy = _accuracy(trials)
+    # the same over the trials whose injection pushed ē_w above τ at least once: a trial that never
+    # degraded the loop has nothing to route (Definition 1 starts at ē_w > τ), whatever was injected
+    degraded = [t for t in trials if t["degraded"]]
     routed = [t for t in trials if t["correct"]]
     rec = [t for t in routed if t["recovered"]]
     dwell = [d for t in trials for d in t["dwell"]]
@@ -377,6 +375,8 @@ def fault_summary(name: str, nodes: dict[str, NodeResult], seconds: float, thres
         "trials": trials,
         "failed": failed,
         "accuracy": accuracy,
+        "degraded": {"trials": {c: sum(t["category"] == c for t in degraded) for c in FAULT_CATEGORIES},
+                     "accuracy": _accuracy(degraded)},
         "recovery": {"routed": len(routed), "recovered": len(rec),
                      "median_windows": float(sorted(t["recovery_windows"] for t in rec)[len(rec) // 2]) if rec else None},
         "mixed": {"trials": len(mixed), "primary_C1": sum(t["predicted"] == "C1" for t in mixed),
@@ -385,6 +385,18 @@ def fault_summary(name: str, nodes: dict[str, NodeResult], seconds: float, thres
                   "lambda_bar": _median([d["lambda_bar"] for d in dwell]), "mu": _median([d["mu"] for d in dwell]),
                   "tau_d": _median([d["tau_d"] for d in dwell]), "steps": _median([d["steps"] for d in dwell])},
     }
+
+
+def _accuracy(trials: list[dict[str, Any]]) -> dict[str, Any]:
+    """Fraction correct per category present, and ``overall`` over C1–C3 (mixed excluded)."""
+    accuracy: dict[str, Any] = {}
+    for cat in FAULT_CATEGORIES:
+        sel = [t for t in trials if t["category"] == cat]
+        if sel:
+            accuracy[cat] = sum(t["correct"] for t in sel) / len(sel)
+    single = [t for t in trials if t["category"] != "mixed"]
+    accuracy["overall"] = sum(t["correct"] for t in single) / len(single) if single else None
+    return accuracy
 
 
 def _median(values: list[float]) -> float | None:

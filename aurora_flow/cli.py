@@ -376,6 +376,10 @@ def _faults(args: argparse.Namespace) -> int:
         print(f"FAILED {f['id']}: {f['error']}")
     acc = result["accuracy"]
     print("accuracy: " + "  ".join(f"{k} {100 * v:.0f} %" for k, v in acc.items() if v is not None))
+    deg = result["degraded"]
+    print("trials that degraded the loop (ē_w > τ): " + "  ".join(f"{k} {n}" for k, n in deg["trials"].items() if n)
+          + "; accuracy on them: " + ("  ".join(f"{k} {100 * v:.0f} %" for k, v in deg["accuracy"].items() if v is not None)
+                                      or "—"))
     r = result["recovery"]
     print(f"recovery: {r['recovered']}/{r['routed']} correctly routed trials (median {r['median_windows']} windows)")
     d = result["dwell"]

@@ -98,6 +98,11 @@ def test_faults_cli_json(tmp_path, capsys):
     trial = result["trials"][0]
     assert trial["truth"] == "C3" and "predicted" in trial
     assert 0.0 <= result["accuracy"]["overall"] <= 1.0
+    # whether the injection degraded the loop is reported, and the degraded-only accuracy counts those trials
+    assert trial["degraded"] == (trial["peak_e_bar_over_tau"] > 1.0)
+    assert result["degraded"]["trials"]["C3"] == int(trial["degraded"])
+    if trial["degraded"]:
+        assert result["degraded"]["accuracy"]["C3"] == float(trial["correct"])
 
 
 def test_compare_cli_runs_every_mode_on_the_same_scenarios(cache_dir, tmp_path, capsys):
