@@ -6,11 +6,19 @@ one sample every M control steps (the stride, below), so a window spans W·M con
 
 * ē_w  = mean_k ‖W_y(y_k − y_ref,k)‖ / ‖W_y y_ref,k‖            normalized tracking error
 * ρ̄_w  = mean_k ‖y_k − C_r r̂_k‖ / ‖y_k‖                          normalized ROM residual
-* s̄_w  = mean_k |{i : u_i,k saturated}| / m                       saturation index
+* s̄_w  = |{i : u_i,k saturated at some step k of the window}| / m   saturation index
 * ρ̂_w  = max|λ(M̂)|^{1/(L M)}, r_{j+L} − r̄₊ ≈ M̂ (r_j − r̄)  (LS over samples j)  closed-loop radius
 * rank(X_recent) (noise-aware) and θ_prin(span Φ, span X_recent)   subspace diagnostics
 
 (means over k: over all W·M control steps of the window; j: the W samples.)
+
+**Saturation index (reading of the paper's s̄_w = |{i : |u_i| > 0.95 u_max}|/m).** The
+formula counts *channels*; over a window, channel i counts when it exceeds 0.95 of its limit at
+any step of the window. The per-step average of that count was the first reading and was
+rejected: a loop tracking a sine clips at the peaks only, so the average stays near 0.2 however
+hard the inputs are limited (ISS 1R with the actuator authority cut by 40 %: s̄_w 0.17–0.20, so
+every C3 trial escalated instead of reading C3), and it made "saturation limits the loop"
+depend on the reference's waveform.
 
 **Stride: a supervisory sampling period.** :meth:`WindowMonitor.update` is called every control
 step; a *block* is M consecutive calls (counted from the last reset), a sample is taken at the
@@ -21,7 +29,8 @@ T_s = 1 ms, τ_cl = 8 s; ISS: T_s = 5 ms, τ_cl ≈ 27 s): an open-loop ROM pred
 (50 ms on the CD player) cannot drift away from a plant whose parameters changed, and ρ̂_w has
 no motion to fit. With a stride the window spans W·M steps while the window work (fit, rank,
 angle) and its buffers stay sized by W. ē_w, s̄_w and ρ̄_w still use every control step: a ring
-of W per-block sums and counts keeps the sliding mean O(1) per step, and the ρ̄_w predictions
+of W per-block sums and counts keeps the sliding mean O(1) per step (for s̄_w: per-block flags
+of the saturated channels, O(m) per step, OR-ed over the ring at the window), and the ρ̄_w predictions
 are anchored at the first step of every hop-th block and propagated every step with the applied
 input (the residual ratio is accumulated every step). The samples of ρ̂_w and the snapshots of
 rank/angle are taken once per block, and the lag L is counted in samples, so
@@ -376,7 +385,7 @@ class WindowMonitor:
         # (b M, (b+1) M]
         self._e_sum = np.zeros(W)
         self._e_cnt = np.zeros(W, dtype=np.intp)
-        self._s_sum = np.zeros(W)
+        self._sat = np.zeros((W, self.m), dtype=bool)  # channel saturated at some step of the block
         self._R = np.zeros((W, r))
         self._Yr = np.zeros((W, p))
         self._chg = np.zeros(W, dtype=bool)
@@ -384,7 +393,9 @@ class WindowMonitor:
         self._yr_prev_b = b""  # bytes of _yr_prev; b"" until the first step
         self._neq = np.empty(p, dtype=bool)
         # sums of the current block (written to the rings at its last step)
-        self._blk_e, self._blk_ne, self._blk_s, self._blk_chg = 0.0, 0, 0.0, False
+        self._blk_e, self._blk_ne, self._blk_chg = 0.0, 0, False
+        self._blk_sat = np.zeros(self.m, dtype=bool)
+        self._sat_tmp = np.empty(self.m, dtype=bool)
         self._r_scale = 0.0
         self._has_x = np.zeros(W, dtype=bool)
         self._pred = np.zeros((self._n_pred, r))  # row j: prediction j
@@ -445,7 +456,8 @@ class WindowMonitor:
         # float comparison decides otherwise (±0 are equal, as in `!=`; a NaN set point repeated
         # bit for bit counts as unchanged)
         if t == 0:
-            self._blk_e, self._blk_ne, self._blk_s, self._blk_chg = 0.0, 0, 0.0, False
+            self._blk_e, self._blk_ne, self._blk_chg = 0.0, 0, False
+            self._blk_sat[:] = False
         yr_b = yr.tobytes()
         if yr_b != self._yr_prev_b:
             if n > 0 and np.not_equal(yr, self._yr_prev, out=self._neq).any():
@@ -472,8 +484,8 @@ class WindowMonitor:
 
         # saturation term
         if self._sat_hi is not None:
-            n_sat = np.count_nonzero(uu > self._sat_hi) + np.count_nonzero(uu < self._sat_lo)
-            self._blk_s += n_sat / self.m
+            np.logical_or(self._blk_sat, np.greater(uu, self._sat_hi, out=self._sat_tmp), out=self._blk_sat)
+            np.logical_or(self._blk_sat, np.less(uu, self._sat_lo, out=self._sat_tmp), out=self._blk_sat)
 
         r_proj = None
         if t == 0:
@@ -532,7 +544,8 @@ class WindowMonitor:
         if t != M - 1:
             return None
         # block complete: its sums and flag into the ring
-        self._e_sum[slot], self._e_cnt[slot], self._s_sum[slot] = self._blk_e, self._blk_ne, self._blk_s
+        self._e_sum[slot], self._e_cnt[slot] = self._blk_e, self._blk_ne
+        self._sat[slot] = self._blk_sat
         self._chg[slot] = self._blk_chg
         if b + 1 < W or (b + 1 - W) % self.hop != 0:
             return None
@@ -552,7 +565,7 @@ class WindowMonitor:
         s0 = (self._n // self._stride) % W  # slot of the oldest block
         n_e = int(self._e_cnt.sum())
         e_bar = float(np.add.reduce(self._e_sum[self._e_cnt > 0]) / n_e) if n_e else np.nan
-        s_bar = float(np.add.reduce(self._s_sum) / (W * self._stride))
+        s_bar = float(np.count_nonzero(self._sat.any(axis=0)) / self.m) if self.m else 0.0
         rank = theta = None
         if self.N is not None and np.all(self._has_x):
             rank, theta = self._rank_and_angle()

@@ -33,7 +33,8 @@ def test_tracking_error_and_saturation_by_hand() -> None:
     for k in range(W):
         met = mon.update(k, None, Y[k], U[k], R[k], np.zeros(4))
     e_ref = np.mean(np.linalg.norm(Y - R, axis=1) / np.linalg.norm(R, axis=1))
-    s_ref = np.mean(np.sum(np.abs(U) > 0.95 * np.array([1.0, 2.0]), axis=1) / 2)
+    # the channels that exceed 0.95 of their limit at some step of the window, as a fraction of m
+    s_ref = np.sum(np.any(np.abs(U) > 0.95 * np.array([1.0, 2.0]), axis=0)) / 2
     assert met.e_bar == pytest.approx(e_ref, rel=1e-12)
     assert met.s_bar == pytest.approx(s_ref, rel=1e-12)
 
@@ -204,7 +205,7 @@ def _reference_windows(mon_args, W, hop, ROM, X, Psi, Y, U, Yref, Rhat, rcond):
             rho_bar = np.mean(ratios) if ratios else np.nan
         ew = e[k0 : k1 + 1]
         e_bar = np.mean(ew[np.isfinite(ew)]) if np.any(np.isfinite(ew)) else np.nan
-        s_bar = np.mean(sat[k0 : k1 + 1].sum(axis=1) / U.shape[1])
+        s_bar = np.sum(np.any(sat[k0 : k1 + 1], axis=0)) / U.shape[1]
         # ρ̂_w: lag-L pairs without a set-point change in (i, i+L], centred, k dominant directions
         Rw, Yw, L, r, p = Rfit[k0 : k1 + 1], Yref[k0 : k1 + 1], min(hop, W // 5), A.shape[0], Y.shape[1]
         pairs = [i for i in range(W - L) if all(np.array_equal(Yw[j], Yw[i]) for j in range(i + 1, i + L + 1))]
@@ -307,7 +308,7 @@ def _reference_strided(M, W, hop, ROM, X, Psi, Y, U, Yref, Rhat, opts):
             rho_bar = np.mean(ratios) if ratios else np.nan
         ew = e[k0 : k1 + 1]
         e_bar = np.mean(ew[np.isfinite(ew)]) if np.any(np.isfinite(ew)) else np.nan
-        s_bar = np.mean(sat[k0 : k1 + 1].sum(axis=1) / U.shape[1])
+        s_bar = np.sum(np.any(sat[k0 : k1 + 1], axis=0)) / U.shape[1]
         Rw, Sw = Rs[b0 : b1 + 1], S[b0 : b1 + 1]
         Yw = Yref[Sw]
         pairs = [i for i in range(W - L)
@@ -456,8 +457,8 @@ def test_u_model_drives_the_prediction_and_u_the_saturation() -> None:
     rng = np.random.default_rng(17)
     A, B, C = _rom()
     K, W = 90, 20
-    Y, U, Yr = rng.standard_normal((K, 2)) + 2.0, rng.uniform(-1.5, 1.5, (K, 2)), np.ones((K, 2))
-    Um = U + rng.standard_normal((K, 2))  # e.g. a measured input disturbance
+    Y, U, Yr = rng.standard_normal((K, 2)) + 2.0, rng.uniform(-0.9, 0.9, (K, 2)), np.ones((K, 2))
+    Um = U + rng.standard_normal((K, 2))  # e.g. a measured input disturbance: it exceeds the limits, U never does
     Rh = rng.standard_normal((K, 4))
     kw = dict(window=W, u_max=np.ones(2), stride=2)
     mon, ref_rho, ref_sat = WindowMonitor(A, B, C, **kw), WindowMonitor(A, B, C, **kw), WindowMonitor(A, B, C, **kw)
