@@ -5,13 +5,20 @@ starting at ``onset`` (after the classifier has calibrated τ on the healthy loo
 measurement noise, the forcing direction and the ramp's sign; ``magnitude`` ∈ {1, 2, …} scales
 the injection:
 
-- **C1**: a persistent forcing w(t) = a·h(t − t_onset) through G = −A d, where d = P⊥Cᵀv/‖P⊥Cᵀv‖
-  (P⊥ = I − Φ(ΨᵀΦ)⁻¹Ψᵀ, v Gaussian, seeded) is a state direction the ROM's projection discards
-  (Ψᵀd = 0; for an orthogonal projection d ⟂ span Φ) and the outputs see: the forcing moves the
-  equilibrium by d·w, out of the ROM subspace. Measured on the CD player (BT r = 9): a random
-  direction in the discarded space instead (G = P⊥ g) drove the principal angle to 88° but left
-  the ROM residual at 0.01–0.05 — the outputs barely see such directions, the loop degraded
-  through the estimator, and Definition 1 (C1 needs ρ̄_w > ρ_hi) escalated 8 of 10 trials;
+- **C1**: a persistent forcing w(t) = a·h(t − t_onset) through G = −A d, where d is a state
+  direction the ROM's projection discards (Ψᵀd = 0; for an orthogonal projection d ⟂ span Φ;
+  P⊥ = I − Φ(ΨᵀΦ)⁻¹Ψᵀ): the forcing moves the equilibrium by d·w, out of the ROM subspace.
+  Definition 1 reads C1 from two signatures, the outputs' (ρ̄_w > ρ_hi) and the state's
+  (θ_prin > θ_thr), so d must show in both, and how much a departure of a given output size
+  moves the state depends on how observable d is. d = normalize(cos β·c + sin β·g) mixes
+  c = P⊥Cᵀv (v Gaussian, seeded: the most observable discarded directions) and g = P⊥n (n
+  Gaussian, seeded: a generic discarded direction, mostly unobservable), with β chosen so that
+  ‖C d‖ equals the healthy trajectory's own output-to-state gain γ = RMS‖y‖ / RMS‖x‖ (β = 0
+  when even c is below γ). Then an output departure of 0.5·ref moves the state by about half
+  its healthy size. Measured: with c alone (β = 0) on ISS 1R (modal r = 32) the outputs
+  deviated by 70 % while the principal angle stayed at 4° — rank 2, the sine's plane — and
+  all 10 C1 trials read C2; with g alone on the CD player (BT r = 9) the angle reached 88° but
+  ρ̄_w stayed at 0.01–0.05 and 8 of 10 trials escalated;
   h rises smoothly over one window, h(s) = ½(1 − cos(π s / T_w)) for s < T_w, then h = 1 (an
   external load switched on; the smooth rise keeps it from ringing the lightly damped modes).
   a is set so that the forced *closed-loop* output deviation peaks at 0.5·magnitude·max|y_ref|:
@@ -55,13 +62,8 @@ from aurora_flow.supervision.runtime import FaultPlan
 CATEGORIES = ("C1", "C2", "C3", "mixed")
 
 
-def out_of_subspace_direction(rom: LinearROM, C: Any, seed: int) -> np.ndarray:
-    """d = P⊥ Cᵀ v normalized, P⊥ = I − Φ(ΨᵀΦ)⁻¹Ψᵀ, v ~ N(0, I_p) seeded: a state direction the ROM's
-    projection discards (Ψᵀd = 0; for an orthogonal projection d ⟂ span Φ) that the outputs see
-    (C d ≠ 0 — a random direction in the discarded space is mostly unobservable, and the ROM
-    residual could not show it). (N,). Cost O(N (p + r) + r³)."""
-    v = np.random.default_rng([seed, 101]).standard_normal(C.shape[0])
-    d = np.asarray(C.T @ v).ravel()
+def _discard(rom: LinearROM, d: np.ndarray) -> np.ndarray:
+    """P⊥ d normalized, P⊥ = I − Φ(ΨᵀΦ)⁻¹Ψᵀ (applied twice against rounding)."""
     if rom.basis is not None:
         Phi = rom.basis
         Psi = Phi if rom.left_basis is None else rom.left_basis
@@ -71,11 +73,40 @@ def out_of_subspace_direction(rom: LinearROM, C: Any, seed: int) -> np.ndarray:
     return d / np.linalg.norm(d)
 
 
-def orthogonal_forcing(system: LinearSystem, rom: LinearROM, seed: int) -> np.ndarray:
+def out_of_subspace_direction(rom: LinearROM, C: Any, seed: int, gain: float | None = None) -> np.ndarray:
+    """A unit state direction d the ROM's projection discards (Ψᵀd = 0) with ‖C d‖ = ``gain``
+    (module docstring: d = normalize(cos β·c + sin β·g), c = P⊥Cᵀv, g = P⊥n, seeded Gaussians;
+    β = 0 when ``gain`` is None or ‖C c‖ ≤ gain; else β by bisection on ‖C d(β)‖ − gain,
+    which is positive at 0 and, for a generic g, below gain at π/2). (N,). Cost O(N (p + r) + r³)
+    plus 60 products with C."""
+    rng = np.random.default_rng([seed, 101])
+    c = _discard(rom, np.asarray(C.T @ rng.standard_normal(C.shape[0])).ravel())
+    if gain is None:
+        return c
+    g = _discard(rom, rng.standard_normal(c.size))
+    g = g - (g @ c) * c  # orthonormal pair: d(β) has unit norm
+    g /= np.linalg.norm(g)
+
+    def excess(beta: float) -> float:
+        return float(np.linalg.norm(C @ (math.cos(beta) * c + math.sin(beta) * g))) - gain
+
+    if excess(0.0) <= 0.0:
+        return c
+    lo, hi = 0.0, 0.5 * math.pi
+    if excess(hi) > 0.0:
+        return g
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if excess(mid) > 0.0 else (lo, mid)
+    beta = 0.5 * (lo + hi)
+    return math.cos(beta) * c + math.sin(beta) * g
+
+
+def orthogonal_forcing(system: LinearSystem, rom: LinearROM, seed: int, gain: float | None = None) -> np.ndarray:
     """G = −A d (N, 1) with d from :func:`out_of_subspace_direction`: a constant forcing w through G
     moves the equilibrium of E ẋ = A x + G w by exactly d·w, out of the ROM subspace. Cost: one
     sparse product."""
-    d = out_of_subspace_direction(rom, system.C, seed)
+    d = out_of_subspace_direction(rom, system.C, seed, gain)
     return -np.asarray(system.A @ d).reshape(-1, 1)
 
 
@@ -106,18 +137,19 @@ def closed_loop_peak(system: LinearSystem, controller: Controller, G: np.ndarray
 def build_plan(fault: Mapping[str, Any], *, system: LinearSystem, rom: LinearROM, controller: Controller,
                Ts: float, n_steps: int, onset: int, window: int, Y_ref: np.ndarray,
                u_max: np.ndarray | None, output_scale: float | None = None, simulation: str = "auto",
-               healthy_input_peak: np.ndarray | None = None) -> FaultPlan:
+               healthy_input_peak: np.ndarray | None = None, healthy_gain: float | None = None) -> FaultPlan:
     """The :class:`FaultPlan` of one trial (see the module docstring for the protocol).
     ``window`` in control steps; ``output_scale`` replaces max|y_ref| as the size of the
     outputs (a regulation loop, y_ref ≡ 0: its healthy RMS output); ``healthy_input_peak``
-    (m,): max_k |u_k,i| of the healthy loop, what C3 sizes its demand shift on."""
+    (m,): max_k |u_k,i| of the healthy loop, what C3 sizes its demand shift on; ``healthy_gain``:
+    RMS‖y‖ / RMS‖x‖ of the healthy loop, the observability C1's direction is matched to."""
     cat, seed, mag = fault["category"], int(fault.get("seed", 0)), float(fault.get("magnitude", 1))
     if cat not in CATEGORIES:
         raise ValueError(f"unknown fault category {cat!r} (expected one of {CATEGORIES})")
     kw: dict[str, Any] = {"category": cat, "onset": onset}
     ref_amp = output_scale if output_scale is not None else (float(np.max(np.abs(Y_ref))) or 1.0)
     if cat in ("C1", "mixed"):
-        G = orthogonal_forcing(system, rom, seed)
+        G = orthogonal_forcing(system, rom, seed, healthy_gain)
         s = (np.arange(n_steps) - onset) / float(window)
         h = np.where(s < 0, 0.0, np.where(s < 1, 0.5 * (1.0 - np.cos(math.pi * np.clip(s, 0, 1))), 1.0))
         # a small probe keeps the controller's own input clipping out of the (linear) response

@@ -119,14 +119,14 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     simulation = config.get("simulation_method", "auto")
     plan = None
     if fault:
-        level = peak = None
-        if regulation or fault["category"] == "C3":
-            level, peak = _healthy_levels(plant, controller, Y_ref, noise, disturbance, u_min, u_max, start, onset,
-                                          simulation)
+        level = peak = gain = None
+        if regulation or fault["category"] in ("C1", "C3", "mixed"):
+            level, peak, gain = _healthy_levels(plant, controller, Y_ref, noise, disturbance, u_min, u_max, start,
+                                                onset, simulation)
         plan = fault_mod.build_plan(fault, system=plant, rom=rom, controller=controller, Ts=Ts, n_steps=n_steps,
                                     onset=onset, window=W, Y_ref=Y_ref, u_max=u_max,
                                     output_scale=level if regulation else None, simulation=simulation,
-                                    healthy_input_peak=peak)
+                                    healthy_input_peak=peak, healthy_gain=gain)
 
     redesigner = Redesigner(sup["upstream"], inputs, cache_dir=config.get("supervision_cache_dir"),
                             pipeline_name=sup.get("pipeline", "pipeline"))
@@ -223,17 +223,26 @@ def _summary(series: Mapping[str, list[Any]]) -> dict[str, Any]:
 
 def _healthy_levels(plant: LinearSystem, controller: Controller, Y_ref: np.ndarray, noise: np.ndarray | None,
                     disturbance: tuple[Any, np.ndarray] | None, u_min: np.ndarray | None, u_max: np.ndarray | None,
-                    start: int, onset: int, simulation: str = "auto") -> tuple[float, np.ndarray]:
-    """(RMS ‖y‖, max_k |u_k| per input) of the healthy loop over [start, onset): the output scale a
-    regulation trial sizes its injections on (y_ref ≡ 0 gives none) and the input demand C3
-    sizes its shift on. One closed-loop simulation of ``onset`` steps."""
+                    start: int, onset: int, simulation: str = "auto") -> tuple[float, np.ndarray, float]:
+    """(RMS ‖y‖, max_k |u_k| per input, RMS ‖y‖ / RMS ‖x‖) of the healthy loop over [start, onset):
+    the output scale a regulation trial sizes its injections on (y_ref ≡ 0 gives none), the
+    input demand C3 sizes its shift on, and the output-to-state gain C1 matches its direction
+    to. One closed-loop simulation of ``onset`` steps."""
     G, W = disturbance if disturbance is not None else (None, None)
     stepper = make_stepper(plant.A, stack_inputs(plant.B, G), controller.sample_time, E=plant.E, method=simulation)
+    x_sq = [0.0, 0]
+
+    def state_energy(k: int, x: np.ndarray, *_: Any) -> None:
+        if k >= start:
+            x_sq[0] += float(x @ x)
+            x_sq[1] += 1
+
     res = run_closed_loop(stepper, plant.C, controller.policy(), Y_ref[:onset], u_min=u_min, u_max=u_max,
                           noise=None if noise is None else noise[:onset], disturbance=None if W is None else W[:onset],
-                          oracle_state=controller.needs_full_state)
+                          oracle_state=controller.needs_full_state, on_step=state_energy)
     Y, U = res.Y[start:res.steps], res.U[start:res.steps]
     level = float(np.sqrt(np.mean(np.sum(Y * Y, axis=1)))) if Y.size else 0.0
-    if not (res.stable and level > 0):
+    x_rms = math.sqrt(x_sq[0] / x_sq[1]) if x_sq[1] else 0.0
+    if not (res.stable and level > 0 and x_rms > 0):
         raise ValueError("fault trial: the healthy loop has no output to size the injection on")
-    return level, np.max(np.abs(U), axis=0)
+    return level, np.max(np.abs(U), axis=0), level / x_rms
