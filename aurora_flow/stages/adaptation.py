@@ -9,10 +9,15 @@ One node derives a new :class:`~aurora_flow.contracts.LinearROM` from an upstrea
   For a Galerkin ROM Ψ = Φ; for balanced truncation Ψᵀ Φ = I (Petrov–Galerkin).
 - ``rls_update`` (C2, RLS-A): (A_d, B_d) replaced by the RLS estimate carried in the config;
   the continuous operators no longer match and are dropped (``Ar`` empty, as for DMDc).
-- ``enrichment`` (C1): Φ_new = [Φ, orth((I − ΦΦᵀ) POD((I − ΦΦᵀ) X_new))]
-  (:func:`~aurora_flow.algorithms.enrichment.enrich_basis`) from the recent snapshots in the
-  config, then the Galerkin ROM on Φ_new of the nominal model, ZOH. A Petrov–Galerkin ROM is
-  first given the orthonormal basis orth(Φ) (its span is kept; the enriched ROM is Galerkin).
+- ``enrichment`` (C1): new directions Δ from the recent snapshots in the config, the part of
+  them the ROM's projection discards, then the ROM of the nominal model on the extended bases,
+  ZOH. A Galerkin ROM (Ψ = Φ orthonormal): Φ_new = Ψ_new = [Φ, orth((I − ΦΦᵀ) POD((I − ΦΦᵀ) X_new))]
+  (:func:`~aurora_flow.algorithms.enrichment.enrich_basis`). A Petrov–Galerkin ROM (balanced or
+  modal truncation, ΨᵀΦ = S) keeps its oblique projection: Δ = POD(P⊥ X_new) with
+  P⊥ = I − Φ S⁻¹Ψᵀ (so ΨᵀΔ = 0), Φ_new = [Φ, Δ], Ψ_new = [Ψ, P⊥ᵀΔ] (so Ψ_newᵀΦ_new =
+  diag(S, I)): the validated ROM is the leading block of the enriched one, unchanged. Making it
+  Galerkin on orth(Φ) instead replaced that ROM by a different one: on ISS 1R (modal r = 32)
+  the controller redesigned on it drove the plant into saturation (ē_w ≈ 1500, J_track 3·10⁴ %).
 
 Arrays travel inside the config as base64 float64 with their SHA-256 (:func:`encode_array`),
 so a node's fingerprint is the content hash of the new data: identical redesigns are cache hits.
@@ -68,6 +73,25 @@ def _galerkin(system: LinearSystem, Phi: np.ndarray, Psi: np.ndarray, rom: Linea
     return replace(rom, basis=Phi, left_basis=Psi, Ar=Ar, Br=Br, Cr=Cr, Ad=Ad, Bd=Bd, Er=Er)
 
 
+def _oblique_enrichment(Phi: np.ndarray, Psi: np.ndarray, X: np.ndarray, energy: float,
+                        max_new: int | None) -> tuple[np.ndarray, np.ndarray, int]:
+    """Φ_new = [Φ, Δ], Ψ_new = [Ψ, P⊥ᵀΔ] with Δ = POD(P⊥ X) (orthonormal, energy criterion),
+    P⊥ = I − Φ(ΨᵀΦ)⁻¹Ψᵀ (module docstring). O(N r K + N K²)."""
+    S_inv_PsiT = np.linalg.solve(Psi.T @ Phi, Psi.T)
+
+    def discard(M: np.ndarray) -> np.ndarray:
+        for _ in range(2):  # twice against rounding
+            M = M - Phi @ (S_inv_PsiT @ M)
+        return M
+
+    Delta, added = enrich_basis(np.zeros((Phi.shape[0], 0)), discard(X), energy=energy, max_new=max_new)
+    if added == 0:
+        return Phi.copy(), Psi.copy(), 0
+    Delta = discard(Delta)  # ΨᵀΔ = 0 to rounding; the columns stay orthonormal to rounding
+    Lam = Delta - S_inv_PsiT.T @ (Phi.T @ Delta)  # P⊥ᵀΔ: ΛᵀΦ = 0, ΛᵀΔ = ΔᵀΔ = I
+    return np.hstack([Phi, Delta]), np.hstack([Psi, Lam]), added
+
+
 def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     system: LinearSystem = inputs["system"]
     base: LinearROM = inputs["rom"]
@@ -91,13 +115,18 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     elif op == "enrichment":
         if base.basis is None:
             raise StageFailure("adaptation", f"{base.method} ROM has no basis to enrich")
-        Phi = base.basis
-        if base.left_basis is None or not np.allclose(Phi.T @ Phi, np.eye(base.order), atol=1e-8):
-            Phi = np.linalg.qr(Phi)[0]
+        Phi, Psi = base.basis, base.left_basis
         X = decode_array(config["snapshots"])
-        Phi_new, added = enrich_basis(Phi, X, energy=float(config.get("energy", 0.99)),
-                                      max_new=config.get("max_new"))
-        rom = _galerkin(system, Phi_new, Phi_new, base)
+        energy, max_new = float(config.get("energy", 0.99)), config.get("max_new")
+        galerkin = Psi is None or Psi is Phi or np.array_equal(Psi, Phi)
+        if galerkin:
+            if not np.allclose(Phi.T @ Phi, np.eye(base.order), atol=1e-8):
+                Phi = np.linalg.qr(Phi)[0]
+            Phi_new, added = enrich_basis(Phi, X, energy=energy, max_new=max_new)
+            Psi_new = Phi_new
+        else:
+            Phi_new, Psi_new, added = _oblique_enrichment(Phi, Psi, X, energy, max_new)
+        rom = _galerkin(system, Phi_new, Psi_new, base)
         rom = replace(rom, info={**base.info, "enriched_modes": added})
         report["added_modes"] = added
     else:
