@@ -23,7 +23,10 @@ s = [r; d] (d constant over the horizon, weight zero on it), so that the soft bo
 ``y_min`` ≤ C_r r_i + d̂ ≤ ``y_max`` (``slack_weight``) apply to the predicted *measured* output,
 at every prediction step i = 1..Np or, with ``constraint_horizon`` N_y, at i ∈ {1..N_y} ∪ {Np}
 (:func:`aurora_flow.algorithms.mpc.output_constraint_steps`).
-Input limits from ``SystemMetadata.input_limits`` are hard. The QP is solved on the direct
+Mapped state bounds ``x_min`` ≤ x_j ≈ (Φ r_i)_j ≤ ``x_max`` for the full-state components
+j ∈ ``state_indices`` (paper: "mapped state constraints Φr ∈ X") are soft rows of the same kind:
+the rows Φ[j, :] of the ROM's lifting basis stacked under C_r (the output disturbance d̂ does not
+enter them). Input limits from ``SystemMetadata.input_limits`` are hard. The QP is solved on the direct
 Clarabel path with a working set of soft output rows (constraint generation, exact: see
 :mod:`aurora_flow.algorithms.mpc`), so that output bounds cost little while they are inactive;
 ``backend: cvxpy`` solves the full QP through cvxpy instead. A solver error or non-optimal
@@ -69,6 +72,10 @@ class LinearMPCParams(PluginParams):
     disturbance_noise: float = Field(default=0.1, gt=0.0, description="std of d's random walk, × RMS(y)")
     y_min: Bound = Field(default=None, description="soft lower output bound (scalar or one per output)")
     y_max: Bound = Field(default=None, description="soft upper output bound (scalar or one per output)")
+    state_indices: list[int] | None = Field(default=None, min_length=1, description="full-state components j "
+                                            "with soft bounds x_min ≤ (Φ r)_j ≤ x_max (needs a ROM with a basis Φ)")
+    x_min: Bound = Field(default=None, description="soft lower bound of the mapped states (scalar or one per index)")
+    x_max: Bound = Field(default=None, description="soft upper bound of the mapped states (scalar or one per index)")
     slack_weight: float = Field(default=1e4, gt=0.0)
     constraint_horizon: int | None = Field(
         default=None, ge=1,
@@ -78,12 +85,12 @@ class LinearMPCParams(PluginParams):
     backend: Literal["auto", "direct", "cvxpy"] = "auto"
 
 
-def _bound(value: Bound, p: int) -> np.ndarray | None:
+def _bound(value: Bound, p: int, what: str = "output bound") -> np.ndarray | None:
     if value is None:
         return None
     b = np.asarray(value, dtype=float).ravel()
     if b.size not in (1, p):
-        raise ValueError(f"output bound needs 1 or {p} entries, got {b.size}")
+        raise ValueError(f"{what} needs 1 or {p} entries, got {b.size}")
     return np.broadcast_to(b, (p,)).copy()
 
 
@@ -107,6 +114,17 @@ class LinearMPCController(Controller):
         self.needs_full_state = params.estimator == "projection"
         p = self.Cr.shape[0]
         self.y_min, self.y_max = _bound(params.y_min, p), _bound(params.y_max, p)
+        self.S_x = None  # (j, r) rows Φ[state_indices] of the mapped state bounds
+        self.x_min = self.x_max = None
+        if params.state_indices is not None and (params.x_min is not None or params.x_max is not None):
+            if rom.basis is None:
+                raise ValueError(f"state bounds need a ROM with a lifting basis Φ ({rom.method} has none)")
+            idx = np.asarray(params.state_indices, dtype=int)
+            if idx.min() < 0 or idx.max() >= rom.basis.shape[0]:
+                raise ValueError(f"state_indices must lie in [0, {rom.basis.shape[0]}), got {params.state_indices}")
+            self.S_x = np.asarray(rom.basis[idx, :], dtype=float)
+            self.x_min, self.x_max = (_bound(params.x_min, idx.size, "state bound"),
+                                      _bound(params.x_max, idx.size, "state bound"))
 
     def augmented_model(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(A_d ⊕ I_p, [B_d; 0], [C_r, I_p]): the ROM with a constant output disturbance."""
@@ -120,13 +138,23 @@ class LinearMPCController(Controller):
         r, m = self.Bd.shape
         p = self.Cr.shape[0]
         Aa, Ba, Ca = self.augmented_model()
-        has_bounds = self.y_min is not None or self.y_max is not None
+        rows, row_lo, row_hi = [], [], []
+        if self.y_min is not None or self.y_max is not None:
+            rows.append(Ca)
+            row_lo.append(self.y_min if self.y_min is not None else np.full(p, -np.inf))
+            row_hi.append(self.y_max if self.y_max is not None else np.full(p, np.inf))
+        if self.S_x is not None:
+            j = self.S_x.shape[0]
+            rows.append(np.hstack([self.S_x, np.zeros((j, p))]))
+            row_lo.append(self.x_min if self.x_min is not None else np.full(j, -np.inf))
+            row_hi.append(self.x_max if self.x_max is not None else np.full(j, np.inf))
         lo, hi = self.u_limits if self.u_limits is not None else (None, None)
         return LinearMPC(
             Aa, Ba, sla.block_diag(self.Q, np.zeros((p, p))), self.R, Np=self.Np, Nc=self.Nc,
             u_min=lo, u_max=hi, P_terminal=sla.block_diag(self.P, np.zeros((p, p))),
             K_fallback=np.hstack([self.K, np.zeros((m, p))]),
-            output_matrix=Ca if has_bounds else None, y_min=self.y_min, y_max=self.y_max,
+            output_matrix=np.vstack(rows) if rows else None, y_min=np.concatenate(row_lo) if rows else None,
+            y_max=np.concatenate(row_hi) if rows else None,
             slack_weight=self.params.slack_weight, backend=self.params.backend,
             constraint_horizon=self.params.constraint_horizon,
         )  # fmt: skip
@@ -177,6 +205,7 @@ class LinearMPCController(Controller):
             "estimator": self.estimator,
             "disturbance": self.params.disturbance,
             "output_bounds": self.y_min is not None or self.y_max is not None,
+            "state_bounds": 0 if self.S_x is None else int(self.S_x.shape[0]),
             "constraint_horizon": self.params.constraint_horizon or self.Np,
             "backend": self.params.backend,
             "order": int(self.Ad.shape[0]),
@@ -236,7 +265,7 @@ class LinearMPCPlugin(ControllerPlugin):
     name: ClassVar[str] = "linear_mpc"
     version: ClassVar[str] = "0.1.0"
     Params: ClassVar[type[PluginParams]] = LinearMPCParams
-    description: ClassVar[str] = "condensed linear MPC on the ROM: hard input box, soft output bounds, " \
+    description: ClassVar[str] = "condensed linear MPC on the ROM: hard input box, soft output and mapped state bounds, " \
                                  "offset-free output-disturbance estimate, LQR fallback"
 
     def design(self, rom: LinearROM, data: Dataset, system: SystemMetadata, params: PluginParams) -> Controller:

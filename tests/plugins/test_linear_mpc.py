@@ -211,3 +211,28 @@ def test_constraint_horizon_param_validates_and_reaches_the_qp(tiny):
     a, b = _loop(system, direct, 1.0, 25), _loop(system, ref, 1.0, 25)
     np.testing.assert_allclose(a.U, b.U, atol=1e-4 * LIMIT)
     assert a.Y.max() < 0.95 and direct.events == [] and ref.events == []
+
+
+def test_mapped_state_bound_keeps_a_full_state_component_down(tiny):
+    """x_max on full-state components via the rows Φ[j, :] (Φr ∈ X): the plan keeps the lifted
+    prediction, and so the plant state (the ROM's error aside), below the bound."""
+    system, _, rom = tiny
+
+    def peak(policy, j):
+        seen = []
+        stepper = make_stepper(system.A, system.B, system.metadata.sample_time)
+        run_closed_loop(stepper, system.C, policy, np.full((150, system.p), 1.0), u_min=None, u_max=None,
+                        on_step=lambda k, x, *_: seen.append(x[j]))
+        return max(seen)
+
+    free = _design(tiny)
+    j = int(np.argmax(np.abs(rom.basis @ free.Nx @ np.ones(system.p))))  # hottest state at the set-point
+    free_peak = peak(free.policy(), j)
+    bound = 0.8 * free_peak
+    c = _design(tiny, state_indices=[j], x_max=bound)
+    assert c.summary()["state_bounds"] == 1
+    assert peak(c.policy(), j) < bound + 0.05 * free_peak < free_peak
+    with pytest.raises(ValueError, match="state bound needs 1 or 2 entries"):
+        _design(tiny, state_indices=[j, j + 1], x_max=[1.0, 2.0, 3.0])
+    with pytest.raises(ValueError, match="state_indices must lie in"):
+        _design(tiny, state_indices=[10_000], x_max=1.0)
