@@ -18,6 +18,8 @@ One node derives a new :class:`~aurora_flow.contracts.LinearROM` from an upstrea
   diag(S, I)): the validated ROM is the leading block of the enriched one, unchanged. Making it
   Galerkin on orth(Φ) instead replaced that ROM by a different one: on ISS 1R (modal r = 32)
   the controller redesigned on it drove the plant into saturation (ē_w ≈ 1500, J_track 3·10⁴ %).
+  The enriched ROM keeps the leading new directions that leave A_d stable (a stable base ROM
+  stays stable; none: StageFailure, the response fails and the run says so).
 
 Arrays travel inside the config as base64 float64 with their SHA-256 (:func:`encode_array`),
 so a node's fingerprint is the content hash of the new data: identical redesigns are cache hits.
@@ -92,6 +94,25 @@ def _oblique_enrichment(Phi: np.ndarray, Psi: np.ndarray, X: np.ndarray, energy:
     return np.hstack([Phi, Delta]), np.hstack([Psi, Lam]), added
 
 
+def _stable_enrichment(system: LinearSystem, Phi: np.ndarray, Psi: np.ndarray, base: LinearROM,
+                       added: int) -> tuple[LinearROM, int]:
+    """The ROM on the first r + k enriched directions for the largest k ≤ ``added`` whose A_d is
+    stable (ρ < 1), if the base ROM is; StageFailure when no added direction keeps it stable.
+    Why: a projection onto new directions of a stable but non-normal A can be unstable (ISS 1R,
+    modal r = 32 + 7 snapshot directions: ρ(A_d) = 1.04), and a controller designed on an
+    unstable ROM spends its gain on modes the plant does not have. O(added · (N r² + r³))."""
+    r = base.order
+    base_stable = spectral_radius(base.Ad) < 1.0
+    for k in range(added, 0, -1):
+        rom = _galerkin(system, Phi[:, : r + k], Psi[:, : r + k], base)
+        if not base_stable or spectral_radius(rom.Ad) < 1.0:
+            return rom, k
+    if added == 0:
+        return _galerkin(system, Phi[:, :r], Psi[:, :r], base), 0
+    raise StageFailure("adaptation", f"enrichment: every one of the {added} new directions makes the ROM unstable "
+                       "(ρ(A_d) ≥ 1); the basis is left as it is")
+
+
 def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     system: LinearSystem = inputs["system"]
     base: LinearROM = inputs["rom"]
@@ -126,9 +147,9 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
             Psi_new = Phi_new
         else:
             Phi_new, Psi_new, added = _oblique_enrichment(Phi, Psi, X, energy, max_new)
-        rom = _galerkin(system, Phi_new, Psi_new, base)
-        rom = replace(rom, info={**base.info, "enriched_modes": added})
-        report["added_modes"] = added
+        rom, kept = _stable_enrichment(system, Phi_new, Psi_new, base, added)
+        rom = replace(rom, info={**base.info, "enriched_modes": kept})
+        report |= {"added_modes": kept, "proposed_modes": added}
     else:
         raise ValueError(f"unknown adaptation operation {op!r} (expected one of {OPERATIONS})")
     rho = spectral_radius(rom.Ad)

@@ -66,3 +66,23 @@ def test_enrichment_needs_a_basis() -> None:
     rom = replace(tiny_rom(system, order=4), basis=None, left_basis=None)
     with pytest.raises(Exception, match="no basis to enrich"):
         _enrich(system, rom, _snapshots(system))
+
+
+def test_enrichment_keeps_only_directions_that_leave_the_rom_stable() -> None:
+    """A stable but non-normal A: the Galerkin projection on d = (e₂ + e₃)/√2 has dᵀAd = 4 > 0."""
+    from aurora_flow.contracts import StageFailure
+
+    A = np.array([[-1.0, 0.0, 0.0], [0.0, -1.0, 10.0], [0.0, 0.0, -1.0]])
+    system = replace(tiny_system(n=3, m=1), A=A, B=np.array([[1.0], [1.0], [1.0]]), C=np.array([[1.0, 1.0, 1.0]]),
+                     parameters=())
+    Ts = 0.01
+    Phi = np.array([[1.0], [0.0], [0.0]])
+    Ad, Bd = zoh(Phi.T @ A @ Phi, Phi.T @ system.B, Ts)
+    rom = LinearROM("pod_galerkin", Phi, Phi, Phi.T @ A @ Phi, Phi.T @ system.B, system.C @ Phi,
+                    np.zeros((1, 1)), Ad, Bd, Ts)
+    one = np.array([[0.0], [1.0], [1.0]]) @ np.ones((1, 5))
+    with pytest.raises(StageFailure, match="makes the ROM unstable"):
+        _enrich(system, rom, one)
+    two = np.hstack([one, np.array([[0.0], [1.0], [-1.0]]) @ np.linspace(0.1, 0.5, 5)[None, :]])
+    out = _enrich(system, rom, two)  # both directions: span{e₂, e₃}, eigenvalues −1 again
+    assert out.report["added_modes"] == 2 and out.report["checks"][0]["passed"]
