@@ -191,15 +191,15 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
         rec, n_rec = recovery(outcome, onset)
         later = [d.category for d in outcome.diagnoses if d.step >= onset and d.decisive]
         after = [m.e_bar for m in outcome.metrics if m.step >= onset and math.isfinite(m.e_bar)]
-        peak = max(after) / outcome.tau if after and outcome.tau else None
+        e_peak = max(after) / outcome.tau if after and outcome.tau else None
         report["fault"] = {
             **{k: v for k, v in fault.items()},
             "onset": onset * Ts,
             "truth": fault_mod.truth(fault["category"]),
             "predicted": first.category if first else "none",
             # did the injection degrade the loop at all (Definition 1's trigger ē_w > τ, any window)?
-            "degraded": peak is not None and peak > 1.0,
-            "peak_e_bar_over_tau": peak,
+            "degraded": e_peak is not None and e_peak > 1.0,
+            "peak_e_bar_over_tau": e_peak,
             "detected_after_windows": None if first is None else (first.step - onset) // hop,
             "decisive_sequence": later[:6],
             "recovered": rec,
