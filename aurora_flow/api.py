@@ -359,7 +359,9 @@ def fault_summary(name: str, nodes: dict[str, NodeResult], seconds: float, thres
                        "detected_after_windows": f["detected_after_windows"], "sequence": f["decisive_sequence"],
                        "recovered": f["recovered"], "recovery_windows": f["recovery_windows"],
                        "j_track": rep["j_track"], "status": n.status,
-                       "dwell": [s["dwell"] for s in deployed if s.get("dwell")]})
+                       "dwell": [s["dwell"] for s in deployed if s.get("dwell")],
+                       "ramp": None if not f.get("ramp") else {k: f["ramp"][k] for k in
+                                                               ("parameter", "end_scale", "degrades")}})
     accuracy = _accuracy(trials)
     # the same over the trials whose injection pushed ē_w above τ at least once: a trial that never
     # degraded the loop has nothing to route (Definition 1 starts at ē_w > τ), whatever was injected

@@ -21,25 +21,50 @@ the injection:
   ρ̄_w stayed at 0.01–0.05 and 8 of 10 trials escalated;
   h rises smoothly over one window, h(s) = ½(1 − cos(π s / T_w)) for s < T_w, then h = 1 (an
   external load switched on; the smooth rise keeps it from ringing the lightly damped modes).
-  a is set so that the forced *closed-loop* output deviation peaks at 0.5·magnitude·max|y_ref|:
-  the loop is linear, so one simulation of the deployed controller on the full model from rest,
+  a is set so that the forced *closed-loop* output deviation peaks at
+  max(0.5·magnitude, (1 + 0.5·magnitude)·τ̂)·max|y_ref| (τ̂: below, C2): half the reference per
+  magnitude on a tracking loop (τ̂ ≈ 0.1 there), and enough to cross τ on a regulation loop,
+  whose ē_w is measured against its healthy RMS output ("max|y_ref|" there) and sits near 1,
+  with τ̂ ≈ 2–3 (Building: 0.5·magnitude of that output moved ē_w to 0.5–0.8·τ, and no C1 trial
+  degraded the loop). The loop is linear, so one simulation of the deployed controller on the full model from rest,
   zero reference and no noise, under the unit forcing h through G, gives the peak deviation per
   unit of a (:func:`closed_loop_peak`). Sized on the open-loop gain instead, the forcing is off
   by the loop's amplification of the truncated directions (spillover): on the CD player (BT
   r = 9) an open-loop-sized forcing drove the closed-loop error to 170 times the reference.
-- **C2**: the paper's ramp θ(t) = θ₀ (1 ± α (t − t_onset)) on a physical parameter (``parameter``,
-  default the system's first), α = magnitude · ``ramp_per_window`` (default 1 %) per window
-  length T_w = W·stride·T_s — slow relative to the window, as Assumption 1 requires —, continued to the
-  end of the run (not held); the operators are updated every ``ramp_every`` steps (default one
-  window, piecewise constant per window as the slow-drift assumption allows; each update of an
-  exact-ZOH stepper costs one block expm). No forcing:
-  the trajectory stays where the loop keeps it (the paper: "within span(Φ)").
+- **C2**: the paper's ramp θ(t) = θ₀ (1 + α (t − t_onset)) on a physical parameter (``parameter``,
+  default the first declared one whose drift degrades the loop, below), sized on the closed loop's
+  sensitivity to it. A *probe* — the
+  same trial without supervision, the ramp running over the whole post-onset horizon to s = 8
+  (or 1/8; the seed's parity gives the sign), ē_w computed window by window as the monitor does
+  — gives the scale s* = θ/θ₀ at which ē_w (median of three windows) first reaches
+  (1 + 0.5·magnitude)·τ̂, τ̂ the threshold the classifier will calibrate (tau_factor·q(ē_w) of
+  the healthy windows) (:func:`ramp_extent`). The trial ramps at the probe's rate and holds at
+  s*: until a response acts it *is* the probe, so the injected drift degrades the loop to the
+  target by construction. When the probe never reaches the target the next declared parameter is
+  probed (ISS 1R: mass ÷ 8 leaves ē_w where it was, damping ÷ 8 is the drift a lightly damped
+  structure feels); when none does, the trial is the first parameter's probe (ramp to the end)
+  and reports that it did not degrade the loop. Why sized: a fixed 1 %·magnitude
+  per window (the first reading) never pushed ē_w over τ on any benchmark — their designs are
+  robust to the parameter by construction — and drift that leaves ē_w inside τ is no
+  degradation Definition 1 can route. Why a probe and not frozen-parameter loops: on the ISS
+  (lightly damped, sine reference) a frozen loop started from rest at mass × 2.6 kept a median
+  ē_w of 0.13 over its later half while the ramped loop at the same mass sat at 0.064, and the
+  ramped loop's error depends on the ramp's rate (lag on a slow plant, rate error on a fast
+  ramp): only the ramp itself says what the trial will do. Why a hold: a response can then
+  recover. ``ramp_per_window`` (a fraction per window length T_w = W·stride·T_s), when given,
+  replaces the sizing by that fixed rate continued to the end of the run. The operators are
+  updated every ``ramp_every`` steps (default one window, piecewise constant per window as the
+  slow-drift assumption allows; each update of an exact-ZOH stepper costs one block expm). No
+  forcing: the trajectory stays where the loop keeps it (the paper: "within span(Φ)").
 - **C3**: actuator limits × 0.6 and, where the cut alone leaves the healthy loop's peak inputs
   inside the new limits, a demand shift so that they need (1 + 0.5·magnitude) times the remaining
   authority — the controller lacks the gain to track: the reference is scaled (a tracking loop)
   or, y_ref ≡ 0, the scenario's disturbance (a regulation loop; "a shift of the operating point").
   The peak inputs come from a simulation of the healthy loop (any reference kind: a sine's
-  feed-forward input is not N_u y_ref).
+  feed-forward input is not N_u y_ref). A regulation loop's ē_w grows with the disturbance it
+  rejects, so its shift is at least (1 + 0.5·magnitude)·τ̂ / ē_h (ē_h: the healthy windows'
+  median): without it, Building trials whose cut limits already bound (no shift) stayed
+  below τ.
 - **mixed**: C1 and C2 together (truth: C1, the primary source; whether C2 follows is reported).
 
 Ground truth is the injected category; the prediction is the classifier's first decisive
@@ -60,6 +85,7 @@ from aurora_flow.contracts import Controller, LinearROM, LinearSystem
 from aurora_flow.supervision.runtime import FaultPlan
 
 CATEGORIES = ("C1", "C2", "C3", "mixed")
+RAMP_PROBE_END = {1.0: 8.0, -1.0: 0.125}  # the probe ramp's end scale, by the ramp's sign
 
 
 def _discard(rom: LinearROM, d: np.ndarray) -> np.ndarray:
@@ -134,15 +160,34 @@ def closed_loop_peak(system: LinearSystem, controller: Controller, G: np.ndarray
     return float(np.max(np.linalg.norm(res.Y[: res.steps], axis=1)))
 
 
+def ramp_extent(scales: np.ndarray, errors: np.ndarray, target: float, persistence: int = 3) -> tuple[float, bool]:
+    """The C2 ramp's end scale s* from a probe ramp (module docstring, C2).
+
+    ``scales[j]``: the parameter scale at the end of the probe's window j, ``errors[j]``: its ē_w
+    (windows closing after onset, in order; NaN where undefined). s* is the scale of the first
+    window whose median ē_w over the last ``persistence`` windows reaches ``target``. Returns
+    (s*, True), or (the last scale, False) when no window does. Cost O(windows)."""
+    for j in range(persistence - 1, len(errors)):
+        if np.nanmedian(errors[j - persistence + 1 : j + 1]) >= target:
+            return float(scales[j]), True
+    return float(scales[-1]), False
+
+
 def build_plan(fault: Mapping[str, Any], *, system: LinearSystem, rom: LinearROM, controller: Controller,
                Ts: float, n_steps: int, onset: int, window: int, Y_ref: np.ndarray,
                u_max: np.ndarray | None, output_scale: float | None = None, simulation: str = "auto",
-               healthy_input_peak: np.ndarray | None = None, healthy_gain: float | None = None) -> FaultPlan:
+               healthy_input_peak: np.ndarray | None = None, healthy_gain: float | None = None,
+               ramp: tuple[str, float, float | None] | None = None, tau_estimate: float | None = None,
+               healthy_e_bar: float | None = None) -> FaultPlan:
     """The :class:`FaultPlan` of one trial (see the module docstring for the protocol).
     ``window`` in control steps; ``output_scale`` replaces max|y_ref| as the size of the
     outputs (a regulation loop, y_ref ≡ 0: its healthy RMS output); ``healthy_input_peak``
     (m,): max_k |u_k,i| of the healthy loop, what C3 sizes its demand shift on; ``healthy_gain``:
-    RMS‖y‖ / RMS‖x‖ of the healthy loop, the observability C1's direction is matched to."""
+    RMS‖y‖ / RMS‖x‖ of the healthy loop, the observability C1's direction is matched to;
+    ``ramp``: (parameter, rate per second, s* or None) of the sized C2 ramp (the probe's rate; s*
+    from :func:`ramp_extent`, None: not held), required for C2 without ``ramp_per_window``;
+    ``tau_estimate``: τ̂, the classifier's calibration rule on the healthy windows, and
+    ``healthy_e_bar``: their median ē_w (C1's and a regulation C3's sizing; None: ignored)."""
     cat, seed, mag = fault["category"], int(fault.get("seed", 0)), float(fault.get("magnitude", 1))
     if cat not in CATEGORIES:
         raise ValueError(f"unknown fault category {cat!r} (expected one of {CATEGORIES})")
@@ -157,15 +202,23 @@ def build_plan(fault: Mapping[str, Any], *, system: LinearSystem, rom: LinearROM
         peak = closed_loop_peak(system, controller, G, probe * h[onset:, None], Ts, simulation) / probe
         if not math.isfinite(peak) or peak <= 0.0:
             raise ValueError(f"C1 forcing: the deployed loop's response to the forcing is {peak} (cannot size it)")
-        kw |= {"G": G, "W": (0.5 * mag * ref_amp / peak) * h[:, None]}
+        deviation = max(0.5 * mag, (1.0 + 0.5 * mag) * (tau_estimate or 0.0)) * ref_amp
+        kw |= {"G": G, "W": (deviation / peak) * h[:, None]}
     if cat in ("C2", "mixed"):
-        param = fault.get("parameter") or (system.parameters[0].name if system.parameters else None)
-        if param is None:
-            raise ValueError(f"system {system.metadata.name!r} declares no physical parameter to ramp")
-        sign = 1.0 if seed % 2 == 0 else -1.0
-        per_window = float(fault.get("ramp_per_window", 0.01)) * mag
-        kw |= {"ramp_parameter": param, "ramp_rate": sign * per_window / (window * Ts),
-               "ramp_every": int(fault.get("ramp_every", window)), "ramp_steps": None}
+        every = int(fault.get("ramp_every", window))
+        if fault.get("ramp_per_window") is not None:  # a fixed rate, continued to the end
+            param = ramp_parameter(fault, system)
+            per_window = float(fault["ramp_per_window"]) * mag
+            kw |= {"ramp_parameter": param, "ramp_rate": ramp_sign(seed) * per_window / (window * Ts),
+                   "ramp_every": every, "ramp_steps": None}
+        else:
+            if ramp is None:
+                raise ValueError("C2 injection: a sized ramp (rate, end scale) or ramp_per_window is required")
+            param, rate, end = ramp
+            steps = None
+            if end is not None:  # held at s*: after the last operator update that has not passed it
+                steps = every * int(math.floor((end - 1.0) / (rate * Ts * every) + 1e-9))
+            kw |= {"ramp_parameter": param, "ramp_rate": rate, "ramp_every": every, "ramp_steps": steps}
     if cat == "C3":
         if u_max is None:
             raise ValueError("C3 injection needs actuator limits (the system declares none)")
@@ -176,9 +229,31 @@ def build_plan(fault: Mapping[str, Any], *, system: LinearSystem, rom: LinearROM
             target = 1.0 + 0.5 * mag
             if 0 < need < target:
                 demand = target / need
+        if output_scale is not None and tau_estimate and healthy_e_bar:
+            demand = max(demand, (1.0 + 0.5 * mag) * tau_estimate / healthy_e_bar)
         key = "disturbance_factor" if output_scale is not None else "reference_factor"
         kw |= {"limit_factor": factor, key: demand}
     return FaultPlan(**kw)
+
+
+def ramp_parameter(fault: Mapping[str, Any], system: LinearSystem) -> str:
+    """The parameter a fixed-rate C2 trial ramps: ``parameter``, else the system's first."""
+    return ramp_candidates(fault, system)[0]
+
+
+def ramp_candidates(fault: Mapping[str, Any], system: LinearSystem) -> list[str]:
+    """The parameters a sized C2 trial may ramp, in the order they are probed: ``parameter``
+    alone when given, else every declared parameter in declaration order."""
+    if fault.get("parameter"):
+        return [str(fault["parameter"])]
+    if not system.parameters:
+        raise ValueError(f"system {system.metadata.name!r} declares no physical parameter to ramp")
+    return [p.name for p in system.parameters]
+
+
+def ramp_sign(seed: int) -> float:
+    """The C2 ramp's direction: increasing for an even seed, decreasing for an odd one."""
+    return 1.0 if seed % 2 == 0 else -1.0
 
 
 def truth(category: str) -> str:

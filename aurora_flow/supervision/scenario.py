@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from aurora_flow.algorithms.closed_loop import run_closed_loop
+from aurora_flow.algorithms.closed_loop import ClosedLoopResult, run_closed_loop
 from aurora_flow.algorithms.metrics import closed_loop_time_constant
 from aurora_flow.algorithms.simulation import make_stepper, stack_inputs
 from aurora_flow.contracts import Controller, LinearROM, LinearSystem
@@ -118,15 +118,21 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     disturbance = scenario_disturbance(config, scenario, plant, t, u_max)
     simulation = config.get("simulation_method", "auto")
     plan = None
+    ramp: dict[str, Any] | None = None
     if fault:
-        level = peak = gain = None
-        if regulation or fault["category"] in ("C1", "C3", "mixed"):
-            level, peak, gain = _healthy_levels(plant, controller, Y_ref, noise, disturbance, u_min, u_max, start,
-                                                onset, simulation)
+        healthy = _simulate(plant, controller, Y_ref, noise, disturbance, u_min, u_max, start, onset, simulation)
+        level, peak, gain = _healthy_levels(healthy, start)
+        tau_hat, e_healthy, e_scale = _healthy_errors(sup, healthy, Y_ref, noise, start, W, hop, regulation)
+        sized = None
+        if fault["category"] in ("C2", "mixed") and fault.get("ramp_per_window") is None:
+            ramp = _size_ramp(fault, plant, controller, Y_ref, noise, disturbance, u_min, u_max, start, onset, W, hop,
+                              simulation, tau_hat, e_scale)
+            sized = (ramp["parameter"], ramp["rate"], ramp["end_scale"] if ramp["degrades"] else None)
         plan = fault_mod.build_plan(fault, system=plant, rom=rom, controller=controller, Ts=Ts, n_steps=n_steps,
                                     onset=onset, window=W, Y_ref=Y_ref, u_max=u_max,
                                     output_scale=level if regulation else None, simulation=simulation,
-                                    healthy_input_peak=peak, healthy_gain=gain)
+                                    healthy_input_peak=peak, healthy_gain=gain, ramp=sized,
+                                    tau_estimate=tau_hat, healthy_e_bar=e_healthy)
 
     redesigner = Redesigner(sup["upstream"], inputs, cache_dir=config.get("supervision_cache_dir"),
                             pipeline_name=sup.get("pipeline", "pipeline"))
@@ -209,6 +215,8 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
             "limit_factor": plan.limit_factor,
             "reference_factor": plan.reference_factor,
             "disturbance_factor": plan.disturbance_factor,
+            "ramp": ramp,
+            "ramp_steps": plan.ramp_steps,  # C2: the ramp holds after this many steps (None: to the end)
         }
     return StageOutput(artifact, report)
 
@@ -221,28 +229,119 @@ def _summary(series: Mapping[str, list[Any]]) -> dict[str, Any]:
     return out
 
 
-def _healthy_levels(plant: LinearSystem, controller: Controller, Y_ref: np.ndarray, noise: np.ndarray | None,
-                    disturbance: tuple[Any, np.ndarray] | None, u_min: np.ndarray | None, u_max: np.ndarray | None,
-                    start: int, onset: int, simulation: str = "auto") -> tuple[float, np.ndarray, float]:
-    """(RMS ‖y‖, max_k |u_k| per input, RMS ‖y‖ / RMS ‖x‖) of the healthy loop over [start, onset):
-    the output scale a regulation trial sizes its injections on (y_ref ≡ 0 gives none), the
-    input demand C3 sizes its shift on, and the output-to-state gain C1 matches its direction
-    to. One closed-loop simulation of ``onset`` steps."""
+def _simulate(plant: LinearSystem, controller: Controller, Y_ref: np.ndarray, noise: np.ndarray | None,
+              disturbance: tuple[Any, np.ndarray] | None, u_min: np.ndarray | None, u_max: np.ndarray | None,
+              start: int, steps: int, simulation: str = "auto",
+              ramp: tuple[str, float, int, int] | None = None) -> tuple[ClosedLoopResult, float]:
+    """The deployed controller on ``plant`` over [0, steps) with the trial's reference, noise,
+    disturbance and limits, without supervision; also RMS ‖x‖ over [start, steps). ``ramp``:
+    (parameter, rate, every, onset), the C2 ramp θ = θ₀(1 + rate·(k − onset)·T_s) applied
+    every ``every`` steps from ``onset`` on, as :class:`~aurora_flow.supervision.runtime.SupervisedLoop`
+    applies it. One closed-loop simulation of ``steps`` steps (plus one operator update per ramp step)."""
     G, W = disturbance if disturbance is not None else (None, None)
-    stepper = make_stepper(plant.A, stack_inputs(plant.B, G), controller.sample_time, E=plant.E, method=simulation)
+    Ts = controller.sample_time
+    stepper = make_stepper(plant.A, stack_inputs(plant.B, G), Ts, E=plant.E, method=simulation)
     x_sq = [0.0, 0]
 
-    def state_energy(k: int, x: np.ndarray, *_: Any) -> None:
+    def on_step(k: int, x: np.ndarray, *_: Any) -> None:
         if k >= start:
             x_sq[0] += float(x @ x)
             x_sq[1] += 1
+        if ramp is not None and k >= ramp[3] and (k - ramp[3]) % ramp[2] == 0:
+            p = plant.at({ramp[0]: max(1e-3, 1.0 + ramp[1] * (k - ramp[3]) * Ts)})
+            stepper.update_operators(p.A, stack_inputs(p.B, G), p.E)
 
-    res = run_closed_loop(stepper, plant.C, controller.policy(), Y_ref[:onset], u_min=u_min, u_max=u_max,
-                          noise=None if noise is None else noise[:onset], disturbance=None if W is None else W[:onset],
-                          oracle_state=controller.needs_full_state, on_step=state_energy)
+    res = run_closed_loop(stepper, plant.C, controller.policy(), Y_ref[:steps], u_min=u_min, u_max=u_max,
+                          noise=None if noise is None else noise[:steps], disturbance=None if W is None else W[:steps],
+                          oracle_state=controller.needs_full_state, on_step=on_step)
+    return res, (math.sqrt(x_sq[0] / x_sq[1]) if x_sq[1] else 0.0)
+
+
+def _healthy_levels(healthy: tuple[ClosedLoopResult, float], start: int) -> tuple[float, np.ndarray, float]:
+    """(RMS ‖y‖, max_k |u_k| per input, RMS ‖y‖ / RMS ‖x‖) of the healthy loop (:func:`_simulate`)
+    over [start, onset): the output scale a regulation trial sizes its injections on (y_ref ≡ 0
+    gives none), the input demand C3 sizes its shift on, and the output-to-state gain C1 matches
+    its direction to."""
+    res, x_rms = healthy
     Y, U = res.Y[start:res.steps], res.U[start:res.steps]
     level = float(np.sqrt(np.mean(np.sum(Y * Y, axis=1)))) if Y.size else 0.0
-    x_rms = math.sqrt(x_sq[0] / x_sq[1]) if x_sq[1] else 0.0
     if not (res.stable and level > 0 and x_rms > 0):
         raise ValueError("fault trial: the healthy loop has no output to size the injection on")
     return level, np.max(np.abs(U), axis=0), level / x_rms
+
+
+def window_errors(Y: np.ndarray, Y_ref: np.ndarray, start: int, window: int, hop: int, error_scale: float = 0.0,
+                  rel_floor: float = 0.1) -> np.ndarray:
+    """ē_w of the monitor's windows (window and hop in control steps) over the rows [start, len(Y)):
+    per step ‖y_k − y_ref,k‖ / max(‖y_ref,k‖, rel_floor·max_{j≤k} ‖y_ref,j‖, error_scale), as
+    :class:`~aurora_flow.supervision.monitor.WindowMonitor` (stride blocks aside), averaged over
+    the windows [end − window, end) that close every ``hop`` steps after the first."""
+    ref = np.linalg.norm(Y_ref[start : len(Y)], axis=1)
+    if ref.size < window:
+        return np.empty(0)
+    den = np.maximum(np.maximum(ref, rel_floor * np.maximum.accumulate(ref)), error_scale)
+    err = np.linalg.norm(Y[start:] - Y_ref[start : len(Y)], axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        e = np.where(den > 0, err / den, np.nan)
+    c = np.concatenate([[0.0], np.cumsum(np.nan_to_num(e, nan=0.0))])
+    n = np.concatenate([[0], np.cumsum(np.isfinite(e))])
+    ends = np.arange(window, e.size + 1, hop)
+    cnt = n[ends] - n[ends - window]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(cnt > 0, (c[ends] - c[ends - window]) / np.maximum(cnt, 1), np.nan)
+
+
+def _measured(res: ClosedLoopResult, noise: np.ndarray | None) -> np.ndarray:
+    """The outputs the monitor sees: y + v over the simulated steps."""
+    Y = res.Y[: res.steps]
+    return Y if noise is None else Y + noise[: res.steps]
+
+
+def _healthy_errors(sup: Mapping[str, Any], healthy: tuple[ClosedLoopResult, float], Y_ref: np.ndarray,
+                    noise: np.ndarray | None, start: int, window: int, hop: int,
+                    regulation: bool) -> tuple[float, float, float]:
+    """(τ̂, median ē_w, ē_w's normalizer floor) of the healthy loop's windows: τ̂ is the
+    classifier's calibration rule (tau_factor·q(ē_w), floored; or the configured τ) applied
+    offline, ē_w as the monitor takes it — on the measured outputs (noise included) and, in a
+    regulation loop, against their RMS (the floor; 0 otherwise)."""
+    thr = SupervisorThresholds.model_validate(sup.get("thresholds") or {})
+    Y_h = _measured(healthy[0], noise)
+    scale = float(np.sqrt(np.mean(np.sum(Y_h[start:] ** 2, axis=1)))) if regulation else 0.0
+    e = window_errors(Y_h, Y_ref, start, window, hop, scale)
+    e = e[np.isfinite(e)]
+    tau_hat = thr.tau or max(thr.tau_factor * float(np.quantile(e, thr.tau_quantile)), thr.tau_floor)
+    return tau_hat, float(np.median(e)), scale
+
+
+def _size_ramp(fault: Mapping[str, Any], plant: LinearSystem, controller: Controller, Y_ref: np.ndarray,
+               noise: np.ndarray | None, disturbance: tuple[Any, np.ndarray] | None, u_min: np.ndarray | None,
+               u_max: np.ndarray | None, start: int, onset: int, window: int, hop: int, simulation: str,
+               tau_hat: float, scale: float) -> dict[str, Any]:
+    """The C2 ramp's parameter, rate and end scale s* (module docstring of
+    :mod:`~aurora_flow.supervision.faults`): per candidate parameter a probe ramp to
+    ``RAMP_PROBE_END`` over the post-onset horizon, unsupervised, and the scale at which its ē_w
+    (:func:`_healthy_errors`' reading, normalizer floor ``scale``) reaches (1 + 0.5·magnitude)·τ̂.
+    Returns the sizing record for the report. Cost: one simulation of the trial's length per
+    parameter probed."""
+    target = (1.0 + 0.5 * float(fault.get("magnitude", 1))) * tau_hat
+    end = fault_mod.RAMP_PROBE_END[fault_mod.ramp_sign(int(fault.get("seed", 0)))]
+    Ts, n_steps = controller.sample_time, len(Y_ref)
+    rate = (end - 1.0) / ((n_steps - onset) * Ts)
+    every = int(fault.get("ramp_every", window))
+    probes: list[dict[str, Any]] = []
+    for param in fault_mod.ramp_candidates(fault, plant):
+        probe, _ = _simulate(plant, controller, Y_ref, noise, disturbance, u_min, u_max, start, n_steps, simulation,
+                             ramp=(param, rate, every, onset))
+        e = window_errors(_measured(probe, noise), Y_ref, start, window, hop, scale)
+        ends = start + window + hop * np.arange(e.size)  # the step after each window's last
+        after = ends > onset
+        # the scale each window ended at (the last operator update before its end)
+        k_upd = onset + ((ends[after] - 1 - onset) // every) * every
+        scales = np.maximum(1e-3, 1.0 + rate * (k_upd - onset) * Ts)
+        s_star, degrades = fault_mod.ramp_extent(scales, e[after], target)
+        probes.append({"parameter": param, "end_scale": s_star, "degrades": degrades, "probe_stable": bool(probe.stable),
+                       "probe_peak_e_bar": float(np.nanmax(e[after])) if np.any(after) else None})
+        if degrades:
+            break
+    chosen = next((p for p in probes if p["degrades"]), probes[0])
+    return {**chosen, "rate": rate, "tau_estimate": tau_hat, "target_e_bar": target, "probes": probes}

@@ -1,4 +1,4 @@
-"""Fault-injection protocol pieces: the C1 forcing direction and its closed-loop sizing."""
+"""Fault-injection protocol pieces: the C1 forcing direction and its closed-loop sizing, the C2 ramp's sizing."""
 
 from __future__ import annotations
 
@@ -8,7 +8,13 @@ import numpy as np
 import pytest
 
 from aurora_flow.contracts import LinearSystem
-from aurora_flow.supervision.faults import build_plan, closed_loop_peak, orthogonal_forcing, out_of_subspace_direction
+from aurora_flow.supervision.faults import (
+    build_plan,
+    closed_loop_peak,
+    orthogonal_forcing,
+    out_of_subspace_direction,
+    ramp_extent,
+)
 from aurora_flow.testing import tiny_dataset, tiny_rom, tiny_system
 from aurora_flow_plugins.controllers.lqr import LQR, LQRParams
 
@@ -64,12 +70,36 @@ def test_closed_loop_peak_scales_linearly_and_sizes_the_injection(loop):
     assert peak == pytest.approx(1.0, rel=1e-6)
 
 
-def test_c2_ramp_continues_at_the_per_window_rate(loop):
+def test_c2_fixed_ramp_continues_at_the_per_window_rate(loop):
     system, rom, controller = loop
     Ts = controller.sample_time
-    plan = build_plan({"category": "C2", "seed": 1, "magnitude": 2}, system=system, rom=rom, controller=controller,
+    plan = build_plan({"category": "C2", "seed": 1, "magnitude": 2, "ramp_per_window": 0.01}, system=system, rom=rom, controller=controller,
                       Ts=Ts, n_steps=1000, onset=100, window=50, Y_ref=np.ones((1000, system.p)), u_max=None)
     assert plan.ramp_parameter == system.parameters[0].name and plan.ramp_steps is None
     assert plan.ramp_rate * 50 * Ts == pytest.approx(-0.02)  # odd seed: decreasing, 1 % × magnitude per window
     assert plan.ramp_every == 50
     assert isinstance(system, LinearSystem)
+
+
+def test_c2_sized_ramp_runs_at_the_probe_rate_and_holds_at_its_end_scale(loop):
+    system, rom, controller = loop
+    Ts = controller.sample_time
+    kw = dict(system=system, rom=rom, controller=controller, Ts=Ts, n_steps=1000, onset=100, window=50,
+              Y_ref=np.ones((1000, system.p)), u_max=None)
+    rate = 7.0 / (900 * Ts)  # the probe: scale 1 → 8 over the 900 post-onset steps
+    s_star = 1.0 + rate * 350 * Ts  # the scale of the update at onset + 350
+    name = system.parameters[0].name
+    plan = build_plan({"category": "C2", "seed": 0, "magnitude": 1}, ramp=(name, rate, s_star), **kw)
+    assert plan.ramp_parameter == name and plan.ramp_rate == rate and plan.ramp_steps == 350 and plan.ramp_steps % plan.ramp_every == 0
+    plan = build_plan({"category": "C2", "seed": 1, "magnitude": 1}, ramp=(name, -rate / 8, None), **kw)
+    assert plan.ramp_steps is None  # the probe never degraded: the trial is the probe
+    with pytest.raises(ValueError, match="sized ramp"):
+        build_plan({"category": "C2", "seed": 0, "magnitude": 1}, **kw)
+
+
+def test_ramp_extent_takes_the_scale_where_the_probe_degrades_persistently():
+    scales = np.linspace(1.0, 8.0, 15)
+    errors = np.array([0.03, 0.03, 0.2, 0.03, 0.04, 0.05, 0.07, np.nan, 0.10, 0.12, 0.2, 0.3, 0.3, 0.3, 0.3])
+    # one noisy window (j = 2) is not a degradation; the median of three reaches 0.1 at j = 9
+    assert ramp_extent(scales, errors, target=0.1) == (pytest.approx(scales[9]), True)
+    assert ramp_extent(scales, errors, target=1.0) == (pytest.approx(8.0), False)

@@ -65,22 +65,27 @@ def test_repeated_redesign_is_served_from_cache(cache_dir):
 
 
 def test_c2_ramp_raises_the_residual_monotonically(cache_dir):
-    """The C2 injection drives ρ̄_w up window after window (the C2 signature) with the state in span Φ."""
+    """The sized C2 injection degrades the loop and drives ρ̄_w up window after window while the
+    parameter ramps (the C2 signature), with the state in span Φ."""
     from aurora_flow.supervision import scenario as supervised
 
     out = api.run(_spec("aurora"), cache_dir=cache_dir)
     node = out.assembly.graph.nodes["evaluation[conductivity+20pct]"]["node"]
     inputs = {k: out.nodes[k].output.artifact for k in ("system", "data", "rom", "control")}
-    cfg = dict(node.config) | {"fault": {"category": "C2", "seed": 0, "magnitude": 2, "post_windows": 60},
+    cfg = dict(node.config) | {"fault": {"category": "C2", "seed": 0, "magnitude": 2, "post_windows": 150,
+                                         "respond": False},
                                "scenario": {"name": "c2", "perturbation": {}, "reference": None, "seed": 0}}
     res = supervised.run(cfg, inputs)
     fault = res.report["fault"]
+    assert fault["ramp"]["degrades"] and fault["ramp_steps"] is not None
+    assert fault["degraded"] and fault["predicted"] == "C2"
     s = res.artifact.series
     onset = fault["onset"] / s["Ts"]
-    after = [r for k, r in zip(s["step"], s["rho_bar"]) if k > onset + 50 and r is not None]
+    hold = onset + fault["ramp_steps"]
+    ramping = [r for k, r in zip(s["step"], s["rho_bar"]) if onset + 50 < k <= hold and r is not None]
     before = [r for k, r in zip(s["step"], s["rho_bar"]) if k < onset and r is not None]
-    assert max(before) < 0.05 and after[-1] > 5 * max(before)
-    assert sum(b > a for a, b in zip(after, after[1:])) > 0.6 * (len(after) - 1)
+    assert max(before) < 0.05 and ramping[-1] > 5 * max(before)
+    assert sum(b > a for a, b in zip(ramping, ramping[1:])) > 0.6 * (len(ramping) - 1)
     theta = [th for k, th in zip(s["step"], s["theta_deg"]) if k > onset and th is not None]
     assert max(theta) < 15.0
 
