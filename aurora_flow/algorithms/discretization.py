@@ -7,7 +7,11 @@ scipy.sparse inputs must be accepted, and (iii) the paper's closed form
 (Van Loan) formulation used here is exact for any ``A``. ``scipy.linalg.expm`` does the
 actual exponential (scaling and squaring with Padé approximants).
 
-Dense numerics only: this is the small-N path (ROMs and full models with N ≲ 1500).
+Dense numerics: this is the small-N path (ROMs and full models with N ≲ 1500). A state
+that decouples into independent subsystems (the modal forms of the ISS and CD player models:
+2×2 blocks, up to 706 of them on ISS 12A) is discretized block by block (:func:`zoh_decoupled`):
+e^{A Ts} of a block-diagonal A is block diagonal, so the exact ZOH then costs Σ (bᵢ + m)³ instead
+of (N + m)³ and gives a sparse Ad (O(nnz) per simulated step instead of O(N²)).
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
 
 
 def _dense(M: np.ndarray | sp.sparray | sp.spmatrix) -> np.ndarray:
@@ -116,3 +121,52 @@ def zoh_inverse(
     if np.linalg.norm(sla.expm(L) - M) > rtol * np.linalg.norm(M):
         return None
     return L[:n, :n] / Ts, L[:n, n:] / Ts
+
+
+def decoupled_blocks(A: np.ndarray | sp.sparray | sp.spmatrix, E: np.ndarray | sp.sparray | sp.spmatrix | None = None,
+                     max_fraction: float = 0.5) -> list[np.ndarray] | None:
+    """The index sets of the independent subsystems of ``E x' = A x + B u``: the connected
+    components of the sparsity graph of |A| + |E| (symmetrized). None when there is a single one
+    or the largest holds more than ``max_fraction`` of the states (nothing to gain).
+    Cost O(nnz(A) + nnz(E) + N)."""
+    n = A.shape[0]
+    pattern = sp.csr_array(A, dtype=float) != 0
+    if E is not None:
+        pattern = pattern + (sp.csr_array(E, dtype=float) != 0)
+    count, labels = connected_components(pattern, directed=True, connection="weak")
+    if count < 2:
+        return None
+    order = np.argsort(labels, kind="stable")
+    bounds = np.searchsorted(labels[order], np.arange(count + 1))
+    blocks = [order[bounds[i] : bounds[i + 1]] for i in range(count)]
+    if max(b.size for b in blocks) > max_fraction * n:
+        return None
+    return blocks
+
+
+def zoh_decoupled(A: np.ndarray | sp.sparray | sp.spmatrix, B: np.ndarray | sp.sparray | sp.spmatrix, Ts: float,
+                  blocks: list[np.ndarray], E: np.ndarray | sp.sparray | sp.spmatrix | None = None,
+                  ) -> tuple[sp.csr_array, np.ndarray]:
+    """:func:`zoh` block by block over decoupled index sets (:func:`decoupled_blocks`):
+    Ad[I, I] = e^{A_II Ts}, Bd[I] = ∫₀^{Ts} e^{A_II s} ds B_I for each block I (exact, as A, E
+    have no entries between blocks). Returns (Ad as CSR, Bd dense (N, m)).
+    Cost Σ O((bᵢ + m)³)."""
+    A_ = sp.csr_array(A, dtype=float)
+    B_ = _dense(B)
+    if B_.ndim == 1:
+        B_ = B_[:, None]
+    E_ = None if E is None else sp.csr_array(E, dtype=float)
+    n, m = B_.shape
+    rows, cols, vals = [], [], []
+    Bd = np.zeros((n, m))
+    for idx in blocks:
+        sub = np.ix_(idx, idx)
+        Ad_i, Bd_i = zoh(A_[sub].toarray(), B_[idx], Ts, None if E_ is None else E_[sub].toarray())
+        r, c = np.meshgrid(idx, idx, indexing="ij")
+        rows.append(r.ravel())
+        cols.append(c.ravel())
+        vals.append(Ad_i.ravel())
+        Bd[idx] = Bd_i
+    Ad = sp.csr_array((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
+    Ad.eliminate_zeros()
+    return Ad, Bd

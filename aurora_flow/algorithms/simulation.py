@@ -4,7 +4,8 @@
 sample interval ``[k Ts, (k+1) Ts)`` (zero-order hold). One interface, two regimes:
 
 - :class:`DenseZOHStepper`: exact ZOH (``discretization.zoh``), dense, O(N^2) per step;
-  for N small enough for an O(N^3) matrix exponential.
+  for N small enough for an O(N^3) matrix exponential — block by block, with a sparse Ad
+  and O(nnz(Ad)) per step, when the state decouples (``discretization.zoh_decoupled``).
 - :class:`CrankNicolsonStepper` and :class:`BDF2Stepper`: implicit A-stable second-order
   schemes on scipy.sparse operators, one sparse LU (SuperLU via ``scipy.sparse.linalg.splu``)
   factorized once and reused, O(nnz(L + U)) per step; for large sparse and descriptor systems.
@@ -23,9 +24,12 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from aurora_flow.algorithms.discretization import zoh
+from aurora_flow.algorithms.discretization import decoupled_blocks, zoh, zoh_decoupled
 
 METHODS = ("auto", "zoh", "crank_nicolson", "bdf2")
+# below this N a dense product beats a sparse one's constant overhead even on a 2×2-block Ad
+# (per step: CD player, N = 120, 3.5 µs dense vs 4.9 µs CSR; ISS 1R, N = 270, 17 vs 10 µs)
+SPARSE_STEP_MIN_N = 200
 
 Matrix = np.ndarray | sp.sparray | sp.spmatrix
 
@@ -102,8 +106,12 @@ class DenseZOHStepper(LinearStepper):
     """Exact ZOH stepping ``x_{k+1} = Ad x_k + Bd u_k`` with ``(Ad, Bd) = zoh(A, B, Ts, E)``.
 
     Inputs may be sparse; they are densified (this is the small-N path). The discrete
-    operators are exposed as ``Ad`` (N, N) and ``Bd`` (N, m).
-    Cost: O((N + m)^3) setup (matrix exponential), O(N^2 + N m) per step.
+    operators are exposed as ``Ad`` (N, N) and ``Bd`` (N, m), dense. When A (and E) decouple
+    into independent subsystems none larger than half the state (the modal forms of the ISS and
+    CD player models), the exponential is taken block by block and, from ``SPARSE_STEP_MIN_N``
+    states on, the steps use the sparse Ad.
+    Cost: O((N + m)^3) setup (matrix exponential; Σ (bᵢ + m)³ decoupled), O(N^2 + N m) per step
+    (O(nnz(Ad) + N m) decoupled: on ISS 12A, N = 1412, 5 648 instead of 2·10⁶ entries).
     """
 
     method = "zoh"
@@ -123,10 +131,17 @@ class DenseZOHStepper(LinearStepper):
             self._B = _input_matrix(B, self.n, self.m)
         if E is not None:
             self._E = E
-        self.Ad, self.Bd = zoh(A, self._B, self.Ts, self._E)
+        blocks = decoupled_blocks(A, self._E)
+        if blocks is None:
+            self.Ad, self.Bd = zoh(A, self._B, self.Ts, self._E)
+            self._Ad_step: np.ndarray | sp.csr_array = self.Ad
+        else:
+            Ad_sparse, self.Bd = zoh_decoupled(A, self._B, self.Ts, blocks, self._E)
+            self.Ad = Ad_sparse.toarray()
+            self._Ad_step = Ad_sparse if self.n >= SPARSE_STEP_MIN_N else self.Ad
 
     def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        return self.Ad @ _vector(x, self.n, "x") + self.Bd @ _vector(u, self.m, "u")
+        return self._Ad_step @ _vector(x, self.n, "x") + self.Bd @ _vector(u, self.m, "u")
 
 
 class _SparseImplicitStepper(LinearStepper):

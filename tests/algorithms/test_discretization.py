@@ -8,7 +8,7 @@ import scipy.linalg as sla
 import scipy.signal as sig
 import scipy.sparse as sp
 
-from aurora_flow.algorithms.discretization import zoh
+from aurora_flow.algorithms.discretization import decoupled_blocks, zoh, zoh_decoupled
 from aurora_flow.algorithms.metrics import continuous_eigenvalues
 
 
@@ -113,3 +113,25 @@ def test_zoh_inverse_round_trip_and_undefined_log():
     np.testing.assert_allclose(B2, B, atol=1e-10)
     assert zoh_inverse(np.diag([0.5, -0.3]), np.ones((2, 1)), 0.1) is None  # negative real eigenvalue
     assert zoh_inverse(np.diag([0.5, 0.0]), np.ones((2, 1)), 0.1) is None  # deadbeat mode
+
+
+def test_decoupled_zoh_equals_the_dense_exponential_of_a_permuted_block_diagonal_system() -> None:
+    """Modal forms (ISS, CD player): 2×2 blocks in scrambled order, a diagonal E; the block-by-block
+    ZOH is the dense one, and a coupled system is left to the dense path."""
+    rng = np.random.default_rng(4)
+    nb, m = 12, 3
+    blocks = [np.array([[0.0, 1.0], [-(w**2), -2 * 0.02 * w]]) for w in rng.uniform(0.5, 20.0, nb)]
+    A = sla.block_diag(*blocks)
+    perm = rng.permutation(2 * nb)
+    A = A[np.ix_(perm, perm)]
+    E = np.diag(rng.uniform(0.5, 2.0, 2 * nb))
+    B = rng.standard_normal((2 * nb, m))
+    found = decoupled_blocks(sp.csr_array(A), sp.csr_array(E))
+    assert found is not None and sorted(b.size for b in found) == [2] * nb
+    Ad_s, Bd_s = zoh_decoupled(sp.csr_array(A), B, 0.01, found, E=E)
+    Ad, Bd = zoh(A, B, 0.01, E=E)
+    assert sp.issparse(Ad_s) and Ad_s.nnz == 4 * nb
+    np.testing.assert_allclose(Ad_s.toarray(), Ad, rtol=1e-12, atol=1e-13)
+    np.testing.assert_allclose(Bd_s, Bd, rtol=1e-12, atol=1e-13)
+    coupled = A + 1e-3 * np.ones_like(A)
+    assert decoupled_blocks(coupled) is None

@@ -215,3 +215,23 @@ def test_bdf2_history_continues_across_update_and_restarts_on_foreign_state() ->
     x_other = np.linspace(0.0, 1.0, 40)
     cn = CrankNicolsonStepper(1.2 * A, B, Ts)
     np.testing.assert_allclose(bdf.step(x_other, U[0]), cn.step(x_other, U[0]), rtol=1e-12, atol=1e-14)
+
+
+def test_zoh_stepper_of_a_decoupled_system_steps_with_the_sparse_exact_operator() -> None:
+    """A 2×2-block modal form large enough for sparse steps: same trajectory as the dense ZOH."""
+    from aurora_flow.algorithms.discretization import zoh
+    from aurora_flow.algorithms.simulation import SPARSE_STEP_MIN_N, DenseZOHStepper
+
+    rng = np.random.default_rng(2)
+    nb = SPARSE_STEP_MIN_N // 2 + 5
+    w = rng.uniform(0.5, 30.0, nb)
+    A = sp.block_diag([np.array([[0.0, 1.0], [-(wi**2), -0.04 * wi]]) for wi in w], format="csr")
+    B = rng.standard_normal((2 * nb, 2))
+    stepper = DenseZOHStepper(A, B, 0.01)
+    assert sp.issparse(stepper._Ad_step)
+    Ad, Bd = zoh(A, B, 0.01)
+    x = y = rng.standard_normal(2 * nb)
+    for k in range(50):
+        u = np.array([np.sin(0.1 * k), 1.0])
+        x, y = stepper.step(x, u), Ad @ y + Bd @ u
+    np.testing.assert_allclose(x, y, rtol=1e-10, atol=1e-12)
