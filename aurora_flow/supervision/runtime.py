@@ -100,12 +100,22 @@ class SupervisedRun:
     designs_deployed: list[str] = field(default_factory=list)
 
 
-def _transfer(old: Any, new: Any, y: np.ndarray, x: np.ndarray, needs_x: bool) -> None:
-    """Bumpless hand-over: estimate from the projected state, integrator state carried over."""
+CARRIED_STATE = ("z", "ref_prev")
+
+
+def _transfer(old: Any, new: Any, y: np.ndarray, x: np.ndarray) -> None:
+    """Bumpless hand-over: the new policy's estimate from the projected state, and the loop
+    state that belongs to the *signals* rather than to the design carried over when shapes
+    agree (``CARRIED_STATE``): the integrator/internal-model state z and the reference memory
+    ``ref_prev`` of the harmonic feedforward. Without the latter the new LQR's phasor
+    (y_ref cos θ − ref_prev)/sin θ starts from ref_prev = 0: at ISS 1R's θ = ωT_s = 6.3·10⁻⁴ one
+    step of an input ≈ 1600·y_ref, which saturated every actuator at every switch (s̄_w = 1) and
+    rang the lightly damped modes for some 40 windows (ē_w 5.7 against τ = 0.08)."""
     new.reset(y, x)
-    z_old, z_new = getattr(old, "z", None), getattr(new, "z", None)
-    if isinstance(z_old, np.ndarray) and isinstance(z_new, np.ndarray) and z_old.shape == z_new.shape:
-        new.z = z_old.copy()
+    for name in CARRIED_STATE:
+        a, b = getattr(old, name, None), getattr(new, name, None)
+        if isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and a.shape == b.shape:
+            setattr(new, name, a.copy())
 
 
 class _SwitchedPolicy:
@@ -127,7 +137,7 @@ class _SwitchedPolicy:
     def step(self, y: np.ndarray, y_ref: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
         if self.pending is not None:
             new = self.pending.controller.policy()
-            _transfer(self.policy, new, y, x, self.pending.controller.needs_full_state)
+            _transfer(self.policy, new, y, x)
             self.design, self.policy, self.pending = self.pending, new, None
         u = np.asarray(self.policy.step(y, y_ref, x if self.design.controller.needs_full_state else None), dtype=float)
         if self.u_min is not None or self.u_max is not None:
