@@ -6,8 +6,12 @@ measurement noise, the forcing direction and the ramp's sign; ``magnitude`` ∈ 
 the injection:
 
 - **C1**: a persistent forcing w(t) = a·h(t − t_onset) through G = −A d, where d is a state
-  direction the ROM's projection discards (Ψᵀd = 0; for an orthogonal projection d ⟂ span Φ;
-  P⊥ = I − Φ(ΨᵀΦ)⁻¹Ψᵀ): the forcing moves the equilibrium by d·w, out of the ROM subspace.
+  direction orthogonal to span Φ (the paper's words) that a Petrov–Galerkin ROM's projection
+  also discards (Ψᵀd = 0) where N > rank [Φ Ψ] leaves room (P⊥ = I − QQᵀ, Q an orthonormal
+  basis of span[Φ, Ψ], else of span Φ: :func:`_avoided_basis`). The first reading, Ψᵀd = 0
+  alone, left d at 6.5° from span Φ on the Building (BT r = 32 of N = 48, 2r > N), where the
+  monitor's angle could not see it and every C1 trial read C2. The forcing moves the
+  equilibrium by d·w, out of the ROM subspace.
   Definition 1 reads C1 from two signatures, the outputs' (ρ̄_w > ρ_hi) and the state's
   (θ_prin > θ_thr), so d must show in both, and how much a departure of a given output size
   moves the state depends on how observable d is. d = normalize(cos β·c + sin β·g) mixes
@@ -41,9 +45,10 @@ the injection:
   the healthy windows) (:func:`ramp_extent`). The trial ramps at the probe's rate and holds at
   s*: until a response acts it *is* the probe, so the injected drift degrades the loop to the
   target by construction. When the probe never reaches the target the next declared parameter is
-  probed (ISS 1R: mass ÷ 8 leaves ē_w where it was, damping ÷ 8 is the drift a lightly damped
-  structure feels); when none does, the trial is the first parameter's probe (ramp to the end)
-  and reports that it did not degrade the loop. Why sized: a fixed 1 %·magnitude
+  probed, then the parameters in the opposite direction (ISS 1R and CD player: neither mass nor
+  damping ÷ 8 moved ē_w over the target — their loops track as well with a lighter structure —,
+  mass × 8 does); when none does, the trial is the first probe (ramp to the end) and reports
+  that it did not degrade the loop. Why sized: a fixed 1 %·magnitude
   per window (the first reading) never pushed ē_w over τ on any benchmark — their designs are
   robust to the parameter by construction — and drift that leaves ē_w inside τ is no
   degradation Definition 1 can route. Why a probe and not frozen-parameter loops: on the ISS
@@ -88,28 +93,43 @@ CATEGORIES = ("C1", "C2", "C3", "mixed")
 RAMP_PROBE_END = {1.0: 8.0, -1.0: 0.125}  # the probe ramp's end scale, by the ramp's sign
 
 
-def _discard(rom: LinearROM, d: np.ndarray) -> np.ndarray:
-    """P⊥ d normalized, P⊥ = I − Φ(ΨᵀΦ)⁻¹Ψᵀ (applied twice against rounding)."""
-    if rom.basis is not None:
-        Phi = rom.basis
-        Psi = Phi if rom.left_basis is None else rom.left_basis
-        inv = np.linalg.inv(Psi.T @ Phi)
+def _avoided_basis(rom: LinearROM) -> np.ndarray | None:
+    """An orthonormal basis Q of the directions a C1 direction must avoid: span[Φ, Ψ] when that
+    leaves a complement (N > rank [Φ Ψ]: then d ⟂ span Φ and Ψᵀd = 0), else span Φ alone (the
+    paper's "orthogonal to span(Φ)"; a Petrov–Galerkin ROM with 2r ≥ N — Building, BT r = 32
+    of N = 48 — leaves no direction both ⟂ Φ and in null(Ψᵀ)). None: the ROM has no basis.
+    Cost O(N r²)."""
+    if rom.basis is None:
+        return None
+    M = rom.basis if rom.left_basis is None else np.hstack([rom.basis, rom.left_basis])
+    U, sv, _ = np.linalg.svd(M, full_matrices=False)
+    rank = int(np.sum(sv > 1e-10 * sv[0]))
+    if rank >= M.shape[0]:
+        U, sv, _ = np.linalg.svd(rom.basis, full_matrices=False)
+        rank = int(np.sum(sv > 1e-10 * sv[0]))
+    return U[:, :rank]
+
+
+def _discard(Q: np.ndarray | None, d: np.ndarray) -> np.ndarray:
+    """(I − QQᵀ) d normalized (applied twice against rounding)."""
+    if Q is not None:
         for _ in range(2):
-            d = d - Phi @ (inv @ (Psi.T @ d))
+            d = d - Q @ (Q.T @ d)
     return d / np.linalg.norm(d)
 
 
 def out_of_subspace_direction(rom: LinearROM, C: Any, seed: int, gain: float | None = None) -> np.ndarray:
-    """A unit state direction d the ROM's projection discards (Ψᵀd = 0) with ‖C d‖ = ``gain``
+    """A unit state direction d = P⊥d (module docstring) with ‖C d‖ = ``gain``
     (module docstring: d = normalize(cos β·c + sin β·g), c = P⊥Cᵀv, g = P⊥n, seeded Gaussians;
     β = 0 when ``gain`` is None or ‖C c‖ ≤ gain; else β by bisection on ‖C d(β)‖ − gain,
     which is positive at 0 and, for a generic g, below gain at π/2). (N,). Cost O(N (p + r) + r³)
     plus 60 products with C."""
     rng = np.random.default_rng([seed, 101])
-    c = _discard(rom, np.asarray(C.T @ rng.standard_normal(C.shape[0])).ravel())
+    Q = _avoided_basis(rom)
+    c = _discard(Q, np.asarray(C.T @ rng.standard_normal(C.shape[0])).ravel())
     if gain is None:
         return c
-    g = _discard(rom, rng.standard_normal(c.size))
+    g = _discard(Q, rng.standard_normal(c.size))
     g = g - (g @ c) * c  # orthonormal pair: d(β) has unit norm
     g /= np.linalg.norm(g)
 

@@ -320,16 +320,18 @@ def _size_ramp(fault: Mapping[str, Any], plant: LinearSystem, controller: Contro
     """The C2 ramp's parameter, rate and end scale s* (module docstring of
     :mod:`~aurora_flow.supervision.faults`): per candidate parameter a probe ramp to
     ``RAMP_PROBE_END`` over the post-onset horizon, unsupervised, and the scale at which its ē_w
-    (:func:`_healthy_errors`' reading, normalizer floor ``scale``) reaches (1 + 0.5·magnitude)·τ̂.
-    Returns the sizing record for the report. Cost: one simulation of the trial's length per
-    parameter probed."""
+    (:func:`_healthy_errors`' reading, normalizer floor ``scale``) reaches (1 + 0.5·magnitude)·τ̂;
+    the candidates are the parameters in the seed's direction, then in the opposite one, and the
+    first that degrades is taken. Returns the sizing record for the report. Cost: one simulation
+    of the trial's length per probe."""
     target = (1.0 + 0.5 * float(fault.get("magnitude", 1))) * tau_hat
-    end = fault_mod.RAMP_PROBE_END[fault_mod.ramp_sign(int(fault.get("seed", 0)))]
     Ts, n_steps = controller.sample_time, len(Y_ref)
-    rate = (end - 1.0) / ((n_steps - onset) * Ts)
     every = int(fault.get("ramp_every", window))
+    first = fault_mod.ramp_sign(int(fault.get("seed", 0)))
+    candidates = [(param, sign) for sign in (first, -first) for param in fault_mod.ramp_candidates(fault, plant)]
     probes: list[dict[str, Any]] = []
-    for param in fault_mod.ramp_candidates(fault, plant):
+    for param, sign in candidates:
+        rate = (fault_mod.RAMP_PROBE_END[sign] - 1.0) / ((n_steps - onset) * Ts)
         probe, _ = _simulate(plant, controller, Y_ref, noise, disturbance, u_min, u_max, start, n_steps, simulation,
                              ramp=(param, rate, every, onset))
         e = window_errors(_measured(probe, noise), Y_ref, start, window, hop, scale)
@@ -339,9 +341,10 @@ def _size_ramp(fault: Mapping[str, Any], plant: LinearSystem, controller: Contro
         k_upd = onset + ((ends[after] - 1 - onset) // every) * every
         scales = np.maximum(1e-3, 1.0 + rate * (k_upd - onset) * Ts)
         s_star, degrades = fault_mod.ramp_extent(scales, e[after], target)
-        probes.append({"parameter": param, "end_scale": s_star, "degrades": degrades, "probe_stable": bool(probe.stable),
+        probes.append({"parameter": param, "rate": rate, "end_scale": s_star, "degrades": degrades,
+                       "probe_stable": bool(probe.stable),
                        "probe_peak_e_bar": float(np.nanmax(e[after])) if np.any(after) else None})
         if degrades:
             break
     chosen = next((p for p in probes if p["degrades"]), probes[0])
-    return {**chosen, "rate": rate, "tau_estimate": tau_hat, "target_e_bar": target, "probes": probes}
+    return {**chosen, "tau_estimate": tau_hat, "target_e_bar": target, "probes": probes}

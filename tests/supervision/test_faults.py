@@ -44,13 +44,22 @@ def test_forcing_moves_the_equilibrium_out_of_the_subspace_along_an_observed_dir
     G = orthogonal_forcing(system, rom, seed=3)
     x_eq = np.linalg.solve(np.asarray(system.A.todense() if hasattr(system.A, "todense") else system.A), -G[:, 0])
     np.testing.assert_allclose(x_eq, d, atol=1e-10)  # constant w = 1 moves the equilibrium by d
-    # Petrov–Galerkin: the direction avoids the left basis Ψ, not Φ
+    # Petrov–Galerkin: the direction avoids the left basis Ψ as well as Φ while N > 2r ...
     rng = np.random.default_rng(0)
     Psi = rom.basis + 0.3 * rng.standard_normal(rom.basis.shape)
     Psi = Psi @ np.linalg.inv(rom.basis.T @ Psi).T  # biorthogonal: ΨᵀΦ = I
     d2 = out_of_subspace_direction(dataclasses.replace(rom, left_basis=Psi), system.C, seed=3)
     np.testing.assert_allclose(Psi.T @ d2, 0.0, atol=1e-10)
-    assert np.linalg.norm(rom.basis.T @ d2) > 1e-3
+    np.testing.assert_allclose(rom.basis.T @ d2, 0.0, atol=1e-10)
+    # ... and Φ alone when [Φ Ψ] spans the whole state space (2r ≥ N)
+    n, r = rom.basis.shape
+    Phi_wide = np.linalg.qr(rng.standard_normal((n, (n + 1) // 2 + 1)))[0]
+    Psi_wide = Phi_wide + 0.3 * rng.standard_normal(Phi_wide.shape)
+    Psi_wide = Psi_wide @ np.linalg.inv(Phi_wide.T @ Psi_wide).T
+    wide = dataclasses.replace(rom, basis=Phi_wide, left_basis=Psi_wide)
+    d3 = out_of_subspace_direction(wide, system.C, seed=3)
+    np.testing.assert_allclose(Phi_wide.T @ d3, 0.0, atol=1e-10)
+    assert np.linalg.norm(d3) == pytest.approx(1.0)
 
 
 def test_closed_loop_peak_scales_linearly_and_sizes_the_injection(loop):
