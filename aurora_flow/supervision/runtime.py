@@ -84,6 +84,21 @@ class FaultPlan:
     reference_factor: float = 1.0
     disturbance_factor: float = 1.0
 
+    def ramp_scale(self, k: int, Ts: float) -> float:
+        """θ/θ₀ in force at step k: set by the last operator update at or before k (every
+        ``ramp_every`` steps from ``onset``, none after ``ramp_steps``); 1 before the onset."""
+        if not self.ramp_parameter or k < self.onset:
+            return 1.0
+        last = ((k - self.onset) // self.ramp_every) * self.ramp_every
+        if self.ramp_steps is not None:
+            last = min(last, (self.ramp_steps // self.ramp_every) * self.ramp_every)
+        return max(1e-3, 1.0 + self.ramp_rate * last * Ts)
+
+    def ramp_updates_at(self, k: int) -> bool:
+        """Whether step k updates the ramped operators."""
+        return (bool(self.ramp_parameter) and k >= self.onset and (k - self.onset) % self.ramp_every == 0
+                and (self.ramp_steps is None or k - self.onset <= self.ramp_steps))
+
 
 @dataclass
 class SupervisedRun:
@@ -291,9 +306,8 @@ class SupervisedLoop:
 
     def _on_step(self, k: int, x: np.ndarray, y: np.ndarray, u: np.ndarray, y_ref: np.ndarray) -> None:
         f = self.fault
-        if (f is not None and f.ramp_parameter and k >= f.onset and (k - f.onset) % f.ramp_every == 0
-                and (f.ramp_steps is None or k - f.onset <= f.ramp_steps)):
-            scale = max(1e-3, 1.0 + f.ramp_rate * (k - f.onset) * self.Ts)
+        if f is not None and f.ramp_updates_at(k):
+            scale = f.ramp_scale(k, self.Ts)
             self._scales[f.ramp_parameter] = scale
             p = self.plant.at({f.ramp_parameter: scale})
             self._stepper.update_operators(p.A, stack_inputs(p.B, self._G), p.E)

@@ -43,6 +43,7 @@ from aurora_flow.supervision import faults as fault_mod
 from aurora_flow.supervision.classifier import SupervisorThresholds
 from aurora_flow.supervision.responses import Redesigner, margins_ok
 from aurora_flow.supervision.runtime import (
+    FaultPlan,
     SupervisedLoop,
     first_decisive,
     monitor_start_step,
@@ -232,12 +233,12 @@ def _summary(series: Mapping[str, list[Any]]) -> dict[str, Any]:
 def _simulate(plant: LinearSystem, controller: Controller, Y_ref: np.ndarray, noise: np.ndarray | None,
               disturbance: tuple[Any, np.ndarray] | None, u_min: np.ndarray | None, u_max: np.ndarray | None,
               start: int, steps: int, simulation: str = "auto",
-              ramp: tuple[str, float, int, int] | None = None) -> tuple[ClosedLoopResult, float]:
+              ramp: FaultPlan | None = None) -> tuple[ClosedLoopResult, float]:
     """The deployed controller on ``plant`` over [0, steps) with the trial's reference, noise,
-    disturbance and limits, without supervision; also RMS ‖x‖ over [start, steps). ``ramp``:
-    (parameter, rate, every, onset), the C2 ramp θ = θ₀(1 + rate·(k − onset)·T_s) applied
-    every ``every`` steps from ``onset`` on, as :class:`~aurora_flow.supervision.runtime.SupervisedLoop`
-    applies it. One closed-loop simulation of ``steps`` steps (plus one operator update per ramp step)."""
+    disturbance and limits, without supervision; also RMS ‖x‖ over [start, steps). ``ramp``: a
+    plan whose C2 ramp is applied as :class:`~aurora_flow.supervision.runtime.SupervisedLoop`
+    applies it (:meth:`FaultPlan.ramp_updates_at`, :meth:`FaultPlan.ramp_scale`). One
+    closed-loop simulation of ``steps`` steps (plus one operator update per ramp step)."""
     G, W = disturbance if disturbance is not None else (None, None)
     Ts = controller.sample_time
     stepper = make_stepper(plant.A, stack_inputs(plant.B, G), Ts, E=plant.E, method=simulation)
@@ -247,8 +248,8 @@ def _simulate(plant: LinearSystem, controller: Controller, Y_ref: np.ndarray, no
         if k >= start:
             x_sq[0] += float(x @ x)
             x_sq[1] += 1
-        if ramp is not None and k >= ramp[3] and (k - ramp[3]) % ramp[2] == 0:
-            p = plant.at({ramp[0]: max(1e-3, 1.0 + ramp[1] * (k - ramp[3]) * Ts)})
+        if ramp is not None and ramp.ramp_updates_at(k):
+            p = plant.at({ramp.ramp_parameter: ramp.ramp_scale(k, Ts)})
             stepper.update_operators(p.A, stack_inputs(p.B, G), p.E)
 
     res = run_closed_loop(stepper, plant.C, controller.policy(), Y_ref[:steps], u_min=u_min, u_max=u_max,
@@ -270,7 +271,7 @@ def _healthy_levels(healthy: tuple[ClosedLoopResult, float], start: int) -> tupl
     return level, np.max(np.abs(U), axis=0), level / x_rms
 
 
-def window_errors(Y: np.ndarray, Y_ref: np.ndarray, start: int, window: int, hop: int, error_scale: float = 0.0,
+def _window_errors(Y: np.ndarray, Y_ref: np.ndarray, start: int, window: int, hop: int, error_scale: float = 0.0,
                   rel_floor: float = 0.1) -> np.ndarray:
     """ē_w of the monitor's windows (window and hop in control steps) over the rows [start, len(Y)):
     per step ‖y_k − y_ref,k‖ / max(‖y_ref,k‖, rel_floor·max_{j≤k} ‖y_ref,j‖, error_scale), as
@@ -307,7 +308,7 @@ def _healthy_errors(sup: Mapping[str, Any], healthy: tuple[ClosedLoopResult, flo
     thr = SupervisorThresholds.model_validate(sup.get("thresholds") or {})
     Y_h = _measured(healthy[0], noise)
     scale = float(np.sqrt(np.mean(np.sum(Y_h[start:] ** 2, axis=1)))) if regulation else 0.0
-    e = window_errors(Y_h, Y_ref, start, window, hop, scale)
+    e = _window_errors(Y_h, Y_ref, start, window, hop, scale)
     e = e[np.isfinite(e)]
     tau_hat = thr.tau or max(thr.tau_factor * float(np.quantile(e, thr.tau_quantile)), thr.tau_floor)
     return tau_hat, float(np.median(e)), scale
@@ -332,14 +333,13 @@ def _size_ramp(fault: Mapping[str, Any], plant: LinearSystem, controller: Contro
     probes: list[dict[str, Any]] = []
     for param, sign in candidates:
         rate = (fault_mod.RAMP_PROBE_END[sign] - 1.0) / ((n_steps - onset) * Ts)
+        plan = FaultPlan("C2", onset, ramp_parameter=param, ramp_rate=rate, ramp_every=every)
         probe, _ = _simulate(plant, controller, Y_ref, noise, disturbance, u_min, u_max, start, n_steps, simulation,
-                             ramp=(param, rate, every, onset))
-        e = window_errors(_measured(probe, noise), Y_ref, start, window, hop, scale)
+                             ramp=plan)
+        e = _window_errors(_measured(probe, noise), Y_ref, start, window, hop, scale)
         ends = start + window + hop * np.arange(e.size)  # the step after each window's last
         after = ends > onset
-        # the scale each window ended at (the last operator update before its end)
-        k_upd = onset + ((ends[after] - 1 - onset) // every) * every
-        scales = np.maximum(1e-3, 1.0 + rate * (k_upd - onset) * Ts)
+        scales = np.array([plan.ramp_scale(int(k) - 1, Ts) for k in ends[after]])  # in force at each window's end
         s_star, degrades = fault_mod.ramp_extent(scales, e[after], target)
         probes.append({"parameter": param, "rate": rate, "end_scale": s_star, "degrades": degrades,
                        "probe_stable": bool(probe.stable),

@@ -100,6 +100,11 @@ def test_c2_sized_ramp_runs_at_the_probe_rate_and_holds_at_its_end_scale(loop):
     name = system.parameters[0].name
     plan = build_plan({"category": "C2", "seed": 0, "magnitude": 1}, ramp=(name, rate, s_star), **kw)
     assert plan.ramp_parameter == name and plan.ramp_rate == rate and plan.ramp_steps == 350 and plan.ramp_steps % plan.ramp_every == 0
+    # the scale in force: 1 before the onset, piecewise constant per update, held at s* after it
+    assert plan.ramp_scale(99, Ts) == 1.0 and plan.ramp_scale(149, Ts) == 1.0
+    assert plan.ramp_scale(150, Ts) == pytest.approx(1.0 + rate * 50 * Ts)
+    assert plan.ramp_scale(450, Ts) == pytest.approx(s_star) == plan.ramp_scale(999, Ts)
+    assert plan.ramp_updates_at(450) and not plan.ramp_updates_at(500) and not plan.ramp_updates_at(451)
     plan = build_plan({"category": "C2", "seed": 1, "magnitude": 1}, ramp=(name, -rate / 8, None), **kw)
     assert plan.ramp_steps is None  # the probe never degraded: the trial is the probe
     with pytest.raises(ValueError, match="sized ramp"):
