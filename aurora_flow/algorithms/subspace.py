@@ -67,6 +67,33 @@ def numerical_rank(snapshots: np.ndarray, *, noise_level: float = 0.0, rtol: flo
     return int(np.sum(s > rank_threshold(X.shape, s[0], noise_level=noise_level, rtol=rtol)))
 
 
+def directions_outside(snapshots: np.ndarray, Q: np.ndarray, *, noise_level: float, rtol: float) -> np.ndarray:
+    """Orthonormal basis of the directions ``snapshots`` occupy outside span Q.
+
+    The left singular vectors of the out-of-span part (I − QQᵀ)X (X: N×K, Q: N×r orthonormal;
+    projected twice against rounding) whose singular values pass :func:`rank_threshold`
+    *relative to σ₁(X)*: a direction counts when the trajectory's energy along it is significant
+    against the trajectory's own, noise included. Returns N×k, k ≥ 0 (k = 0: X lies in span Q).
+    Projecting X's dominant singular vectors instead and orthonormalizing the remainders (the
+    first version) is wrong: those vectors mix span Q with the out-of-span directions, so every
+    one of them leaves a remainder and QR turns k dependent remainders into k orthonormal
+    directions, most of them noise (8 signal directions in Q and 3 outside gave 11). This is the
+    healthy reference of the monitor's principal angle and what a C1 injection avoids
+    (:mod:`aurora_flow.supervision.faults`). Cost O(N K min(N, K)).
+    """
+    X = _as_2d(snapshots, "snapshots")
+    if Q.shape[0] != X.shape[0]:
+        raise ValueError(f"snapshots have {X.shape[0]} rows, the basis has {Q.shape[0]}")
+    sigma_max = float(np.linalg.norm(X, 2))
+    R = X
+    for _ in range(2):
+        R = R - Q @ (Q.T @ R)
+    if sigma_max == 0.0:
+        return np.zeros((X.shape[0], 0))
+    U, sv, _ = np.linalg.svd(R, full_matrices=False)
+    return U[:, sv > rank_threshold(X.shape, sigma_max, noise_level=noise_level, rtol=rtol)]
+
+
 def principal_angles(basis: np.ndarray, snapshots: np.ndarray, *, noise_level: float = 0.0) -> np.ndarray:
     """Principal angles between span(basis) and span(snapshots), in radians, descending.
 

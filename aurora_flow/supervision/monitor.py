@@ -124,7 +124,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import lapack
 
-from aurora_flow.algorithms.subspace import rank_threshold
+from aurora_flow.algorithms.subspace import directions_outside, rank_threshold
 
 #: Tolerated deviation of ΦᵀΦ from I before Φ is re-orthonormalized for the angle.
 _ORTHONORMALITY_TOL = 1e-8
@@ -328,32 +328,20 @@ class WindowMonitor:
         self.reset()
 
     def set_healthy_snapshots(self, X: np.ndarray) -> int:
-        """Add the dominant directions of healthy-operation snapshots X (N×K) to the reference
-        subspace of θ_prin (module docstring) and return how many were added.
-
-        The directions are the left singular vectors of X above the noise-aware rank threshold
-        (:func:`rank_threshold` with ``snapshot_noise`` and ``rank_rtol``), with their span(Φ)
-        part removed (two Gram–Schmidt passes); directions whose remainder is below ``rank_rtol``
-        of their norm are already in span(Φ) and are dropped. A new ROM (:meth:`set_rom`)
-        clears them. Cost O(N K² + N K r).
+        """Add the directions healthy-operation snapshots X (N×K) occupy outside span(Φ) to the
+        reference subspace of θ_prin (module docstring) and return how many were added:
+        :func:`~aurora_flow.algorithms.subspace.directions_outside` with ``snapshot_noise`` and
+        ``rank_rtol`` (the out-of-span part's singular directions above the noise-aware rank
+        threshold relative to σ₁(X)). A new ROM (:meth:`set_rom`) clears them.
+        Cost O(N K min(N, K)).
         """
         if self._Q is None:
             raise ValueError("healthy snapshots need a basis (the monitor was built without one)")
         Xh = _mat(X, "healthy snapshots")
         if Xh.shape[0] != self.N:
             raise ValueError(f"healthy snapshots have {Xh.shape[0]} rows, the basis has N = {self.N}")
-        U, sv, _ = np.linalg.svd(Xh, full_matrices=False)
-        if sv.size == 0 or sv[0] == 0.0:
-            return 0
-        thr = rank_threshold(Xh.shape, sv[0], noise_level=self._snapshot_noise, rtol=self._rank_rtol)
-        U = U[:, sv > thr]
-        for _ in range(2):
-            U = U - self._Q @ (self._Q.T @ U)
-        keep = np.linalg.norm(U, axis=0) > self._rank_rtol
-        if not np.any(keep):
-            self._Qa = self._Q
-        else:
-            self._Qa = np.hstack([self._Q, np.linalg.qr(U[:, keep])[0]])
+        extra = directions_outside(Xh, self._Q, noise_level=self._snapshot_noise, rtol=self._rank_rtol)
+        self._Qa = np.hstack([self._Q, extra]) if extra.shape[1] else self._Q
         self._stack_snapshot_block(keep_ring=True)
         if self._n:  # at least one block sample taken
             self._QX = self._X @ self._Qa

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from aurora_flow.algorithms.subspace import (
+    directions_outside,
     largest_principal_angle,
     numerical_rank,
     principal_angles,
@@ -87,3 +88,23 @@ def test_angles_are_min_dim_many_and_blind_to_extra_dimensions() -> None:
     assert angles.shape == (2,)
     assert np.max(angles) < 1e-7
     assert numerical_rank(X) == 4
+
+
+def test_directions_outside_keeps_only_the_signal_beyond_the_basis() -> None:
+    rng = np.random.default_rng(7)
+    N, sigma = 60, 1e-4
+    Q = np.linalg.qr(rng.standard_normal((N, 8)))[0]
+    out = np.linalg.qr(rng.standard_normal((N, 3)))[0]
+    out = np.linalg.qr(out - Q @ (Q.T @ out))[0]  # three directions ⟂ span Q
+    X = Q @ rng.standard_normal((8, 200)) + out @ (0.5 * rng.standard_normal((3, 200)))
+    X += sigma * rng.standard_normal(X.shape)
+    H = directions_outside(X, Q, noise_level=sigma, rtol=1e-2)
+    assert H.shape == (N, 3)
+    np.testing.assert_allclose(H.T @ H, np.eye(3), atol=1e-10)
+    np.testing.assert_allclose(Q.T @ H, 0.0, atol=1e-10)
+    # span H is the span of the out-of-basis signal (angles ≈ 0, noise aside)
+    assert largest_principal_angle(H, out) < 1e-2
+    # snapshots inside span Q add nothing
+    assert directions_outside(Q @ rng.standard_normal((8, 50)), Q, noise_level=0.0, rtol=1e-2).shape == (N, 0)
+    with pytest.raises(ValueError, match="rows"):
+        directions_outside(X[:-1], Q, noise_level=0.0, rtol=1e-2)
