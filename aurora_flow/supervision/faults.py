@@ -6,12 +6,17 @@ measurement noise, the forcing direction and the ramp's sign; ``magnitude`` ∈ 
 the injection:
 
 - **C1**: a persistent forcing w(t) = a·h(t − t_onset) through G = −A d, where d is a state
-  direction orthogonal to span Φ (the paper's words) that a Petrov–Galerkin ROM's projection
-  also discards (Ψᵀd = 0) where N > rank [Φ Ψ] leaves room (P⊥ = I − QQᵀ, Q an orthonormal
-  basis of span[Φ, Ψ], else of span Φ: :func:`_avoided_basis`). The first reading, Ψᵀd = 0
-  alone, left d at 6.5° from span Φ on the Building (BT r = 32 of N = 48, 2r > N), where the
-  monitor's angle could not see it and every C1 trial read C2. The forcing moves the
-  equilibrium by d·w, out of the ROM subspace.
+  direction orthogonal to span Φ (the paper's words) and to the directions the healthy loop
+  already occupies outside span Φ (H: the dominant directions of the healthy trajectory's
+  states at the monitor's samples, noise-aware rank as the monitor's, which adds them to the
+  reference of its angle), and that a Petrov–Galerkin ROM's projection also discards
+  (Ψᵀd = 0) where N leaves room (P⊥ = I − QQᵀ, Q an orthonormal basis of the first of
+  span[Φ, H, Ψ], span[Φ, H], span[Φ, Ψ], span Φ that leaves a complement:
+  :func:`_avoided_basis`). A forcing along H excites nothing healthy operation did not:
+  on the Building (BT r = 32 of N = 48, 2r > N) d ⟂ Φ alone sat 7.4° from the monitor's
+  reference (θ_thr = 15°) and 6 of 10 C1 trials read C2; with H avoided every C1 trial that
+  degraded the loop read C1. (The first reading, Ψᵀd = 0 alone, left d at 6.5° from span Φ
+  there.) The forcing moves the equilibrium by d·w, out of the ROM subspace.
   Definition 1 reads C1 from two signatures, the outputs' (ρ̄_w > ρ_hi) and the state's
   (θ_prin > θ_thr), so d must show in both, and how much a departure of a given output size
   moves the state depends on how observable d is. d = normalize(cos β·c + sin β·g) mixes
@@ -34,7 +39,14 @@ the injection:
   zero reference and no noise, under the unit forcing h through G, gives the peak deviation per
   unit of a (:func:`closed_loop_peak`). Sized on the open-loop gain instead, the forcing is off
   by the loop's amplification of the truncated directions (spillover): on the CD player (BT
-  r = 9) an open-loop-sized forcing drove the closed-loop error to 170 times the reference.
+  r = 9) an open-loop-sized forcing drove the closed-loop error to 170 times the reference;
+  sized so that the steady departure's output ‖C d‖·a reaches the target as well, the CD
+  player's C1 trials peaked at ē_w = 37–1200 τ and still escalated first (ρ̄_w rises slower
+  than ē_w). A peak deviation is not a window mean, though: the trial's scenario then scales
+  a by the least c ≥ 1 at which ē_w (median of three windows) reaches (1 + 0.5·magnitude)·τ̂,
+  the C2 ramp's rule (:func:`first_degraded`; the scenario module's ``_size_forcing``, by
+  superposition of the healthy and the forced loop) — on the Building the peak-sized forcing
+  left ē_w at 0.82–0.96 τ in 5 of 10 trials.
 - **C2**: the paper's ramp θ(t) = θ₀ (1 + α (t − t_onset)) on a physical parameter (``parameter``,
   default the first declared one whose drift degrades the loop, below), sized on the closed loop's
   sensitivity to it. A *probe* — the
@@ -86,6 +98,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from aurora_flow.algorithms.subspace import directions_outside
 from aurora_flow.contracts import Controller, LinearROM, LinearSystem
 from aurora_flow.supervision.runtime import FaultPlan
 
@@ -93,20 +106,27 @@ CATEGORIES = ("C1", "C2", "C3", "mixed")
 RAMP_PROBE_END = {1.0: 8.0, -1.0: 0.125}  # the probe ramp's end scale, by the ramp's sign
 
 
-def _avoided_basis(rom: LinearROM) -> np.ndarray | None:
-    """An orthonormal basis Q of the directions a C1 direction must avoid: span[Φ, Ψ] when that
-    leaves a complement (N > rank [Φ Ψ]: then d ⟂ span Φ and Ψᵀd = 0), else span Φ alone (the
-    paper's "orthogonal to span(Φ)"; a Petrov–Galerkin ROM with 2r ≥ N — Building, BT r = 32
-    of N = 48 — leaves no direction both ⟂ Φ and in null(Ψᵀ)). None: the ROM has no basis.
-    Cost O(N r²)."""
+def _avoided_basis(rom: LinearROM, healthy: np.ndarray | None = None) -> np.ndarray | None:
+    """An orthonormal basis Q of the directions a C1 direction must avoid: the first of
+    span[Φ, H, Ψ], span[Φ, H], span[Φ, Ψ], span Φ that leaves a complement (rank < N), with H
+    the healthy trajectory's dominant directions outside span Φ (``healthy``, N×k, orthonormal
+    and ⟂ Φ: the part of the monitor's angle reference beyond span Φ) and Ψ the Petrov–Galerkin
+    left basis. span Φ alone is the paper's "orthogonal to span(Φ)"; H keeps d out of the
+    directions healthy operation already occupies (a forcing along them excites nothing new:
+    Building, BT r = 32 of N = 48, where d ⟂ Φ alone sat 7.4° from the monitor's reference and
+    6 of 10 C1 trials read C2); Ψ makes the ROM's projection discard d too (Ψᵀd = 0). A
+    Petrov–Galerkin ROM with 2r ≥ N leaves no room for [Φ, Ψ]. None: the ROM has no basis.
+    Cost O(N (r + k)²)."""
     if rom.basis is None:
         return None
-    M = rom.basis if rom.left_basis is None else np.hstack([rom.basis, rom.left_basis])
-    U, sv, _ = np.linalg.svd(M, full_matrices=False)
-    rank = int(np.sum(sv > 1e-10 * sv[0]))
-    if rank >= M.shape[0]:
-        U, sv, _ = np.linalg.svd(rom.basis, full_matrices=False)
+    H = healthy if healthy is not None and healthy.shape[1] else None
+    psi = rom.left_basis
+    for parts in ([rom.basis, H, psi], [rom.basis, H], [rom.basis, psi], [rom.basis]):
+        M = np.hstack([P for P in parts if P is not None])
+        U, sv, _ = np.linalg.svd(M, full_matrices=False)
         rank = int(np.sum(sv > 1e-10 * sv[0]))
+        if rank < M.shape[0]:
+            break
     return U[:, :rank]
 
 
@@ -118,14 +138,15 @@ def _discard(Q: np.ndarray | None, d: np.ndarray) -> np.ndarray:
     return d / np.linalg.norm(d)
 
 
-def out_of_subspace_direction(rom: LinearROM, C: Any, seed: int, gain: float | None = None) -> np.ndarray:
+def out_of_subspace_direction(rom: LinearROM, C: Any, seed: int, gain: float | None = None,
+                              healthy: np.ndarray | None = None) -> np.ndarray:
     """A unit state direction d = P⊥d (module docstring) with ‖C d‖ = ``gain``
     (module docstring: d = normalize(cos β·c + sin β·g), c = P⊥Cᵀv, g = P⊥n, seeded Gaussians;
     β = 0 when ``gain`` is None or ‖C c‖ ≤ gain; else β by bisection on ‖C d(β)‖ − gain,
-    which is positive at 0 and, for a generic g, below gain at π/2). (N,). Cost O(N (p + r) + r³)
-    plus 60 products with C."""
+    which is positive at 0 and, for a generic g, below gain at π/2); ``healthy``: the healthy
+    directions H of :func:`_avoided_basis`. (N,). Cost O(N (p + r) + r³) plus 60 products with C."""
     rng = np.random.default_rng([seed, 101])
-    Q = _avoided_basis(rom)
+    Q = _avoided_basis(rom, healthy)
     c = _discard(Q, np.asarray(C.T @ rng.standard_normal(C.shape[0])).ravel())
     if gain is None:
         return c
@@ -148,11 +169,12 @@ def out_of_subspace_direction(rom: LinearROM, C: Any, seed: int, gain: float | N
     return math.cos(beta) * c + math.sin(beta) * g
 
 
-def orthogonal_forcing(system: LinearSystem, rom: LinearROM, seed: int, gain: float | None = None) -> np.ndarray:
+def orthogonal_forcing(system: LinearSystem, rom: LinearROM, seed: int, gain: float | None = None,
+                       healthy: np.ndarray | None = None) -> np.ndarray:
     """G = −A d (N, 1) with d from :func:`out_of_subspace_direction`: a constant forcing w through G
     moves the equilibrium of E ẋ = A x + G w by exactly d·w, out of the ROM subspace. Cost: one
     sparse product."""
-    d = out_of_subspace_direction(rom, system.C, seed, gain)
+    d = out_of_subspace_direction(rom, system.C, seed, gain, healthy)
     return -np.asarray(system.A @ d).reshape(-1, 1)
 
 
@@ -164,33 +186,45 @@ def forced_gain(system: LinearSystem, G: np.ndarray, omega: float) -> float:
     return float(np.linalg.norm(np.asarray(system.C @ x).ravel()))
 
 
-def closed_loop_peak(system: LinearSystem, controller: Controller, G: np.ndarray, profile: np.ndarray,
-                     Ts: float, method: str = "auto") -> float:
-    """max_k ‖y_k‖₂ of the deployed loop on the full model driven only by w_k = profile_k through
-    G (N×q): from rest, y_ref = 0, no noise, no limits beyond the controller's own. profile:
-    (K, q). Cost: K closed-loop steps (one stepper on [B G])."""
+def closed_loop_response(system: LinearSystem, controller: Controller, G: np.ndarray, profile: np.ndarray,
+                         Ts: float, method: str = "auto") -> np.ndarray | None:
+    """Outputs y_k (K, p) of the deployed loop on the full model driven only by w_k = profile_k
+    through G (N×q): from rest, y_ref = 0, no noise, no limits beyond the controller's own;
+    None when the loop diverges. profile: (K, q). Cost: K closed-loop steps (one stepper on [B G])."""
     from aurora_flow.algorithms.closed_loop import run_closed_loop
     from aurora_flow.algorithms.simulation import make_stepper, stack_inputs
 
     stepper = make_stepper(system.A, stack_inputs(system.B, G), Ts, E=system.E, method=method)
     res = run_closed_loop(stepper, system.C, controller.policy(), np.zeros((profile.shape[0], system.p)),
                           disturbance=profile, oracle_state=controller.needs_full_state)
-    if not res.stable:
-        return math.inf
-    return float(np.max(np.linalg.norm(res.Y[: res.steps], axis=1)))
+    return res.Y[: res.steps] if res.stable else None
+
+
+def closed_loop_peak(system: LinearSystem, controller: Controller, G: np.ndarray, profile: np.ndarray,
+                     Ts: float, method: str = "auto") -> float:
+    """max_k ‖y_k‖₂ of :func:`closed_loop_response` (inf when the loop diverges)."""
+    Y = closed_loop_response(system, controller, G, profile, Ts, method)
+    return math.inf if Y is None else float(np.max(np.linalg.norm(Y, axis=1)))
+
+
+def first_degraded(errors: np.ndarray, target: float, persistence: int = 3) -> int | None:
+    """Index of the first window whose median ē_w over the last ``persistence`` windows
+    (``errors`` in order, NaN where undefined) reaches ``target``; None when none does: the rule
+    an injection is sized by. Cost O(windows)."""
+    for j in range(persistence - 1, len(errors)):
+        if np.nanmedian(errors[j - persistence + 1 : j + 1]) >= target:
+            return j
+    return None
 
 
 def ramp_extent(scales: np.ndarray, errors: np.ndarray, target: float, persistence: int = 3) -> tuple[float, bool]:
     """The C2 ramp's end scale s* from a probe ramp (module docstring, C2).
 
     ``scales[j]``: the parameter scale at the end of the probe's window j, ``errors[j]``: its ē_w
-    (windows closing after onset, in order; NaN where undefined). s* is the scale of the first
-    window whose median ē_w over the last ``persistence`` windows reaches ``target``. Returns
-    (s*, True), or (the last scale, False) when no window does. Cost O(windows)."""
-    for j in range(persistence - 1, len(errors)):
-        if np.nanmedian(errors[j - persistence + 1 : j + 1]) >= target:
-            return float(scales[j]), True
-    return float(scales[-1]), False
+    (windows closing after onset, in order). s* is the scale of :func:`first_degraded`'s window.
+    Returns (s*, True), or (the last scale, False) when no window degrades. Cost O(windows)."""
+    j = first_degraded(errors, target, persistence)
+    return (float(scales[-1]), False) if j is None else (float(scales[j]), True)
 
 
 def build_plan(fault: Mapping[str, Any], *, system: LinearSystem, rom: LinearROM, controller: Controller,
@@ -198,7 +232,8 @@ def build_plan(fault: Mapping[str, Any], *, system: LinearSystem, rom: LinearROM
                u_max: np.ndarray | None, output_scale: float | None = None, simulation: str = "auto",
                healthy_input_peak: np.ndarray | None = None, healthy_gain: float | None = None,
                ramp: tuple[str, float, float | None] | None = None, tau_estimate: float | None = None,
-               healthy_e_bar: float | None = None) -> FaultPlan:
+               healthy_e_bar: float | None = None, healthy_snapshots: np.ndarray | None = None,
+               snapshot_tolerances: tuple[float, float] = (0.0, 1e-2)) -> FaultPlan:
     """The :class:`FaultPlan` of one trial (see the module docstring for the protocol).
     ``window`` in control steps; ``output_scale`` replaces max|y_ref| as the size of the
     outputs (a regulation loop, y_ref ≡ 0: its healthy RMS output); ``healthy_input_peak``
@@ -207,14 +242,21 @@ def build_plan(fault: Mapping[str, Any], *, system: LinearSystem, rom: LinearROM
     ``ramp``: (parameter, rate per second, s* or None) of the sized C2 ramp (the probe's rate; s*
     from :func:`ramp_extent`, None: not held), required for C2 without ``ramp_per_window``;
     ``tau_estimate``: τ̂, the classifier's calibration rule on the healthy windows, and
-    ``healthy_e_bar``: their median ē_w (C1's and a regulation C3's sizing; None: ignored)."""
+    ``healthy_e_bar``: their median ē_w (C1's and a regulation C3's sizing; None: ignored);
+    ``healthy_snapshots`` (N×K): the healthy loop's states at the monitor's samples, whose
+    dominant directions outside span Φ (noise-aware rank with ``snapshot_tolerances`` =
+    (snapshot noise, rank rtol), the monitor's) C1's direction avoids (None: span Φ alone)."""
     cat, seed, mag = fault["category"], int(fault.get("seed", 0)), float(fault.get("magnitude", 1))
     if cat not in CATEGORIES:
         raise ValueError(f"unknown fault category {cat!r} (expected one of {CATEGORIES})")
     kw: dict[str, Any] = {"category": cat, "onset": onset}
     ref_amp = output_scale if output_scale is not None else (float(np.max(np.abs(Y_ref))) or 1.0)
     if cat in ("C1", "mixed"):
-        G = orthogonal_forcing(system, rom, seed, healthy_gain)
+        H = None
+        if healthy_snapshots is not None and rom.basis is not None:
+            noise, rtol = snapshot_tolerances
+            H = directions_outside(healthy_snapshots, np.linalg.qr(rom.basis)[0], noise_level=noise, rtol=rtol)
+        G = orthogonal_forcing(system, rom, seed, healthy_gain, H)
         s = (np.arange(n_steps) - onset) / float(window)
         h = np.where(s < 0, 0.0, np.where(s < 1, 0.5 * (1.0 - np.cos(math.pi * np.clip(s, 0, 1))), 1.0))
         # a small probe keeps the controller's own input clipping out of the (linear) response

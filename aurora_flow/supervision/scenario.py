@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -121,7 +121,9 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     plan = None
     ramp: dict[str, Any] | None = None
     if fault:
-        healthy = _simulate(plant, controller, Y_ref, noise, disturbance, u_min, u_max, start, onset, simulation)
+        healthy_X: list[np.ndarray] = []
+        healthy = _simulate(plant, controller, Y_ref, noise, disturbance, u_min, u_max, start, onset, simulation,
+                            snapshots=(stride, healthy_X))
         level, peak, gain = _healthy_levels(healthy, start)
         tau_hat, e_healthy, e_scale = _healthy_errors(sup, healthy, Y_ref, noise, start, W, hop, regulation)
         sized = None
@@ -133,7 +135,12 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
                                     onset=onset, window=W, Y_ref=Y_ref, u_max=u_max,
                                     output_scale=level if regulation else None, simulation=simulation,
                                     healthy_input_peak=peak, healthy_gain=gain, ramp=sized,
-                                    tau_estimate=tau_hat, healthy_e_bar=e_healthy)
+                                    tau_estimate=tau_hat, healthy_e_bar=e_healthy,
+                                    healthy_snapshots=np.array(healthy_X).T if healthy_X else None,
+                                    snapshot_tolerances=(float(sup["snapshot_noise"]), float(sup["rank_rtol"])))
+        if plan.W is not None:
+            plan = _size_forcing(fault, plan, plant, controller, Y_ref, noise, disturbance, u_min, u_max, start,
+                                 W, hop, simulation, tau_hat, e_scale)
 
     redesigner = Redesigner(sup["upstream"], inputs, cache_dir=config.get("supervision_cache_dir"),
                             pipeline_name=sup.get("pipeline", "pipeline"))
@@ -186,6 +193,7 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
             "monitor_start": start * Ts,
             "stride": stride,
             "window_seconds": W * Ts,
+            "window_steps": W,
             "windows": len(outcome.metrics),
             "events": [e.to_dict() for e in outcome.events],
             "switches": outcome.switches,
@@ -233,12 +241,15 @@ def _summary(series: Mapping[str, list[Any]]) -> dict[str, Any]:
 def _simulate(plant: LinearSystem, controller: Controller, Y_ref: np.ndarray, noise: np.ndarray | None,
               disturbance: tuple[Any, np.ndarray] | None, u_min: np.ndarray | None, u_max: np.ndarray | None,
               start: int, steps: int, simulation: str = "auto",
-              ramp: FaultPlan | None = None) -> tuple[ClosedLoopResult, float]:
+              ramp: FaultPlan | None = None, snapshots: tuple[int, list[np.ndarray]] | None = None,
+              ) -> tuple[ClosedLoopResult, float]:
     """The deployed controller on ``plant`` over [0, steps) with the trial's reference, noise,
     disturbance and limits, without supervision; also RMS ‖x‖ over [start, steps). ``ramp``: a
     plan whose C2 ramp is applied as :class:`~aurora_flow.supervision.runtime.SupervisedLoop`
-    applies it (:meth:`FaultPlan.ramp_updates_at`, :meth:`FaultPlan.ramp_scale`). One
-    closed-loop simulation of ``steps`` steps (plus one operator update per ramp step)."""
+    applies it (:meth:`FaultPlan.ramp_updates_at`, :meth:`FaultPlan.ramp_scale`).
+    ``snapshots`` = (stride, list): the states x_k at k ≥ start, k ≡ 0 mod stride (the monitor's
+    samples) are appended to the list. One closed-loop simulation of ``steps`` steps (plus one
+    operator update per ramp step)."""
     G, W = disturbance if disturbance is not None else (None, None)
     Ts = controller.sample_time
     stepper = make_stepper(plant.A, stack_inputs(plant.B, G), Ts, E=plant.E, method=simulation)
@@ -248,6 +259,8 @@ def _simulate(plant: LinearSystem, controller: Controller, Y_ref: np.ndarray, no
         if k >= start:
             x_sq[0] += float(x @ x)
             x_sq[1] += 1
+            if snapshots is not None and k % snapshots[0] == 0:
+                snapshots[1].append(np.array(x, dtype=float))
         if ramp is not None and ramp.ramp_updates_at(k):
             p = plant.at({ramp.ramp_parameter: ramp.ramp_scale(k, Ts)})
             stepper.update_operators(p.A, stack_inputs(p.B, G), p.E)
@@ -312,6 +325,49 @@ def _healthy_errors(sup: Mapping[str, Any], healthy: tuple[ClosedLoopResult, flo
     e = e[np.isfinite(e)]
     tau_hat = thr.tau or max(thr.tau_factor * float(np.quantile(e, thr.tau_quantile)), thr.tau_floor)
     return tau_hat, float(np.median(e)), scale
+
+
+def _size_forcing(fault: Mapping[str, Any], plan: FaultPlan, plant: LinearSystem, controller: Controller,
+                  Y_ref: np.ndarray, noise: np.ndarray | None, disturbance: tuple[Any, np.ndarray] | None,
+                  u_min: np.ndarray | None, u_max: np.ndarray | None, start: int, window: int, hop: int,
+                  simulation: str, tau_hat: float, scale: float) -> FaultPlan:
+    """The C1 forcing scaled by the least c ≥ 1 at which it degrades the loop as a C2 ramp does:
+    ē_w (median of three windows, :func:`~aurora_flow.supervision.faults.first_degraded`)
+    reaches (1 + 0.5·magnitude)·τ̂ after the onset. The peak-sized forcing of
+    :func:`~aurora_flow.supervision.faults.build_plan` can leave a window mean below τ̂
+    (Building, a regulation loop: peak ē_w 0.82–0.96·τ in half the C1 trials). The loop is linear,
+    so the outputs are y_healthy + c·y_forced: one healthy simulation over the whole trial and one
+    of the forcing alone, then a bisection on c (ē_w is evaluated from the two, no simulation).
+    Input clipping breaks the superposition; the trial reports what it did."""
+    target = (1.0 + 0.5 * float(fault.get("magnitude", 1))) * tau_hat
+    n_steps, onset = len(Y_ref), plan.onset
+    healthy, _ = _simulate(plant, controller, Y_ref, noise, disturbance, u_min, u_max, start, n_steps, simulation)
+    forced = fault_mod.closed_loop_response(plant, controller, plan.G, plan.W[onset:], controller.sample_time,
+                                            simulation)
+    if not healthy.stable or forced is None:
+        return plan
+    Y_h = _measured(healthy, noise)
+    Y_f = np.zeros_like(Y_h)
+    Y_f[onset:] = forced
+    windows = _window_errors(Y_h, Y_ref, start, window, hop, scale).size
+    after = start + window + hop * np.arange(windows) > onset  # windows closing after the onset
+
+    def degrades(c: float) -> bool:
+        e = _window_errors(Y_h + c * Y_f, Y_ref, start, window, hop, scale)
+        return fault_mod.first_degraded(e[after], target) is not None
+
+    if degrades(1.0):
+        return plan
+    hi = 2.0
+    while not degrades(hi):
+        hi *= 2.0
+        if hi > 1e15:  # the forcing does not reach the outputs
+            return plan
+    lo = 1.0
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if degrades(mid) else (mid, hi)
+    return replace(plan, W=hi * plan.W)
 
 
 def _size_ramp(fault: Mapping[str, Any], plant: LinearSystem, controller: Controller, Y_ref: np.ndarray,

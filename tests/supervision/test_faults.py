@@ -11,6 +11,7 @@ from aurora_flow.contracts import LinearSystem
 from aurora_flow.supervision.faults import (
     build_plan,
     closed_loop_peak,
+    first_degraded,
     orthogonal_forcing,
     out_of_subspace_direction,
     ramp_extent,
@@ -60,6 +61,14 @@ def test_forcing_moves_the_equilibrium_out_of_the_subspace_along_an_observed_dir
     d3 = out_of_subspace_direction(wide, system.C, seed=3)
     np.testing.assert_allclose(Phi_wide.T @ d3, 0.0, atol=1e-10)
     assert np.linalg.norm(d3) == pytest.approx(1.0)
+    # directions the healthy loop occupies outside span Φ are avoided as well, before Ψ ...
+    H = np.linalg.qr(P @ rng.standard_normal((n, 2)))[0]
+    d4 = out_of_subspace_direction(dataclasses.replace(rom, left_basis=Psi), system.C, seed=3, healthy=H)
+    np.testing.assert_allclose(np.hstack([rom.basis, H, Psi]).T @ d4, 0.0, atol=1e-10)
+    # ... and kept when Ψ leaves no room: [Φ H] is avoided, Ψ is not
+    H_wide = np.linalg.qr((np.eye(n) - Phi_wide @ Phi_wide.T) @ rng.standard_normal((n, 1)))[0]
+    d5 = out_of_subspace_direction(wide, system.C, seed=3, healthy=H_wide)
+    np.testing.assert_allclose(np.hstack([Phi_wide, H_wide]).T @ d5, 0.0, atol=1e-10)
 
 
 def test_closed_loop_peak_scales_linearly_and_sizes_the_injection(loop):
@@ -117,3 +126,42 @@ def test_ramp_extent_takes_the_scale_where_the_probe_degrades_persistently():
     # one noisy window (j = 2) is not a degradation; the median of three reaches 0.1 at j = 9
     assert ramp_extent(scales, errors, target=0.1) == (pytest.approx(scales[9]), True)
     assert ramp_extent(scales, errors, target=1.0) == (pytest.approx(8.0), False)
+
+
+def test_first_degraded_needs_the_median_of_three_windows():
+    errors = np.array([0.03, 0.2, 0.03, 0.04, 0.15, 0.12, 0.3])
+    assert first_degraded(errors, 0.1) == 5  # the lone spike at 1 is noise; median(0.04, 0.15, 0.12) ≥ 0.1 at 5
+    assert first_degraded(errors, 0.5) is None
+    assert first_degraded(errors[:2], 0.01) is None  # fewer windows than the persistence
+
+
+def test_c1_forcing_is_scaled_until_the_window_mean_error_reaches_the_target(loop):
+    """A forcing too weak to degrade the loop is scaled by the least c ≥ 1 whose windowed ē_w
+    (median of three) reaches (1 + 0.5·magnitude)·τ̂ — by superposition, checked here against a
+    direct simulation of the scaled forcing."""
+    from aurora_flow.supervision import scenario as sc
+    from aurora_flow.supervision.runtime import FaultPlan
+
+    system, rom, controller = loop
+    n, onset, window, hop = 1200, 400, 50, 10
+    Y_ref = np.ones((n, system.p))
+    G = orthogonal_forcing(system, rom, seed=2)
+    h = np.minimum(np.maximum(np.arange(n) - onset, 0) / 50.0, 1.0)[:, None]
+    weak = FaultPlan("C1", onset, G=G, W=1e-9 * h)
+    fault, tau_hat = {"category": "C1", "seed": 2, "magnitude": 1}, 0.05
+    sized = sc._size_forcing(fault, weak, system, controller, Y_ref, None, None, None, None, 0, window, hop,
+                             "auto", tau_hat, 0.0)
+    c = sized.W[-1, 0] / weak.W[-1, 0]
+    assert c > 1.0
+
+    def windows(plan):
+        res, _ = sc._simulate(system, controller, Y_ref, None, (G, plan.W), None, None, 0, n)
+        e = sc._window_errors(res.Y[: res.steps], Y_ref, 0, window, hop)
+        return e[window + hop * np.arange(e.size) > onset]
+
+    target = 1.5 * tau_hat
+    assert first_degraded(windows(sized), target) is not None
+    assert first_degraded(windows(dataclasses.replace(weak, W=0.99 * sized.W)), target) is None
+    # strong enough already: unchanged
+    assert sc._size_forcing(fault, sized, system, controller, Y_ref, None, None, None, None, 0, window, hop,
+                            "auto", tau_hat, 0.0) is sized
