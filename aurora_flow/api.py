@@ -360,6 +360,7 @@ def fault_summary(name: str, nodes: dict[str, NodeResult], seconds: float, thres
                        "recovered": f["recovered"], "recovery_windows": f["recovery_windows"],
                        "j_track": rep["j_track"], "status": n.status,
                        "dwell": [s["dwell"] for s in deployed if s.get("dwell")],
+                       "window_steps": rep["supervision"].get("window_steps"),
                        "ramp": None if not f.get("ramp") else {k: f["ramp"][k] for k in
                                                                ("parameter", "end_scale", "degrades")}})
     accuracy = _accuracy(trials)
@@ -385,7 +386,8 @@ def fault_summary(name: str, nodes: dict[str, NodeResult], seconds: float, thres
                   "then_C2": sum(t["predicted"] == "C1" and "C2" in t["sequence"][1:] for t in mixed)} if mixed else None,
         "dwell": {"switches": len(dwell),
                   "lambda_bar": _median([d["lambda_bar"] for d in dwell]), "mu": _median([d["mu"] for d in dwell]),
-                  "tau_d": _median([d["tau_d"] for d in dwell]), "steps": _median([d["steps"] for d in dwell])},
+                  "tau_d": _median([d["tau_d"] for d in dwell]), "steps": _median([d["steps"] for d in dwell]),
+                  "window_steps": _median([t["window_steps"] for t in trials if t["window_steps"]])},
     }
 
 

@@ -385,7 +385,7 @@ def _faults(args: argparse.Namespace) -> int:
     d = result["dwell"]
     if d["switches"]:
         print(f"dwell: λ̄ {d['lambda_bar']:.4g}  μ {d['mu']:.4g}  τ_d {d['tau_d']:.4g}  ({d['steps']} steps), "
-              f"{d['switches']} switches")
+              f"T_w {d['window_steps']} steps, {d['switches']} switches")
     for row in result.get("sweep", []):
         print(f"sweep {row['parameter']} = {row['value']}: overall {row['accuracy'].get('overall')}")
     return EXIT_OK
