@@ -361,8 +361,9 @@ def fault_summary(name: str, nodes: dict[str, NodeResult], seconds: float, thres
                        "j_track": rep["j_track"], "status": n.status,
                        "dwell": [s["dwell"] for s in deployed if s.get("dwell")],
                        "window_steps": rep["supervision"].get("window_steps"),
-                       "ramp": None if not f.get("ramp") else {k: f["ramp"][k] for k in
-                                                               ("parameter", "end_scale", "degrades")}})
+                       "ramp": None if not f.get("ramp") else {k: f["ramp"].get(k) for k in
+                                                               ("parameter", "end_scale", "degrades", "in_span",
+                                                                "theta_deg")}})
     accuracy = _accuracy(trials)
     # the same over the trials whose injection pushed ē_w above τ at least once: a trial that never
     # degraded the loop has nothing to route (Definition 1 starts at ē_w > τ), whatever was injected
@@ -380,6 +381,8 @@ def fault_summary(name: str, nodes: dict[str, NodeResult], seconds: float, thres
         "accuracy": accuracy,
         "degraded": {"trials": {c: sum(t["category"] == c for t in degraded) for c in FAULT_CATEGORIES},
                      "accuracy": _accuracy(degraded)},
+        # C2 trials whose drift met the protocol (degraded the loop with θ_prin ≤ θ_thr on the probe)
+        "c2_in_span": _in_span([t for t in trials if t["category"] == "C2"]),
         "recovery": {"routed": len(routed), "recovered": len(rec),
                      "median_windows": float(sorted(t["recovery_windows"] for t in rec)[len(rec) // 2]) if rec else None},
         "mixed": {"trials": len(mixed), "primary_C1": sum(t["predicted"] == "C1" for t in mixed),
@@ -389,6 +392,15 @@ def fault_summary(name: str, nodes: dict[str, NodeResult], seconds: float, thres
                   "tau_d": _median([d["tau_d"] for d in dwell]), "steps": _median([d["steps"] for d in dwell]),
                   "window_steps": _median([t["window_steps"] for t in trials if t["window_steps"]])},
     }
+
+
+def _in_span(c2: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """How many C2 trials met the protocol's "trajectory stays in span(Φ)" and their accuracy."""
+    if not c2:
+        return None
+    ok = [t for t in c2 if t["ramp"] and t["ramp"].get("degrades") and t["ramp"].get("in_span")]
+    return {"trials": len(c2), "in_span": len(ok),
+            "accuracy": sum(t["correct"] for t in ok) / len(ok) if ok else None}
 
 
 def _accuracy(trials: list[dict[str, Any]]) -> dict[str, Any]:

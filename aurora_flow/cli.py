@@ -380,6 +380,11 @@ def _faults(args: argparse.Namespace) -> int:
     print("trials that degraded the loop (ē_w > τ): " + "  ".join(f"{k} {n}" for k, n in deg["trials"].items() if n)
           + "; accuracy on them: " + ("  ".join(f"{k} {100 * v:.0f} %" for k, v in deg["accuracy"].items() if v is not None)
                                       or "—"))
+    c2 = result.get("c2_in_span")
+    if c2:
+        acc2 = "—" if c2["accuracy"] is None else f"{100 * c2['accuracy']:.0f} %"
+        print(f"C2 trials whose drift stayed in span Φ (probe θ_prin ≤ θ_thr): {c2['in_span']}/{c2['trials']}, "
+              f"accuracy on them {acc2}")
     r = result["recovery"]
     print(f"recovery: {r['recovered']}/{r['routed']} correctly routed trials (median {r['median_windows']} windows)")
     d = result["dwell"]

@@ -94,14 +94,17 @@ def directions_outside(snapshots: np.ndarray, Q: np.ndarray, *, noise_level: flo
     return U[:, sv > rank_threshold(X.shape, sigma_max, noise_level=noise_level, rtol=rtol)]
 
 
-def principal_angles(basis: np.ndarray, snapshots: np.ndarray, *, noise_level: float = 0.0) -> np.ndarray:
+def principal_angles(basis: np.ndarray, snapshots: np.ndarray, *, noise_level: float = 0.0,
+                     rtol: float = 0.0) -> np.ndarray:
     """Principal angles between span(basis) and span(snapshots), in radians, descending.
 
     Equation: with orthonormal bases Q_Φ, Q_X, ``cos θᵢ = σᵢ(Q_Φᵀ Q_X)`` (Björck & Golub 1973);
     computed by ``scipy.linalg.subspace_angles`` (largest angle first). There are
-    min(dim span Φ, dim span X) angles. When ``noise_level > 0``, span(snapshots) is first
-    restricted to its leading left singular vectors above the noise floor of
-    :func:`numerical_rank`, so noise directions do not pose as new dynamics.
+    min(dim span Φ, dim span X) angles. When ``noise_level > 0`` or ``rtol > 0``, span(snapshots)
+    is first restricted to its leading left singular vectors above :func:`rank_threshold`
+    (the noise floor and ``rtol``·σ₁), so noise and negligible directions do not pose as new
+    dynamics — with the monitor's ``snapshot_noise`` and ``rank_rtol`` this is the monitor's
+    θ_prin of a window.
 
     Note: if dim span X > dim span Φ, all angles can be zero although X leaves span(Φ) (span Φ
     inside span X); the paper's Case 2 pairs the angle with the rank test for this reason.
@@ -110,6 +113,7 @@ def principal_angles(basis: np.ndarray, snapshots: np.ndarray, *, noise_level: f
         basis: (N, r) basis (orthonormality not required).
         snapshots: (N, K) snapshot matrix (a 1-D array is one snapshot).
         noise_level: per-entry noise standard deviation of the snapshots, ≥ 0.
+        rtol: relative tolerance on σ₁ of the snapshots' singular values, ≥ 0.
 
     Returns:
         (min(r, q),) angles in [0, π/2], descending; q = dim of the (truncated) snapshot span.
@@ -120,9 +124,9 @@ def principal_angles(basis: np.ndarray, snapshots: np.ndarray, *, noise_level: f
     X = _as_2d(snapshots, "snapshots")
     if Phi.shape[0] != X.shape[0]:
         raise ValueError(f"basis has {Phi.shape[0]} rows but snapshots have {X.shape[0]}")
-    if noise_level > 0:
+    if noise_level > 0 or rtol > 0:
         U, s, _ = sla.svd(X, full_matrices=False)
-        k = int(np.sum(s > rank_threshold(X.shape, s[0], noise_level=noise_level, rtol=0.0)))
+        k = int(np.sum(s > rank_threshold(X.shape, s[0], noise_level=noise_level, rtol=rtol)))
         if k == 0:
             raise ValueError("snapshots lie entirely below the noise floor: no signal subspace")
         X = U[:, :k]

@@ -54,13 +54,20 @@ the injection:
   (or 1/8; the seed's parity gives the sign), ē_w computed window by window as the monitor does
   — gives the scale s* = θ/θ₀ at which ē_w (median of three windows) first reaches
   (1 + 0.5·magnitude)·τ̂, τ̂ the threshold the classifier will calibrate (tau_factor·q(ē_w) of
-  the healthy windows) (:func:`ramp_extent`). The trial ramps at the probe's rate and holds at
+  the healthy windows) (:func:`first_degraded`). The trial ramps at the probe's rate and holds at
   s*: until a response acts it *is* the probe, so the injected drift degrades the loop to the
-  target by construction. When the probe never reaches the target the next declared parameter is
-  probed, then the parameters in the opposite direction (ISS 1R and CD player: neither mass nor
-  damping ÷ 8 moved ē_w over the target — their loops track as well with a lighter structure —,
-  mass × 8 does); when none does, the trial is the first probe (ramp to the end) and reports
-  that it did not degrade the loop. Why sized: a fixed 1 %·magnitude
+  target by construction. The protocol asks for drift "while the trajectory stays in span(Φ)",
+  so each probe also reads the monitor's angle θ_prin window by window (:func:`window_angles`
+  against span[Φ, H], H the healthy loop's own out-of-span directions, the monitor's
+  reference) up to the window where it degrades. When the probe never reaches the target, or
+  reaches it only with θ_prin > θ_thr (the trajectory has left span Φ: Definition 1's C1
+  signature, not C2's), the next declared parameter is probed, then the parameters in the
+  opposite direction (ISS 1R and CD player: neither mass nor damping ÷ 8 moved ē_w over the
+  target — their loops track as well with a lighter structure —, mass × 8 does). The first
+  probe that degrades in span is the trial; if none does, the first that degrades at all, and
+  the trial reports ``in_span`` false (no declared parameter's drift satisfies the protocol on
+  that loop); if none degrades, the first probe (ramp to the end), reported as not degrading
+  the loop. Why sized: a fixed 1 %·magnitude
   per window (the first reading) never pushed ē_w over τ on any benchmark — their designs are
   robust to the parameter by construction — and drift that leaves ē_w inside τ is no
   degradation Definition 1 can route. Why a probe and not frozen-parameter loops: on the ISS
@@ -72,7 +79,7 @@ the injection:
   replaces the sizing by that fixed rate continued to the end of the run. The operators are
   updated every ``ramp_every`` steps (default one window, piecewise constant per window as the
   slow-drift assumption allows; each update of an exact-ZOH stepper costs one block expm). No
-  forcing: the trajectory stays where the loop keeps it (the paper: "within span(Φ)").
+  forcing: the trajectory goes where the drifted loop takes it, which the probe's angle checks.
 - **C3**: actuator limits × 0.6 and, where the cut alone leaves the healthy loop's peak inputs
   inside the new limits, a demand shift so that they need (1 + 0.5·magnitude) times the remaining
   authority — the controller lacks the gain to track: the reference is scaled (a tracking loop)
@@ -98,7 +105,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from aurora_flow.algorithms.subspace import directions_outside
+from aurora_flow.algorithms.subspace import directions_outside, numerical_rank, principal_angles
 from aurora_flow.contracts import Controller, LinearROM, LinearSystem
 from aurora_flow.supervision.runtime import FaultPlan
 
@@ -207,6 +214,50 @@ def closed_loop_peak(system: LinearSystem, controller: Controller, G: np.ndarray
     return math.inf if Y is None else float(np.max(np.linalg.norm(Y, axis=1)))
 
 
+def healthy_directions(rom: LinearROM, snapshots: np.ndarray | None, *, noise_level: float,
+                       rtol: float) -> np.ndarray | None:
+    """H: the directions the healthy loop's states (N×K, at the monitor's samples) occupy outside
+    span Φ, as the monitor adds them to its angle reference
+    (:func:`~aurora_flow.algorithms.subspace.directions_outside` with the monitor's
+    ``snapshot_noise`` and ``rank_rtol``). N×k; None without snapshots or basis."""
+    if snapshots is None or rom.basis is None:
+        return None
+    return directions_outside(snapshots, np.linalg.qr(rom.basis)[0], noise_level=noise_level, rtol=rtol)
+
+
+def angle_reference(rom: LinearROM, healthy: np.ndarray | None) -> np.ndarray | None:
+    """Orthonormal basis of span[Φ, H], the monitor's θ_prin reference; None without a basis."""
+    if rom.basis is None:
+        return None
+    Q = np.linalg.qr(rom.basis)[0]
+    return Q if healthy is None or not healthy.shape[1] else np.hstack([Q, healthy])
+
+
+def window_angles(reference: np.ndarray, samples: np.ndarray, sample_steps: np.ndarray, ends: np.ndarray,
+                  span: int, *, noise_level: float, rtol: float) -> np.ndarray:
+    """The largest principal angle (radians) between span ``reference`` and each window's states:
+    window j holds the samples (columns of ``samples``, N×K, taken at ``sample_steps``) in
+    [ends[j] − span, ends[j]), truncated as the monitor truncates (``noise_level``, ``rtol``:
+    :func:`~aurora_flow.algorithms.subspace.principal_angles`), which makes this the monitor's
+    θ_prin of an unsupervised run. A window whose numerical rank exceeds dim span ``reference``
+    cannot lie in it although every one of the min(dims) angles may be 0 (the angle's blind
+    spot, which the monitor covers with its rank test): π/2. NaN for a window without samples,
+    0 for one of zero states. Cost O(N (r + K_w) K_w) per window."""
+    out = np.full(len(ends), np.nan)
+    for j, end in enumerate(ends):
+        sel = (sample_steps >= end - span) & (sample_steps < end)
+        if not np.any(sel):
+            continue
+        X = samples[:, sel]
+        if not np.any(X):
+            out[j] = 0.0
+        elif numerical_rank(X, noise_level=noise_level, rtol=rtol) > reference.shape[1]:
+            out[j] = math.pi / 2
+        else:
+            out[j] = float(principal_angles(reference, X, noise_level=noise_level, rtol=rtol)[0])
+    return out
+
+
 def first_degraded(errors: np.ndarray, target: float, persistence: int = 3) -> int | None:
     """Index of the first window whose median ē_w over the last ``persistence`` windows
     (``errors`` in order, NaN where undefined) reaches ``target``; None when none does: the rule
@@ -217,46 +268,31 @@ def first_degraded(errors: np.ndarray, target: float, persistence: int = 3) -> i
     return None
 
 
-def ramp_extent(scales: np.ndarray, errors: np.ndarray, target: float, persistence: int = 3) -> tuple[float, bool]:
-    """The C2 ramp's end scale s* from a probe ramp (module docstring, C2).
-
-    ``scales[j]``: the parameter scale at the end of the probe's window j, ``errors[j]``: its ē_w
-    (windows closing after onset, in order). s* is the scale of :func:`first_degraded`'s window.
-    Returns (s*, True), or (the last scale, False) when no window degrades. Cost O(windows)."""
-    j = first_degraded(errors, target, persistence)
-    return (float(scales[-1]), False) if j is None else (float(scales[j]), True)
-
-
 def build_plan(fault: Mapping[str, Any], *, system: LinearSystem, rom: LinearROM, controller: Controller,
                Ts: float, n_steps: int, onset: int, window: int, Y_ref: np.ndarray,
                u_max: np.ndarray | None, output_scale: float | None = None, simulation: str = "auto",
                healthy_input_peak: np.ndarray | None = None, healthy_gain: float | None = None,
                ramp: tuple[str, float, float | None] | None = None, tau_estimate: float | None = None,
-               healthy_e_bar: float | None = None, healthy_snapshots: np.ndarray | None = None,
-               snapshot_tolerances: tuple[float, float] = (0.0, 1e-2)) -> FaultPlan:
+               healthy_e_bar: float | None = None, healthy_outside: np.ndarray | None = None) -> FaultPlan:
     """The :class:`FaultPlan` of one trial (see the module docstring for the protocol).
     ``window`` in control steps; ``output_scale`` replaces max|y_ref| as the size of the
     outputs (a regulation loop, y_ref ≡ 0: its healthy RMS output); ``healthy_input_peak``
     (m,): max_k |u_k,i| of the healthy loop, what C3 sizes its demand shift on; ``healthy_gain``:
     RMS‖y‖ / RMS‖x‖ of the healthy loop, the observability C1's direction is matched to;
-    ``ramp``: (parameter, rate per second, s* or None) of the sized C2 ramp (the probe's rate; s*
-    from :func:`ramp_extent`, None: not held), required for C2 without ``ramp_per_window``;
+    ``ramp``: (parameter, rate per second, s* or None) of the sized C2 ramp (the probe's rate;
+    s* where the probe first degrades, :func:`first_degraded`; None: not held), required for C2
+    without ``ramp_per_window``;
     ``tau_estimate``: τ̂, the classifier's calibration rule on the healthy windows, and
     ``healthy_e_bar``: their median ē_w (C1's and a regulation C3's sizing; None: ignored);
-    ``healthy_snapshots`` (N×K): the healthy loop's states at the monitor's samples, whose
-    dominant directions outside span Φ (noise-aware rank with ``snapshot_tolerances`` =
-    (snapshot noise, rank rtol), the monitor's) C1's direction avoids (None: span Φ alone)."""
+    ``healthy_outside``: H of :func:`healthy_directions`, which C1's direction avoids
+    (None: span Φ alone)."""
     cat, seed, mag = fault["category"], int(fault.get("seed", 0)), float(fault.get("magnitude", 1))
     if cat not in CATEGORIES:
         raise ValueError(f"unknown fault category {cat!r} (expected one of {CATEGORIES})")
     kw: dict[str, Any] = {"category": cat, "onset": onset}
     ref_amp = output_scale if output_scale is not None else (float(np.max(np.abs(Y_ref))) or 1.0)
     if cat in ("C1", "mixed"):
-        H = None
-        if healthy_snapshots is not None and rom.basis is not None:
-            noise, rtol = snapshot_tolerances
-            H = directions_outside(healthy_snapshots, np.linalg.qr(rom.basis)[0], noise_level=noise, rtol=rtol)
-        G = orthogonal_forcing(system, rom, seed, healthy_gain, H)
+        G = orthogonal_forcing(system, rom, seed, healthy_gain, healthy_outside)
         s = (np.arange(n_steps) - onset) / float(window)
         h = np.where(s < 0, 0.0, np.where(s < 1, 0.5 * (1.0 - np.cos(math.pi * np.clip(s, 0, 1))), 1.0))
         # a small probe keeps the controller's own input clipping out of the (linear) response

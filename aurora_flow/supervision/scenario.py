@@ -126,18 +126,20 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
                             snapshots=(stride, healthy_X))
         level, peak, gain = _healthy_levels(healthy, start)
         tau_hat, e_healthy, e_scale = _healthy_errors(sup, healthy, Y_ref, noise, start, W, hop, regulation)
+        tolerances = {"noise_level": float(sup["snapshot_noise"]), "rtol": float(sup["rank_rtol"])}
+        H = fault_mod.healthy_directions(rom, np.array(healthy_X).T if healthy_X else None, **tolerances)
         sized = None
         if fault["category"] in ("C2", "mixed") and fault.get("ramp_per_window") is None:
+            theta_thr = math.radians(SupervisorThresholds.model_validate(sup.get("thresholds") or {}).theta_thr_deg)
+            in_span = (fault_mod.angle_reference(rom, H), stride, theta_thr, tolerances)
             ramp = _size_ramp(fault, plant, controller, Y_ref, noise, disturbance, u_min, u_max, start, onset, W, hop,
-                              simulation, tau_hat, e_scale)
+                              simulation, tau_hat, e_scale, in_span)
             sized = (ramp["parameter"], ramp["rate"], ramp["end_scale"] if ramp["degrades"] else None)
         plan = fault_mod.build_plan(fault, system=plant, rom=rom, controller=controller, Ts=Ts, n_steps=n_steps,
                                     onset=onset, window=W, Y_ref=Y_ref, u_max=u_max,
                                     output_scale=level if regulation else None, simulation=simulation,
                                     healthy_input_peak=peak, healthy_gain=gain, ramp=sized,
-                                    tau_estimate=tau_hat, healthy_e_bar=e_healthy,
-                                    healthy_snapshots=np.array(healthy_X).T if healthy_X else None,
-                                    snapshot_tolerances=(float(sup["snapshot_noise"]), float(sup["rank_rtol"])))
+                                    tau_estimate=tau_hat, healthy_e_bar=e_healthy, healthy_outside=H)
         if plan.W is not None:
             plan = _size_forcing(fault, plan, plant, controller, Y_ref, noise, disturbance, u_min, u_max, start,
                                  W, hop, simulation, tau_hat, e_scale)
@@ -373,34 +375,54 @@ def _size_forcing(fault: Mapping[str, Any], plan: FaultPlan, plant: LinearSystem
 def _size_ramp(fault: Mapping[str, Any], plant: LinearSystem, controller: Controller, Y_ref: np.ndarray,
                noise: np.ndarray | None, disturbance: tuple[Any, np.ndarray] | None, u_min: np.ndarray | None,
                u_max: np.ndarray | None, start: int, onset: int, window: int, hop: int, simulation: str,
-               tau_hat: float, scale: float) -> dict[str, Any]:
+               tau_hat: float, scale: float,
+               in_span: tuple[np.ndarray | None, int, float, Mapping[str, float]]) -> dict[str, Any]:
     """The C2 ramp's parameter, rate and end scale s* (module docstring of
     :mod:`~aurora_flow.supervision.faults`): per candidate parameter a probe ramp to
     ``RAMP_PROBE_END`` over the post-onset horizon, unsupervised, and the scale at which its ē_w
     (:func:`_healthy_errors`' reading, normalizer floor ``scale``) reaches (1 + 0.5·magnitude)·τ̂;
-    the candidates are the parameters in the seed's direction, then in the opposite one, and the
-    first that degrades is taken. Returns the sizing record for the report. Cost: one simulation
-    of the trial's length per probe."""
+    the candidates are the parameters in the seed's direction, then in the opposite one. The
+    protocol's condition — the trajectory stays in span Φ — is read on each probe as the
+    monitor would read it: ``in_span`` = (reference basis of θ_prin, monitor stride, θ_thr,
+    rank tolerances), θ_prin per window (:func:`~aurora_flow.supervision.faults.window_angles`)
+    up to the window where the probe degrades. The first candidate that degrades with θ_prin ≤
+    θ_thr is taken, else the first that degrades (``in_span`` False: no drift of a declared
+    parameter both degrades the loop and keeps it in span Φ), else the first probe. Returns
+    the sizing record for the report. Cost: one simulation of the trial's length per probe
+    plus an SVD per window."""
     target = (1.0 + 0.5 * float(fault.get("magnitude", 1))) * tau_hat
     Ts, n_steps = controller.sample_time, len(Y_ref)
     every = int(fault.get("ramp_every", window))
+    reference, stride, theta_thr, tolerances = in_span
     first = fault_mod.ramp_sign(int(fault.get("seed", 0)))
     candidates = [(param, sign) for sign in (first, -first) for param in fault_mod.ramp_candidates(fault, plant)]
     probes: list[dict[str, Any]] = []
     for param, sign in candidates:
         rate = (fault_mod.RAMP_PROBE_END[sign] - 1.0) / ((n_steps - onset) * Ts)
         plan = FaultPlan("C2", onset, ramp_parameter=param, ramp_rate=rate, ramp_every=every)
+        samples: list[np.ndarray] = []
         probe, _ = _simulate(plant, controller, Y_ref, noise, disturbance, u_min, u_max, start, n_steps, simulation,
-                             ramp=plan)
+                             ramp=plan, snapshots=(stride, samples) if reference is not None else None)
         e = _window_errors(_measured(probe, noise), Y_ref, start, window, hop, scale)
         ends = start + window + hop * np.arange(e.size)  # the step after each window's last
         after = ends > onset
         scales = np.array([plan.ramp_scale(int(k) - 1, Ts) for k in ends[after]])  # in force at each window's end
-        s_star, degrades = fault_mod.ramp_extent(scales, e[after], target)
-        probes.append({"parameter": param, "rate": rate, "end_scale": s_star, "degrades": degrades,
-                       "probe_stable": bool(probe.stable),
-                       "probe_peak_e_bar": float(np.nanmax(e[after])) if np.any(after) else None})
-        if degrades:
+        j = fault_mod.first_degraded(e[after], target)
+        record: dict[str, Any] = {
+            "parameter": param, "rate": rate, "degrades": j is not None,
+            "end_scale": float(scales[-1] if j is None else scales[j]), "probe_stable": bool(probe.stable),
+            "probe_peak_e_bar": float(np.nanmax(e[after])) if np.any(after) else None, "theta_deg": None,
+            "in_span": None}
+        if reference is not None and samples and np.any(after):
+            first_sample = -(-start // stride) * stride
+            steps = first_sample + stride * np.arange(len(samples))
+            upto = ends[after][: (len(scales) if j is None else j + 1)]
+            theta = fault_mod.window_angles(reference, np.array(samples).T, steps, upto, window, **tolerances)
+            record["theta_deg"] = float(np.degrees(np.nanmax(theta))) if np.any(np.isfinite(theta)) else None
+            record["in_span"] = record["theta_deg"] is not None and record["theta_deg"] <= math.degrees(theta_thr)
+        probes.append(record)
+        if record["degrades"] and record["in_span"] is not False:
             break
-    chosen = next((p for p in probes if p["degrades"]), probes[0])
+    chosen = next((p for p in probes if p["degrades"] and p["in_span"] is not False),
+                  next((p for p in probes if p["degrades"]), probes[0]))
     return {**chosen, "tau_estimate": tau_hat, "target_e_bar": target, "probes": probes}

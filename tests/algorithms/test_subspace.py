@@ -90,6 +90,17 @@ def test_angles_are_min_dim_many_and_blind_to_extra_dimensions() -> None:
     assert numerical_rank(X) == 4
 
 
+def test_relative_tolerance_drops_negligible_snapshot_directions() -> None:
+    """A direction carrying 1e-4 of the snapshots' energy is a 90° angle without a tolerance and
+    none with ``rtol`` = 1e-2 (the monitor's ``rank_rtol``)."""
+    Q, _ = np.linalg.qr(np.random.default_rng(9).standard_normal((20, 3)))
+    Phi = Q[:, :2]
+    X = np.column_stack([Q[:, 0], 1e-4 * Q[:, 2], 2.0 * Q[:, 0]])
+    assert np.degrees(largest_principal_angle(Phi, X)) == pytest.approx(90.0)
+    assert np.max(principal_angles(Phi, X, rtol=1e-2)) < 1e-7
+    assert np.degrees(np.max(principal_angles(Phi, X, rtol=1e-5))) == pytest.approx(90.0)
+
+
 def test_directions_outside_keeps_only_the_signal_beyond_the_basis() -> None:
     rng = np.random.default_rng(7)
     N, sigma = 60, 1e-4

@@ -14,7 +14,7 @@ from aurora_flow.supervision.faults import (
     first_degraded,
     orthogonal_forcing,
     out_of_subspace_direction,
-    ramp_extent,
+    window_angles,
 )
 from aurora_flow.testing import tiny_dataset, tiny_rom, tiny_system
 from aurora_flow_plugins.controllers.lqr import LQR, LQRParams
@@ -120,14 +120,6 @@ def test_c2_sized_ramp_runs_at_the_probe_rate_and_holds_at_its_end_scale(loop):
         build_plan({"category": "C2", "seed": 0, "magnitude": 1}, **kw)
 
 
-def test_ramp_extent_takes_the_scale_where_the_probe_degrades_persistently():
-    scales = np.linspace(1.0, 8.0, 15)
-    errors = np.array([0.03, 0.03, 0.2, 0.03, 0.04, 0.05, 0.07, np.nan, 0.10, 0.12, 0.2, 0.3, 0.3, 0.3, 0.3])
-    # one noisy window (j = 2) is not a degradation; the median of three reaches 0.1 at j = 9
-    assert ramp_extent(scales, errors, target=0.1) == (pytest.approx(scales[9]), True)
-    assert ramp_extent(scales, errors, target=1.0) == (pytest.approx(8.0), False)
-
-
 def test_first_degraded_needs_the_median_of_three_windows():
     errors = np.array([0.03, 0.2, 0.03, 0.04, 0.15, 0.12, 0.3])
     assert first_degraded(errors, 0.1) == 5  # the lone spike at 1 is noise; median(0.04, 0.15, 0.12) ≥ 0.1 at 5
@@ -165,3 +157,46 @@ def test_c1_forcing_is_scaled_until_the_window_mean_error_reaches_the_target(loo
     # strong enough already: unchanged
     assert sc._size_forcing(fault, sized, system, controller, Y_ref, None, None, None, None, 0, window, hop,
                             "auto", tau_hat, 0.0) is sized
+
+
+def test_window_angles_read_each_window_as_the_monitor_would():
+    """θ_prin per window of samples: 0 inside the reference, 90° once a window holds a direction
+    outside it with more than ``rtol`` of the energy, NaN for a window without samples."""
+    Q, _ = np.linalg.qr(np.random.default_rng(4).standard_normal((12, 4)))
+    ref, out = Q[:, :3], Q[:, 3]
+    rng = np.random.default_rng(5)
+    steps = 2 * np.arange(40)  # a sample every other step
+    X = ref[:, :2] @ rng.standard_normal((2, 40))  # rank 2 < dim ref: the angle is not blind
+    X[:, 30:] += 2.0 * out[:, None]  # from step 60 on the states leave span ref
+    X[:, 10:20] += 1e-5 * out[:, None]  # negligible against rtol = 1e-2
+    ends = np.array([20, 40, 60, 70, 80, 200])
+    theta = np.degrees(window_angles(ref, X, steps, ends, 20, noise_level=0.0, rtol=1e-2))
+    np.testing.assert_allclose(theta[:3], 0.0, atol=1e-3)  # degrees
+    assert theta[3] == pytest.approx(90.0) and theta[4] == pytest.approx(90.0)
+    assert np.isnan(theta[5])
+    # a window of more directions than the reference has cannot lie in it (the angle alone is blind)
+    wide = np.column_stack([Q[:, :3] @ rng.standard_normal((3, 8)), out[:, None] + Q[:, :1]])
+    assert np.degrees(window_angles(ref, wide, np.arange(9), np.array([9]), 9, noise_level=0.0, rtol=1e-2))[0] == (
+        pytest.approx(90.0))
+
+
+@pytest.mark.parametrize("theta_thr_deg, in_span", [(89.0, True), (1e-9, False)])
+def test_c2_probe_prefers_drift_that_keeps_the_trajectory_in_span(loop, theta_thr_deg, in_span):
+    """The ramp is the first probe that degrades with θ_prin ≤ θ_thr (probing stops there); when
+    none stays in span, every candidate is probed and the first that degrades is taken, flagged
+    ``in_span`` false."""
+    import math
+
+    from aurora_flow.supervision import scenario as sc
+    from aurora_flow.supervision.faults import angle_reference
+
+    system, rom, controller = loop
+    n, start, onset, window, hop = 1500, 0, 300, 50, 10
+    Y_ref = np.ones((n, system.p))
+    span = (angle_reference(rom, None), 1, math.radians(theta_thr_deg), {"noise_level": 0.0, "rtol": 1e-2})
+    fault = {"category": "C2", "seed": 0, "magnitude": 1}
+    ramp = sc._size_ramp(fault, system, controller, Y_ref, None, None, None, None, start, onset, window, hop,
+                         "auto", 0.005, 0.0, span)
+    assert ramp["degrades"] and ramp["in_span"] is in_span
+    assert len(ramp["probes"]) == (1 if in_span else 2)  # one parameter, both directions
+    assert all(p["theta_deg"] is not None for p in ramp["probes"])

@@ -88,6 +88,10 @@ def test_c2_ramp_raises_the_residual_monotonically(cache_dir):
     assert sum(b > a for a, b in zip(ramping, ramping[1:])) > 0.6 * (len(ramping) - 1)
     theta = [th for k, th in zip(s["step"], s["theta_deg"]) if k > onset and th is not None]
     assert max(theta) < 15.0
+    # the probe read the protocol's "in span Φ" as the monitor reads the trial until the hold
+    assert fault["ramp"]["in_span"]
+    probe_theta = max(th for k, th in zip(s["step"], s["theta_deg"]) if onset < k <= hold and th is not None)
+    assert fault["ramp"]["theta_deg"] == pytest.approx(probe_theta, abs=0.05)
 
 
 def test_faults_cli_json(tmp_path, capsys):
