@@ -15,6 +15,9 @@ load (a file of another structure is refused):
   O(ζ²): ζ = 0.01–0.1 for 54 of the 60 pairs (ω_d error ≤ 0.1 % at s = 1.2), but 6 pairs
   have ζ = 0.55 (error 3.5 % at s = 1.2).
 
+All four also declare ``actuator_gain``: the actuators' effectiveness F → sF, B → sB exactly
+(a motor constant or amplifier gain drifting; the structure, hence the poles, untouched).
+
 Parameters are relative (nominal 1): the files carry no physical units. Changing two
 parameters at once adds their terms (first order in the changes; exact for one).
 
@@ -99,6 +102,8 @@ class SlicotSystem(DataBackedSystem):
         return (
             PhysicalParameter("mass", 1.0, "relative", "uniform mass scaling M → s·M (K, D fixed)", mass),
             PhysicalParameter("damping", 1.0, "relative", "uniform damping scaling D → s·D", damping),
+            PhysicalParameter("actuator_gain", 1.0, "relative", "actuator effectiveness F → s·F (B → s·B)",
+                              (AffineTerm("B", "linear", B),)),
         )
 
 

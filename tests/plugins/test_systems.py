@@ -19,7 +19,7 @@ from scipy.integrate import solve_ivp
 from aurora_flow import datasets
 from aurora_flow.algorithms.simulation import make_stepper
 from aurora_flow.registry import default_registry
-from aurora_flow_plugins.systems._structure import default_sample_time, time_scales
+from aurora_flow_plugins.systems._structure import default_sample_time, dense, time_scales
 
 REPO = Path(__file__).resolve().parents[2]
 SLICOT = ("cdplayer", "building", "iss1r", "iss12a")
@@ -55,7 +55,8 @@ def test_benchmark_loads_with_shapes_metadata_and_sparse_A(benchmark_dir, name):
     # f_s ≥ 20 f_max with f_max = 1 / (2π τ_fast), and not needlessly fine (within 1-2-5 rounding)
     ratio = (1.0 / meta.sample_time) * 2.0 * math.pi * meta.fastest_time_constant
     assert 20.0 <= ratio < 20.0 * 2.5 + 1e-9
-    assert {p.name for p in system.parameters} == ({"conductivity"} if name == "steel_profile" else {"mass", "damping"})
+    assert {p.name for p in system.parameters} == ({"conductivity"} if name == "steel_profile"
+                                                   else {"mass", "damping", "actuator_gain"})
 
 
 def test_steel_profile_descriptor_is_spd_pencil(benchmark_dir):
@@ -135,6 +136,10 @@ def test_mass_and_damping_move_poles_as_physics_predicts(benchmark_dir, name):
     damped = eigs(system.at({"damping": 1.2}).A)
     np.testing.assert_allclose(damped.real, 1.2 * lam.real, rtol=1e-6)
     np.testing.assert_allclose(np.abs(damped)[light], np.abs(lam)[light], rtol=5e-3)  # CD player: ω_d kept
+    # actuator gain × 0.7: B → 0.7 B, the poles untouched
+    weak = system.at({"actuator_gain": 0.7})
+    assert abs(weak.A - system.A).max() == 0
+    np.testing.assert_allclose(dense(weak.B), 0.7 * dense(system.B), rtol=1e-12)
 
 
 @pytest.mark.parametrize("name", ["building", "iss1r"])
