@@ -371,7 +371,10 @@ def _faults(args: argparse.Namespace) -> int:
     for t in result["trials"]:
         mark = "ok " if t["correct"] else "MISS"
         rec = f"recovered after {t['recovery_windows']} windows" if t["recovered"] else "not recovered"
-        print(f"{mark} {t['id']:<28} truth {t['truth']:<4} predicted {t['predicted']:<13} {rec}")
+        ramp = t.get("ramp") or {}
+        left = (f" (the drift left span Φ: θ {ramp['theta_deg']:.0f}°)"
+                if ramp.get("in_span") is False and ramp.get("theta_deg") is not None else "")
+        print(f"{mark} {t['id']:<28} truth {t['truth']:<4} predicted {t['predicted']:<13} {rec}{left}")
     for f in result["failed"]:
         print(f"FAILED {f['id']}: {f['error']}")
     acc = result["accuracy"]

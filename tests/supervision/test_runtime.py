@@ -114,6 +114,21 @@ def test_faults_cli_json(tmp_path, capsys):
         assert result["degraded"]["accuracy"]["C3"] == float(trial["correct"])
 
 
+def test_faults_cli_text_reports_the_c2_protocol_check(tmp_path, capsys):
+    """The table printed without --json: per trial truth/prediction, accuracy, and how many C2
+    drifts met the protocol's "trajectory stays in span Φ"."""
+    path = tmp_path / "p.yaml"
+    import yaml
+
+    path.write_text(yaml.safe_dump(PIPELINE | {"supervision": {"mode": "aurora"}}))
+    code = main(["faults", str(path), "--category", "C2", "--seeds", "1", "--magnitudes", "1",
+                 "--cache-dir", str(tmp_path / "c"), "--quiet"])
+    assert code == 0
+    out = capsys.readouterr().out
+    assert "fault[C2:seed0:mag1]" in out and "truth C2" in out and "accuracy: C2" in out
+    assert "C2 trials whose drift stayed in span Φ (probe θ_prin ≤ θ_thr): 1/1" in out
+
+
 def test_compare_cli_runs_every_mode_on_the_same_scenarios(cache_dir, tmp_path, capsys):
     """`aurora compare`: one row per scenario, one column per mode, the static design shared."""
     path = tmp_path / "p.yaml"
