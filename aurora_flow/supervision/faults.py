@@ -12,11 +12,14 @@ the injection:
   reference of its angle), and that a Petrov–Galerkin ROM's projection also discards
   (Ψᵀd = 0) where N leaves room (P⊥ = I − QQᵀ, Q an orthonormal basis of the first of
   span[Φ, H, Ψ], span[Φ, H], span[Φ, Ψ], span Φ that leaves a complement:
-  :func:`_avoided_basis`). A forcing along H excites nothing healthy operation did not:
-  on the Building (BT r = 32 of N = 48, 2r > N) d ⟂ Φ alone sat 7.4° from the monitor's
-  reference (θ_thr = 15°) and 6 of 10 C1 trials read C2; with H avoided every C1 trial that
-  degraded the loop read C1. (The first reading, Ψᵀd = 0 alone, left d at 6.5° from span Φ
-  there.) The forcing moves the equilibrium by d·w, out of the ROM subspace.
+  :func:`_avoided_basis`). A forcing along H excites nothing healthy operation did not, and
+  the monitor, whose angle reference holds H, could not see it. (On the Building, BT r = 32
+  of N = 48, d ⟂ Φ once sat 7.4° from the monitor's reference and 6 of 10 C1 trials read C2;
+  that reference was inflated by noise directions, see
+  :func:`~aurora_flow.algorithms.subspace.directions_outside`. Built correctly, it leaves
+  the Building's C1 trials reading C1 with or without H avoided, 10 of 10 both, measured.
+  The first reading, Ψᵀd = 0 alone, left d at 6.5° from span Φ there.) The forcing moves the
+  equilibrium by d·w, out of the ROM subspace.
   Definition 1 reads C1 from two signatures, the outputs' (ρ̄_w > ρ_hi) and the state's
   (θ_prin > θ_thr), so d must show in both, and how much a departure of a given output size
   moves the state depends on how observable d is. d = normalize(cos β·c + sin β·g) mixes
@@ -119,9 +122,9 @@ def _avoided_basis(rom: LinearROM, healthy: np.ndarray | None = None) -> np.ndar
     the healthy trajectory's dominant directions outside span Φ (``healthy``, N×k, orthonormal
     and ⟂ Φ: the part of the monitor's angle reference beyond span Φ) and Ψ the Petrov–Galerkin
     left basis. span Φ alone is the paper's "orthogonal to span(Φ)"; H keeps d out of the
-    directions healthy operation already occupies (a forcing along them excites nothing new:
-    Building, BT r = 32 of N = 48, where d ⟂ Φ alone sat 7.4° from the monitor's reference and
-    6 of 10 C1 trials read C2); Ψ makes the ROM's projection discard d too (Ψᵀd = 0). A
+    directions healthy operation already occupies (a forcing along them excites nothing new
+    and hides in the monitor's reference, module docstring); Ψ makes the ROM's projection
+    discard d too (Ψᵀd = 0). A
     Petrov–Galerkin ROM with 2r ≥ N leaves no room for [Φ, Ψ]. None: the ROM has no basis.
     Cost O(N (r + k)²)."""
     if rom.basis is None:

@@ -228,6 +228,8 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
             "disturbance_factor": plan.disturbance_factor,
             "ramp": ramp,
             "ramp_steps": plan.ramp_steps,  # C2: the ramp holds after this many steps (None: to the end)
+            # how many directions the healthy loop occupies outside span Φ (H; C1's forcing avoids them)
+            "healthy_outside": None if H is None else int(H.shape[1]),
         }
     return StageOutput(artifact, report)
 
