@@ -292,8 +292,10 @@ def _window_errors(Y: np.ndarray, Y_ref: np.ndarray, start: int, window: int, ho
                   rel_floor: float = 0.1) -> np.ndarray:
     """ē_w of the monitor's windows (window and hop in control steps) over the rows [start, len(Y)):
     per step ‖y_k − y_ref,k‖ / max(‖y_ref,k‖, rel_floor·max_{j≤k} ‖y_ref,j‖, error_scale), as
-    :class:`~aurora_flow.supervision.monitor.WindowMonitor` (stride blocks aside), averaged over
-    the windows [end − window, end) that close every ``hop`` steps after the first."""
+    :class:`~aurora_flow.supervision.monitor.WindowMonitor` takes it, averaged over the windows
+    [end − window, end) that close every ``hop`` steps after the first. With window = W·M and
+    hop = hop·M these are the monitor's strided windows; the two agree window by window
+    (``tests/supervision/test_faults.py::test_offline_window_errors_equal_the_monitors_e_bar``)."""
     ref = np.linalg.norm(Y_ref[start : len(Y)], axis=1)
     if ref.size < window:
         return np.empty(0)

@@ -200,3 +200,26 @@ def test_c2_probe_prefers_drift_that_keeps_the_trajectory_in_span(loop, theta_th
     assert ramp["degrades"] and ramp["in_span"] is in_span
     assert len(ramp["probes"]) == (1 if in_span else 2)  # one parameter, both directions
     assert all(p["theta_deg"] is not None for p in ramp["probes"])
+
+
+@pytest.mark.parametrize("stride,error_scale", [(1, 0.0), (3, 0.0), (4, 0.7)])
+def test_offline_window_errors_equal_the_monitors_e_bar(stride, error_scale):
+    """The sizing's offline ē_w (``scenario._window_errors``, window and hop in control steps)
+    is the monitor's ē_w window by window: same normalizer (running-maximum floor, error-scale
+    floor), same windows of W·M steps closing every hop·M, whatever the stride."""
+    from aurora_flow.supervision import scenario as sc
+    from aurora_flow.supervision.monitor import WindowMonitor
+
+    rng = np.random.default_rng(11)
+    n, p, W = 900, 2, 12
+    t = np.arange(n)
+    # a reference that grows, crosses zero and steps: the running-maximum floor and set-point changes matter
+    Y_ref = np.column_stack([np.sin(t / 40.0) * np.minimum(t / 300.0, 1.0), np.where(t > 500, 1.5, 0.2)])
+    Y = Y_ref + 0.1 * rng.standard_normal((n, p))
+    A, B, C = 0.9 * np.eye(3), rng.standard_normal((3, 1)), rng.standard_normal((p, 3))
+    mon = WindowMonitor(A, B, C, window=W, overlap=0.8, stride=stride)
+    mon.set_error_scale(error_scale)
+    online = [m.e_bar for k in range(n) if (m := mon.update(k, None, Y[k], np.zeros(1), Y_ref[k], np.zeros(3)))]
+    offline = sc._window_errors(Y, Y_ref, 0, W * stride, mon.hop * stride, error_scale)
+    assert len(online) == offline.size > 10
+    np.testing.assert_allclose(online, offline, rtol=1e-12)
