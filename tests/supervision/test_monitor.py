@@ -174,104 +174,10 @@ def test_nominal_slow_loop_with_high_order_estimate_never_reads_instability() ->
     assert max(rho) < 1.02
 
 
-def _reference_windows(mon_args, W, hop, ROM, X, Psi, Y, U, Yref, Rhat, rcond):
-    """Every window's ē_w, ρ̄_w, s̄_w and ρ̂_w computed directly from the definitions over the
-    stored run (chronological arrays, no ring buffers, numpy.linalg SVD/lstsq/eigvals)."""
-    A, B, C = ROM
-    Wy, u_lo, u_hi, rel, absf = mon_args
-    K = Y.shape[0]
-    ref_n = np.linalg.norm(Yref @ Wy.T, axis=1)
-    ref_scale = np.maximum.accumulate(ref_n)
-    e = np.full(K, np.nan)
-    ok = ref_scale > absf
-    e[ok] = np.linalg.norm((Y - Yref) @ Wy.T, axis=1)[ok] / np.maximum(ref_n, rel * ref_scale)[ok]
-    y_n = np.linalg.norm(Y, axis=1)
-    y_scale = np.maximum.accumulate(y_n)
-    sat = ((u_hi > 0) & (U > 0.95 * u_hi)) | ((u_lo < 0) & (U < 0.95 * u_lo))
-    proj = None if X is None else X @ Psi
-    Rfit = np.array([Rhat[k] if Rhat[k] is not None else proj[k] if proj is not None
-                     else np.full(A.shape[0], np.nan) for k in range(K)])
-    out = []
-    for k1 in range(W - 1, K, hop):
-        k0 = k1 - W + 1
-        anchor = proj[k0] if proj is not None else Rhat[k0]
-        rho_bar = np.nan
-        if anchor is not None:
-            rs, ratios = np.array(anchor, dtype=float), []
-            for k in range(k0, k1 + 1):
-                if y_scale[k] > absf:
-                    ratios.append(np.linalg.norm(Y[k] - C @ rs) / max(y_n[k], rel * y_scale[k]))
-                rs = A @ rs + B @ U[k]
-            rho_bar = np.mean(ratios) if ratios else np.nan
-        ew = e[k0 : k1 + 1]
-        e_bar = np.mean(ew[np.isfinite(ew)]) if np.any(np.isfinite(ew)) else np.nan
-        s_bar = np.sum(np.any(sat[k0 : k1 + 1], axis=0)) / U.shape[1]
-        # ρ̂_w: lag-L pairs without a set-point change in (i, i+L], centred, k dominant directions
-        Rw, Yw, L, r, p = Rfit[k0 : k1 + 1], Yref[k0 : k1 + 1], min(hop, W // 5), A.shape[0], Y.shape[1]
-        pairs = [i for i in range(W - L) if all(np.array_equal(Yw[j], Yw[i]) for j in range(i + 1, i + L + 1))]
-        rho_hat = np.nan
-        if np.all(np.isfinite(Rw)) and len(pairs) >= r + p + 2:
-            R0 = Rw[pairs] - Rw[pairs].mean(axis=0)
-            R1 = Rw[[i + L for i in pairs]] - Rw[[i + L for i in pairs]].mean(axis=0)
-            Yc = Yw[pairs] - Yw[pairs].mean(axis=0)
-            _, sv, Vt = np.linalg.svd(R0)
-            kk = min(int(np.sum(sv > rcond * sv[0])), max(1, (len(pairs) - p - 1) // 3))
-            Mt = np.linalg.lstsq(np.hstack([R0 @ Vt[:kk].T, Yc]), R1 @ Vt[:kk].T, rcond=rcond)[0]
-            rho_hat = np.max(np.abs(np.linalg.eigvals(Mt[:kk]))) ** (1.0 / L)
-        out.append((k1, e_bar, rho_bar, s_bar, rho_hat))
-    return out
-
-
-@pytest.mark.parametrize("snapshots", [False, True])
-@pytest.mark.parametrize("rcond", [1e-2, 1e-8])
-def test_every_window_matches_direct_computation(snapshots: bool, rcond: float) -> None:
-    """ē_w, ρ̄_w, s̄_w (to 1e-12) and ρ̂_w (to 1e-9) of every window of a random run — output
-    weight, asymmetric limits, active normalizer floors, leading zero samples, missing
-    estimates, set-point steps, Petrov–Galerkin snapshots — against the plain definitions."""
-    rng = np.random.default_rng(31)
-    N, r, m, p, W, K = 40, 5, 3, 2, 20, 233
-    A = 0.9 * np.linalg.qr(rng.standard_normal((r, r)))[0]
-    B, C = rng.standard_normal((r, m)), rng.standard_normal((p, r))
-    Phi = rng.standard_normal((N, r))  # not orthonormal: Ψ = Φ(ΦᵀΦ)⁻¹, r = Ψᵀx
-    Psi = Phi @ np.linalg.inv(Phi.T @ Phi)
-    Wy = rng.standard_normal((3, p))
-    u_hi, u_lo = np.array([1.0, 2.0, -0.5]), np.array([-1.5, 0.5, -3.0])  # some limits never count
-    mon = WindowMonitor(A, B, C, Phi if snapshots else None, left_basis=Psi if snapshots else None,
-                        window=W, overlap=0.75, u_max=u_hi, u_min=u_lo, W_y=Wy, rel_floor=0.3,
-                        abs_floor=1e-9, rcond=rcond)
-    hop = mon.hop
-    assert hop == 5
-    X = rng.standard_normal((K, N)) if snapshots else None
-    Y = rng.standard_normal((K, p)) * np.linspace(0.2, 3.0, K)[:, None]
-    Y[:2] = 0.0  # y_scale still 0: not counted in ρ̄
-    Yref = np.repeat(rng.standard_normal((K // 15 + 1, p)), 15, axis=0)[:K]  # set-point steps
-    Yref[:3] = 0.0  # ref_scale still 0: ē sample left out
-    U = rng.uniform(-3.5, 3.5, (K, m))
-    Rhat = [None if k % 37 == 0 else rng.standard_normal(r) for k in range(K)]
-    mets = [mon.update(k, None if X is None else X[k], Y[k], U[k], Yref[k], Rhat[k]) for k in range(K)]
-    mets = [m_ for m_ in mets if m_ is not None]
-    ref = _reference_windows((Wy, u_lo, u_hi, 0.3, 1e-9), W, hop, (A, B, C), X, Psi, Y, U, Yref, Rhat, rcond)
-    assert [m_.step for m_ in mets] == [row[0] for row in ref]
-    n_rho_bar_nan = n_rho_hat = 0
-    for m_, (_, e_bar, rho_bar, s_bar, rho_hat) in zip(mets, ref):
-        assert m_.e_bar == pytest.approx(e_bar, rel=1e-12, nan_ok=True)
-        assert m_.rho_bar == pytest.approx(rho_bar, rel=1e-12, nan_ok=True)
-        assert m_.s_bar == pytest.approx(s_bar, rel=1e-12, abs=1e-15)
-        assert m_.rho_hat == pytest.approx(rho_hat, rel=1e-9, nan_ok=True)
-        n_rho_bar_nan += math.isnan(rho_bar)
-        n_rho_hat += not math.isnan(rho_hat)
-        if snapshots:
-            block = X[m_.step - W + 1 : m_.step + 1].T
-            assert m_.rank == numerical_rank(block, rtol=1e-2)
-            assert m_.theta_max == pytest.approx(largest_principal_angle(Phi, block), abs=1e-7)
-    assert math.isnan(mets[0].e_bar) is False and n_rho_hat > 10  # the run exercises the fit
-    assert n_rho_bar_nan == (0 if snapshots else 2)  # windows anchored at a missing estimate
-
-
-# ---------------------------------------------------------------------------------- stride
-def _reference_strided(M, W, hop, ROM, X, Psi, Y, U, Yref, Rhat, opts):
-    """Every window of a stride-M monitor from the definitions: blocks of M control steps,
-    samples at each block's first step, ē/s̄/ρ̄ over all W·M steps of the window, ρ̂ on the W
+# ------------------------------------------------------------------- by-hand reference
+def _reference_windows(M, W, hop, ROM, X, Psi, Y, U, Yref, Rhat, opts):
+    """Every window of a stride-M monitor (M = 1: the per-step monitor) from the definitions:
+    blocks of M control steps, samples at each block's first step, ē/s̄/ρ̄ over all W·M steps of the window, ρ̂ on the W
     samples with lag L samples and root 1/(L M), pairs dropped when y_ref changed at any step
     between the two samples. Chronological arrays, no rings, numpy.linalg SVD/lstsq/eigvals."""
     A, B, C = ROM
@@ -329,6 +235,53 @@ def _reference_strided(M, W, hop, ROM, X, Psi, Y, U, Yref, Rhat, opts):
     return out
 
 
+@pytest.mark.parametrize("snapshots", [False, True])
+@pytest.mark.parametrize("rcond", [1e-2, 1e-8])
+def test_every_window_matches_direct_computation(snapshots: bool, rcond: float) -> None:
+    """ē_w, ρ̄_w, s̄_w (to 1e-12) and ρ̂_w (to 1e-9) of every window of a random run — output
+    weight, asymmetric limits, active normalizer floors, leading zero samples, missing
+    estimates, set-point steps, Petrov–Galerkin snapshots — against the plain definitions."""
+    rng = np.random.default_rng(31)
+    N, r, m, p, W, K = 40, 5, 3, 2, 20, 233
+    A = 0.9 * np.linalg.qr(rng.standard_normal((r, r)))[0]
+    B, C = rng.standard_normal((r, m)), rng.standard_normal((p, r))
+    Phi = rng.standard_normal((N, r))  # not orthonormal: Ψ = Φ(ΦᵀΦ)⁻¹, r = Ψᵀx
+    Psi = Phi @ np.linalg.inv(Phi.T @ Phi)
+    Wy = rng.standard_normal((3, p))
+    u_hi, u_lo = np.array([1.0, 2.0, -0.5]), np.array([-1.5, 0.5, -3.0])  # some limits never count
+    mon = WindowMonitor(A, B, C, Phi if snapshots else None, left_basis=Psi if snapshots else None,
+                        window=W, overlap=0.75, u_max=u_hi, u_min=u_lo, W_y=Wy, rel_floor=0.3,
+                        abs_floor=1e-9, rcond=rcond)
+    hop = mon.hop
+    assert hop == 5
+    X = rng.standard_normal((K, N)) if snapshots else None
+    Y = rng.standard_normal((K, p)) * np.linspace(0.2, 3.0, K)[:, None]
+    Y[:2] = 0.0  # y_scale still 0: not counted in ρ̄
+    Yref = np.repeat(rng.standard_normal((K // 15 + 1, p)), 15, axis=0)[:K]  # set-point steps
+    Yref[:3] = 0.0  # ref_scale still 0: ē sample left out
+    U = rng.uniform(-3.5, 3.5, (K, m))
+    Rhat = [None if k % 37 == 0 else rng.standard_normal(r) for k in range(K)]
+    mets = [mon.update(k, None if X is None else X[k], Y[k], U[k], Yref[k], Rhat[k]) for k in range(K)]
+    mets = [m_ for m_ in mets if m_ is not None]
+    snaps = [None] * K if X is None else list(X)
+    ref = _reference_windows(1, W, hop, (A, B, C), snaps, Psi, Y, U, Yref, Rhat, (Wy, u_lo, u_hi, 0.3, 1e-9, rcond, 3e-2))
+    assert [m_.step for m_ in mets] == [row[0] for row in ref]
+    n_rho_bar_nan = n_rho_hat = 0
+    for m_, (_, e_bar, rho_bar, s_bar, rho_hat, _, _) in zip(mets, ref):
+        assert m_.e_bar == pytest.approx(e_bar, rel=1e-12, nan_ok=True)
+        assert m_.rho_bar == pytest.approx(rho_bar, rel=1e-12, nan_ok=True)
+        assert m_.s_bar == pytest.approx(s_bar, rel=1e-12, abs=1e-15)
+        assert m_.rho_hat == pytest.approx(rho_hat, rel=1e-9, nan_ok=True)
+        n_rho_bar_nan += math.isnan(rho_bar)
+        n_rho_hat += not math.isnan(rho_hat)
+        if snapshots:
+            block = X[m_.step - W + 1 : m_.step + 1].T
+            assert m_.rank == numerical_rank(block, rtol=1e-2)
+            assert m_.theta_max == pytest.approx(largest_principal_angle(Phi, block), abs=1e-7)
+    assert math.isnan(mets[0].e_bar) is False and n_rho_hat > 10  # the run exercises the fit
+    assert n_rho_bar_nan == (0 if snapshots else 2)  # windows anchored at a missing estimate
+
+
 @pytest.mark.parametrize("M", [1, 4])
 def test_strided_windows_match_direct_computation(M: int) -> None:
     """A random closed loop (N = 40 plant, estimate-feedback controller with clipping, process
@@ -370,7 +323,7 @@ def test_strided_windows_match_direct_computation(M: int) -> None:
         x = Ap @ x + Bp @ U[k] + 0.1 * rng.standard_normal(N)
     mets = [mon.update(k, X[k], Y[k], U[k], Yref[k], Rhat[k]) for k in range(K)]
     mets = [m_ for m_ in mets if m_ is not None]
-    ref = _reference_strided(M, W, mon.hop, (A, B, C), X, Psi, Y, U, Yref, Rhat, opts)
+    ref = _reference_windows(M, W, mon.hop, (A, B, C), X, Psi, Y, U, Yref, Rhat, opts)
     assert [m_.step for m_ in mets] == [row[0] for row in ref]
     n_hat = n_rank = 0
     for m_, (_, e_bar, rho_bar, s_bar, rho_hat, block, _) in zip(mets, ref):
