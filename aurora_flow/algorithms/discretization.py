@@ -150,23 +150,53 @@ def zoh_decoupled(A: np.ndarray | sp.sparray | sp.spmatrix, B: np.ndarray | sp.s
     """:func:`zoh` block by block over decoupled index sets (:func:`decoupled_blocks`):
     Ad[I, I] = e^{A_II Ts}, Bd[I] = ∫₀^{Ts} e^{A_II s} ds B_I for each block I (exact, as A, E
     have no entries between blocks). Returns (Ad as CSR, Bd dense (N, m)).
+
+    The blocks of one size are gathered from A's nonzeros into one stack and go through one
+    batched Van Loan exponential (``scipy.linalg.expm`` on the last two axes; E⁻¹ by a batched
+    solve), so a modal form with hundreds of oscillators costs a few array operations, not
+    hundreds of sparse slicings (ISS 12A, 706 blocks: re-discretized at every step of a C2 ramp).
     Cost Σ O((bᵢ + m)³)."""
-    A_ = sp.csr_array(A, dtype=float)
+    if not Ts > 0:
+        raise ValueError(f"sample time Ts must be positive, got {Ts!r}")
     B_ = _dense(B)
     if B_.ndim == 1:
         B_ = B_[:, None]
-    E_ = None if E is None else sp.csr_array(E, dtype=float)
     n, m = B_.shape
+    label = np.empty(n, dtype=np.intp)
+    pos = np.empty(n, dtype=np.intp)
+    for i, idx in enumerate(blocks):
+        label[idx] = i
+        pos[idx] = np.arange(idx.size)
+    sizes = np.array([idx.size for idx in blocks])
+
+    def stacked(M: np.ndarray | sp.sparray | sp.spmatrix, members: np.ndarray, b: int) -> np.ndarray:
+        """The diagonal blocks ``members`` (all of size b) of M as a (len(members), b, b) stack."""
+        coo = sp.coo_array(M, dtype=float)
+        slot = np.full(len(blocks), -1, dtype=np.intp)
+        slot[members] = np.arange(members.size)
+        keep = slot[label[coo.row]] >= 0
+        out = np.zeros((members.size, b, b))
+        r, c = coo.row[keep], coo.col[keep]
+        np.add.at(out, (slot[label[r]], pos[r], pos[c]), coo.data[keep])
+        return out
+
     rows, cols, vals = [], [], []
     Bd = np.zeros((n, m))
-    for idx in blocks:
-        sub = np.ix_(idx, idx)
-        Ad_i, Bd_i = zoh(A_[sub].toarray(), B_[idx], Ts, None if E_ is None else E_[sub].toarray())
-        r, c = np.meshgrid(idx, idx, indexing="ij")
-        rows.append(r.ravel())
-        cols.append(c.ravel())
-        vals.append(Ad_i.ravel())
-        Bd[idx] = Bd_i
+    for b in np.unique(sizes):
+        members = np.flatnonzero(sizes == b)
+        idx = np.stack([blocks[i] for i in members])  # (k, b) state indices
+        A_k, B_k = stacked(A, members, b), B_[idx]
+        if E is not None:
+            E_k = stacked(E, members, b)
+            A_k, B_k = np.linalg.solve(E_k, A_k), np.linalg.solve(E_k, B_k)
+        M = np.zeros((members.size, b + m, b + m))
+        M[:, :b, :b] = A_k * Ts
+        M[:, :b, b:] = B_k * Ts
+        F = sla.expm(M)
+        rows.append(np.repeat(idx, b, axis=1).ravel())
+        cols.append(np.tile(idx, (1, b)).ravel())
+        vals.append(F[:, :b, :b].ravel())
+        Bd[idx] = F[:, :b, b:]
     Ad = sp.csr_array((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
     Ad.eliminate_zeros()
     return Ad, Bd

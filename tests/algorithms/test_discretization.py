@@ -116,21 +116,24 @@ def test_zoh_inverse_round_trip_and_undefined_log():
 
 
 def test_decoupled_zoh_equals_the_dense_exponential_of_a_permuted_block_diagonal_system() -> None:
-    """Modal forms (ISS, CD player): 2×2 blocks in scrambled order, a diagonal E; the block-by-block
-    ZOH is the dense one, and a coupled system is left to the dense path."""
+    """Modal forms (ISS, CD player): 2×2 blocks in scrambled order beside real modes and a
+    coupled 3×3 block, a block-diagonal E; the block-by-block ZOH (batched per block size) is
+    the dense one, and a coupled system is left to the dense path."""
     rng = np.random.default_rng(4)
     nb, m = 12, 3
     blocks = [np.array([[0.0, 1.0], [-(w**2), -2 * 0.02 * w]]) for w in rng.uniform(0.5, 20.0, nb)]
+    blocks += [np.array([[-a]]) for a in (0.3, 2.0)] + [-np.eye(3) + 0.5 * rng.standard_normal((3, 3))]
     A = sla.block_diag(*blocks)
-    perm = rng.permutation(2 * nb)
-    A = A[np.ix_(perm, perm)]
-    E = np.diag(rng.uniform(0.5, 2.0, 2 * nb))
-    B = rng.standard_normal((2 * nb, m))
+    n = A.shape[0]
+    E = sla.block_diag(*[np.eye(b.shape[0]) + 0.2 * rng.standard_normal(b.shape) for b in blocks])
+    perm = rng.permutation(n)
+    A, E = A[np.ix_(perm, perm)], E[np.ix_(perm, perm)]
+    B = rng.standard_normal((n, m))
     found = decoupled_blocks(sp.csr_array(A), sp.csr_array(E))
-    assert found is not None and sorted(b.size for b in found) == [2] * nb
+    assert found is not None and sorted(b.size for b in found) == [1, 1] + [2] * nb + [3]
     Ad_s, Bd_s = zoh_decoupled(sp.csr_array(A), B, 0.01, found, E=E)
     Ad, Bd = zoh(A, B, 0.01, E=E)
-    assert sp.issparse(Ad_s) and Ad_s.nnz == 4 * nb
+    assert sp.issparse(Ad_s) and Ad_s.nnz == 4 * nb + 2 + 9
     np.testing.assert_allclose(Ad_s.toarray(), Ad, rtol=1e-12, atol=1e-13)
     np.testing.assert_allclose(Bd_s, Bd, rtol=1e-12, atol=1e-13)
     coupled = A + 1e-3 * np.ones_like(A)
