@@ -489,8 +489,10 @@ def compare(
     evaluation shared through the cache.
 
     Returns ``{pipeline, modes, scenarios: [{name, perturbation, <mode>: {j_track, stable}}],
-    mean: {<mode>: {all, nominal, perturbed}}, failed: [...]}``; a mode whose run fails is
-    reported in ``failed`` with its first error line, the others still run.
+    mean: {<mode>: {all, nominal, perturbed}}, failed: [...], warnings: [{mode, scenario, warning}]}``;
+    a mode whose run fails is reported in ``failed`` with its first error line, the others still
+    run; ``warnings`` carries the scenarios' supervision warnings (an AURORA run whose horizon
+    ended before τ was calibrated could not act, so it equals the static design by construction).
     """
     registry = registry or default_registry()
     pipeline = validate(source, registry)
@@ -500,6 +502,7 @@ def compare(
             raise KeyError(f"unknown supervision mode {mode!r} (expected one of {', '.join(SUPERVISION_MODES)})")
     rows: dict[str, dict[str, Any]] = {}
     failed: list[dict[str, str]] = []
+    warnings: list[dict[str, str]] = []
     start = time.perf_counter()
     for mode in modes:
         spec = pipeline.spec.model_copy(update={"supervision": pipeline.spec.supervision.model_copy(update={"mode": mode})})
@@ -511,6 +514,8 @@ def compare(
         for sc in outcome.result["evaluation"]["scenarios"]:
             row = rows.setdefault(sc["name"], {"name": sc["name"], "perturbation": sc["perturbation"]})
             row[mode] = {"j_track": sc["j_track"], "stable": sc["stable"]}
+            if (sc.get("supervision") or {}).get("warning"):  # e.g. a horizon too short to calibrate τ
+                warnings.append({"mode": mode, "scenario": sc["name"], "warning": sc["supervision"]["warning"]})
     mean: dict[str, dict[str, float | None]] = {}
     for mode in modes:
         def avg(sel: list[dict[str, Any]]) -> float | None:
@@ -520,4 +525,4 @@ def compare(
         mean[mode] = {"all": avg(all_rows), "nominal": avg([r for r in all_rows if not r["perturbation"]]),
                       "perturbed": avg([r for r in all_rows if r["perturbation"]])}
     return _finite({"pipeline": pipeline.spec.name, "modes": modes, "seconds": round(time.perf_counter() - start, 3),
-                    "scenarios": list(rows.values()), "mean": mean, "failed": failed})
+                    "scenarios": list(rows.values()), "mean": mean, "failed": failed, "warnings": warnings})

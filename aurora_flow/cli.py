@@ -247,6 +247,8 @@ def _print_summary(result: dict[str, Any], out: str) -> None:
     evaluation = result.get("evaluation") or {}
     for sc in evaluation.get("scenarios", []):
         print(f"  J_track[{sc['name']}] = {sc['j_track']}")
+        if (sc.get("supervision") or {}).get("warning"):
+            print(f"    warning: {sc['supervision']['warning']}")
     if evaluation.get("j_track_mean") is not None:
         print(f"  J_track mean = {evaluation['j_track_mean']}")
     print(f"wrote {os.path.join(out, 'run.json')}")
@@ -426,6 +428,8 @@ def _compare(args: argparse.Namespace) -> int:
         print(f"{'mean ' + key:<18}" + "".join(f"{('—' if v is None else f'{v:.3g} %'):>16}" for v in vals))
     for f in result["failed"]:
         print(f"FAILED {f['mode']}: {f['error']}")
+    for w in result["warnings"]:
+        print(f"warning: {names.get(w['mode'], w['mode'])} [{w['scenario']}]: {w['warning']}")
     return EXIT_OK if not result["failed"] else EXIT_FAILED
 
 

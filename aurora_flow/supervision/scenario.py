@@ -97,12 +97,12 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     regulation = not np.any(np.asarray(ref_spec["amplitude"], dtype=float))
     if fault and fault.get("reference_period_windows"):  # a persistently exciting reference for the trial
         ref_spec = {**ref_spec, "kind": "square", "period": float(fault["reference_period_windows"]) * W * Ts}
+    # windows before τ exists: a regulation loop spends its first calibration windows on the output scale of ē_w
+    calib = (2 if regulation else 1) * SupervisorThresholds.model_validate(sup.get("thresholds") or {}).calibration_windows
     if fault:
         start = monitor_start_step(controller, ref_spec["start"], Ts, 2**62, sup.get("monitor_start"),
                                    time_constants=float(fault.get("settle_time_constants", 6.0)))
-        calib = SupervisorThresholds.model_validate(sup.get("thresholds") or {}).calibration_windows
-        # a regulation loop spends its first calibration windows on the output scale of ē_w
-        onset = start + W + ((2 if regulation else 1) * calib + 2) * hop
+        onset = start + W + (calib + 2) * hop
         n_steps = onset + int(fault.get("post_windows", 150)) * hop
         duration = n_steps * Ts
     else:
@@ -203,6 +203,10 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
             "metrics": _summary(series),
         },
     }
+    if sup["mode"] == "aurora" and outcome.tau is None:  # Definition 1 never had a threshold to act on
+        uncapped = monitor_start_step(controller, ref_spec["start"], Ts, 2**62, sup.get("monitor_start"))
+        needed = _calibration_horizon(uncapped, W + (calib - 1) * hop, capped=sup.get("monitor_start") is None)
+        report["supervision"]["warning"] = _uncalibrated(len(outcome.metrics), calib, needed * Ts)
     if fault:
         first = first_decisive(outcome, onset)
         rec, n_rec = recovery(outcome, onset)
@@ -232,6 +236,31 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
             "healthy_outside": None if H is None else int(H.shape[1]),
         }
     return StageOutput(artifact, report)
+
+
+def _calibration_horizon(start: int, span: int, *, capped: bool) -> int:
+    """The fewest steps n of a run whose calibration windows all close: n − start(n) ≥ span, with
+    start(n) = min(start, n // 4) when the monitor start is derived (``capped``,
+    :func:`~aurora_flow.supervision.runtime.monitor_start_step`) and ``start`` otherwise. The
+    left side grows with n, so the answer is the smaller of start + span and the least n with
+    n − n // 4 ≥ span."""
+    if not capped:
+        return start + span
+    n = max(span, (4 * span) // 3 - 1)
+    while n - n // 4 < span:
+        n += 1
+    return min(start + span, n)
+
+
+def _uncalibrated(windows: int, needed: int, seconds: float) -> str:
+    """The run result's note when the horizon ended before τ was calibrated: the supervisor
+    watched but could never diagnose, so its J_track is the static design's by construction.
+    ``seconds`` is rounded up (4 significant digits), so the duration it names suffices."""
+    digits = 3 - math.floor(math.log10(seconds)) if seconds > 0 else 0
+    up = math.ceil(seconds * 10.0**digits - 1e-9) / 10.0**digits  # not up by float noise alone
+    return (f"supervision could not act: the run closed {windows} monitoring window(s) and calibrating τ takes "
+            f"{needed}; an evaluation duration of at least {up:g} s calibrates τ (longer leaves windows to "
+            "monitor), or set supervision.thresholds.tau")
 
 
 def _summary(series: Mapping[str, list[Any]]) -> dict[str, Any]:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import pytest
 
@@ -163,3 +164,40 @@ def test_regulation_scenario_is_scored_against_the_open_loop(cache_dir):
     assert static["j_track_kind"] == "relative_to_open_loop"
     assert isinstance(sc["j_track"], float) and math.isfinite(sc["j_track"])
     assert 0.0 < sc["j_track"] < 100.0 and sc["j_track"] == pytest.approx(static["j_track"], rel=0.5)
+
+
+def test_a_horizon_too_short_to_calibrate_tau_is_reported_with_the_duration_that_suffices(cache_dir, tmp_path, capsys):
+    """An AURORA run that ends before τ is calibrated could not diagnose anything (its J_track is
+    the static design's by construction): the scenario says so, `aurora compare` passes it on, and
+    the duration it names is the shortest that calibrates τ (one sample less does not)."""
+    def run(duration: float) -> dict:
+        spec = PipelineSpec.model_validate(PIPELINE | {"supervision": {"mode": "aurora"},
+                                                       "evaluation": PIPELINE["evaluation"] | {"duration": duration}})
+        out = api.run(spec, cache_dir=cache_dir)
+        assert out.ok
+        return out.result["evaluation"]["scenarios"][0]["supervision"]
+
+    short = run(8.0)
+    assert short["tau"] is None and short["windows"] < 20
+    match = re.search(r"closed (\d+) monitoring window\(s\) and calibrating τ takes 20; an evaluation duration of "
+                      r"at least ([0-9.]+) s", short["warning"])
+    assert match and int(match.group(1)) == short["windows"]
+    enough = float(match.group(2))
+    Ts = short["window_seconds"] / short["window_steps"]
+    calibrated = run(enough)
+    assert calibrated["tau"] is not None and "warning" not in calibrated
+    assert run(enough - 1.5 * Ts)["tau"] is None
+    import yaml
+
+    path = tmp_path / "short.yaml"
+    path.write_text(yaml.safe_dump(PIPELINE | {"evaluation": PIPELINE["evaluation"] | {"duration": 8.0}}))
+    assert main(["compare", str(path), "--modes", "none,aurora", "--json", "--cache-dir", str(cache_dir)]) == 0
+    warnings = json.loads(capsys.readouterr().out)["warnings"]
+    assert [(w["mode"], w["scenario"]) for w in warnings] == [("aurora", "conductivity+20pct")]
+    assert main(["compare", str(path), "--modes", "none,aurora", "--cache-dir", str(cache_dir)]) == 0
+    assert "warning: AURORA [conductivity+20pct]: supervision could not act" in capsys.readouterr().out
+    supervised = tmp_path / "short-aurora.yaml"
+    supervised.write_text(yaml.safe_dump(PIPELINE | {"evaluation": PIPELINE["evaluation"] | {"duration": 8.0},
+                                                     "supervision": {"mode": "aurora"}}))
+    assert main(["run", str(supervised), "--out", str(tmp_path / "out"), "--cache-dir", str(cache_dir)]) == 0
+    assert "    warning: supervision could not act" in capsys.readouterr().out
