@@ -188,6 +188,9 @@ class SupervisionSpec(_Model):
     c3_increase: float = Field(default=1.3, gt=1.0, description="ρ ← c3_increase·ρ when margins do")
     c3_max_attempts: int = Field(default=2, ge=1, description="escalate after this many retunings")
     monitor_start: float | None = Field(default=None, ge=0.0, description="seconds; default: after the reference transient")
+    settle_time_constants: float = Field(default=6.0, gt=0.0, description="default monitor start: this many ROM "
+                                         "closed-loop time constants after the reference starts (at most a quarter "
+                                         "of the run), so τ is calibrated on settled windows")
 
     @model_validator(mode="after")
     def _known_thresholds(self) -> SupervisionSpec:

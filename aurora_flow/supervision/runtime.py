@@ -162,9 +162,10 @@ class _SwitchedPolicy:
 
 
 def monitor_start_step(controller: Any, ref_start: float, Ts: float, n_steps: int, explicit: float | None,
-                       *, time_constants: float = 2.0) -> int:
+                       *, time_constants: float) -> int:
     """First monitored step: ``explicit`` seconds, else after the reference transient
-    (start + ``time_constants`` · τ_cl of the ROM closed loop), at most a quarter of the run."""
+    (start + ``time_constants`` · τ_cl of the ROM closed loop; ``supervision.settle_time_constants``),
+    at most a quarter of the run."""
     if explicit is not None:
         return min(int(round(explicit / Ts)), n_steps - 1)
     tau = closed_loop_time_constant(controller.closed_loop_matrix(), Ts)

@@ -7,9 +7,13 @@ with the pipeline's artifacts and node definitions (config ``supervision.upstrea
 responses re-run subgraphs through the engine with the pipeline cache (runtime config
 ``supervision_cache_dir``, not fingerprinted).
 
+Monitoring starts once the loop has settled: ``supervision.settle_time_constants`` (default 6)
+closed-loop time constants τ_cl of the ROM loop after the reference starts (at most a quarter of
+a scenario's run), so the classifier calibrates τ on settled windows. At 2 τ_cl (the first
+default) the CD player expert's calibration windows still held its step transient (ē_w 0.31 →
+0.04 over the first 12 windows, τ = 0.41 against a settled ē_w of 0.035).
 A fault trial (config ``fault``: category, seed, magnitude, …) fixes its own horizon: monitoring
-starts once the loop has settled, ``settle_time_constants`` (default 6) closed-loop time constants
-τ_cl after the reference starts; the classifier calibrates τ on ``calibration_windows`` healthy
+starts after ``settle_time_constants`` (the fault option, else the supervision setting); the classifier calibrates τ on ``calibration_windows`` healthy
 windows (a regulation loop, y_ref ≡ 0, first spends as many on the output scale of ē_w, its
 healthy RMS output, :func:`_healthy_levels` sizes the injections on it); the fault starts
 two hops later and the run continues ``post_windows`` hops (default 150). Windows are W
@@ -99,16 +103,18 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
         ref_spec = {**ref_spec, "kind": "square", "period": float(fault["reference_period_windows"]) * W * Ts}
     # windows before τ exists: a regulation loop spends its first calibration windows on the output scale of ē_w
     calib = (2 if regulation else 1) * SupervisorThresholds.model_validate(sup.get("thresholds") or {}).calibration_windows
+    settle = float(sup.get("settle_time_constants", 6.0))
     if fault:
         start = monitor_start_step(controller, ref_spec["start"], Ts, 2**62, sup.get("monitor_start"),
-                                   time_constants=float(fault.get("settle_time_constants", 6.0)))
+                                   time_constants=float(fault.get("settle_time_constants", settle)))
         onset = start + W + (calib + 2) * hop
         n_steps = onset + int(fault.get("post_windows", 150)) * hop
         duration = n_steps * Ts
     else:
         duration = config.get("duration") or 12.0 * system.metadata.dominant_time_constant
         n_steps = max(int(math.ceil(duration / Ts)), 20)
-        start = monitor_start_step(controller, ref_spec["start"], Ts, n_steps, sup.get("monitor_start"))
+        start = monitor_start_step(controller, ref_spec["start"], Ts, n_steps, sup.get("monitor_start"),
+                                   time_constants=settle)
         onset = None
     t = np.arange(n_steps) * Ts
     Y_ref = reference_signal(ref_spec, t, system.p)
@@ -204,7 +210,8 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
         },
     }
     if sup["mode"] == "aurora" and outcome.tau is None:  # Definition 1 never had a threshold to act on
-        uncapped = monitor_start_step(controller, ref_spec["start"], Ts, 2**62, sup.get("monitor_start"))
+        uncapped = monitor_start_step(controller, ref_spec["start"], Ts, 2**62, sup.get("monitor_start"),
+                                      time_constants=settle)
         needed = _calibration_horizon(uncapped, W + (calib - 1) * hop, capped=sup.get("monitor_start") is None)
         report["supervision"]["warning"] = _uncalibrated(len(outcome.metrics), calib, needed * Ts)
     if fault:

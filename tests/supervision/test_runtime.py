@@ -201,3 +201,23 @@ def test_a_horizon_too_short_to_calibrate_tau_is_reported_with_the_duration_that
                                                      "supervision": {"mode": "aurora"}}))
     assert main(["run", str(supervised), "--out", str(tmp_path / "out"), "--cache-dir", str(cache_dir)]) == 0
     assert "    warning: supervision could not act" in capsys.readouterr().out
+
+
+def test_monitoring_starts_after_the_settle_time_so_tau_is_calibrated_on_settled_windows(cache_dir):
+    """The default monitor start (``settle_time_constants`` = 6 τ_cl after the step, capped at a
+    quarter of the run) leaves the step transient out of the calibration windows; at 2 τ_cl the
+    first windows still carry it and τ comes out higher."""
+    import numpy as np
+
+    def supervised(**sup):
+        out = api.run(_spec("aurora", **sup), cache_dir=cache_dir)
+        node = next(n for i, n in out.nodes.items() if i.startswith("evaluation"))
+        e = np.array([np.nan if v is None else v for v in node.output.artifact.series["e_bar"]], dtype=float)
+        return out.result["evaluation"]["scenarios"][0]["supervision"], e
+
+    early, e_early = supervised(settle_time_constants=2.0)
+    settled, e_settled = supervised()
+    assert early["monitor_start"] < settled["monitor_start"] <= 0.25 * PIPELINE["evaluation"]["duration"]
+    assert e_early[0] > 1.5 * np.nanmedian(e_early[20:])  # the transient's tail in the first window
+    assert e_settled[0] < 1.2 * np.nanmedian(e_settled[20:])
+    assert settled["tau"] < 0.8 * early["tau"]
