@@ -73,12 +73,18 @@ def zoh(
         lu = sla.lu_factor(E_, check_finite=True)
         A_ = sla.lu_solve(lu, A_)
         B_ = sla.lu_solve(lu, B_)
-    m = B_.shape[1]
-    M = np.zeros((n + m, n + m))
-    M[:n, :n] = A_ * Ts
-    M[:n, n:] = B_ * Ts
+    return _van_loan(A_, B_, Ts)
+
+
+def _van_loan(A: np.ndarray, B: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
+    """(Ad, Bd) from expm([[A, B], [0, 0]]·Ts) = [[Ad, Bd], [0, I]]; A (..., n, n) and B (..., n, m)
+    may be stacks (``scipy.linalg.expm`` works on the last two axes)."""
+    n, m = B.shape[-2], B.shape[-1]
+    M = np.zeros(A.shape[:-2] + (n + m, n + m))
+    M[..., :n, :n] = A * Ts
+    M[..., :n, n:] = B * Ts
     F = sla.expm(M)
-    return F[:n, :n].copy(), F[:n, n:].copy()
+    return F[..., :n, :n].copy(), F[..., :n, n:].copy()
 
 
 def zoh_inverse(
@@ -168,10 +174,11 @@ def zoh_decoupled(A: np.ndarray | sp.sparray | sp.spmatrix, B: np.ndarray | sp.s
         label[idx] = i
         pos[idx] = np.arange(idx.size)
     sizes = np.array([idx.size for idx in blocks])
+    A_coo = sp.coo_array(A, dtype=float)
+    E_coo = None if E is None else sp.coo_array(E, dtype=float)
 
-    def stacked(M: np.ndarray | sp.sparray | sp.spmatrix, members: np.ndarray, b: int) -> np.ndarray:
-        """The diagonal blocks ``members`` (all of size b) of M as a (len(members), b, b) stack."""
-        coo = sp.coo_array(M, dtype=float)
+    def stacked(coo: sp.coo_array, members: np.ndarray, b: int) -> np.ndarray:
+        """The diagonal blocks ``members`` (all of size b) of a COO matrix as a (len(members), b, b) stack."""
         slot = np.full(len(blocks), -1, dtype=np.intp)
         slot[members] = np.arange(members.size)
         keep = slot[label[coo.row]] >= 0
@@ -185,18 +192,15 @@ def zoh_decoupled(A: np.ndarray | sp.sparray | sp.spmatrix, B: np.ndarray | sp.s
     for b in np.unique(sizes):
         members = np.flatnonzero(sizes == b)
         idx = np.stack([blocks[i] for i in members])  # (k, b) state indices
-        A_k, B_k = stacked(A, members, b), B_[idx]
-        if E is not None:
-            E_k = stacked(E, members, b)
+        A_k, B_k = stacked(A_coo, members, b), B_[idx]
+        if E_coo is not None:
+            E_k = stacked(E_coo, members, b)
             A_k, B_k = np.linalg.solve(E_k, A_k), np.linalg.solve(E_k, B_k)
-        M = np.zeros((members.size, b + m, b + m))
-        M[:, :b, :b] = A_k * Ts
-        M[:, :b, b:] = B_k * Ts
-        F = sla.expm(M)
+        Ad_k, Bd_k = _van_loan(A_k, B_k, Ts)
         rows.append(np.repeat(idx, b, axis=1).ravel())
         cols.append(np.tile(idx, (1, b)).ravel())
-        vals.append(F[:, :b, :b].ravel())
-        Bd[idx] = F[:, :b, b:]
+        vals.append(Ad_k.ravel())
+        Bd[idx] = Bd_k
     Ad = sp.csr_array((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
     Ad.eliminate_zeros()
     return Ad, Bd

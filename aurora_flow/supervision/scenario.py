@@ -13,10 +13,10 @@ a scenario's run), so the classifier calibrates τ on settled windows. At 2 τ_c
 default) the CD player expert's calibration windows still held its step transient (ē_w 0.31 →
 0.04 over the first 12 windows, τ = 0.41 against a settled ē_w of 0.035).
 A fault trial (config ``fault``: category, seed, magnitude, …) fixes its own horizon: monitoring
-starts after ``settle_time_constants`` (the fault option, else the supervision setting); the classifier calibrates τ on ``calibration_windows`` healthy
-windows (a regulation loop, y_ref ≡ 0, first spends as many on the output scale of ē_w, its
-healthy RMS output, :func:`_healthy_levels` sizes the injections on it); the fault starts
-two hops later and the run continues ``post_windows`` hops (default 150). Windows are W
+starts after ``settle_time_constants`` (the fault option, else the supervision setting); the
+classifier calibrates τ on ``calibration_windows`` healthy windows (a regulation loop, y_ref ≡ 0,
+first spends as many on the output scale of ē_w, its healthy RMS output, :func:`_healthy_levels`
+sizes the injections on it); the fault starts two hops later and the run continues ``post_windows`` hops (default 150). Windows are W
 monitoring samples of ``stride`` control steps (:func:`~aurora_flow.supervision.runtime.monitor_stride`).
 ``reference_period_windows`` replaces the reference by a square wave of that period (in windows).
 """
