@@ -25,7 +25,7 @@ from aurora_flow.stages.central import Assembly, assemble
 
 RUN_JSON = "run.json"
 LLM_TRANSCRIPT = "llm-transcript.jsonl"  # Code nodes' LLM exchanges (replay backend input)
-GENERATED_STORE = "generated"  # validated generated modules, <cache dir>/generated/<sha256>.py
+GENERATED_STORE = "generated"  # validated generated modules, <cache dir>/generated/<sha256>.py (a record only)
 TRACKING_PNG = "tracking.png"
 SUPERVISION_PNG = "supervision.png"
 
@@ -108,12 +108,6 @@ def run(
     )
     cache = _cache(pipeline, cache_dir, no_cache)
     attach_supervision_cache(assembly.graph, directory)
-    if pipeline.spec.code.tasks:  # where consuming stages put the validated generated modules
-        import tempfile
-
-        from aurora_flow.generated import add_store
-
-        add_store(directory / GENERATED_STORE if directory else tempfile.mkdtemp(prefix="aurora-generated-"))
     start = time.perf_counter()
     try:
         nodes = run_graph(assembly.graph, cache=cache, pipeline_name=pipeline.spec.name, executor=executor_plugin,
@@ -121,6 +115,13 @@ def run(
     finally:
         if cache is not None:
             cache.close()
+    if directory is not None:  # the validated modules, by content hash, beside the cache (never imported)
+        from aurora_flow.code_agent import store_module
+        from aurora_flow.generated import GeneratedModule
+
+        for node in nodes.values():
+            if node.output is not None and isinstance(node.output.artifact, GeneratedModule):
+                store_module(node.output.artifact.source, directory / GENERATED_STORE)
     result = run_record(assembly, nodes, time.perf_counter() - start, executor_name)
     if out is not None:
         out = Path(out)

@@ -27,10 +27,14 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"aurora-flow {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks")
     parser.add_argument("--quiet", "-q", action="store_true", help="no progress output")
+    parser.add_argument("--allow-weak-sandbox", action="store_true",
+                        help="where bubblewrap is unavailable, run generated code in a weak sandbox (host filesystem "
+                             "visible) instead of refusing; the result says so")
     # the global flags are accepted after the command too (`aurora run f.yaml --debug`)
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
     common.add_argument("--quiet", "-q", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
+    common.add_argument("--allow-weak-sandbox", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_subparser(common))
 
     p = sub.add_parser("validate", help="check a pipeline file (nothing is run or written)")
@@ -145,6 +149,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return EXIT_USAGE
+    if args.allow_weak_sandbox:  # an environment variable, so the pipeline's worker processes see it too
+        os.environ["AURORA_ALLOW_WEAK_SANDBOX"] = "1"
     try:
         return _COMMANDS[args.command](args)
     except Exception as exc:  # noqa: BLE001 - classified below
@@ -345,7 +351,11 @@ def _codegen(args: argparse.Namespace) -> int:
     elif not args.quiet:
         for it in result.iterations:
             print(f"iteration {it.index} ({it.phase}): {'passed' if it.passed else 'failed ' + ', '.join(it.failed_checks)}")
-        print(f"{result.status}: {result.module_path or '(no module stored)'}")
+        isolation = next((it.isolation for it in reversed(result.iterations) if it.isolation), "")
+        if result.ok:
+            print(f"validated: {result.module_path} (sandbox: {isolation})")
+        else:
+            print(f"not validated after {len(result.iterations)} iteration(s) (sandbox: {isolation or 'none ran'})")
     return EXIT_OK if result.ok else EXIT_FAILED
 
 

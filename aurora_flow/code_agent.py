@@ -5,12 +5,13 @@
   ```python block.
 - **Judge**: :func:`aurora_flow.judge.judge_module` — import, registry contract, execution on
   a fixture, dimensions, stability and the stages' physics checks — in the sandbox
-  (:mod:`aurora_flow.sandbox`); the generated code never runs in this process while unvalidated.
+  (:mod:`aurora_flow.sandbox`); the generated code never runs in this process, validated or not.
 - **Revision**: the judge's named failures and traceback go back to the LLM for a targeted
   fix (root cause first, then the whole corrected module); at most ``max_iterations`` rounds.
 - **Summary**: the validated module is stored by content hash (``<store>/<sha256>.py``);
-  :func:`register_validated` registers it for a run (it checks the hash first, so only the
-  judged bytes are ever imported). :class:`CodeAgentResult` records every iteration — calls,
+  :func:`register_validated` registers its sandboxed stand-in for a run (it checks the hash
+  first; the module itself only ever runs in a sandboxed worker).
+  :class:`CodeAgentResult` records every iteration — calls,
   tokens, seconds, failed checks — the input of the paper's cost table.
 
 Ablation switches (paper Table "Ablation"):
@@ -28,7 +29,6 @@ Ablation switches (paper Table "Ablation"):
 from __future__ import annotations
 
 import hashlib
-import importlib.util
 import inspect
 import re
 import time
@@ -39,7 +39,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from aurora_flow import contracts
+from aurora_flow import contracts, generated
 from aurora_flow.judge import KINDS, Verdict, judge_module
 from aurora_flow.llm import CallRecord, LLMClient, LLMError, totals
 from aurora_flow.sandbox import Limits
@@ -81,13 +81,14 @@ class Iteration:
     failed_checks: tuple[str, ...]
     sha256: str
     error: str = ""
+    isolation: str = ""  # "bwrap" or "weak": how the judge's worker was isolated ('' if none started)
 
     def to_dict(self) -> dict[str, Any]:
         return {"index": self.index, "phase": self.phase, "calls": self.calls, "prompt_tokens": self.prompt_tokens,
                 "completion_tokens": self.completion_tokens, "total_tokens": self.prompt_tokens + self.completion_tokens,
                 "llm_seconds": round(self.llm_seconds, 4), "judge_seconds": round(self.judge_seconds, 4),
                 "passed": self.passed, "failed_checks": list(self.failed_checks), "sha256": self.sha256,
-                "error": self.error}
+                "error": self.error, "isolation": self.isolation}
 
 
 @dataclass
@@ -175,7 +176,7 @@ def single_agent_messages(task: CodeTask) -> list[dict[str, str]]:
 
 def run_code_agent(task: CodeTask, client: LLMClient, *, max_iterations: int = 4, judge_revision: bool = True,
                    single_agent: bool = False, limits: Limits = Limits(),
-                   store_dir: str | Path | None = None) -> CodeAgentResult:
+                   store_dir: str | Path | None = None, allow_weak_sandbox: bool = False) -> CodeAgentResult:
     """Generate → judge → revise → summary for ``task`` (see module docstring; ablations A and C)."""
     if task.kind not in KINDS:
         raise ValueError(f"unknown plugin kind {task.kind!r} (kinds: {', '.join(KINDS)})")
@@ -203,12 +204,12 @@ def run_code_agent(task: CodeTask, client: LLMClient, *, max_iterations: int = 4
             break
         llm_seconds = time.perf_counter() - t0
         source = extract_code(reply)
-        verdict = judge_module(source, task.kind, task.name, task.fixture, limits)
+        verdict = judge_module(source, task.kind, task.name, task.fixture, limits, allow_weak_sandbox)
         digest = hashlib.sha256(source.encode()).hexdigest()
         failed = tuple(c.name for c in verdict.failed())
         result.iterations.append(_iteration(index, phase, client.records[n_before:], llm_seconds,
-                                            verdict.sandbox.seconds, verdict.passed, failed, digest,
-                                            verdict.sandbox.failure() if not verdict.sandbox.ok else ""))
+                                            verdict.seconds, verdict.passed, failed, digest,
+                                            _sandbox_note(verdict), verdict.isolation))
         result.source, result.sha256, result.checks = source, digest, list(verdict.checks)
         if verdict.passed:
             result.status = "validated"
@@ -225,10 +226,15 @@ def run_code_agent(task: CodeTask, client: LLMClient, *, max_iterations: int = 4
 
 
 def _iteration(index: int, phase: str, records: list[CallRecord], llm_seconds: float, judge_seconds: float,
-               passed: bool, failed: tuple[str, ...], digest: str, error: str = "") -> Iteration:
+               passed: bool, failed: tuple[str, ...], digest: str, error: str = "", isolation: str = "") -> Iteration:
     t = totals(records)
     return Iteration(index, phase, t["calls"], t["prompt_tokens"], t["completion_tokens"], llm_seconds,
-                     judge_seconds, passed, failed, digest, error)
+                     judge_seconds, passed, failed, digest, error, isolation)
+
+
+def _sandbox_note(verdict: Verdict) -> str:
+    sandbox = verdict.sandbox
+    return sandbox.failure() if sandbox is not None and not sandbox.ok and (sandbox.limit or sandbox.violations) else ""
 
 
 def _revision_request(verdict: Verdict) -> str:
@@ -250,19 +256,20 @@ def store_module(source: str, store_dir: str | Path) -> Path:
     return path
 
 
-def register_validated(result: CodeAgentResult, registry: Any) -> list[Any]:
-    """Register a *validated* module for this run (imports exactly the judged bytes)."""
+def register_validated(result: CodeAgentResult, registry: Any, limits: Limits = Limits(),
+                       allow_weak_sandbox: bool = False) -> list[Any]:
+    """Register a *validated* module's sandboxed stand-in in ``registry`` (the module itself runs
+    only in its worker; the stored file must still hash to the judged content)."""
     if not result.ok or not result.module_path:
         raise ValueError("only a validated, stored module can be registered")
     path = Path(result.module_path)
     if hashlib.sha256(path.read_bytes()).hexdigest() != result.sha256:
         raise ValueError(f"{path} does not match the judged content hash {result.sha256}")
-    module_name = f"aurora_generated_{result.sha256[:16]}"
-    spec = importlib.util.spec_from_file_location(module_name, path)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return registry.register_module(module, distribution="<generated>", entry_point=result.sha256[:16])
+    module = generated.GeneratedModule(result.task.kind, result.task.name, path.read_text(encoding="utf-8"),
+                                       result.sha256, limits)
+    plugin = generated.plugin_of(module, allow_weak=allow_weak_sandbox)
+    return registry.register_module(generated.as_module(plugin, result.sha256), distribution="<generated>",
+                                    entry_point=result.sha256[:16])
 
 
 def task_from_mapping(data: Mapping[str, Any]) -> CodeTask:

@@ -1,144 +1,342 @@
-"""Validated generated plugin modules: the artifact of a Code node and how stages load it.
+"""Generated plugins: the Code node's artifact, and the plugins that stand for it in this process.
 
-Trust boundary. Code written by an LLM runs only in the sandbox (:mod:`aurora_flow.sandbox`)
-until the judge (:mod:`aurora_flow.judge`) has passed it. A :class:`GeneratedModule` exists
-only for a *validated* module (the Code stage fails otherwise) and carries the judged bytes
-and their SHA-256. Stages then run that module in the main (or worker) process — exactly
-as ``code_agent.register_validated`` does:
+Trust boundary: this process never imports, ``exec``s or unpickles generated code. A
+:class:`GeneratedModule` (the judged source and its SHA-256) is used through a
+:class:`PluginWorker` — one sandboxed worker process (:mod:`aurora_flow.sandbox.worker`,
+bubblewrap and tree limits) per module and process — and :func:`plugin_of` returns a
+*stand-in* plugin of the same kind, name, version and Params fields, whose methods send
+their inputs to the worker and rebuild the answer from arrays into the contract's own
+dataclasses (:mod:`aurora_flow.sandbox.wire`). So a generated system, excitation or ROM method
+gives this process a plain ``LinearSystem`` / ``ExcitationSignal`` / ``LinearROM``; a generated
+controller gives a :class:`SandboxedController`, whose matrices were computed in the worker
+and whose policies step in a worker, one request per ``step``. Its pickle holds the
+controller's own pickle as opaque bytes, which only a worker unpickles.
 
-- :func:`load` checks ``sha256(source) == artifact.sha256``, writes the bytes to
-  ``<store>/<sha256>.py`` (content-addressed) and executes *those verified bytes* (compiled
-  from memory, not re-read from disk) as module ``aurora_generated_<sha256>``;
-- :func:`plugin_of` registers the module in a fresh :class:`~aurora_flow.registry.Registry`
-  (the contract checks every distribution passes) and returns the plugin — the process-wide
-  registry is not changed, so two runs generating different modules of one name never clash;
-- artifacts holding instances of generated classes (a generated controller) are pickled by
-  module name; :class:`_StoreFinder` lets the unpickling process (the main process reading the
-  result cache, a spawned worker) import ``aurora_generated_<sha256>`` from a store directory
-  announced with :func:`add_store`, again only if the file's hash equals the name's.
-
-The store directories are as trusted as the result cache beside them (whose pickles can run
-code anyway); nothing outside them is ever imported by this module.
+Params are validated by the plugin's own Params in the worker: the stand-in's Params model
+has the same fields (typed ``Any``) and asks the worker for the canonical values.
 """
 
 from __future__ import annotations
 
+import atexit
 import hashlib
-import importlib.abc
-import importlib.machinery
-import os
-import sys
+import threading
 import types
+from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
-PREFIX = "aurora_generated_"
-STORE_ENV = "AURORA_GENERATED_STORE"
-_STORES: list[Path] = []
+import numpy as np
+from pydantic import Field, create_model, model_validator
+
+from aurora_flow import contracts
+from aurora_flow.sandbox import Limits, SandboxedProcess, SandboxError, SandboxResult
+from aurora_flow.sandbox.process import python_argv
+
+WORKER_BOOT = "from aurora_flow.sandbox.worker import main\nmain()\n"
 
 
 @dataclass(frozen=True)
 class GeneratedModule:
-    """A judged plugin module: its kind, plugin name, source and content hash."""
+    """A judged plugin module: its kind, plugin name, source, content hash and the limits of its workers."""
 
     kind: str
     name: str
     source: str
     sha256: str
-
-    @property
-    def module_name(self) -> str:
-        return PREFIX + self.sha256
+    limits: Limits = Limits()
 
 
 def sha256_of(source: str) -> str:
     return hashlib.sha256(source.encode("utf-8")).hexdigest()
 
 
-def add_store(directory: str | Path) -> Path:
-    """Announce a store directory to this process and (through ``AURORA_GENERATED_STORE``) its children."""
-    path = Path(directory).resolve()
-    path.mkdir(parents=True, exist_ok=True)
-    if path not in _STORES:
-        _STORES.append(path)
-    known = [p for p in os.environ.get(STORE_ENV, "").split(os.pathsep) if p]
-    if str(path) not in known:
-        os.environ[STORE_ENV] = os.pathsep.join([*known, str(path)])
-    return path
+class GeneratedCodeError(RuntimeError):
+    """The generated code raised in its worker: its exception type, message and traceback (as text)."""
+
+    def __init__(self, error: Mapping[str, Any]) -> None:
+        self.type = str(error.get("type", "Error"))
+        self.message = str(error.get("message", ""))
+        self.traceback = str(error.get("traceback", ""))
+        super().__init__(f"{self.type}: {self.message}")
 
 
-def _stores() -> list[Path]:
-    env = [Path(p) for p in os.environ.get(STORE_ENV, "").split(os.pathsep) if p]
-    return _STORES + [p for p in env if p not in _STORES]
+# --------------------------------------------------------------------------- the worker
 
 
-def _execute(name: str, source: bytes, filename: str) -> types.ModuleType:
-    module = types.ModuleType(name)
-    module.__file__ = filename
-    sys.modules[name] = module
-    try:
-        exec(compile(source, filename, "exec"), module.__dict__)  # noqa: S102 - judged bytes only (see module docstring)
-    except BaseException:
-        sys.modules.pop(name, None)
-        raise
+class PluginWorker:
+    """One sandboxed worker hosting one generated module; started on first use, thread-safe."""
+
+    def __init__(self, module: GeneratedModule, limits: Limits = Limits(), allow_weak: bool = False) -> None:
+        self.module, self.limits, self.allow_weak = module, limits, allow_weak
+        self._proc: SandboxedProcess | None = None
+        self._lock = threading.Lock()
+        self.description: dict[str, Any] | None = None
+        self.restored: dict[bytes, int] = {}  # controller pickle -> handle in this worker
+        self.result: SandboxResult | None = None
+
+    def start(self) -> dict[str, Any]:
+        """Start the worker and load the module; its answer to ``load`` (see the worker's docstring)."""
+        with self._lock:
+            if self.description is None:
+                self._proc = SandboxedProcess(python_argv(WORKER_BOOT), self.limits, channel=True,
+                                              allow_weak=self.allow_weak)
+                m = self.module
+                self.description = self._ask({"op": "load", "source": m.source, "sha256": m.sha256,
+                                              "kind": m.kind, "name": m.name or None})
+        return self.description
+
+    def call(self, op: str, **args: Any) -> Any:
+        self.start()
+        with self._lock:
+            return self._ask({"op": op, **args})
+
+    def _ask(self, message: dict[str, Any]) -> Any:
+        if self._proc is None:
+            raise SandboxError("the worker was closed")
+        reply = self._proc.request(message)
+        if not isinstance(reply, dict) or ("ok" not in reply and "error" not in reply):
+            self._proc.kill()
+            raise SandboxError("protocol: the worker's answer is neither ok nor error")
+        if "error" in reply:
+            raise GeneratedCodeError(reply["error"] if isinstance(reply["error"], dict) else {})
+        return reply["ok"]
+
+    @property
+    def isolation(self) -> dict[str, str]:
+        return self._proc.isolation.to_dict() if self._proc is not None else {}
+
+    def close(self) -> SandboxResult | None:
+        with self._lock:
+            if self._proc is not None:
+                self.result = self._proc.close()
+                self._proc = None
+        return self.result
+
+
+_WORKERS: dict[tuple[str, str, str], PluginWorker] = {}
+_WORKERS_LOCK = threading.Lock()
+
+
+def worker_for(module: GeneratedModule, limits: Limits = Limits(), allow_weak: bool = False) -> PluginWorker:
+    """This process's worker for ``module`` (one per module, kind and name; closed at exit)."""
+    key = (module.sha256, module.kind, module.name)
+    with _WORKERS_LOCK:
+        worker = _WORKERS.get(key)
+        if worker is None or (worker._proc is None and worker.description is not None):
+            worker = _WORKERS[key] = PluginWorker(module, limits, allow_weak)
+        return worker
+
+
+@atexit.register
+def close_workers() -> None:
+    with _WORKERS_LOCK:
+        workers = list(_WORKERS.values())
+        _WORKERS.clear()
+    for worker in workers:
+        worker.close()
+
+
+# --------------------------------------------------------------------------- stand-in plugins
+
+
+class WorkerParams(contracts.PluginParams):
+    """Params of a stand-in plugin: the generated Params' fields, validated by the worker."""
+
+    worker: ClassVar[PluginWorker | None] = None
+
+    @model_validator(mode="before")
+    @classmethod
+    def _validate_in_worker(cls, data: Any) -> Any:
+        if cls.worker is None or not isinstance(data, Mapping) or set(data) - set(cls.model_fields):
+            return data  # unknown keys: pydantic's extra='forbid' says so
+        try:
+            return cls.worker.call("params", values=dict(data))
+        except GeneratedCodeError as exc:
+            raise ValueError(exc.message) from None
+
+
+def _params_model(worker: PluginWorker, name: str, fields: list[dict[str, Any]]) -> type[WorkerParams]:
+    spec: dict[str, Any] = {}
+    for f in fields:
+        default = ... if f["required"] else f["default"]
+        spec[str(f["name"])] = (Any, Field(default=default, description=str(f["description"]) or None))
+    model = create_model(f"{name}_Params", __base__=WorkerParams, **spec)
+    model.worker = worker
+    return model
+
+
+class StandIn:
+    """Base of the stand-in plugins: a generated plugin's face in this process, its worker behind."""
+
+    worker: ClassVar[PluginWorker]
+
+    def _params(self, params: contracts.PluginParams) -> dict[str, Any]:
+        return params.model_dump(mode="json")
+
+
+class SandboxedSystem(StandIn, contracts.SystemPlugin):
+    def build(self, params: contracts.PluginParams, data_dir: str | None = None) -> contracts.LinearSystem:
+        return _expect(self.worker.call("build", params=self._params(params)), contracts.LinearSystem, "build")
+
+
+class SandboxedExcitation(StandIn, contracts.ExcitationPlugin):
+    def generate(self, params: contracts.PluginParams, n_inputs: int, n_steps: int, sample_time: float, seed: int,
+                 amplitude: np.ndarray) -> contracts.ExcitationSignal:
+        out = self.worker.call("generate", params=self._params(params), n_inputs=int(n_inputs), n_steps=int(n_steps),
+                               sample_time=float(sample_time), seed=int(seed), amplitude=np.asarray(amplitude, float))
+        return _expect(out, contracts.ExcitationSignal, "generate")
+
+
+class SandboxedROMMethod(StandIn, contracts.ROMMethodPlugin):
+    def reduce(self, system: contracts.LinearSystem, data: contracts.Dataset, params: contracts.PluginParams,
+               sample_time: float) -> contracts.LinearROM:
+        out = self.worker.call("reduce", system=system, data=data, params=self._params(params),
+                               sample_time=float(sample_time))
+        return _expect(out, contracts.LinearROM, "reduce")
+
+
+class SandboxedControllerPlugin(StandIn, contracts.ControllerPlugin):
+    def design(self, rom: contracts.LinearROM, data: contracts.Dataset, system: contracts.SystemMetadata,
+               params: contracts.PluginParams) -> SandboxedController:
+        made = self.worker.call("design", rom=rom, data=data, metadata=system, params=self._params(params))
+        return SandboxedController(self.worker.module, self.worker.limits, self.worker.allow_weak, made)
+
+
+_STAND_INS: dict[str, type[StandIn]] = {"system": SandboxedSystem, "excitation": SandboxedExcitation,
+                                         "rom_method": SandboxedROMMethod, "controller": SandboxedControllerPlugin}
+
+
+def _expect(value: Any, cls: type, method: str) -> Any:
+    if not isinstance(value, cls):
+        raise TypeError(f"{method} returned {type(value).__name__}, not {cls.__name__}")
+    return value
+
+
+def stand_in(worker: PluginWorker) -> Any:
+    """The stand-in plugin for the worker's module (starts the worker; :class:`GeneratedCodeError`,
+    :class:`~aurora_flow.sandbox.SandboxError` if it does not load; ``LookupError`` if the module
+    has no single plugin of its kind and name)."""
+    described = worker.start()
+    chosen = described.get("chosen")
+    if not chosen:
+        found = [(p["kind"], p["name"]) for p in described.get("plugins", [])]
+        wanted = f" named {worker.module.name!r}" if worker.module.name else ""
+        raise LookupError(f"expected one {worker.module.kind} plugin{wanted}, got {found}")
+    name = str(chosen["name"])
+    base = _STAND_INS[worker.module.kind]
+    flags = {k: v for k, v in dict(chosen.get("attributes") or {}).items()
+             if isinstance(v, (bool, int, float, str)) and str(k).isidentifier() and k != "kind"
+             and (not hasattr(base, k) or isinstance(getattr(base, k), (bool, int, float, str)))}
+    cls = type(f"Sandboxed_{name}", (base,), {**flags,
+        "name": name, "version": str(chosen["version"]), "description": str(chosen["description"]),
+        "Params": _params_model(worker, name, list(chosen["params"])), "worker": worker,
+        "__module__": __name__})
+    return cls()
+
+
+def plugin_of(module: GeneratedModule, allow_weak: bool = False) -> Any:
+    """The stand-in plugin of a validated module, backed by this process's worker for it."""
+    return stand_in(worker_for(module, module.limits, allow_weak))
+
+
+def as_module(plugin: Any, sha256: str) -> types.ModuleType:
+    """A (trusted, in-memory) plugin module returning ``plugin``, for ``Registry.register_module``."""
+    from aurora_flow.hookspecs import hookimpl
+
+    module = types.ModuleType(f"aurora_sandboxed_{sha256[:16]}")
+    hook = {"system": "aurora_systems", "excitation": "aurora_excitations", "rom_method": "aurora_rom_methods",
+            "controller": "aurora_controllers"}[plugin.kind]
+    setattr(module, hook, hookimpl(lambda: [plugin]))
+    getattr(module, hook).__name__ = hook
     return module
 
 
-def load(artifact: GeneratedModule, store_dir: str | Path) -> types.ModuleType:
-    """Import the validated module (once per process): verify the hash, store, execute the bytes."""
-    data = artifact.source.encode("utf-8")
-    if hashlib.sha256(data).hexdigest() != artifact.sha256:
-        raise ValueError(f"generated module {artifact.name!r}: source does not match its judged hash {artifact.sha256}")
-    if artifact.module_name in sys.modules:
-        return sys.modules[artifact.module_name]
-    store = add_store(store_dir)
-    path = store / f"{artifact.sha256}.py"
-    if not path.is_file() or path.read_bytes() != data:
-        tmp = path.with_suffix(f".tmp{os.getpid()}")
-        tmp.write_bytes(data)
-        os.replace(tmp, path)
-    return _execute(artifact.module_name, data, str(path))
+# --------------------------------------------------------------------------- generated controllers
 
 
-def plugin_of(artifact: GeneratedModule, store_dir: str | Path) -> Any:
-    """The generated plugin, registered in a fresh registry (contract checks), without touching the global one."""
-    from aurora_flow.registry import Registry
+class SandboxedController(contracts.Controller):
+    """A controller designed in a worker: its matrices as arrays, its policies stepped in a worker."""
 
-    module = load(artifact, store_dir)
-    registry = Registry()
-    registry.register_module(module, distribution="<generated>", entry_point=artifact.sha256[:16])
-    return registry.get(artifact.kind, artifact.name)
+    def __init__(self, module: GeneratedModule, limits: Limits, allow_weak: bool, made: Mapping[str, Any]) -> None:
+        self.module, self.limits, self.allow_weak = module, limits, allow_weak
+        self.name = str(made["name"]) or module.name
+        self.sample_time = float(made["sample_time"])
+        self.needs_full_state = bool(made["needs_full_state"])
+        self._items = {k: made[k] for k in ("summary", "closed_loop_matrix", "loop_state_space",
+                                            "compensator_state_space", "state")}
+
+    def _item(self, key: str) -> Any:
+        item = self._items[key]
+        if item is None:
+            raise AttributeError(key)
+        if "error" in item:
+            raise GeneratedCodeError(item["error"])
+        return item["value"]
+
+    def summary(self) -> dict[str, Any]:
+        value = self._item("summary")
+        return dict(value) if isinstance(value, Mapping) else {"summary": value}
+
+    def closed_loop_matrix(self) -> np.ndarray:
+        return _matrix(self._item("closed_loop_matrix"), "closed_loop_matrix")
+
+    def loop_state_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        return _four(self._item("loop_state_space"), "loop_state_space")
+
+    def __getattr__(self, name: str) -> Any:
+        if name == "compensator_state_space" and self.__dict__.get("_items", {}).get(name) is not None:
+            return lambda: _four(self._item(name), name)
+        raise AttributeError(name)
+
+    def policy(self) -> SandboxedPolicy:
+        worker = worker_for(self.module, self.limits, self.allow_weak)
+        state = self._item("state")
+        if not isinstance(state, bytes):
+            raise TypeError("the generated controller's state is not bytes")
+        handle = worker.restored.get(state)
+        if handle is None:
+            handle = worker.restored[state] = int(worker.call("restore", state=state)["handle"])
+        made = worker.call("policy", handle=handle)
+        return SandboxedPolicy(worker, int(made["policy"]), bool(made["applied"]))
 
 
-class _StoreFinder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
-    """Imports ``aurora_generated_<sha256>`` from a store, only when the file hashes to its name."""
+class SandboxedPolicy:
+    """A generated controller's runtime policy, one worker request per call."""
 
-    def find_spec(self, fullname: str, path: Any = None, target: Any = None) -> importlib.machinery.ModuleSpec | None:
-        if not fullname.startswith(PREFIX) or "." in fullname:
-            return None
-        digest = fullname[len(PREFIX):]
-        for store in _stores():
-            candidate = store / f"{digest}.py"
-            if candidate.is_file() and hashlib.sha256(candidate.read_bytes()).hexdigest() == digest:
-                return importlib.machinery.ModuleSpec(fullname, self, origin=str(candidate))
-        return None
+    def __init__(self, worker: PluginWorker, handle: int, has_applied: bool) -> None:
+        self.worker, self.handle = worker, handle
+        self._estimate = np.zeros(0)
+        if has_applied:
+            self.applied = self._applied
 
-    def create_module(self, spec: importlib.machinery.ModuleSpec) -> None:
-        return None
+    def reset(self, y0: np.ndarray, x0: np.ndarray | None = None) -> None:
+        self.worker.call("reset", policy=self.handle, y0=np.asarray(y0, float),
+                         x0=None if x0 is None else np.asarray(x0, float))
 
-    def exec_module(self, module: types.ModuleType) -> None:
-        data = Path(str(module.__spec__.origin)).read_bytes()
-        if hashlib.sha256(data).hexdigest() != module.__name__[len(PREFIX):]:
-            raise ImportError(f"{module.__spec__.origin} changed since it was found")
-        module.__file__ = module.__spec__.origin
-        exec(compile(data, str(module.__file__), "exec"), module.__dict__)  # noqa: S102 - hash-verified bytes
+    def step(self, y: np.ndarray, y_ref: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
+        out = self.worker.call("step", policy=self.handle, y=np.asarray(y, float), y_ref=np.asarray(y_ref, float),
+                               x=None if x is None else np.asarray(x, float))
+        estimate = out.get("state_estimate") if isinstance(out, dict) else None
+        self._estimate = estimate if isinstance(estimate, np.ndarray) else np.zeros(0)
+        return _matrix(out["u"], "u", ndim=1) if isinstance(out, dict) and "u" in out else _matrix(None, "u", 1)
 
+    def _applied(self, u: np.ndarray) -> None:
+        self.worker.call("applied", policy=self.handle, u=np.asarray(u, float))
 
-def install_finder() -> None:
-    """Put :class:`_StoreFinder` on ``sys.meta_path`` (idempotent)."""
-    if not any(isinstance(f, _StoreFinder) for f in sys.meta_path):
-        sys.meta_path.append(_StoreFinder())
+    @property
+    def state_estimate(self) -> np.ndarray:
+        return self._estimate
 
 
-install_finder()
+def _matrix(value: Any, what: str, ndim: int = 2) -> np.ndarray:
+    if not isinstance(value, np.ndarray) or value.ndim != ndim or value.dtype.kind not in "fiub":
+        raise TypeError(f"{what} from the worker is not a real {ndim}-d array")
+    return value.astype(float, copy=False)
+
+
+def _four(value: Any, what: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    if not isinstance(value, (tuple, list)) or len(value) != 4:
+        raise TypeError(f"{what} from the worker is not four matrices")
+    a, b, c, d = (_matrix(v, what) for v in value)
+    return a, b, c, d

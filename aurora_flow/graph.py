@@ -21,7 +21,6 @@ from typing import Any
 
 import networkx as nx
 
-from aurora_flow import generated as _generated  # noqa: F401 - imports pickled artifacts of generated plugins
 from aurora_flow.cache import ResultCache
 from aurora_flow.contracts import ExecutorPlugin, PluginParams, StageFailure
 from aurora_flow.fingerprint import Fingerprint, fingerprint

@@ -227,11 +227,18 @@ class CodeTaskSpec(_Model):
 
 
 class SandboxLimitsSpec(_Model):
-    """Resource limits of each sandboxed judge run."""
+    """Resource limits of each sandboxed process tree (the judge's worker and a pipeline's workers).
 
-    cpu_seconds: int = Field(default=30, ge=1)
+    CPU seconds and memory are sums over the whole tree; ``wall_seconds`` bounds one request;
+    ``disk_mb`` is the size of the private tmpfs; ``output_mb`` bounds stdout plus stderr.
+    """
+
+    cpu_seconds: float = Field(default=30, gt=0)
     wall_seconds: float = Field(default=60.0, gt=0.0)
     memory_mb: int = Field(default=2048, ge=64)
+    processes: int = Field(default=64, ge=1)
+    disk_mb: int = Field(default=128, ge=1)
+    output_mb: int = Field(default=16, ge=1)
 
 
 class CodeSpec(_Model):

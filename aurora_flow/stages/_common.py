@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import tempfile
 from collections.abc import Mapping
 from typing import Any
 
@@ -17,18 +16,20 @@ def plugin_and_params(kind: str, config: Mapping[str, Any],
                       inputs: Mapping[str, Any] | None = None) -> tuple[Any, PluginParams]:
     """The plugin named by ``config['plugin']`` and its validated ``config['params']``.
 
-    A plugin written by an upstream Code node (a ``GeneratedModule`` among ``inputs``) is
-    loaded from its validated module (:func:`aurora_flow.generated.plugin_of`); its params,
-    which could not be checked before it existed, are validated here.
+    A plugin written by an upstream Code node (a ``GeneratedModule`` among ``inputs``) is its
+    sandboxed stand-in (:func:`aurora_flow.generated.plugin_of`; so is a stand-in passed
+    directly, as the judge does); its params, which could not be checked before it existed,
+    are validated here, by the generated Params in its worker.
     """
     name = config["plugin"]
     made = [a for a in (inputs or {}).values()
             if isinstance(a, generated.GeneratedModule) and (a.kind, a.name) == (kind, name)]
-    if not made:
+    ready = [a for a in (inputs or {}).values()
+             if isinstance(a, generated.StandIn) and (a.kind, a.name) == (kind, name)]
+    if not made and not ready:
         plugin: Plugin = default_registry().get(kind, name)
         return plugin, plugin.Params.model_validate(config.get("params", {}))
-    stores = generated._stores()
-    plugin = generated.plugin_of(made[0], stores[0] if stores else tempfile.mkdtemp(prefix="aurora-generated-"))
+    plugin = ready[0] if ready else generated.plugin_of(made[0])
     try:
         return plugin, plugin.Params.model_validate(config.get("params", {}))
     except ValidationError as exc:

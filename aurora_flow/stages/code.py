@@ -17,8 +17,10 @@ the fingerprint.
 
 A module the judge did not pass is a :class:`~aurora_flow.contracts.StageFailure` naming the
 last iteration's failed checks and each iteration's outcome; nothing of it reaches later
-stages. The consuming stage loads the validated module through :mod:`aurora_flow.generated`
-(see its trust-boundary note).
+stages. The consuming stage uses the validated module through its sandboxed stand-in
+(:mod:`aurora_flow.generated`, see its trust-boundary note); the module never runs in this process.
+Where bubblewrap is unavailable the judge refuses to run the module unless
+``AURORA_ALLOW_WEAK_SANDBOX=1`` (the CLI's ``--allow-weak-sandbox``) accepts a weak sandbox.
 """
 
 from __future__ import annotations
@@ -36,7 +38,9 @@ from aurora_flow.registry import default_registry
 from aurora_flow.sandbox import Limits
 
 #: modules whose code decides a Code node's result besides the stage and the backend
-AGENT_MODULES = ("aurora_flow.code_agent", "aurora_flow.judge", "aurora_flow.sandbox", "aurora_flow.contracts")
+AGENT_MODULES = ("aurora_flow.code_agent", "aurora_flow.judge", "aurora_flow.generated", "aurora_flow.sandbox.isolation",
+                 "aurora_flow.sandbox.limits", "aurora_flow.sandbox.process", "aurora_flow.sandbox.wire",
+                 "aurora_flow.sandbox.worker", "aurora_flow.contracts")
 
 
 def agent_code_hash() -> str:
@@ -59,9 +63,7 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     cache_dir, transcript = config.get("llm_cache_dir"), config.get("transcript")
     client = LLMClient(backend, params, LLMCache(cache_dir) if cache_dir else None,
                        Transcript(transcript) if transcript else None)
-    lim = config["limits"]
-    limits = Limits(cpu_seconds=int(lim["cpu_seconds"]), wall_seconds=float(lim["wall_seconds"]),
-                    memory_mb=int(lim["memory_mb"]))
+    limits = Limits(**{k: v for k, v in config["limits"].items() if k in Limits.__dataclass_fields__})
     try:
         result = run_code_agent(task, client, max_iterations=int(config["max_iterations"]),
                                 judge_revision=bool(config["judge_revision"]),
@@ -76,4 +78,4 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
         raise StageFailure("code", f"{task.kind} plugin {task.name!r} not validated after "
                                    f"{len(result.iterations)} iteration(s) ({rounds})",
                            [c for c in result.checks if not c.passed])
-    return StageOutput(GeneratedModule(task.kind, task.name, result.source, result.sha256), report)
+    return StageOutput(GeneratedModule(task.kind, task.name, result.source, result.sha256, limits), report)
