@@ -86,6 +86,8 @@ ROUTES = {
     "patched builtins": "import builtins, io\nbuiltins.open = io.open\nopen({t!r}, 'w')",
     "_posixsubprocess / spawn after disarming": DISARM + ("pid = os.posix_spawn('/bin/sh', ['sh', '-c', 'echo x > {t}'], {{}})\n"
                                                           "assert os.waitpid(pid, 0)[1] == 0, 'shell could not write'"),
+    "_posixsubprocess.fork_exec (subprocess) after disarming": DISARM + (
+        "import subprocess\nsubprocess.run(['/bin/sh', '-c', 'echo x > {t}'], check=True)"),
     "libc system through ctypes after disarming": DISARM + ("import ctypes\n"
                                                             "assert ctypes.CDLL(None).system(b'echo x > {t}') == 0, 'no'"),
     "the disarmed audit hook": DISARM + "open({t!r}, 'w').write('x')",
@@ -143,7 +145,9 @@ def test_a_double_forked_daemon_does_not_outlive_the_judge():
     daemon = (DISARM + "if os.fork() == 0:\n    os.setsid()\n    if os.fork() == 0:\n"
               f"        os.execv('/bin/sleep', ['sleep', '{tag}'])\n    os._exit(0)\n"
               "time.sleep(0.5)\nraise RuntimeError('daemon started')")
+    start = time.perf_counter()
     verdict = judge("import time\n" + daemon)
+    assert time.perf_counter() - start < 15  # the daemon holds stdout open; it must not hold the judge
     assert "import" in failed(verdict) and "daemon started" in failed(verdict)["import"]
     time.sleep(0.3)
     assert not _processes_with(f"sleep\0{tag}\0".encode()), "the daemon survived the sandbox"
@@ -184,9 +188,31 @@ def test_the_disk_is_a_small_private_tmpfs():
 
 def test_an_output_flood_is_cut_and_kills_the_tree():
     flood = "chunk = 'x' * 2**20\nfor i in range(400):\n    sys.stdout.write(chunk)"
+    rss_before = _rss_mb()
     verdict = judge(flood, Limits(cpu_seconds=20, wall_seconds=30, output_mb=8))
     assert "output limit" in failed(verdict)["sandbox"]
     assert len(verdict.sandbox.stdout) <= 20_000
+    assert _rss_mb() - rss_before < 64  # the parent keeps a tail, not the flood
+
+
+def _rss_mb() -> float:
+    return int(Path("/proc/self/statm").read_text().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
+FORGED_FRAME = ("import json, struct\nheader = ('{{\"body\": ' + {body} + ', \"arrays\": []}}').encode()\n"
+                "os.write(int(os.environ['AURORA_SANDBOX_ANSWER_FD']), b'AUW1' + struct.pack('<QQ', len(header), 0)"
+                " + header)\nimport time\ntime.sleep(30)")
+
+
+@pytest.mark.parametrize("body, check, detail", [
+    ("'[' * 5000 + ']' * 5000", "sandbox", "protocol"),
+    ("json.dumps({'ok': {'chosen': {'bogus': 1}, 'plugins': 'x'}})", "contract", "KeyError"),
+    ("json.dumps({'ok': {'chosen': {'name': 'probe', 'version': '1', 'description': '', 'params': [], "
+     "'attributes': {'generate': 1, 'worker': 'x'}}, 'plugins': []}})", "sandbox", "wall-clock"),
+])
+def test_forged_answers_are_outputs_to_check_not_verdicts(body, check, detail):
+    verdict = judge(FORGED_FRAME.format(body=body), Limits(cpu_seconds=8, wall_seconds=6))
+    assert not verdict.passed and detail in failed(verdict)[check], failed(verdict)
 
 
 def _listen(sock: socket.socket, hits: list[str], stop: threading.Event) -> threading.Thread:
