@@ -136,9 +136,10 @@ def _bwrap_args(exe: str, disk_mb: int, job_dir: str | None) -> list[str]:
             args += ["--ro-bind", str(host), str(host)]
     for path in ("/etc/ld.so.cache", "/etc/localtime", "/etc/alternatives"):
         args += ["--ro-bind-try", path, path]
+    # the tmpfs first: an import root under /tmp (a clone or a venv there) is bound on top of it
+    args += ["--size", str(disk_mb * 2**20), "--tmpfs", WORK_DIR, "--proc", "/proc", "--dev", "/dev"]
     for path in import_roots():
         args += ["--ro-bind", path, path]
-    args += ["--size", str(disk_mb * 2**20), "--tmpfs", WORK_DIR, "--proc", "/proc", "--dev", "/dev"]
     if job_dir is not None:
         args += ["--ro-bind", job_dir, JOB_DIR]
     return args + ["--remount-ro", "/dev", "--remount-ro", "/", "--chdir", WORK_DIR, "--"]
