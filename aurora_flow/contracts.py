@@ -504,27 +504,11 @@ class LLMBackendPlugin(Plugin):
 
     def complete_json(self, messages: Sequence[Mapping[str, str]], schema: type[BaseModel], params: PluginParams,
                       context: Mapping[str, Any] | None = None) -> tuple[BaseModel, Any]:
-        """A validated ``schema`` instance answering the chat, and its ``CallRecord``.
-
-        Default: :meth:`complete_text` with bounded repair retries on invalid JSON
-        (``aurora_flow.llm.json_with_repair``). ``context`` carries the structured facts the
-        messages were rendered from, for backends that answer without reading text.
-        """
-        from aurora_flow.llm import json_with_repair, totals
-
-        records: list[Any] = []
-
-        def text_fn(convo: list[dict[str, str]], purpose: str) -> str:
-            reply, record = self.complete_text(convo, params)
-            records.append(record)
-            return reply
-
-        value, _ = json_with_repair(text_fn, messages, schema, int(getattr(params, "json_repair_retries", 2)))
-        summary = totals(records)
-        last = records[-1]
-        return value, type(last)(last.backend, last.model, prompt_tokens=summary["prompt_tokens"],
-                                 completion_tokens=summary["completion_tokens"], cost_usd=summary["cost_usd"],
-                                 seconds=summary["seconds"], attempts=len(records))
+        """A validated ``schema`` instance answering the chat, and its ``CallRecord``, for a backend
+        with ``structured_native = True``. ``context`` carries the structured facts the messages
+        were rendered from, for backends that answer without reading text. A text backend gets
+        JSON through :meth:`complete_text` and ``aurora_flow.llm.complete_json_via_text``."""
+        raise NotImplementedError(f"llm backend {self.name!r} answers JSON through its text (complete_text)")
 
 
 @dataclass(frozen=True)

@@ -321,6 +321,27 @@ def choose_via_json(backend: Any, question: str, options: Sequence[str], context
     from aurora_flow.agent_schemas import choice_reply_model
     from aurora_flow.contracts import Decision
 
-    reply, _ = backend.complete_json(choice_messages(question, options, context), choice_reply_model(list(options)),
-                                     params)
+    messages, schema = choice_messages(question, options, context), choice_reply_model(list(options))
+    if getattr(backend, "structured_native", False):
+        reply, _ = backend.complete_json(messages, schema, params)
+    else:
+        reply, _ = complete_json_via_text(backend, messages, schema, params)
     return Decision(question, reply.choice, reply.rationale)
+
+
+def complete_json_via_text(backend: Any, messages: Sequence[Message], schema: type[M], params: Any) -> tuple[M, Any]:
+    """A validated ``schema`` instance from a text backend's :meth:`complete_text`, with bounded
+    repair retries on invalid JSON (:func:`json_with_repair`), and one ``CallRecord`` summing the calls."""
+    records: list[CallRecord] = []
+
+    def text_fn(convo: list[dict[str, str]], purpose: str) -> str:
+        reply, record = backend.complete_text(convo, params)
+        records.append(record)
+        return reply
+
+    value, _ = json_with_repair(text_fn, messages, schema, int(getattr(params, "json_repair_retries", 2)))
+    summary = totals(records)
+    last = records[-1]
+    return value, CallRecord(last.backend, last.model, prompt_tokens=summary["prompt_tokens"],
+                             completion_tokens=summary["completion_tokens"], cost_usd=summary["cost_usd"],
+                             seconds=summary["seconds"], attempts=len(records))
