@@ -226,6 +226,10 @@ class SandboxedProcess:
             raise SandboxError(self._reason("the sandboxed worker is no longer running"))
         out = memoryview(wire.dumps(message))
         deadline = time.monotonic() + (self.limits.wall_seconds if timeout is None else timeout)
+        try:  # a small request (a policy step) fits the pipe at once: no selector round for it
+            out = out[os.write(self._req_w, out):]
+        except (BlockingIOError, BrokenPipeError):
+            pass
         sel = selectors.DefaultSelector()
         sel.register(self._resp_r, selectors.EVENT_READ)
         if len(out):
