@@ -15,7 +15,7 @@ import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any, ClassVar, Literal, Protocol
+from typing import Any, ClassVar, Literal, Protocol, runtime_checkable
 
 import numpy as np
 import scipy.sparse as sp
@@ -185,8 +185,40 @@ class SystemMetadata:
         }
 
 
+class System(ABC):
+    """A full-order model: sizes, metadata, declared physical parameters θ, an output map and
+    the evaluation at other parameter values. How it steps in time is its structure's business:
+    :class:`LinearSystem` (E ẋ = A x + B u, exact ZOH or implicit sparse schemes) and
+    :class:`NonlinearSystem` (ẋ = f(x, u; θ), implicit Newton steps on its Jacobian) are the
+    two structures, and ``aurora_flow.plants.stepper`` builds the stepper of either. Linear
+    structure is a capability the checks ask for (``isinstance(system, LinearSystem)``), not
+    the type every stage assumes."""
+
+    metadata: SystemMetadata
+
+    @property
+    @abstractmethod
+    def n(self) -> int: ...
+
+    @property
+    @abstractmethod
+    def m(self) -> int: ...
+
+    @property
+    @abstractmethod
+    def p(self) -> int: ...
+
+    @abstractmethod
+    def output(self, x: np.ndarray) -> np.ndarray:
+        """y = h(x): (N,) → (p,), or states (N, K) → outputs (K, p)."""
+
+    @abstractmethod
+    def at(self, scales: Mapping[str, float]) -> System:
+        """The system with θᵢ = sᵢ·θᵢ₀ (scales relative to nominal, absolute)."""
+
+
 @dataclass(frozen=True)
-class LinearSystem:
+class LinearSystem(System):
     """A full-order linear model ``E ẋ = A(θ) x + B(θ) u + G w``, ``y = C x + D u``.
 
     Matrices may be dense or scipy sparse (sparse stays sparse). ``E`` is ``None`` for an
@@ -255,6 +287,61 @@ class LinearSystem:
     def dense_D(self) -> np.ndarray:
         return np.zeros((self.p, self.m)) if self.D is None else np.asarray(self.D, dtype=float)
 
+    def output(self, x: np.ndarray) -> np.ndarray:
+        """y = C x (the measured output; D u is added where the input is known, as the Data stage does)."""
+        y = np.asarray(self.C @ x)
+        return y.ravel() if np.ndim(x) == 1 else y.T
+
+
+class NonlinearSystem(System):
+    """A full-order nonlinear model ẋ = f(x, u; θ), y = C x (linear sensors), stiff or not.
+
+    A plugin subclasses it (a picklable instance) with :meth:`rhs` and its state Jacobian
+    :meth:`jacobian` (sparse for a PDE: it is what an implicit step factorizes). ``parameters``
+    lists θ by name and nominal value; :meth:`at` returns the instance at other scales (any
+    function of θ, not only affine terms). :meth:`equilibrium` is the trim for a constant
+    input, :meth:`linearize` the Jacobians there as a :class:`LinearSystem`.
+    """
+
+    C: Matrix
+    parameters: tuple[PhysicalParameter, ...] = ()
+    scales: tuple[tuple[str, float], ...] = ()
+
+    @property
+    def p(self) -> int:
+        return int(self.C.shape[0])
+
+    def output(self, x: np.ndarray) -> np.ndarray:
+        y = np.asarray(self.C @ x)
+        return y.ravel() if np.ndim(x) == 1 else y.T
+
+    @abstractmethod
+    def rhs(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """f(x, u; θ) (N,) for a state (N,) and an input (m,)."""
+
+    @abstractmethod
+    def jacobian(self, x: np.ndarray, u: np.ndarray) -> Matrix:
+        """∂f/∂x (N×N) at (x, u), sparse where the model is."""
+
+    @abstractmethod
+    def input_jacobian(self, x: np.ndarray, u: np.ndarray) -> Matrix:
+        """∂f/∂u (N×m) at (x, u)."""
+
+    @abstractmethod
+    def equilibrium(self, u: np.ndarray) -> np.ndarray:
+        """x̄ with f(x̄, u) = 0 for a constant input u."""
+
+    @abstractmethod
+    def stepper(self, sample_time: float, method: str = "auto") -> Any:
+        """Its own one-step map at ``sample_time`` with the input held (an implicit scheme on
+        :meth:`jacobian` for a stiff PDE, an integrator or physics engine for a robot): an object
+        with ``n``, ``m``, ``Ts``, ``reset()`` and ``step(x, u) -> x_next``."""
+
+    def linearize(self, x: np.ndarray, u: np.ndarray) -> LinearSystem:
+        """E = I, A = ∂f/∂x, B = ∂f/∂u at (x, u), C; the metadata and parameters carried over."""
+        return LinearSystem(A=self.jacobian(x, u), B=self.input_jacobian(x, u), C=self.C,
+                            metadata=replace(self.metadata, linear=True))
+
 
 # --------------------------------------------------------------------------- data
 
@@ -271,7 +358,8 @@ class Trajectory:
 
 @dataclass(frozen=True)
 class Dataset:
-    """Data-stage artifact: a training and a validation experiment plus the quality checks."""
+    """Data-stage artifact: a training and a validation experiment plus the quality checks;
+    ``more_validation`` holds further validation experiments (multi-trajectory validation)."""
 
     train: Trajectory
     validation: Trajectory
@@ -279,6 +367,11 @@ class Dataset:
     excitation: str
     checks: tuple[Check, ...] = ()
     noise_std: float = 0.0
+    more_validation: tuple[Trajectory, ...] = ()
+
+    @property
+    def validations(self) -> tuple[Trajectory, ...]:
+        return (self.validation, *self.more_validation)
 
 
 @dataclass(frozen=True)
@@ -332,6 +425,18 @@ class LinearROM:
             raise ValueError(f"{self.method} ROM has no lifting basis")
         return self.basis @ r
 
+    def step(self, r: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """r_{k+1} = A_d r_k + B_d u_k."""
+        return self.Ad @ r + self.Bd @ u
+
+    def output(self, r: np.ndarray) -> np.ndarray:
+        """ŷ = C_r r (the D_r u feedthrough is added where the input is known)."""
+        return self.Cr @ r
+
+    def linearize(self, r0: np.ndarray, u0: np.ndarray) -> LinearROM:
+        """A linear ROM is its own linearization."""
+        return self
+
     def to_statespace(self) -> Any:
         """Discrete-time ``control.StateSpace`` (Ad, Bd, Cr, Dr, Ts); imports python-control lazily."""
         import control
@@ -349,31 +454,45 @@ class LinearROM:
         return LTIModel.from_matrices(self.Ar, self.Br, self.Cr, self.Dr, self.Er)
 
 
-class NonlinearROM(ABC):
-    """A nonlinear reduced-order model r_{k+1} = F(r_k, u_k), y ≈ h_r(r_k, u_k).
+@runtime_checkable
+class Semilinear(Protocol):
+    """A capability of a nonlinear model: f(x, u) = A x + B u + N g(x) with g componentwise
+    (gᵢ depends on xᵢ alone), the structure (D)EIM reduction exploits. ``nonlinearity()`` is g,
+    written with arithmetic operators only, so it evaluates on arrays and on CasADi symbols."""
 
-    The interface the nonlinear methods implement (SINDy with a polynomial library of degree
-    ≥ 2, POD-DEIM for the robots): a one-step map, an output map and the linearization that
-    the linear Control Agent and the verification checks use. ``basis`` Φ / ``left_basis`` Ψ
-    relate r to the full state as for :class:`LinearROM`.
-    """
+    def linear_operator(self) -> Matrix: ...
+
+    def input_operator(self) -> Matrix: ...
+
+    def nonlinear_operator(self) -> Matrix: ...
+
+    def nonlinearity(self) -> Callable[[Any], Any]: ...
+
+
+class ReducedModel(Protocol):
+    """What every ROM offers, linear or not: a one-step map at its sample time, an output map,
+    projection r = Ψᵀx and lifting x ≈ Φr where a basis exists, and its linearization at an
+    operating point. :class:`LinearROM` is the linear implementation; a nonlinear ROM (POD-DEIM,
+    SINDy with a polynomial library) implements the same methods."""
 
     method: str
+    sample_time: float
     basis: np.ndarray | None
     left_basis: np.ndarray | None
-    sample_time: float
+    info: Mapping[str, Any]
 
-    @abstractmethod
-    def step(self, r: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """r_{k+1} from r_k (r,) and the held input u_k (m,)."""
+    @property
+    def order(self) -> int: ...
 
-    @abstractmethod
-    def output(self, r: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """ŷ_k (p,) from r_k and u_k."""
+    def step(self, r: np.ndarray, u: np.ndarray) -> np.ndarray: ...
 
-    @abstractmethod
-    def linearize(self, r0: np.ndarray, u0: np.ndarray) -> LinearROM:
-        """The LinearROM of the Jacobians of F and h_r at (r0, u0)."""
+    def output(self, r: np.ndarray) -> np.ndarray: ...
+
+    def project(self, x: np.ndarray) -> np.ndarray: ...
+
+    def lift(self, r: np.ndarray) -> np.ndarray: ...
+
+    def linearize(self, r0: np.ndarray, u0: np.ndarray) -> LinearROM: ...
 
 
 # --------------------------------------------------------------------------- controllers
@@ -401,7 +520,11 @@ def report_applied(policy: Policy, u_computed: np.ndarray, u_applied: np.ndarray
 
 
 class Controller(ABC):
-    """A designed controller (picklable artifact). ``policy()`` returns fresh runtime state."""
+    """A designed controller (picklable artifact): ``policy()`` returns fresh runtime state and
+    ``summary()`` describes it — the contract. A design with a linear loop on its ROM (LQR,
+    linear MPC, a nonlinear design linearized at its operating point) also offers
+    :meth:`closed_loop_matrix` and :meth:`loop_state_space`, which the verification and the
+    scoring window ask for (:func:`has_linear_loop`)."""
 
     name: str
     sample_time: float
@@ -412,17 +535,24 @@ class Controller(ABC):
         """A new runtime policy, reset to zero state."""
 
     @abstractmethod
-    def closed_loop_matrix(self) -> np.ndarray:
-        """ROM closed-loop state matrix for verification (e.g. Ad − Bd K)."""
-
-    @abstractmethod
     def summary(self) -> dict[str, Any]:
         """JSON-ready description for run.json (gains' shapes, weights, horizons…)."""
 
-    @abstractmethod
+    def closed_loop_matrix(self) -> np.ndarray:
+        """ROM closed-loop state matrix for verification (e.g. Ad − Bd K); a capability."""
+        raise NotImplementedError(f"controller {self.name!r} has no linear closed loop")
+
     def loop_state_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(A_L, B_L, C_L, D_L): the loop transfer on the ROM broken at the plant input (m×m),
-        negative-feedback convention, for gain/phase margins and σ_min(I + L)."""
+        negative-feedback convention, for gain/phase margins and σ_min(I + L); a capability."""
+        raise NotImplementedError(f"controller {self.name!r} has no linear loop transfer")
+
+
+def has_linear_loop(controller: Controller) -> bool:
+    """Whether ``controller`` offers :meth:`Controller.closed_loop_matrix` and :meth:`Controller.loop_state_space`."""
+    cls = type(controller)
+    return cls.closed_loop_matrix is not Controller.closed_loop_matrix and \
+        cls.loop_state_space is not Controller.loop_state_space
 
 
 # --------------------------------------------------------------------------- plugin kinds
@@ -446,8 +576,8 @@ class SystemPlugin(Plugin):
         needs (e.g. data files); raise ``FileNotFoundError`` with where to get them. Default: nothing."""
 
     @abstractmethod
-    def build(self, params: PluginParams, data_dir: str | None = None) -> LinearSystem:
-        """Assemble the full-order model."""
+    def build(self, params: PluginParams, data_dir: str | None = None) -> System:
+        """Assemble the full-order model (a :class:`LinearSystem` or a :class:`NonlinearSystem`)."""
 
 
 class ExcitationPlugin(Plugin):
@@ -466,17 +596,20 @@ class ROMMethodPlugin(Plugin):
     kind = "rom_method"
     needs_data: ClassVar[bool] = True
     preferred_excitation: ClassVar[str] = "prbs"
+    #: the model structure the method reduces: "linear" (a LinearSystem's matrices or only its
+    #: data) or "semilinear" (a NonlinearSystem with the Semilinear capability)
+    requires: ClassVar[str] = "linear"
 
     @abstractmethod
-    def reduce(self, system: LinearSystem, data: Dataset, params: PluginParams, sample_time: float) -> LinearROM:
-        """Build the ROM from the system and/or its data."""
+    def reduce(self, system: System, data: Dataset, params: PluginParams, sample_time: float) -> ReducedModel:
+        """Build the ROM (a :class:`LinearROM` or another :class:`ReducedModel`) from the system and/or its data."""
 
 
 class ControllerPlugin(Plugin):
     kind = "controller"
 
     @abstractmethod
-    def design(self, rom: LinearROM, data: Dataset, system: SystemMetadata, params: PluginParams) -> Controller:
+    def design(self, rom: ReducedModel, data: Dataset, system: SystemMetadata, params: PluginParams) -> Controller:
         """Synthesize a controller on the ROM."""
 
 

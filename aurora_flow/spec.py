@@ -62,6 +62,9 @@ class DataSpec(_Model):
     amplitude: float = Field(default=1.0, gt=0.0, description="fraction of the input limit (or absolute if none)")
     seed: int = 0
     validation_seed: int = 1
+    validation_experiments: int = Field(default=1, ge=1, le=100, description=(
+        "validation experiments (seeds validation_seed, validation_seed + 1, ...); a nonlinear ROM is "
+        "validated on all of them"))
     noise_std: float = Field(default=0.0, ge=0.0, description="output noise, relative to output RMS")
     max_snapshots: int = Field(default=2000, ge=10)
     quality: DataQualitySpec = Field(default_factory=DataQualitySpec)
@@ -74,6 +77,10 @@ class ROMValidationSpec(_Model):
     l2_error_max: float = Field(default=0.05, gt=0.0)
     hinf_relative_max: float = Field(default=0.1, gt=0.0)
     energy_min: float = Field(default=0.99, gt=0.0, le=1.0)
+    nrmse_max: float = Field(default=0.05, gt=0.0, description="nonlinear ROM: worst prediction NRMSE over the "
+                                                                "validation experiments")
+    linearization_error_max: float = Field(default=0.05, gt=0.0, description=(
+        "nonlinear ROM: relative Frobenius error of its Jacobian against the projected full-order Jacobian"))
     enforce: bool = False
 
 

@@ -26,8 +26,10 @@ Checks, by kind (:func:`checks_for` lists them):
   the model; it pickles;
 - ``excitation``: ``generate`` gives a finite (K, m) signal within the amplitude, deterministic
   for a seed and different across seeds (a seed-free signal declares ``randomized = False``);
-- ``rom_method``: ``reduce`` on :func:`tiny_system`/:func:`tiny_dataset` gives a consistent,
-  finite, picklable :class:`~aurora_flow.contracts.LinearROM`;
+- ``rom_method``: ``reduce`` on :func:`tiny_system`/:func:`tiny_dataset` (on
+  :func:`tiny_semilinear_system` for a method with ``requires = "semilinear"``) gives a
+  consistent, finite, picklable :class:`~aurora_flow.contracts.LinearROM`, or another
+  :class:`~aurora_flow.contracts.ReducedModel` with consistent step, output and linearization;
 - ``controller``: ``design`` on :func:`tiny_rom` gives a picklable
   :class:`~aurora_flow.contracts.Controller` whose policy returns (m,) inputs, fresh policies
   are independent, ``closed_loop_matrix`` is square and ``loop_state_space`` is consistent;
@@ -47,10 +49,12 @@ import os
 import pickle
 import re
 from collections.abc import Callable, Iterable, Mapping
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 from pydantic import BaseModel, ValidationError
 
 from aurora_flow.contracts import (
@@ -64,6 +68,7 @@ from aurora_flow.contracts import (
     ExcitationSignal,
     LinearROM,
     LinearSystem,
+    NonlinearSystem,
     PhysicalParameter,
     Plugin,
     PluginParams,
@@ -190,6 +195,100 @@ def tiny_rom(system: LinearSystem | None = None, data: Dataset | None = None, or
     return LinearROM("pod_galerkin", Phi, Phi, Ar, Br, Cr, system.dense_D(), Ad, Bd, data.sample_time)
 
 
+class TinyReactionDiffusion(NonlinearSystem):
+    """A small semilinear rod ``ẋ = α L x + B u − γ x⊙x⊙x``, ``y = C x`` (the
+    :func:`tiny_system` rod with a cubic sink), stepped by RK4 with enough substeps to be
+    stable; parameter ``reaction`` (γ). For the contract checks of nonlinear ROM methods."""
+
+    def __init__(self, rod: LinearSystem, reaction: float = 2.0, scale: float = 1.0) -> None:
+        self.rod, self.gamma0, self.scale = rod, reaction, scale
+        self.metadata = replace(rod.metadata, name="tiny_reaction_diffusion", linear=False)
+        self.parameters = (PhysicalParameter("reaction", reaction, "1/s", "cubic sink γ", ()),)
+        self.scales = (("reaction", scale),)
+
+    n = property(lambda self: self.rod.n)
+    m = property(lambda self: self.rod.m)
+    C = property(lambda self: self.rod.C)
+
+    def linear_operator(self) -> Any:
+        return self.rod.A
+
+    def input_operator(self) -> Any:
+        return self.rod.B
+
+    def nonlinear_operator(self) -> Any:
+        return -self.gamma0 * self.scale * sp.identity(self.n, format="csr")
+
+    def nonlinearity(self) -> Callable[[Any], Any]:
+        return _cube
+
+    def rhs(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        return np.asarray(self.rod.A @ x + self.rod.B @ u) - self.gamma0 * self.scale * x**3
+
+    def jacobian(self, x: np.ndarray, u: np.ndarray) -> Any:
+        return (self.rod.A - sp.diags(3.0 * self.gamma0 * self.scale * x**2)).tocsr()
+
+    def input_jacobian(self, x: np.ndarray, u: np.ndarray) -> Any:
+        return self.rod.B
+
+    def equilibrium(self, u: np.ndarray) -> np.ndarray:
+        if np.any(u):
+            raise NotImplementedError("the tiny rod's trim is known for u = 0 only")
+        return np.zeros(self.n)
+
+    def stepper(self, sample_time: float, method: str = "auto") -> Any:
+        return _RK4Stepper(self, sample_time)
+
+    def at(self, scales: Mapping[str, float]) -> TinyReactionDiffusion:
+        return TinyReactionDiffusion(self.rod, self.gamma0, float(scales.get("reaction", self.scale)))
+
+
+def _cube(z: Any) -> Any:
+    return z * z * z
+
+
+class _RK4Stepper:
+    def __init__(self, system: NonlinearSystem, sample_time: float) -> None:
+        lam = float(abs(spla.eigsh(sp.csc_matrix(system.jacobian(np.zeros(system.n), np.zeros(system.m))), k=1,
+                                   which="LM", return_eigenvectors=False)[0]))
+        self.system, self.n, self.m, self.Ts = system, system.n, system.m, sample_time
+        self.substeps = max(1, math.ceil(sample_time * lam / 2.5))
+
+    def reset(self) -> None:
+        pass
+
+    def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        f, dt = self.system.rhs, self.Ts / self.substeps
+        for _ in range(self.substeps):
+            k1 = f(x, u)
+            k2 = f(x + 0.5 * dt * k1, u)
+            k3 = f(x + 0.5 * dt * k2, u)
+            x = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + f(x + dt * k3, u))
+        return x
+
+
+def tiny_semilinear_system(n: int = 40, m: int = 2) -> TinyReactionDiffusion:
+    """The :func:`tiny_system` rod with a cubic sink (:class:`TinyReactionDiffusion`)."""
+    return TinyReactionDiffusion(tiny_system(n, m))
+
+
+def _nonlinear_experiment(system: NonlinearSystem, n_steps: int, seed: int) -> Trajectory:
+    from aurora_flow.algorithms.simulation import simulate
+
+    rng = np.random.default_rng(seed)
+    U = np.repeat(rng.choice([-2.0, 2.0], size=(n_steps // 5 + 1, system.m)), 5, axis=0)[:n_steps]
+    X = simulate(system.stepper(system.metadata.sample_time), np.zeros(system.n), U).T
+    return Trajectory(np.arange(n_steps + 1) * system.metadata.sample_time, U, X, np.asarray(system.C @ X).T)
+
+
+@functools.cache
+def _tiny_semilinear() -> tuple[TinyReactionDiffusion, Dataset]:
+    system = tiny_semilinear_system()
+    data = Dataset(_nonlinear_experiment(system, 300, 0), _nonlinear_experiment(system, 300, 1),
+                   system.metadata.sample_time, "random_binary")
+    return system, data
+
+
 @functools.cache
 def _tiny() -> tuple[LinearSystem, Dataset, LinearROM]:
     system = tiny_system()
@@ -279,10 +378,42 @@ def _max_abs_diff(a: Any, b: Any) -> float:
     return float(np.max(np.abs(d))) if d.size else 0.0
 
 
+def _probe_state(system: NonlinearSystem, scale: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(0)
+    return (np.asarray(system.equilibrium(np.zeros(system.m))) + scale * rng.standard_normal(system.n),
+            scale * rng.standard_normal(system.m))
+
+
+def check_nonlinear_system(plugin: Plugin, system: NonlinearSystem) -> None:
+    """f (N,), ∂f/∂x (N×N, matching a finite difference), ∂f/∂u (N×m), C (p×N), one finite step."""
+    n, m, p = system.n, system.m, system.p
+    _require(min(n, m, p) >= 1, f"{_label(plugin)}: empty system (n, m, p) = {(n, m, p)}")
+    _require(_shape(system.C) == (p, n), f"{_label(plugin)}: C must be {(p, n)}, got {_shape(system.C)}")
+    x, u = _probe_state(system)
+    f = np.asarray(system.rhs(x, u))
+    _require(f.shape == (n,) and bool(np.all(np.isfinite(f))), f"{_label(plugin)}: rhs must be finite (N,), got {f.shape}")
+    J, Bu = system.jacobian(x, u), system.input_jacobian(x, u)
+    _require(_shape(J) == (n, n) and _finite(J), f"{_label(plugin)}: jacobian must be finite {(n, n)}")
+    _require(_shape(Bu) == (n, m) and _finite(Bu), f"{_label(plugin)}: input_jacobian must be finite {(n, m)}")
+    d = np.random.default_rng(1).standard_normal(n)
+    eps = 1e-6 * max(1.0, float(np.linalg.norm(x))) / float(np.linalg.norm(d))
+    fd = (np.asarray(system.rhs(x + eps * d, u)) - np.asarray(system.rhs(x - eps * d, u))) / (2 * eps)
+    Jd = np.asarray(J @ d)
+    _require(float(np.linalg.norm(Jd - fd)) <= 1e-4 * max(float(np.linalg.norm(fd)), 1e-12),
+             f"{_label(plugin)}: jacobian disagrees with a central difference of rhs")
+    stepper = system.stepper(system.metadata.sample_time)
+    x1 = np.asarray(stepper.step(x, u))
+    _require(x1.shape == (n,) and bool(np.all(np.isfinite(x1))), f"{_label(plugin)}: one step must give a finite (N,) state")
+
+
 def check_system_build(plugin: Plugin) -> None:
-    """Default build: a LinearSystem with A (N×N), B (N×m), C (p×N), D, E, G consistent and finite."""
+    """Default build: a LinearSystem with A (N×N), B (N×m), C (p×N), D, E, G consistent and finite,
+    or a NonlinearSystem (:func:`check_nonlinear_system`)."""
     system = _built(plugin)
-    _require(isinstance(system, LinearSystem), f"{_label(plugin)}: build must return a LinearSystem, got {type(system).__name__}")
+    if isinstance(system, NonlinearSystem):
+        return check_nonlinear_system(plugin, system)
+    _require(isinstance(system, LinearSystem),
+             f"{_label(plugin)}: build must return a LinearSystem or a NonlinearSystem, got {type(system).__name__}")
     n, m, p = system.n, system.m, system.p
     _require(_shape(system.A) == (n, n), f"{_label(plugin)}: A must be square, got {_shape(system.A)}")
     _require(_shape(system.B)[0] == n, f"{_label(plugin)}: B has {_shape(system.B)[0]} rows, A has {n}")
@@ -313,7 +444,7 @@ def check_system_metadata(plugin: Plugin) -> None:
     _require(meta.fastest_time_constant <= meta.dominant_time_constant,
              f"{_label(plugin)}: fastest_time_constant {meta.fastest_time_constant} exceeds "
              f"dominant_time_constant {meta.dominant_time_constant}")
-    if system.E is None:
+    if getattr(system, "E", None) is None:
         _require(not meta.descriptor, f"{_label(plugin)}: metadata.descriptor is True but E is None")
     if meta.input_limits is not None:
         _require(len(meta.input_limits) == system.m,
@@ -336,6 +467,9 @@ def check_system_parameters(plugin: Plugin) -> None:
         where = f"{_label(plugin)}: parameter {param.name!r}"
         _require(isinstance(param, PhysicalParameter), f"{where}: must be a PhysicalParameter")
         _require(math.isfinite(param.nominal), f"{where}: nominal value must be finite")
+        if isinstance(system, NonlinearSystem):
+            _check_nonlinear_parameter(system, param.name, where)
+            continue
         _require(len(param.terms) >= 1, f"{where}: declares no affine terms")
         for term in param.terms:
             _require(term.matrix in ("A", "B", "E"), f"{where}: term acts on unknown matrix {term.matrix!r}")
@@ -363,12 +497,24 @@ def check_system_parameters(plugin: Plugin) -> None:
                          f"{where}: at(1.2) then at(1.0) does not return to nominal {mat}")
 
 
+def _check_nonlinear_parameter(system: NonlinearSystem, name: str, where: str) -> None:
+    x, u = _probe_state(system)
+    f0 = np.asarray(system.rhs(x, u))
+    _require(np.array_equal(np.asarray(system.at({name: 1.0}).rhs(x, u)), f0), f"{where}: at({{{name!r}: 1.0}}) changed f")
+    moved = system.at({name: 1.2})
+    _require(not np.array_equal(np.asarray(moved.rhs(x, u)), f0), f"{where}: at({{{name!r}: 1.2}}) left f unchanged")
+    back = np.asarray(moved.at({name: 1.0}).rhs(x, u))
+    _require(float(np.max(np.abs(back - f0))) <= 1e-10 * max(float(np.max(np.abs(f0))), 1e-300),
+             f"{where}: at(1.2) then at(1.0) does not return to nominal f")
+
+
 def check_system_pickles(plugin: Plugin) -> None:
     """The built system pickles and round-trips (the cache stores artifacts by pickle)."""
     system = _built(plugin)
     again = pickle.loads(pickle.dumps(system))
-    _require(again.metadata == system.metadata and _shape(again.A) == _shape(system.A),
-             f"{_label(plugin)}: system does not round-trip through pickle")
+    same = (np.array_equal(np.asarray(again.rhs(*_probe_state(system))), np.asarray(system.rhs(*_probe_state(system))))
+            if isinstance(system, NonlinearSystem) else _shape(again.A) == _shape(system.A))
+    _require(again.metadata == system.metadata and same, f"{_label(plugin)}: system does not round-trip through pickle")
 
 
 # --------------------------------------------------------------------------- excitations
@@ -416,17 +562,23 @@ def check_excitation_seeds(plugin: Plugin) -> None:
 # --------------------------------------------------------------------------- ROM methods
 
 
-def _reduce(plugin: Plugin) -> tuple[LinearROM, LinearSystem, Dataset]:
-    system, data, _ = _tiny()
+def _reduce(plugin: Plugin) -> tuple[Any, Any, Dataset]:
+    if getattr(plugin, "requires", "linear") == "semilinear":
+        system, data = _tiny_semilinear()
+    else:
+        system, data, _ = _tiny()
     params = _default_params(plugin)
     rom = _guard(plugin, "reduce", lambda: plugin.reduce(system, data, params, data.sample_time))
     return rom, system, data
 
 
 def check_rom_reduce(plugin: Plugin) -> None:
-    """``reduce`` on the tiny rod gives a LinearROM with consistent shapes, finite Ad/Bd, the right Ts."""
+    """``reduce`` on the tiny rod (the semilinear one for ``requires = "semilinear"``) gives a
+    LinearROM with consistent shapes, finite Ad/Bd and the right Ts — or another ReducedModel
+    whose step, output, projection, lifting and linearization have those shapes."""
     rom, system, data = _reduce(plugin)
-    _require(isinstance(rom, LinearROM), f"{_label(plugin)}: reduce must return a LinearROM, got {type(rom).__name__}")
+    if not isinstance(rom, LinearROM):
+        return _check_reduced_model(plugin, rom, system, data)
     r, n, m, p = rom.order, system.n, system.m, system.p
     _require(1 <= r <= n, f"{_label(plugin)}: order {r} outside [1, {n}]")
     expected = {"Ad": (r, r), "Bd": (r, m), "Cr": (p, r), "Dr": (p, m)}
@@ -448,12 +600,35 @@ def check_rom_reduce(plugin: Plugin) -> None:
     _require(isinstance(rom.method, str) and bool(rom.method), f"{_label(plugin)}: ROM method must be named")
 
 
+def _check_reduced_model(plugin: Plugin, rom: Any, system: Any, data: Dataset) -> None:
+    for attr in ("order", "sample_time", "method", "info", "step", "output", "project", "lift", "linearize"):
+        _require(hasattr(rom, attr), f"{_label(plugin)}: a ReducedModel needs {attr!r} ({type(rom).__name__} lacks it)")
+    r, n, m, p = rom.order, system.n, system.m, system.p
+    _require(1 <= r <= n, f"{_label(plugin)}: order {r} outside [1, {n}]")
+    r0 = rom.project(data.train.X[:, -1])
+    _require(np.shape(r0) == (r,), f"{_label(plugin)}: project must give ({r},), got {np.shape(r0)}")
+    _require(np.shape(rom.lift(r0)) == (n,), f"{_label(plugin)}: lift must give ({n},)")
+    r1, y = np.asarray(rom.step(r0, np.zeros(m))), np.asarray(rom.output(r0))
+    _require(r1.shape == (r,) and bool(np.all(np.isfinite(r1))), f"{_label(plugin)}: step must give a finite ({r},)")
+    _require(y.shape == (p,), f"{_label(plugin)}: output must give ({p},), got {y.shape}")
+    lin = rom.linearize(r0, np.zeros(m))
+    _require(isinstance(lin, LinearROM) and np.shape(lin.Ad) == (r, r) and np.shape(lin.Bd) == (r, m)
+             and np.shape(lin.Cr) == (p, r), f"{_label(plugin)}: linearize must give a ({r}, {m}, {p}) LinearROM")
+    _require(math.isclose(rom.sample_time, data.sample_time), f"{_label(plugin)}: ROM sample_time {rom.sample_time} "
+             f"differs from the requested {data.sample_time}")
+    _require(isinstance(rom.method, str) and bool(rom.method), f"{_label(plugin)}: ROM method must be named")
+
+
 def check_rom_artifact(plugin: Plugin) -> None:
     """The ROM pickles exactly and its ``info`` is JSON-ready (arrays allowed) for run.json."""
-    rom, _, _ = _reduce(plugin)
+    rom, _, data = _reduce(plugin)
     again = pickle.loads(pickle.dumps(rom))
-    _require(np.array_equal(again.Ad, rom.Ad) and np.array_equal(again.Bd, rom.Bd),
-             f"{_label(plugin)}: ROM does not round-trip through pickle")
+    if isinstance(rom, LinearROM):
+        same = np.array_equal(again.Ad, rom.Ad) and np.array_equal(again.Bd, rom.Bd)
+    else:
+        r0, u0 = rom.project(data.train.X[:, -1]), np.ones(data.train.U.shape[1])
+        same = np.array_equal(np.asarray(again.step(r0, u0)), np.asarray(rom.step(r0, u0)))
+    _require(same, f"{_label(plugin)}: ROM does not round-trip through pickle")
     _require(isinstance(rom.info, Mapping), f"{_label(plugin)}: info must be a mapping")
     try:
         json.dumps({k: v.tolist() if isinstance(v, np.ndarray) else v for k, v in rom.info.items()})

@@ -25,6 +25,11 @@ The expensive checks (margins / σ_min sweep, full-order loop) run under
 a killed child process); a run-away call is a failed check named after it with the
 detail "time limit exceeded", never a hang.
 
+Checks are picked by capability: the loop checks need a controller with a linear loop on its
+ROM (:func:`~aurora_flow.contracts.has_linear_loop`; a nonlinear design offers its loop
+linearized at the operating point, the paper's proxy for nonlinear ROMs); for a nonlinear
+full-order model the full-order check runs on its linearization at the trim for u = 0.
+
 With ``verification.enforce`` a failed check is a :class:`StageFailure`.
 """
 
@@ -45,17 +50,28 @@ from aurora_flow.algorithms.metrics import continuous_eigenvalues, spectral_radi
 from aurora_flow.algorithms.simulation import DenseZOHStepper, make_stepper
 from aurora_flow.algorithms.stability import consistent_radius_bound
 from aurora_flow.algorithms.timelimit import TimeLimitExceeded, call_with_time_limit
-from aurora_flow.contracts import Check, Controller, Dataset, LinearROM, LinearSystem, StageFailure
+from aurora_flow.contracts import (
+    Check,
+    Controller,
+    Dataset,
+    LinearSystem,
+    NonlinearSystem,
+    ReducedModel,
+    StageFailure,
+    System,
+    has_linear_loop,
+)
 from aurora_flow.graph import StageOutput
 from aurora_flow.stages._common import plugin_and_params
+from aurora_flow.stages.plant import initial_state
 
 DENSE_LIMIT = 1500
 
 
 def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
-    rom: LinearROM = inputs["rom"]
+    rom: ReducedModel = inputs["rom"]
     data: Dataset = inputs["data"]
-    system: LinearSystem = inputs["system"]
+    system: System = inputs["system"]
     plugin, params = plugin_and_params("controller", config, inputs)
     controller = plugin.design(rom, data, system.metadata, params)
     checks = verify(controller, rom, system, config["verification"])
@@ -65,10 +81,18 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     return StageOutput(controller, report)
 
 
-def verify(controller: Controller, rom: LinearROM, system: LinearSystem, limits: Mapping[str, Any]) -> list[Check]:
-    """The Control Agent's checks (see module docstring)."""
+def verify(controller: Controller, rom: ReducedModel, system: System, limits: Mapping[str, Any]) -> list[Check]:
+    """The Control Agent's checks (see module docstring), by the controller's capabilities."""
     Ts = rom.sample_time
     bound, reason = consistent_radius_bound(limits["spectral_radius_max"], Ts, 1.0 / system.metadata.dominant_time_constant)
+    if not has_linear_loop(controller):
+        return [Check("closed_loop_spectral_radius", math.nan, bound, False, "<",
+                      f"controller {controller.name!r} offers no linear loop (closed_loop_matrix, loop_state_space): "
+                      "nothing to verify it with")]
+    if isinstance(system, NonlinearSystem):  # the paper's proxy: the loop linearized at the operating point
+        x_bar = initial_state(system)
+        system = system.linearize(x_bar, np.zeros(system.m))
+        reason += "; full-order model linearized at its trim for u = 0"
     Acl = controller.closed_loop_matrix()
     checks = [Check.compare("closed_loop_spectral_radius", spectral_radius(Acl), bound, "<", reason)]
     seconds = float(limits.get("time_limit", 120.0))

@@ -1,7 +1,8 @@
 """Data stage (the paper's Data Agent): excite the full-order model and check data quality.
 
-Two experiments are run from x₀ = 0 with the same excitation plugin: training (``seed``)
-and validation (``validation_seed``). Measurement noise of standard deviation
+Experiments are run from x₀ (0 for a linear model, the trim at u = 0 for a nonlinear one,
+:mod:`aurora_flow.stages.plant`) with the same excitation plugin: training (``seed``) and
+``validation_experiments`` validation runs (seeds ``validation_seed``, ``validation_seed + 1``, …). Measurement noise of standard deviation
 ``noise_std · RMS(y)`` is added to the outputs (seeded). Quality checks, thresholds from the
 pipeline (paper defaults, Sec. 3.1):
 
@@ -25,17 +26,18 @@ from typing import Any
 
 import numpy as np
 
-from aurora_flow.algorithms.simulation import make_stepper, simulate
-from aurora_flow.contracts import Check, Dataset, LinearSystem, StageFailure, Trajectory
+from aurora_flow.algorithms.simulation import simulate
+from aurora_flow.contracts import Check, Dataset, LinearSystem, StageFailure, System, Trajectory
 from aurora_flow.graph import StageOutput
+from aurora_flow.stages import plant
 from aurora_flow.stages._common import plugin_and_params
 
 
-def sample_time(config: Mapping[str, Any], system: LinearSystem) -> float:
+def sample_time(config: Mapping[str, Any], system: System) -> float:
     return float(config.get("sample_time") or system.metadata.sample_time)
 
 
-def input_amplitude(system: LinearSystem, fraction: float) -> np.ndarray:
+def input_amplitude(system: System, fraction: float) -> np.ndarray:
     """Per-channel amplitude: ``fraction`` of the input limit, or ``fraction`` itself if unlimited."""
     limits = system.metadata.input_limits
     if not limits:
@@ -44,31 +46,37 @@ def input_amplitude(system: LinearSystem, fraction: float) -> np.ndarray:
 
 
 def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
-    system: LinearSystem = inputs["system"]
+    system: System = inputs["system"]
     plugin, params = plugin_and_params("excitation", config["excitation"], inputs)
     Ts = sample_time(config, system)
     duration = config.get("duration") or 10.0 * system.metadata.dominant_time_constant
     n_steps = max(int(math.ceil(duration / Ts)), 10)
     amplitude = input_amplitude(system, config["amplitude"])
-    stepper = make_stepper(system.A, system.B, Ts, E=system.E, method=config.get("simulation_method", "auto"))
+    stepper = plant.stepper(system, Ts, config.get("simulation_method", "auto"))
+    x0 = plant.initial_state(system)
     max_snapshots = int(config["max_snapshots"])
 
     experiments = []
-    for seed in (config["seed"], config["validation_seed"]):
+    n_validation = int(config.get("validation_experiments", 1))
+    seeds = [config["seed"], *(config["validation_seed"] + i for i in range(n_validation))]
+    for seed in seeds:
         signal = plugin.generate(params, system.m, n_steps, Ts, seed, amplitude)
         stepper.reset()
-        X = simulate(stepper, np.zeros(system.n), signal.U).T  # N × (K+1)
+        X = simulate(stepper, x0, signal.U).T  # N × (K+1)
         U_ext = np.vstack([signal.U, signal.U[-1:]])
-        Y_clean = np.asarray(system.C @ X).T + U_ext @ system.dense_D().T
+        Y_clean = system.output(X)
+        if isinstance(system, LinearSystem):
+            Y_clean = Y_clean + U_ext @ system.dense_D().T
         rng = np.random.default_rng(seed + 7919)
         rms = np.sqrt(np.mean(Y_clean**2, axis=0))
         noise = rng.standard_normal(Y_clean.shape) * (config["noise_std"] * rms)
         t = np.arange(n_steps + 1) * Ts
         experiments.append((Trajectory(t, signal.U, _subsample(X, max_snapshots), Y_clean + noise), noise, Y_clean))
 
-    (train, noise, y_clean), (validation, _, _) = experiments
+    (train, noise, y_clean), (validation, _, _), *more = experiments
     checks = quality_checks(train, noise, y_clean, Ts, system, config["quality"])
-    dataset = Dataset(train, validation, Ts, config["excitation"]["plugin"], tuple(checks), config["noise_std"])
+    dataset = Dataset(train, validation, Ts, config["excitation"]["plugin"], tuple(checks), config["noise_std"],
+                      tuple(trajectory for trajectory, _, _ in more))
     quality = config["quality"]
     if quality.get("enforce", True) and not all(c.passed for c in checks):
         raise StageFailure("data", "data-quality check failed", checks)
@@ -77,6 +85,7 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
         "sample_time": Ts,
         "n_steps": n_steps,
         "n_snapshots": int(train.X.shape[1]),
+        "validation_experiments": len(dataset.validations),
         "checks": [c.to_dict() for c in checks],
     }
     return StageOutput(dataset, report)
@@ -90,7 +99,7 @@ def _subsample(X: np.ndarray, max_columns: int) -> np.ndarray:
 
 
 def quality_checks(
-    train: Trajectory, noise: np.ndarray, y_clean: np.ndarray, Ts: float, system: LinearSystem, quality: Mapping[str, Any]
+    train: Trajectory, noise: np.ndarray, y_clean: np.ndarray, Ts: float, system: System, quality: Mapping[str, Any]
 ) -> list[Check]:
     """The Data Agent's three named checks (see module docstring)."""
     noise_power = float(np.sum(noise**2))

@@ -18,7 +18,8 @@ relative_to_open_loop``; 100 % = no better than no control). Otherwise the paper
 
 Flags: ``stable``; ``input_constraint_violation`` — the policy commanded an input outside the
 actuator limits (the loop clips it; MPC should never do this); ``controller_events`` —
-counts by kind of the policy's ``events`` (MPC solver fallbacks), when it has them.
+counts by kind of the policy's ``events`` (MPC solver fallbacks), when it has them;
+``controller_stats`` — the policy's ``stats()`` (e.g. NMPC solve times), when it has one.
 """
 
 from __future__ import annotations
@@ -32,9 +33,9 @@ import numpy as np
 
 from aurora_flow.algorithms.closed_loop import run_closed_loop
 from aurora_flow.algorithms.metrics import closed_loop_time_constant, j_track
-from aurora_flow.algorithms.simulation import make_stepper, stack_inputs
-from aurora_flow.contracts import Controller, LinearSystem
+from aurora_flow.contracts import Controller, LinearSystem, System, has_linear_loop
 from aurora_flow.graph import StageOutput
+from aurora_flow.stages.plant import initial_state, stepper as plant_stepper
 
 MAX_PLOT_SAMPLES = 2000
 
@@ -132,27 +133,30 @@ class _Recording:
         return u
 
 
-def scenario_disturbance(config: Mapping[str, Any], scenario: Mapping[str, Any], plant: LinearSystem,
+def scenario_disturbance(config: Mapping[str, Any], scenario: Mapping[str, Any], plant: System,
                          t: np.ndarray, u_max: np.ndarray | None) -> tuple[Any, np.ndarray] | None:
     """(G, W) of the scenario's ``disturbance`` (else the evaluation's), or None: channel ``system``
-    is the plant's G, channel ``input`` enters through B scaled by the input limits."""
+    is the plant's G, channel ``input`` enters through B scaled by the input limits (``"input"``:
+    added to the held input of a nonlinear plant)."""
     spec = scenario.get("disturbance") or config.get("disturbance")
     if not spec:
         return None
     if spec["channel"] == "system":
-        if plant.G is None:
+        if getattr(plant, "G", None) is None:
             raise ValueError(f"scenario {scenario['name']!r}: channel 'system' but the system has no G")
         G, scale = plant.G, np.ones(plant.G.shape[1])
     else:
-        G, scale = plant.B, (u_max if u_max is not None else np.ones(plant.m))
+        G = plant.B if isinstance(plant, LinearSystem) else "input"
+        scale = u_max if u_max is not None else np.ones(plant.m)
     W = disturbance_signal(spec, t, np.asarray(scale, dtype=float), np.random.default_rng([scenario["seed"], 1]))
     return G, W
 
 
-def regulation_score(stepper: Any, plant: LinearSystem, result: Any, W: np.ndarray, t_trans: float) -> float:
+def regulation_score(stepper: Any, plant: System, result: Any, W: np.ndarray, t_trans: float) -> float:
     """∫‖y − y_ref‖² relative to the open loop's ∫‖y_ol‖² under the same disturbance W (stepper on
     [B G]), through j_track's windowing (module docstring). One open-loop simulation."""
-    open_loop = run_closed_loop(stepper, plant.C, ZeroPolicy(plant.m), result.Y_ref, disturbance=W)
+    open_loop = run_closed_loop(stepper, plant.C, ZeroPolicy(plant.m), result.Y_ref, x0=initial_state(plant),
+                                disturbance=W)
     return j_track(result.t, open_loop.Y + (result.Y - result.Y_ref), open_loop.Y, t_trans=t_trans)
 
 
@@ -161,7 +165,7 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
         from aurora_flow.supervision import scenario as supervised
 
         return supervised.run(config, inputs)
-    system: LinearSystem = inputs["system"]
+    system: System = inputs["system"]
     controller: Controller = inputs["control"]
     scenario = config["scenario"]
     plant = system.at(scenario["perturbation"]) if scenario["perturbation"] else system
@@ -182,13 +186,13 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     dist_spec = scenario.get("disturbance") or config.get("disturbance")
     disturbance = scenario_disturbance(config, scenario, plant, t, u_max)
     G, W = disturbance if disturbance is not None else (None, None)
-    B_run = stack_inputs(plant.B, G)
-    stepper = make_stepper(plant.A, B_run, Ts, E=plant.E, method=config.get("simulation_method", "auto"))
+    stepper = plant_stepper(plant, Ts, config.get("simulation_method", "auto"), G)
     policy = _Recording(controller.policy(), u_min, u_max)
-    result = run_closed_loop(stepper, plant.C, policy, Y_ref, u_min=u_min, u_max=u_max,
+    result = run_closed_loop(stepper, plant.C, policy, Y_ref, x0=initial_state(plant), u_min=u_min, u_max=u_max,
                              noise=noise, disturbance=W, oracle_state=controller.needs_full_state)
 
-    tau = closed_loop_time_constant(controller.closed_loop_matrix(), Ts)
+    tau = (closed_loop_time_constant(controller.closed_loop_matrix(), Ts) if has_linear_loop(controller)
+           else system.metadata.dominant_time_constant)
     t_trans = min(ref_spec["start"] + 2.0 * tau, 0.5 * duration)
     window = result.t >= t_trans
     regulation = W is not None and not np.any(result.Y_ref[window])
@@ -227,4 +231,7 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
         for event in events:
             counts[event.get("kind", "event")] = counts.get(event.get("kind", "event"), 0) + 1
         report["controller_events"] = counts
+    stats = getattr(policy.policy, "stats", None)
+    if callable(stats):
+        report["controller_stats"] = stats()
     return StageOutput(artifact, report)

@@ -13,6 +13,17 @@ Named checks, thresholds from ``rom.validation`` (paper defaults, Sec. 3.1; READ
   distance to the nearest ROM pole (reported; threshold ``pole_error_max``);
 - ``energy``: captured snapshot energy when the method reports one; > 0.99.
 
+A nonlinear ROM (or any ROM of a nonlinear model) gets the checks the paper states for
+nonlinear ROMs instead:
+
+- ``nrmse``: the worst open-loop output prediction NRMSE ‖Y − Ŷ‖_F / ‖Y − Ȳ‖_F over the
+  validation experiments (``data.validation_experiments``, not used for training), ROM from
+  r₀ = Ψᵀx₀ with the recorded inputs; < ``nrmse_max`` (0.05);
+- ``spectral_radius``: of the ROM linearized at the last training state (the paper's proxy);
+- ``linearization_error``: the ROM's Jacobian against the projected full-order Jacobian
+  Ψᵀ(∂f/∂x)Φ at the lifted state, relative Frobenius error < ``linearization_error_max``;
+- ``energy`` as above.
+
 With ``validation.enforce`` a failed check is a :class:`StageFailure`; otherwise the checks
 are reported and the ROM is passed on.
 """
@@ -31,7 +42,17 @@ import scipy.sparse.linalg as spla
 from aurora_flow.algorithms.frequency import discrete_frequency_response, frequency_response, grid_hinf_error, log_grid
 from aurora_flow.algorithms.metrics import continuous_eigenvalues, spectral_radius
 from aurora_flow.algorithms.stability import consistent_radius_bound
-from aurora_flow.contracts import Check, Dataset, LinearROM, LinearSystem, StageFailure
+from aurora_flow.contracts import (
+    Check,
+    Dataset,
+    LinearROM,
+    LinearSystem,
+    NonlinearSystem,
+    ReducedModel,
+    StageFailure,
+    System,
+    Trajectory,
+)
 from aurora_flow.graph import StageOutput
 from aurora_flow.stages._common import plugin_and_params
 
@@ -40,7 +61,7 @@ N_POLES = 5
 
 
 def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
-    system: LinearSystem = inputs["system"]
+    system: System = inputs["system"]
     data: Dataset = inputs["data"]
     plugin, params = plugin_and_params("rom_method", config, inputs)
     rom = plugin.reduce(system, data, params, data.sample_time)
@@ -58,8 +79,11 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     return StageOutput(rom, report)
 
 
-def validate(rom: LinearROM, system: LinearSystem, data: Dataset, limits: Mapping[str, Any]) -> list[Check]:
-    """All ROM Agent checks (see module docstring)."""
+def validate(rom: ReducedModel, system: System, data: Dataset, limits: Mapping[str, Any]) -> list[Check]:
+    """All ROM Agent checks (see module docstring): the linear set for a linear ROM of a linear
+    model, the nonlinear set otherwise."""
+    if not (isinstance(rom, LinearROM) and isinstance(system, LinearSystem)):
+        return validate_nonlinear(rom, system, data, limits)
     meta = system.metadata
     Ts = rom.sample_time
     checks = []
@@ -89,6 +113,46 @@ def validate(rom: LinearROM, system: LinearSystem, data: Dataset, limits: Mappin
     if "energy" in rom.info:
         checks.append(Check.compare("energy", float(rom.info["energy"]), limits["energy_min"], ">", "captured snapshot energy"))
     return checks
+
+
+def validate_nonlinear(rom: ReducedModel, system: System, data: Dataset, limits: Mapping[str, Any]) -> list[Check]:
+    """The checks the paper states for nonlinear ROMs (see module docstring)."""
+    Ts, meta = rom.sample_time, system.metadata
+    checks = []
+    errors = [prediction_nrmse(rom, trajectory) for trajectory in data.validations]
+    worst = max(errors)
+    checks.append(Check.compare("nrmse", worst, limits["nrmse_max"], "<",
+                                f"worst of {len(errors)} validation experiments (mean {np.mean(errors):.3g}); "
+                                "NRMSE = ‖Y − Ŷ‖_F / ‖Y − mean Y‖_F, ROM from r₀ = Ψᵀx₀"))
+    r0 = rom.project(data.train.X[:, -1])
+    u0 = np.zeros(system.m)
+    lin = rom.linearize(r0, u0)
+    bound, reason = consistent_radius_bound(limits["spectral_radius_max"], Ts, 1.0 / meta.dominant_time_constant)
+    checks.append(Check.compare("spectral_radius", spectral_radius(lin.Ad), bound, "<",
+                                f"of the ROM linearized at the last training state; {reason}"))
+    if isinstance(system, NonlinearSystem) and rom.basis is not None and rom.left_basis is not None and lin.Ar.size:
+        x0 = rom.lift(r0)
+        J = system.jacobian(x0, u0)
+        projected = rom.left_basis.T @ np.asarray(J @ rom.basis)
+        rel = float(np.linalg.norm(lin.Ar - projected) / max(np.linalg.norm(projected), np.finfo(float).tiny))
+        checks.append(Check.compare("linearization_error", rel, limits["linearization_error_max"], "<",
+                                    "‖∂F_r/∂r − Ψᵀ (∂f/∂x) Φ‖_F / ‖Ψᵀ (∂f/∂x) Φ‖_F at the lifted last training state"))
+    if "energy" in rom.info:
+        checks.append(Check.compare("energy", float(rom.info["energy"]), limits["energy_min"], ">", "captured snapshot energy"))
+    return checks
+
+
+def prediction_nrmse(rom: ReducedModel, trajectory: Trajectory) -> float:
+    """NRMSE of the ROM's open-loop output prediction over one experiment (inputs held, r₀ = Ψᵀx₀)."""
+    r = rom.project(trajectory.X[:, 0])
+    Y_hat = np.empty_like(trajectory.Y)
+    for k, u in enumerate(trajectory.U):
+        Y_hat[k] = rom.output(r)
+        r = rom.step(r, u)
+    Y_hat[-1] = rom.output(r)
+    Y = trajectory.Y
+    spread = float(np.linalg.norm(Y - Y.mean(axis=0)))
+    return float(np.linalg.norm(Y - Y_hat)) / spread if spread > 0 else math.inf
 
 
 def simulate_rom(rom: LinearROM, U: np.ndarray) -> np.ndarray:

@@ -33,7 +33,7 @@ import numpy as np
 from aurora_flow.algorithms.closed_loop import ClosedLoopResult, run_closed_loop
 from aurora_flow.algorithms.metrics import closed_loop_time_constant
 from aurora_flow.algorithms.simulation import make_stepper, stack_inputs
-from aurora_flow.contracts import Controller, LinearROM, LinearSystem
+from aurora_flow.contracts import Controller, LinearROM, LinearSystem, StageFailure
 from aurora_flow.graph import StageOutput
 from aurora_flow.stages.control import verify  # the Control Agent's margin checks of the deployed design
 from aurora_flow.stages.evaluation import (
@@ -82,6 +82,10 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     system: LinearSystem = inputs["system"]
     controller: Controller = inputs["control"]
     rom: LinearROM = inputs["rom"]
+    if not (isinstance(system, LinearSystem) and isinstance(rom, LinearROM)):
+        raise StageFailure("evaluation", f"online supervision (supervision.mode: {config['supervision']['mode']}) "
+                                         "runs on a linear full-order model and a linear ROM; system "
+                                         f"{system.metadata.name!r} / ROM {rom.method!r} is not (set supervision.mode: none)")
     sup = dict(config["supervision"])
     scenario = config["scenario"]
     fault = config.get("fault")
