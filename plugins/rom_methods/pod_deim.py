@@ -1,0 +1,156 @@
+"""``pod_deim``: POD-Galerkin with the discrete empirical interpolation method (DEIM).
+
+For a semilinear model f(x, u) = A x + B u + N g(x), g componentwise (the
+:class:`~aurora_flow.contracts.Semilinear` capability), with the POD basis Φ (N×r) of the
+state snapshots and the DEIM basis U (N×m) and points P of the snapshots g(X)
+(Chaturantabut & Sorensen 2010, :mod:`aurora_flow.algorithms.deim`), the ROM is
+
+    ṙ = A_r r + B_r u + M g(Φ_P r),   A_r = ΦᵀAΦ, B_r = ΦᵀB, M = ΦᵀN U (PᵀU)⁻¹, Φ_P = PᵀΦ (m×r),
+
+so one evaluation costs O(r² + r·m) and never touches N: g is evaluated at the m sampled
+entries only, which is all a componentwise g needs. It is stepped at the sample time by RK4
+with the fewest substeps that keep dt·ρ(A_r) ≤ 2.5 (inside RK4's real stability interval
+2.78), the same code on arrays and on CasADi symbols, so a nonlinear MPC optimizes the model
+that is validated. Its linearization (for the loop checks and
+the terminal cost) is the exact Jacobian of that step, by central differences in r and u.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+from pydantic import Field
+
+from aurora_flow.algorithms.deim import deim
+from aurora_flow.algorithms.pod import pod
+from aurora_flow.contracts import Dataset, LinearROM, PluginParams, ROMMethodPlugin, Semilinear, System
+from aurora_flow.hookspecs import hookimpl
+
+RK4_STABLE = 2.5  # dt·ρ(A_r) bound for RK4 (its real-axis stability limit is 2.785)
+
+
+class PODDEIMParams(PluginParams):
+    order: int | None = Field(default=None, ge=1, description="POD order r (default: from energy)")
+    energy: float = Field(default=0.99999, gt=0.0, le=1.0, description="POD energy fraction when order is unset")
+    deim_order: int | None = Field(default=None, ge=1, description="DEIM points m (default: from deim_energy)")
+    deim_energy: float = Field(default=0.99999, gt=0.0, le=1.0, description="DEIM energy fraction when unset")
+    max_order: int = Field(default=60, ge=1, description="cap on r and m")
+    hyperreduction: bool = Field(default=True, description=(
+        "DEIM; false: plain POD-Galerkin, which evaluates the full nonlinear term (cost O(N r), the reference)"))
+
+
+def _rk4(f: Callable[[Any, Any], Any], r: Any, u: Any, dt: float, substeps: int) -> Any:
+    for _ in range(substeps):
+        k1 = f(r, u)
+        k2 = f(r + 0.5 * dt * k1, u)
+        k3 = f(r + 0.5 * dt * k2, u)
+        k4 = f(r + dt * k3, u)
+        r = r + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return r
+
+
+@dataclass(frozen=True, eq=False)
+class PODDEIMROM:
+    """A POD-DEIM ROM (see module docstring); implements :class:`~aurora_flow.contracts.ReducedModel`."""
+
+    method: str
+    basis: np.ndarray
+    left_basis: np.ndarray
+    Ar: np.ndarray
+    Br: np.ndarray
+    M: np.ndarray
+    Phi_P: np.ndarray
+    Cr: np.ndarray
+    g: Callable[[Any], Any]
+    sample_time: float
+    substeps: int
+    indices: np.ndarray
+    info: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def order(self) -> int:
+        return int(self.Ar.shape[0])
+
+    def rhs(self, r: Any, u: Any) -> Any:
+        """ṙ = A_r r + B_r u + M g(Φ_P r)."""
+        return self.Ar @ r + self.Br @ u + self.M @ self.g(self.Phi_P @ r)
+
+    def step(self, r: Any, u: Any) -> Any:
+        """r_{k+1} by RK4 over the sample time; arrays (r,), (m,) or CasADi symbols (r, 1), (m, 1)."""
+        return _rk4(self.rhs, r, u, self.sample_time / self.substeps, self.substeps)
+
+    def output(self, r: np.ndarray) -> np.ndarray:
+        return self.Cr @ r
+
+    def project(self, x: np.ndarray) -> np.ndarray:
+        return self.left_basis.T @ x
+
+    def lift(self, r: np.ndarray) -> np.ndarray:
+        return self.basis @ r
+
+    def jacobian(self, r: np.ndarray) -> np.ndarray:
+        """∂ṙ/∂r = A_r + M diag(g′(Φ_P r)) Φ_P (g′ by a central difference: g is componentwise)."""
+        z = self.Phi_P @ r
+        h = 1e-6 * max(1.0, float(np.max(np.abs(z))) if z.size else 1.0)
+        dg = (self.g(z + h) - self.g(z - h)) / (2.0 * h)
+        return self.Ar + self.M @ (dg[:, None] * self.Phi_P)
+
+    def linearize(self, r0: np.ndarray, u0: np.ndarray) -> LinearROM:
+        """A_d, B_d: the Jacobians of :meth:`step` at (r0, u0) (central differences); A_r the
+        continuous Jacobian, B_r the input matrix; the same bases."""
+        r0, u0 = np.asarray(r0, dtype=float), np.asarray(u0, dtype=float)
+        scale = 1e-6 * max(1.0, float(np.linalg.norm(r0)))  # central differences: error O(scale²)
+        Ad = np.column_stack([(self.step(r0 + scale * e, u0) - self.step(r0 - scale * e, u0)) / (2 * scale)
+                              for e in np.eye(self.order)])
+        Bd = np.column_stack([(self.step(r0, u0 + scale * e) - self.step(r0, u0 - scale * e)) / (2 * scale)
+                              for e in np.eye(self.Br.shape[1])])
+        return LinearROM(method=f"{self.method} (linearized)", basis=self.basis, left_basis=self.left_basis,
+                         Ar=self.jacobian(r0), Br=self.Br, Cr=self.Cr, Dr=np.zeros((self.Cr.shape[0], self.Br.shape[1])),
+                         Ad=Ad, Bd=Bd, sample_time=self.sample_time,
+                         info={"operating_point": {"r": r0.tolist(), "u": u0.tolist()}})
+
+
+class PODDEIM(ROMMethodPlugin):
+    name: ClassVar[str] = "pod_deim"
+    version: ClassVar[str] = "0.1.0"
+    Params: ClassVar[type[PluginParams]] = PODDEIMParams
+    description: ClassVar[str] = "POD-Galerkin + DEIM for semilinear nonlinear models (cost independent of N)"
+    preferred_excitation: ClassVar[str] = "multisine"
+    requires: ClassVar[str] = "semilinear"
+
+    def reduce(self, system: System, data: Dataset, params: PluginParams, sample_time: float) -> PODDEIMROM:
+        assert isinstance(params, PODDEIMParams)
+        if not isinstance(system, Semilinear):
+            raise TypeError(f"pod_deim needs a semilinear model f = A x + B u + N g(x) (system "
+                            f"{system.metadata.name!r} does not offer the Semilinear capability)")
+        X = data.train.X
+        states = pod(X, energy=params.energy, order=params.order, method="svd", max_rank=min(params.max_order, *X.shape))
+        Phi = states.basis
+        g = system.nonlinearity()
+        A, B, N = system.linear_operator(), system.input_operator(), system.nonlinear_operator()
+        Ar = Phi.T @ np.asarray(A @ Phi)
+        Br = Phi.T @ np.asarray(B.toarray() if hasattr(B, "toarray") else B)
+        if params.hyperreduction:
+            interp = deim(g(X), order=params.deim_order, energy=params.deim_energy)
+            if interp.order > params.max_order:
+                interp = deim(g(X), order=params.max_order)
+            M, indices, deim_energy = interp.projected(np.asarray(N.T @ Phi)), interp.indices, interp.energy_captured
+        else:
+            M, indices, deim_energy = np.asarray(N.T @ Phi).T, np.arange(system.n), 1.0
+        Phi_P = Phi[indices]
+        rho = float(np.max(np.abs(np.linalg.eigvals(Ar)))) if Ar.size else 0.0
+        substeps = max(1, math.ceil(sample_time * rho / RK4_STABLE))
+        Cr = np.asarray(system.C @ Phi)
+        return PODDEIMROM(self.name, Phi, Phi, Ar, Br, M, Phi_P, Cr, g, sample_time, substeps, indices,
+                          info={"energy": states.energy_captured, "deim_points": int(indices.size),
+                                "deim_energy": deim_energy, "rk4_substeps": substeps,
+                                "singular_values": states.singular_values[:50]})
+
+
+@hookimpl
+def aurora_rom_methods() -> list[ROMMethodPlugin]:
+    return [PODDEIM()]
