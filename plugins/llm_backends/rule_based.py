@@ -14,11 +14,13 @@ handled by clipping and do not make a problem "constrained").
 
 Selection (``DesignChoice``, paper Sec. 3.1, Central and Data Agents):
 
-- ROM: Koopman / DMD cues → ``dmdc`` (or ``dmd``); nonlinear → ``sindy`` if registered;
+- ROM: Koopman / DMD cues → ``dmdc`` (or ``dmd``); a nonlinear PDE → ``pod_deim``, a
+  nonlinear ODE → ``sindy``, each if registered;
   PDE or energy-dominant → ``pod_galerkin``; linear ODE input–output problem →
   ``balanced_truncation``; each falls back to ``pod_galerkin`` when its plugin is absent;
-- controller: LQR for unconstrained linear problems; MPC (``linear_mpc`` or ``mpc``) for
-  constrained or nonlinear ones, falling back to ``lqr`` (with clipping) when no MPC is registered;
+- controller: LQR for unconstrained linear problems; ``nonlinear_mpc`` for nonlinear ones; MPC
+  (``linear_mpc`` or ``mpc``) for constrained linear ones, falling back to ``lqr`` (with
+  clipping) when no MPC is registered;
 - excitation matched to the ROM: the ROM plugin's ``preferred_excitation`` if registered,
   else PRBS for POD-Galerkin, multisine for DMD, impulse/step for balanced truncation, else PRBS;
 - params: only those the chosen plugin's ``Params`` declares (e.g. POD energy 0.995, the
@@ -45,6 +47,7 @@ EXCITATION_FOR_METHOD = {
     "dmd": "multisine",
     "balanced_truncation": "impulse",
     "sindy": "prbs",
+    "pod_deim": "multisine",
 }
 EXCITATION_FALLBACKS = {"impulse": ("step", "prbs"), "step": ("impulse", "prbs"), "multisine": ("prbs",)}
 
@@ -152,8 +155,10 @@ def select_rom(profile: Mapping[str, Any], registered: Sequence[str]) -> tuple[s
     fallback = _first(("pod_galerkin",), registered) or registered[0]
     if profile.get("koopman_linearizable"):
         name, why = _first(("dmdc", "dmd"), registered), "Koopman-linearizable, data-driven dynamics → DMD"
+    elif not profile.get("linear", True) and profile.get("origin") == "PDE":
+        name, why = _first(("pod_deim", "sindy", "dmdc"), registered), "nonlinear PDE field → POD-DEIM"
     elif not profile.get("linear", True):
-        name, why = _first(("sindy", "pod_deim", "dmdc"), registered), "nonlinear dynamics → SINDy / POD-DEIM"
+        name, why = _first(("sindy", "pod_deim", "dmdc"), registered), "nonlinear ODE dynamics → SINDy"
     elif profile.get("origin") == "PDE" or profile.get("energy_dominant"):
         name, why = _first(("pod_galerkin",), registered), "energy-dominant PDE field → POD-Galerkin"
     elif profile.get("input_output"):
@@ -168,6 +173,12 @@ def select_rom(profile: Mapping[str, Any], registered: Sequence[str]) -> tuple[s
 def select_controller(profile: Mapping[str, Any], registered: Sequence[str]) -> tuple[str, str]:
     """(controller, rationale): LQR for unconstrained linear, MPC for constrained or nonlinear."""
     fallback = _first(("lqr",), registered) or registered[0]
+    if not profile.get("linear", True):
+        mpc = _first(("nonlinear_mpc", "nmpc", "linear_mpc", "mpc"), registered)
+        if mpc:
+            nonlinear = mpc in ("nonlinear_mpc", "nmpc")
+            return mpc, ("nonlinear dynamics → nonlinear MPC on the ROM" if nonlinear
+                         else "nonlinear dynamics → MPC (no nonlinear MPC registered)")
     if profile.get("constrained") or not profile.get("linear", True):
         reason = "explicit constraints" if profile.get("constrained") else "nonlinear dynamics"
         mpc = _first(("linear_mpc", "mpc", "nmpc"), registered)

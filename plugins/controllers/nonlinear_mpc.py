@@ -1,0 +1,229 @@
+"""``nonlinear_mpc``: nonlinear MPC on a (nonlinear) ROM, offset-free, with CasADi.
+
+At each sample the policy estimates the ROM state and a constant output disturbance,
+[r̂; d̂], with the nonlinear ROM as predictor and the steady-state Kalman gain of the ROM
+linearized at the operating point (augmented with d: A_a = diag(A_d, I), C_a = [C_r, I]),
+then solves the multiple-shooting NMPC of :mod:`aurora_flow.algorithms.nmpc` on the ROM step
+for the target y_ref − d̂: stage cost (y − y_t)ᵀQ(y − y_t) + uᵀRu, hard input bounds, terminal
+cost P from the DARE of the linearization (so that, unconstrained and near the operating
+point, the finite horizon loses nothing against the infinite one). Q = diag(1/var y_train),
+R = ρ diag(1/u_max²) (Bryson). Real-time iteration by default (one Gauss–Newton SQP step per
+sample on a condensed QP, DAQP), IPOPT as the reference mode.
+
+A failed solve is an event of the policy (``nmpc_fallback``): it applies the first input of
+the shifted previous plan (the solver's own fallback); without a finite one, the linearized
+law. Per-step solve times and iterations are kept for the run report.
+
+The linear-loop capability is the NMPC law *linearized* at the operating point — its
+Jacobians ∂u₀/∂r̂ and ∂u₀/∂y_t taken from the solver itself by central differences (SQP
+iterated to convergence) — closed with the estimator: the paper's proxy for nonlinear designs
+(spectral radius of the linearized closed loop), and the loop transfer for σ_min(I + L).
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from typing import Any, ClassVar
+
+import numpy as np
+from pydantic import Field
+
+from aurora_flow.algorithms.estimation import steady_state_kalman
+from aurora_flow.algorithms.lqr import dlqr
+from aurora_flow.contracts import Controller, ControllerPlugin, Dataset, PluginParams, ReducedModel, SystemMetadata
+from aurora_flow.hookspecs import hookimpl
+
+
+class NMPCParams(PluginParams):
+    horizon: int = Field(default=20, ge=1, le=200, description="prediction horizon N (samples)")
+    mode: str = Field(default="rti", pattern="^(rti|ipopt)$", description="real-time iteration or full NLP")
+    sqp_iterations: int = Field(default=1, ge=1, le=50, description="Gauss–Newton steps per sample (rti)")
+    rho: float = Field(default=1.0, gt=0.0, description="input weight scale (R = ρ diag(1/u_max²))")
+    process_noise: float = Field(default=0.1, gt=0.0, description="Kalman: state noise, relative to snapshot spread")
+    disturbance_noise: float = Field(default=0.2, gt=0.0, description="Kalman: output-disturbance drift, relative")
+    measurement_noise: float = Field(default=0.01, gt=0.0, description="Kalman: sensor noise, relative to RMS(y)")
+
+
+class NMPCController(Controller):
+    """The designed NMPC (picklable: the CasADi solver is built by each policy)."""
+
+    name = "nonlinear_mpc"
+
+    def __init__(self, rom: ReducedModel, params: NMPCParams, Q: np.ndarray, R: np.ndarray, P: np.ndarray,
+                 u_bounds: tuple[np.ndarray, np.ndarray] | None, r_op: np.ndarray, M: np.ndarray,
+                 lin: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+        self.rom, self.params = rom, params
+        self.Q, self.R, self.P, self.u_bounds = Q, R, P, u_bounds
+        self.r_op, self.M = r_op, M
+        self.Ad, self.Bd, self.Cr = lin
+        self.sample_time = rom.sample_time
+        m, p = self.Bd.shape[1], self.Cr.shape[0]
+        self.F_u, self.G_r, self.G_y = np.zeros((m, rom.order + p)), np.zeros((m, rom.order)), np.zeros((m, p))
+
+    def solver(self, mode: str | None = None, sqp_iterations: int | None = None, sqp_tol: float = 1e-9) -> Any:
+        """The CasADi NMPC on the ROM's own step and output (evaluated on symbols)."""
+        from aurora_flow.algorithms.nmpc import DiscreteModel, NonlinearMPC
+
+        p = self.params
+        model = DiscreteModel(self.rom.step, self.rom.output, self.rom.order, self.Bd.shape[1], self.Cr.shape[0])
+        return NonlinearMPC(model, p.horizon, self.Q, self.R, self.P, u_bounds=self.u_bounds,
+                            mode=mode or p.mode, sqp_iterations=sqp_iterations or p.sqp_iterations, sqp_tol=sqp_tol)
+
+    def linearize_law(self) -> None:
+        """F_u = [∂u₀/∂r̂, −∂u₀/∂y_t] at (r_op, y_t = C_r r_op), central differences of converged solves."""
+        solver = self.solver("rti", 50, sqp_tol=1e-10)
+        y_op = self.rom.output(self.r_op)
+        n, p = self.rom.order, self.Cr.shape[0]
+
+        def u0(r: np.ndarray, y: np.ndarray) -> np.ndarray:
+            solver.reset()
+            sol = solver.solve(r, y)
+            if not sol.converged:
+                raise RuntimeError(f"nonlinear_mpc: the SQP did not converge at the operating point ({sol.status}); "
+                                   "the linearized loop cannot be taken")
+            return sol.u0
+
+        h = 1e-4 * max(1.0, float(np.linalg.norm(self.r_op)))
+        G_r = np.column_stack([(u0(self.r_op + h * e, y_op) - u0(self.r_op - h * e, y_op)) / (2 * h) for e in np.eye(n)])
+        G_y = np.column_stack([(u0(self.r_op, y_op + h * e) - u0(self.r_op, y_op - h * e)) / (2 * h) for e in np.eye(p)])
+        self.F_u, self.G_r, self.G_y = np.hstack([G_r, -G_y]), G_r, G_y
+
+    def _augmented(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        n, p = self.rom.order, self.Cr.shape[0]
+        Aa = np.block([[self.Ad, np.zeros((n, p))], [np.zeros((p, n)), np.eye(p)]])
+        Ba = np.vstack([self.Bd, np.zeros((p, self.Bd.shape[1]))])
+        Ca = np.hstack([self.Cr, np.eye(p)])
+        return Aa, Ba, Ca
+
+    def compensator_state_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The linearized law with its estimator, y ↦ u (y_ref = 0): ξ = [r̂⁻; d̂⁻] prior,
+        x̂ = (I − M C_a) ξ + M y, u = F_u x̂, ξ⁺ = (A_a + B_a F_u) x̂."""
+        Aa, Ba, Ca = self._augmented()
+        I_MC = np.eye(Aa.shape[0]) - self.M @ Ca
+        Acl = Aa + Ba @ self.F_u
+        return Acl @ I_MC, Acl @ self.M, self.F_u @ I_MC, self.F_u @ self.M
+
+    def closed_loop_matrix(self) -> np.ndarray:
+        AK, BK, CK, DK = self.compensator_state_space()
+        A, B, C = self.Ad, self.Bd, self.Cr
+        return np.block([[A + B @ DK @ C, B @ CK], [BK @ C, AK]])
+
+    def loop_state_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        AK, BK, CK, DK = self.compensator_state_space()
+        A, B, C = self.Ad, self.Bd, self.Cr
+        n, q, m = A.shape[0], AK.shape[0], B.shape[1]
+        AL = np.block([[A, np.zeros((n, q))], [BK @ C, AK]])
+        BL = np.vstack([B, np.zeros((q, m))])
+        CL = np.hstack([-DK @ C, -CK])
+        return AL, BL, CL, np.zeros((m, m))
+
+    def policy(self) -> NMPCPolicy:
+        return NMPCPolicy(self)
+
+    def summary(self) -> dict[str, Any]:
+        p = self.params
+        return {"horizon": p.horizon, "mode": p.mode, "sqp_iterations": p.sqp_iterations, "rho": p.rho,
+                "order": self.rom.order, "linearized_gain_norm": float(np.linalg.norm(self.F_u, 2)),
+                "estimator": "nonlinear ROM predictor + steady-state Kalman gain (output disturbance)"}
+
+
+class NMPCPolicy:
+    """Runtime state: the estimate [r̂; d̂], the solver and its warm start, solve statistics."""
+
+    def __init__(self, ctrl: NMPCController) -> None:
+        self.c = ctrl
+        self.solver = ctrl.solver()
+        self.events: list[dict[str, Any]] = []
+        self.solve_seconds: list[float] = []
+        self.iterations: list[int] = []
+        self.reset(np.zeros(ctrl.Cr.shape[0]))
+
+    def reset(self, y0: np.ndarray, x0: np.ndarray | None = None) -> None:
+        c = self.c
+        self.r_prior = c.rom.project(x0) if x0 is not None else c.r_op.copy()
+        self.d_prior = np.asarray(y0, dtype=float) - c.rom.output(self.r_prior)
+        self.r_hat, self.d_hat = self.r_prior, self.d_prior
+        self.solver.reset()
+
+    @property
+    def state_estimate(self) -> np.ndarray:
+        return self.r_hat
+
+    def step(self, y: np.ndarray, y_ref: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
+        c = self.c
+        n = c.rom.order
+        innovation = np.asarray(y, dtype=float) - (c.rom.output(self.r_prior) + self.d_prior)
+        correction = c.M @ innovation
+        self.r_hat, self.d_hat = self.r_prior + correction[:n], self.d_prior + correction[n:]
+        target = np.asarray(y_ref, dtype=float) - self.d_hat
+        t0 = time.perf_counter()
+        sol = self.solver.solve(self.r_hat, target)
+        self.solve_seconds.append(time.perf_counter() - t0)
+        self.iterations.append(int(sol.iterations))
+        u = sol.u0
+        if not sol.converged:
+            self.events.append({"kind": "nmpc_fallback", "status": str(sol.status)[:200]})
+            if not np.all(np.isfinite(u)):  # the linearized law
+                u = c.G_r @ (self.r_hat - c.r_op) + c.G_y @ (target - c.rom.output(c.r_op))
+                if c.u_bounds is not None:
+                    u = np.clip(u, *c.u_bounds)
+        self._predict(u)
+        return u
+
+    def _predict(self, u: np.ndarray) -> None:
+        self.r_prior = np.asarray(self.c.rom.step(self.r_hat, u), dtype=float)
+        self.d_prior = self.d_hat
+
+    def applied(self, u: np.ndarray) -> None:
+        """The actuators applied ``u`` instead: predict with it."""
+        self._predict(np.asarray(u, dtype=float))
+
+    def stats(self) -> dict[str, Any]:
+        """Solve time per step (median, p95, ms) and iterations, for the run report."""
+        if not self.solve_seconds:
+            return {}
+        ms = sorted(1e3 * s for s in self.solve_seconds)
+        return {"solves": len(ms), "solve_ms_median": statistics.median(ms), "solve_ms_p95": ms[int(0.95 * (len(ms) - 1))],
+                "iterations_mean": float(np.mean(self.iterations)), "fallbacks": len(self.events)}
+
+
+class NonlinearMPC(ControllerPlugin):
+    name: ClassVar[str] = "nonlinear_mpc"
+    version: ClassVar[str] = "0.1.0"
+    Params: ClassVar[type[PluginParams]] = NMPCParams
+    description: ClassVar[str] = "offset-free nonlinear MPC on the ROM (CasADi multiple shooting, RTI or IPOPT)"
+
+    def design(self, rom: ReducedModel, data: Dataset, system: SystemMetadata, params: PluginParams) -> NMPCController:
+        assert isinstance(params, NMPCParams)
+        r_op = rom.project(data.train.X[:, 0])
+        m = data.train.U.shape[1]
+        lin = rom.linearize(r_op, np.zeros(m))
+        Ad, Bd, Cr = lin.Ad, lin.Bd, lin.Cr
+        Y = data.train.Y
+        var_y = np.maximum(Y.var(axis=0), 1e-12 * max(float(Y.var(axis=0).max()), 1e-300))
+        Q = np.diag(1.0 / var_y)
+        span = (np.array([max(abs(lo), abs(hi)) for lo, hi in system.input_limits]) if system.input_limits
+                else np.ones(m))
+        R = params.rho * np.diag(1.0 / span**2)
+        P = dlqr(Ad, Bd, Cr.T @ Q @ Cr + 1e-9 * np.eye(rom.order), R).P
+        coords = rom.project(data.train.X)
+        var_r = np.maximum(coords.var(axis=1), 1e-12 * max(float(coords.var(axis=1).max()), 1e-300))
+        p = Cr.shape[0]
+        Aa = np.block([[Ad, np.zeros((rom.order, p))], [np.zeros((p, rom.order)), np.eye(p)]])
+        Ca = np.hstack([Cr, np.eye(p)])
+        Qw = np.diag(np.concatenate([params.process_noise**2 * var_r, params.disturbance_noise**2 * var_y]))
+        rms_y = np.sqrt(np.mean(Y**2, axis=0))
+        Rv = np.diag(np.maximum((params.measurement_noise * rms_y) ** 2, 1e-300))
+        M = steady_state_kalman(Aa, Ca, Qw, Rv).M
+        u_bounds = None
+        if system.input_limits:
+            u_bounds = (np.array([lo for lo, _ in system.input_limits]), np.array([hi for _, hi in system.input_limits]))
+        ctrl = NMPCController(rom, params, Q, R, P, u_bounds, r_op, M, (Ad, Bd, Cr))
+        ctrl.linearize_law()
+        return ctrl
+
+
+@hookimpl
+def aurora_controllers() -> list[ControllerPlugin]:
+    return [NonlinearMPC()]
