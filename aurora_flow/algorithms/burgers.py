@@ -34,9 +34,8 @@ import scipy.sparse.linalg as spla
 SCHEMES = ("crank_nicolson", "bdf2")
 #: Simplified Newton refactorizes the iteration matrix at the current iterate when a Newton
 #: correction shrinks by less than this factor against the previous one: at ratio θ an
-#: iteration gains log10(1/θ) digits, and a refactorization costs five to seven iterations
-#: (assembly + LU vs residual + solve: 0.25 ms vs 50 µs at N = 1000, 1.5 vs 0.2 ms at N = 4000),
-#: so a slower rate is not worth keeping (0.01 or 0.3 instead: 1.5–3× the time per step).
+#: iteration gains log10(1/θ) digits, and a refactorization costs about five to seven
+#: iterations (assembly + LU against residual + solve), so a slower rate is not worth keeping.
 SLOW_CONTRACTION = 0.1
 
 
