@@ -33,8 +33,9 @@ def _as_samples(M: np.ndarray | None, K: int | None, name: str) -> np.ndarray:
     return A
 
 
-def _monomials(n_vars: int, degree: int, include_bias: bool) -> list[tuple[int, ...]]:
-    """Exponent index tuples of all monomials of total degree ≤ ``degree`` (graded order)."""
+def monomials(n_vars: int, degree: int, include_bias: bool) -> list[tuple[int, ...]]:
+    """Variable-index tuples of all monomials of total degree ≤ ``degree``, in the column order of
+    :func:`polynomial_library` (graded; ``(0, 0, 2)`` is z₀² z₂, ``()`` the constant). Cost O(p d)."""
     terms: list[tuple[int, ...]] = [()] if include_bias else []
     for d in range(1, degree + 1):
         terms.extend(combinations_with_replacement(range(n_vars), d))
@@ -71,7 +72,7 @@ def polynomial_library(
     )
     Z = np.hstack([R, Uu])
     labels = [f"r{i}" for i in range(R.shape[1])] + [f"u{j}" for j in range(Uu.shape[1])]
-    terms = _monomials(Z.shape[1], degree, include_bias)
+    terms = monomials(Z.shape[1], degree, include_bias)
     Theta = np.empty((Z.shape[0], len(terms)))
     names = []
     for col, term in enumerate(terms):

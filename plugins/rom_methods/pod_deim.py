@@ -17,7 +17,6 @@ the terminal cost) is the exact Jacobian of that step, by central differences in
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
@@ -26,11 +25,11 @@ import numpy as np
 from pydantic import Field
 
 from aurora_flow.algorithms.deim import deim
+from aurora_flow.algorithms.integrators import rk4, rk4_substeps
 from aurora_flow.algorithms.pod import pod
 from aurora_flow.contracts import Dataset, LinearROM, PluginParams, ROMMethodPlugin, Semilinear, System
 from aurora_flow.hookspecs import hookimpl
 
-RK4_STABLE = 2.5  # dt·ρ(A_r) bound for RK4 (its real-axis stability limit is 2.785)
 
 
 class PODDEIMParams(PluginParams):
@@ -41,16 +40,6 @@ class PODDEIMParams(PluginParams):
     max_order: int = Field(default=60, ge=1, description="cap on r and m")
     hyperreduction: bool = Field(default=True, description=(
         "DEIM; false: plain POD-Galerkin, which evaluates the full nonlinear term (cost O(N r), the reference)"))
-
-
-def _rk4(f: Callable[[Any, Any], Any], r: Any, u: Any, dt: float, substeps: int) -> Any:
-    for _ in range(substeps):
-        k1 = f(r, u)
-        k2 = f(r + 0.5 * dt * k1, u)
-        k3 = f(r + 0.5 * dt * k2, u)
-        k4 = f(r + dt * k3, u)
-        r = r + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    return r
 
 
 @dataclass(frozen=True, eq=False)
@@ -81,7 +70,7 @@ class PODDEIMROM:
 
     def step(self, r: Any, u: Any) -> Any:
         """r_{k+1} by RK4 over the sample time; arrays (r,), (m,) or CasADi symbols (r, 1), (m, 1)."""
-        return _rk4(self.rhs, r, u, self.sample_time / self.substeps, self.substeps)
+        return rk4(self.rhs, r, u, self.sample_time, self.substeps)
 
     def output(self, r: np.ndarray) -> np.ndarray:
         return self.Cr @ r
@@ -143,7 +132,7 @@ class PODDEIM(ROMMethodPlugin):
             M, indices, deim_energy = np.asarray(N.T @ Phi).T, np.arange(system.n), 1.0
         Phi_P = Phi[indices]
         rho = float(np.max(np.abs(np.linalg.eigvals(Ar)))) if Ar.size else 0.0
-        substeps = max(1, math.ceil(sample_time * rho / RK4_STABLE))
+        substeps = rk4_substeps(rho, sample_time)
         Cr = np.asarray(system.C @ Phi)
         return PODDEIMROM(self.name, Phi, Phi, Ar, Br, M, Phi_P, Cr, g, sample_time, substeps, indices,
                           info={"energy": states.energy_captured, "deim_points": int(indices.size),

@@ -1,0 +1,34 @@
+"""Fixed-step explicit integration of a reduced model over one sample, on arrays or CasADi symbols.
+
+Classical RK4 (Butcher 2008, §23) with the input held: k₁ = f(r, u), k₂ = f(r + dt k₁/2, u),
+k₃ = f(r + dt k₂/2, u), k₄ = f(r + dt k₃, u), r⁺ = r + dt (k₁ + 2k₂ + 2k₃ + k₄)/6, repeated
+``substeps`` times. Written with arithmetic only, so the same call builds a CasADi expression
+when r and u are symbols (the model a nonlinear MPC optimizes is the one that was validated).
+:func:`rk4_substeps` picks the fewest substeps with dt·ρ ≤ 2.5, inside RK4's real-axis
+stability interval [−2.785, 0], for a Jacobian of spectral radius ρ.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+RK4_STABLE = 2.5
+
+
+def rk4(f: Callable[[Any, Any], Any], r: Any, u: Any, sample_time: float, substeps: int) -> Any:
+    """r after ``sample_time`` of ṙ = f(r, u) with u held, by ``substeps`` RK4 steps. Cost: 4·substeps f."""
+    dt = sample_time / substeps
+    for _ in range(substeps):
+        k1 = f(r, u)
+        k2 = f(r + 0.5 * dt * k1, u)
+        k3 = f(r + 0.5 * dt * k2, u)
+        k4 = f(r + dt * k3, u)
+        r = r + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return r
+
+
+def rk4_substeps(spectral_radius: float, sample_time: float) -> int:
+    """The fewest RK4 substeps over ``sample_time`` that keep dt·ρ ≤ :data:`RK4_STABLE`."""
+    return max(1, math.ceil(sample_time * spectral_radius / RK4_STABLE))
