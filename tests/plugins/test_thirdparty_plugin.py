@@ -30,7 +30,7 @@ finally:
     sys.path.remove(str(SOURCE))
 
 
-@testing.parametrize_with_checks([example.Chirp(), example.RandomOrtho()])
+@testing.parametrize_with_checks([example.Chirp(), example.RandomOrtho(), example.Duffing()])
 def test_example_plugins_meet_the_contract(plugin, check):
     check(plugin)
 
@@ -63,7 +63,7 @@ def test_installed_plugin_is_listed_with_its_distribution(installed, tmp_path):
     proc = _aurora(["plugins", "--json"], installed, tmp_path)
     assert proc.returncode == 0, proc.stderr
     rows = {(r["kind"], r["name"]): r for r in json.loads(proc.stdout)}
-    for key in (("excitation", "chirp"), ("rom_method", "random_ortho")):
+    for key in (("excitation", "chirp"), ("rom_method", "random_ortho"), ("system", "duffing_chain")):
         assert rows[key]["distribution"] == DIST
         assert rows[key]["distribution_version"] == "0.2.0"
         assert rows[key]["module"] == "aurora_flow_example_plugin"
@@ -91,3 +91,25 @@ def test_without_the_distribution_the_plugin_is_unknown(tmp_path):
     proc = _aurora(["validate", str(pipe)], tmp_path / "empty", tmp_path)
     assert proc.returncode == 2
     assert f"{pipe}:10:11: rom.plugin: unknown rom_method plugin 'random_ortho'" in proc.stderr
+
+
+def test_a_third_party_nonlinear_system_runs_with_pod_deim_and_nmpc(installed, tmp_path):
+    pytest.importorskip("casadi")
+    pipe = tmp_path / "duffing.yaml"
+    pipe.write_text("""name: duffing
+system: {plugin: duffing_chain, params: {masses: 4}}
+data: {excitation: {plugin: multisine}, amplitude: 0.5, validation_experiments: 3, duration: 40.0}
+rom: {plugin: pod_deim, params: {order: 6, deim_order: 4}}
+control: {plugin: nonlinear_mpc, params: {horizon: 15, rho: 0.1}}
+evaluation:
+  duration: 30.0
+  plot: false
+  reference: {kind: step, amplitude: 0.3, start: 1.0}
+  scenarios: [{name: nominal}, {name: harder, perturbation: {hardening: 1.2}}]
+""")
+    proc = _aurora(["run", str(pipe), "--out", str(tmp_path / "out"), "--quiet"], installed, tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    record = json.loads((tmp_path / "out" / "run.json").read_text())
+    assert record["status"] == "ok" and record["system"]["linear"] is False
+    assert {c["name"] for c in record["rom"]["validation"]} >= {"nrmse", "linearization_error"}
+    assert all(s["stable"] for s in record["evaluation"]["scenarios"])
