@@ -324,7 +324,7 @@ def _fault_trials(source: str | Path | PipelineSpec, cats: list[str], seeds: int
                 fault = {"category": cat, "seed": seed, "magnitude": mag, **(options or {})}
                 cfg = base_cfg | {"scenario": {"name": nid, "perturbation": {}, "reference": None, "seed": seed,
                                                "disturbance": None}, "fault": fault}
-                add_node(graph, Node(nid, "evaluation", "", "", SUPERVISION_MODULE, cfg), inputs)
+                add_node(graph, Node(nid, "evaluation", "", "", "", cfg, runner=SUPERVISION_MODULE), inputs)
     directory = _cache_directory(pipeline, cache_dir, no_cache)
     attach_supervision_cache(graph, directory)
     executor_name = executor or pipeline.spec.executor.plugin

@@ -33,7 +33,9 @@ class Node:
     """One stage invocation. ``config`` is JSON data: all the node depends on besides its inputs.
 
     ``runtime`` holds where side stores live (e.g. the Code stage's LLM cache and transcript):
-    merged into the config the stage receives, but not fingerprinted.
+    merged into the config the stage receives, but not fingerprinted. ``runner`` names the module
+    whose ``run`` executes the node when it is not the stage's own (a supervised evaluation runs
+    :mod:`aurora_flow.supervision.scenario`); it is part of the node's code.
     """
 
     id: str
@@ -43,11 +45,16 @@ class Node:
     plugin_module: str
     config: Mapping[str, Any]
     runtime: Mapping[str, Any] = field(default_factory=dict)
+    runner: str = ""
+
+    @property
+    def stage_module(self) -> str:
+        return f"aurora_flow.stages.{self.stage}"
 
     @property
     def code_modules(self) -> tuple[str, ...]:
-        stage_module = f"aurora_flow.stages.{self.stage}"
-        return (stage_module, self.plugin_module) if self.plugin_module else (stage_module,)
+        extra = self.runner or self.plugin_module
+        return (self.stage_module, extra) if extra else (self.stage_module,)
 
 
 @dataclass(frozen=True)
@@ -181,7 +188,7 @@ class Task:
     """A picklable unit of work for an executor."""
 
     node_id: str
-    stage: str
+    module: str  # the module whose ``run(config, inputs)`` executes the node
     config: Mapping[str, Any]
     inputs: Mapping[str, Any]
 
@@ -198,7 +205,7 @@ def execute_task(task: Task) -> TaskOutcome:
     """Run one stage (in any process). Exceptions become a failed outcome, never escape."""
     start = time.perf_counter()
     try:
-        stage = importlib.import_module(f"aurora_flow.stages.{task.stage}")
+        stage = importlib.import_module(task.module)
         output = stage.run(task.config, task.inputs)
         return TaskOutcome(output, time.perf_counter() - start)
     except StageFailure as exc:
@@ -250,7 +257,7 @@ def run_graph(
                         progress("cached", node_id, done, total)
                     continue
             inputs = {graph.edges[u, node_id]["input"]: results[u].output.artifact for u in upstream_ids}
-            pending.append(Task(node_id, node.stage, {**node.config, **node.runtime}, inputs))
+            pending.append(Task(node_id, node.runner or node.stage_module, {**node.config, **node.runtime}, inputs))
         if not pending:
             continue
         for index, outcome in executor.run_tasks(execute_task, pending, executor_params):

@@ -35,7 +35,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from aurora_flow.sandbox import isolation as iso, wire
+import aurora_flow.sandbox.isolation as iso
+import aurora_flow.sandbox.wire as wire
 from aurora_flow.sandbox.guard import MARKER
 from aurora_flow.sandbox.limits import Limits, PidsCgroup, ProcessTree
 

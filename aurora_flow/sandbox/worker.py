@@ -36,7 +36,8 @@ from typing import Any
 
 import numpy as np
 
-from aurora_flow.sandbox import guard, wire
+import aurora_flow.sandbox.guard as guard
+import aurora_flow.sandbox.wire as wire
 from aurora_flow.sandbox.process import ANSWER_FD_ENV
 
 PREFIX = "aurora_generated_"

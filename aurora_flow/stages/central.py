@@ -122,12 +122,12 @@ def assemble(pipeline: Pipeline, registry: Registry | None = None, *, llm_cache_
     for scenario in spec.evaluation.scenarios:
         cfg = evaluation | {"scenario": scenario.model_dump(mode="json")}
         inputs = _code_inputs(spec, "controller", spec.control.plugin) | {"system": "system", "control": "control"}
-        module = ""
+        runner = ""
         if supervised:  # the supervised loop re-runs subgraphs of these nodes (supervision.responses)
             cfg["supervision"] = supervised
             inputs |= {"rom": "rom", "data": "data"}
-            module = SUPERVISION_MODULE
-        add_node(graph, Node(f"evaluation[{scenario.name}]", "evaluation", "", "", module, cfg), inputs)
+            runner = SUPERVISION_MODULE
+        add_node(graph, Node(f"evaluation[{scenario.name}]", "evaluation", "", "", "", cfg, runner=runner), inputs)
     return Assembly(graph, pipeline, tuple(decisions))
 
 

@@ -161,10 +161,6 @@ def regulation_score(stepper: Any, plant: System, result: Any, W: np.ndarray, t_
 
 
 def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
-    if (config.get("supervision") or {}).get("mode", "none") != "none":  # online supervision (issue 6)
-        from aurora_flow.supervision import scenario as supervised
-
-        return supervised.run(config, inputs)
     system: System = inputs["system"]
     controller: Controller = inputs["control"]
     scenario = config["scenario"]

@@ -50,12 +50,14 @@ MARGIN_CHECKS = frozenset({"gain_margin_db", "phase_margin_deg", "sigma_min_retu
 
 def node_definition(node: Node) -> dict[str, Any]:
     """JSON form of a pipeline node (stored in supervised evaluation configs)."""
-    return {"id": node.id, "stage": node.stage, "plugin": node.plugin, "plugin_version": node.plugin_version,
-            "plugin_module": node.plugin_module, "config": dict(node.config)}
+    out = {"id": node.id, "stage": node.stage, "plugin": node.plugin, "plugin_version": node.plugin_version,
+           "plugin_module": node.plugin_module, "config": dict(node.config)}
+    return out | ({"runner": node.runner} if node.runner else {})
 
 
 def _node(d: Mapping[str, Any]) -> Node:
-    return Node(d["id"], d["stage"], d["plugin"], d["plugin_version"], d["plugin_module"], d["config"])
+    return Node(d["id"], d["stage"], d["plugin"], d["plugin_version"], d["plugin_module"], d["config"],
+                runner=d.get("runner", ""))
 
 
 def _tag(obj: Any) -> str:
