@@ -32,7 +32,6 @@ import hashlib
 import inspect
 import re
 import time
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -270,7 +269,3 @@ def register_validated(result: CodeAgentResult, registry: Any, limits: Limits = 
     plugin = generated.plugin_of(module, allow_weak=allow_weak_sandbox)
     return registry.register_module(generated.as_module(plugin, result.sha256), distribution="<generated>",
                                     entry_point=result.sha256[:16])
-
-
-def task_from_mapping(data: Mapping[str, Any]) -> CodeTask:
-    return CodeTask.model_validate(dict(data))

@@ -20,7 +20,6 @@ with :func:`aurora_flow.pipeline.parse_pipeline` before it is returned.
 from __future__ import annotations
 
 import json
-import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -227,10 +226,6 @@ def _valid_params(registry: Registry, kind: str, name: str, params: Mapping[str,
         notes.append(f"{kind} {name!r}: proposed params {dict(params)} rejected "
                      f"({exc.error_count()} error(s)); the plugin's defaults apply")
         return {}
-
-
-def _slug(text: str) -> str:
-    return re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-")[:40] or "pipeline"
 
 
 def _dc_gain_rule(spec: dict[str, Any], sigma_min: float | None, sigma_max: float | None,

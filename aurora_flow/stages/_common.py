@@ -36,9 +36,3 @@ def plugin_and_params(kind: str, config: Mapping[str, Any],
         raise StageFailure(kind, f"params of the generated plugin {name!r} are invalid: "
                                  f"{exc.error_count()} error(s): {exc.errors(include_url=False)[0]['msg']}",
                            [Check("params", 0.0, 1.0, False, ">=", str(exc)[:500])]) from None
-
-
-def plugin_config(kind: str, name: str, params: PluginParams) -> dict[str, Any]:
-    """JSON config fragment identifying a plugin and its (validated, canonical) params."""
-    info = default_registry().info(kind, name)
-    return {"plugin": name, "params": params.model_dump(mode="json"), "module": info.module, "version": info.version}
