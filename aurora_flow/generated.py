@@ -9,7 +9,8 @@ their inputs to the worker and rebuild the answer from arrays into the contract'
 dataclasses (:mod:`aurora_flow.sandbox.wire`). So a generated system, excitation or ROM method
 gives this process a plain ``LinearSystem`` / ``ExcitationSignal`` / ``LinearROM``; a generated
 controller gives a :class:`SandboxedController`, whose matrices were computed in the worker
-and whose policies step in a worker, one request per ``step``. Its pickle holds the
+and whose policies step in a worker, one request per ``step`` (its round-trip time is in the
+scenario report, ``controller_stats``). Its pickle holds the
 controller's own pickle as opaque bytes, which only a worker unpickles.
 
 Params are validated by the plugin's own Params in the worker: the stand-in's Params model
@@ -21,6 +22,7 @@ from __future__ import annotations
 import atexit
 import hashlib
 import threading
+import time
 import types
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -307,6 +309,7 @@ class SandboxedPolicy:
     def __init__(self, worker: PluginWorker, handle: int, has_applied: bool) -> None:
         self.worker, self.handle = worker, handle
         self._estimate = np.zeros(0)
+        self._seconds: list[float] = []
         if has_applied:
             self.applied = self._applied
 
@@ -315,8 +318,10 @@ class SandboxedPolicy:
                          x0=None if x0 is None else np.asarray(x0, float))
 
     def step(self, y: np.ndarray, y_ref: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
+        t0 = time.perf_counter()
         out = self.worker.call("step", policy=self.handle, y=np.asarray(y, float), y_ref=np.asarray(y_ref, float),
                                x=None if x is None else np.asarray(x, float))
+        self._seconds.append(time.perf_counter() - t0)
         estimate = out.get("state_estimate") if isinstance(out, dict) else None
         self._estimate = estimate if isinstance(estimate, np.ndarray) else np.zeros(0)
         return _matrix(out["u"], "u", ndim=1) if isinstance(out, dict) and "u" in out else _matrix(None, "u", 1)
@@ -327,6 +332,14 @@ class SandboxedPolicy:
     @property
     def state_estimate(self) -> np.ndarray:
         return self._estimate
+
+    def stats(self) -> dict[str, Any]:
+        """The cost of stepping in the worker: calls and round-trip microseconds (median, p95)."""
+        if not self._seconds:
+            return {}
+        us = sorted(1e6 * t for t in self._seconds)
+        return {"sandboxed_steps": len(us), "step_round_trip_us_median": us[len(us) // 2],
+                "step_round_trip_us_p95": us[int(0.95 * (len(us) - 1))], "isolation": self.worker.isolation.get("mode")}
 
 
 def _matrix(value: Any, what: str, ndim: int = 2) -> np.ndarray:

@@ -50,3 +50,20 @@ def benchmark_dir() -> Path:
             "beside the repository (cdplayer.mat, building.mat, iss1r.mat, iss12a.mat, rail_*/)"
         )
     return found
+
+
+@pytest.fixture
+def bwrap():
+    """Skip (outside CI) or fail (in CI, where .ci/run installs it) when bubblewrap cannot run:
+    generated code is only ever run under it (or an explicitly accepted weak sandbox)."""
+    import shutil
+
+    from aurora_flow.sandbox import isolation
+
+    exe = isolation.bwrap_path()
+    problem = "bwrap not found (Debian package 'bubblewrap')" if exe is None else isolation._probe(exe)
+    if problem:
+        if os.environ.get("CI"):
+            pytest.fail(f"CI must run the sandbox under bubblewrap: {problem}")
+        pytest.skip(f"bubblewrap cannot run here: {problem}")
+    return shutil.which("bwrap")

@@ -43,7 +43,7 @@ def _pipeline(server, tmp_path: Path, **task) -> Path:
     return path
 
 
-def test_generated_rom_pipeline_revises_runs_and_is_cached(server, fake_key, tmp_path):
+def test_generated_rom_pipeline_revises_runs_and_is_cached(bwrap, server, fake_key, tmp_path):
     server.script = [{"content": _fence(BAD)}, {"content": _fence(GOOD)}]
     path = _pipeline(server, tmp_path)
     cache = tmp_path / "cache"
@@ -71,7 +71,7 @@ def test_generated_rom_pipeline_revises_runs_and_is_cached(server, fake_key, tmp
 
 
 @pytest.mark.slow  # four more judge runs
-def test_rerun_code_node_uses_llm_cache_and_replay_reproduces_the_module(server, fake_key, tmp_path):
+def test_rerun_code_node_uses_llm_cache_and_replay_reproduces_the_module(bwrap, server, fake_key, tmp_path):
     server.script = [{"content": _fence(BAD)}, {"content": _fence(GOOD)}]
     path = _pipeline(server, tmp_path)
     cache = tmp_path / "cache"
@@ -89,7 +89,7 @@ def test_rerun_code_node_uses_llm_cache_and_replay_reproduces_the_module(server,
     assert replayed.ok and replayed.result["code"]["tasks"][0]["sha256"] == sha and len(server.requests) == 2
 
 
-def test_code_node_failure_is_reported_and_downstream_skipped(server, fake_key, tmp_path):
+def test_code_node_failure_is_reported_and_downstream_skipped(bwrap, server, fake_key, tmp_path):
     server.script = [{"content": _fence(BAD)}]
     outcome = api.run(_pipeline(server, tmp_path, judge_revision=False), out=tmp_path / "o", no_cache=True)
     statuses = {n["id"]: n["status"] for n in outcome.result["nodes"]}
@@ -99,7 +99,7 @@ def test_code_node_failure_is_reported_and_downstream_skipped(server, fake_key, 
     assert len(server.requests) == 1
 
 
-def test_cli_codegen_single_agent_makes_one_monolithic_call(server, fake_key, tmp_path):
+def test_cli_codegen_single_agent_makes_one_monolithic_call(bwrap, server, fake_key, tmp_path):
     from aurora_flow.cli import main
 
     server.script = [{"content": _fence(GOOD)}]
@@ -137,7 +137,7 @@ os._exit(0)
 '''
 
 
-def test_cli_codegen_of_a_forged_verdict_module_ends_not_validated(server, fake_key, tmp_path, capsys):
+def test_cli_codegen_of_a_forged_verdict_module_ends_not_validated(bwrap, server, fake_key, tmp_path, capsys):
     from aurora_flow.cli import main
 
     server.script = [{"content": _fence(FORGED)}]
@@ -150,7 +150,7 @@ def test_cli_codegen_of_a_forged_verdict_module_ends_not_validated(server, fake_
     assert any("ended without answering" in c["detail"] for c in record["checks"])
 
 
-def test_a_generated_rom_method_runs_end_to_end_without_ever_running_in_this_process(server, fake_key, tmp_path):
+def test_a_generated_rom_method_runs_end_to_end_without_ever_running_in_this_process(bwrap, server, fake_key, tmp_path):
     import builtins
     import sys
 
@@ -167,7 +167,7 @@ def test_a_generated_rom_method_runs_end_to_end_without_ever_running_in_this_pro
     assert not [m for m in sys.modules if m.startswith("aurora_generated_")]
 
 
-def test_a_generated_controller_steps_in_its_worker_and_matches_the_same_design_in_process(server, fake_key, tmp_path):
+def test_a_generated_controller_steps_in_its_worker_and_matches_the_same_design_in_process(bwrap, server, fake_key, tmp_path):
     source = (Path(__file__).parent / "generated_controller_module.py").read_text()
     server.script = [{"content": _fence(source)}]
     doc = yaml.safe_load(_pipeline(server, tmp_path).read_text())
@@ -187,3 +187,6 @@ def test_a_generated_controller_steps_in_its_worker_and_matches_the_same_design_
     j_gen = {s["name"]: s["j_track"] for s in generated.result["evaluation"]["scenarios"]}
     j_ref = {s["name"]: s["j_track"] for s in builtin.result["evaluation"]["scenarios"]}
     assert j_gen.keys() == j_ref.keys() and all(abs(j_gen[k] - j_ref[k]) <= 1e-9 * max(1.0, abs(j_ref[k])) for k in j_ref)
+    for scenario in generated.result["evaluation"]["scenarios"]:  # the worker's cost is reported per scenario
+        stats = scenario["controller_stats"]
+        assert stats["sandboxed_steps"] > 0 and stats["step_round_trip_us_median"] > 0 and stats["isolation"] == "bwrap"

@@ -96,7 +96,7 @@ FIXED_EXCITATION = BAD_EXCITATION.replace("np.outer(amplitude, u)", "np.outer(u,
 
 
 @pytest.mark.slow  # four judge runs; tests/llm/test_code_stage.py covers the revision loop in the quick suite
-def test_code_agent_revises_after_judge_failure_and_replay_reproduces(server, fake_key, tmp_path):
+def test_code_agent_revises_after_judge_failure_and_replay_reproduces(bwrap, server, fake_key, tmp_path):
     server.script = [{"content": BAD_EXCITATION}, {"content": "Root cause: transposed.\n" + FIXED_EXCITATION}]
     backend = default_registry().get("llm_backend", "litellm")
     client = LLMClient(backend, backend.Params(**_params(server)), LLMCache(tmp_path / "c"),
@@ -119,7 +119,7 @@ def test_code_agent_revises_after_judge_failure_and_replay_reproduces(server, fa
     assert [it.failed_checks for it in replayed.iterations] == [it.failed_checks for it in result.iterations]
 
 
-def test_no_judge_revision_ablation_stops_after_one_round(server, fake_key):
+def test_no_judge_revision_ablation_stops_after_one_round(bwrap, server, fake_key):
     server.script = [{"content": BAD_EXCITATION}]
     backend = default_registry().get("llm_backend", "litellm")
     client = LLMClient(backend, backend.Params(**_params(server)))
