@@ -73,12 +73,18 @@ class TreeUsage:
 
 
 class ProcessTree:
-    """The live descendants of ``root`` (inclusive), read from /proc."""
+    """The live descendants of ``root`` (inclusive), read from /proc — or, with a pids cgroup
+    holding the tree, that cgroup's member list (cheaper, and it keeps escaped daemons)."""
 
-    def __init__(self, root: int) -> None:
-        self.root = root
+    def __init__(self, root: int, cgroup: Path | None = None) -> None:
+        self.root, self.cgroup = root, cgroup
 
     def pids(self) -> list[int]:
+        if self.cgroup is not None:
+            try:
+                return [int(p) for p in (self.cgroup / "cgroup.procs").read_text().split()]
+            except (OSError, ValueError):
+                pass
         children: dict[int, list[int]] = {}
         for entry in os.scandir("/proc"):
             if not entry.name.isdigit():

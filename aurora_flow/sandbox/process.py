@@ -42,7 +42,7 @@ from aurora_flow.sandbox.limits import Limits, PidsCgroup, ProcessTree
 
 VIOLATION_MARKER = MARKER
 ANSWER_FD_ENV = "AURORA_SANDBOX_ANSWER_FD"  # the child writes its answers to this descriptor
-_POLL_SECONDS = 0.05
+_POLL_SECONDS = 0.1
 _TAIL_BYTES = 20_000
 
 
@@ -141,7 +141,7 @@ class SandboxedProcess:
             os.close(req_r)
             os.close(resp_w)
             os.set_blocking(self._req_w, False)
-        self._tree = ProcessTree(self._proc.pid)
+        self._tree = ProcessTree(self._proc.pid, self._cgroup.path if self._cgroup is not None else None)
         self._done = threading.Event()
         self._threads = [threading.Thread(target=self._drain, daemon=True, name="sandbox-drain"),
                          threading.Thread(target=self._monitor, daemon=True, name="sandbox-monitor")]
@@ -163,12 +163,7 @@ class SandboxedProcess:
 
     def kill(self) -> None:
         """Kill every process of the tree (and of the cgroup), then the root."""
-        pids = set(self._tree.pids())
-        if self._cgroup is not None:
-            try:
-                pids |= {int(p) for p in (self._cgroup.path / "cgroup.procs").read_text().split()}
-            except OSError:
-                pass
+        pids = set(self._tree.pids()) | set(ProcessTree(self._proc.pid).pids())
         for pid in pids:
             try:
                 os.kill(pid, signal.SIGKILL)
