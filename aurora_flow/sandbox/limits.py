@@ -24,6 +24,7 @@ from __future__ import annotations
 import itertools
 import os
 import resource
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -142,6 +143,7 @@ class PidsCgroup:
     def create(cls, limit: int) -> PidsCgroup | None:
         name = f"aurora-sandbox-{os.getpid()}-{next(_COUNTER)}"
         for parent in _pids_parents():
+            _sweep(parent)
             path = parent / name
             try:
                 path.mkdir()
@@ -160,11 +162,30 @@ class PidsCgroup:
         with open(self.path / "cgroup.procs", "w") as fh:
             fh.write("0")
 
-    def remove(self) -> None:
-        try:
-            self.path.rmdir()
-        except OSError:
-            pass
+    def remove(self, wait: float = 2.0) -> None:
+        """Remove the cgroup once its last (killed) member is reaped, waiting up to ``wait`` s."""
+        deadline = time.monotonic() + wait
+        while True:
+            try:
+                self.path.rmdir()
+                return
+            except FileNotFoundError:
+                return
+            except OSError:
+                if time.monotonic() > deadline:
+                    return
+                time.sleep(0.01)
+
+
+def _sweep(parent: Path) -> None:
+    """Remove empty cgroups this module left behind for processes that no longer exist."""
+    for path in parent.glob("aurora-sandbox-*-*"):
+        owner = path.name.split("-")[2]
+        if owner.isdigit() and not Path(f"/proc/{owner}").exists():
+            try:
+                path.rmdir()
+            except OSError:
+                pass
 
 
 def _pids_parents() -> list[Path]:

@@ -134,9 +134,18 @@ class SandboxedProcess:
         env = iso.child_env(self.isolation, workdir, self._job)
         if channel:
             env[ANSWER_FD_ENV] = str(resp_w)
-        self._proc = subprocess.Popen(cmd, cwd=workdir, env=env, stdin=stdin,
-                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, pass_fds=pass_fds,
-                                      preexec_fn=self._preexec, start_new_session=True)
+        try:
+            self._proc = subprocess.Popen(cmd, cwd=workdir, env=env, stdin=stdin,
+                                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, pass_fds=pass_fds,
+                                          preexec_fn=self._preexec, start_new_session=True)
+        except BaseException:
+            for fd in ((req_r, self._req_w, self._resp_r, resp_w) if channel else ()):
+                os.close(fd)
+            if self._cgroup is not None:
+                self._cgroup.remove()
+            for path in {self._job, self._workdir}:
+                shutil.rmtree(path, ignore_errors=True)
+            raise
         if channel:
             os.close(req_r)
             os.close(resp_w)
@@ -162,17 +171,22 @@ class SandboxedProcess:
         self.kill()
 
     def kill(self) -> None:
-        """Kill every process of the tree (and of the cgroup), then the root."""
-        pids = set(self._tree.pids()) | set(ProcessTree(self._proc.pid).pids())
+        """Kill every process of the cgroup and, while the root is not reaped (its pid cannot have
+        been reused), of the tree under it and its process group."""
+        alive = self._proc.returncode is None
+        pids = set(self._tree.pids()) if self._cgroup is not None or alive else set()
+        if alive:
+            pids |= set(ProcessTree(self._proc.pid).pids())
         for pid in pids:
             try:
                 os.kill(pid, signal.SIGKILL)
             except (ProcessLookupError, PermissionError):
                 pass
-        try:
-            os.killpg(self._proc.pid, signal.SIGKILL)
-        except (ProcessLookupError, PermissionError):
-            pass
+        if alive:
+            try:
+                os.killpg(self._proc.pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
 
     def _drain(self) -> None:
         sel = selectors.DefaultSelector()
