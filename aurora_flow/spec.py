@@ -71,7 +71,7 @@ class DataSpec(_Model):
 
 
 class ROMValidationSpec(_Model):
-    """ROM Agent checks (paper Sec. 3.1; READING-NOTES 1-2)."""
+    """ROM Agent checks (paper Sec. 3.1; docs/readings.md §1-2)."""
 
     spectral_radius_max: float = Field(default=0.98, gt=0.0)
     l2_error_max: float = Field(default=0.05, gt=0.0)

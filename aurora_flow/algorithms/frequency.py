@@ -3,7 +3,7 @@
 G(jω) = C (jωE − A)⁻¹ B + D for dense or sparse (E, A): one (sparse) LU of jωE − A per
 frequency, O(nnz·fill) each for sparse input, O(N³) dense. The grid error is
 sup_ω σ̄(G(jω) − G_r(jω)), reported absolute and relative to sup_ω σ̄(G(jω)) (an estimate of
-‖G‖∞ on the same grid) — READING-NOTES point 2.
+‖G‖∞ on the same grid) — docs/readings.md §2.
 """
 
 from __future__ import annotations

@@ -41,8 +41,8 @@ def j_track(
 
     Both integrals use the trapezoidal rule on the samples with t ≥ t_trans; when t_trans
     falls between two samples, y and y_ref are linearly interpolated at t_trans so the window
-    starts exactly there. T is the last sample time. W_y defaults to the identity (READING-NOTES
-    11: identity on normalised outputs); a 1-D W_y is a diagonal.
+    starts exactly there. T is the last sample time. W_y defaults to the identity (docs/readings.md
+    §11: identity on normalised outputs); a 1-D W_y is a diagonal.
 
     Shapes: t (K,) increasing; y, y_ref (K, p) or (K,); W_y (q, p), (p,) or None → float.
     Cost: O(K p q).
@@ -102,7 +102,7 @@ def dominant_time_constant(
     ``eigenvalues`` are continuous-time closed-loop eigenvalues (use
     :func:`continuous_eigenvalues` for a discrete loop). ``relevant`` is a boolean mask
     selecting the modes that matter for the output (e.g. those with non-negligible modal
-    residue, computed by the caller); default all. Used for T_trans = 2 τ_dom (READING-NOTES 11).
+    residue, computed by the caller); default all. Used for T_trans = 2 τ_dom (docs/readings.md §11).
 
     Shapes: eigenvalues (k,), relevant (k,) bool → float (s). Cost: O(k).
 

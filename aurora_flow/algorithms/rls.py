@@ -1,7 +1,7 @@
 """Recursive least squares for the ROM operators ``[Ad Bd]`` (paper Eq. (RLS), C2 response).
 
 The paper writes the update for ``θ = vec(Ad)`` with regressor ``ψ = rᵀ ⊗ I_r`` and an
-r²×r² covariance. READING-NOTES point 8 extends the regression to ``Θ = [Ad Bd]`` against
+r²×r² covariance. docs/readings.md §8 extends the regression to ``Θ = [Ad Bd]`` against
 ``z = [r; u]`` (n = r + m). Because ``ψ = zᵀ ⊗ I_r`` and ``P₀ = p0 I = (p0 I_n) ⊗ I_r``, the
 covariance stays of the form ``P ⊗ I_r`` for ever, and the gain is ``g ⊗ I_r``: every row of
 Θ is an independent scalar RLS problem with the same regressor z, so one n×n covariance P

@@ -1,4 +1,4 @@
-"""Spectral-radius bounds made consistent with the sample time (READING-NOTES point 1).
+"""Spectral-radius bounds made consistent with the sample time (docs/readings.md §1).
 
 A fixed bound ρ̄ on a discrete spectral radius at sample time Ts demands the continuous
 decay rate α̅ = −ln(ρ̄)/Ts (≈ 2 s⁻¹ for ρ̄ = 0.98, Ts = 0.01 s). When a reference decay rate

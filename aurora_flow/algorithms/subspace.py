@@ -1,5 +1,5 @@
 """Subspace diagnostics for the Evaluation Agent's Case 2/Case 3 tests (paper, Sec. "Diagnostic
-classification"; READING-NOTES point 4): principal angles between span(Φ) and recent snapshots,
+classification"; docs/readings.md §4): principal angles between span(Φ) and recent snapshots,
 and a noise-aware numerical rank of the snapshot matrix.
 
 The angles are scipy's (``scipy.linalg.subspace_angles``, Björck & Golub 1973 with the

@@ -1,6 +1,6 @@
 """Control stage (the paper's Control Agent): synthesize a controller on the ROM and verify it.
 
-Named checks, thresholds from ``control.verification`` (paper Sec. 3.1; READING-NOTES 1):
+Named checks, thresholds from ``control.verification`` (paper Sec. 3.1; docs/readings.md §1):
 
 - ``closed_loop_spectral_radius``: ρ(A_d − B_d K) below 0.98 or the sample-time-consistent
   equivalent (decay-rate margin relative to the full model's slowest rate 1/τ_dom);

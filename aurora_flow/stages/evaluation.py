@@ -5,7 +5,7 @@ The designed controller runs on the *full-order* model, perturbed as the scenari
 measurement noise of standard deviation ``noise_std · max|y_ref|``. Inputs are clipped to
 the system's actuator limits. The score is J_track (paper Eq. (jtrack)) with
 T_trans = 2 τ_dom after the reference starts, τ_dom the slowest time constant of the ROM
-closed loop A_d − B_d K (READING-NOTES 11), capped at half the horizon so a run always
+closed loop A_d − B_d K (docs/readings.md §11), capped at half the horizon so a run always
 keeps a scoring window.
 
 Disturbance scenarios (``disturbance``, per scenario or the evaluation default): w(t) enters

@@ -1,6 +1,6 @@
 """ROM stage (the paper's ROM Agent): build the reduced model and validate it.
 
-Named checks, thresholds from ``rom.validation`` (paper defaults, Sec. 3.1; READING-NOTES 1-2):
+Named checks, thresholds from ``rom.validation`` (paper defaults, Sec. 3.1; docs/readings.md §1-2):
 
 - ``spectral_radius``: ρ(A_d) below 0.98, or the sample-time-consistent equivalent
   (:func:`~aurora_flow.algorithms.stability.consistent_radius_bound` with the full model's

@@ -6,7 +6,7 @@ Rules, in the order they are checked for each window (r = ROM order of the windo
 1. Instability: ρ̂_w > 1.02 for 2 consecutive windows → ``instability`` (revert + emergency);
    a first such window, if degraded, reports ``pending`` (no other route is taken while
    instability is being confirmed).
-2. Calibration (READING-NOTES 5): if τ is not configured, it is set from the first
+2. Calibration (docs/readings.md §5): if τ is not configured, it is set from the first
    ``calibration_windows`` windows after deployment,
    τ = max(tau_factor · q_{tau_quantile}(ē_w), tau_floor) — a high quantile, not the median:
    a healthy loop's ē_w breathes with noise-driven lightly damped modes (CD player: 0.02–0.11

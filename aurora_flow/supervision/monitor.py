@@ -1,7 +1,7 @@
 """Online windowed monitoring for supervisory adaptation (paper Sec. 4.4, Algorithm 1 Phase 2).
 
 The Evaluation Agent's metrics over a window of W samples (W = 50, 80 % overlap, so a new
-window closes every hop = W(1 − overlap) = 10 samples once W samples exist, READING-NOTES 6),
+window closes every hop = W(1 − overlap) = 10 samples once W samples exist, docs/readings.md §6),
 one sample every M control steps (the stride, below), so a window spans W·M control steps:
 
 * ē_w  = mean_k ‖W_y(y_k − y_ref,k)‖ / ‖W_y y_ref,k‖            normalized tracking error
@@ -40,7 +40,7 @@ shorter than a block is not missed. stride = 1 is the per-step monitor. Per-step
 stride M: O(r²) (the ρ̄_w predictions) plus, amortized, O(N W)/M for the snapshots and the
 window work divided by hop·M.
 
-**Which prediction r̂_k the residual uses (READING-NOTES 3).** r̂_k is the ROM's *open-loop
+**Which prediction r̂_k the residual uses (docs/readings.md §3).** r̂_k is the ROM's *open-loop
 prediction over the window*: at the window's first sample k₀ the prediction is anchored at the
 true projected state r̂_{k₀} = Ψᵀ x_{k₀} (or the controller's estimate when no full-state
 snapshot is available), then propagated with the ROM and the inputs actually applied,
@@ -58,7 +58,7 @@ C3. Because the applied (clipped) inputs drive the prediction, saturation does n
 residual, which is what separates C3 from C1/C2. With 80 % overlap, W/hop = 5 predictions run at
 once, stacked in one 5×r block: per-step cost O(r²).
 
-**Snapshots.** rank and angle need full-state snapshots (READING-NOTES 4; a digital twin or
+**Snapshots.** rank and angle need full-state snapshots (docs/readings.md §4; a digital twin or
 full-field sensing), taken at the first step of each block (snapshots passed at other steps are
 not used). The last W snapshots sit in a ring buffer (W×N) together with their Gram
 matrix G = XᵀX (W×W), updated by one row per block (O(N W)), and their projections Q_Φᵀx

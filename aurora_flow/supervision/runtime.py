@@ -5,7 +5,7 @@ Per step k, on the full-order plant (possibly time-varying, :class:`FaultPlan`):
 1. the active policy computes u_k, clipped to the actuator limits in force (a clip the policy did
    not make is reported back to it, ``applied(u)``, so its estimator predicts with what the plant got);
 2. the :class:`~aurora_flow.supervision.monitor.WindowMonitor` gets (x_k, y_k, u_k, y_ref,k,
-   r̂_k) — x_k is the plant's full-state snapshot (READING-NOTES 4); it samples every ``stride``
+   r̂_k) — x_k is the plant's full-state snapshot (docs/readings.md §4); it samples every ``stride``
    control steps (:func:`monitor_stride`: by default a window of W samples spans one closed-loop
    time constant). An RLS estimator of [A_d B_d] gets (Ψᵀx_{k−1}, u_{k−1}, Ψᵀx_k) every control
    step (mode ``rls``, the classical continuous RLS-A) or every monitoring sample (``aurora``).

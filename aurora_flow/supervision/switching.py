@@ -4,7 +4,7 @@ For consecutive closed loops A_{j−1}, A_j (ROM closed-loop matrices) with disc
 matrices A_jᵀ P_j A_j − P_j = −I (:func:`aurora_flow.algorithms.lqr.lyapunov_matrix`):
 
     μ   = max(1, λ_max(P_j) / λ_min(P_{j−1}))        (paper remark after Theorem 1)
-    τ_d > ln μ / ln(1/λ̄)  steps                      (Eq. (dwell), READING-NOTES 7)
+    τ_d > ln μ / ln(1/λ̄)  steps                      (Eq. (dwell), docs/readings.md §7)
 
 The integer dwell enforced is ⌊ln μ / ln(1/λ̄)⌋ + 1 steps (the strict inequality); this
 reproduces the paper's Table "dwell" from its own λ̄ and μ (CDPlayer 0.94/1.8 → 10 steps …).

@@ -6,7 +6,7 @@ A 2-D finite-element heat model of a rail cross-section (Benner & Saak 2005), N 
 conductivity plus boundary-transfer operator. Read from the MatrixMarket ``_c60`` files.
 
 Physical parameter: thermal conductivity λ, entering as A(λ) = (λ/λ₀) A₀ (E unchanged,
-READING-NOTES 10; the boundary heat-transfer part is scaled with it — the files do not
+docs/readings.md §10; the boundary heat-transfer part is scaled with it — the files do not
 separate the two). Generalized poles scale exactly with λ.
 
 Time scales (relevance rule of ``_structure``, computed from the published files with the
