@@ -22,39 +22,18 @@ Condensed (r = Sx r0 + Γ U), this is the QP of :class:`CondensedQP` in z = [U; 
 constant Hessian H; per step only its linear term g and the right-hand side b change.
 
 Why hand-written: a modelling layer (cvxpy) re-sets the solver up on every solve and always
-passes all constraint rows. In the condensed QP every soft output row couples all Nc·m inputs
-(after step Nc the held input drives every later output), so the interior-point KKT
-factorisation costs ≈ Σ_rows nnz(row)² per iteration: with 2·Np·q = 360 output rows at
-r = 20, m = 7, Np = 30, Nc = 10 that is ≈ 1.4·10⁶ flops against ≈ 1.1·10⁵ for the dense
-70 × 70 Hessian alone, i.e. ≈ 25 ms per step instead of ≈ 1.5 ms. Only the few *active*
-output rows determine the optimum, so the direct path (``backend="direct"``) solves the QP by
-constraint generation on a working set (:meth:`LinearMPC._solve_direct`): Clarabel on the input
-box, ε ≥ 0 and the output rows of the working set; output rows the solution violates are added
-and the QP re-solved. Once nothing is violated the relaxed optimum is feasible, hence the
-unique optimum of the full QP (exact, not an approximation). The working set of the next step
-is the set of rows with a positive multiplier; while it does not change, the Clarabel solver
-set up once is only updated (``solver.update(q=g, b=b)``), and the solvers of the last
-:data:`SOLVER_CACHE_SIZE` working sets are kept for when one recurs. ``backend="cvxpy"`` is the
-reference: the full QP as a DPP ``cvxpy.Problem`` with ``cp.Parameter`` r0, r_ss, u_ss (and
-u_prev), compiled on the first solve.
-
-Cost (benchmarks/bench_mpc.py, r = 20, m = 7, Np = 30, Nc = 10, 6 two-sided soft outputs, 2
-cores at load ≈ 8, so ± 30 %): box only, direct ≈ 1.1–1.2 ms median per step (one Clarabel solve
-of ≈ 9 iterations). Band 1.2 × the largest steady output: random system ≈ 1.8 ms (bounds active
-in 22 % of the steps; set-up ≈ 1.5 ms and a second solve when the working set changes) against
-≈ 13 ms for the full QP (``working_set=False``) and ≈ 21 ms through cvxpy; rail_1357 ROM, where
-that band is out of reach in ≈ 98 % of the steps (L∞ slack always active, ≈ 25 rows tied at
-it): ≈ 7 ms against ≈ 33 ms — the cost grows with the active rows. Band clipping the box-only
-closed loop's peaks by 20 % (binding in 40–46 % of the steps, working set empty in the median
-step): ≈ 2.1–3.2 ms (rail and random, both horizons) against 8–28 ms for the full QP and
-12–45 ms through cvxpy. There ≈ 75 % of the time is Clarabel iterations (≈ 0.13 ms each with
-no output rows, ≈ 0.2–0.25 ms with 10–40), ≈ 15 % set-ups (≈ 0.45 per step: working sets
-rarely recur; the solver cache saves ≈ 10 % of them on random), ≈ 8 % Python.
-A constraint horizon N_y = Nc (11 of 30 steps, 132 instead of 360 rows) cuts the full-QP and
-cvxpy paths ≈ 2.5–4× (rail, steady band: 33 → 9 ms full QP, 42 → 13 ms cvxpy compiled once)
-but not the working-set path (≈ 7 ms either way on that band: iterations drop ≈ 20 → 12, the
-active rows grow ≈ 25 → 30; clipping band: no consistent change). Hence the default remains
-every step.
+passes all constraint rows, while in the condensed QP every soft output row couples all Nc·m
+inputs, so the interior-point KKT factorization costs ≈ Σ_rows nnz(row)² per iteration. Only the
+few *active* output rows determine the optimum, so the direct path (``backend="direct"``)
+solves the QP by constraint generation on a working set (:meth:`LinearMPC._solve_direct`):
+Clarabel on the input box, ε ≥ 0 and the output rows of the working set; rows the solution
+violates are added and the QP re-solved. Once nothing is violated the relaxed optimum is
+feasible, hence the unique optimum of the full QP (exact, not an approximation). The next
+step's working set is the rows with a positive multiplier; while it does not change, the
+Clarabel solver set up once is only updated (``solver.update(q=g, b=b)``), and the solvers of
+the last :data:`SOLVER_CACHE_SIZE` working sets are kept. ``backend="cvxpy"`` is the reference:
+the full QP as a DPP ``cvxpy.Problem`` compiled on the first solve. Cost per step:
+benchmarks/bench_mpc.py (figures in docs/notes.md).
 """
 
 from __future__ import annotations

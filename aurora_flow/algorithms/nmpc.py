@@ -33,24 +33,11 @@ point of the same NLP as IPOPT: Gauss–Newton changes the Hessian, not the fixe
 
 QP solver: DAQP (Arnström, Bemporad & Axehill, IEEE TAC 67 (2022) 4362–4369), a dual
 active-set method for small dense QPs, through CasADi's ``conic`` (a plugin of the PyPI wheel).
-Why condensed and dense, at r = 20, m = p = 4, N = 20: the QP has N·m + q_s = 84 variables and
-2·N·p = 160 dense rows; condensing is O(N² n² m) per sample because A_k, B_k change (≈ 0.35 ms
-of BLAS), DAQP solves it in ≈ 0.4 ms and the mapped Jacobians take ≈ 0.45 ms. The
-structure-exploiting alternative, HPIPM (Riccati-based interior point) on the sparse
-multiple-shooting QP, needs the shared slack and u_{k−1} as copies in the stage state
-(n_x = 28) and takes ≈ 4–5 ms per QP alone — and only with its ``inf`` option lowered to 1e4:
-CasADi's interface boxes every unbounded variable at ±``inf`` (1e8 by default), on which the
-interior point stops at its iteration limit. qpOASES (hot-started across calls by CasADi) is as
-fast as DAQP but prints a banner on C stdout whenever an instance is created. ``qp_solver``
-selects any CasADi conic plugin that takes dense data.
-
-Cost (benchmarks/bench_nmpc_rti.py: random stable quadratic model, r = 20, m = p = 4, N = 20,
-200 closed-loop steps, 2 cores shared at load ≈ 1.5–4, so ± 50 %): RTI ≈ 1.6–3 ms median per
-step (p95 ≈ 2–8 ms), IPOPT ≈ 200–300 ms (≈ 15 iterations; the Jacobian and Hessian evaluations
-of the MX graph dominate). At the same states RTI's input is within ≈ 1e-5 of IPOPT's in the
-median step and within 3e-4 from the fifth sample after a target change on; in the first
-sample after a large change the one Gauss–Newton step, linearized along the plan for the old
-target, can be a full swing of the input box away.
+Condensed and dense because at MPC sizes (tens of inputs, a horizon of tens) condensing plus a
+dense active-set solve beat the structure-exploiting interior point on the sparse QP, whose
+stage state grows by the shared slack and the u_{k−1} copies. ``qp_solver`` selects any CasADi
+conic plugin that takes dense data. Cost: benchmarks/bench_nmpc_rti.py (figures in
+docs/notes.md).
 """
 
 from __future__ import annotations

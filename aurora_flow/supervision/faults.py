@@ -3,99 +3,51 @@
 A trial is one supervised evaluation scenario with a :class:`~aurora_flow.supervision.runtime.FaultPlan`
 starting at ``onset`` (after the classifier has calibrated τ on the healthy loop). Seeds vary the
 measurement noise, the forcing direction and the ramp's sign; ``magnitude`` ∈ {1, 2, …} scales
-the injection:
+the injection. Every injection is sized on the deployed loop so that it degrades it: ē_w (median
+of three windows) reaches (1 + 0.5·magnitude)·τ̂, τ̂ the threshold the classifier will calibrate
+(:func:`first_degraded`). An injection that left ē_w inside τ would be no degradation
+Definition 1 can route.
 
-- **C1**: a persistent forcing w(t) = a·h(t − t_onset) through G = −A d, where d is a state
-  direction orthogonal to span Φ (the paper's words) and to the directions the healthy loop
-  already occupies outside span Φ (H: the dominant directions of the healthy trajectory's
-  states at the monitor's samples, noise-aware rank as the monitor's, which adds them to the
-  reference of its angle), and that a Petrov–Galerkin ROM's projection also discards
-  (Ψᵀd = 0) where N leaves room (P⊥ = I − QQᵀ, Q an orthonormal basis of the first of
-  span[Φ, H, Ψ], span[Φ, H], span[Φ, Ψ], span Φ that leaves a complement:
-  :func:`_avoided_basis`). A forcing along H excites nothing healthy operation did not, and
-  the monitor, whose angle reference holds H, could not see it. (On the Building, BT r = 32
-  of N = 48, d ⟂ Φ once sat 7.4° from the monitor's reference and 6 of 10 C1 trials read C2;
-  that reference was inflated by noise directions, see
-  :func:`~aurora_flow.algorithms.subspace.directions_outside`. Built correctly, it leaves
-  the Building's C1 trials reading C1 with or without H avoided, 10 of 10 both, measured.
-  The first reading, Ψᵀd = 0 alone, left d at 6.5° from span Φ there.) The forcing moves the
-  equilibrium by d·w, out of the ROM subspace.
-  Definition 1 reads C1 from two signatures, the outputs' (ρ̄_w > ρ_hi) and the state's
-  (θ_prin > θ_thr), so d must show in both, and how much a departure of a given output size
-  moves the state depends on how observable d is. d = normalize(cos β·c + sin β·g) mixes
-  c = P⊥Cᵀv (v Gaussian, seeded: the most observable discarded directions) and g = P⊥n (n
-  Gaussian, seeded: a generic discarded direction, mostly unobservable), with β chosen so that
-  ‖C d‖ equals the healthy trajectory's own output-to-state gain γ = RMS‖y‖ / RMS‖x‖ (β = 0
-  when even c is below γ). Then an output departure of 0.5·ref moves the state by about half
-  its healthy size. Measured: with c alone (β = 0) on ISS 1R (modal r = 32) the outputs
-  deviated by 70 % while the principal angle stayed at 4° — rank 2, the sine's plane — and
-  all 10 C1 trials read C2; with g alone on the CD player (BT r = 9) the angle reached 88° but
-  ρ̄_w stayed at 0.01–0.05 and 8 of 10 trials escalated;
-  h rises smoothly over one window, h(s) = ½(1 − cos(π s / T_w)) for s < T_w, then h = 1 (an
-  external load switched on; the smooth rise keeps it from ringing the lightly damped modes).
-  a is set so that the forced *closed-loop* output deviation peaks at
-  max(0.5·magnitude, (1 + 0.5·magnitude)·τ̂)·max|y_ref| (τ̂: below, C2): half the reference per
-  magnitude on a tracking loop (τ̂ ≈ 0.1 there), and enough to cross τ on a regulation loop,
-  whose ē_w is measured against its healthy RMS output ("max|y_ref|" there) and sits near 1,
-  with τ̂ ≈ 2–3 (Building: 0.5·magnitude of that output moved ē_w to 0.5–0.8·τ, and no C1 trial
-  degraded the loop). The loop is linear, so one simulation of the deployed controller on the full model from rest,
-  zero reference and no noise, under the unit forcing h through G, gives the peak deviation per
-  unit of a (:func:`closed_loop_peak`). Sized on the open-loop gain instead, the forcing is off
-  by the loop's amplification of the truncated directions (spillover): on the CD player (BT
-  r = 9) an open-loop-sized forcing drove the closed-loop error to 170 times the reference;
-  sized so that the steady departure's output ‖C d‖·a reaches the target as well, the CD
-  player's C1 trials peaked at ē_w = 37–1200 τ and still escalated first (ρ̄_w rises slower
-  than ē_w). A peak deviation is not a window mean, though: the trial's scenario then scales
-  a by the least c ≥ 1 at which ē_w (median of three windows) reaches (1 + 0.5·magnitude)·τ̂,
-  the C2 ramp's rule (:func:`first_degraded`; the scenario module's ``_size_forcing``, by
-  superposition of the healthy and the forced loop) — on the Building the peak-sized forcing
-  left ē_w at 0.82–0.96 τ in 5 of 10 trials.
-- **C2**: the paper's ramp θ(t) = θ₀ (1 + α (t − t_onset)) on a physical parameter (``parameter``,
-  default the first declared one whose drift degrades the loop, below), sized on the closed loop's
-  sensitivity to it. A *probe* — the
-  same trial without supervision, the ramp running over the whole post-onset horizon to s = 8
-  (or 1/8; the seed's parity gives the sign), ē_w computed window by window as the monitor does
-  — gives the scale s* = θ/θ₀ at which ē_w (median of three windows) first reaches
-  (1 + 0.5·magnitude)·τ̂, τ̂ the threshold the classifier will calibrate (tau_factor·q(ē_w) of
-  the healthy windows) (:func:`first_degraded`). The trial ramps at the probe's rate and holds at
-  s*: until a response acts it *is* the probe, so the injected drift degrades the loop to the
-  target by construction. The protocol asks for drift "while the trajectory stays in span(Φ)",
-  so each probe also reads the monitor's angle θ_prin window by window (:func:`window_angles`
-  against span[Φ, H], H the healthy loop's own out-of-span directions, the monitor's
-  reference) up to the window where it degrades. When the probe never reaches the target, or
-  reaches it only with θ_prin > θ_thr (the trajectory has left span Φ: Definition 1's C1
-  signature, not C2's), the next declared parameter is probed, then the parameters in the
-  opposite direction (ISS 1R and CD player: neither mass nor damping ÷ 8 moved ē_w over the
-  target — their loops track as well with a lighter structure —, mass × 8 does). The first
-  probe that degrades in span is the trial; if none does, the first that degrades at all, and
-  the trial reports ``in_span`` false (no declared parameter's drift satisfies the protocol on
-  that loop); if none degrades, the first probe (ramp to the end), reported as not degrading
-  the loop. Why sized: a fixed 1 %·magnitude
-  per window (the first reading) never pushed ē_w over τ on any benchmark — their designs are
-  robust to the parameter by construction — and drift that leaves ē_w inside τ is no
-  degradation Definition 1 can route. Why a probe and not frozen-parameter loops: on the ISS
-  (lightly damped, sine reference) a frozen loop started from rest at mass × 2.6 kept a median
-  ē_w of 0.13 over its later half while the ramped loop at the same mass sat at 0.064, and the
-  ramped loop's error depends on the ramp's rate (lag on a slow plant, rate error on a fast
-  ramp): only the ramp itself says what the trial will do. Why a hold: a response can then
-  recover. ``ramp_per_window`` (a fraction per window length T_w = W·stride·T_s), when given,
-  replaces the sizing by that fixed rate continued to the end of the run. The operators are
-  updated every ``ramp_every`` steps (default one window, piecewise constant per window as the
-  slow-drift assumption allows; each update of an exact-ZOH stepper costs one block expm). No
-  forcing: the trajectory goes where the drifted loop takes it, which the probe's angle checks.
+- **C1**: a persistent forcing w(t) = a·h(t − t_onset) through G = −A d, which moves the
+  equilibrium by d·w out of the ROM subspace. h(s) = ½(1 − cos(π s / T_w)) over one window, then 1
+  (a load switched on without ringing the lightly damped modes).
+  - d is orthogonal to span Φ (the paper's words), to H (the directions the healthy loop already
+    occupies outside span Φ, which the monitor adds to its angle reference), and where N leaves
+    room to Ψ (a Petrov–Galerkin ROM's projection discards it): P⊥ = I − QQᵀ, Q a basis of the
+    first of span[Φ, H, Ψ], span[Φ, H], span[Φ, Ψ], span Φ that leaves a complement
+    (:func:`_avoided_basis`).
+  - Definition 1 reads C1 from the outputs (ρ̄_w > ρ_hi) and the state (θ_prin > θ_thr), so d
+    must show in both: d = normalize(cos β·c + sin β·g) mixes c = P⊥Cᵀv (the most observable
+    discarded directions) and g = P⊥n (a generic, mostly unobservable one), β chosen so that
+    ‖C d‖ equals the healthy output-to-state gain RMS‖y‖ / RMS‖x‖ (β = 0 when even c is below).
+  - a is sized on the closed loop, not the open loop (the loop amplifies truncated directions):
+    one simulation of the deployed loop under the unit forcing gives the peak output deviation
+    per unit of a (:func:`closed_loop_peak`), set to max(0.5·magnitude, (1 + 0.5·magnitude)·τ̂)
+    ·max|y_ref|. The scenario then scales a by the least c ≥ 1 at which ē_w reaches the target,
+    by superposition of the healthy and the forced loop.
+- **C2**: the paper's ramp θ(t) = θ₀ (1 + α (t − t_onset)) on a declared physical parameter,
+  sized by a *probe*: the same trial without supervision, ramping to s = 8 (or 1/8, by the
+  seed's parity), ē_w computed window by window as the monitor does, gives the scale s* at which
+  the loop first degrades. The trial ramps at the probe's rate and holds at s* (so a response can
+  recover): until a response acts it is the probe. Only the ramp itself says what the trial does:
+  a ramped loop's error depends on the rate, so frozen-parameter loops are no substitute.
+  - The protocol asks for drift "while the trajectory stays in span(Φ)", so each probe reads the
+    monitor's angle window by window (:func:`window_angles`, against span[Φ, H]) up to the
+    degrading window. The first probe (parameter × direction) that degrades in span is the
+    trial; else the first that degrades at all, reported ``in_span`` false; else the first probe,
+    reported as not degrading.
+  - ``ramp_per_window`` replaces the sizing by a fixed rate per window length
+    T_w = W·stride·T_s. The operators are updated every ``ramp_every`` steps (default one window).
 - **C3**: actuator limits × 0.6 and, where the cut alone leaves the healthy loop's peak inputs
   inside the new limits, a demand shift so that they need (1 + 0.5·magnitude) times the remaining
-  authority — the controller lacks the gain to track: the reference is scaled (a tracking loop)
-  or, y_ref ≡ 0, the scenario's disturbance (a regulation loop; "a shift of the operating point").
-  The peak inputs come from a simulation of the healthy loop (any reference kind: a sine's
-  feed-forward input is not N_u y_ref). A regulation loop's ē_w grows with the disturbance it
-  rejects, so its shift is at least (1 + 0.5·magnitude)·τ̂ / ē_h (ē_h: the healthy windows'
-  median): without it, Building trials whose cut limits already bound (no shift) stayed
-  below τ.
+  authority. The reference is scaled on a tracking loop; on a regulation loop (y_ref ≡ 0) the
+  disturbance is, by at least (1 + 0.5·magnitude)·τ̂ / ē_h, since its ē_w grows with the
+  disturbance it rejects (ē_h: the healthy windows' median). The peak inputs come from a
+  simulation of the healthy loop.
 - **mixed**: C1 and C2 together (truth: C1, the primary source; whether C2 follows is reported).
 
 Ground truth is the injected category; the prediction is the classifier's first decisive
-diagnosis after onset.
+diagnosis after onset. The measurements behind these choices are in docs/notes.md.
 """
 
 from __future__ import annotations

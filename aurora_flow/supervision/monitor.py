@@ -1,8 +1,8 @@
 """Online windowed monitoring for supervisory adaptation (paper Sec. 4.4, Algorithm 1 Phase 2).
 
-The Evaluation Agent's metrics over a window of W samples (W = 50, 80 % overlap, so a new
-window closes every hop = W(1 − overlap) = 10 samples once W samples exist, docs/readings.md §6),
-one sample every M control steps (the stride, below), so a window spans W·M control steps:
+The Evaluation Agent's metrics over a window of W samples (W = 50, 80 % overlap: a window closes
+every hop = W(1 − overlap) samples, docs/readings.md §6), one sample every M control steps (the
+stride), so a window spans W·M control steps:
 
 * ē_w  = mean_k ‖W_y(y_k − y_ref,k)‖ / ‖W_y y_ref,k‖            normalized tracking error
 * ρ̄_w  = mean_k ‖y_k − C_r r̂_k‖ / ‖y_k‖                          normalized ROM residual
@@ -10,108 +10,47 @@ one sample every M control steps (the stride, below), so a window spans W·M con
 * ρ̂_w  = max|λ(M̂)|^{1/(L M)}, r_{j+L} − r̄₊ ≈ M̂ (r_j − r̄)  (LS over samples j)  closed-loop radius
 * rank(X_recent) (noise-aware) and θ_prin(span Φ, span X_recent)   subspace diagnostics
 
-(means over k: over all W·M control steps of the window; j: the W samples.)
+(k: every control step of the window; j: its W samples.)
 
-**Saturation index (reading of the paper's s̄_w = |{i : |u_i| > 0.95 u_max}|/m).** The
-formula counts *channels*; over a window, channel i counts when it exceeds 0.95 of its limit at
-any step of the window. The per-step average of that count was the first reading and was
-rejected: a loop tracking a sine clips at the peaks only, so the average stays near 0.2 however
-hard the inputs are limited (ISS 1R with the actuator authority cut by 40 %: s̄_w 0.17–0.20, so
-every C3 trial escalated instead of reading C3), and it made "saturation limits the loop"
-depend on the reference's waveform.
+**Saturation index.** A channel counts when it exceeds 0.95 of its limit at any step of the
+window (the paper's formula counts channels), so a loop clipped only at a sine's peaks counts.
 
-**Stride: a supervisory sampling period.** :meth:`WindowMonitor.update` is called every control
-step; a *block* is M consecutive calls (counted from the last reset), a sample is taken at the
-first step of each block, a window is W blocks and closes every hop blocks, at the last step of
-its last block. Why: the metrics must see the closed loop's dynamics, and at the benchmarks'
-control sample times W = 50 steps are far shorter than the loop's time constants (CD player:
-T_s = 1 ms, τ_cl = 8 s; ISS: T_s = 5 ms, τ_cl ≈ 27 s): an open-loop ROM prediction over W T_s
-(50 ms on the CD player) cannot drift away from a plant whose parameters changed, and ρ̂_w has
-no motion to fit. With a stride the window spans W·M steps while the window work (fit, rank,
-angle) and its buffers stay sized by W. ē_w, s̄_w and ρ̄_w still use every control step: a ring
-of W per-block sums and counts keeps the sliding mean O(1) per step (for s̄_w: per-block flags
-of the saturated channels, O(m) per step, OR-ed over the ring at the window), and the ρ̄_w predictions
-are anchored at the first step of every hop-th block and propagated every step with the applied
-input (the residual ratio is accumulated every step). The samples of ρ̂_w and the snapshots of
-rank/angle are taken once per block, and the lag L is counted in samples, so
-ρ̂_w = ρ(M̂)^{1/(L M)} is a per-control-step radius; a pair (j, j+L) is left out when y_ref
-changed at any control step between the two samples (a per-block flag), so a set-point pulse
-shorter than a block is not missed. stride = 1 is the per-step monitor. Per-step cost with
-stride M: O(r²) (the ρ̄_w predictions) plus, amortized, O(N W)/M for the snapshots and the
-window work divided by hop·M.
+**Stride.** :meth:`WindowMonitor.update` runs every control step; a sample is taken at the first
+step of each block of M steps. At the benchmarks' sample times W steps are far shorter than the
+loop's time constants, so the window must span W·M steps for a prediction to drift and for ρ̂_w
+to see motion, while the window work and buffers stay sized by W. ē_w, s̄_w and ρ̄_w still use
+every step (rings of per-block sums, O(1) per step; O(m) for the saturation flags).
 
-**Which prediction r̂_k the residual uses (docs/readings.md §3).** r̂_k is the ROM's *open-loop
-prediction over the window*: at the window's first sample k₀ the prediction is anchored at the
-true projected state r̂_{k₀} = Ψᵀ x_{k₀} (or the controller's estimate when no full-state
-snapshot is available), then propagated with the ROM and the inputs actually applied,
-r̂_{k+1} = A_d r̂_k + B_d u_k (every control step, whatever the stride). Then
-y_k − C_r r̂_k = C x⊥,k + C_r(Ψᵀx_k − r̂_k) + v_k, the two terms of the paper's proof: the
-subspace part and the operator part accumulated over the window's W·M steps.
-Anchoring at the controller's Kalman estimate instead was measured and rejected: the estimate
-absorbs part of an unmodelled forcing into r̂ (hiding C x⊥), and on a ROM that is inaccurate at
-the operating point it is worse, not better (CD player, BT r = 6, whose DC gain is off by tens of
-per cent: healthy ρ̄ 0.60 with the estimate, 0.11 with Ψᵀx; BT r = 9: 0.010 and 0.009).
-The one-step-ahead alternative C_r(A_d r̂_{k−1} + B_d u_{k−1}) was rejected: re-anchoring at every
-step leaves only one step of operator error, which scales with the sample time
-(ΔA_d ≈ ΔA·T_s), so a 20 % parameter drift can stay far below ρ_lo = 0.05 and C2 would read as
-C3. Because the applied (clipped) inputs drive the prediction, saturation does not enter the
-residual, which is what separates C3 from C1/C2. With 80 % overlap, W/hop = 5 predictions run at
-once, stacked in one 5×r block: per-step cost O(r²).
+**Residual prediction (docs/readings.md §3).** r̂_k is the ROM's open-loop prediction over the
+window: anchored at the window's first sample at Ψᵀx (or the controller's estimate without a
+snapshot), then r̂_{k+1} = A_d r̂_k + B_d u_k with the applied inputs. So
+y_k − C_r r̂_k = C x⊥,k + C_r(Ψᵀx_k − r̂_k) + v_k holds both terms of the paper's proof, and
+saturation does not enter the residual (what separates C3 from C1/C2). W/hop predictions run at
+once in one block: O(r²) per step.
 
-**Snapshots.** rank and angle need full-state snapshots (docs/readings.md §4; a digital twin or
-full-field sensing), taken at the first step of each block (snapshots passed at other steps are
-not used). The last W snapshots sit in a ring buffer (W×N) together with their Gram
-matrix G = XᵀX (W×W), updated by one row per block (O(N W)), and their projections Q_Φᵀx
-(O(N r)). At a window boundary the singular values of X are √λ(G) and the principal angles
-come from σ(Q_Φᵀ U_k) with U_k = X V_k Σ_k⁻¹ — O(W³ + W r²) instead of an O(N W²) SVD. This is
-why the angle is not computed by :func:`aurora_flow.algorithms.subspace.principal_angles`
-(the tests use it as the reference); the noise-aware rank threshold is that module's
-:func:`rank_threshold`. Squaring loses accuracy only below σ_i/σ₁ ≈ 1e-8, far below the
-relative rank tolerance used (``rank_rtol`` ≥ 1e-6 is enforced).
+**Snapshots (docs/readings.md §4).** The last W snapshots sit in a ring (W×N) with their Gram
+matrix G = XᵀX, updated one row per block (O(N W)), and their projections Q_Φᵀx. At a window the
+singular values of X are √λ(G) and the principal angles come from σ(Q_Φᵀ U_k), U_k = X V_k Σ_k⁻¹:
+O(W³ + W r²) instead of an O(N W²) SVD (accurate down to σ_i/σ₁ ≈ 1e-8; ``rank_rtol`` ≥ 1e-6).
 
-**Reference subspace of the angle.** θ_prin is measured against span(Φ) (orthogonal projection,
-the paper's Assumption 1). A Petrov–Galerkin ROM validated on its healthy trajectories may
-leave part of those trajectories outside span(Φ) — weakly observable directions that do not
-affect the outputs (CD player, BT r = 6: θ ≈ 28° on a healthy loop) —, so a fixed θ_thr would read
-every window as C1. :meth:`set_healthy_snapshots` adds the dominant (noise-aware rank)
-directions of snapshots taken while the loop was healthy to the reference subspace: θ_prin then
-asks whether the trajectory left both span(Φ) and the directions it occupied in healthy
-operation. With an orthogonal-projection ROM whose basis holds the healthy trajectory, the
-added directions are empty (nothing outside span(Φ) passes the rank threshold) and θ_prin is the
-paper's angle.
+**Reference subspace of the angle.** θ_prin is measured against span(Φ) plus the dominant
+directions the healthy loop occupied outside it (:meth:`set_healthy_snapshots`): a
+Petrov–Galerkin ROM may leave weakly observable healthy directions outside span(Φ). With an
+orthogonal-projection ROM that holds the healthy trajectory the addition is empty and θ_prin is
+the paper's angle.
 
-**Closed-loop radius.** The fit regresses r_{k+L} on [r_k; y_ref,k] with an intercept (centred
-data) and reports ρ̂_w = ρ(M̂)^{1/L} (written here for stride 1; with stride M the samples are
-M steps apart and the root is 1/(L M)): for the closed loop
-r_{k+1} = A_cl r_k + B_cl y_ref,k + c + e_k (e_k: the estimator's innovation, i.e. noise)
-r_{k+L} = A_cl^L r_k + (Σ_j A_cl^j B_cl) y_ref + c' + Σ_j A_cl^j e, so ρ(A_cl^L)^{1/L} = ρ(A_cl)
-exactly. The lag is L = min(hop, W/5). Why not L = 1: at a sample time far below the loop's
-time constants (Building: Ts = 2 ms, τ ≈ 4 s, so λ ≈ 0.9995) the one-step motion is of the
-order of the innovation noise and the one-step fit scatters by ±0.04 around 1 — a nominal,
-stable loop then read ``instability`` (ρ̂ > 1.02 twice) in every trial. Over L steps the signal grows ∝ L and the
-noise ∝ √L, and the L-th root divides the remaining error by L. Pairs whose interval (k, k+L]
-holds a change of y_ref are left out (the forced response to a set-point change inside the
-interval is not a function of y_ref,k), so a set-point change does not fake a growth. The fit
-uses the k dominant directions of the window's centred motion (singular values above ``rcond``
-of the largest, and k ≤ (pairs − p − 1)/3 so the regression stays 3× overdetermined): with a
-high-order estimator state (Building's Kalman ROM state, r = 32, in a W = 50 window) the full
-fit is nearly square and its eigenvalues are noise. Regressor directions below
-``rcond`` (default 1 %) of the dominant one are dropped (min-norm solution), so weakly excited
-directions give zero eigenvalues rather than spurious ones; a window whose centred motion is
-below ``excitation_tol`` (default 3 %) of the largest ‖r_k‖ seen reports NaN (quasi-static:
-a slowly drifting equilibrium fits any growth rate near 1 — on the synthetic C2 ramp of the
-tests, 1 % instead of 3 % gave two consecutive fits above 1.02 at the drift onset). r_k is the
-controller's state estimate when passed, else Ψᵀ x_k. Controller dynamics (observer,
-integrator) outside r make ρ̂_w a proxy, as in the paper.
+**Closed-loop radius.** r_{k+L} is regressed on [r_k; y_ref,k] with an intercept; for
+r_{k+1} = A_cl r_k + B_cl y_ref + c + e_k, ρ(A_cl^L)^{1/L} = ρ(A_cl). The lag L = min(hop, W/5):
+the one-step motion at a fine sample time is of the order of the innovation noise, while over
+L steps the signal grows ∝ L and the noise ∝ √L. Pairs spanning a change of y_ref are left out.
+The fit uses the dominant directions of the centred motion (above ``rcond``, and few enough to
+keep the regression 3× overdetermined); a window whose motion is below ``excitation_tol`` of the
+largest ‖r_k‖ reports NaN (a quasi-static drift fits any rate near 1). Controller dynamics
+outside r make ρ̂_w a proxy, as in the paper.
 
-**Cost.** A plain step is O(r² + p r + m) — one (5×r)·(r×(r+p)) product propagates the five
-predictions and gives their outputs — plus, at the first step of a block with a snapshot, one
-GEMV of the contiguous (W + r_a [+ r])×N block [X; Q_aᵀ; Ψᵀ] against x_k (Gram row,
-projections; O(N (W + r))). All per-step buffers are preallocated, so a step allocates no
-arrays. The window work (ρ̂_w: O(W (r + p)² + r³); rank/angle: O(W³ + W r²)) runs every hop
-blocks only and calls the LAPACK drivers numpy.linalg uses (gesdd, gelsd, geev, syevd)
-directly, skipping the wrapper overhead that dominates on these tiny matrices
-(benchmarks/bench_monitor.py: amortized µs/step vs r, and at stride 10).
+**Cost.** O(r² + p r + m) per step, plus one GEMV against x_k per block with a snapshot
+(O(N (W + r))); the window work runs every hop blocks on LAPACK drivers called directly;
+per-step buffers are preallocated (benchmarks/bench_monitor.py).
 
 Hand-written: no library monitors these windowed metrics; the numerics are numpy/scipy.
 """
