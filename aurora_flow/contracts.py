@@ -208,9 +208,10 @@ class System(ABC):
     @abstractmethod
     def p(self) -> int: ...
 
-    @abstractmethod
     def output(self, x: np.ndarray) -> np.ndarray:
-        """y = h(x): (N,) → (p,), or states (N, K) → outputs (K, p)."""
+        """y = h(x): (N,) → (p,), or states (N, K) → outputs (K, p); by default the sensors C x."""
+        y = np.asarray(self.C @ x)  # type: ignore[attr-defined]
+        return y.ravel() if np.ndim(x) == 1 else y.T
 
     @abstractmethod
     def at(self, scales: Mapping[str, float]) -> System:
@@ -219,7 +220,8 @@ class System(ABC):
 
 @dataclass(frozen=True)
 class LinearSystem(System):
-    """A full-order linear model ``E ẋ = A(θ) x + B(θ) u + G w``, ``y = C x + D u``.
+    """A full-order linear model ``E ẋ = A(θ) x + B(θ) u + G w``, ``y = C x + D u`` (``output``
+    gives C x; D u is added where the input is known, as the Data stage does).
 
     Matrices may be dense or scipy sparse (sparse stays sparse). ``E`` is ``None`` for an
     ODE ``ẋ = A x + B u``. ``G`` (N×q) is an optional additive disturbance channel.
@@ -287,10 +289,6 @@ class LinearSystem(System):
     def dense_D(self) -> np.ndarray:
         return np.zeros((self.p, self.m)) if self.D is None else np.asarray(self.D, dtype=float)
 
-    def output(self, x: np.ndarray) -> np.ndarray:
-        """y = C x (the measured output; D u is added where the input is known, as the Data stage does)."""
-        y = np.asarray(self.C @ x)
-        return y.ravel() if np.ndim(x) == 1 else y.T
 
 
 class NonlinearSystem(System):
@@ -310,10 +308,6 @@ class NonlinearSystem(System):
     @property
     def p(self) -> int:
         return int(self.C.shape[0])
-
-    def output(self, x: np.ndarray) -> np.ndarray:
-        y = np.asarray(self.C @ x)
-        return y.ravel() if np.ndim(x) == 1 else y.T
 
     @abstractmethod
     def rhs(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:

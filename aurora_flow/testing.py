@@ -249,22 +249,20 @@ def _cube(z: Any) -> Any:
 
 class _RK4Stepper:
     def __init__(self, system: NonlinearSystem, sample_time: float) -> None:
+        from aurora_flow.algorithms.integrators import rk4_substeps
+
         lam = float(abs(spla.eigsh(sp.csc_matrix(system.jacobian(np.zeros(system.n), np.zeros(system.m))), k=1,
                                    which="LM", return_eigenvectors=False)[0]))
         self.system, self.n, self.m, self.Ts = system, system.n, system.m, sample_time
-        self.substeps = max(1, math.ceil(sample_time * lam / 2.5))
+        self.substeps = rk4_substeps(lam, sample_time)
 
     def reset(self) -> None:
         pass
 
     def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        f, dt = self.system.rhs, self.Ts / self.substeps
-        for _ in range(self.substeps):
-            k1 = f(x, u)
-            k2 = f(x + 0.5 * dt * k1, u)
-            k3 = f(x + 0.5 * dt * k2, u)
-            x = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + f(x + dt * k3, u))
-        return x
+        from aurora_flow.algorithms.integrators import rk4
+
+        return rk4(self.system.rhs, x, u, self.Ts, self.substeps)
 
 
 def tiny_semilinear_system(n: int = 40, m: int = 2) -> TinyReactionDiffusion:

@@ -5,7 +5,8 @@ k₃ = f(r + dt k₂/2, u), k₄ = f(r + dt k₃, u), r⁺ = r + dt (k₁ + 2k�
 ``substeps`` times. Written with arithmetic only, so the same call builds a CasADi expression
 when r and u are symbols (the model a nonlinear MPC optimizes is the one that was validated).
 :func:`rk4_substeps` picks the fewest substeps with dt·ρ ≤ 2.5, inside RK4's real-axis
-stability interval [−2.785, 0], for a Jacobian of spectral radius ρ.
+stability interval [−2.785, 0], for a Jacobian of spectral radius ρ. :func:`step_jacobians`
+differentiates any one-step map by central differences (error O(h²)).
 """
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from typing import Any
+
+import numpy as np
 
 RK4_STABLE = 2.5
 
@@ -32,3 +35,14 @@ def rk4(f: Callable[[Any, Any], Any], r: Any, u: Any, sample_time: float, subste
 def rk4_substeps(spectral_radius: float, sample_time: float) -> int:
     """The fewest RK4 substeps over ``sample_time`` that keep dt·ρ ≤ :data:`RK4_STABLE`."""
     return max(1, math.ceil(sample_time * spectral_radius / RK4_STABLE))
+
+
+def step_jacobians(step: Callable[[np.ndarray, np.ndarray], np.ndarray], r0: np.ndarray,
+                   u0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(∂step/∂r (r×r), ∂step/∂u (r×m)) at (r0, u0) by central differences with
+    h = 1e-6·max(1, ‖r0‖). Cost: 2(r + m) steps."""
+    r0, u0 = np.asarray(r0, dtype=float), np.asarray(u0, dtype=float)
+    h = 1e-6 * max(1.0, float(np.linalg.norm(r0)))
+    Ad = np.column_stack([(step(r0 + h * e, u0) - step(r0 - h * e, u0)) / (2 * h) for e in np.eye(r0.size)])
+    Bd = np.column_stack([(step(r0, u0 + h * e) - step(r0, u0 - h * e)) / (2 * h) for e in np.eye(u0.size)])
+    return Ad, Bd

@@ -45,6 +45,14 @@ class NMPCParams(PluginParams):
     measurement_noise: float = Field(default=0.01, gt=0.0, description="Kalman: sensor noise, relative to RMS(y)")
 
 
+def output_disturbance_model(Ad: np.ndarray, Bd: np.ndarray, Cr: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(A_a, B_a, C_a) of [r; d] with a constant output disturbance d: A_a = diag(A_d, I),
+    B_a = [B_d; 0], C_a = [C_r, I]."""
+    n, p = Ad.shape[0], Cr.shape[0]
+    Aa = np.block([[Ad, np.zeros((n, p))], [np.zeros((p, n)), np.eye(p)]])
+    return Aa, np.vstack([Bd, np.zeros((p, Bd.shape[1]))]), np.hstack([Cr, np.eye(p)])
+
+
 class NMPCController(Controller):
     """The designed NMPC (picklable: the CasADi solver is built by each policy)."""
 
@@ -89,17 +97,10 @@ class NMPCController(Controller):
         G_y = np.column_stack([(u0(self.r_op, y_op + h * e) - u0(self.r_op, y_op - h * e)) / (2 * h) for e in np.eye(p)])
         self.F_u, self.G_r, self.G_y = np.hstack([G_r, -G_y]), G_r, G_y
 
-    def _augmented(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        n, p = self.rom.order, self.Cr.shape[0]
-        Aa = np.block([[self.Ad, np.zeros((n, p))], [np.zeros((p, n)), np.eye(p)]])
-        Ba = np.vstack([self.Bd, np.zeros((p, self.Bd.shape[1]))])
-        Ca = np.hstack([self.Cr, np.eye(p)])
-        return Aa, Ba, Ca
-
     def compensator_state_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The linearized law with its estimator, y ↦ u (y_ref = 0): ξ = [r̂⁻; d̂⁻] prior,
         x̂ = (I − M C_a) ξ + M y, u = F_u x̂, ξ⁺ = (A_a + B_a F_u) x̂."""
-        Aa, Ba, Ca = self._augmented()
+        Aa, Ba, Ca = output_disturbance_model(self.Ad, self.Bd, self.Cr)
         I_MC = np.eye(Aa.shape[0]) - self.M @ Ca
         Acl = Aa + Ba @ self.F_u
         return Acl @ I_MC, Acl @ self.M, self.F_u @ I_MC, self.F_u @ self.M
@@ -209,9 +210,7 @@ class NonlinearMPC(ControllerPlugin):
         P = dlqr(Ad, Bd, Cr.T @ Q @ Cr + 1e-9 * np.eye(rom.order), R).P
         coords = rom.project(data.train.X)
         var_r = np.maximum(coords.var(axis=1), 1e-12 * max(float(coords.var(axis=1).max()), 1e-300))
-        p = Cr.shape[0]
-        Aa = np.block([[Ad, np.zeros((rom.order, p))], [np.zeros((p, rom.order)), np.eye(p)]])
-        Ca = np.hstack([Cr, np.eye(p)])
+        Aa, _, Ca = output_disturbance_model(Ad, Bd, Cr)
         Qw = np.diag(np.concatenate([params.process_noise**2 * var_r, params.disturbance_noise**2 * var_y]))
         rms_y = np.sqrt(np.mean(Y**2, axis=0))
         Rv = np.diag(np.maximum((params.measurement_noise * rms_y) ** 2, 1e-300))

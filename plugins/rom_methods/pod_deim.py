@@ -25,7 +25,7 @@ import numpy as np
 from pydantic import Field
 
 from aurora_flow.algorithms.deim import deim
-from aurora_flow.algorithms.integrators import rk4, rk4_substeps
+from aurora_flow.algorithms.integrators import rk4, rk4_substeps, step_jacobians
 from aurora_flow.algorithms.pod import pod
 from aurora_flow.contracts import Dataset, LinearROM, PluginParams, ROMMethodPlugin, Semilinear, System
 from aurora_flow.hookspecs import hookimpl
@@ -92,11 +92,7 @@ class PODDEIMROM:
         """A_d, B_d: the Jacobians of :meth:`step` at (r0, u0) (central differences); A_r the
         continuous Jacobian, B_r the input matrix; the same bases."""
         r0, u0 = np.asarray(r0, dtype=float), np.asarray(u0, dtype=float)
-        scale = 1e-6 * max(1.0, float(np.linalg.norm(r0)))  # central differences: error O(scale²)
-        Ad = np.column_stack([(self.step(r0 + scale * e, u0) - self.step(r0 - scale * e, u0)) / (2 * scale)
-                              for e in np.eye(self.order)])
-        Bd = np.column_stack([(self.step(r0, u0 + scale * e) - self.step(r0, u0 - scale * e)) / (2 * scale)
-                              for e in np.eye(self.Br.shape[1])])
+        Ad, Bd = step_jacobians(self.step, r0, u0)
         return LinearROM(method=f"{self.method} (linearized)", basis=self.basis, left_basis=self.left_basis,
                          Ar=self.jacobian(r0), Br=self.Br, Cr=self.Cr, Dr=np.zeros((self.Cr.shape[0], self.Br.shape[1])),
                          Ad=Ad, Bd=Bd, sample_time=self.sample_time,

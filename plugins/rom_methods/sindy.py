@@ -41,7 +41,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from aurora_flow.algorithms.discretization import zoh, zoh_inverse
-from aurora_flow.algorithms.integrators import rk4, rk4_substeps
+from aurora_flow.algorithms.integrators import rk4, rk4_substeps, step_jacobians
 from aurora_flow.algorithms.pod import pod
 from aurora_flow.algorithms.sindy import SINDyModel, monomials, sindy_fit
 from aurora_flow.contracts import Dataset, LinearROM, LinearSystem, PluginParams, ROMMethodPlugin, System
@@ -219,11 +219,7 @@ class SINDyROM:
             Ar, Br = continuous if continuous is not None else (np.zeros((0, 0)), np.zeros((0, u0.size)))
         else:
             Ar, Br = J_r, J_u
-            h = 1e-6 * max(1.0, float(np.linalg.norm(r0)))
-            Ad = np.column_stack([(self.step(r0 + h * e, u0) - self.step(r0 - h * e, u0)) / (2 * h)
-                                  for e in np.eye(r0.size)])
-            Bd = np.column_stack([(self.step(r0, u0 + h * e) - self.step(r0, u0 - h * e)) / (2 * h)
-                                  for e in np.eye(u0.size)])
+            Ad, Bd = step_jacobians(self.step, r0, u0)
         return LinearROM(method=f"{self.method} (linearized)", basis=self.basis, left_basis=self.left_basis,
                          Ar=Ar, Br=Br, Cr=self.Cr, Dr=self.Dr, Ad=Ad, Bd=Bd, sample_time=self.sample_time,
                          info={"operating_point": {"r": r0.tolist(), "u": u0.tolist()}})
