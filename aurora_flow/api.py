@@ -299,7 +299,6 @@ def _fault_trials(source: str | Path | PipelineSpec, cats: list[str], seeds: int
                   registry: Registry | None) -> tuple[str, Any, dict[str, NodeResult], float]:
     """Build and run the trial graph; (pipeline name, supervision spec, nodes, seconds)."""
     from aurora_flow.graph import Node, add_node
-    from aurora_flow.stages.central import SUPERVISION_MODULE
 
     registry = registry or default_registry()
     pipeline = validate(source, registry)
@@ -324,7 +323,8 @@ def _fault_trials(source: str | Path | PipelineSpec, cats: list[str], seeds: int
                 fault = {"category": cat, "seed": seed, "magnitude": mag, **(options or {})}
                 cfg = base_cfg | {"scenario": {"name": nid, "perturbation": {}, "reference": None, "seed": seed,
                                                "disturbance": None}, "fault": fault}
-                add_node(graph, Node(nid, "evaluation", "", "", "", cfg, runner=SUPERVISION_MODULE), inputs)
+                add_node(graph, Node(nid, "evaluation", registry.stage_module("supervised_evaluation"), "", "", "", cfg),
+                         inputs)
     directory = _cache_directory(pipeline, cache_dir, no_cache)
     attach_supervision_cache(graph, directory)
     executor_name = executor or pipeline.spec.executor.plugin

@@ -30,6 +30,7 @@ PLUGIN_KINDS: tuple[str, ...] = (
     "controller",
     "llm_backend",
     "executor",
+    "stage",
 )
 
 
@@ -497,7 +498,10 @@ class Policy(Protocol):
 
     def reset(self, y0: np.ndarray, x0: np.ndarray | None = None) -> None: ...
 
-    def step(self, y: np.ndarray, y_ref: np.ndarray, x: np.ndarray | None = None) -> np.ndarray: ...
+    def step(self, y: np.ndarray, y_ref: np.ndarray, x: np.ndarray | None = None, *, t: float = 0.0) -> np.ndarray:
+        """u_k from the measurement y_k, the reference y_ref,k, the full state x_k when the design
+        asked for it (``needs_full_state``) and the time t_k = k·T_s since the run started (a
+        trajectory-tracking law reads its feedforward at t)."""
 
     @property
     def state_estimate(self) -> np.ndarray: ...
@@ -659,6 +663,15 @@ class ExecutorPlugin(Plugin):
         """Apply ``fn`` to every task, possibly in parallel; yield ``(index, result)`` as each finishes."""
 
 
+class StagePlugin(Plugin):
+    """A kind of pipeline node: ``module`` names the module whose ``run(config, inputs) ->
+    StageOutput`` executes the node, in whatever process the executor picks. The Central Agent
+    and the supervision responses place nodes; the engine runs any stage by this declaration."""
+
+    kind = "stage"
+    module: ClassVar[str]
+
+
 PLUGIN_BASES: dict[str, type[Plugin]] = {
     "system": SystemPlugin,
     "excitation": ExcitationPlugin,
@@ -666,4 +679,5 @@ PLUGIN_BASES: dict[str, type[Plugin]] = {
     "controller": ControllerPlugin,
     "llm_backend": LLMBackendPlugin,
     "executor": ExecutorPlugin,
+    "stage": StagePlugin,
 }

@@ -317,10 +317,10 @@ class SandboxedPolicy:
         self.worker.call("reset", policy=self.handle, y0=np.asarray(y0, float),
                          x0=None if x0 is None else np.asarray(x0, float))
 
-    def step(self, y: np.ndarray, y_ref: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
+    def step(self, y: np.ndarray, y_ref: np.ndarray, x: np.ndarray | None = None, *, t: float = 0.0) -> np.ndarray:
         t0 = time.perf_counter()
         out = self.worker.call("step", policy=self.handle, y=np.asarray(y, float), y_ref=np.asarray(y_ref, float),
-                               x=None if x is None else np.asarray(x, float))
+                               x=None if x is None else np.asarray(x, float), t=float(t))
         self._seconds.append(time.perf_counter() - t0)
         estimate = out.get("state_estimate") if isinstance(out, dict) else None
         self._estimate = estimate if isinstance(estimate, np.ndarray) else np.zeros(0)

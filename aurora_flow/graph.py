@@ -3,8 +3,8 @@
 A pipeline graph is a :class:`networkx.DiGraph` whose nodes carry a :class:`Node` (stage,
 plugin, JSON config) and whose edges name the input an upstream artifact feeds. The engine
 knows nodes, fingerprints and serialization, nothing of control theory: executing a node
-means calling ``aurora_flow.stages.<stage>.run(config, inputs)`` in whatever process the
-executor chooses. Independent nodes of one topological generation run together.
+means calling ``run(config, inputs)`` of the node's module (its stage's declaration) in whatever
+process the executor chooses. Independent nodes of one topological generation run together.
 
 Failures are data: a node that raises is reported as ``failed`` (with the error and any
 named checks) and its descendants as ``skipped``; nothing of theirs enters the cache.
@@ -25,36 +25,30 @@ from aurora_flow.cache import ResultCache
 from aurora_flow.contracts import ExecutorPlugin, PluginParams, StageFailure
 from aurora_flow.fingerprint import Fingerprint, fingerprint
 
-STAGES = ("system", "data", "rom", "control", "evaluation", "supervision", "code")
-
-
 @dataclass(frozen=True)
 class Node:
     """One stage invocation. ``config`` is JSON data: all the node depends on besides its inputs.
 
-    ``runtime`` holds where side stores live (e.g. the Code stage's LLM cache and transcript):
-    merged into the config the stage receives, but not fingerprinted. ``runner`` names the module
-    whose ``run`` executes the node when it is not the stage's own (a supervised evaluation runs
-    :mod:`aurora_flow.supervision.scenario`); it is part of the node's code.
+    ``stage`` is the node's role (rerun targets and reports group by it); ``module`` names the
+    module whose ``run(config, inputs)`` executes it, as a registered stage declares it
+    (:class:`~aurora_flow.contracts.StagePlugin`; a supervised evaluation has the role
+    ``evaluation`` and the module of stage ``supervised_evaluation``). ``runtime`` holds where
+    side stores live (e.g. the Code stage's LLM cache and transcript): merged into the config the
+    stage receives, but not fingerprinted.
     """
 
     id: str
     stage: str
+    module: str
     plugin: str
     plugin_version: str
     plugin_module: str
     config: Mapping[str, Any]
     runtime: Mapping[str, Any] = field(default_factory=dict)
-    runner: str = ""
-
-    @property
-    def stage_module(self) -> str:
-        return f"aurora_flow.stages.{self.stage}"
 
     @property
     def code_modules(self) -> tuple[str, ...]:
-        extra = self.runner or self.plugin_module
-        return (self.stage_module, extra) if extra else (self.stage_module,)
+        return (self.module, self.plugin_module) if self.plugin_module else (self.module,)
 
 
 @dataclass(frozen=True)
@@ -153,7 +147,8 @@ def affected(graph: nx.DiGraph, targets: Iterable[str]) -> set[str]:
             selected |= nx.descendants(graph, node_id)
     unknown = targets - {node_of(graph, n).stage for n in graph} - set(graph)
     if unknown:
-        raise KeyError(f"no stage or node named {', '.join(sorted(unknown))} (stages: {', '.join(STAGES)})")
+        stages = sorted({node_of(graph, n).stage for n in graph})
+        raise KeyError(f"no stage or node named {', '.join(sorted(unknown))} (stages: {', '.join(stages)})")
     return selected
 
 
@@ -257,7 +252,7 @@ def run_graph(
                         progress("cached", node_id, done, total)
                     continue
             inputs = {graph.edges[u, node_id]["input"]: results[u].output.artifact for u in upstream_ids}
-            pending.append(Task(node_id, node.runner or node.stage_module, {**node.config, **node.runtime}, inputs))
+            pending.append(Task(node_id, node.module, {**node.config, **node.runtime}, inputs))
         if not pending:
             continue
         for index, outcome in executor.run_tasks(execute_task, pending, executor_params):

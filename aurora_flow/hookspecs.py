@@ -58,6 +58,11 @@ def aurora_executors() -> list[Any]:
     """Return ``ExecutorPlugin`` instances (serial, process pool, dask, …)."""
 
 
+@hookspec
+def aurora_stages() -> list[Any]:
+    """Return ``StagePlugin`` instances (kinds of pipeline node and the module that runs them)."""
+
+
 HOOK_OF_KIND: dict[str, str] = {
     "system": "aurora_systems",
     "excitation": "aurora_excitations",
@@ -65,4 +70,5 @@ HOOK_OF_KIND: dict[str, str] = {
     "controller": "aurora_controllers",
     "llm_backend": "aurora_llm_backends",
     "executor": "aurora_executors",
+    "stage": "aurora_stages",
 }

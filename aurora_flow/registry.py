@@ -174,6 +174,10 @@ class Registry:
         except KeyError:
             raise UnknownPluginError(kind, name, self.names(kind)) from None
 
+    def stage_module(self, stage: str) -> str:
+        """The module that runs nodes of the registered stage ``stage``."""
+        return self.info("stage", stage).plugin.module
+
     def names(self, kind: str) -> list[str]:
         return sorted(name for k, name in self._infos if k == kind)
 

@@ -34,7 +34,8 @@ Checks, by kind (:func:`checks_for` lists them):
   :class:`~aurora_flow.contracts.Controller` whose policy returns (m,) inputs, fresh policies
   are independent, ``closed_loop_matrix`` is square and ``loop_state_space`` is consistent;
 - ``llm_backend``: ``choose`` returns a :class:`~aurora_flow.contracts.Decision` among the options;
-- ``executor``: ``run_tasks`` yields every index exactly once with the right result.
+- ``executor``: ``run_tasks`` yields every index exactly once with the right result;
+- ``stage``: ``module`` imports and has a callable ``run(config, inputs)``.
 
 System plugins whose data files are missing (``FileNotFoundError`` from ``build``) and plugins
 whose optional dependency is missing (``ImportError``) are skipped with the reason.
@@ -43,6 +44,8 @@ whose optional dependency is missing (``ImportError``) are skipped with the reas
 from __future__ import annotations
 
 import functools
+import importlib
+import inspect
 import json
 import math
 import os
@@ -184,13 +187,12 @@ def tiny_rom(system: LinearSystem | None = None, data: Dataset | None = None, or
     ZOH-discretized at the data's sample time."""
     from aurora_flow.algorithms.discretization import zoh
     from aurora_flow.algorithms.pod import pod
+    from aurora_flow.algorithms.projection import petrov_galerkin
 
     system = system or tiny_system()
     data = data or tiny_dataset(system)
     Phi = pod(data.train.X, order=order, method="svd").basis
-    Ar = Phi.T @ np.asarray(system.A @ Phi)
-    Br = Phi.T @ np.asarray(system.B)
-    Cr = np.asarray(system.C @ Phi)
+    Ar, Br, Cr, _ = petrov_galerkin(system.A, system.B, system.C, Phi)
     Ad, Bd = zoh(Ar, Br, data.sample_time)
     return LinearROM("pod_galerkin", Phi, Phi, Ar, Br, Cr, system.dense_D(), Ad, Bd, data.sample_time)
 
@@ -666,8 +668,8 @@ def _run_policy(controller: Controller, system: LinearSystem, steps: int) -> lis
     policy.reset(np.zeros(system.p), x)
     y_ref = np.ones(system.p)
     out = []
-    for _ in range(steps):
-        u = np.asarray(policy.step(np.asarray(system.C @ x).ravel(), y_ref, x))
+    for k in range(steps):
+        u = np.asarray(policy.step(np.asarray(system.C @ x).ravel(), y_ref, x, t=k * controller.sample_time))
         out.append(u)
         x = x + 0.01 * np.asarray(system.B @ u).ravel()
     _ = policy.state_estimate
@@ -739,6 +741,21 @@ def check_executor_run_tasks(plugin: Plugin) -> None:
     _require(list(plugin.run_tasks(square_task, [], params)) == [], f"{_label(plugin)}: no tasks must yield nothing")
 
 
+def check_stage_module(plugin: Plugin) -> None:
+    """``module`` is an importable module with a callable ``run(config, inputs)``."""
+    module_name = getattr(plugin, "module", None)
+    _require(isinstance(module_name, str) and bool(module_name), f"{_label(plugin)}: module must name a module")
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        _require(exc.name != module_name, f"{_label(plugin)}: no module named {module_name!r}")
+        raise CheckSkipped(f"{_label(plugin)}: module needs an optional dependency: {exc}") from None
+    run = getattr(module, "run", None)
+    _require(callable(run), f"{_label(plugin)}: module {module_name!r} has no callable run(config, inputs)")
+    names = list(inspect.signature(run).parameters)
+    _require(len(names) >= 2, f"{_label(plugin)}: {module_name}.run must take (config, inputs), takes {names}")
+
+
 # --------------------------------------------------------------------------- collection
 
 
@@ -751,6 +768,7 @@ KIND_CHECKS: dict[str, tuple[Check, ...]] = {
     "controller": (check_controller_design, check_controller_policy, check_controller_loop),
     "llm_backend": (check_llm_choose,),
     "executor": (check_executor_run_tasks,),
+    "stage": (check_stage_module,),
 }
 
 

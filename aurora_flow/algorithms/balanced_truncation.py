@@ -27,6 +27,7 @@ from aurora_flow.algorithms.lyapunov import (
     lradi,
     modal_gramian_factor,
 )
+from aurora_flow.algorithms.projection import petrov_galerkin
 
 #: Auto mode uses the dense solver up to this order (or for dense input of any size).
 DENSE_MAX_ORDER = 800
@@ -215,13 +216,13 @@ def balanced_truncation(
         Wr = sla.qr(Wr, mode="economic")[0]
         EV = Vr if E is None else E @ Vr
         Wr = sla.solve(Wr.T @ EV, Wr.T).T  # W <- Y (Y^T E X)^{-T}, so W^T E V = I
-    Ar = Wr.T @ (A @ Vr)
+    Ar, Br, Cr, _ = petrov_galerkin(A, Bd, Cd, Vr, Wr)  # Wᵀ E V = I: E_r = I
     return BTResult(
         V=Vr,
         W=Wr,
-        Ar=np.asarray(Ar),
-        Br=Wr.T @ Bd,
-        Cr=Cd @ Vr,
+        Ar=Ar,
+        Br=Br,
+        Cr=Cr,
         Er=None,
         hsv=s,
         order=r,

@@ -66,7 +66,7 @@ def run_closed_loop(
     for k in range(K):
         y_true = np.asarray(C @ x).ravel()
         y_meas = y_true if noise is None else y_true + noise[k]
-        u = np.asarray(policy.step(y_meas, Y_ref[k], x if oracle_state else None), dtype=float)
+        u = np.asarray(policy.step(y_meas, Y_ref[k], x if oracle_state else None, t=k * stepper.Ts), dtype=float)
         if u_min is not None or u_max is not None:
             u_policy, u = u, np.clip(u, u_min, u_max)
             applied = getattr(policy, "applied", None)

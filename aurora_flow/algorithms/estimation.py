@@ -24,7 +24,7 @@ import scipy.linalg as sla
 
 from aurora_flow.algorithms.lqr import is_stabilizable
 
-__all__ = ["KalmanGain", "LinearObserver", "steady_state_kalman"]
+__all__ = ["KalmanGain", "KalmanNoise", "LinearObserver", "kalman_noise", "steady_state_kalman"]
 
 
 @dataclass(frozen=True)
@@ -42,6 +42,32 @@ class KalmanGain:
     P: np.ndarray
     M: np.ndarray
     error_eigenvalues: np.ndarray
+
+
+@dataclass(frozen=True)
+class KalmanNoise:
+    """Noise covariances of :func:`kalman_noise`: state Qw (r×r), measurement Rv (p×p) and
+    output-disturbance drift Qd (p×p, None when not asked for)."""
+
+    Qw: np.ndarray
+    Rv: np.ndarray
+    Qd: np.ndarray | None
+
+
+def kalman_noise(coords: np.ndarray, Y: np.ndarray, *, process: float, measurement: float,
+                 disturbance: float | None = None) -> KalmanNoise:
+    """The Kalman filter's noise sizing, relative to the training data (one rule for every
+    controller): Qw = process²·diag(var r), r = Ψᵀx the reduced coordinates of the snapshots
+    (``coords``, r×K); Rv = diag((measurement·rms y)²) and Qd = diag((disturbance·rms y)²) per
+    output (Y, K×p). Variances are floored (1e-12 of the largest, 1e-300) so every covariance
+    stays definite when a coordinate or an output is not excited. Relative sizing makes the
+    filter invariant to the units of x and y."""
+    var_r = coords.var(axis=1)
+    var_r = np.maximum(var_r, 1e-12 * max(float(var_r.max()), 1e-300))
+    rms_y = np.sqrt(np.mean(Y**2, axis=0))
+    Rv = np.diag(np.maximum((measurement * rms_y) ** 2, 1e-300))
+    Qd = None if disturbance is None else np.diag(np.maximum((disturbance * rms_y) ** 2, 1e-300))
+    return KalmanNoise(process**2 * np.diag(var_r), Rv, Qd)
 
 
 def steady_state_kalman(

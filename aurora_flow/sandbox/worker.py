@@ -144,9 +144,9 @@ class _Host:
     def reset(self, policy: int, y0: Any, x0: Any) -> None:
         _guarded(self.objects[policy].reset, y0, x0)
 
-    def step(self, policy: int, y: Any, y_ref: Any, x: Any) -> dict[str, Any]:
+    def step(self, policy: int, y: Any, y_ref: Any, x: Any, t: float = 0.0) -> dict[str, Any]:
         pol = self.objects[policy]
-        u = np.asarray(_guarded(pol.step, y, y_ref, x), dtype=float)
+        u = np.asarray(_guarded(lambda: pol.step(y, y_ref, x, t=float(t))), dtype=float)
         try:
             estimate = np.asarray(_guarded(lambda: pol.state_estimate), dtype=float)
         except Exception:  # noqa: BLE001 - an estimate is optional

@@ -39,6 +39,7 @@ import numpy as np
 from aurora_flow.algorithms.discretization import zoh
 from aurora_flow.algorithms.enrichment import enrich_basis
 from aurora_flow.algorithms.metrics import spectral_radius
+from aurora_flow.algorithms.projection import petrov_galerkin
 from aurora_flow.contracts import Check, LinearROM, LinearSystem, StageFailure
 from aurora_flow.graph import StageOutput
 
@@ -61,17 +62,10 @@ def decode_array(obj: Mapping[str, Any]) -> np.ndarray:
     return np.frombuffer(raw, dtype=np.float64).reshape(obj["shape"]).copy()
 
 
-def _dense(M: Any) -> np.ndarray:
-    return M.toarray() if hasattr(M, "toarray") else np.asarray(M, dtype=float)
-
-
 def _galerkin(system: LinearSystem, Phi: np.ndarray, Psi: np.ndarray, rom: LinearROM) -> LinearROM:
     """Ψᵀ(A, B, E)Φ of ``system`` on the given bases, ZOH at the ROM's sample time. O(nnz(A) r + N r²)."""
-    Ar = Psi.T @ _dense(system.A @ Phi)
-    Br = Psi.T @ _dense(system.B)
-    Er = None if system.E is None else Psi.T @ _dense(system.E @ Phi)
+    Ar, Br, Cr, Er = petrov_galerkin(system.A, system.B, system.C, Phi, Psi, system.E)
     Ad, Bd = zoh(Ar, Br, rom.sample_time, Er)
-    Cr = _dense(system.C @ Phi)
     return replace(rom, basis=Phi, left_basis=Psi, Ar=Ar, Br=Br, Cr=Cr, Ad=Ad, Bd=Bd, Er=Er)
 
 

@@ -40,8 +40,8 @@ def _node(registry: Registry, node_id: str, stage: str, kind: str, plugin_name: 
     try:
         info = registry.info(kind, plugin_name)
     except KeyError:  # written by an upstream Code node: identified by that node's fingerprint
-        return Node(node_id, stage, plugin_name, GENERATED_VERSION, "", config)
-    return Node(node_id, stage, plugin_name, info.version, info.module, config)
+        return Node(node_id, stage, registry.stage_module(stage), plugin_name, GENERATED_VERSION, "", config)
+    return Node(node_id, stage, registry.stage_module(stage), plugin_name, info.version, info.module, config)
 
 
 def _ref_config(pipeline: Pipeline, slot: tuple[str, ...]) -> dict[str, Any]:
@@ -58,7 +58,8 @@ def _code_nodes(graph: nx.DiGraph, pipeline: Pipeline, registry: Registry, runti
         llm_cfg = {"plugin": ref.plugin, "params": params.model_dump(mode="json")}
         cfg = code_stage.node_config(task.model_dump(mode="json"), llm_cfg, spec.code.limits.model_dump(mode="json"))
         info = registry.info("llm_backend", ref.plugin)
-        add_node(graph, Node(f"code[{task.name}]", "code", ref.plugin, info.version, info.module, cfg, runtime))
+        add_node(graph, Node(f"code[{task.name}]", "code", registry.stage_module("code"), ref.plugin, info.version,
+                             info.module, cfg, runtime))
 
 
 def _code_inputs(spec: Any, kind: str, plugin_name: str) -> dict[str, str]:
@@ -122,18 +123,14 @@ def assemble(pipeline: Pipeline, registry: Registry | None = None, *, llm_cache_
     for scenario in spec.evaluation.scenarios:
         cfg = evaluation | {"scenario": scenario.model_dump(mode="json")}
         inputs = _code_inputs(spec, "controller", spec.control.plugin) | {"system": "system", "control": "control"}
-        runner = ""
+        stage = "evaluation"
         if supervised:  # the supervised loop re-runs subgraphs of these nodes (supervision.responses)
             cfg["supervision"] = supervised
             inputs |= {"rom": "rom", "data": "data"}
-            runner = SUPERVISION_MODULE
-        add_node(graph, Node(f"evaluation[{scenario.name}]", "evaluation", "", "", "", cfg, runner=runner), inputs)
+            stage = "supervised_evaluation"
+        module = registry.stage_module(stage)
+        add_node(graph, Node(f"evaluation[{scenario.name}]", "evaluation", module, "", "", "", cfg), inputs)
     return Assembly(graph, pipeline, tuple(decisions))
-
-
-#: The code a supervised evaluation node runs: the scenario module and, through its globals, the
-#: runtime, monitor, classifier, responses and fault protocol (the node's code fingerprint).
-SUPERVISION_MODULE = "aurora_flow.supervision.scenario"
 
 
 def _supervision_config(graph: nx.DiGraph, pipeline: Pipeline) -> dict[str, Any] | None:

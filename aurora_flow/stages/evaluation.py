@@ -107,7 +107,7 @@ class ZeroPolicy:
     def reset(self, y0: np.ndarray, x0: np.ndarray | None = None) -> None:
         pass
 
-    def step(self, y: np.ndarray, y_ref: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
+    def step(self, y: np.ndarray, y_ref: np.ndarray, x: np.ndarray | None = None, *, t: float = 0.0) -> np.ndarray:
         return self.u
 
 
@@ -125,8 +125,8 @@ class _Recording:
     def state_estimate(self) -> np.ndarray:
         return self.policy.state_estimate
 
-    def step(self, y: np.ndarray, y_ref: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
-        u = np.asarray(self.policy.step(y, y_ref, x), dtype=float)
+    def step(self, y: np.ndarray, y_ref: np.ndarray, x: np.ndarray | None = None, *, t: float = 0.0) -> np.ndarray:
+        u = np.asarray(self.policy.step(y, y_ref, x, t=t), dtype=float)
         if self.u_max is not None:
             width = np.maximum(self.u_max - self.u_min, 1e-300)
             self.excess = max(self.excess, float(np.max(np.maximum(u - self.u_max, self.u_min - u) / width)))

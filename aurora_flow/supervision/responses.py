@@ -42,6 +42,7 @@ from aurora_flow.contracts import Controller, LinearROM, NoParams
 from aurora_flow.executors import SerialExecutor
 from aurora_flow.fingerprint import Fingerprint
 from aurora_flow.graph import Node, NodeResult, StageOutput, add_node, fingerprints, run_graph
+from aurora_flow.registry import default_registry
 from aurora_flow.stages.adaptation import encode_array
 
 BASE_NODES = ("system", "data", "rom", "control")
@@ -50,14 +51,12 @@ MARGIN_CHECKS = frozenset({"gain_margin_db", "phase_margin_deg", "sigma_min_retu
 
 def node_definition(node: Node) -> dict[str, Any]:
     """JSON form of a pipeline node (stored in supervised evaluation configs)."""
-    out = {"id": node.id, "stage": node.stage, "plugin": node.plugin, "plugin_version": node.plugin_version,
-           "plugin_module": node.plugin_module, "config": dict(node.config)}
-    return out | ({"runner": node.runner} if node.runner else {})
+    return {"id": node.id, "stage": node.stage, "module": node.module, "plugin": node.plugin,
+            "plugin_version": node.plugin_version, "plugin_module": node.plugin_module, "config": dict(node.config)}
 
 
 def _node(d: Mapping[str, Any]) -> Node:
-    return Node(d["id"], d["stage"], d["plugin"], d["plugin_version"], d["plugin_module"], d["config"],
-                runner=d.get("runner", ""))
+    return Node(d["id"], d["stage"], d["module"], d["plugin"], d["plugin_version"], d["plugin_module"], d["config"])
 
 
 def _tag(obj: Any) -> str:
@@ -204,10 +203,11 @@ class Redesigner:
         base = self._defs["control"][0]
         cfg = {"plugin": self._control_plugin, "params": dict(params), "verification": self._verification}
         nid = f"control@{label}[{_tag([rom_node, cfg])}]"
-        return Node(nid, "control", base.plugin, base.plugin_version, base.plugin_module, cfg)
+        return Node(nid, "control", base.module, base.plugin, base.plugin_version, base.plugin_module, cfg)
 
     def _adaptation_node(self, label: str, config: dict[str, Any], base_rom: str) -> Node:
-        return Node(f"rom@{label}[{_tag([base_rom, config])}]", "adaptation", "", "", "", config)
+        return Node(f"rom@{label}[{_tag([base_rom, config])}]", "adaptation", default_registry().stage_module("adaptation"),
+                    "", "", "", config)
 
     def _design_from(self, results: dict[str, NodeResult], rom_node: str, control_node: str, params: Mapping[str, Any],
                      label: str) -> Design | None:

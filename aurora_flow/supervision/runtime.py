@@ -149,12 +149,13 @@ class _SwitchedPolicy:
     def state_estimate(self) -> np.ndarray:
         return self.policy.state_estimate
 
-    def step(self, y: np.ndarray, y_ref: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
+    def step(self, y: np.ndarray, y_ref: np.ndarray, x: np.ndarray | None = None, *, t: float = 0.0) -> np.ndarray:
         if self.pending is not None:
             new = self.pending.controller.policy()
             _transfer(self.policy, new, y, x)
             self.design, self.policy, self.pending = self.pending, new, None
-        u = np.asarray(self.policy.step(y, y_ref, x if self.design.controller.needs_full_state else None), dtype=float)
+        u = np.asarray(self.policy.step(y, y_ref, x if self.design.controller.needs_full_state else None, t=t),
+                       dtype=float)
         if self.u_min is not None or self.u_max is not None:
             u_policy, u = u, np.clip(u, self.u_min, self.u_max)
             report_applied(self.policy, u_policy, u)

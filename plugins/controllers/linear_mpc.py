@@ -50,7 +50,7 @@ import numpy as np
 import scipy.linalg as sla
 from pydantic import Field
 
-from aurora_flow.algorithms.estimation import steady_state_kalman
+from aurora_flow.algorithms.estimation import kalman_noise, steady_state_kalman
 from aurora_flow.algorithms.lqr import dlqr, state_weight_from_snapshots, tracking_feedforward
 from aurora_flow.algorithms.margins import filter_loop_state_space
 from aurora_flow.algorithms.mpc import LinearMPC, horizons
@@ -237,7 +237,7 @@ class LinearMPCPolicy:
     def state_estimate(self) -> np.ndarray:
         return self.s_hat[: self.d.Ad.shape[0]]
 
-    def step(self, y: np.ndarray, y_ref: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
+    def step(self, y: np.ndarray, y_ref: np.ndarray, x: np.ndarray | None = None, *, t: float = 0.0) -> np.ndarray:
         d = self.d
         r = d.Ad.shape[0]
         Aa, Ba, Ca = d.augmented_model()
@@ -288,17 +288,15 @@ class LinearMPCPlugin(ControllerPlugin):
         M = np.zeros((r + p, p))
         if params.estimator == "kalman":
             coords = rom.project(X) if rom.left_basis is not None else np.eye(r)
-            var_r = np.maximum(coords.var(axis=1), 1e-12 * max(float(coords.var(axis=1).max()), 1e-300))
-            rms_y = np.sqrt(np.mean(Y**2, axis=0))
-            Qw = params.process_noise**2 * np.diag(var_r)
-            Rv = np.diag(np.maximum((params.measurement_noise * rms_y) ** 2, 1e-300))
-            if params.disturbance == "output":
-                Qd = np.diag(np.maximum((params.disturbance_noise * rms_y) ** 2, 1e-300))
+            output = params.disturbance == "output"
+            noise = kalman_noise(coords, Y, process=params.process_noise, measurement=params.measurement_noise,
+                                 disturbance=params.disturbance_noise if output else None)
+            if output:
                 Aa = sla.block_diag(rom.Ad, np.eye(p))
                 Ca = np.hstack([rom.Cr, np.eye(p)])
-                M = steady_state_kalman(Aa, Ca, sla.block_diag(Qw, Qd), Rv).M
+                M = steady_state_kalman(Aa, Ca, sla.block_diag(noise.Qw, noise.Qd), noise.Rv).M
             else:
-                M[:r] = steady_state_kalman(rom.Ad, rom.Cr, Qw, Rv).M
+                M[:r] = steady_state_kalman(rom.Ad, rom.Cr, noise.Qw, noise.Rv).M
         limits = None
         if system.input_limits:
             limits = (np.array([lo for lo, _ in system.input_limits]), np.array([hi for _, hi in system.input_limits]))

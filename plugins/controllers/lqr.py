@@ -46,7 +46,7 @@ import numpy as np
 from scipy.linalg import block_diag
 from pydantic import Field, model_validator
 
-from aurora_flow.algorithms.estimation import steady_state_kalman
+from aurora_flow.algorithms.estimation import kalman_noise, steady_state_kalman
 from aurora_flow.algorithms.lqr import (dc_gain_directions, dlqr, internal_model, internal_model_augment,
                                         state_weight_from_snapshots, tracking_feedforward)
 from aurora_flow.contracts import Controller, ControllerPlugin, Dataset, LinearROM, PluginParams, SystemMetadata
@@ -245,7 +245,7 @@ class LQRPolicy:
     def state_estimate(self) -> np.ndarray:
         return self.r_hat
 
-    def step(self, y: np.ndarray, y_ref: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
+    def step(self, y: np.ndarray, y_ref: np.ndarray, x: np.ndarray | None = None, *, t: float = 0.0) -> np.ndarray:
         d = self.d
         if d.needs_full_state:
             self.r_hat = d.left_basis.T @ x
@@ -313,11 +313,8 @@ class LQR(ControllerPlugin):
         M = np.zeros((r, p))
         if params.estimator == "kalman":
             coords = rom.project(X) if rom.left_basis is not None else np.eye(r)
-            var_r = np.maximum(coords.var(axis=1), 1e-12 * max(float(coords.var(axis=1).max()), 1e-300))
-            rms_y = np.sqrt(np.mean(Y**2, axis=0))
-            Qw = params.process_noise**2 * np.diag(var_r)
-            Rv = np.diag(np.maximum((params.measurement_noise * rms_y) ** 2, 1e-300))
-            M = steady_state_kalman(rom.Ad, rom.Cr, Qw, Rv).M
+            noise = kalman_noise(coords, Y, process=params.process_noise, measurement=params.measurement_noise)
+            M = steady_state_kalman(rom.Ad, rom.Cr, noise.Qw, noise.Rv).M
         limits = None
         if system.input_limits:
             limits = (np.array([lo for lo, _ in system.input_limits]), np.array([hi for _, hi in system.input_limits]))

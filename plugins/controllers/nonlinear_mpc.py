@@ -27,9 +27,10 @@ import time
 from typing import Any, ClassVar
 
 import numpy as np
+import scipy.linalg as sla
 from pydantic import Field
 
-from aurora_flow.algorithms.estimation import steady_state_kalman
+from aurora_flow.algorithms.estimation import kalman_noise, steady_state_kalman
 from aurora_flow.algorithms.lqr import dlqr
 from aurora_flow.contracts import Controller, ControllerPlugin, Dataset, PluginParams, ReducedModel, SystemMetadata
 from aurora_flow.hookspecs import hookimpl
@@ -151,7 +152,7 @@ class NMPCPolicy:
     def state_estimate(self) -> np.ndarray:
         return self.r_hat
 
-    def step(self, y: np.ndarray, y_ref: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
+    def step(self, y: np.ndarray, y_ref: np.ndarray, x: np.ndarray | None = None, *, t: float = 0.0) -> np.ndarray:
         c = self.c
         n = c.rom.order
         innovation = np.asarray(y, dtype=float) - (c.rom.output(self.r_prior) + self.d_prior)
@@ -208,13 +209,10 @@ class NonlinearMPC(ControllerPlugin):
                 else np.ones(m))
         R = params.rho * np.diag(1.0 / span**2)
         P = dlqr(Ad, Bd, Cr.T @ Q @ Cr + 1e-9 * np.eye(rom.order), R).P
-        coords = rom.project(data.train.X)
-        var_r = np.maximum(coords.var(axis=1), 1e-12 * max(float(coords.var(axis=1).max()), 1e-300))
+        noise = kalman_noise(rom.project(data.train.X), Y, process=params.process_noise,
+                             measurement=params.measurement_noise, disturbance=params.disturbance_noise)
         Aa, _, Ca = output_disturbance_model(Ad, Bd, Cr)
-        Qw = np.diag(np.concatenate([params.process_noise**2 * var_r, params.disturbance_noise**2 * var_y]))
-        rms_y = np.sqrt(np.mean(Y**2, axis=0))
-        Rv = np.diag(np.maximum((params.measurement_noise * rms_y) ** 2, 1e-300))
-        M = steady_state_kalman(Aa, Ca, Qw, Rv).M
+        M = steady_state_kalman(Aa, Ca, sla.block_diag(noise.Qw, noise.Qd), noise.Rv).M
         u_bounds = None
         if system.input_limits:
             u_bounds = (np.array([lo for lo, _ in system.input_limits]), np.array([hi for _, hi in system.input_limits]))

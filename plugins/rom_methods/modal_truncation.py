@@ -23,10 +23,10 @@ from typing import ClassVar
 
 import numpy as np
 import scipy.linalg as sla
-import scipy.sparse as sp
 from pydantic import Field, model_validator
 
 from aurora_flow.algorithms.discretization import zoh
+from aurora_flow.algorithms.projection import as_dense, petrov_galerkin
 from aurora_flow.contracts import Dataset, LinearROM, LinearSystem, PluginParams, ROMMethodPlugin
 from aurora_flow.hookspecs import hookimpl
 
@@ -44,10 +44,6 @@ class ModalParams(PluginParams):
         if self.order is not None and self.rel_tol is not None:
             raise ValueError("give at most one of order, rel_tol")
         return self
-
-
-def _dense(M) -> np.ndarray:
-    return M.toarray() if sp.issparse(M) else np.asarray(M, dtype=float)
 
 
 def modal_weights(A: np.ndarray, B: np.ndarray, C: np.ndarray, E: np.ndarray | None
@@ -74,8 +70,8 @@ class ModalTruncation(ROMMethodPlugin):
         if system.n > params.max_states:
             raise ValueError(f"modal_truncation needs a dense eigen-decomposition; N = {system.n} > max_states = "
                              f"{params.max_states} (use balanced_truncation)")
-        A, B, C = _dense(system.A), _dense(system.B), _dense(system.C)
-        E = None if system.E is None else _dense(system.E)
+        A, B, C = as_dense(system.A), as_dense(system.B), as_dense(system.C)
+        E = None if system.E is None else as_dense(system.E)
         lam, V, WH, weight = modal_weights(A, B, C, E)
         if np.any(lam.real >= 0):
             raise ValueError(f"modal_truncation needs stable modes; max Re λ = {lam.real.max():.3g}")
@@ -101,7 +97,7 @@ class ModalTruncation(ROMMethodPlugin):
                 cols_v += [v.real, v.imag]
                 cols_w += [2.0 * w.real, 2.0 * w.imag]
         Vr, Wr = np.column_stack(cols_v), np.column_stack(cols_w)
-        Ar, Br, Cr = Wr.T @ A @ Vr, Wr.T @ B, C @ Vr
+        Ar, Br, Cr, _ = petrov_galerkin(A, B, C, Vr, Wr)  # wᴴ E v = 1: E_r = I
         Ad, Bd = zoh(Ar, Br, sample_time)
         left = Wr if E is None else E.T @ Wr
         return LinearROM(

@@ -27,6 +27,7 @@ from pydantic import Field
 from aurora_flow.algorithms.deim import deim
 from aurora_flow.algorithms.integrators import rk4, rk4_substeps, step_jacobians
 from aurora_flow.algorithms.pod import pod
+from aurora_flow.algorithms.projection import petrov_galerkin
 from aurora_flow.contracts import Dataset, LinearROM, PluginParams, ROMMethodPlugin, Semilinear, System
 from aurora_flow.hookspecs import hookimpl
 
@@ -117,8 +118,7 @@ class PODDEIM(ROMMethodPlugin):
         Phi = states.basis
         g = system.nonlinearity()
         A, B, N = system.linear_operator(), system.input_operator(), system.nonlinear_operator()
-        Ar = Phi.T @ np.asarray(A @ Phi)
-        Br = Phi.T @ np.asarray(B.toarray() if hasattr(B, "toarray") else B)
+        Ar, Br, _, _ = petrov_galerkin(A, B, system.C, Phi)
         if params.hyperreduction:
             interp = deim(g(X), order=params.deim_order, energy=params.deim_energy)
             if interp.order > params.max_order:

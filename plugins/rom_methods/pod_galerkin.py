@@ -14,12 +14,11 @@ from __future__ import annotations
 
 from typing import ClassVar, Literal
 
-import numpy as np
-import scipy.sparse as sp
 from pydantic import Field
 
 from aurora_flow.algorithms.discretization import zoh
 from aurora_flow.algorithms.pod import pod
+from aurora_flow.algorithms.projection import petrov_galerkin
 from aurora_flow.contracts import Dataset, LinearROM, LinearSystem, PluginParams, ROMMethodPlugin
 from aurora_flow.hookspecs import hookimpl
 
@@ -29,15 +28,6 @@ class PODParams(PluginParams):
     order: int | None = Field(default=None, ge=1, description="fixed order (overrides energy)")
     max_order: int | None = Field(default=None, ge=1)
     svd: Literal["auto", "svd", "randomized"] = "auto"
-
-
-def galerkin(system: LinearSystem, basis: np.ndarray) -> tuple[np.ndarray, ...]:
-    """(A_r, B_r, C_r, E_r or None) for an orthonormal basis Φ (sparse-aware products)."""
-    B = system.B.toarray() if sp.issparse(system.B) else np.asarray(system.B, dtype=float)
-    Ar = basis.T @ np.asarray(system.A @ basis)
-    Cr = np.asarray(system.C @ basis)
-    Er = None if system.E is None else basis.T @ np.asarray(system.E @ basis)
-    return Ar, basis.T @ B, Cr, Er
 
 
 class PODGalerkin(ROMMethodPlugin):
@@ -52,7 +42,7 @@ class PODGalerkin(ROMMethodPlugin):
         result = pod(data.train.X, energy=params.energy, order=params.order, method=params.svd,
                      max_rank=params.max_order)
         Phi = result.basis
-        Ar, Br, Cr, Er = galerkin(system, Phi)
+        Ar, Br, Cr, Er = petrov_galerkin(system.A, system.B, system.C, Phi, E=system.E)
         Ad, Bd = zoh(Ar, Br, sample_time, Er)
         return LinearROM(
             method=self.name, basis=Phi, left_basis=Phi, Ar=Ar, Br=Br, Cr=Cr, Dr=system.dense_D(),

@@ -14,7 +14,7 @@ class _ConstantPolicy:
     def reset(self, y0, x0=None):
         pass
 
-    def step(self, y, y_ref, x=None):
+    def step(self, y, y_ref, x=None, *, t=0.0):
         return self.u
 
 

@@ -45,9 +45,9 @@ def test_supervised_evaluation_fingerprint_covers_the_fault_protocol():
     of them must invalidate its cached results (they used to be missing: the evaluation stage
     imports the scenario lazily, so a changed fault protocol was served stale from the cache)."""
     from aurora_flow.fingerprint import code_closure
-    from aurora_flow.stages.central import SUPERVISION_MODULE
+    from aurora_flow.registry import default_registry
 
-    closure = set(code_closure(SUPERVISION_MODULE))
+    closure = set(code_closure(default_registry().stage_module("supervised_evaluation")))
     assert {"aurora_flow.supervision.scenario", "aurora_flow.supervision.faults", "aurora_flow.supervision.runtime",
             "aurora_flow.supervision.monitor", "aurora_flow.supervision.classifier",
             "aurora_flow.stages.control"} <= closure

@@ -157,3 +157,46 @@ def test_rom_plugin_base_is_checked_by_kind():
 
     (info,) = _register(Registry(), "aurora_rom_methods", [Reductor()])
     assert info.kind == "rom_method"
+
+
+def test_a_third_party_stage_runs_in_the_engine_by_its_declaration(tmp_path, monkeypatch):
+    """A stage declared by a plugin module runs its nodes through the engine unchanged: the node
+    carries the declared module; the engine imports it and calls run(config, inputs)."""
+    import types
+
+    import networkx as nx
+
+    from aurora_flow.cache import ResultCache
+    from aurora_flow.contracts import StagePlugin
+    from aurora_flow.executors import SerialExecutor
+    from aurora_flow.graph import Node, StageOutput, add_node, run_graph
+
+    (tmp_path / "my_stage_module.py").write_text(
+        "from aurora_flow.graph import StageOutput\n"
+        "def run(config, inputs):\n"
+        "    return StageOutput(inputs['x'] * config['factor'], {'scaled': True})\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+
+    class Scale(StagePlugin):
+        name = "scale"
+        version = "0.1"
+        Params = NoParams
+        module = "my_stage_module"
+
+    plugin_module = types.SimpleNamespace(aurora_stages=hookimpl(lambda: [Scale()]))
+    registry = Registry()
+    registry.register_module(plugin_module, distribution="my-dist")
+    assert registry.stage_module("scale") == "my_stage_module"
+
+    (tmp_path / "source.py").write_text(
+        "from aurora_flow.graph import StageOutput\n"
+        "def run(config, inputs):\n"
+        "    return StageOutput(3.0, {})\n")
+    graph = nx.DiGraph()
+    add_node(graph, Node("source", "source", "source", "", "", "", {}))
+    add_node(graph, Node("scaled", "scale", registry.stage_module("scale"), "", "", "", {"factor": 2.0}), {"x": "source"})
+    results = run_graph(graph, cache=ResultCache(tmp_path / "cache"), pipeline_name="p", executor=SerialExecutor(),
+                        executor_params=NoParams())
+    assert results["scaled"].status == "executed", results["scaled"].error
+    assert results["scaled"].output.artifact == 6.0 and results["scaled"].output.report == {"scaled": True}
+    assert isinstance(results["scaled"].output, StageOutput)

@@ -45,7 +45,7 @@ def test_registered_plugin_contract_slow(plugin, check):
 
 def test_every_kind_has_a_builtin_plugin():
     kinds = {p.kind for p in _PLUGINS}
-    assert kinds == {"system", "excitation", "rom_method", "controller", "llm_backend", "executor"}
+    assert kinds == {"system", "excitation", "rom_method", "controller", "llm_backend", "executor", "stage"}
 
 
 def test_parametrize_ids_are_readable():
@@ -169,3 +169,20 @@ def test_missing_data_is_a_skip_not_a_violation():
     assert problems and all(p.startswith("skipped:") for p in problems if "system" in p)
     with pytest.raises(testing.CheckSkipped, match="not available"):
         testing.check_system_build(_MissingDataSystem())
+
+
+def test_a_stage_whose_module_does_not_run_violates_the_contract():
+    """The stage check imports the declared module and finds its run(config, inputs)."""
+    from aurora_flow.contracts import StagePlugin
+
+    class Broken(StagePlugin):
+        name = "broken_stage"
+        version = "1"
+        Params = NoParams
+        module = "aurora_flow.contracts"  # importable, but no run()
+
+    class Missing(Broken):
+        module = "aurora_flow.no_such_stage_module"
+
+    assert any("no callable run" in p for p in testing.check_plugin(Broken()))
+    assert any("no module named" in p for p in testing.check_plugin(Missing()))

@@ -145,9 +145,9 @@ def test_estimator_and_integrator_follow_the_applied_input_under_an_outer_limit(
         def __getattr__(self, name):
             return getattr(self.policy, name)
 
-        def step(self, y, y_ref, x=None):
+        def step(self, y, y_ref, x=None, *, t=0.0):
             self.z_before = self.policy.z.copy()
-            return self.policy.step(y, y_ref, x)
+            return self.policy.step(y, y_ref, x, t=t)
 
         def applied(self, u):
             self.policy.applied(u)

@@ -32,10 +32,6 @@ def build(name: str, data_dir: Path | None, **params):
     return plugin.build(plugin.Params.model_validate(params), data_dir=str(data_dir) if data_dir else None)
 
 
-def dense(M):
-    return M.toarray() if sp.issparse(M) else np.asarray(M)
-
-
 # --------------------------------------------------------------------------- loading
 
 
