@@ -22,6 +22,7 @@ from aurora_flow.pipeline import Pipeline, from_spec, load_pipeline
 from aurora_flow.registry import Registry, default_registry
 from aurora_flow.spec import PipelineSpec
 from aurora_flow.stages.central import Assembly, assemble
+from aurora_flow.supervision.categories import FAULT_TRIALS, single_trials, truth
 
 RUN_JSON = "run.json"
 LLM_TRANSCRIPT = "llm-transcript.jsonl"  # Code nodes' LLM exchanges (replay backend input)
@@ -246,7 +247,8 @@ def attach_supervision_cache(graph: Any, directory: Path | None) -> None:
             graph.nodes[node_id]["node"] = replace(node, runtime={**node.runtime, "supervision_cache_dir": str(directory)})
 
 
-FAULT_CATEGORIES = ("C1", "C2", "C3", "mixed")
+#: The fault trials of ``aurora faults`` (the table in :mod:`aurora_flow.supervision.categories`).
+FAULT_CATEGORIES = tuple(FAULT_TRIALS)
 
 
 def faults(
@@ -372,7 +374,7 @@ def fault_summary(name: str, nodes: dict[str, NodeResult], seconds: float, thres
     routed = [t for t in trials if t["correct"]]
     rec = [t for t in routed if t["recovered"]]
     dwell = [d for t in trials for d in t["dwell"]]
-    mixed = [t for t in trials if t["category"] == "mixed"]
+    mixed = [t for t in trials if len(FAULT_TRIALS[t["category"]]) > 1]
     return {
         "pipeline": name,
         "seconds": round(seconds, 3),
@@ -405,13 +407,14 @@ def _in_span(c2: list[dict[str, Any]]) -> dict[str, Any] | None:
 
 
 def _accuracy(trials: list[dict[str, Any]]) -> dict[str, Any]:
-    """Fraction correct per category present, and ``overall`` over C1–C3 (mixed excluded)."""
+    """Fraction correct per trial category present, and ``overall`` over the single-category
+    trials (C1–C3; a composite trial such as mixed is excluded)."""
     accuracy: dict[str, Any] = {}
     for cat in FAULT_CATEGORIES:
         sel = [t for t in trials if t["category"] == cat]
         if sel:
             accuracy[cat] = sum(t["correct"] for t in sel) / len(sel)
-    single = [t for t in trials if t["category"] != "mixed"]
+    single = [t for t in trials if len(FAULT_TRIALS[t["category"]]) == 1]
     accuracy["overall"] = sum(t["correct"] for t in single) / len(single) if single else None
     return accuracy
 
@@ -422,7 +425,7 @@ def _median(values: list[float]) -> float | None:
 
 
 def threshold_sweep(source: str | Path | PipelineSpec, *, rho_hi: Iterable[float] = (0.10, 0.15, 0.20),
-                    theta_thr_deg: Iterable[float] = (10.0, 15.0, 20.0), categories: Iterable[str] = ("C1", "C2"),
+                    theta_thr_deg: Iterable[float] = (10.0, 15.0, 20.0), categories: Iterable[str] = single_trials("rom_inadequate"),
                     seeds: int = 5, magnitudes: int = 2, options: dict[str, Any] | None = None,
                     cache_dir: str | Path | None = None, no_cache: bool = False, executor: str | None = None,
                     progress: ProgressHook | None = None, registry: Registry | None = None) -> list[dict[str, Any]]:
@@ -433,7 +436,6 @@ def threshold_sweep(source: str | Path | PipelineSpec, *, rho_hi: Iterable[float
     every threshold value — the metrics do not depend on the thresholds until a response acts.
     """
     from aurora_flow.supervision.classifier import DegradationClassifier, SupervisorThresholds
-    from aurora_flow.supervision.faults import truth
 
     cats = list(categories)
     _, sup, nodes, _ = _fault_trials(source, cats, seeds, magnitudes, None, {**(options or {}), "respond": False},
@@ -451,7 +453,7 @@ def threshold_sweep(source: str | Path | PipelineSpec, *, rho_hi: Iterable[float
                               if d.step >= fault["onset_step"] and d.decisive), None)
                 hits.setdefault(fault["category"], []).append((first.category if first else "none") == truth(fault["category"]))
             acc = {c: sum(h) / len(h) for c, h in hits.items()}
-            single = [x for c, h in hits.items() if c != "mixed" for x in h]
+            single = [x for c, h in hits.items() if len(FAULT_TRIALS[c]) == 1 for x in h]
             acc["overall"] = sum(single) / len(single) if single else None
             rows.append({"parameter": key, "value": v, "accuracy": acc})
     return rows

@@ -15,6 +15,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from aurora_flow import __version__
+from aurora_flow.supervision.categories import FAULT_TRIALS, single_trials
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
@@ -81,7 +82,9 @@ def _parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("faults", help="fault-injection routing experiment (supervision, paper Sec. 5)")
     p.add_argument("file")
-    p.add_argument("--category", default="all", choices=["C1", "C2", "C3", "mixed", "all"])
+    p.add_argument("--category", default="all", choices=[*FAULT_TRIALS, "all"],
+                   help="fault trial: " + "; ".join(f"{name} injects {' + '.join(cats)}"
+                                                    for name, cats in FAULT_TRIALS.items()))
     p.add_argument("--seeds", type=int, default=5)
     p.add_argument("--magnitudes", type=int, default=2)
     p.add_argument("--sweep", action="store_true", help="threshold sweep ρ_hi ∈ {0.10, 0.15, 0.20}, θ_thr ∈ {10, 15, 20}°")
@@ -375,7 +378,7 @@ def _faults(args: argparse.Namespace) -> int:
     with _progress(quiet=args.quiet) as hook:
         result = api.faults(args.file, categories=cats, progress=hook, out=args.out, **kw)
         if args.sweep:
-            result["sweep"] = api.threshold_sweep(args.file, categories=[c for c in cats if c in ("C1", "C2")] or cats,
+            result["sweep"] = api.threshold_sweep(args.file, categories=[c for c in cats if c in single_trials("rom_inadequate")] or cats,
                                                   progress=hook, **kw)
     if args.json:
         _print_json(result)

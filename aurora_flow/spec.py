@@ -107,7 +107,7 @@ class ControlSpec(PluginRef):
 class ReferenceSpec(_Model):
     """Reference trajectory y_ref(t): a step (or square wave / sine) per output, optionally
     faded in over ``ramp`` seconds after ``start`` (raised cosine; see
-    :func:`aurora_flow.stages.evaluation.reference_signal`)."""
+    :func:`aurora_flow.stages.runner.reference_signal`)."""
 
     kind: Literal["step", "square", "sine"] = "step"
     amplitude: float | list[float] = 1.0

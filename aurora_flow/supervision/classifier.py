@@ -26,6 +26,9 @@ Rules, in the order they are checked for each window (r = ROM order of the windo
 6. ρ_lo ≤ ρ̄_w ≤ ρ_hi (or ρ̄ NaN) → ``indeterminate``.
 7. More than 5 consecutive ``indeterminate`` windows → ``escalate`` (Central Agent redesign).
 
+Rules 4 and 5 are the rows of :mod:`aurora_flow.supervision.categories` (evidence, zone,
+confirmation), checked zone by zone in declaration order; this module holds the rest.
+
 After a decisive diagnosis (C1, C2, C3, escalate, instability) the counters restart, so a response
 is asked for once; the caller resets the classifier when it deploys a new ROM/controller.
 The rule uses only the monitored metrics: no per-system branch, no fault ground truth.
@@ -38,15 +41,27 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from aurora_flow.supervision.categories import CATEGORIES, in_zone
 from aurora_flow.supervision.monitor import WindowMetrics
 
-Category = Literal["none", "pending", "C1", "C2", "C3", "indeterminate", "escalate", "instability"]
-DECISIVE: frozenset[str] = frozenset({"C1", "C2", "C3", "escalate", "instability"})
+#: A window's outcome: "none", "pending", "indeterminate", "escalate", "instability" or a
+#: declared category's name (:data:`~aurora_flow.supervision.categories.CATEGORIES`).
+Category = str
+#: Outcomes that act (besides the declared categories): revert, or hand over to the Central Agent.
+ESCALATIONS: frozenset[str] = frozenset({"escalate", "instability"})
+
+
+def is_decisive(category: str) -> bool:
+    """Whether a window's outcome asks for action: a declared category or an escalation."""
+    return category in CATEGORIES or category in ESCALATIONS
+#: Why a degraded window is indeterminate, by residual zone (None: ρ_lo ≤ ρ̄_w ≤ ρ_hi or NaN).
+INDETERMINATE_REASON = {"rom_inadequate": "rom_residual_high_subspace_unresolved",
+                        "rom_accurate": "low_residual_without_cause", None: "residual_in_indeterminate_zone"}
 
 
 class SupervisorThresholds(BaseModel):
@@ -96,7 +111,7 @@ class Diagnosis:
 
     @property
     def decisive(self) -> bool:
-        return self.category in DECISIVE
+        return is_decisive(self.category)
 
 
 class DegradationClassifier:
@@ -116,8 +131,7 @@ class DegradationClassifier:
     def reset(self, *, recalibrate: bool = False) -> None:
         """Restart all persistence counters; optionally re-measure the nominal ē (if τ is auto)."""
         self._n_unstable = 0
-        self._n_c1 = 0
-        self._n_c3 = 0
+        self._persistence: dict[str, int] = dict.fromkeys(CATEGORIES, 0)
         self._n_indet = 0
         self._rho_hist: deque[float] = deque(maxlen=self.thresholds.c2_windows)
         if recalibrate and self.thresholds.tau is None:
@@ -125,7 +139,8 @@ class DegradationClassifier:
             self._calib = []
 
     def _restart(self) -> None:
-        self._n_c1 = self._n_c3 = self._n_indet = 0
+        self._persistence = dict.fromkeys(CATEGORIES, 0)
+        self._n_indet = 0
 
     def update(self, m: WindowMetrics, *, margins_ok: bool | None = None) -> Diagnosis:
         """Classify one window. ``margins_ok=False`` reports a robustness-margin deficit of the
@@ -134,7 +149,7 @@ class DegradationClassifier:
         ev: dict[str, Any] = {**m.to_dict(), "tau": self._tau}
 
         def out(cat: Category, **extra: Any) -> Diagnosis:
-            if cat in DECISIVE:
+            if is_decisive(cat):
                 self._restart()
                 self._rho_hist.clear()
             return Diagnosis(cat, m.index, m.step, {**ev, **extra})
@@ -158,48 +173,23 @@ class DegradationClassifier:
         if self._n_unstable > 0:  # instability takes precedence: await its confirmation
             return out("pending", candidate="instability", unstable_windows=self._n_unstable)
 
-        rho, r = m.rho_bar, m.order
-        if math.isfinite(rho) and rho > t.rho_hi:
-            self._n_c3 = 0
-            have = m.rank is not None and m.theta_max is not None
-            theta_thr = math.radians(t.theta_thr_deg)
-            c1 = have and (m.rank >= r + t.rank_margin(r) or m.theta_max > theta_thr)
-            c2 = have and m.rank <= r + t.c2_rank_slack and m.theta_max <= theta_thr
-            if c1:
-                self._n_indet = 0
-                self._n_c1 += 1
-                if self._n_c1 >= t.c1_windows:
-                    return out("C1", persistence=self._n_c1)
-                return out("pending", candidate="C1", persistence=self._n_c1)
-            self._n_c1 = 0
-            if c2:
-                self._n_indet = 0
-                h = list(self._rho_hist)
-                monotone = len(h) >= t.c2_windows and all(b > a for a, b in zip(h, h[1:]))
-                if monotone:
-                    return out("C2", rho_history=h)
-                return out("pending", candidate="C2", rho_history=h)
-            return self._indeterminate(out, "rom_residual_high_subspace_unresolved")
-
-        self._n_c1 = 0
-        if math.isfinite(rho) and rho < t.rho_lo:
-            if m.e_bar <= t.e_hi:
-                self._n_c3 = 0
-                self._n_indet = 0
-                return out("pending", candidate="C3", reason="below_e_hi")
-            saturated = m.s_bar > t.saturation_hi
-            margin_deficit = margins_ok is False
-            if saturated or margin_deficit:
-                self._n_indet = 0
-                self._n_c3 += 1
-                cause = "saturation" if saturated else "margins"
-                if self._n_c3 >= t.c3_windows:
-                    return out("C3", cause=cause, persistence=self._n_c3)
-                return out("pending", candidate="C3", cause=cause, persistence=self._n_c3)
-            self._n_c3 = 0
-            return self._indeterminate(out, "low_residual_without_cause")
-        self._n_c3 = 0
-        return self._indeterminate(out, "residual_in_indeterminate_zone")
+        rho = m.rho_bar
+        zone = ("rom_inadequate" if math.isfinite(rho) and rho > t.rho_hi
+                else "rom_accurate" if math.isfinite(rho) and rho < t.rho_lo else None)
+        for category in in_zone(zone) if zone else ():
+            found = category.evidence(m, t, margins_ok)
+            if found is None:
+                continue
+            self._n_indet = 0
+            count = self._persistence[category.name] + 1 if found.counts else 0
+            self._persistence = dict.fromkeys(CATEGORIES, 0) | {category.name: count}
+            history = list(self._rho_hist)
+            extra = dict(found.extra) | {"persistence": count, "rho_history": history}
+            if found.counts and category.confirmed(count, history, t):
+                return out(category.name, **extra)  # type: ignore[arg-type]
+            return out("pending", candidate=category.name, **extra)
+        self._persistence = dict.fromkeys(CATEGORIES, 0)
+        return self._indeterminate(out, INDETERMINATE_REASON[zone])
 
     def _indeterminate(self, out: Any, reason: str) -> Diagnosis:
         self._n_indet += 1

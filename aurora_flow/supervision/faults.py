@@ -54,6 +54,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -62,9 +63,8 @@ import scipy.sparse.linalg as spla
 
 from aurora_flow.algorithms.subspace import directions_outside, numerical_rank, principal_angles
 from aurora_flow.contracts import Controller, LinearROM, LinearSystem
-from aurora_flow.supervision.runtime import FaultPlan
+from aurora_flow.stages import runner
 
-CATEGORIES = ("C1", "C2", "C3", "mixed")
 RAMP_PROBE_END = {1.0: 8.0, -1.0: 0.125}  # the probe ramp's end scale, by the ramp's sign
 
 
@@ -153,12 +153,11 @@ def closed_loop_response(system: LinearSystem, controller: Controller, G: np.nda
     """Outputs y_k (K, p) of the deployed loop on the full model driven only by w_k = profile_k
     through G (N×q): from rest, y_ref = 0, no noise, no limits beyond the controller's own;
     None when the loop diverges. profile: (K, q). Cost: K closed-loop steps (one stepper on [B G])."""
-    from aurora_flow.algorithms.closed_loop import run_closed_loop
-    from aurora_flow.algorithms.simulation import make_stepper, stack_inputs
-
-    stepper = make_stepper(system.A, stack_inputs(system.B, G), Ts, E=system.E, method=method)
-    res = run_closed_loop(stepper, system.C, controller.policy(), np.zeros((profile.shape[0], system.p)),
-                          disturbance=profile, oracle_state=controller.needs_full_state)
+    K = profile.shape[0]
+    t = np.arange(K) * Ts
+    signals = runner.ScenarioSignals("forced response", system, Ts, t, np.zeros((K, system.p)), None, None, None,
+                                     (G, profile), {"start": 0.0}, K * Ts, method)
+    res = runner.run(signals, controller.policy(), clip=False, oracle_state=controller.needs_full_state)
     return res.Y[: res.steps] if res.stable else None
 
 
@@ -223,70 +222,96 @@ def first_degraded(errors: np.ndarray, target: float, persistence: int = 3) -> i
     return None
 
 
-def build_plan(fault: Mapping[str, Any], *, system: LinearSystem, rom: LinearROM, controller: Controller,
-               Ts: float, n_steps: int, onset: int, window: int, Y_ref: np.ndarray,
-               u_max: np.ndarray | None, output_scale: float | None = None, simulation: str = "auto",
-               healthy_input_peak: np.ndarray | None = None, healthy_gain: float | None = None,
-               ramp: tuple[str, float, float | None] | None = None, tau_estimate: float | None = None,
-               healthy_e_bar: float | None = None, healthy_outside: np.ndarray | None = None) -> FaultPlan:
-    """The :class:`FaultPlan` of one trial (see the module docstring for the protocol).
-    ``window`` in control steps; ``output_scale`` replaces max|y_ref| as the size of the
-    outputs (a regulation loop, y_ref ≡ 0: its healthy RMS output); ``healthy_input_peak``
-    (m,): max_k |u_k,i| of the healthy loop, what C3 sizes its demand shift on; ``healthy_gain``:
-    RMS‖y‖ / RMS‖x‖ of the healthy loop, the observability C1's direction is matched to;
-    ``ramp``: (parameter, rate per second, s* or None) of the sized C2 ramp (the probe's rate;
-    s* where the probe first degrades, :func:`first_degraded`; None: not held), required for C2
-    without ``ramp_per_window``;
+@dataclass(frozen=True)
+class InjectionContext:
+    """What an injector sizes its fault on (:func:`build_plan`'s keywords): the perturbed plant,
+    the deployed ROM and controller, the trial's horizon (``n_steps``, ``onset``, ``window`` in
+    control steps), its reference, the actuator limits and the healthy loop's levels.
+    ``output_scale`` replaces max|y_ref| as the size of the outputs (a regulation loop, y_ref ≡ 0:
+    its healthy RMS output); ``healthy_input_peak`` (m,): max_k |u_k,i| of the healthy loop, what
+    C3 sizes its demand shift on; ``healthy_gain``: RMS‖y‖ / RMS‖x‖ of the healthy loop, the
+    observability C1's direction is matched to; ``ramp``: (parameter, rate per second, s* or None)
+    of the sized C2 ramp (the probe's rate; s* where the probe first degrades,
+    :func:`first_degraded`; None: not held), required for C2 without ``ramp_per_window``;
     ``tau_estimate``: τ̂, the classifier's calibration rule on the healthy windows, and
     ``healthy_e_bar``: their median ē_w (C1's and a regulation C3's sizing; None: ignored);
-    ``healthy_outside``: H of :func:`healthy_directions`, which C1's direction avoids
-    (None: span Φ alone)."""
-    cat, seed, mag = fault["category"], int(fault.get("seed", 0)), float(fault.get("magnitude", 1))
-    if cat not in CATEGORIES:
-        raise ValueError(f"unknown fault category {cat!r} (expected one of {CATEGORIES})")
-    kw: dict[str, Any] = {"category": cat, "onset": onset}
-    ref_amp = output_scale if output_scale is not None else (float(np.max(np.abs(Y_ref))) or 1.0)
-    if cat in ("C1", "mixed"):
-        G = orthogonal_forcing(system, rom, seed, healthy_gain, healthy_outside)
-        s = (np.arange(n_steps) - onset) / float(window)
-        h = np.where(s < 0, 0.0, np.where(s < 1, 0.5 * (1.0 - np.cos(math.pi * np.clip(s, 0, 1))), 1.0))
-        # a small probe keeps the controller's own input clipping out of the (linear) response
-        probe = 1e-6 * ref_amp / max(forced_gain(system, G, 0.0), 1e-300)
-        peak = closed_loop_peak(system, controller, G, probe * h[onset:, None], Ts, simulation) / probe
-        if not math.isfinite(peak) or peak <= 0.0:
-            raise ValueError(f"C1 forcing: the deployed loop's response to the forcing is {peak} (cannot size it)")
-        deviation = max(0.5 * mag, (1.0 + 0.5 * mag) * (tau_estimate or 0.0)) * ref_amp
-        kw |= {"G": G, "W": (deviation / peak) * h[:, None]}
-    if cat in ("C2", "mixed"):
-        every = int(fault.get("ramp_every", window))
-        if fault.get("ramp_per_window") is not None:  # a fixed rate, continued to the end
-            param = ramp_parameter(fault, system)
-            per_window = float(fault["ramp_per_window"]) * mag
-            kw |= {"ramp_parameter": param, "ramp_rate": ramp_sign(seed) * per_window / (window * Ts),
-                   "ramp_every": every, "ramp_steps": None}
-        else:
-            if ramp is None:
-                raise ValueError("C2 injection: a sized ramp (rate, end scale) or ramp_per_window is required")
-            param, rate, end = ramp
-            steps = None
-            if end is not None:  # held at s*: after the last operator update that has not passed it
-                steps = every * int(math.floor((end - 1.0) / (rate * Ts * every) + 1e-9))
-            kw |= {"ramp_parameter": param, "ramp_rate": rate, "ramp_every": every, "ramp_steps": steps}
-    if cat == "C3":
-        if u_max is None:
-            raise ValueError("C3 injection needs actuator limits (the system declares none)")
-        factor = 0.6
-        demand = 1.0
-        if healthy_input_peak is not None:
-            need = float(np.max(healthy_input_peak / (factor * np.abs(u_max))))
-            target = 1.0 + 0.5 * mag
-            if 0 < need < target:
-                demand = target / need
-        if output_scale is not None and tau_estimate and healthy_e_bar:
-            demand = max(demand, (1.0 + 0.5 * mag) * tau_estimate / healthy_e_bar)
-        key = "disturbance_factor" if output_scale is not None else "reference_factor"
-        kw |= {"limit_factor": factor, key: demand}
-    return FaultPlan(**kw)
+    ``healthy_outside``: H of :func:`healthy_directions`, which C1's direction avoids (None: span
+    Φ alone)."""
+
+    system: LinearSystem
+    rom: LinearROM
+    controller: Controller
+    Ts: float
+    n_steps: int
+    onset: int
+    window: int
+    Y_ref: np.ndarray
+    u_max: np.ndarray | None
+    output_scale: float | None = None
+    simulation: str = "auto"
+    healthy_input_peak: np.ndarray | None = None
+    healthy_gain: float | None = None
+    ramp: tuple[str, float, float | None] | None = None
+    tau_estimate: float | None = None
+    healthy_e_bar: float | None = None
+    healthy_outside: np.ndarray | None = None
+
+    @property
+    def output_amplitude(self) -> float:
+        """The size of the outputs an injection is scaled to."""
+        return self.output_scale if self.output_scale is not None else (float(np.max(np.abs(self.Y_ref))) or 1.0)
+
+
+def inject_forcing(fault: Mapping[str, Any], ctx: InjectionContext) -> dict[str, Any]:
+    """C1's persistent forcing out of span Φ (module docstring): the FaultPlan fields G, W."""
+    seed, mag = int(fault.get("seed", 0)), float(fault.get("magnitude", 1))
+    system, onset, ref_amp = ctx.system, ctx.onset, ctx.output_amplitude
+    G = orthogonal_forcing(system, ctx.rom, seed, ctx.healthy_gain, ctx.healthy_outside)
+    s = (np.arange(ctx.n_steps) - onset) / float(ctx.window)
+    h = np.where(s < 0, 0.0, np.where(s < 1, 0.5 * (1.0 - np.cos(math.pi * np.clip(s, 0, 1))), 1.0))
+    # a small probe keeps the controller's own input clipping out of the (linear) response
+    probe = 1e-6 * ref_amp / max(forced_gain(system, G, 0.0), 1e-300)
+    peak = closed_loop_peak(system, ctx.controller, G, probe * h[onset:, None], ctx.Ts, ctx.simulation) / probe
+    if not math.isfinite(peak) or peak <= 0.0:
+        raise ValueError(f"C1 forcing: the deployed loop's response to the forcing is {peak} (cannot size it)")
+    deviation = max(0.5 * mag, (1.0 + 0.5 * mag) * (ctx.tau_estimate or 0.0)) * ref_amp
+    return {"G": G, "W": (deviation / peak) * h[:, None]}
+
+
+def inject_ramp(fault: Mapping[str, Any], ctx: InjectionContext) -> dict[str, Any]:
+    """C2's ramp of a declared physical parameter (module docstring): the FaultPlan's ramp fields."""
+    seed, mag = int(fault.get("seed", 0)), float(fault.get("magnitude", 1))
+    every = int(fault.get("ramp_every", ctx.window))
+    if fault.get("ramp_per_window") is not None:  # a fixed rate, continued to the end
+        param = ramp_parameter(fault, ctx.system)
+        per_window = float(fault["ramp_per_window"]) * mag
+        return {"ramp_parameter": param, "ramp_rate": ramp_sign(seed) * per_window / (ctx.window * ctx.Ts),
+                "ramp_every": every, "ramp_steps": None}
+    if ctx.ramp is None:
+        raise ValueError("C2 injection: a sized ramp (rate, end scale) or ramp_per_window is required")
+    param, rate, end = ctx.ramp
+    steps = None
+    if end is not None:  # held at s*: after the last operator update that has not passed it
+        steps = every * int(math.floor((end - 1.0) / (rate * ctx.Ts * every) + 1e-9))
+    return {"ramp_parameter": param, "ramp_rate": rate, "ramp_every": every, "ramp_steps": steps}
+
+
+def inject_limit_cut(fault: Mapping[str, Any], ctx: InjectionContext) -> dict[str, Any]:
+    """C3's actuator-limit cut and demand shift (module docstring): the FaultPlan's factors."""
+    mag = float(fault.get("magnitude", 1))
+    if ctx.u_max is None:
+        raise ValueError("C3 injection needs actuator limits (the system declares none)")
+    factor = 0.6
+    demand = 1.0
+    if ctx.healthy_input_peak is not None:
+        need = float(np.max(ctx.healthy_input_peak / (factor * np.abs(ctx.u_max))))
+        target = 1.0 + 0.5 * mag
+        if 0 < need < target:
+            demand = target / need
+    if ctx.output_scale is not None and ctx.tau_estimate and ctx.healthy_e_bar:
+        demand = max(demand, (1.0 + 0.5 * mag) * ctx.tau_estimate / ctx.healthy_e_bar)
+    key = "disturbance_factor" if ctx.output_scale is not None else "reference_factor"
+    return {"limit_factor": factor, key: demand}
 
 
 def ramp_parameter(fault: Mapping[str, Any], system: LinearSystem) -> str:
@@ -307,8 +332,3 @@ def ramp_candidates(fault: Mapping[str, Any], system: LinearSystem) -> list[str]
 def ramp_sign(seed: int) -> float:
     """The C2 ramp's direction: increasing for an even seed, decreasing for an odd one."""
     return 1.0 if seed % 2 == 0 else -1.0
-
-
-def truth(category: str) -> str:
-    """Ground-truth label of a trial (mixed: C1 is the primary source)."""
-    return "C1" if category == "mixed" else category

@@ -5,7 +5,7 @@ every hop = W(1 − overlap) samples, docs/readings.md §6), one sample every M 
 stride), so a window spans W·M control steps:
 
 * ē_w  = mean_k ‖W_y(y_k − y_ref,k)‖ / ‖W_y y_ref,k‖            normalized tracking error
-* ρ̄_w  = mean_k ‖y_k − C_r r̂_k‖ / ‖y_k‖                          normalized ROM residual
+* ρ̄_w  = mean_k ‖y_k − ŷ_k‖ / ‖y_k‖, ŷ_k = C_r r̂_k               normalized ROM residual
 * s̄_w  = |{i : u_i,k saturated at some step k of the window}| / m   saturation index
 * ρ̂_w  = max|λ(M̂)|^{1/(L M)}, r_{j+L} − r̄₊ ≈ M̂ (r_j − r̄)  (LS over samples j)  closed-loop radius
 * rank(X_recent) (noise-aware) and θ_prin(span Φ, span X_recent)   subspace diagnostics
@@ -28,6 +28,19 @@ y_k − C_r r̂_k = C x⊥,k + C_r(Ψᵀx_k − r̂_k) + v_k holds both terms of
 saturation does not enter the residual (what separates C3 from C1/C2). W/hop predictions run at
 once in one block: O(r²) per step.
 
+**ROMs.** The monitor takes the ROM's matrices (the constructor, :meth:`WindowMonitor.set_rom`)
+or any :class:`~aurora_flow.contracts.ReducedModel` (:meth:`WindowMonitor.for_rom`,
+:meth:`WindowMonitor.set_reduced_model`). A :class:`~aurora_flow.contracts.LinearROM` goes to
+the matrix path above, bit for bit. A nonlinear ROM (POD-DEIM, polynomial SINDy) has no A_d to
+stack, so each started prediction is advanced by its own map, r̂_{k+1} = step(r̂_k, u_k), and
+scored with ŷ_k = output(r̂_k): the same ρ̄_w (anchor Ψᵀx at the window's first sample, windows,
+normalizer), with the ROM's nonlinear open-loop prediction in place of the linear one, so the
+residual still separates a model error from saturation. A prediction that leaves ℝ^r (non-finite
+output) scores +∞: the ROM diverged from the plant's state. Cost: ⌈W/hop⌉ (5 at 80 % overlap)
+ROM steps and outputs per control step — for POD-DEIM, RK4 substeps of O(r² + r m_DEIM) each —
+instead of one O(r²) product. Ψ: the ROM's ``left_basis`` when it is not its ``basis``; Ψ = Φ
+otherwise (Φ need not be orthonormal, then r = Φᵀx as the ROM defines it).
+
 **Snapshots (docs/readings.md §4).** The last W snapshots sit in a ring (W×N) with their Gram
 matrix G = XᵀX, updated one row per block (O(N W)), and their projections Q_Φᵀx. At a window the
 singular values of X are √λ(G) and the principal angles come from σ(Q_Φᵀ U_k), U_k = X V_k Σ_k⁻¹:
@@ -46,11 +59,16 @@ L steps the signal grows ∝ L and the noise ∝ √L. Pairs spanning a change o
 The fit uses the dominant directions of the centred motion (above ``rcond``, and few enough to
 keep the regression 3× overdetermined); a window whose motion is below ``excitation_tol`` of the
 largest ‖r_k‖ reports NaN (a quasi-static drift fits any rate near 1). Controller dynamics
-outside r make ρ̂_w a proxy, as in the paper.
+outside r make ρ̂_w a proxy, as in the paper. The fit uses the measured r_k = Ψᵀx_k (or the
+controller's estimate) and y_ref only, never the ROM's matrices, so it is the same for a
+nonlinear ROM, where it estimates the spectral radius of the closed loop linearized along the
+window's trajectory (the paper's radius of the linearized closed loop): over a window that stays
+near an operating point the increments obey the Jacobian closed loop to first order.
 
-**Cost.** O(r² + p r + m) per step, plus one GEMV against x_k per block with a snapshot
-(O(N (W + r))); the window work runs every hop blocks on LAPACK drivers called directly;
-per-step buffers are preallocated (benchmarks/bench_monitor.py).
+**Cost.** O(r² + p r + m) per step with a linear ROM (a nonlinear ROM: ⌈W/hop⌉ ROM steps and
+outputs), plus one GEMV against x_k per block with a snapshot (O(N (W + r))); the window work
+runs every hop blocks on LAPACK drivers called directly; per-step buffers are preallocated
+(benchmarks/bench_monitor.py).
 
 Hand-written: no library monitors these windowed metrics; the numerics are numpy/scipy.
 """
@@ -59,11 +77,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.linalg import lapack
 
 from aurora_flow.algorithms.subspace import directions_outside, rank_threshold
+from aurora_flow.contracts import LinearROM
 
 #: Tolerated deviation of ΦᵀΦ from I before Φ is re-orthonormalized for the angle.
 _ORTHONORMALITY_TOL = 1e-8
@@ -116,6 +136,17 @@ def _mean0(a: np.ndarray) -> np.ndarray:
     return np.add.reduce(a, axis=0) / a.shape[0]
 
 
+def _rom_bases(rom: Any) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """(Φ, Ψ) for the monitor of a ROM: Ψ = None (i.e. Φ) when the ROM's left basis is its
+    basis, else its left basis; a non-orthonormal Φ without a separate Ψ is its own Ψ."""
+    basis = getattr(rom, "basis", None)
+    left_basis = getattr(rom, "left_basis", None)
+    left = None if left_basis is basis else left_basis
+    if basis is not None and left is None and not np.allclose(basis.T @ basis, np.eye(rom.order), atol=1e-8):
+        left = basis
+    return basis, left
+
+
 def _mat(a: np.ndarray, name: str) -> np.ndarray:
     A = np.asarray(a, dtype=float)
     if A.ndim == 1:
@@ -128,7 +159,7 @@ def _mat(a: np.ndarray, name: str) -> np.ndarray:
 class WindowMonitor:
     """Windowed supervisory metrics of a ROM-based closed loop (see the module docstring).
 
-    Args:
+    Args (a ROM object instead of its matrices: :meth:`for_rom`):
         Ad, Bd, Cr: ROM ``r_{k+1} = Ad r_k + Bd u_k``, ``y ≈ Cr r`` — shapes (r, r), (r, m), (p, r).
         basis: (N, r) Φ (lifting basis); needed for snapshots. None: no rank/angle metrics.
         left_basis: (N, r) Ψ with r = Ψᵀx (Petrov–Galerkin); default Ψ = Φ (must then be
@@ -172,6 +203,53 @@ class WindowMonitor:
         excitation_tol: float = 3e-2,
         stride: int = 1,
     ) -> None:
+        self._configure(
+            window=window, overlap=overlap, u_max=u_max, u_min=u_min, saturation_frac=saturation_frac,
+            W_y=W_y, snapshot_noise=snapshot_noise, rank_rtol=rank_rtol, rel_floor=rel_floor,
+            abs_floor=abs_floor, rcond=rcond, excitation_tol=excitation_tol, stride=stride,
+        )
+        self.set_rom(Ad, Bd, Cr, basis, left_basis=left_basis)
+
+    @classmethod
+    def for_rom(cls, rom: Any, *, n_inputs: int | None = None, **settings: Any) -> WindowMonitor:
+        """The monitor of any ROM (:class:`~aurora_flow.contracts.ReducedModel`).
+
+        A :class:`~aurora_flow.contracts.LinearROM` gives exactly
+        ``WindowMonitor(rom.Ad, rom.Bd, rom.Cr, rom.basis, left_basis=Ψ, **settings)`` (the
+        linear predictions, bit for bit); any other ROM drives the ρ̄_w predictions by
+        ``rom.step`` / ``rom.output`` (module docstring, "ROMs"). Ψ follows the rule of
+        :meth:`set_reduced_model`. ``n_inputs``: m of a nonlinear ROM when neither ``u_max`` nor
+        an input matrix of the ROM tells it. ``settings``: the keyword arguments of the
+        constructor except ``left_basis``.
+        """
+        if "left_basis" in settings:
+            raise TypeError("for_rom takes the left basis from the ROM; pass no left_basis")
+        basis, left = _rom_bases(rom)
+        if isinstance(rom, LinearROM):
+            return cls(rom.Ad, rom.Bd, rom.Cr, basis, left_basis=left, **settings)
+        mon = cls.__new__(cls)
+        mon._configure(**settings)
+        mon._set_nonlinear_rom(rom, basis, left, n_inputs)
+        return mon
+
+    def _configure(
+        self,
+        *,
+        window: int = 50,
+        overlap: float = 0.8,
+        u_max: np.ndarray | None = None,
+        u_min: np.ndarray | None = None,
+        saturation_frac: float = 0.95,
+        W_y: np.ndarray | None = None,
+        snapshot_noise: float = 0.0,
+        rank_rtol: float = 1e-2,
+        rel_floor: float = 0.1,
+        abs_floor: float = 1e-12,
+        rcond: float = 1e-2,
+        excitation_tol: float = 3e-2,
+        stride: int = 1,
+    ) -> None:
+        """Validate and store the settings (the constructor's keyword arguments)."""
         if isinstance(stride, bool) or int(stride) != stride or stride < 1:
             raise ValueError(f"stride must be an integer ≥ 1, got {stride!r}")
         if window < 3:
@@ -196,7 +274,6 @@ class WindowMonitor:
         self._excitation_tol = float(excitation_tol)
         self._W_y = None if W_y is None else (np.diag(W_y) if np.ndim(W_y) == 1 else _mat(W_y, "W_y"))
         self.set_input_limits(u_min, u_max)
-        self.set_rom(Ad, Bd, Cr, basis, left_basis=left_basis)
 
     @property
     def stride(self) -> int:
@@ -245,9 +322,69 @@ class WindowMonitor:
         if self._u_max is not None and self._u_max.size != B.shape[1]:
             raise ValueError(f"u_max has {self._u_max.size} entries, ROM has m = {B.shape[1]}")
         self._Ad, self._Bd, self._Cr = A, np.ascontiguousarray(B), C
+        self._rom_step = self._rom_output = None  # the linear predictions
         self.r, self.m, self.p = r, B.shape[1], C.shape[0]
         # predictions are rows r̂_jᵀ: [r̂_jᵀ A_dᵀ, r̂_jᵀ C_rᵀ] = r̂_jᵀ [A_dᵀ C_rᵀ] in one product
         self._prop = np.ascontiguousarray(np.hstack([A.T, C.T]))
+        self._set_basis(basis, left_basis)
+
+    def set_reduced_model(self, rom: Any, *, n_inputs: int | None = None) -> None:
+        """Install any ROM (:class:`~aurora_flow.contracts.ReducedModel`) and clear all buffers,
+        as :meth:`for_rom` builds the monitor: a :class:`~aurora_flow.contracts.LinearROM` is
+        :meth:`set_rom` with its (Ad, Bd, Cr, Φ) and Ψ; any other ROM drives the ρ̄_w
+        predictions by ``rom.step`` / ``rom.output``.
+
+        Ψ: None (Ψ = Φ) when ``rom.left_basis is rom.basis``, else ``rom.left_basis``; a
+        non-orthonormal Φ without a separate Ψ gets Ψ = Φ (its r = Φᵀx, a projection the monitor
+        then uses as given). m of a nonlinear ROM: ``n_inputs``, else the size of ``u_max``, else
+        the columns of the ROM's ``Bd``, ``Br`` or ``B``. Cost: O(N r²) (basis checks) plus one
+        probe call of ``step`` and ``output`` (their shapes).
+        """
+        basis, left = _rom_bases(rom)
+        if isinstance(rom, LinearROM):
+            self.set_rom(rom.Ad, rom.Bd, rom.Cr, basis, left_basis=left)
+        else:
+            self._set_nonlinear_rom(rom, basis, left, n_inputs)
+
+    def _set_nonlinear_rom(self, rom: Any, basis: np.ndarray | None, left_basis: np.ndarray | None,
+                           n_inputs: int | None) -> None:
+        name = type(rom).__name__
+        step, output = getattr(rom, "step", None), getattr(rom, "output", None)
+        if not (callable(step) and callable(output)):
+            raise TypeError(f"{name} has no step(r, u) and output(r): the ROM residual ρ̄_w needs "
+                            "its one-step map and output map")
+        r = getattr(rom, "order", None)
+        if isinstance(r, bool) or not isinstance(r, (int, np.integer)) or r < 1:
+            raise ValueError(f"{name}.order must be an integer ≥ 1, got {r!r}")
+        r = int(r)
+        if n_inputs is None and self._u_max is not None:
+            n_inputs = self._u_max.size
+        if n_inputs is None:
+            for attr in ("Bd", "Br", "B"):
+                Bm = getattr(rom, attr, None)
+                if isinstance(Bm, np.ndarray) and Bm.ndim == 2 and Bm.shape[0] == r:
+                    n_inputs = Bm.shape[1]
+                    break
+            else:
+                raise ValueError(f"cannot tell the number of inputs of {name}: pass n_inputs or u_max")
+        if isinstance(n_inputs, bool) or int(n_inputs) != n_inputs or n_inputs < 0:
+            raise ValueError(f"n_inputs must be an integer ≥ 0, got {n_inputs!r}")
+        m = int(n_inputs)
+        if self._u_max is not None and self._u_max.size != m:
+            raise ValueError(f"u_max has {self._u_max.size} entries, ROM has m = {m}")
+        y0 = np.asarray(output(np.zeros(r)), dtype=float)
+        r1 = np.asarray(step(np.zeros(r), np.zeros(m)), dtype=float)
+        if y0.ndim != 1:
+            raise ValueError(f"{name}.output(r) must return a 1-D (p,) array, got shape {y0.shape}")
+        if r1.shape != (r,):
+            raise ValueError(f"{name}.step(r, u) must return shape ({r},), got {r1.shape}")
+        self._Ad = self._Bd = self._Cr = self._prop = None
+        self._rom_step, self._rom_output = step, output
+        self.r, self.m, self.p = r, m, y0.size
+        self._set_basis(basis, left_basis)
+
+    def _set_basis(self, basis: np.ndarray | None, left_basis: np.ndarray | None) -> None:
+        r = self.r
         self._Q = self._Psi = None
         self.N: int | None = None
         if basis is not None:
@@ -327,6 +464,7 @@ class WindowMonitor:
         self._has_x = np.zeros(W, dtype=bool)
         self._pred = np.zeros((self._n_pred, r))  # row j: prediction j
         self._pred_start = np.full(self._n_pred, -1)
+        self._pred_dead = np.zeros(self._n_pred, dtype=bool)  # nonlinear ROM: prediction left ℝ^r
         self._pred_sum = np.zeros(self._n_pred)
         self._n_scored = 0  # scored steps since reset; prediction j counts n_scored − its start value
         self._pred_cnt0 = np.zeros(self._n_pred, dtype=int)
@@ -339,6 +477,7 @@ class WindowMonitor:
         self._ratio = np.empty(self._n_pred)
         self._bu = np.empty(r)
         self._d = np.empty(p)
+        self._d_pred = np.empty(p)
         if self.N is not None:
             self._stack_snapshot_block(keep_ring=False)
             self._G = np.zeros((W, W))
@@ -367,7 +506,8 @@ class WindowMonitor:
             u_model: (m,) input that drives the ρ̄_w predictions, e.g. u_k plus a measured
                 disturbance entering through B; default u_k. s̄_w always counts u_k.
 
-        Cost per step: O(r² + p r) with 5 concurrent window predictions, plus O(N (W + r)) at
+        Cost per step: O(r² + p r) with 5 concurrent window predictions (a nonlinear ROM: one
+        ``step`` and one ``output`` call per started prediction, ≤ 5), plus O(N (W + r)) at
         the first step of a block when a snapshot is given; at a window boundary
         O(W r² + r³) (ρ̂_w) and O(W³ + W r²) (rank, angle).
         """
@@ -450,22 +590,26 @@ class WindowMonitor:
                 self._pred_start[j] = n if anchor is not None else -1
                 self._pred_sum[j] = 0.0
                 self._pred_cnt0[j] = self._n_scored
+                self._pred_dead[j] = False
 
         # score and propagate every step. Rows of inactive predictions (start −1) are scored and
         # propagated too; their sums are never read.
         y_n = math.sqrt(float(y @ y))
         if y_n > self._y_scale:
             self._y_scale = y_n
-        np.dot(self._pred, self._prop, out=self._prod)  # rows [A_d r̂_j, C_r r̂_j]
-        if self._y_scale > self._abs_floor:
-            res = np.subtract(self._prod_out, y, out=self._res)
-            ratio = np.vecdot(res, res, out=self._ratio)
-            np.sqrt(ratio, out=ratio)
-            np.divide(ratio, max(y_n, self._rel_floor * self._y_scale), out=ratio)
-            np.add(self._pred_sum, ratio, out=self._pred_sum)
-            self._n_scored += 1
         um = uu if u_model is None else np.asarray(u_model, dtype=float).ravel()
-        np.add(self._prod_next, np.dot(self._Bd, um, out=self._bu), out=self._pred)
+        if self._rom_step is not None:
+            self._predict_nonlinear(y, y_n, um)
+        else:
+            np.dot(self._pred, self._prop, out=self._prod)  # rows [A_d r̂_j, C_r r̂_j]
+            if self._y_scale > self._abs_floor:
+                res = np.subtract(self._prod_out, y, out=self._res)
+                ratio = np.vecdot(res, res, out=self._ratio)
+                np.sqrt(ratio, out=ratio)
+                np.divide(ratio, max(y_n, self._rel_floor * self._y_scale), out=ratio)
+                np.add(self._pred_sum, ratio, out=self._pred_sum)
+                self._n_scored += 1
+            np.add(self._prod_next, np.dot(self._Bd, um, out=self._bu), out=self._pred)
 
         self._n = n + 1
         if t != M - 1:
@@ -485,6 +629,35 @@ class WindowMonitor:
         metrics = self._close_window(k, rho_bar)
         self._n_windows += 1
         return metrics
+
+    def _predict_nonlinear(self, y: np.ndarray, y_n: float, um: np.ndarray) -> None:
+        """Score ŷ_j = output(r̂_j) against y_k and advance r̂_j ← step(r̂_j, u_k) for each
+        started prediction j (module docstring, "ROMs"). A prediction whose output or residual
+        is no longer finite (the ROM diverged from its anchor) scores +∞ from then on and is no
+        longer stepped. Cost: one ``output`` and one ``step`` call per started prediction."""
+        scored = self._y_scale > self._abs_floor
+        den = max(y_n, self._rel_floor * self._y_scale)
+        pred, start, dead, sums = self._pred, self._pred_start, self._pred_dead, self._pred_sum
+        step, output = self._rom_step, self._rom_output
+        with np.errstate(over="ignore", invalid="ignore"):
+            for j in range(self._n_pred):
+                if start[j] < 0:
+                    continue
+                if dead[j]:
+                    if scored:
+                        sums[j] = math.inf
+                    continue
+                rj = pred[j]
+                if scored:
+                    d = np.subtract(output(rj), y, out=self._d_pred)
+                    ratio = math.sqrt(float(d @ d)) / den
+                    if not math.isfinite(ratio):
+                        dead[j], sums[j] = True, math.inf
+                        continue
+                    sums[j] += ratio
+                pred[j] = step(rj, um)
+        if scored:
+            self._n_scored += 1
 
     # ------------------------------------------------------------------ window boundary
     def _close_window(self, k: int, rho_bar: float) -> WindowMetrics:

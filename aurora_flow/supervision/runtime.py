@@ -50,54 +50,31 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from pydantic import Field
 
-from aurora_flow.algorithms.closed_loop import ClosedLoopResult, run_closed_loop
+from aurora_flow.algorithms.closed_loop import ClosedLoopResult
 from aurora_flow.algorithms.metrics import closed_loop_time_constant, j_track
 from aurora_flow.algorithms.rls import RLSOperatorEstimator
-from aurora_flow.algorithms.simulation import make_stepper, stack_inputs
 from aurora_flow.contracts import LinearSystem, report_applied
+from aurora_flow.spec import SupervisionSpec
+from aurora_flow.stages import runner
+from aurora_flow.stages.runner import ScenarioSignals
+from aurora_flow.supervision.categories import CATEGORIES
 from aurora_flow.supervision.classifier import DegradationClassifier, Diagnosis, SupervisorThresholds
 from aurora_flow.supervision.monitor import WindowMetrics, WindowMonitor
+from aurora_flow.supervision.plan import FaultPlan
 from aurora_flow.supervision.responses import Design, Event, GraphWork, Redesigner
 from aurora_flow.supervision.switching import SwitchSupervisor
 
 
-@dataclass(frozen=True)
-class FaultPlan:
-    """What happens to the plant during a run (fault injection, :mod:`aurora_flow.supervision.faults`).
+class LoopSettings(SupervisionSpec):
+    """What one supervised loop runs with: the pipeline's ``supervision`` section with its
+    thresholds validated, the monitoring stride resolved (:func:`monitor_stride`) and whether
+    the supervisor responds (a fault trial with ``respond: false`` only diagnoses)."""
 
-    From step ``onset``: forcing W (K×q) through G (N×q) on the disturbance channel;
-    a ramp θ(t) = θ₀(1 + rate·(t − t_onset)) of ``ramp_parameter`` (operators updated every
-    ``ramp_every`` steps, held after ``ramp_steps``); actuator limits × ``limit_factor``; reference × ``reference_factor``;
-    the scenario's disturbance × ``disturbance_factor``.
-    """
-
-    category: str
-    onset: int
-    G: Any = None
-    W: np.ndarray | None = None
-    ramp_parameter: str | None = None
-    ramp_rate: float = 0.0
-    ramp_every: int = 10
-    ramp_steps: int | None = None
-    limit_factor: float = 1.0
-    reference_factor: float = 1.0
-    disturbance_factor: float = 1.0
-
-    def ramp_scale(self, k: int, Ts: float) -> float:
-        """θ/θ₀ in force at step k: set by the last operator update at or before k (every
-        ``ramp_every`` steps from ``onset``, none after ``ramp_steps``); 1 before the onset."""
-        if not self.ramp_parameter or k < self.onset:
-            return 1.0
-        last = ((k - self.onset) // self.ramp_every) * self.ramp_every
-        if self.ramp_steps is not None:
-            last = min(last, (self.ramp_steps // self.ramp_every) * self.ramp_every)
-        return max(1e-3, 1.0 + self.ramp_rate * last * Ts)
-
-    def ramp_updates_at(self, k: int) -> bool:
-        """Whether step k updates the ramped operators."""
-        return (bool(self.ramp_parameter) and k >= self.onset and (k - self.onset) % self.ramp_every == 0
-                and (self.ramp_steps is None or k - self.onset <= self.ramp_steps))
+    thresholds: SupervisorThresholds = Field(default_factory=SupervisorThresholds)
+    stride: int = Field(default=1, ge=1)
+    respond: bool = True
 
 
 @dataclass
@@ -114,6 +91,9 @@ class SupervisedRun:
     monitor_start: int
     designs_deployed: list[str] = field(default_factory=list)
 
+
+#: A response asked of the Redesigner: (operation, the diagnosis' evidence).
+Request = tuple[str, Mapping[str, Any]]
 
 CARRIED_STATE = ("z", "ref_prev")
 
@@ -186,38 +166,36 @@ def monitor_stride(controller: Any, Ts: float, window: int, explicit: int | None
 
 
 class SupervisedLoop:
-    """One supervised run (module docstring). ``settings``: a SupervisionSpec as a dict."""
+    """One supervised run (module docstring)."""
 
-    def __init__(self, plant: LinearSystem, redesigner: Redesigner, initial: Design, settings: Mapping[str, Any], *,
+    def __init__(self, plant: LinearSystem, redesigner: Redesigner, initial: Design, settings: LoopSettings, *,
                  Ts: float, u_min: np.ndarray | None, u_max: np.ndarray | None, monitor_start: int,
-                 fault: FaultPlan | None = None, schedule_parameter: str | None = None,
-                 simulation: str = "auto") -> None:
-        self.plant, self.rd, self.s = plant, redesigner, dict(settings)
-        self.simulation = simulation  # the pipeline's full-order stepping method
-        self.mode = self.s["mode"]
+                 fault: FaultPlan | None = None, schedule_parameter: str | None = None) -> None:
+        self.plant, self.rd, self.s = plant, redesigner, settings
+        self.mode = settings.mode
         self.Ts = Ts
         self.fault = fault
         self.u_min0, self.u_max0 = u_min, u_max
         self.monitor_start = monitor_start
-        self.thresholds = SupervisorThresholds.model_validate(self.s.get("thresholds") or {})
+        self.thresholds = settings.thresholds
         self.classifier = DegradationClassifier(self.thresholds)
         self.design = initial
         self.policy = _SwitchedPolicy(initial, u_min, u_max)
         self.monitor = self._monitor(initial)
         self.switch = SwitchSupervisor(initial, initial.controller.closed_loop_matrix(), label=initial.label)
-        self._stride = int(self.s.get("stride") or 1)
+        self._stride = settings.stride
         # RLS-A (mode rls) is the classical continuous estimator: one update per control step. AURORA's
         # C2 response regresses one step pair (r_k, u_k) → r_{k+1} per monitoring sample. λ_f is per
         # monitoring sample (the paper's 0.99: a memory of 100 samples, two windows); RLS-A forgets
         # λ_f^{1/M} per control step, the same memory in time — 0.99 per 1 ms step of the CD player is
         # a memory of 0.1 s against τ_cl ≈ 8 s, and its redesigns drove J_track to 10⁴ %.
         self._rls_every = 1 if self.mode == "rls" else self._stride
-        self._forgetting = float(self.s["rls_forgetting"]) ** (self._rls_every / self._stride)
+        self._forgetting = settings.rls_forgetting ** (self._rls_every / self._stride)
         self.rls = self._rls(initial)
         # samples older than a few forgetting memories 1/(1 − λ) carry no weight in the estimate
         self._rls_memory = self._rls_every * int(math.ceil(5.0 / max(1.0 - self._forgetting, 1e-6)))
         self.theta_design = np.hstack([initial.rom.Ad, initial.rom.Bd])
-        self.snapshots: deque[np.ndarray] = deque(maxlen=int(self.s["c1_snapshots"]))
+        self.snapshots: deque[np.ndarray] = deque(maxlen=settings.c1_snapshots)
         self._healthy: list[np.ndarray] | None = []  # snapshots of the calibration windows
         self._healthy_X: np.ndarray | None = None
         self._y_sq, self._y_n = 0.0, 0  # output energy of the calibration windows
@@ -229,38 +207,31 @@ class SupervisedLoop:
         self.events: list[Event] = []
         self.deployments: list[int] = []
         self.deployed_labels: list[str] = []
-        self._inflight: tuple[int, Design | None, Event, str, int] | None = None  # ready step, design, event, kind, tries
+        # ready step, design, event, request (operation, evidence), tries
+        self._inflight: tuple[int, Design | None, Event, Request, int] | None = None
         self._prev: tuple[np.ndarray, np.ndarray] | None = None
         self._cut: tuple[np.ndarray, np.ndarray] | None = None  # the fault's reduced actuator limits
-        self._c3_attempts = 0
+        self._attempts: dict[str, int] = dict.fromkeys(CATEGORIES, 0)  # responses asked for, per category
         self._withheld: Event | None = None
         self._scales = dict(plant.scales)
         self._param = schedule_parameter
         self._schedule: list[tuple[float, Design]] = []
         if self.mode == "gain_scheduled":
-            self._schedule, work = self.rd.schedule(self._param, list(self.s["gs_scales"]))
+            self._schedule, work = self.rd.schedule(self._param, list(settings.gs_scales))
             self.events.append(Event(-1, 0, "none", "gain_schedule_precompute", graph=work.to_dict()))
-        self._stepper = None
-        self._B_run = None
 
     # ------------------------------------------------------------------ helpers
     def _monitor(self, d: Design) -> WindowMonitor:
-        rom = d.rom
-        left = None if rom.left_basis is rom.basis else rom.left_basis
-        basis = rom.basis
-        if basis is not None and left is None and not np.allclose(basis.T @ basis, np.eye(rom.order), atol=1e-8):
-            left = basis
         u_min, u_max = self.policy.u_min, self.policy.u_max  # the limits in force
-        return WindowMonitor(rom.Ad, rom.Bd, rom.Cr, basis, left_basis=left, window=int(self.s["window"]),
-                             overlap=float(self.s["overlap"]), stride=int(self.s.get("stride") or 1),
-                             u_max=u_max, u_min=u_min,
-                             snapshot_noise=float(self.s["snapshot_noise"]), rank_rtol=float(self.s["rank_rtol"]))
+        return WindowMonitor.for_rom(d.rom, window=self.s.window, overlap=self.s.overlap, stride=self.s.stride,
+                                     u_max=u_max, u_min=u_min, snapshot_noise=self.s.snapshot_noise,
+                                     rank_rtol=self.s.rank_rtol)
 
     def _rls(self, d: Design) -> RLSOperatorEstimator | None:
         if self.mode not in ("rls", "aurora") or d.rom.left_basis is None:
             return None
         return RLSOperatorEstimator(d.rom.Ad, d.rom.Bd, forgetting=self._forgetting,
-                                    p0=float(self.s["rls_p0"]))
+                                    p0=self.s.rls_p0)
 
     def _limits(self, k: int) -> tuple[np.ndarray | None, np.ndarray | None]:
         f = self.fault
@@ -271,48 +242,28 @@ class SupervisedLoop:
         return self._cut
 
     # ------------------------------------------------------------------ run
-    def run(self, Y_ref: np.ndarray, noise: np.ndarray | None, disturbance: tuple[Any, np.ndarray] | None = None) -> SupervisedRun:
-        """Simulate len(Y_ref) steps. ``disturbance``: (G, W) of the scenario (added to a fault's)."""
-        f = self.fault
-        Gs, Ws = [], []
-        if disturbance is not None:
-            w = disturbance[1]
-            if f is not None and f.disturbance_factor != 1.0:
-                w = w.copy()
-                w[f.onset:] *= f.disturbance_factor
-            Gs.append(disturbance[0]), Ws.append(w)
-            disturbance = (disturbance[0], w)
-        if f is not None and f.G is not None:
-            Gs.append(f.G), Ws.append(f.W)
-        G = None
-        if Gs:
-            G = Gs[0] if len(Gs) == 1 else stack_inputs(Gs[0], Gs[1])
-        W = np.hstack(Ws) if Ws else None
-        self._G = G
-        if f is not None and f.reference_factor != 1.0:
-            Y_ref = Y_ref.copy()
-            Y_ref[f.onset:] *= f.reference_factor
-        plant = self.plant
+    def run(self, signals: ScenarioSignals) -> SupervisedRun:
+        """Simulate the scenario through the runner, the fault plan as its plant modifier and
+        this loop as its observer; the inputs are clipped here, to the limits in force."""
+        f, plant = self.fault, self.plant
+        Y_ref = signals.Y_ref if f is None else f.reference(signals.Y_ref)
         # a scenario disturbance on the input channel is measured (like a building's ground
         # acceleration): the ROM prediction and the RLS regressor use u + w; a fault's forcing is not
-        self._w_measured = disturbance[1] if disturbance is not None and disturbance[0] is plant.B else None
+        d = signals.disturbance
+        self._w_measured = None
+        if d is not None and d[0] is plant.B:
+            self._w_measured = d[1] if f is None else f.disturbance(d[1])
         self._regulation = not np.any(Y_ref)
-        self._B_run = stack_inputs(plant.B, G)
-        self._stepper = make_stepper(plant.A, self._B_run, self.Ts, E=plant.E, method=self.simulation)
         if self.mode == "gain_scheduled":
             self._gs_select(0, initial=True)
-        loop = run_closed_loop(self._stepper, plant.C, self.policy, Y_ref, noise=noise, disturbance=W,
-                               oracle_state=True, u_min=None, u_max=None, on_step=self._on_step)
+        loop = runner.run(signals, self.policy, observers=(self._on_step,), modifier=f, clip=False, oracle_state=True)
         return SupervisedRun(loop, self.metrics, self.diagnoses, self.events, [e.to_dict() for e in self.switch.events],
                              self.deployments, self.classifier.tau, self.monitor_start, self.deployed_labels)
 
     def _on_step(self, k: int, x: np.ndarray, y: np.ndarray, u: np.ndarray, y_ref: np.ndarray) -> None:
         f = self.fault
-        if f is not None and f.ramp_updates_at(k):
-            scale = f.ramp_scale(k, self.Ts)
-            self._scales[f.ramp_parameter] = scale
-            p = self.plant.at({f.ramp_parameter: scale})
-            self._stepper.update_operators(p.A, stack_inputs(p.B, self._G), p.E)
+        if f is not None and f.ramp_updates_at(k):  # the runner has moved the plant; GS measures it
+            self._scales[f.ramp_parameter] = f.ramp_scale(k, self.Ts)
         limits = self._limits(k + 1)
         if limits[1] is not self.policy.u_max:
             self.policy.u_min, self.policy.u_max = limits
@@ -356,7 +307,7 @@ class SupervisedLoop:
                 self.monitor.set_error_scale(self._error_scale)
         d = self.classifier.update(m, margins_ok=self.design.margins_ok)
         self.diagnoses.append(d)
-        if self.mode == "aurora" and self.s.get("respond", True):
+        if self.mode == "aurora" and self.s.respond:
             self._route(k, d)
         elif self.mode == "rls":
             self._rls_window(k, m)
@@ -364,8 +315,8 @@ class SupervisedLoop:
             self._gs_select(k)
 
     # ------------------------------------------------------------------ modes
-    def _ask(self, k: int, kind: str, event: Event, tries: int = 0) -> None:
-        design, work = self._respond(kind)
+    def _ask(self, k: int, request: Request, event: Event, tries: int = 0) -> None:
+        design, work = self._respond(*request)
         event.graph = work.to_dict()
         if design is not None:
             acl_old = self.design.controller.closed_loop_matrix()
@@ -373,20 +324,25 @@ class SupervisedLoop:
             if acl_old.shape == acl_new.shape:
                 lo, ln = np.sort(np.abs(np.linalg.eigvals(acl_old))), np.sort(np.abs(np.linalg.eigvals(acl_new)))
                 event.pole_shift = float(np.max(np.abs(lo - ln)))
-        self._inflight = (k + int(self.s["redesign_latency"]), design, event, kind, tries)
+        self._inflight = (k + self.s.redesign_latency, design, event, request, tries)
 
-    def _respond(self, kind: str) -> tuple[Design | None, GraphWork]:
-        if kind == "C1":
+    def _respond(self, operation: str, evidence: Mapping[str, Any]) -> tuple[Design | None, GraphWork]:
+        """Run a response operation (:class:`~aurora_flow.supervision.categories.Response`)
+        through the Redesigner: enrichment with the recent snapshots, the RLS estimate's ROM, or
+        ρ ← c3_decrease·ρ (saturation) / c3_increase·ρ (margins)."""
+        if operation == "enrich":
             X = np.array(self.snapshots).T
-            return self.rd.enrich(self.design, X, float(self.s["c1_energy"]), self.s.get("c1_max_new"))
-        if kind in ("C2", "rls"):
-            Ad, Bd = self.rls.excited_estimate(float(self.s["rls_rcond"]))
+            return self.rd.enrich(self.design, X, self.s.c1_energy, self.s.c1_max_new)
+        if operation == "rls_update":
+            Ad, Bd = self.rls.excited_estimate(self.s.rls_rcond)
             return self.rd.rls_update(self.design, Ad, Bd, self.rls.n_updates)
-        factor = float(self.s["c3_decrease"] if kind == "C3:saturation" else self.s["c3_increase"])
-        return self.rd.retune(self.design, factor)
+        if operation == "retune":
+            factor = self.s.c3_decrease if evidence.get("cause") == "saturation" else self.s.c3_increase
+            return self.rd.retune(self.design, factor)
+        raise ValueError(f"unknown response operation {operation!r}")
 
     def _offer(self, k: int) -> None:
-        _, design, event, kind, tries = self._inflight
+        _, design, event, request, tries = self._inflight
         self._inflight = None
         if design is None:
             event.switch.append({"kind": "failed", "step": k, "reason": (event.graph or {}).get("error", "redesign failed")})
@@ -398,7 +354,7 @@ class SupervisedLoop:
         elif ev.kind == "withheld":
             self._withheld = event
         elif ev.kind == "rejected" and ev.retry:
-            self._ask(k, kind, event, tries + 1)
+            self._ask(k, request, event, tries + 1)
 
     def _deploy(self, k: int, design: Design, ev: Any) -> None:
         if self._withheld is not None and ev.kind == "deployed":
@@ -423,43 +379,42 @@ class SupervisedLoop:
 
     def _route(self, k: int, d: Diagnosis) -> None:
         cat = d.category
-        if cat not in ("C1", "C2", "C3", "escalate", "instability"):
-            return
         if cat == "instability":
             ev = self.switch.revert(k)
             self.events.append(Event(d.window, k, cat, "revert", d.evidence, switch=[ev.to_dict()]))
             self._inflight = None
             self._deploy(k, self.switch.active, ev)
             return
+        if cat != "escalate" and cat not in CATEGORIES:
+            return
         if cat == "escalate" or self._inflight is not None or self.switch.has_pending:
             self.events.append(Event(d.window, k, cat, "escalate" if cat == "escalate" else "busy", d.evidence))
             return
-        kind = cat
-        if cat == "C2" and self.rls is None:
+        recipe = CATEGORIES[cat].response
+        if recipe.needs_estimator and self.rls is None:
             self.events.append(Event(d.window, k, cat, "escalate", d.evidence | {"reason": "no projection basis for RLS"}))
             return
-        if cat == "C3":
-            if self._c3_attempts >= int(self.s["c3_max_attempts"]):
-                self.events.append(Event(d.window, k, cat, "escalate", d.evidence | {"reason": "C3 persists after retuning"}))
+        if recipe.max_attempts_setting is not None:
+            if self._attempts[cat] >= getattr(self.s, recipe.max_attempts_setting):
+                self.events.append(Event(d.window, k, cat, "escalate",
+                                         d.evidence | {"reason": f"{cat} persists after {self._attempts[cat]} "
+                                                                 f"{recipe.operation} response(s)"}))
                 return
-            self._c3_attempts += 1
-            kind = "C3:saturation" if d.evidence.get("cause") == "saturation" else "C3:margins"
-        response = {"C1": "enrichment", "C2": "rls_update", "C3:saturation": "retune_rho_down",
-                    "C3:margins": "retune_rho_up"}[kind]
-        event = Event(d.window, k, cat, response, d.evidence)
+        self._attempts[cat] += 1
+        event = Event(d.window, k, cat, recipe.event(d.evidence), d.evidence)
         self.events.append(event)
-        self._ask(k, kind, event)
+        self._ask(k, (recipe.operation, d.evidence), event)
 
     def _rls_window(self, k: int, m: WindowMetrics) -> None:
         if self.rls is None or self._inflight is not None or self.switch.has_pending:
             return
-        theta = np.hstack(self.rls.excited_estimate(float(self.s["rls_rcond"])))
+        theta = np.hstack(self.rls.excited_estimate(self.s.rls_rcond))
         change = float(np.linalg.norm(theta - self.theta_design) / max(np.linalg.norm(self.theta_design), 1e-300))
-        if change <= float(self.s["rls_redesign_tol"]):
+        if change <= self.s.rls_redesign_tol:
             return
         event = Event(m.index, k, "none", "rls_redesign", {"relative_change": change})
         self.events.append(event)
-        self._ask(k, "rls", event)
+        self._ask(k, ("rls_update", {}), event)
 
     def _gs_select(self, k: int, initial: bool = False) -> None:
         if not self._schedule:

@@ -30,24 +30,21 @@ from typing import Any
 
 import numpy as np
 
-from aurora_flow.algorithms.closed_loop import ClosedLoopResult, run_closed_loop
+from aurora_flow.algorithms.closed_loop import ClosedLoopResult
 from aurora_flow.algorithms.metrics import closed_loop_time_constant
-from aurora_flow.algorithms.simulation import make_stepper, stack_inputs
 from aurora_flow.contracts import Controller, LinearROM, LinearSystem, StageFailure
 from aurora_flow.graph import StageOutput
+from aurora_flow.spec import SupervisionSpec
+from aurora_flow.stages import runner
 from aurora_flow.stages.control import verify  # the Control Agent's margin checks of the deployed design
-from aurora_flow.stages.evaluation import (
-    MAX_PLOT_SAMPLES,
-    ScenarioResult,
-    reference_signal,
-    regulation_score,
-    scenario_disturbance,
-)
+from aurora_flow.stages.evaluation import MAX_PLOT_SAMPLES, ScenarioResult
+from aurora_flow.supervision import categories
 from aurora_flow.supervision import faults as fault_mod
 from aurora_flow.supervision.classifier import SupervisorThresholds
+from aurora_flow.supervision.plan import FaultPlan
 from aurora_flow.supervision.responses import Redesigner, margins_ok
 from aurora_flow.supervision.runtime import (
-    FaultPlan,
+    LoopSettings,
     SupervisedLoop,
     first_decisive,
     monitor_start_step,
@@ -67,10 +64,10 @@ class SupervisedScenarioResult(ScenarioResult):
     deployments: tuple[float, ...] = ()
 
 
-def _schedule_parameter(settings: Mapping[str, Any], scenario: Mapping[str, Any], fault: Mapping[str, Any] | None,
+def _schedule_parameter(settings: LoopSettings, scenario: Mapping[str, Any], fault: Mapping[str, Any] | None,
                         system: LinearSystem) -> str | None:
-    if settings.get("gs_parameter"):
-        return settings["gs_parameter"]
+    if settings.gs_parameter:
+        return settings.gs_parameter
     if fault and fault.get("parameter"):
         return fault["parameter"]
     if scenario.get("perturbation"):
@@ -86,88 +83,77 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
         raise StageFailure("evaluation", f"online supervision (supervision.mode: {config['supervision']['mode']}) "
                                          "runs on a linear full-order model and a linear ROM; system "
                                          f"{system.metadata.name!r} / ROM {rom.method!r} is not (set supervision.mode: none)")
-    sup = dict(config["supervision"])
+    upstream = config["supervision"]["upstream"]
+    spec = SupervisionSpec.model_validate({k: v for k, v in config["supervision"].items()
+                                           if k not in ("upstream", "pipeline")})
     scenario = config["scenario"]
     fault = config.get("fault")
-    if fault is not None:  # ``respond: false``: diagnose only (the threshold sweep replays the windows)
-        sup["respond"] = bool(fault.get("respond", True))
-    plant = system.at(scenario["perturbation"]) if scenario["perturbation"] else system
     Ts = controller.sample_time
-    stride = monitor_stride(controller, Ts, int(sup["window"]), sup.get("stride"), float(sup["window_time_constants"]))
-    sup["stride"] = stride
-    W = int(sup["window"]) * stride  # control steps per window
-    hop = max(1, int(round(int(sup["window"]) * (1.0 - float(sup["overlap"]))))) * stride
+    stride = monitor_stride(controller, Ts, spec.window, spec.stride, spec.window_time_constants)
+    # ``respond: false`` (a fault trial's option): diagnose only (the threshold sweep replays the windows)
+    sup = LoopSettings.model_validate(spec.model_dump(exclude={"stride", "thresholds"}) | {
+        "thresholds": spec.thresholds, "stride": stride, "respond": bool((fault or {}).get("respond", True))})
+    W = sup.window * stride  # control steps per window
+    hop = max(1, int(round(sup.window * (1.0 - sup.overlap)))) * stride
     ref_spec = scenario.get("reference") or config["reference"]
-    limits = system.metadata.input_limits
-    u_min = np.array([lo for lo, _ in limits]) if limits else None
-    u_max = np.array([hi for _, hi in limits]) if limits else None
 
     regulation = not np.any(np.asarray(ref_spec["amplitude"], dtype=float))
     if fault and fault.get("reference_period_windows"):  # a persistently exciting reference for the trial
         ref_spec = {**ref_spec, "kind": "square", "period": float(fault["reference_period_windows"]) * W * Ts}
     # windows before τ exists: a regulation loop spends its first calibration windows on the output scale of ē_w
-    calib = (2 if regulation else 1) * SupervisorThresholds.model_validate(sup.get("thresholds") or {}).calibration_windows
-    settle = float(sup.get("settle_time_constants", 6.0))
+    calib = (2 if regulation else 1) * sup.thresholds.calibration_windows
+    settle = sup.settle_time_constants
     if fault:
-        start = monitor_start_step(controller, ref_spec["start"], Ts, 2**62, sup.get("monitor_start"),
+        start = monitor_start_step(controller, ref_spec["start"], Ts, 2**62, sup.monitor_start,
                                    time_constants=float(fault.get("settle_time_constants", settle)))
         onset = start + W + (calib + 2) * hop
-        n_steps = onset + int(fault.get("post_windows", 150)) * hop
-        duration = n_steps * Ts
+        horizon: int | None = onset + int(fault.get("post_windows", 150)) * hop
     else:
-        duration = config.get("duration") or 12.0 * system.metadata.dominant_time_constant
-        n_steps = max(int(math.ceil(duration / Ts)), 20)
-        start = monitor_start_step(controller, ref_spec["start"], Ts, n_steps, sup.get("monitor_start"),
+        onset = horizon = None
+    signals = runner.scenario_signals(config, system, Ts, n_steps=horizon, reference=ref_spec,
+                                      noise_seed=[scenario["seed"], int(fault.get("seed", 0)) if fault else 0])
+    n_steps, duration, plant, Y_ref = signals.n_steps, signals.duration, signals.plant, signals.Y_ref
+    u_max = signals.u_max
+    if not fault:
+        start = monitor_start_step(controller, ref_spec["start"], Ts, n_steps, sup.monitor_start,
                                    time_constants=settle)
-        onset = None
-    t = np.arange(n_steps) * Ts
-    Y_ref = reference_signal(ref_spec, t, system.p)
-    rng = np.random.default_rng([scenario["seed"], int(fault.get("seed", 0)) if fault else 0])
-    scale = config["noise_std"] * float(np.max(np.abs(Y_ref))) if Y_ref.size else 0.0
-    noise = rng.standard_normal(Y_ref.shape) * scale if scale > 0 else None
-
-    disturbance = scenario_disturbance(config, scenario, plant, t, u_max)
-    simulation = config.get("simulation_method", "auto")
     plan = None
     ramp: dict[str, Any] | None = None
     if fault:
         healthy_X: list[np.ndarray] = []
-        healthy = _simulate(plant, controller, Y_ref, noise, disturbance, u_min, u_max, start, onset, simulation,
-                            snapshots=(stride, healthy_X))
+        healthy = _simulate(signals, controller, start, onset, snapshots=(stride, healthy_X))
         level, peak, gain = _healthy_levels(healthy, start)
-        tau_hat, e_healthy, e_scale = _healthy_errors(sup, healthy, Y_ref, noise, start, W, hop, regulation)
-        tolerances = {"noise_level": float(sup["snapshot_noise"]), "rtol": float(sup["rank_rtol"])}
+        tau_hat, e_healthy, e_scale = _healthy_errors(sup.thresholds, healthy, Y_ref, signals.noise, start, W, hop,
+                                                         regulation)
+        tolerances = {"noise_level": sup.snapshot_noise, "rtol": sup.rank_rtol}
         H = fault_mod.healthy_directions(rom, np.array(healthy_X).T if healthy_X else None, **tolerances)
         sized = None
-        if fault["category"] in ("C2", "mixed") and fault.get("ramp_per_window") is None:
-            theta_thr = math.radians(SupervisorThresholds.model_validate(sup.get("thresholds") or {}).theta_thr_deg)
+        if "C2" in categories.FAULT_TRIALS.get(fault["category"], ()) and fault.get("ramp_per_window") is None:
+            theta_thr = math.radians(sup.thresholds.theta_thr_deg)
             in_span = (fault_mod.angle_reference(rom, H), stride, theta_thr, tolerances)
-            ramp = _size_ramp(fault, plant, controller, Y_ref, noise, disturbance, u_min, u_max, start, onset, W, hop,
-                              simulation, tau_hat, e_scale, in_span)
+            ramp = _size_ramp(fault, signals, controller, start, onset, W, hop, tau_hat, e_scale, in_span)
             sized = (ramp["parameter"], ramp["rate"], ramp["end_scale"] if ramp["degrades"] else None)
-        plan = fault_mod.build_plan(fault, system=plant, rom=rom, controller=controller, Ts=Ts, n_steps=n_steps,
+        plan = categories.build_plan(fault, system=plant, rom=rom, controller=controller, Ts=Ts, n_steps=n_steps,
                                     onset=onset, window=W, Y_ref=Y_ref, u_max=u_max,
-                                    output_scale=level if regulation else None, simulation=simulation,
+                                    output_scale=level if regulation else None, simulation=signals.simulation,
                                     healthy_input_peak=peak, healthy_gain=gain, ramp=sized,
                                     tau_estimate=tau_hat, healthy_e_bar=e_healthy, healthy_outside=H)
         if plan.W is not None:
-            plan = _size_forcing(fault, plan, plant, controller, Y_ref, noise, disturbance, u_min, u_max, start,
-                                 W, hop, simulation, tau_hat, e_scale)
+            plan = _size_forcing(fault, plan, signals, controller, start, W, hop, tau_hat, e_scale)
 
-    redesigner = Redesigner(sup["upstream"], inputs, cache_dir=config.get("supervision_cache_dir"),
-                            pipeline_name=sup.get("pipeline", "pipeline"))
+    redesigner = Redesigner(upstream, inputs, cache_dir=config.get("supervision_cache_dir"),
+                            pipeline_name=config["supervision"].get("pipeline", "pipeline"))
     checks = redesigner.deployed_checks()
     if checks is None:
-        ctrl_cfg = sup["upstream"]["control"]["config"]
+        ctrl_cfg = upstream["control"]["config"]
         limits_cfg = dict(ctrl_cfg.get("verification", {})) | {"full_order": False}
         checks = [c.to_dict() for c in verify(controller, rom, system, limits_cfg)]
     initial_margins = margins_ok(checks)
     try:
-        loop = SupervisedLoop(plant, redesigner, redesigner.initial(initial_margins), sup, Ts=Ts, u_min=u_min,
-                              u_max=u_max, monitor_start=start, fault=plan,
-                              schedule_parameter=_schedule_parameter(sup, scenario, fault, system),
-                              simulation=simulation)
-        outcome = loop.run(Y_ref, noise, disturbance)
+        loop = SupervisedLoop(plant, redesigner, redesigner.initial(initial_margins), sup, Ts=Ts, u_min=signals.u_min,
+                              u_max=signals.u_max, monitor_start=start, fault=plan,
+                              schedule_parameter=_schedule_parameter(sup, scenario, fault, system))
+        outcome = loop.run(signals)
     finally:
         redesigner.close()
     res = outcome.loop
@@ -176,10 +162,8 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     else:  # as the static evaluation: 2 τ_dom of the initial ROM closed loop after the reference starts
         t_trans = min(ref_spec["start"] + 2.0 * closed_loop_time_constant(controller.closed_loop_matrix(), Ts),
                       0.5 * duration)
-    if regulation and disturbance is not None and res.stable and not fault:
-        G, W_d = disturbance
-        j = regulation_score(make_stepper(plant.A, stack_inputs(plant.B, G), Ts, E=plant.E, method=simulation),
-                             plant, res, W_d, t_trans)
+    if regulation and signals.disturbance is not None and res.stable and not fault:
+        j = runner.regulation_score(signals, res, t_trans)
     else:
         try:
             j = score(res, t_trans)
@@ -187,7 +171,7 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
             j = math.nan
 
     series = window_series(outcome.metrics, outcome.diagnoses)
-    triggers = tuple(e.step * Ts for e in outcome.events if e.diagnosis in ("C1", "C2", "C3", "instability"))
+    triggers = tuple(e.step * Ts for e in outcome.events if e.diagnosis in (*categories.CATEGORIES, "instability"))
     step = max(1, n_steps // MAX_PLOT_SAMPLES)
     artifact = SupervisedScenarioResult(scenario["name"], res.t[::step], res.Y[::step], res.Y_ref[::step],
                                         res.U[::step], j, res.stable, series=series | {"Ts": Ts, "tau": outcome.tau},
@@ -200,7 +184,7 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
         "t_trans": t_trans,
         "duration": duration,
         "supervision": {
-            "mode": sup["mode"],
+            "mode": sup.mode,
             "tau": outcome.tau,
             "monitor_start": start * Ts,
             "stride": stride,
@@ -213,10 +197,10 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
             "metrics": _summary(series),
         },
     }
-    if sup["mode"] == "aurora" and outcome.tau is None:  # Definition 1 never had a threshold to act on
-        uncapped = monitor_start_step(controller, ref_spec["start"], Ts, 2**62, sup.get("monitor_start"),
+    if sup.mode == "aurora" and outcome.tau is None:  # Definition 1 never had a threshold to act on
+        uncapped = monitor_start_step(controller, ref_spec["start"], Ts, 2**62, sup.monitor_start,
                                       time_constants=settle)
-        needed = _calibration_horizon(uncapped, W + (calib - 1) * hop, capped=sup.get("monitor_start") is None)
+        needed = _calibration_horizon(uncapped, W + (calib - 1) * hop, capped=sup.monitor_start is None)
         report["supervision"]["warning"] = _uncalibrated(len(outcome.metrics), calib, needed * Ts)
     if fault:
         first = first_decisive(outcome, onset)
@@ -227,7 +211,7 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
         report["fault"] = {
             **{k: v for k, v in fault.items()},
             "onset": onset * Ts,
-            "truth": fault_mod.truth(fault["category"]),
+            "truth": categories.truth(fault["category"]),
             "predicted": first.category if first else "none",
             # did the injection degrade the loop at all (Definition 1's trigger ē_w > τ, any window)?
             "degraded": e_peak is not None and e_peak > 1.0,
@@ -282,36 +266,25 @@ def _summary(series: Mapping[str, list[Any]]) -> dict[str, Any]:
     return out
 
 
-def _simulate(plant: LinearSystem, controller: Controller, Y_ref: np.ndarray, noise: np.ndarray | None,
-              disturbance: tuple[Any, np.ndarray] | None, u_min: np.ndarray | None, u_max: np.ndarray | None,
-              start: int, steps: int, simulation: str = "auto",
-              ramp: FaultPlan | None = None, snapshots: tuple[int, list[np.ndarray]] | None = None,
+def _simulate(signals: runner.ScenarioSignals, controller: Controller, start: int, steps: int,
+              modifier: FaultPlan | None = None, snapshots: tuple[int, list[np.ndarray]] | None = None,
               ) -> tuple[ClosedLoopResult, float]:
-    """The deployed controller on ``plant`` over [0, steps) with the trial's reference, noise,
-    disturbance and limits, without supervision; also RMS ‖x‖ over [start, steps). ``ramp``: a
-    plan whose C2 ramp is applied as :class:`~aurora_flow.supervision.runtime.SupervisedLoop`
-    applies it (:meth:`FaultPlan.ramp_updates_at`, :meth:`FaultPlan.ramp_scale`).
-    ``snapshots`` = (stride, list): the states x_k at k ≥ start, k ≡ 0 mod stride (the monitor's
-    samples) are appended to the list. One closed-loop simulation of ``steps`` steps (plus one
-    operator update per ramp step)."""
-    G, W = disturbance if disturbance is not None else (None, None)
-    Ts = controller.sample_time
-    stepper = make_stepper(plant.A, stack_inputs(plant.B, G), Ts, E=plant.E, method=simulation)
+    """The deployed controller on the scenario over [0, steps), without supervision (the
+    runner, limits clipped); also RMS ‖x‖ over [start, steps). ``modifier``: a fault plan the
+    runner applies as in the supervised run (a C2 probe's ramp). ``snapshots`` = (stride, list): the states x_k
+    at k ≥ start, k ≡ 0 mod stride (the monitor's samples) are appended to the list. One
+    closed-loop simulation of ``steps`` steps (plus one operator update per ramp step)."""
     x_sq = [0.0, 0]
 
-    def on_step(k: int, x: np.ndarray, *_: Any) -> None:
+    def watch(k: int, x: np.ndarray, *_: Any) -> None:
         if k >= start:
             x_sq[0] += float(x @ x)
             x_sq[1] += 1
             if snapshots is not None and k % snapshots[0] == 0:
                 snapshots[1].append(np.array(x, dtype=float))
-        if ramp is not None and ramp.ramp_updates_at(k):
-            p = plant.at({ramp.ramp_parameter: ramp.ramp_scale(k, Ts)})
-            stepper.update_operators(p.A, stack_inputs(p.B, G), p.E)
 
-    res = run_closed_loop(stepper, plant.C, controller.policy(), Y_ref[:steps], u_min=u_min, u_max=u_max,
-                          noise=None if noise is None else noise[:steps], disturbance=None if W is None else W[:steps],
-                          oracle_state=controller.needs_full_state, on_step=on_step)
+    res = runner.run(signals, controller.policy(), steps=steps, observers=(watch,), modifier=modifier,
+                     oracle_state=controller.needs_full_state)
     return res, (math.sqrt(x_sq[0] / x_sq[1]) if x_sq[1] else 0.0)
 
 
@@ -357,14 +330,13 @@ def _measured(res: ClosedLoopResult, noise: np.ndarray | None) -> np.ndarray:
     return Y if noise is None else Y + noise[: res.steps]
 
 
-def _healthy_errors(sup: Mapping[str, Any], healthy: tuple[ClosedLoopResult, float], Y_ref: np.ndarray,
+def _healthy_errors(thr: SupervisorThresholds, healthy: tuple[ClosedLoopResult, float], Y_ref: np.ndarray,
                     noise: np.ndarray | None, start: int, window: int, hop: int,
                     regulation: bool) -> tuple[float, float, float]:
     """(τ̂, median ē_w, ē_w's normalizer floor) of the healthy loop's windows: τ̂ is the
     classifier's calibration rule (tau_factor·q(ē_w), floored; or the configured τ) applied
     offline, ē_w as the monitor takes it — on the measured outputs (noise included) and, in a
     regulation loop, against their RMS (the floor; 0 otherwise)."""
-    thr = SupervisorThresholds.model_validate(sup.get("thresholds") or {})
     Y_h = _measured(healthy[0], noise)
     scale = float(np.sqrt(np.mean(np.sum(Y_h[start:] ** 2, axis=1)))) if regulation else 0.0
     e = _window_errors(Y_h, Y_ref, start, window, hop, scale)
@@ -373,23 +345,21 @@ def _healthy_errors(sup: Mapping[str, Any], healthy: tuple[ClosedLoopResult, flo
     return tau_hat, float(np.median(e)), scale
 
 
-def _size_forcing(fault: Mapping[str, Any], plan: FaultPlan, plant: LinearSystem, controller: Controller,
-                  Y_ref: np.ndarray, noise: np.ndarray | None, disturbance: tuple[Any, np.ndarray] | None,
-                  u_min: np.ndarray | None, u_max: np.ndarray | None, start: int, window: int, hop: int,
-                  simulation: str, tau_hat: float, scale: float) -> FaultPlan:
+def _size_forcing(fault: Mapping[str, Any], plan: FaultPlan, signals: runner.ScenarioSignals, controller: Controller,
+                  start: int, window: int, hop: int, tau_hat: float, scale: float) -> FaultPlan:
     """The C1 forcing scaled by the least c ≥ 1 at which it degrades the loop as a C2 ramp does:
     ē_w (median of three windows, :func:`~aurora_flow.supervision.faults.first_degraded`)
     reaches (1 + 0.5·magnitude)·τ̂ after the onset. The peak-sized forcing of
-    :func:`~aurora_flow.supervision.faults.build_plan` can leave a window mean below τ̂
+    :func:`~aurora_flow.supervision.categories.build_plan` can leave a window mean below τ̂
     (Building, a regulation loop: peak ē_w 0.82–0.96·τ in half the C1 trials). The loop is linear,
     so the outputs are y_healthy + c·y_forced: one healthy simulation over the whole trial and one
     of the forcing alone, then a bisection on c (ē_w is evaluated from the two, no simulation).
     Input clipping breaks the superposition; the trial reports what it did."""
     target = (1.0 + 0.5 * float(fault.get("magnitude", 1))) * tau_hat
-    n_steps, onset = len(Y_ref), plan.onset
-    healthy, _ = _simulate(plant, controller, Y_ref, noise, disturbance, u_min, u_max, start, n_steps, simulation)
-    forced = fault_mod.closed_loop_response(plant, controller, plan.G, plan.W[onset:], controller.sample_time,
-                                            simulation)
+    Y_ref, noise, onset = signals.Y_ref, signals.noise, plan.onset
+    healthy, _ = _simulate(signals, controller, start, signals.n_steps)
+    forced = fault_mod.closed_loop_response(signals.plant, controller, plan.G, plan.W[onset:], controller.sample_time,
+                                            signals.simulation)
     if not healthy.stable or forced is None:
         return plan
     Y_h = _measured(healthy, noise)
@@ -416,10 +386,8 @@ def _size_forcing(fault: Mapping[str, Any], plan: FaultPlan, plant: LinearSystem
     return replace(plan, W=hi * plan.W)
 
 
-def _size_ramp(fault: Mapping[str, Any], plant: LinearSystem, controller: Controller, Y_ref: np.ndarray,
-               noise: np.ndarray | None, disturbance: tuple[Any, np.ndarray] | None, u_min: np.ndarray | None,
-               u_max: np.ndarray | None, start: int, onset: int, window: int, hop: int, simulation: str,
-               tau_hat: float, scale: float,
+def _size_ramp(fault: Mapping[str, Any], signals: runner.ScenarioSignals, controller: Controller, start: int,
+               onset: int, window: int, hop: int, tau_hat: float, scale: float,
                in_span: tuple[np.ndarray | None, int, float, Mapping[str, float]]) -> dict[str, Any]:
     """The C2 ramp's parameter, rate and end scale s* (module docstring of
     :mod:`~aurora_flow.supervision.faults`): per candidate parameter a probe ramp to
@@ -435,18 +403,18 @@ def _size_ramp(fault: Mapping[str, Any], plant: LinearSystem, controller: Contro
     the sizing record for the report. Cost: one simulation of the trial's length per probe
     plus an SVD per window."""
     target = (1.0 + 0.5 * float(fault.get("magnitude", 1))) * tau_hat
-    Ts, n_steps = controller.sample_time, len(Y_ref)
+    Ts, n_steps, Y_ref, noise = controller.sample_time, signals.n_steps, signals.Y_ref, signals.noise
     every = int(fault.get("ramp_every", window))
     reference, stride, theta_thr, tolerances = in_span
     first = fault_mod.ramp_sign(int(fault.get("seed", 0)))
-    candidates = [(param, sign) for sign in (first, -first) for param in fault_mod.ramp_candidates(fault, plant)]
+    candidates = [(param, sign) for sign in (first, -first) for param in fault_mod.ramp_candidates(fault, signals.plant)]
     probes: list[dict[str, Any]] = []
     for param, sign in candidates:
         rate = (fault_mod.RAMP_PROBE_END[sign] - 1.0) / ((n_steps - onset) * Ts)
         plan = FaultPlan("C2", onset, ramp_parameter=param, ramp_rate=rate, ramp_every=every)
         samples: list[np.ndarray] = []
-        probe, _ = _simulate(plant, controller, Y_ref, noise, disturbance, u_min, u_max, start, n_steps, simulation,
-                             ramp=plan, snapshots=(stride, samples) if reference is not None else None)
+        probe, _ = _simulate(signals, controller, start, n_steps, modifier=plan,
+                             snapshots=(stride, samples) if reference is not None else None)
         e = _window_errors(_measured(probe, noise), Y_ref, start, window, hop, scale)
         ends = start + window + hop * np.arange(e.size)  # the step after each window's last
         after = ends > onset

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from aurora_flow.spec import EvaluationSpec, ScenarioSpec
-from aurora_flow.stages import evaluation
+from aurora_flow.stages import evaluation, runner
 from aurora_flow.testing import tiny_dataset, tiny_rom, tiny_system
 from aurora_flow_plugins.controllers.linear_mpc import LinearMPCParams, LinearMPCPlugin
 from aurora_flow_plugins.controllers.lqr import LQR, LQRParams
@@ -30,11 +30,11 @@ def _inputs(controller_plugin, params):
 def test_disturbance_signal_kinds():
     t = np.arange(100) * 0.1
     rng = np.random.default_rng(0)
-    w = evaluation.disturbance_signal({"kind": "noise", "amplitude": 0.5, "start": 1.0, "period": 0.5},
+    w = runner.disturbance_signal({"kind": "noise", "amplitude": 0.5, "start": 1.0, "period": 0.5},
                                       t, np.array([2.0, 4.0]), rng)
     assert w.shape == (100, 2) and np.all(w[t < 1.0] == 0)
     assert np.all(w[10:15] == w[10])  # held 5 samples
-    step = evaluation.disturbance_signal({"kind": "step", "amplitude": 1.0, "start": 0.0}, t, np.array([3.0]), rng)
+    step = runner.disturbance_signal({"kind": "step", "amplitude": 1.0, "start": 0.0}, t, np.array([3.0]), rng)
     np.testing.assert_array_equal(step, 3.0)
 
 

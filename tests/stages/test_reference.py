@@ -7,7 +7,7 @@ import pytest
 from pydantic import ValidationError
 
 from aurora_flow.spec import ReferenceSpec
-from aurora_flow.stages.evaluation import reference_signal
+from aurora_flow.stages.runner import reference_signal
 
 
 def _spec(**kw):

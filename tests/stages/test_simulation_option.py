@@ -28,17 +28,18 @@ def test_exact_and_implicit_simulation_agree_and_differ_in_fingerprint(tmp_path)
 
 
 def test_supervised_evaluation_steps_the_plant_with_the_pipeline_method(tmp_path, monkeypatch):
-    """The supervised runtime builds its full-order stepper with the pipeline's method too."""
-    import aurora_flow.supervision.runtime as runtime
+    """The supervised runtime steps the full-order plant through the scenario runner, with the
+    pipeline's method too."""
+    import aurora_flow.stages.plant as plant
 
     seen = []
-    real = runtime.make_stepper
+    real = plant.make_stepper
 
     def spy(*args, **kwargs):
         seen.append(kwargs.get("method"))
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(runtime, "make_stepper", spy)
+    monkeypatch.setattr(plant, "make_stepper", spy)
     spec = _spec("bdf2").model_copy(update={"supervision": {"mode": "rls"}})
     api.run(PipelineSpec.model_validate(spec.model_dump()), cache_dir=tmp_path / "cache")
     assert seen and set(seen) == {"bdf2"}

@@ -4,6 +4,7 @@ and rule-level checks on hand-made window metrics (persistence, indeterminate es
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 import sys
 from pathlib import Path
 
@@ -165,3 +166,28 @@ def test_thresholds_validate() -> None:
         SupervisorThresholds(rho_lo=0.2, rho_hi=0.1)
     with pytest.raises(ValueError):
         SupervisorThresholds(unknown=1)
+
+
+def test_a_declared_category_is_diagnosed_without_editing_the_classifier(monkeypatch):
+    """One more row in the category table (here: a zone-'rom_accurate' category whose evidence is
+    a large ē_w alone, declared before C3) is diagnosed after its persistence, decisive, and resets
+    the counters like the built-in ones."""
+    from aurora_flow.supervision import categories as cat_mod
+
+    extra = cat_mod.DiagnosticCategory(
+        "C4", "test category", "ē_w > 3 e_hi with an accurate ROM", "rom_accurate",
+        lambda m, t, margins_ok: cat_mod.Evidence({"why": "big"}) if m.e_bar > 3 * t.e_hi else None,
+        lambda n, h, t: n >= 2,
+        cat_mod.Response("retune", ("control",), {None: "retune_test"}),
+        "aurora_flow.supervision.faults:inject_limit_cut")
+    monkeypatch.setattr(cat_mod, "CATEGORIES", {"C4": extra, **cat_mod.CATEGORIES})
+    import aurora_flow.supervision.classifier as clf_mod
+
+    monkeypatch.setattr(clf_mod, "CATEGORIES", cat_mod.CATEGORIES)
+    clf = DegradationClassifier(SupervisorThresholds(tau=0.05))
+    big = WindowMetrics(index=0, step=0, e_bar=0.5, rho_bar=0.01, s_bar=0.0, rho_hat=0.9, rank=None,
+                        theta_max=None, order=4)
+    first, second = clf.update(big), clf.update(replace(big, index=1, step=1))
+    assert first.category == "pending" and first.evidence["candidate"] == "C4"
+    assert second.category == "C4" and second.decisive and second.evidence["why"] == "big"
+    assert clf.update(replace(big, index=2, step=2)).category == "pending"  # counters restarted

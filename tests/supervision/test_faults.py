@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from aurora_flow.contracts import LinearSystem
+from aurora_flow.supervision.categories import build_plan
 from aurora_flow.supervision.faults import (
-    build_plan,
     closed_loop_peak,
     first_degraded,
     orthogonal_forcing,
@@ -131,23 +131,25 @@ def test_c1_forcing_is_scaled_until_the_window_mean_error_reaches_the_target(loo
     """A forcing too weak to degrade the loop is scaled by the least c ≥ 1 whose windowed ē_w
     (median of three) reaches (1 + 0.5·magnitude)·τ̂ — by superposition, checked here against a
     direct simulation of the scaled forcing."""
+    from aurora_flow.stages.runner import ScenarioSignals
     from aurora_flow.supervision import scenario as sc
-    from aurora_flow.supervision.runtime import FaultPlan
+    from aurora_flow.supervision.plan import FaultPlan
 
     system, rom, controller = loop
     n, onset, window, hop = 1200, 400, 50, 10
     Y_ref = np.ones((n, system.p))
+    Ts = controller.sample_time
+    signals = ScenarioSignals("c1", system, Ts, np.arange(n) * Ts, Y_ref, None, None, None, None, {"start": 0.0}, n * Ts)
     G = orthogonal_forcing(system, rom, seed=2)
     h = np.minimum(np.maximum(np.arange(n) - onset, 0) / 50.0, 1.0)[:, None]
     weak = FaultPlan("C1", onset, G=G, W=1e-9 * h)
     fault, tau_hat = {"category": "C1", "seed": 2, "magnitude": 1}, 0.05
-    sized = sc._size_forcing(fault, weak, system, controller, Y_ref, None, None, None, None, 0, window, hop,
-                             "auto", tau_hat, 0.0)
+    sized = sc._size_forcing(fault, weak, signals, controller, 0, window, hop, tau_hat, 0.0)
     c = sized.W[-1, 0] / weak.W[-1, 0]
     assert c > 1.0
 
     def windows(plan):
-        res, _ = sc._simulate(system, controller, Y_ref, None, (G, plan.W), None, None, 0, n)
+        res, _ = sc._simulate(signals, controller, 0, n, modifier=plan)
         e = sc._window_errors(res.Y[: res.steps], Y_ref, 0, window, hop)
         return e[window + hop * np.arange(e.size) > onset]
 
@@ -155,8 +157,7 @@ def test_c1_forcing_is_scaled_until_the_window_mean_error_reaches_the_target(loo
     assert first_degraded(windows(sized), target) is not None
     assert first_degraded(windows(dataclasses.replace(weak, W=0.99 * sized.W)), target) is None
     # strong enough already: unchanged
-    assert sc._size_forcing(fault, sized, system, controller, Y_ref, None, None, None, None, 0, window, hop,
-                            "auto", tau_hat, 0.0) is sized
+    assert sc._size_forcing(fault, sized, signals, controller, 0, window, hop, tau_hat, 0.0) is sized
 
 
 def test_window_angles_read_each_window_as_the_monitor_would():
@@ -187,16 +188,18 @@ def test_c2_probe_prefers_drift_that_keeps_the_trajectory_in_span(loop, theta_th
     ``in_span`` false."""
     import math
 
+    from aurora_flow.stages.runner import ScenarioSignals
     from aurora_flow.supervision import scenario as sc
     from aurora_flow.supervision.faults import angle_reference
 
     system, rom, controller = loop
     n, start, onset, window, hop = 1500, 0, 300, 50, 10
-    Y_ref = np.ones((n, system.p))
+    Ts = controller.sample_time
+    signals = ScenarioSignals("c2", system, Ts, np.arange(n) * Ts, np.ones((n, system.p)), None, None, None, None,
+                              {"start": 0.0}, n * Ts)
     span = (angle_reference(rom, None), 1, math.radians(theta_thr_deg), {"noise_level": 0.0, "rtol": 1e-2})
     fault = {"category": "C2", "seed": 0, "magnitude": 1}
-    ramp = sc._size_ramp(fault, system, controller, Y_ref, None, None, None, None, start, onset, window, hop,
-                         "auto", 0.005, 0.0, span)
+    ramp = sc._size_ramp(fault, signals, controller, start, onset, window, hop, 0.005, 0.0, span)
     assert ramp["degrades"] and ramp["in_span"] is in_span
     assert len(ramp["probes"]) == (1 if in_span else 2)  # one parameter, both directions
     assert all(p["theta_deg"] is not None for p in ramp["probes"])

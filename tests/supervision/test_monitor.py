@@ -436,3 +436,165 @@ def test_error_scale_defines_the_regulation_error():
     assert out[-1].e_bar == pytest.approx(np.mean(np.linalg.norm(Y[10:], axis=1)) / 2.0, rel=1e-12)
     with pytest.raises(ValueError):
         mon.set_error_scale(-1.0)
+
+
+# ------------------------------------------------------------------- ROM objects (for_rom)
+def _linear_rom(r=5, m=2, p=3, N=30, seed=0, petrov=False):
+    from aurora_flow.contracts import LinearROM
+
+    rng = np.random.default_rng(seed)
+    A, B, C = _rom(r, m, p, seed)
+    Phi = np.linalg.qr(rng.standard_normal((N, r)))[0]
+    Psi = Phi
+    if petrov:  # oblique: Φ scaled, Ψ its dual basis (ΨᵀΦ = I)
+        Phi = Phi @ np.diag(rng.uniform(0.5, 2.0, r))
+        Psi = np.linalg.pinv(Phi).T
+    return LinearROM("test", Phi, Psi, np.zeros((r, r)), np.zeros((r, m)), C, np.zeros((p, m)), A, B, 0.1)
+
+
+class _MapROM:
+    """A ReducedModel with r_{k+1} = A r + B u − γ r³ (elementwise), y = C r: not a LinearROM,
+    so the monitor runs its nonlinear path. Counts its step calls."""
+
+    method, sample_time, info = "map", 0.1, {}
+
+    def __init__(self, A, B, C, basis=None, left_basis=None, gamma=0.0):
+        self.A, self.B, self.C, self.gamma = A, B, C, gamma
+        self.basis, self.left_basis = basis, basis if left_basis is None else left_basis
+        self.calls = 0
+
+    @property
+    def order(self):
+        return self.A.shape[0]
+
+    def step(self, r, u):
+        self.calls += 1
+        out = self.A @ r + self.B @ u
+        return out - self.gamma * r**3 if self.gamma else out
+
+    def output(self, r):
+        return self.C @ r
+
+    def project(self, x):
+        return self.left_basis.T @ x
+
+    def lift(self, r):
+        return self.basis @ r
+
+    def linearize(self, r0, u0):
+        raise NotImplementedError
+
+
+def _loop_data(rom, K, seed, gamma=None, noise=0.0):
+    """Full states x_k = Φ r_k of the map r_{k+1} = A r + B u − γ r³ (γ: the ROM's unless given;
+    plus process noise), its outputs and inputs."""
+    rng = np.random.default_rng(seed)
+    A, B, C = (rom.Ad, rom.Bd, rom.Cr) if hasattr(rom, "Ad") else (rom.A, rom.B, rom.C)
+    g = getattr(rom, "gamma", 0.0) if gamma is None else gamma
+    U = rng.uniform(-1, 1, (K, B.shape[1]))
+    r, X, Y = 0.5 * rng.standard_normal(A.shape[0]), [], []
+    for k in range(K):
+        X.append(rom.basis @ r)
+        Y.append(C @ r)
+        r = A @ r + B @ U[k] - g * r**3 + noise * rng.standard_normal(r.size)
+    return np.array(X), np.array(Y), U
+
+
+def _metrics(mon, X, Y, U, yref=None):
+    yref = np.ones(Y.shape[1]) if yref is None else yref
+    return [m.to_dict() for k in range(len(Y)) if (m := mon.update(k, X[k], Y[k], U[k], yref)) is not None]
+
+
+def _same(a, b, skip=()):
+    """== entry by entry, NaN equal to NaN (bitwise for floats)."""
+    assert len(a) == len(b) > 0
+    for x, y in zip(a, b):
+        for key in x.keys() - set(skip):
+            v, w = x[key], y[key]
+            assert v == w or (isinstance(v, float) and math.isnan(v) and math.isnan(w)), (key, v, w)
+
+
+@pytest.mark.parametrize("petrov", [False, True])
+def test_for_rom_of_linear_rom_is_the_constructor_bit_for_bit(petrov: bool) -> None:
+    rom = _linear_rom(petrov=petrov)
+    X, Y, U = _loop_data(rom, 300, seed=1, noise=0.3)
+    kw = {"window": 20, "overlap": 0.8, "u_max": 0.99 * np.ones(2), "stride": 2}
+    # the runtime's rule: Ψ = None for a Galerkin ROM (left basis is the basis), else Ψ
+    direct = WindowMonitor(rom.Ad, rom.Bd, rom.Cr, rom.basis, left_basis=rom.left_basis if petrov else None, **kw)
+    ref = _metrics(direct, X, Y, U)
+    mon = WindowMonitor.for_rom(rom, **kw)
+    _same(_metrics(mon, X, Y, U), ref)
+    assert all(np.isfinite(m["rho_bar"]) and m["rank"] is not None for m in ref)
+    # set_reduced_model: the same path back from a nonlinear ROM
+    mon.set_reduced_model(_MapROM(rom.Ad, rom.Bd, rom.Cr, rom.basis, rom.left_basis))
+    mon.set_reduced_model(rom)
+    _same(_metrics(mon, X, Y, U), ref)
+
+
+def test_nonlinear_path_with_a_linear_map_agrees_with_linear_monitor() -> None:
+    rom = _linear_rom(petrov=True, seed=2)
+    X, Y, U = _loop_data(rom, 300, seed=3, noise=0.3)
+    kw = {"window": 20, "overlap": 0.8, "u_max": 0.99 * np.ones(2)}
+    ref = _metrics(WindowMonitor.for_rom(rom, **kw), X, Y, U)
+    wrapped = _MapROM(rom.Ad, rom.Bd, rom.Cr, rom.basis, rom.left_basis)
+    mon = WindowMonitor.for_rom(wrapped, **kw)
+    calls0 = wrapped.calls
+    got = _metrics(mon, X, Y, U)
+    assert wrapped.calls - calls0 >= 4 * 300  # ⌈W/hop⌉ = 5 predictions, ≥ 4 started at any step
+    assert len(got) == len(ref)
+    for a, b in zip(got, ref):
+        assert np.isfinite(b["rho_bar"]) and b["rho_bar"] > 0.05
+        assert a["rho_bar"] == pytest.approx(b["rho_bar"], rel=1e-12, abs=1e-14)
+    _same(got, ref, skip=("rho_bar",))  # the other metrics do not depend on the predictions
+
+
+def test_nonlinear_rom_residual_is_zero_on_its_own_map_and_not_on_another() -> None:
+    rng = np.random.default_rng(4)
+    A, B, C = np.diag([0.8, 0.6, 0.5, 0.3]), 0.4 * rng.standard_normal((4, 2)), rng.standard_normal((2, 4))
+    Phi = np.linalg.qr(rng.standard_normal((30, 4)))[0]
+    rom = _MapROM(A, B, C, Phi, gamma=0.3)  # r_{k+1} = A r + B u − 0.3 r³
+    kw = {"window": 20, "overlap": 0.8}
+    X, Y, U = _loop_data(rom, 200, seed=5)
+    R = X @ Phi
+    assert np.abs(R).max() < 2 and np.abs(0.3 * R**3).max() > 0.2  # bounded, and the cubic term matters
+    same = _metrics(WindowMonitor.for_rom(rom, **kw), X, Y, U)
+    assert len(same) == 46 and max(m["rho_bar"] for m in same) <= 1e-10
+    # the plant's γ halved, and the linear part alone (γ = 0) on the ROM's own data
+    X2, Y2, U2 = _loop_data(rom, 200, seed=5, gamma=0.15)
+    other = _metrics(WindowMonitor.for_rom(rom, **kw), X2, Y2, U2)
+    lin = _metrics(WindowMonitor.for_rom(_MapROM(A, B, C, Phi), **kw), X, Y, U)
+    assert min(m["rho_bar"] for m in other) > 1e-2 and min(m["rho_bar"] for m in lin) > 1e-2
+
+
+def test_for_rom_validation_and_divergence() -> None:
+    A, B, C = _rom(4, 2, 2)
+
+    class NoStep:
+        order, basis, left_basis = 4, None, None
+
+    with pytest.raises(TypeError, match="step"):
+        WindowMonitor.for_rom(NoStep())
+    with pytest.raises(TypeError, match="left basis"):
+        WindowMonitor.for_rom(_MapROM(A, B, C), left_basis=np.eye(4))
+    bad = _MapROM(A, B, C)
+    bad.step = lambda r, u: np.zeros(3)
+    with pytest.raises(ValueError, match="shape"):
+        WindowMonitor.for_rom(bad)
+    with pytest.raises(ValueError, match="u_max"):
+        WindowMonitor.for_rom(_MapROM(A, B, C), n_inputs=2, u_max=np.ones(3))
+    no_b = _MapROM(A, B, C)
+    del no_b.B
+    no_b.step = lambda r, u: A @ r
+    with pytest.raises(ValueError, match="n_inputs"):
+        WindowMonitor.for_rom(no_b)
+    # no basis: no rank/angle (a controller estimate anchors the predictions); m from B
+    mon = WindowMonitor.for_rom(_MapROM(A, B, C), window=10, overlap=0.0)
+    assert (mon.m, mon.p, mon.r, mon.N) == (2, 2, 4, None)
+    mets = [m for k in range(10) if (m := mon.update(k, None, np.ones(2), np.zeros(2), np.ones(2), np.ones(4)))]
+    assert mets[-1].rank is None and mets[-1].theta_max is None and np.isfinite(mets[-1].rho_bar)
+    # a prediction that blows up scores +∞ (no NaN, no warning)
+    boom = _MapROM(A, B, C, gamma=-1.0)  # r + r³: escapes to ∞ from r = 10
+    mon = WindowMonitor.for_rom(boom, window=10, overlap=0.0)
+    with np.errstate(all="raise"):
+        mets = [m for k in range(10) if (m := mon.update(k, None, np.ones(2), np.zeros(2), np.ones(2), 10 * np.ones(4)))]
+    assert mets[-1].rho_bar == math.inf
