@@ -3,6 +3,8 @@
 # iteration), evaluated in closed loop on the full nonlinear model: 4 nominal scenarios
 # (references of different size and shape) and 4 at ±20 % viscosity.
 #   aurora run pipelines/burgers.yaml --out out/
+# Supervised (add `supervision: {mode: aurora}`; an evaluation of ≥ 16 s calibrates τ) and the
+# routing experiment: aurora faults pipelines/burgers.yaml --category all --seeds 1
 name: burgers-nmpc
 description: Velocity regulation of a viscous Burgers flow with four actuators and four sensors.
 

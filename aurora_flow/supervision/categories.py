@@ -47,13 +47,15 @@ class Evidence:
 class Response:
     """A category's response recipe: the Redesigner ``operation`` (re-executing ``rebuilds``),
     the event name per evidence ``cause`` (key None: any cause), the setting that bounds the
-    attempts per deployment (None: unbounded) and whether it needs the RLS estimator."""
+    attempts per deployment (None: unbounded), whether it needs the RLS estimator and whether
+    it needs a linear ROM (enrichment and the RLS update project a linear full-order model)."""
 
     operation: Literal["enrich", "rls_update", "retune"]
     rebuilds: tuple[str, ...]
     events: Mapping[str | None, str]
     max_attempts_setting: str | None = None
     needs_estimator: bool = False
+    needs_linear_rom: bool = False
 
     def event(self, evidence: Mapping[str, Any]) -> str:
         return self.events.get(evidence.get("cause"), self.events.get(None, self.operation))
@@ -115,13 +117,14 @@ CATEGORIES: dict[str, DiagnosticCategory] = {c.name: c for c in (
         "C1", "subspace inadequacy",
         "ρ̄_w > ρ_hi and (rank ≥ r + max(2, ⌈0.2r⌉) or θ_prin > θ_thr), for c1_windows consecutive windows",
         "rom_inadequate", _subspace_evidence, lambda n, h, t: n >= t.c1_windows,
-        Response("enrich", ("adaptation", "control"), {None: "enrichment"}),
+        Response("enrich", ("adaptation", "control"), {None: "enrichment"}, needs_linear_rom=True),
         "aurora_flow.supervision.faults:inject_forcing"),
     DiagnosticCategory(
         "C2", "parametric drift",
         "ρ̄_w > ρ_hi, rank ≤ r + 1 and θ_prin ≤ θ_thr, and ρ̄_w rose strictly over c2_windows windows",
         "rom_inadequate", _parametric_evidence, lambda n, h, t: _rising(h, t.c2_windows),
-        Response("rls_update", ("adaptation", "control"), {None: "rls_update"}, needs_estimator=True),
+        Response("rls_update", ("adaptation", "control"), {None: "rls_update"}, needs_estimator=True,
+                 needs_linear_rom=True),
         "aurora_flow.supervision.faults:inject_ramp"),
     DiagnosticCategory(
         "C3", "control inadequacy",

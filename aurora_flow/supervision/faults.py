@@ -266,6 +266,10 @@ def inject_forcing(fault: Mapping[str, Any], ctx: InjectionContext) -> dict[str,
     """C1's persistent forcing out of span Φ (module docstring): the FaultPlan fields G, W."""
     seed, mag = int(fault.get("seed", 0)), float(fault.get("magnitude", 1))
     system, onset, ref_amp = ctx.system, ctx.onset, ctx.output_amplitude
+    if not isinstance(system, LinearSystem) or not isinstance(ctx.rom, LinearROM):
+        raise ValueError(f"C1 forcing: the state-space channel G = −A d needs a linear full-order model and ROM "
+                         f"({system.metadata.name!r} / {ctx.rom.method!r}); a nonlinear plant's stepper takes "
+                         "no state forcing")
     G = orthogonal_forcing(system, ctx.rom, seed, ctx.healthy_gain, ctx.healthy_outside)
     s = (np.arange(ctx.n_steps) - onset) / float(ctx.window)
     h = np.where(s < 0, 0.0, np.where(s < 1, 0.5 * (1.0 - np.cos(math.pi * np.clip(s, 0, 1))), 1.0))

@@ -55,7 +55,7 @@ from pydantic import Field
 from aurora_flow.algorithms.closed_loop import ClosedLoopResult
 from aurora_flow.algorithms.metrics import closed_loop_time_constant, j_track
 from aurora_flow.algorithms.rls import RLSOperatorEstimator
-from aurora_flow.contracts import LinearSystem, report_applied
+from aurora_flow.contracts import LinearROM, ReducedModel, System, report_applied
 from aurora_flow.spec import SupervisionSpec
 from aurora_flow.stages import runner
 from aurora_flow.stages.runner import ScenarioSignals
@@ -90,6 +90,11 @@ class SupervisedRun:
     tau: float | None
     monitor_start: int
     designs_deployed: list[str] = field(default_factory=list)
+
+
+def _operators(rom: ReducedModel) -> np.ndarray | None:
+    """[A_d B_d] of a linear ROM (what RLS-A compares its estimate with); None otherwise."""
+    return np.hstack([rom.Ad, rom.Bd]) if isinstance(rom, LinearROM) else None
 
 
 #: A response asked of the Redesigner: (operation, the diagnosis' evidence).
@@ -168,7 +173,7 @@ def monitor_stride(controller: Any, Ts: float, window: int, explicit: int | None
 class SupervisedLoop:
     """One supervised run (module docstring)."""
 
-    def __init__(self, plant: LinearSystem, redesigner: Redesigner, initial: Design, settings: LoopSettings, *,
+    def __init__(self, plant: System, redesigner: Redesigner, initial: Design, settings: LoopSettings, *,
                  Ts: float, u_min: np.ndarray | None, u_max: np.ndarray | None, monitor_start: int,
                  fault: FaultPlan | None = None, schedule_parameter: str | None = None) -> None:
         self.plant, self.rd, self.s = plant, redesigner, settings
@@ -194,7 +199,7 @@ class SupervisedLoop:
         self.rls = self._rls(initial)
         # samples older than a few forgetting memories 1/(1 − λ) carry no weight in the estimate
         self._rls_memory = self._rls_every * int(math.ceil(5.0 / max(1.0 - self._forgetting, 1e-6)))
-        self.theta_design = np.hstack([initial.rom.Ad, initial.rom.Bd])
+        self.theta_design = _operators(initial.rom)
         self.snapshots: deque[np.ndarray] = deque(maxlen=settings.c1_snapshots)
         self._healthy: list[np.ndarray] | None = []  # snapshots of the calibration windows
         self._healthy_X: np.ndarray | None = None
@@ -228,7 +233,7 @@ class SupervisedLoop:
                                      rank_rtol=self.s.rank_rtol)
 
     def _rls(self, d: Design) -> RLSOperatorEstimator | None:
-        if self.mode not in ("rls", "aurora") or d.rom.left_basis is None:
+        if self.mode not in ("rls", "aurora") or not isinstance(d.rom, LinearROM) or d.rom.left_basis is None:
             return None
         return RLSOperatorEstimator(d.rom.Ad, d.rom.Bd, forgetting=self._forgetting,
                                     p0=self.s.rls_p0)
@@ -374,7 +379,7 @@ class SupervisedLoop:
             if self.rls is None or design.rom.order != old.rom.order or design.rom.left_basis is not old.rom.left_basis:
                 self.rls = self._rls(design)
                 self._prev = None
-        self.theta_design = np.hstack([design.rom.Ad, design.rom.Bd])
+        self.theta_design = _operators(design.rom)
         self.classifier.reset()
 
     def _route(self, k: int, d: Diagnosis) -> None:
@@ -391,6 +396,10 @@ class SupervisedLoop:
             self.events.append(Event(d.window, k, cat, "escalate" if cat == "escalate" else "busy", d.evidence))
             return
         recipe = CATEGORIES[cat].response
+        if recipe.needs_linear_rom and not isinstance(self.design.rom, LinearROM):
+            self.events.append(Event(d.window, k, cat, "escalate", d.evidence | {
+                "reason": f"{recipe.operation} needs a linear ROM ({self.design.rom.method} is not)"}))
+            return
         if recipe.needs_estimator and self.rls is None:
             self.events.append(Event(d.window, k, cat, "escalate", d.evidence | {"reason": "no projection basis for RLS"}))
             return

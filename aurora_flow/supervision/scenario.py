@@ -32,7 +32,15 @@ import numpy as np
 
 from aurora_flow.algorithms.closed_loop import ClosedLoopResult
 from aurora_flow.algorithms.metrics import closed_loop_time_constant
-from aurora_flow.contracts import Controller, LinearROM, LinearSystem, StageFailure
+from aurora_flow.contracts import (
+    Controller,
+    LinearROM,
+    LinearSystem,
+    ReducedModel,
+    StageFailure,
+    System,
+    has_linear_loop,
+)
 from aurora_flow.graph import StageOutput
 from aurora_flow.spec import SupervisionSpec
 from aurora_flow.stages import runner
@@ -65,7 +73,7 @@ class SupervisedScenarioResult(ScenarioResult):
 
 
 def _schedule_parameter(settings: LoopSettings, scenario: Mapping[str, Any], fault: Mapping[str, Any] | None,
-                        system: LinearSystem) -> str | None:
+                        system: System) -> str | None:
     if settings.gs_parameter:
         return settings.gs_parameter
     if fault and fault.get("parameter"):
@@ -76,13 +84,18 @@ def _schedule_parameter(settings: LoopSettings, scenario: Mapping[str, Any], fau
 
 
 def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
-    system: LinearSystem = inputs["system"]
+    system: System = inputs["system"]
     controller: Controller = inputs["control"]
-    rom: LinearROM = inputs["rom"]
-    if not (isinstance(system, LinearSystem) and isinstance(rom, LinearROM)):
-        raise StageFailure("evaluation", f"online supervision (supervision.mode: {config['supervision']['mode']}) "
-                                         "runs on a linear full-order model and a linear ROM; system "
-                                         f"{system.metadata.name!r} / ROM {rom.method!r} is not (set supervision.mode: none)")
+    rom: ReducedModel = inputs["rom"]
+    mode = config["supervision"]["mode"]
+    if mode != "aurora" and not (isinstance(system, LinearSystem) and isinstance(rom, LinearROM)):
+        raise StageFailure("evaluation", f"supervision.mode: {mode} (RLS or gain scheduling of [A_d B_d]) runs on a "
+                                         f"linear full-order model and a linear ROM; system {system.metadata.name!r} "
+                                         f"/ ROM {rom.method!r} is not (use mode aurora or none)")
+    if not has_linear_loop(controller):
+        raise StageFailure("evaluation", f"online supervision needs the deployed design's closed loop on the ROM "
+                                         f"(its time constants size the windows; Theorem 1's dwell compares loops): "
+                                         f"controller {controller.name!r} has none")
     upstream = config["supervision"]["upstream"]
     spec = SupervisionSpec.model_validate({k: v for k, v in config["supervision"].items()
                                            if k not in ("upstream", "pipeline")})
