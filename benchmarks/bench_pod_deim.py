@@ -4,11 +4,11 @@ One run, one machine state, one JSON document:
 
 - ``nrmse``: worst and mean open-loop output NRMSE over the 15 validation experiments of the
   pipeline's Data stage (multisine, seeds not used for training), for POD-DEIM at r = m_DEIM ∈
-  ``--orders`` and for plain POD-Galerkin of the same order, which evaluates the full nonlinear
+  ``--orders`` (RK4 and exponential Euler steps) and for plain POD-Galerkin of the same order, which evaluates the full nonlinear
   term (``hyperreduction: false``), and SINDy (``model: nonlinear``,
   degree 2) where the installed ``sindy`` plugin offers it;
 - ``step_cost``: median seconds per step of the full model (BDF2 + Newton, N = ``--n-cost``)
-  and of the POD-DEIM and POD-Galerkin ROMs at r = 20, and the speedups;
+  and of the POD-DEIM (RK4, exponential Euler) and POD-Galerkin ROMs at r = 20, and the speedups;
 - ``nmpc``: closed-loop RTI NMPC on the r = 20 POD-DEIM ROM, horizon 20: solve ms per step
   (median, p95) over ``--steps`` steps, and fallbacks.
 
@@ -73,6 +73,8 @@ def main() -> None:
     nrmse = {}
     for r in args.orders:
         row = {"pod_deim": scores(pod_deim.reduce(system, data, pod_deim.Params(order=r, deim_order=r), data.sample_time)),
+               "pod_deim_exponential": scores(pod_deim.reduce(
+                   system, data, pod_deim.Params(order=r, deim_order=r, integrator="exponential"), data.sample_time)),
                "pod_galerkin_full_nonlinear_term": scores(pod_deim.reduce(
                    system, data, pod_deim.Params(order=r, hyperreduction=False), data.sample_time))}
         if "model" in sindy.Params.model_fields:
@@ -85,15 +87,20 @@ def main() -> None:
     rom = pod_deim.reduce(big, big_data, pod_deim.Params(order=20, deim_order=20), big_data.sample_time)
     galerkin = pod_deim.reduce(big, big_data, pod_deim.Params(order=20, hyperreduction=False),
                                big_data.sample_time)
+    expo = pod_deim.reduce(big, big_data, pod_deim.Params(order=20, deim_order=20, integrator="exponential"),
+                           big_data.sample_time)
     u = np.full(big.m, 0.3)
     fom = _per_step(big.stepper(big.metadata.sample_time).step, big_data.train.X[:, -1], u, args.steps)
     reduced = _per_step(rom.step, rom.project(big_data.train.X[:, -1]), u, args.steps)
     full_term = _per_step(galerkin.step, galerkin.project(big_data.train.X[:, -1]), u, args.steps)
+    exponential = _per_step(expo.step, expo.project(big_data.train.X[:, -1]), u, args.steps)
 
     out = {"benchmark": "POD-DEIM on burgers", "n": args.n, "validation_experiments": len(data.validations),
            "nrmse": nrmse,
            "step_cost": {"n": big.n, "full_model_s": fom, "pod_deim_r20_s": reduced, "pod_galerkin_r20_s": full_term,
+                         "pod_deim_exponential_r20_s": exponential,
                          "rk4_substeps": rom.info["rk4_substeps"], "speedup_pod_deim": round(fom / reduced, 1),
+                         "speedup_pod_deim_exponential": round(fom / exponential, 1),
                          "speedup_pod_galerkin": round(fom / full_term, 1)}}
     try:
         import casadi  # noqa: F401

@@ -5,8 +5,10 @@ k₃ = f(r + dt k₂/2, u), k₄ = f(r + dt k₃, u), r⁺ = r + dt (k₁ + 2k�
 ``substeps`` times. Written with arithmetic only, so the same call builds a CasADi expression
 when r and u are symbols (the model a nonlinear MPC optimizes is the one that was validated).
 :func:`rk4_substeps` picks the fewest substeps with dt·ρ ≤ 2.5, inside RK4's real-axis
-stability interval [−2.785, 0], for a Jacobian of spectral radius ρ. :func:`step_jacobians`
-differentiates any one-step map by central differences (error O(h²)).
+stability interval [−2.785, 0], for a Jacobian of spectral radius ρ. :func:`exponential_euler`
+gives the propagators of the exponential Euler step r⁺ = e^{hA} r + hφ₁(hA) n(r, u) for
+ṙ = A r + n(r, u) (Cox & Matthews 2002). :func:`step_jacobians` differentiates any one-step map
+by central differences (error O(h²)).
 """
 
 from __future__ import annotations
@@ -30,6 +32,18 @@ def rk4(f: Callable[[Any, Any], Any], r: Any, u: Any, sample_time: float, subste
         k4 = f(r + dt * k3, u)
         r = r + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
     return r
+
+
+def exponential_euler(A: np.ndarray, sample_time: float) -> tuple[np.ndarray, np.ndarray]:
+    """(e^{hA}, hφ₁(hA)), φ₁(z) = (e^z − 1)/z, h = ``sample_time``: the top blocks of
+    exp(h [[A, I], [0, 0]]) (Van Loan 1978), no inverse of A (A may be singular). Cost O(r³)."""
+    import scipy.linalg as sla
+
+    r = A.shape[0]
+    block = np.zeros((2 * r, 2 * r))
+    block[:r, :r], block[:r, r:] = A, np.eye(r)
+    X = sla.expm(sample_time * block)
+    return X[:r, :r], X[:r, r:]
 
 
 def rk4_substeps(spectral_radius: float, sample_time: float) -> int:

@@ -8,24 +8,33 @@ state snapshots and the DEIM basis U (N×m) and points P of the snapshots g(X)
     ṙ = A_r r + B_r u + M g(Φ_P r),   A_r = ΦᵀAΦ, B_r = ΦᵀB, M = ΦᵀN U (PᵀU)⁻¹, Φ_P = PᵀΦ (m×r),
 
 so one evaluation costs O(r² + r·m) and never touches N: g is evaluated at the m sampled
-entries only, which is all a componentwise g needs. It is stepped at the sample time by RK4
-with the fewest substeps that keep dt·ρ(A_r) ≤ 2.5 (inside RK4's real stability interval
-2.78), the same code on arrays and on CasADi symbols, so a nonlinear MPC optimizes the model
-that is validated. Its linearization (for the loop checks and
-the terminal cost) is the exact Jacobian of that step, by central differences in r and u.
+entries only, which is all a componentwise g needs. It is stepped at the sample time h by
+
+- ``integrator: rk4`` (default): RK4 with the fewest substeps that keep h·ρ(A_r)/s ≤ 2.5
+  (inside RK4's real stability interval 2.78);
+- ``integrator: exponential``: exponential Euler (Cox & Matthews 2002), exact on the linear
+  part and first order in the nonlinear one,
+  r_{k+1} = e^{hA_r} r_k + hφ₁(hA_r)(B_r u_k + M g(Φ_P r_k)), φ₁(z) = (e^z − 1)/z,
+  with e^{hA_r} and hφ₁(hA_r) from one block exponential. One evaluation of g per step instead
+  of 4 per RK4 substep: the cheap step a real-time loop wants, at an accuracy the validation
+  NRMSE reports.
+
+Either is the same code on arrays and on CasADi symbols, so a nonlinear MPC optimizes the model
+that is validated. Its linearization (for the loop checks and the terminal cost) is the exact
+Jacobian of that step, by central differences in r and u.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import Field
 
 from aurora_flow.algorithms.deim import deim
-from aurora_flow.algorithms.integrators import rk4, rk4_substeps, step_jacobians
+from aurora_flow.algorithms.integrators import exponential_euler, rk4, rk4_substeps, step_jacobians
 from aurora_flow.algorithms.pod import pod
 from aurora_flow.algorithms.projection import petrov_galerkin
 from aurora_flow.contracts import Dataset, LinearROM, PluginParams, ROMMethodPlugin, Semilinear, System
@@ -41,6 +50,8 @@ class PODDEIMParams(PluginParams):
     max_order: int = Field(default=60, ge=1, description="cap on r and m")
     hyperreduction: bool = Field(default=True, description=(
         "DEIM; false: plain POD-Galerkin, which evaluates the full nonlinear term (cost O(N r), the reference)"))
+    integrator: Literal["rk4", "exponential"] = Field(default="rk4", description=(
+        "rk4 (substepped for stability) or exponential Euler (one g evaluation per step)"))
 
 
 @dataclass(frozen=True, eq=False)
@@ -60,6 +71,7 @@ class PODDEIMROM:
     substeps: int
     indices: np.ndarray
     info: Mapping[str, Any] = field(default_factory=dict)
+    propagators: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # e^{hA_r}, hφ₁B_r, hφ₁M (exponential)
 
     @property
     def order(self) -> int:
@@ -70,7 +82,11 @@ class PODDEIMROM:
         return self.Ar @ r + self.Br @ u + self.M @ self.g(self.Phi_P @ r)
 
     def step(self, r: Any, u: Any) -> Any:
-        """r_{k+1} by RK4 over the sample time; arrays (r,), (m,) or CasADi symbols (r, 1), (m, 1)."""
+        """r_{k+1} over the sample time (module docstring); arrays (r,), (m,) or CasADi symbols
+        (r, 1), (m, 1)."""
+        if self.propagators is not None:
+            E, FB, FM = self.propagators
+            return E @ r + FB @ u + FM @ self.g(self.Phi_P @ r)
         return rk4(self.rhs, r, u, self.sample_time, self.substeps)
 
     def output(self, r: np.ndarray) -> np.ndarray:
@@ -128,12 +144,17 @@ class PODDEIM(ROMMethodPlugin):
             M, indices, deim_energy = np.asarray(N.T @ Phi).T, np.arange(system.n), 1.0
         Phi_P = Phi[indices]
         rho = float(np.max(np.abs(np.linalg.eigvals(Ar)))) if Ar.size else 0.0
-        substeps = rk4_substeps(rho, sample_time)
+        substeps = rk4_substeps(rho, sample_time) if params.integrator == "rk4" else 1
+        propagators = None
+        if params.integrator == "exponential":
+            E, F = exponential_euler(Ar, sample_time)
+            propagators = (E, F @ Br, F @ M)
         Cr = np.asarray(system.C @ Phi)
         return PODDEIMROM(self.name, Phi, Phi, Ar, Br, M, Phi_P, Cr, g, sample_time, substeps, indices,
                           info={"energy": states.energy_captured, "deim_points": int(indices.size),
-                                "deim_energy": deim_energy, "rk4_substeps": substeps,
-                                "singular_values": states.singular_values[:50]})
+                                "deim_energy": deim_energy, "integrator": params.integrator,
+                                "rk4_substeps": substeps, "singular_values": states.singular_values[:50]},
+                          propagators=propagators)
 
 
 @hookimpl

@@ -92,6 +92,27 @@ def test_pod_deim_cost_does_not_touch_n_and_it_predicts_unseen_runs():
     assert checks["linearization_error"].passed
 
 
+def test_the_exponential_step_is_exact_on_the_linear_part_and_predicts_unseen_runs():
+    """Exponential Euler: with g ≡ 0 the step is the ZOH discretization of (A_r, B_r); on the
+    Burgers runs it passes the same validation as the RK4 step, with one g evaluation per step."""
+    from aurora_flow.algorithms.discretization import zoh
+    from dataclasses import replace
+
+    system = _system(n=400)
+    data = _data(system, experiments=5)
+    plugin = REG.get("rom_method", "pod_deim")
+    rom = plugin.reduce(system, data, plugin.Params(order=10, deim_order=10, integrator="exponential"),
+                        data.sample_time)
+    assert rom.info["integrator"] == "exponential"
+    Ad, Bd = zoh(rom.Ar, rom.Br, rom.sample_time)
+    linear = replace(rom, g=lambda z: 0.0 * z)
+    rng = np.random.default_rng(0)
+    r, u = rng.standard_normal(rom.order), rng.standard_normal(system.m)
+    assert np.allclose(linear.step(r, u), Ad @ r + Bd @ u, rtol=1e-10, atol=1e-12)
+    checks = {c.name: c for c in rom_stage.validate(rom, system, data, ROMValidationSpec().model_dump())}
+    assert checks["nrmse"].passed and checks["nrmse"].value < 0.05, checks["nrmse"]
+
+
 def test_pod_deim_needs_the_semilinear_structure():
     heat = REG.get("system", "heat2d").build(REG.get("system", "heat2d").Params(n=6))
     data = _data(_system(n=36), experiments=1)
