@@ -363,6 +363,8 @@ def fault_summary(name: str, nodes: dict[str, NodeResult], seconds: float, thres
                        "recovered": f["recovered"], "recovery_windows": f["recovery_windows"],
                        "j_track": rep["j_track"], "status": n.status,
                        "dwell": [s["dwell"] for s in deployed if s.get("dwell")],
+                       "withheld": sum(s.get("kind") == "withheld" for e in rep["supervision"]["events"]
+                                       for s in e["switch"]),
                        "window_steps": rep["supervision"].get("window_steps"),
                        "ramp": None if not f.get("ramp") else {k: f["ramp"].get(k) for k in
                                                                ("parameter", "end_scale", "degrades", "in_span",
@@ -393,7 +395,13 @@ def fault_summary(name: str, nodes: dict[str, NodeResult], seconds: float, thres
         "dwell": {"switches": len(dwell),
                   "lambda_bar": _median([d["lambda_bar"] for d in dwell]), "mu": _median([d["mu"] for d in dwell]),
                   "tau_d": _median([d["tau_d"] for d in dwell]), "steps": _median([d["steps"] for d in dwell]),
-                  "window_steps": _median([t["window_steps"] for t in trials if t["window_steps"]])},
+                  "window_steps": _median([t["window_steps"] for t in trials if t["window_steps"]]),
+                  # the same switches under the Lyapunov matrices of AᵀPA − P = −I (λ̄ = max ρ)
+                  "baseline": {k: _median([d.get(f"baseline_{k}") for d in dwell])
+                               for k in ("lambda_bar", "mu", "tau_d", "steps")},
+                  "certificates": {c: sum(d.get("certificate") == c for d in dwell)
+                                   for c in sorted({d.get("certificate", "lyapunov") for d in dwell})},
+                  "withheld": sum(t["withheld"] for t in trials)},
     }
 
 

@@ -408,7 +408,12 @@ def _faults(args: argparse.Namespace) -> int:
     d = result["dwell"]
     if d["switches"]:
         print(f"dwell: λ̄ {d['lambda_bar']:.4g}  μ {d['mu']:.4g}  τ_d {d['tau_d']:.4g}  ({d['steps']} steps), "
-              f"T_w {d['window_steps']} steps, {d['switches']} switches")
+              f"T_w {d['window_steps']} steps, {d['switches']} switches, {d['withheld']} withheld; "
+              f"certificates {d['certificates']}")
+        b = d["baseline"]
+        if b["mu"] is not None:
+            print(f"  with AᵀPA − P = −I: λ̄ {b['lambda_bar']:.4g}  μ {b['mu']:.4g}  τ_d {b['tau_d']:.4g}  "
+                  f"({b['steps']} steps)")
     for row in result.get("sweep", []):
         print(f"sweep {row['parameter']} = {row['value']}: overall {row['accuracy'].get('overall')}")
     return EXIT_OK

@@ -195,6 +195,12 @@ class SupervisionSpec(_Model):
     c3_increase: float = Field(default=1.3, gt=1.0, description="ρ ← c3_increase·ρ when margins do")
     c3_max_attempts: int = Field(default=2, ge=1, description="escalate after this many retunings")
     monitor_start: float | None = Field(default=None, ge=0.0, description="seconds; default: after the reference transient")
+    dwell_certificate: Literal["tight", "lyapunov"] = Field(default="tight", description=(
+        "Theorem 1's Lyapunov matrices: tight = chosen by an SDP to minimize τ_d (falls back to lyapunov), "
+        "lyapunov = those of AᵀPA − P = −I"))
+    dwell_time_limit: float = Field(default=1.0, gt=0.0, description="seconds of SDP per switch (tight)")
+    dwell_max_order: int = Field(default=30, ge=1, description="tight: larger ROMs use the lyapunov certificate "
+                                 "(an SDP costs O(r⁶))")
     settle_time_constants: float = Field(default=6.0, gt=0.0, description="default monitor start: this many ROM "
                                          "closed-loop time constants after the reference starts (at most a quarter "
                                          "of the run), so τ is calibrated on settled windows")

@@ -187,7 +187,7 @@ class SupervisedLoop:
         self.design = initial
         self.policy = _SwitchedPolicy(initial, u_min, u_max)
         self.monitor = self._monitor(initial)
-        self.switch = SwitchSupervisor(initial, initial.controller.closed_loop_matrix(), label=initial.label)
+        self.switch = self._supervisor(initial)
         self._stride = settings.stride
         # RLS-A (mode rls) is the classical continuous estimator: one update per control step. AURORA's
         # C2 response regresses one step pair (r_k, u_k) → r_{k+1} per monitoring sample. λ_f is per
@@ -231,6 +231,10 @@ class SupervisedLoop:
         return WindowMonitor.for_rom(d.rom, window=self.s.window, overlap=self.s.overlap, stride=self.s.stride,
                                      u_max=u_max, u_min=u_min, snapshot_noise=self.s.snapshot_noise,
                                      rank_rtol=self.s.rank_rtol)
+
+    def _supervisor(self, d: Design) -> SwitchSupervisor:
+        return SwitchSupervisor(d, d.controller.closed_loop_matrix(), label=d.label, certificate=self.s.dwell_certificate,
+                                time_limit=self.s.dwell_time_limit, max_order=self.s.dwell_max_order)
 
     def _rls(self, d: Design) -> RLSOperatorEstimator | None:
         if self.mode not in ("rls", "aurora") or not isinstance(d.rom, LinearROM) or d.rom.left_basis is None:
@@ -436,7 +440,7 @@ class SupervisedLoop:
             self.design = design
             self.policy = _SwitchedPolicy(design, self.u_min0, self.u_max0)
             self.monitor = self._monitor(design)
-            self.switch = SwitchSupervisor(design, design.controller.closed_loop_matrix(), label=design.label)
+            self.switch = self._supervisor(design)
             self.deployed_labels.append(design.label)
             return
         if self.switch.has_pending:

@@ -1,10 +1,19 @@
 """Supervisory switching under the dwell-time condition of paper Theorem 1.
 
-For consecutive closed loops A_{j−1}, A_j (ROM closed-loop matrices) with discrete Lyapunov
-matrices A_jᵀ P_j A_j − P_j = −I (:func:`aurora_flow.algorithms.lqr.lyapunov_matrix`):
+For consecutive closed loops A_{j−1}, A_j (ROM closed-loop matrices) and Lyapunov matrices
+P_{j−1}, P_j of them:
 
     μ   = max(1, λ_max(P_j) / λ_min(P_{j−1}))        (paper remark after Theorem 1)
     τ_d > ln μ / ln(1/λ̄)  steps                      (Eq. (dwell), docs/readings.md §7)
+
+**Which Lyapunov matrices.** ``certificate="lyapunov"`` takes the ones of A_jᵀ P_j A_j − P_j =
+−I (:func:`aurora_flow.algorithms.lqr.lyapunov_matrix`) with λ̄ = max ρ: μ is then set by their
+conditioning, not by the switch (CD player: μ ≈ 5·10¹⁰). ``certificate="tight"`` (default)
+chooses them to make τ_d small: the semidefinite program of
+:func:`aurora_flow.algorithms.dwell_sdp.tight_dwell` (A_iᵀP_iA_i ⪯ λ̄²P_i, V_j ≤ μ V_{j−1} and
+back, λ̄ searched above max ρ), verified a posteriori. It falls back to the ``lyapunov``
+certificate when the SDP finds nothing better in ``time_limit`` seconds, or when the order
+exceeds ``max_order`` (an SDP costs O(r⁶)). Every switch records both, and which was enforced.
 
 The integer dwell enforced is ⌊ln μ / ln(1/λ̄)⌋ + 1 steps (the strict inequality); this
 reproduces the paper's Table "dwell" from its own λ̄ and μ (CDPlayer 0.94/1.8 → 10 steps …).
@@ -31,20 +40,26 @@ Hand-written: this supervisory bookkeeping has no library counterpart.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import numpy as np
 
+from aurora_flow.algorithms.dwell_sdp import tight_dwell
 from aurora_flow.algorithms.lqr import lyapunov_matrix
 from aurora_flow.algorithms.metrics import spectral_radius
 
 EventKind = Literal["deployed", "withheld", "rejected", "reverted"]
+Certificate = Literal["tight", "lyapunov"]
 
 
 @dataclass(frozen=True)
 class DwellTime:
-    """Theorem-1 quantities for one switch (``steps`` is the enforced integer dwell)."""
+    """Theorem-1 quantities for one switch (``steps`` is the enforced integer dwell).
+
+    ``certificate``: how the Lyapunov matrices were chosen ("sdp", "common_lyapunov": μ = 1, any
+    switching is stable; "lyapunov": today's; "lyapunov_fallback": the SDP was asked and not
+    used, ``reason`` says why). ``baseline_*``: the "lyapunov" certificate of the same switch."""
 
     lambda_bar: float
     mu: float
@@ -53,9 +68,16 @@ class DwellTime:
     gamma: float
     tau_d_certified: float
     steps_certified: int
+    certificate: str = "lyapunov"
+    reason: str | None = None
+    baseline_lambda_bar: float | None = None
+    baseline_mu: float | None = None
+    baseline_tau_d: float | None = None
+    baseline_steps: int | None = None
+    solve_seconds: float = 0.0
 
-    def to_dict(self) -> dict[str, float | int]:
-        return dict(self.__dict__)
+    def to_dict(self) -> dict[str, Any]:
+        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in self.__dict__.items()}
 
 
 def _strict_steps(bound: float) -> int:
@@ -87,17 +109,36 @@ def dwell_time(P_prev: np.ndarray, P_new: np.ndarray, lambda_bar: float) -> tupl
     return mu, _log_ratio(mu, lambda_bar)
 
 
-def switch_dwell(Acl_prev: np.ndarray, Acl_new: np.ndarray) -> DwellTime:
-    """All Theorem-1 quantities for the switch Acl_prev → Acl_new (both Schur stable).
+def switch_dwell(Acl_prev: np.ndarray, Acl_new: np.ndarray, *, certificate: Certificate = "lyapunov",
+                 time_limit: float = 1.0, max_order: int = 30) -> DwellTime:
+    """All Theorem-1 quantities for the switch Acl_prev → Acl_new (both Schur stable), with the
+    Lyapunov matrices ``certificate`` says (module docstring).
 
-    Cost: O(n³) (two Lyapunov solves, eigenvalues).
+    Cost: O(n³) for "lyapunov" (two Lyapunov solves, eigenvalues); "tight" adds at most
+    ``time_limit`` seconds of SDPs.
     """
     P0, P1 = lyapunov_matrix(Acl_prev), lyapunov_matrix(Acl_new)
     lam = max(spectral_radius(Acl_prev), spectral_radius(Acl_new))
     mu, tau = dwell_time(P0, P1, lam)
     gamma = max(1.0 - 1.0 / float(np.linalg.eigvalsh(P)[-1]) for P in (P0, P1))
     tau_c = _log_ratio(mu, gamma)
-    return DwellTime(lam, mu, tau, _strict_steps(tau), gamma, tau_c, _strict_steps(tau_c))
+    today = DwellTime(lam, mu, tau, _strict_steps(tau), gamma, tau_c, _strict_steps(tau_c), "lyapunov", None,
+                      lam, mu, tau, _strict_steps(tau))
+    if certificate == "lyapunov":
+        return today
+    order = max(np.shape(Acl_prev)[0], np.shape(Acl_new)[0])
+    if order > max_order:
+        return replace(today, certificate="lyapunov_fallback",
+                       reason=f"ROM order {order} > max_order {max_order}: the SDP costs O(r⁶)")
+    tight = tight_dwell(Acl_prev, Acl_new, time_limit=time_limit, P_prev=P0, P_new=P1, baseline_mu=mu,
+                        baseline_lambda_bar=lam)
+    if tight.method == "lyapunov_fallback":
+        return replace(today, certificate="lyapunov_fallback", reason=tight.reason, solve_seconds=tight.solve_seconds)
+    # the SDP's matrices certify V_{k+1} ≤ λ̄² V_k in each loop: the certified rate γ is λ̄²
+    gamma_t = tight.lambda_bar**2
+    tau_ct = _log_ratio(tight.mu, gamma_t)
+    return DwellTime(tight.lambda_bar, tight.mu, tight.tau_d, tight.steps, gamma_t, tau_ct, _strict_steps(tau_ct),
+                     tight.method, tight.reason, lam, mu, tau, _strict_steps(tau), tight.solve_seconds)
 
 
 @dataclass(frozen=True)
@@ -141,6 +182,8 @@ class SwitchSupervisor:
         reject_at: a redesign with ρ(Acl) ≥ reject_at is rejected (Theorem 1 needs λ̄ < 1).
         max_retries: rejected redesigns tolerated before revert + escalate (paper: one retry).
         rule: "paper" (ln μ/ln(1/λ̄)) or "lyapunov" (certified, see the module docstring).
+        certificate, time_limit, max_order: how each switch's Lyapunov matrices are chosen
+            (:func:`switch_dwell`).
     """
 
     def __init__(
@@ -153,6 +196,9 @@ class SwitchSupervisor:
         reject_at: float = 1.0,
         max_retries: int = 1,
         rule: Literal["paper", "lyapunov"] = "paper",
+        certificate: Certificate = "lyapunov",
+        time_limit: float = 1.0,
+        max_order: int = 30,
     ) -> None:
         if not 0.0 < reject_at <= 1.0:
             raise ValueError(f"reject_at must lie in (0, 1], got {reject_at}")
@@ -162,6 +208,7 @@ class SwitchSupervisor:
         self._reject_at = float(reject_at)
         self._max_retries = int(max_retries)
         self._rule = rule
+        self._certificate = {"certificate": certificate, "time_limit": time_limit, "max_order": max_order}
         self._stack: list[_Entry] = [_Entry(label, controller, np.asarray(Acl, dtype=float), rho, step)]
         self._pending: tuple[_Entry, DwellTime, int] | None = None
         self._rejections = 0
@@ -215,7 +262,7 @@ class SwitchSupervisor:
             return self._emit(SwitchEvent("rejected", step, label, rho, retry=True,
                                           reason=f"ρ(Acl) = {rho:.4g} ≥ {self._reject_at}"))
         self._rejections = 0
-        d = switch_dwell(self._stack[-1].Acl, A)
+        d = switch_dwell(self._stack[-1].Acl, A, **self._certificate)
         earliest = self.last_switch_step + self._enforced(d)
         entry = _Entry(label, controller, A, rho, dwell=d)
         if step >= earliest:

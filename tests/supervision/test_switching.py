@@ -99,3 +99,53 @@ def test_revert_on_instability_restores_previous_controller_immediately() -> Non
 def test_order_change_after_enrichment_is_supported() -> None:
     d = switch_dwell(0.8 * np.eye(3), 0.85 * np.eye(5))
     assert d.mu == pytest.approx((1 - 0.64) / (1 - 0.85**2)) and d.steps >= 1
+
+
+def _lightly_damped_loops(rng: np.random.Generator, radii: list[np.ndarray], cond: float) -> list[np.ndarray]:
+    """Block-diagonals of 2×2 rotations of the given radii under one similarity of condition
+    ``cond``: discretized lightly damped structural loops (a design and its redesign) seen in
+    non-modal coordinates."""
+    n = 2 * radii[0].size
+    U, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    V, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    T = U @ np.diag(np.geomspace(1.0, cond, n)) @ V.T
+    w = rng.uniform(0.05, 0.6, radii[0].size)
+    loops = []
+    for j, rs in enumerate(radii):
+        D = np.zeros((n, n))
+        for i, (r, wi) in enumerate(zip(rs, w * (1.0 + 0.05 * j))):
+            D[2 * i:2 * i + 2, 2 * i:2 * i + 2] = r * np.array([[np.cos(wi), -np.sin(wi)], [np.sin(wi), np.cos(wi)]])
+        loops.append(T @ D @ np.linalg.inv(T))
+    return loops
+
+
+def test_the_tight_certificate_releases_a_withheld_switch_earlier_and_the_switched_loop_stays_stable() -> None:
+    """Under the AᵀPA − P = −I certificate the redesign waits thousands of steps; the SDP's
+    certificate lets it in far sooner, never later, with μ no larger; switching back and forth
+    at exactly the tight dwell is stable in simulation (Theorem 1)."""
+    pytest.importorskip("cvxpy")
+    rng = np.random.default_rng(4)
+    A0, A1 = _lightly_damped_loops(rng, [np.array([0.995, 0.99, 0.98]), np.array([0.993, 0.992, 0.985])], 1e2)
+    earliest = {}
+    for certificate in ("lyapunov", "tight"):
+        sup = SwitchSupervisor("old", A0, certificate=certificate, time_limit=5.0)
+        event = sup.propose(10, "new", A1, label="redesign")
+        earliest[certificate] = (event.kind, event.earliest_step, event.dwell)
+    (kind, late, today), (_, soon, tight) = earliest["lyapunov"], earliest["tight"]
+    assert kind == "withheld" and today.certificate == "lyapunov" and today.steps > 1000
+    assert tight.certificate in ("sdp", "common_lyapunov") and tight.baseline_steps == today.steps
+    assert soon < late / 10 and tight.mu <= today.mu
+    # the switched system, held in each loop for the tight dwell: x decays
+    x = rng.standard_normal(A0.shape[0])
+    x0, k, j = np.linalg.norm(x), 0, 0
+    while k < 4000:
+        A = A0 if j % 2 == 0 else A1
+        for _ in range(tight.steps):
+            x = A @ x
+        k, j = k + tight.steps, j + 1
+    assert np.linalg.norm(x) < 1e-3 * x0
+
+
+def test_an_order_above_max_order_keeps_the_lyapunov_certificate_and_says_why() -> None:
+    d = switch_dwell(0.9 * np.eye(4), 0.8 * np.eye(4), certificate="tight", max_order=3)
+    assert d.certificate == "lyapunov_fallback" and "max_order" in d.reason and d.steps == d.baseline_steps
