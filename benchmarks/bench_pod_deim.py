@@ -109,16 +109,19 @@ def main() -> None:
     else:
         ctrl_plugin = reg.get("controller", "nonlinear_mpc")
         rom20 = pod_deim.reduce(system, data, pod_deim.Params(order=20, deim_order=20), data.sample_time)
+        from aurora_flow.stages import runner
+
         ctrl = ctrl_plugin.design(rom20, data, system.metadata, ctrl_plugin.Params(horizon=20, rho=0.1))
         policy = ctrl.policy()
-        stepper = system.stepper(system.metadata.sample_time)
-        x = system.equilibrium(np.zeros(system.m))
-        policy.reset(system.output(x))
-        for k in range(args.steps):
-            u = policy.step(system.output(x), np.full(system.p, 0.5 if k >= 10 else 0.0))
-            x = stepper.step(x, u)
+        Ts = system.metadata.sample_time
+        t = np.arange(args.steps) * Ts
+        Y_ref = np.where(t[:, None] >= 10 * Ts, 0.5, 0.0) * np.ones((1, system.p))
+        limits = np.array(system.metadata.input_limits)
+        signals = runner.ScenarioSignals("nmpc step", system, Ts, t, Y_ref, None, limits[:, 0], limits[:, 1], None,
+                                         {"kind": "step", "start": 10 * Ts}, args.steps * Ts)
+        loop = runner.run(signals, policy)
         out["nmpc"] = {"order": 20, "horizon": 20, "steps": args.steps, **policy.stats(),
-                       "final_output_error": float(np.max(np.abs(system.output(x) - 0.5)))}
+                       "final_output_error": float(np.max(np.abs(loop.Y[loop.steps - 1] - 0.5)))}
     print(json.dumps(out, indent=2))
 
 

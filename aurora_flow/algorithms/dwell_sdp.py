@@ -22,9 +22,9 @@ tr P_prev + tr P_new = r₀ + r₁}, whose root is μ*(λ̄); ds/dμ and ds/dλ�
 matrices (envelope theorem). s is convex right of the root and concave left of it, so the iterates
 approach it monotonically; 2–5 SDPs reach 1 % in ln μ. Every solve yields matrices whose exact
 (λ̄, μ) are recomputed in numpy, so each is a certificate; the smallest τ_d wins. The rate is
-λ̄ = ρ + θ(1 − ρ), ρ = max spectral radius; τ_d(θ) is unimodal and flat near its minimum (measured
-in benchmarks/bench_dwell_sdp.py), so θ starts at 0.1 and moves by factors of 2 in the direction
-of decreasing τ_d (sign of dτ_d/dθ from the same duals) while a move gains ≥ 0.5 %. A common
+λ̄ = ρ + θ(1 − ρ), ρ = max spectral radius; θ starts at 0.1 and moves by factors of 2 in the
+direction of decreasing τ_d (sign of dτ_d/dθ from the same duals) while a move gains ≥ 0.5 %,
+which finds the minimum of a unimodal τ_d(θ). A common
 quadratic Lyapunov function (one P, μ = 1, τ_d = 0) is tested first.
 
 Numerics. The SDPs are posed in the coordinates where the λ̄-scaled Lyapunov matrices
