@@ -48,7 +48,7 @@ import scipy.linalg as sla
 
 from aurora_flow.algorithms.lqr import lyapunov_matrix
 
-__all__ = ["TightDwell", "tight_dwell", "verify_certificate"]
+__all__ = ["TightDwell", "shared_lyapunov", "tight_dwell", "verify_certificate"]
 
 Method = Literal["sdp", "common_lyapunov", "lyapunov_fallback"]
 
@@ -174,6 +174,40 @@ def verify_certificate(
     if two_sided:
         res_mu = min(res_mu, _min_eig_rel(mu * P1 - E @ P0 @ E.T, mu * P1))
     return res_rate, res_mu
+
+
+def shared_lyapunov(A_prev: np.ndarray, A_new: np.ndarray, thetas: tuple[float, ...] = (0.05, 0.1, 0.2, 0.4, 0.7),
+                    tol: float = 1e-9) -> tuple[np.ndarray, float] | None:
+    """A common quadratic Lyapunov function without an SDP: for each loop A_i and
+    λ̄ = ρ_i + θ(1 − ρ_i), the scaled Lyapunov matrix P (A_iᵀPA_i = λ̄²(P − I)) certifies any
+    loop A at the rate ‖A‖_P = ‖Cᵀ A C⁻ᵀ‖₂ (P = CCᵀ). When both rates are below 1, P is common
+    to the two loops: μ = 1 and every switching sequence decays at the larger rate. Redesigns are
+    small changes of a loop, so one loop's matrix often serves the other. Returns (P, rate) with
+    the smallest rate, verified (:func:`verify_certificate`), or None (different orders, or no
+    try succeeds). Cost O(r³) per try, at any order."""
+    A0, A1 = np.asarray(A_prev, dtype=float), np.asarray(A_new, dtype=float)
+    if A0.shape != A1.shape:
+        return None
+    best: tuple[np.ndarray, float] | None = None
+    for A in (A0, A1):
+        rho = float(np.max(np.abs(np.linalg.eigvals(A))))
+        if not rho < 1.0:
+            return None
+        for theta in thetas:
+            P = _scaled_lyapunov(A, rho + theta * (1.0 - rho))
+            try:
+                C = np.linalg.cholesky(P)
+            except np.linalg.LinAlgError:
+                continue
+            rate = max(_norm_in(A0, C, C), _norm_in(A1, C, C))
+            if rate < 1.0 and (best is None or rate < best[1]):
+                best = (P, rate)
+    if best is None:
+        return None
+    P, rate = best
+    rate = min(rate * (1.0 + 1e-12), np.nextafter(1.0, 0.0))
+    res_rate, res_mu = verify_certificate(A0, A1, P, P, rate, 1.0)
+    return (P, rate) if min(res_rate, res_mu) >= -tol else None
 
 
 @dataclass(frozen=True)

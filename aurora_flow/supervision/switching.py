@@ -9,8 +9,9 @@ P_{j−1}, P_j of them:
 **Which Lyapunov matrices.** ``certificate="lyapunov"`` takes the ones of A_jᵀ P_j A_j − P_j =
 −I (:func:`aurora_flow.algorithms.lqr.lyapunov_matrix`) with λ̄ = max ρ: μ is then set by their
 conditioning, not by the switch (CD player: μ ≈ 5·10¹⁰). ``certificate="tight"`` (default)
-chooses them to make τ_d small: the semidefinite program of
-:func:`aurora_flow.algorithms.dwell_sdp.tight_dwell` (A_iᵀP_iA_i ⪯ λ̄²P_i, V_j ≤ μ V_{j−1} and
+chooses them to make τ_d small: first one loop's scaled Lyapunov matrix, if it is common to both
+(:func:`aurora_flow.algorithms.dwell_sdp.shared_lyapunov`: μ = 1, O(r³) at any order), else the
+semidefinite program of :func:`aurora_flow.algorithms.dwell_sdp.tight_dwell` (A_iᵀP_iA_i ⪯ λ̄²P_i, V_j ≤ μ V_{j−1} and
 back, λ̄ searched above max ρ), verified a posteriori. It falls back to the ``lyapunov``
 certificate when the SDP finds nothing better in ``time_limit`` seconds, or when the order
 exceeds ``max_order`` (an SDP costs O(r⁶)). Every switch records both, and which was enforced.
@@ -45,7 +46,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from aurora_flow.algorithms.dwell_sdp import tight_dwell
+from aurora_flow.algorithms.dwell_sdp import shared_lyapunov, tight_dwell
 from aurora_flow.algorithms.lqr import lyapunov_matrix
 from aurora_flow.algorithms.metrics import spectral_radius
 
@@ -126,6 +127,11 @@ def switch_dwell(Acl_prev: np.ndarray, Acl_new: np.ndarray, *, certificate: Cert
                       lam, mu, tau, _strict_steps(tau))
     if certificate == "lyapunov":
         return today
+    shared = shared_lyapunov(Acl_prev, Acl_new)
+    if shared is not None:  # one quadratic function for both loops: μ = 1, any switching is stable
+        rate = shared[1]
+        return DwellTime(rate, 1.0, 0.0, _strict_steps(0.0), rate**2, 0.0, _strict_steps(0.0), "common_lyapunov",
+                         None, lam, mu, tau, _strict_steps(tau))
     order = max(np.shape(Acl_prev)[0], np.shape(Acl_new)[0])
     if order > max_order:
         return replace(today, certificate="lyapunov_fallback",

@@ -146,6 +146,24 @@ def test_the_tight_certificate_releases_a_withheld_switch_earlier_and_the_switch
     assert np.linalg.norm(x) < 1e-3 * x0
 
 
+#: Two stable loops whose product is unstable (ρ(A₀A₁) ≈ 4.5): switching at every step diverges,
+#: so no quadratic Lyapunov function is common to them.
+NO_COMMON = (np.array([[0.5, 2.0], [0.0, 0.5]]), np.array([[0.5, 0.0], [2.0, 0.5]]))
+
+
+def test_a_shared_lyapunov_function_is_found_for_nearby_loops_and_not_where_none_exists() -> None:
+    from aurora_flow.algorithms.dwell_sdp import shared_lyapunov, verify_certificate
+
+    A0 = np.array([[0.95, 0.3], [0.0, 0.9]])
+    A1 = A0 + np.array([[0.0, 0.02], [0.01, -0.01]])
+    P, rate = shared_lyapunov(A0, A1)
+    assert rate < 1.0 and min(verify_certificate(A0, A1, P, P, rate, 1.0)) >= -1e-9
+    assert max(abs(np.linalg.eigvals(NO_COMMON[0] @ NO_COMMON[1]))) > 1.0
+    assert shared_lyapunov(*NO_COMMON) is None
+    d = switch_dwell(A0, A1, certificate="tight")
+    assert d.certificate == "common_lyapunov" and d.mu == 1.0 and d.steps == 1 and d.baseline_mu > 1.0
+
+
 def test_an_order_above_max_order_keeps_the_lyapunov_certificate_and_says_why() -> None:
-    d = switch_dwell(0.9 * np.eye(4), 0.8 * np.eye(4), certificate="tight", max_order=3)
+    d = switch_dwell(*NO_COMMON, certificate="tight", max_order=1)
     assert d.certificate == "lyapunov_fallback" and "max_order" in d.reason and d.steps == d.baseline_steps
