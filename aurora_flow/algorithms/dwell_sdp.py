@@ -48,7 +48,7 @@ import scipy.linalg as sla
 
 from aurora_flow.algorithms.lqr import lyapunov_matrix
 
-__all__ = ["TightDwell", "shared_lyapunov", "tight_dwell", "verify_certificate"]
+__all__ = ["TightDwell", "dwell_bound", "shared_lyapunov", "strict_steps", "tight_dwell", "verify_certificate"]
 
 Method = Literal["sdp", "common_lyapunov", "lyapunov_fallback"]
 
@@ -101,12 +101,13 @@ class TightDwell:
 
 
 # ----------------------------------------------------------------------------- small helpers
-def _strict_steps(bound: float) -> int:
+def strict_steps(bound: float) -> int:
+    """The integer dwell enforced for τ_d > bound: ⌊bound⌋ + 1 (2⁶² for an infinite bound)."""
     return math.floor(bound) + 1 if math.isfinite(bound) else 2**62
 
 
-def _log_ratio(mu: float, rate: float) -> float:
-    """ln μ / ln(1/rate) with the limits μ = 1 → 0 and rate = 0 → 0."""
+def dwell_bound(mu: float, rate: float) -> float:
+    """Theorem 1's τ_d = ln μ / ln(1/rate), with the limits μ = 1 → 0, rate = 0 → 0, rate ≥ 1 → ∞."""
     if mu <= 1.0 or rate <= 0.0:
         return 0.0
     if rate >= 1.0:
@@ -253,7 +254,7 @@ class _Coordinates:
         s = float(np.linalg.eigvalsh(P0)[0])
         if not s > 0:
             return None
-        return _Candidate(lam, mu, _log_ratio(mu, lam), P0 / s, P1 / s)
+        return _Candidate(lam, mu, dwell_bound(mu, lam), P0 / s, P1 / s)
 
 
 def _norm_free(L: np.ndarray, A: np.ndarray) -> np.ndarray:
@@ -489,13 +490,13 @@ def tight_dwell(
     mu_b = (max(1.0, float(np.linalg.eigvalsh(Pb1)[-1] / np.linalg.eigvalsh(Pb0)[0]))
             if baseline_mu is None else float(baseline_mu))
     lam_b = rho if baseline_lambda_bar is None else float(baseline_lambda_bar)
-    tau_b = _log_ratio(mu_b, lam_b)
-    steps_b = _strict_steps(tau_b)
+    tau_b = dwell_bound(mu_b, lam_b)
+    steps_b = strict_steps(tau_b)
     solves = 0
 
     def result(c: _Candidate, method: Method, reason: str | None, seconds: float) -> TightDwell:
         rr, rm = verify_certificate(A0, A1, c.P0, c.P1, c.lam, c.mu)
-        return TightDwell(c.lam, c.mu, c.tau, _strict_steps(c.tau), c.P0, c.P1, method, reason,
+        return TightDwell(c.lam, c.mu, c.tau, strict_steps(c.tau), c.P0, c.P1, method, reason,
                           seconds, mu_b, lam_b, tau_b, steps_b, method == "common_lyapunov",
                           rr, rm, solves)
 

@@ -46,7 +46,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from aurora_flow.algorithms.dwell_sdp import shared_lyapunov, tight_dwell
+from aurora_flow.algorithms.dwell_sdp import dwell_bound, shared_lyapunov, strict_steps, tight_dwell
 from aurora_flow.algorithms.lqr import lyapunov_matrix
 from aurora_flow.algorithms.metrics import spectral_radius
 
@@ -81,19 +81,6 @@ class DwellTime:
         return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in self.__dict__.items()}
 
 
-def _strict_steps(bound: float) -> int:
-    return int(math.floor(bound)) + 1 if math.isfinite(bound) else 2**62
-
-
-def _log_ratio(mu: float, rate: float) -> float:
-    """ln μ / ln(1/rate) with the limits μ = 1 → 0 and rate = 0 → 0."""
-    if mu <= 1.0 or rate <= 0.0:
-        return 0.0
-    if rate >= 1.0:
-        return math.inf
-    return math.log(mu) / math.log(1.0 / rate)
-
-
 def dwell_time(P_prev: np.ndarray, P_new: np.ndarray, lambda_bar: float) -> tuple[float, float]:
     """μ = max(1, λ_max(P_new)/λ_min(P_prev)) and the paper's bound τ_d = ln μ / ln(1/λ̄) (steps).
 
@@ -107,7 +94,7 @@ def dwell_time(P_prev: np.ndarray, P_new: np.ndarray, lambda_bar: float) -> tupl
     if not lo > 0:
         raise ValueError("P_prev must be positive definite")
     mu = max(1.0, hi / lo)
-    return mu, _log_ratio(mu, lambda_bar)
+    return mu, dwell_bound(mu, lambda_bar)
 
 
 def switch_dwell(Acl_prev: np.ndarray, Acl_new: np.ndarray, *, certificate: Certificate = "lyapunov",
@@ -122,16 +109,16 @@ def switch_dwell(Acl_prev: np.ndarray, Acl_new: np.ndarray, *, certificate: Cert
     lam = max(spectral_radius(Acl_prev), spectral_radius(Acl_new))
     mu, tau = dwell_time(P0, P1, lam)
     gamma = max(1.0 - 1.0 / float(np.linalg.eigvalsh(P)[-1]) for P in (P0, P1))
-    tau_c = _log_ratio(mu, gamma)
-    today = DwellTime(lam, mu, tau, _strict_steps(tau), gamma, tau_c, _strict_steps(tau_c), "lyapunov", None,
-                      lam, mu, tau, _strict_steps(tau))
+    tau_c = dwell_bound(mu, gamma)
+    today = DwellTime(lam, mu, tau, strict_steps(tau), gamma, tau_c, strict_steps(tau_c), "lyapunov", None,
+                      lam, mu, tau, strict_steps(tau))
     if certificate == "lyapunov":
         return today
     shared = shared_lyapunov(Acl_prev, Acl_new)
     if shared is not None:  # one quadratic function for both loops: μ = 1, any switching is stable
         rate = shared[1]
-        return DwellTime(rate, 1.0, 0.0, _strict_steps(0.0), rate**2, 0.0, _strict_steps(0.0), "common_lyapunov",
-                         None, lam, mu, tau, _strict_steps(tau))
+        return DwellTime(rate, 1.0, 0.0, strict_steps(0.0), rate**2, 0.0, strict_steps(0.0), "common_lyapunov",
+                         None, lam, mu, tau, strict_steps(tau))
     order = max(np.shape(Acl_prev)[0], np.shape(Acl_new)[0])
     if order > max_order:
         return replace(today, certificate="lyapunov_fallback",
@@ -142,9 +129,9 @@ def switch_dwell(Acl_prev: np.ndarray, Acl_new: np.ndarray, *, certificate: Cert
         return replace(today, certificate="lyapunov_fallback", reason=tight.reason, solve_seconds=tight.solve_seconds)
     # the SDP's matrices certify V_{k+1} ≤ λ̄² V_k in each loop: the certified rate γ is λ̄²
     gamma_t = tight.lambda_bar**2
-    tau_ct = _log_ratio(tight.mu, gamma_t)
-    return DwellTime(tight.lambda_bar, tight.mu, tight.tau_d, tight.steps, gamma_t, tau_ct, _strict_steps(tau_ct),
-                     tight.method, tight.reason, lam, mu, tau, _strict_steps(tau), tight.solve_seconds)
+    tau_ct = dwell_bound(tight.mu, gamma_t)
+    return DwellTime(tight.lambda_bar, tight.mu, tight.tau_d, tight.steps, gamma_t, tau_ct, strict_steps(tau_ct),
+                     tight.method, tight.reason, lam, mu, tau, strict_steps(tau), tight.solve_seconds)
 
 
 @dataclass(frozen=True)

@@ -40,6 +40,8 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from aurora_flow.algorithms.integrators import rk4
+
 Rhs = Callable[[np.ndarray, np.ndarray], np.ndarray]
 Jac = Callable[[np.ndarray, np.ndarray], Any]
 
@@ -89,14 +91,7 @@ class RK4Stepper(_Stepper):
 
     def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         x, u = self._check(x, u)
-        f, h = self.f, self.h
-        for _ in range(self.substeps):
-            k1 = f(x, u)
-            k2 = f(x + 0.5 * h * k1, u)
-            k3 = f(x + 0.5 * h * k2, u)
-            k4 = f(x + h * k3, u)
-            x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        return x
+        return rk4(self.f, x, u, self.Ts, self.substeps)
 
 
 def _factorize(J: Any, c: float, n: int) -> Callable[[np.ndarray], np.ndarray]:
