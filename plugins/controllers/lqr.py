@@ -283,6 +283,9 @@ class LQR(ControllerPlugin):
 
     def design(self, rom: LinearROM, data: Dataset, system: SystemMetadata, params: PluginParams) -> Controller:
         assert isinstance(params, LQRParams)
+        if not isinstance(rom, LinearROM):
+            raise TypeError(f"lqr designs on a linear ROM (A_d, B_d); ROM {rom.method!r} is nonlinear "
+                            "(use nonlinear_mpc, or a linear ROM method)")
         X, Y = data.train.X, data.train.Y
         Qr = state_weight_from_snapshots(X, rom.basis) if rom.basis is not None else rom.Cr.T @ rom.Cr
         m, p, r = rom.Bd.shape[1], rom.Cr.shape[0], rom.order

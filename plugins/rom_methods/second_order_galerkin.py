@@ -1,0 +1,174 @@
+"""``second_order_galerkin``: structure-preserving Lagrangian Galerkin ROM of a flexible arm.
+
+Rule (:mod:`aurora_flow.algorithms.robots.lagrangian`): keep every rigid coordinate and the
+``elastic_modes`` lowest clamped bending modes, q = q̄ + T ξ, q̇ = T ξ̇, and take the reduced
+Lagrangian's equations
+
+    Tᵀ M(q̄ + Tξ) T ξ̈ = Tᵀ[S(τ̄ + u) − D T ξ̇ − K(q̄ + Tξ) − h(q̄ + Tξ, Tξ̇)],
+
+evaluated by Pinocchio on the lifted configuration (with ``elastic_modes = 0`` by one ABA on
+the arm with its bending joints locked at the trim deflection). Why: the ROM is a mechanical
+system again (symmetric positive definite M_r, the energy balance of the full model, the
+rigid-body nonlinearity exact), so it keeps the large-motion dynamics a linear projection
+loses, and dropping the stiff bending modes the excitation does not reach costs only their
+quasi-static deflection. State r = [ξ; ξ̇] (2k), lifting x = x̄ + diag(T, T) r, projection
+ξ = T⁺(q − q̄), ξ̇ = Ψ_vᵀ q̇ with Ψ_v = M̄T(TᵀM̄T)⁻¹ the kinetic-energy projection at the trim
+(with it the ROM's Jacobian at the trim *is* the projected full Jacobian Ψᵀ(∂f/∂x)Φ).
+Stepping (``integrator``): RK4 with the fewest substeps keeping h·ρ(∂ż/∂z at the trim) ≤ 2.5,
+or Heun's second-order method (two evaluations instead of four) with h·ρ ≤ 1 (its real
+stability interval is [−2, 0]): the truncated model has no stiff mode left, so at a sample
+time chosen for the full model (h·ρ ≈ 0.1 here) the cheaper scheme is accurate. Linearization: ∂ż/∂z, ∂ż/∂u by central differences of the reduced rhs; A_d, B_d those
+of the step.
+
+Needs a flexible-arm model (``panda``, ``tiago``: a :class:`NonlinearSystem` with
+``dynamics`` (:class:`~aurora_flow.algorithms.robots.arm.ArmDynamics`), ``bench.layout`` and
+``q_bar``); ``requires = "lagrangian"``. ``elastic_modes`` has no default (how much flexibility
+to keep is the modelling choice), so :mod:`aurora_flow.testing` skips its behavioural ROM checks,
+whose tiny fixtures (a heat rod) have no Lagrangian structure; they run on the Panda in
+``tests/plugins/test_robot_roms.py``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, Literal
+
+import numpy as np
+from pydantic import Field
+
+from aurora_flow.algorithms.integrators import rk4, rk4_substeps, step_jacobians
+from aurora_flow.contracts import (
+    Dataset,
+    LinearROM,
+    PluginParams,
+    ROMMethodPlugin,
+    System,
+)
+from aurora_flow.hookspecs import hookimpl
+
+
+class SecondOrderGalerkinParams(PluginParams):
+    elastic_modes: int = Field(ge=0, le=100, description=(
+        "clamped bending modes kept beside the rigid coordinates (0: the rigid arm with the trim deflection frozen); "
+        "required: how much flexibility to keep is the modelling choice"))
+    integrator: Literal["rk4", "heun"] = Field(default="rk4", description=(
+        "rk4 (four evaluations per substep) or heun (two; second order)"))
+
+
+#: Heun's real stability interval is [−2, 0]; substeps keep h·ρ within half of it
+HEUN_STABLE = 1.0
+
+
+def heun(f: Any, r: np.ndarray, u: np.ndarray, sample_time: float, substeps: int) -> np.ndarray:
+    """r after ``sample_time`` of ṙ = f(r, u), u held, by ``substeps`` steps of Heun's method
+    (explicit trapezoidal rule, second order): r⁺ = r + h(k₁ + k₂)/2, k₂ = f(r + h k₁, u)."""
+    h = sample_time / substeps
+    for _ in range(substeps):
+        k1 = f(r, u)
+        r = r + 0.5 * h * (k1 + f(r + h * k1, u))
+    return r
+
+
+@dataclass(frozen=True, eq=False)
+class SecondOrderGalerkinROM:
+    """The Lagrangian Galerkin ROM (module docstring); a :class:`~aurora_flow.contracts.ReducedModel`."""
+
+    method: str
+    galerkin: Any  # aurora_flow.algorithms.robots.lagrangian.LagrangianGalerkin
+    basis: np.ndarray
+    left_basis: np.ndarray
+    x_bar: np.ndarray
+    C: np.ndarray
+    sample_time: float
+    substeps: int
+    integrator: str = "rk4"
+    info: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def order(self) -> int:
+        return int(self.basis.shape[1])
+
+    def rhs(self, r: np.ndarray, u: np.ndarray) -> np.ndarray:
+        return self.galerkin.rhs(r, u)
+
+    def step(self, r: np.ndarray, u: np.ndarray) -> np.ndarray:
+        scheme = heun if self.integrator == "heun" else rk4
+        return scheme(self.galerkin.rhs, np.asarray(r, dtype=float), np.asarray(u, dtype=float), self.sample_time,
+                      self.substeps)
+
+    def output(self, r: np.ndarray) -> np.ndarray:
+        return self.C @ self.lift(r)
+
+    def project(self, x: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        return self.left_basis.T @ (x - (self.x_bar if x.ndim == 1 else self.x_bar[:, None]))
+
+    def lift(self, r: np.ndarray) -> np.ndarray:
+        r = np.asarray(r, dtype=float)
+        return (self.x_bar if r.ndim == 1 else self.x_bar[:, None]) + self.basis @ r
+
+    def linearize(self, r0: np.ndarray, u0: np.ndarray) -> LinearROM:
+        r0, u0 = np.asarray(r0, dtype=float), np.asarray(u0, dtype=float)
+        Ar, Br = self.galerkin.jacobian(r0, u0)
+        Ad, Bd = step_jacobians(self.step, r0, u0)
+        Cr = self.C @ self.basis
+        return LinearROM(method=f"{self.method} (linearized)", basis=self.basis, left_basis=self.left_basis,
+                         Ar=Ar, Br=Br, Cr=Cr, Dr=np.zeros((Cr.shape[0], u0.size)), Ad=Ad, Bd=Bd,
+                         sample_time=self.sample_time, info={"operating_point": {"r": r0.tolist(), "u": u0.tolist()}})
+
+
+def arm_parts(system: System) -> tuple[Any, Any, np.ndarray]:
+    """(ArmDynamics, FlexibleLayout, q̄) of a flexible-arm model, or TypeError."""
+    dynamics, bench, q_bar = (getattr(system, a, None) for a in ("dynamics", "bench", "q_bar"))
+    layout = getattr(bench, "layout", None)
+    if dynamics is None or layout is None or q_bar is None or not hasattr(dynamics, "model"):
+        raise TypeError(f"second_order_galerkin needs a flexible-arm model with a Pinocchio model, rigid/elastic "
+                        f"layout and trim (panda, tiago); system {system.metadata.name!r} has none")
+    return dynamics, layout, np.asarray(q_bar, dtype=float)
+
+
+class SecondOrderGalerkin(ROMMethodPlugin):
+    name: ClassVar[str] = "second_order_galerkin"
+    version: ClassVar[str] = "0.1.0"
+    Params: ClassVar[type[PluginParams]] = SecondOrderGalerkinParams
+    description: ClassVar[str] = ("Lagrangian Galerkin ROM of a flexible arm: rigid coordinates + clamped bending "
+                                  "modes, M_r = TᵀM(Tξ)T by Pinocchio")
+    preferred_excitation: ClassVar[str] = "smooth_multisine"
+    requires: ClassVar[str] = "lagrangian"
+
+    def reduce(self, system: System, data: Dataset, params: PluginParams, sample_time: float) -> SecondOrderGalerkinROM:
+        assert isinstance(params, SecondOrderGalerkinParams)
+        from aurora_flow.algorithms.robots.lagrangian import (
+            build_galerkin,
+            kinetic_left_inverse,
+        )
+
+        dyn, layout, q_bar = arm_parts(system)
+        galerkin, hz = build_galerkin(dyn.model, q_bar, layout.rigid_v, layout.elastic_v, dyn.actuated, dyn.trim,
+                                      dyn.stiffness, dyn.damping, params.elastic_modes)
+        T, nv = galerkin.T, dyn.nv
+        k = T.shape[1]
+        Phi = np.zeros((2 * nv, 2 * k))
+        Phi[:nv, :k] = T
+        Phi[nv:, k:] = T
+        Psi = np.zeros_like(Phi)
+        Psi[:nv, :k] = T @ np.linalg.inv(T.T @ T)
+        Psi[nv:, k:] = kinetic_left_inverse(dyn.mass_matrix(q_bar), T)
+        x_bar = np.concatenate([q_bar, np.zeros(nv)])
+        Jz, _ = galerkin.jacobian(np.zeros(2 * k), np.zeros(dyn.m))
+        rho = float(np.max(np.abs(np.linalg.eigvals(Jz))))
+        substeps = (rk4_substeps(rho, sample_time) if params.integrator == "rk4"
+                    else max(1, math.ceil(sample_time * rho / HEUN_STABLE)))
+        info = {"rigid_coordinates": int(layout.rigid_v.size), "elastic_modes": int(k - layout.rigid_v.size),
+                "elastic_modes_hz": hz.tolist(), "truncated_elastic_dof": int(layout.elastic_v.size - hz.size),
+                "evaluation": "locked-model ABA" if galerkin.locked is not None else "lifted CRBA + RNEA",
+                "integrator": params.integrator, "substeps": substeps, "jacobian_spectral_radius": rho}
+        return SecondOrderGalerkinROM(self.name, galerkin, Phi, Psi, x_bar, np.asarray(system.C, dtype=float),
+                                      sample_time, substeps, params.integrator, info)
+
+
+@hookimpl
+def aurora_rom_methods() -> list[ROMMethodPlugin]:
+    return [SecondOrderGalerkin()]
