@@ -155,7 +155,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.allow_weak_sandbox:  # an environment variable, so the pipeline's worker processes see it too
         os.environ["AURORA_ALLOW_WEAK_SANDBOX"] = "1"
     try:
-        return _COMMANDS[args.command](args)
+        code = _COMMANDS[args.command](args)
+        sys.stdout.flush()  # inside the try: a reader that left is met here, not at exit
+        return code
+    except BrokenPipeError:  # the reader left (`aurora schema | head`): stop writing, quietly
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_OK
     except Exception as exc:  # noqa: BLE001 - classified below
         return _report_error(exc, args.debug)
 
@@ -250,16 +255,23 @@ def _run(args: argparse.Namespace) -> int:
     return EXIT_OK if outcome.ok else EXIT_FAILED
 
 
+def _percent(value: Any) -> str:
+    """A J_track figure as people read it: 4 significant digits and its unit."""
+    return f"{value:.4g} %" if isinstance(value, (int, float)) else str(value)
+
+
 def _print_summary(result: dict[str, Any], out: str) -> None:
+    width = max([28] + [len(node["id"]) + 1 for node in result["nodes"]])
     for node in result["nodes"]:
-        print(f"{node['id']:<28} {node['status']:<9} {node['seconds']:8.3f} s")
+        print(f"{node['id']:<{width}} {node['status']:<9} {node['seconds']:8.3f} s")
     evaluation = result.get("evaluation") or {}
     for sc in evaluation.get("scenarios", []):
-        print(f"  J_track[{sc['name']}] = {sc['j_track']}")
+        kind = " (relative to the open loop)" if sc.get("j_track_kind") == "relative_to_open_loop" else ""
+        print(f"  J_track[{sc['name']}] = {_percent(sc['j_track'])}{kind}")
         if (sc.get("supervision") or {}).get("warning"):
             print(f"    warning: {sc['supervision']['warning']}")
     if evaluation.get("j_track_mean") is not None:
-        print(f"  J_track mean = {evaluation['j_track_mean']}")
+        print(f"  J_track mean = {_percent(evaluation['j_track_mean'])}")
     print(f"wrote {os.path.join(out, 'run.json')}")
 
 

@@ -151,3 +151,17 @@ def test_python_m_entry_point_and_debug_traceback(tmp_path: Path):
     assert not (tmp_path / "o").exists()
     proc = subprocess.run([*base, "--version"], capture_output=True, text=True, env=env, timeout=60)
     assert proc.returncode == 0 and proc.stdout.startswith("aurora-flow ")
+
+
+def test_a_reader_that_leaves_early_ends_the_command_quietly():
+    """`aurora schema | head -1`: the reader closes the pipe; the command stops writing and exits
+    0 without a BrokenPipeError traceback."""
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-m", "aurora_flow.cli", "schema"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    proc.stdout.close()  # the reader is gone before anything is written
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err.decode()
+    assert b"BrokenPipe" not in err and b"Traceback" not in err
