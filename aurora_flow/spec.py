@@ -208,7 +208,7 @@ class SupervisionSpec(_Model):
     @model_validator(mode="after")
     def _known_thresholds(self) -> SupervisionSpec:
         if self.thresholds:
-            from aurora_flow.supervision.classifier import SupervisorThresholds  # lazy: keeps spec light
+            from aurora_flow.supervision.thresholds import SupervisorThresholds  # lazy: keeps spec light
 
             SupervisorThresholds.model_validate(self.thresholds)
         return self

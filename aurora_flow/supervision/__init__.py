@@ -13,7 +13,7 @@ from typing import Any
 _EXPORTS = {
     "DegradationClassifier": "classifier",
     "Diagnosis": "classifier",
-    "SupervisorThresholds": "classifier",
+    "SupervisorThresholds": "thresholds",
     "WindowMetrics": "monitor",
     "WindowMonitor": "monitor",
     "DwellTime": "switching",

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal
 
 if TYPE_CHECKING:  # the table itself imports nothing numeric, so the CLI can read it at once
-    from aurora_flow.supervision.classifier import SupervisorThresholds
+    from aurora_flow.supervision.thresholds import SupervisorThresholds
     from aurora_flow.supervision.monitor import WindowMetrics
     from aurora_flow.supervision.plan import FaultPlan
 

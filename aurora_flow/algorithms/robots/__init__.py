@@ -4,6 +4,7 @@ One job per module; none imports ``pinocchio`` or ``mujoco`` at import time (the
 model is built), so the plugins that use them are cheap to discover.
 
 - :mod:`.urdf` — locate example-robot-data's files; strip geometry, lock joints, repair inertias.
+- :mod:`.base` — the planar base's joint names.
 - :mod:`.rigid` — rigid Pinocchio models: locked joints, planar base, actuated joints.
 - :mod:`.flexible` — split links at their mass centres by two elastic bending joints; stiffness.
 - :mod:`.arm` — ẋ = f(x, u) on ABA with joint/structural damping, analytical Jacobians, statics.

@@ -28,6 +28,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from aurora_flow.algorithms.robots.base import BASE_DOFS, BASE_JOINT
+
 if TYPE_CHECKING:
     import pinocchio as pin
 
@@ -96,8 +98,6 @@ def _copy_joint(model: pin.Model, rigid: pin.Model, jid: int, parent: int, place
     derivatives of a composite PX∘PY∘RZ are wrong in the yaw direction, those of the factors
     are not). Returns the id of the (last) added joint."""
     import pinocchio as pin
-
-    from aurora_flow.algorithms.robots.rigid import BASE_DOFS, BASE_JOINT
 
     name = rigid.names[jid]
     iq, iv = int(rigid.idx_qs[jid]), int(rigid.idx_vs[jid])

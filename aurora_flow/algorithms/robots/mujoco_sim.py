@@ -22,7 +22,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from aurora_flow.algorithms.robots.rigid import BASE_DOFS, BASE_JOINT, RobotSpec
+from aurora_flow.algorithms.robots.base import BASE_DOFS, BASE_JOINT
+from aurora_flow.algorithms.robots.rigid import RobotSpec
 
 if TYPE_CHECKING:
     import mujoco

@@ -22,13 +22,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from aurora_flow.algorithms.robots.base import BASE_DOFS, BASE_JOINT
+from aurora_flow.algorithms.robots.flexible import split_links
 from aurora_flow.algorithms.robots.urdf import PreparedURDF, joint_names, prepare_urdf, urdf_path
 
 if TYPE_CHECKING:  # pinocchio is imported where a model is built
     import pinocchio as pin
 
-BASE_JOINT = "root_joint"
-BASE_DOFS = ("base_x", "base_y", "base_yaw")
 
 
 @dataclass(frozen=True)
@@ -96,8 +96,6 @@ def rigid_model(spec: RobotSpec) -> pin.Model:
             else pin.buildModelFromXML(prepared.xml))
     locked = [full.getJointId(name) for name in spec.locked_joints(prepared.xml)]
     model = pin.buildReducedModel(full, locked, pin.neutral(full)) if locked else full
-    from aurora_flow.algorithms.robots.flexible import split_links
-
     model = split_links(model, (), suffix="")[0]  # composite base → base_x, base_y, base_yaw
     names = list(model.names)
     missing = [j for j in (*spec.actuated, *spec.flexible) if j not in names]
