@@ -1,50 +1,21 @@
 """Fault injection for the routing experiment (paper Sec. 5, "Diagnostic Routing Validation").
 
-A trial is one supervised evaluation scenario with a :class:`~aurora_flow.supervision.runtime.FaultPlan`
-starting at ``onset`` (after the classifier has calibrated τ on the healthy loop). Seeds vary the
-measurement noise, the forcing direction and the ramp's sign; ``magnitude`` ∈ {1, 2, …} scales
-the injection. Every injection is sized on the deployed loop so that it degrades it: ē_w (median
-of three windows) reaches (1 + 0.5·magnitude)·τ̂, τ̂ the threshold the classifier will calibrate
-(:func:`first_degraded`). An injection that left ē_w inside τ would be no degradation
-Definition 1 can route.
+A trial is one supervised scenario with a :class:`~aurora_flow.supervision.plan.FaultPlan`
+from ``onset``, after the classifier has calibrated τ on the healthy loop. Seeds vary the noise,
+the forcing direction and the ramp's sign; ``magnitude`` ∈ {1, 2, …} scales the injection.
+Every injection is sized on the deployed loop so that ē_w (median of three windows) reaches
+(1 + 0.5·magnitude)·τ̂, τ̂ the threshold the classifier will calibrate (:func:`first_degraded`):
+an injection that left ē_w inside τ would be no degradation Definition 1 can route.
 
-- **C1**: a persistent forcing w(t) = a·h(t − t_onset) through G = −A d, which moves the
-  equilibrium by d·w out of the ROM subspace. h(s) = ½(1 − cos(π s / T_w)) over one window, then 1
-  (a load switched on without ringing the lightly damped modes).
-  - d is orthogonal to span Φ (the paper's words), to H (the directions the healthy loop already
-    occupies outside span Φ, which the monitor adds to its angle reference), and where N leaves
-    room to Ψ (a Petrov–Galerkin ROM's projection discards it): P⊥ = I − QQᵀ, Q a basis of the
-    first of span[Φ, H, Ψ], span[Φ, H], span[Φ, Ψ], span Φ that leaves a complement
-    (:func:`_avoided_basis`).
-  - Definition 1 reads C1 from the outputs (ρ̄_w > ρ_hi) and the state (θ_prin > θ_thr), so d
-    must show in both: d = normalize(cos β·c + sin β·g) mixes c = P⊥Cᵀv (the most observable
-    discarded directions) and g = P⊥n (a generic, mostly unobservable one), β chosen so that
-    ‖C d‖ equals the healthy output-to-state gain RMS‖y‖ / RMS‖x‖ (β = 0 when even c is below).
-  - a is sized on the closed loop, not the open loop (the loop amplifies truncated directions):
-    one simulation of the deployed loop under the unit forcing gives the peak output deviation
-    per unit of a (:func:`closed_loop_peak`), set to max(0.5·magnitude, (1 + 0.5·magnitude)·τ̂)
-    ·max|y_ref|. The scenario then scales a by the least c ≥ 1 at which ē_w reaches the target,
-    by superposition of the healthy and the forced loop.
-- **C2**: the paper's ramp θ(t) = θ₀ (1 + α (t − t_onset)) on a declared physical parameter,
-  sized by a *probe*: the same trial without supervision, ramping to s = 8 (or 1/8, by the
-  seed's parity), ē_w computed window by window as the monitor does, gives the scale s* at which
-  the loop first degrades. The trial ramps at the probe's rate and holds at s* (so a response can
-  recover): until a response acts it is the probe. Only the ramp itself says what the trial does:
-  a ramped loop's error depends on the rate, so frozen-parameter loops are no substitute.
-  - The protocol asks for drift "while the trajectory stays in span(Φ)", so each probe reads the
-    monitor's angle window by window (:func:`window_angles`, against span[Φ, H]) up to the
-    degrading window. The first probe (parameter × direction) that degrades in span is the
-    trial; else the first that degrades at all, reported ``in_span`` false; else the first probe,
-    reported as not degrading.
-  - ``ramp_per_window`` replaces the sizing by a fixed rate per window length
-    T_w = W·stride·T_s. The operators are updated every ``ramp_every`` steps (default one window).
-- **C3**: actuator limits × 0.6 and, where the cut alone leaves the healthy loop's peak inputs
-  inside the new limits, a demand shift so that they need (1 + 0.5·magnitude) times the remaining
-  authority. The reference is scaled on a tracking loop; on a regulation loop (y_ref ≡ 0) the
-  disturbance is, by at least (1 + 0.5·magnitude)·τ̂ / ē_h, since its ē_w grows with the
-  disturbance it rejects (ē_h: the healthy windows' median). The peak inputs come from a
-  simulation of the healthy loop.
-- **mixed**: C1 and C2 together (truth: C1, the primary source; whether C2 follows is reported).
+- **C1** (:func:`inject_forcing`): a persistent forcing through G = −A d that moves the
+  equilibrium out of span Φ, d chosen to show in both of Definition 1's C1 readings (ρ̄_w and
+  θ_prin).
+- **C2** (:func:`inject_ramp`): the paper's ramp θ(t) = θ₀(1 + α(t − t_onset)) of a declared
+  parameter, sized by an unsupervised probe of the trial that also checks the protocol's
+  "trajectory stays in span Φ".
+- **C3** (:func:`inject_limit_cut`): actuator limits × 0.6, with a demand shift where the cut
+  alone leaves the healthy loop inside the new limits.
+- **mixed**: C1 and C2 together (truth C1, the primary source).
 
 Ground truth is the injected category; the prediction is the classifier's first decisive
 diagnosis after onset. The measurements behind these choices are in docs/notes.md.
@@ -75,7 +46,7 @@ def _avoided_basis(rom: LinearROM, healthy: np.ndarray | None = None) -> np.ndar
     and ⟂ Φ: the part of the monitor's angle reference beyond span Φ) and Ψ the Petrov–Galerkin
     left basis. span Φ alone is the paper's "orthogonal to span(Φ)"; H keeps d out of the
     directions healthy operation already occupies (a forcing along them excites nothing new
-    and hides in the monitor's reference, module docstring); Ψ makes the ROM's projection
+    and hides in the monitor's reference, :func:`inject_forcing`); Ψ makes the ROM's projection
     discard d too (Ψᵀd = 0). A
     Petrov–Galerkin ROM with 2r ≥ N leaves no room for [Φ, Ψ]. None: the ROM has no basis.
     Cost O(N (r + k)²)."""
@@ -102,8 +73,8 @@ def _discard(Q: np.ndarray | None, d: np.ndarray) -> np.ndarray:
 
 def out_of_subspace_direction(rom: LinearROM, C: Any, seed: int, gain: float | None = None,
                               healthy: np.ndarray | None = None) -> np.ndarray:
-    """A unit state direction d = P⊥d (module docstring) with ‖C d‖ = ``gain``
-    (module docstring: d = normalize(cos β·c + sin β·g), c = P⊥Cᵀv, g = P⊥n, seeded Gaussians;
+    """A unit state direction d = P⊥d (:func:`inject_forcing`) with ‖C d‖ = ``gain``
+    (d = normalize(cos β·c + sin β·g), c = P⊥Cᵀv, g = P⊥n, seeded Gaussians;
     β = 0 when ``gain`` is None or ‖C c‖ ≤ gain; else β by bisection on ‖C d(β)‖ − gain,
     which is positive at 0 and, for a generic g, below gain at π/2); ``healthy``: the healthy
     directions H of :func:`_avoided_basis`. (N,). Cost O(N (p + r) + r³) plus 60 products with C."""
@@ -263,7 +234,17 @@ class InjectionContext:
 
 
 def inject_forcing(fault: Mapping[str, Any], ctx: InjectionContext) -> dict[str, Any]:
-    """C1's persistent forcing out of span Φ (module docstring): the FaultPlan fields G, W."""
+    """C1's persistent forcing: the FaultPlan fields G, W.
+
+    w(t) = a·h(t − t_onset) through G = −A d moves the equilibrium by d·w; h(s) = ½(1 − cos(π s/T_w))
+    over one window, then 1 (a load switched on without ringing the lightly damped modes).
+    d ⟂ span Φ (the paper's words), ⟂ H (the healthy loop's own out-of-span directions, which the
+    monitor adds to its angle reference) and ⟂ Ψ where N leaves room (:func:`_avoided_basis`);
+    d = normalize(cos β·c + sin β·g) mixes the most observable discarded direction c and a generic
+    one g so that ‖C d‖ matches the healthy output-to-state gain: C1 must show in the outputs
+    (ρ̄_w) and in the state (θ_prin). a is sized on the closed loop, which amplifies truncated
+    directions (:func:`closed_loop_peak`): a peak deviation of max(0.5·mag, (1 + 0.5·mag)·τ̂)
+    times the output amplitude; the scenario then scales it up until ē_w reaches the target."""
     seed, mag = int(fault.get("seed", 0)), float(fault.get("magnitude", 1))
     system, onset, ref_amp = ctx.system, ctx.onset, ctx.output_amplitude
     if not isinstance(system, LinearSystem) or not isinstance(ctx.rom, LinearROM):
@@ -283,7 +264,14 @@ def inject_forcing(fault: Mapping[str, Any], ctx: InjectionContext) -> dict[str,
 
 
 def inject_ramp(fault: Mapping[str, Any], ctx: InjectionContext) -> dict[str, Any]:
-    """C2's ramp of a declared physical parameter (module docstring): the FaultPlan's ramp fields."""
+    """C2's ramp of a declared physical parameter: the FaultPlan's ramp fields.
+
+    The sized ramp (``ctx.ramp``) comes from a probe, the same trial unsupervised ramping to 8×
+    (or 1/8 by the seed's parity): its rate, held at the scale s* where the probe first degrades,
+    so a response can recover. The probe reads θ_prin window by window (:func:`window_angles`) and
+    prefers a drift that stays in span Φ, as the protocol asks. A ramped loop's error depends on
+    the rate, so frozen-parameter loops are no substitute. ``ramp_per_window`` replaces the sizing
+    by a fixed rate per window; the operators update every ``ramp_every`` steps."""
     seed, mag = int(fault.get("seed", 0)), float(fault.get("magnitude", 1))
     every = int(fault.get("ramp_every", ctx.window))
     if fault.get("ramp_per_window") is not None:  # a fixed rate, continued to the end
@@ -301,7 +289,12 @@ def inject_ramp(fault: Mapping[str, Any], ctx: InjectionContext) -> dict[str, An
 
 
 def inject_limit_cut(fault: Mapping[str, Any], ctx: InjectionContext) -> dict[str, Any]:
-    """C3's actuator-limit cut and demand shift (module docstring): the FaultPlan's factors."""
+    """C3's actuator-limit cut and demand shift: the FaultPlan's factors.
+
+    Limits × 0.6; where the healthy loop's peak inputs stay inside the cut limits, the demand is
+    shifted so they need (1 + 0.5·mag) times the remaining authority: the reference on a tracking
+    loop, the disturbance on a regulation loop (y_ref ≡ 0), there by at least (1 + 0.5·mag)·τ̂/ē_h
+    since its ē_w grows with the disturbance it rejects (ē_h: the healthy windows' median)."""
     mag = float(fault.get("magnitude", 1))
     if ctx.u_max is None:
         raise ValueError("C3 injection needs actuator limits (the system declares none)")

@@ -1,73 +1,39 @@
 """Online windowed monitoring for supervisory adaptation (paper Sec. 4.4, Algorithm 1 Phase 2).
 
-The Evaluation Agent's metrics over a window of W samples (W = 50, 80 % overlap: a window closes
-every hop = W(1 − overlap) samples, docs/readings.md §6), one sample every M control steps (the
-stride), so a window spans W·M control steps:
+Over a window of W samples (W = 50, 80 % overlap: one closes every hop = W(1 − overlap) samples,
+docs/readings.md §6), one sample every M control steps (the stride; k: every control step, j:
+the samples):
 
-* ē_w  = mean_k ‖W_y(y_k − y_ref,k)‖ / ‖W_y y_ref,k‖            normalized tracking error
-* ρ̄_w  = mean_k ‖y_k − ŷ_k‖ / ‖y_k‖, ŷ_k = C_r r̂_k               normalized ROM residual
-* s̄_w  = |{i : u_i,k saturated at some step k of the window}| / m   saturation index
-* ρ̂_w  = max|λ(M̂)|^{1/(L M)}, r_{j+L} − r̄₊ ≈ M̂ (r_j − r̄)  (LS over samples j)  closed-loop radius
-* rank(X_recent) (noise-aware) and θ_prin(span Φ, span X_recent)   subspace diagnostics
+* ē_w  = mean_k ‖W_y(y_k − y_ref,k)‖ / ‖W_y y_ref,k‖              normalized tracking error
+* ρ̄_w  = mean_k ‖y_k − ŷ_k‖ / ‖y_k‖                               normalized ROM residual
+* s̄_w  = |{i : |u_i,k| > 0.95 |limit_i| at some k}| / m           saturation index
+* ρ̂_w  = max|λ(M̂)|^{1/(L M)}, r_{j+L} − r̄₊ ≈ M̂ (r_j − r̄) (LS)    closed-loop radius
+* rank(X_recent) (noise-aware) and θ_prin(span[Φ, H], span X_recent)  subspace diagnostics
 
-(k: every control step of the window; j: its W samples.)
+**Residual (docs/readings.md §3).** ŷ_k is the ROM's open-loop prediction over the window,
+anchored at Ψᵀx of its first sample and driven by the applied inputs: r̂_{k+1} = A_d r̂_k + B_d u_k
+for a :class:`~aurora_flow.contracts.LinearROM`, r̂_{k+1} = step(r̂_k, u_k) and ŷ = output(r̂)
+for any other ROM (:meth:`WindowMonitor.for_rom`). So the residual holds both terms of the
+paper's proof (the state outside span Φ and the ROM's own error), and saturation does not enter
+it: what separates C3 from C1/C2. A diverged prediction scores +∞.
 
-**Saturation index.** A channel counts when it exceeds 0.95 of its limit at any step of the
-window (the paper's formula counts channels), so a loop clipped only at a sine's peaks counts.
+**Stride.** A window spans W·M control steps, so a prediction can drift and ρ̂_w sees motion at
+fine sample times, while buffers and window work stay sized by W; ē_w, s̄_w and ρ̄_w still use
+every step.
 
-**Stride.** :meth:`WindowMonitor.update` runs every control step; a sample is taken at the first
-step of each block of M steps. At the benchmarks' sample times W steps are far shorter than the
-loop's time constants, so the window must span W·M steps for a prediction to drift and for ρ̂_w
-to see motion, while the window work and buffers stay sized by W. ē_w, s̄_w and ρ̄_w still use
-every step (rings of per-block sums, O(1) per step; O(m) for the saturation flags).
+**Subspace (docs/readings.md §4).** The last W snapshots sit in a ring with their Gram matrix;
+rank and principal angles come from its eigen-decomposition, O(W³ + W r²) instead of an
+O(N W²) SVD. H: the directions the healthy loop occupied outside span Φ
+(:meth:`set_healthy_snapshots`), empty for an orthogonal ROM that holds the healthy trajectory.
 
-**Residual prediction (docs/readings.md §3).** r̂_k is the ROM's open-loop prediction over the
-window: anchored at the window's first sample at Ψᵀx (or the controller's estimate without a
-snapshot), then r̂_{k+1} = A_d r̂_k + B_d u_k with the applied inputs. So
-y_k − C_r r̂_k = C x⊥,k + C_r(Ψᵀx_k − r̂_k) + v_k holds both terms of the paper's proof, and
-saturation does not enter the residual (what separates C3 from C1/C2). W/hop predictions run at
-once in one block: O(r²) per step.
+**Radius.** r_{k+L} is regressed on [r_k; y_ref,k] with an intercept over the dominant
+directions of the centred motion, L = min(hop, W/5) (over L steps the signal grows ∝ L, the
+noise ∝ √L); pairs across a change of y_ref are left out; a window with too little motion
+reports NaN. It uses the measured r_k and y_ref only, so for a nonlinear ROM it estimates the
+radius of the closed loop linearized along the window's trajectory (the paper's proxy).
 
-**ROMs.** The monitor takes the ROM's matrices (the constructor, :meth:`WindowMonitor.set_rom`)
-or any :class:`~aurora_flow.contracts.ReducedModel` (:meth:`WindowMonitor.for_rom`,
-:meth:`WindowMonitor.set_reduced_model`). A :class:`~aurora_flow.contracts.LinearROM` goes to
-the matrix path above, bit for bit. A nonlinear ROM (POD-DEIM, polynomial SINDy) has no A_d to
-stack, so each started prediction is advanced by its own map, r̂_{k+1} = step(r̂_k, u_k), and
-scored with ŷ_k = output(r̂_k): the same ρ̄_w (anchor Ψᵀx at the window's first sample, windows,
-normalizer), with the ROM's nonlinear open-loop prediction in place of the linear one, so the
-residual still separates a model error from saturation. A prediction that leaves ℝ^r (non-finite
-output) scores +∞: the ROM diverged from the plant's state. Cost: ⌈W/hop⌉ (5 at 80 % overlap)
-ROM steps and outputs per control step — for POD-DEIM, RK4 substeps of O(r² + r m_DEIM) each —
-instead of one O(r²) product. Ψ: the ROM's ``left_basis`` when it is not its ``basis``; Ψ = Φ
-otherwise (Φ need not be orthonormal, then r = Φᵀx as the ROM defines it).
-
-**Snapshots (docs/readings.md §4).** The last W snapshots sit in a ring (W×N) with their Gram
-matrix G = XᵀX, updated one row per block (O(N W)), and their projections Q_Φᵀx. At a window the
-singular values of X are √λ(G) and the principal angles come from σ(Q_Φᵀ U_k), U_k = X V_k Σ_k⁻¹:
-O(W³ + W r²) instead of an O(N W²) SVD (accurate down to σ_i/σ₁ ≈ 1e-8; ``rank_rtol`` ≥ 1e-6).
-
-**Reference subspace of the angle.** θ_prin is measured against span(Φ) plus the dominant
-directions the healthy loop occupied outside it (:meth:`set_healthy_snapshots`): a
-Petrov–Galerkin ROM may leave weakly observable healthy directions outside span(Φ). With an
-orthogonal-projection ROM that holds the healthy trajectory the addition is empty and θ_prin is
-the paper's angle.
-
-**Closed-loop radius.** r_{k+L} is regressed on [r_k; y_ref,k] with an intercept; for
-r_{k+1} = A_cl r_k + B_cl y_ref + c + e_k, ρ(A_cl^L)^{1/L} = ρ(A_cl). The lag L = min(hop, W/5):
-the one-step motion at a fine sample time is of the order of the innovation noise, while over
-L steps the signal grows ∝ L and the noise ∝ √L. Pairs spanning a change of y_ref are left out.
-The fit uses the dominant directions of the centred motion (above ``rcond``, and few enough to
-keep the regression 3× overdetermined); a window whose motion is below ``excitation_tol`` of the
-largest ‖r_k‖ reports NaN (a quasi-static drift fits any rate near 1). Controller dynamics
-outside r make ρ̂_w a proxy, as in the paper. The fit uses the measured r_k = Ψᵀx_k (or the
-controller's estimate) and y_ref only, never the ROM's matrices, so it is the same for a
-nonlinear ROM, where it estimates the spectral radius of the closed loop linearized along the
-window's trajectory (the paper's radius of the linearized closed loop): over a window that stays
-near an operating point the increments obey the Jacobian closed loop to first order.
-
-**Cost.** O(r² + p r + m) per step with a linear ROM (a nonlinear ROM: ⌈W/hop⌉ ROM steps and
-outputs), plus one GEMV against x_k per block with a snapshot (O(N (W + r))); the window work
-runs every hop blocks on LAPACK drivers called directly; per-step buffers are preallocated
+**Cost.** O(r² + p r + m) per step with a linear ROM, ⌈W/hop⌉ ROM steps with another, plus
+O(N (W + r)) per snapshot block; the window work runs every hop blocks
 (benchmarks/bench_monitor.py).
 
 Hand-written: no library monitors these windowed metrics; the numerics are numpy/scipy.

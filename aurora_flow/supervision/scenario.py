@@ -402,8 +402,8 @@ def _size_forcing(fault: Mapping[str, Any], plan: FaultPlan, signals: runner.Sce
 def _size_ramp(fault: Mapping[str, Any], signals: runner.ScenarioSignals, controller: Controller, start: int,
                onset: int, window: int, hop: int, tau_hat: float, scale: float,
                in_span: tuple[np.ndarray | None, int, float, Mapping[str, float]]) -> dict[str, Any]:
-    """The C2 ramp's parameter, rate and end scale s* (module docstring of
-    :mod:`~aurora_flow.supervision.faults`): per candidate parameter a probe ramp to
+    """The C2 ramp's parameter, rate and end scale s*
+    (:func:`~aurora_flow.supervision.faults.inject_ramp`): per candidate parameter a probe ramp to
     ``RAMP_PROBE_END`` over the post-onset horizon, unsupervised, and the scale at which its ē_w
     (:func:`_healthy_errors`' reading, normalizer floor ``scale``) reaches (1 + 0.5·magnitude)·τ̂;
     the candidates are the parameters in the seed's direction, then in the opposite one. The
