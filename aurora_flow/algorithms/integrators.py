@@ -5,7 +5,8 @@ k₃ = f(r + dt k₂/2, u), k₄ = f(r + dt k₃, u), r⁺ = r + dt (k₁ + 2k�
 ``substeps`` times. Written with arithmetic only, so the same call builds a CasADi expression
 when r and u are symbols (the model a nonlinear MPC optimizes is the one that was validated).
 :func:`rk4_substeps` picks the fewest substeps with dt·ρ ≤ 2.5, inside RK4's real-axis
-stability interval [−2.785, 0], for a Jacobian of spectral radius ρ. :func:`exponential_euler`
+stability interval [−2.785, 0], for a Jacobian of spectral radius ρ. :func:`heun` is the
+two-evaluation second-order alternative (stable for dt·ρ ≤ 2; substeps keep it within 1). :func:`exponential_euler`
 gives the propagators of the exponential Euler step r⁺ = e^{hA} r + hφ₁(hA) n(r, u) for
 ṙ = A r + n(r, u) (Cox & Matthews 2002). :func:`step_jacobians` differentiates any one-step map
 by central differences (error O(h²)).
@@ -31,6 +32,20 @@ def rk4(f: Callable[[Any, Any], Any], r: Any, u: Any, sample_time: float, subste
         k3 = f(r + 0.5 * dt * k2, u)
         k4 = f(r + dt * k3, u)
         r = r + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return r
+
+
+#: Heun's real stability interval is [−2, 0]; substeps keep h·ρ within half of it
+HEUN_STABLE = 1.0
+
+
+def heun(f: Any, r: np.ndarray, u: np.ndarray, sample_time: float, substeps: int) -> np.ndarray:
+    """r after ``sample_time`` of ṙ = f(r, u), u held, by ``substeps`` steps of Heun's method
+    (explicit trapezoidal rule, second order): r⁺ = r + h(k₁ + k₂)/2, k₂ = f(r + h k₁, u)."""
+    h = sample_time / substeps
+    for _ in range(substeps):
+        k1 = f(r, u)
+        r = r + 0.5 * h * (k1 + f(r + h * k1, u))
     return r
 
 

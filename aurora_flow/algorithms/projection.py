@@ -16,7 +16,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-__all__ = ["ReducedOperators", "as_dense", "petrov_galerkin"]
+__all__ = ["ReducedOperators", "affine_lift", "affine_project", "as_dense", "petrov_galerkin"]
 
 
 class ReducedOperators(NamedTuple):
@@ -48,3 +48,15 @@ def _sandwich(test: np.ndarray, M: Any, trial: np.ndarray) -> np.ndarray:
     if isinstance(M, np.ndarray):
         return (test.T @ M) @ trial
     return test.T @ as_dense(M @ trial)
+
+
+def affine_project(left: np.ndarray, x_bar: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """r = Ψᵀ(x − x̄) of a state (N,) or states (N×K): coordinates about an operating point x̄."""
+    x = np.asarray(x, dtype=float)
+    return left.T @ (x - (x_bar if x.ndim == 1 else x_bar[:, None]))
+
+
+def affine_lift(trial: np.ndarray, x_bar: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """x ≈ x̄ + Φr of reduced coordinates (r,) or (r×K)."""
+    r = np.asarray(r, dtype=float)
+    return (x_bar if r.ndim == 1 else x_bar[:, None]) + trial @ r

@@ -47,7 +47,7 @@ class Evidence:
 class Response:
     """A category's response recipe: the Redesigner ``operation`` (re-executing ``rebuilds``),
     the event name per evidence ``cause`` (key None: any cause), the setting that bounds the
-    attempts per deployment (None: unbounded), whether it needs the RLS estimator and whether
+    responses asked for in one run (None: unbounded), whether it needs the RLS estimator and whether
     it needs a linear ROM (enrichment and the RLS update project a linear full-order model)."""
 
     operation: Literal["enrich", "rls_update", "retune"]

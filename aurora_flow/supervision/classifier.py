@@ -59,6 +59,8 @@ ESCALATIONS: frozenset[str] = frozenset({"escalate", "instability"})
 def is_decisive(category: str) -> bool:
     """Whether a window's outcome asks for action: a declared category or an escalation."""
     return category in CATEGORIES or category in ESCALATIONS
+
+
 #: Why a degraded window is indeterminate, by residual zone (None: ρ_lo ≤ ρ̄_w ≤ ρ_hi or NaN).
 INDETERMINATE_REASON = {"rom_inadequate": "rom_residual_high_subspace_unresolved",
                         "rom_accurate": "low_residual_without_cause", None: "residual_in_indeterminate_zone"}

@@ -51,6 +51,7 @@ from pydantic import Field
 
 from aurora_flow.algorithms.deim import deim
 from aurora_flow.algorithms.integrators import rk4, rk4_substeps, step_jacobians
+from aurora_flow.algorithms.projection import affine_lift, affine_project
 from aurora_flow.algorithms.pod import pod
 from aurora_flow.contracts import (
     Dataset,
@@ -148,12 +149,10 @@ class NonlinearPODROM:
         return self.C @ self.lift(r)
 
     def project(self, x: np.ndarray) -> np.ndarray:
-        x = np.asarray(x, dtype=float)
-        return self.left_basis.T @ (x - (self.x_bar if x.ndim == 1 else self.x_bar[:, None]))
+        return affine_project(self.left_basis, self.x_bar, x)
 
     def lift(self, r: np.ndarray) -> np.ndarray:
-        r = np.asarray(r, dtype=float)
-        return (self.x_bar if r.ndim == 1 else self.x_bar[:, None]) + self.basis @ r
+        return affine_lift(self.basis, self.x_bar, r)
 
     def jacobians(self, r: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(∂ṙ/∂r, ∂ṙ/∂u) from the model's Jacobians at the lifted state."""

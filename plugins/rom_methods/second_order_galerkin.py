@@ -38,7 +38,8 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 from pydantic import Field
 
-from aurora_flow.algorithms.integrators import rk4, rk4_substeps, step_jacobians
+from aurora_flow.algorithms.integrators import HEUN_STABLE, heun, rk4, rk4_substeps, step_jacobians
+from aurora_flow.algorithms.projection import affine_lift, affine_project
 from aurora_flow.contracts import (
     Dataset,
     LinearROM,
@@ -55,20 +56,6 @@ class SecondOrderGalerkinParams(PluginParams):
         "required: how much flexibility to keep is the modelling choice"))
     integrator: Literal["rk4", "heun"] = Field(default="rk4", description=(
         "rk4 (four evaluations per substep) or heun (two; second order)"))
-
-
-#: Heun's real stability interval is [−2, 0]; substeps keep h·ρ within half of it
-HEUN_STABLE = 1.0
-
-
-def heun(f: Any, r: np.ndarray, u: np.ndarray, sample_time: float, substeps: int) -> np.ndarray:
-    """r after ``sample_time`` of ṙ = f(r, u), u held, by ``substeps`` steps of Heun's method
-    (explicit trapezoidal rule, second order): r⁺ = r + h(k₁ + k₂)/2, k₂ = f(r + h k₁, u)."""
-    h = sample_time / substeps
-    for _ in range(substeps):
-        k1 = f(r, u)
-        r = r + 0.5 * h * (k1 + f(r + h * k1, u))
-    return r
 
 
 @dataclass(frozen=True, eq=False)
@@ -102,12 +89,10 @@ class SecondOrderGalerkinROM:
         return self.C @ self.lift(r)
 
     def project(self, x: np.ndarray) -> np.ndarray:
-        x = np.asarray(x, dtype=float)
-        return self.left_basis.T @ (x - (self.x_bar if x.ndim == 1 else self.x_bar[:, None]))
+        return affine_project(self.left_basis, self.x_bar, x)
 
     def lift(self, r: np.ndarray) -> np.ndarray:
-        r = np.asarray(r, dtype=float)
-        return (self.x_bar if r.ndim == 1 else self.x_bar[:, None]) + self.basis @ r
+        return affine_lift(self.basis, self.x_bar, r)
 
     def linearize(self, r0: np.ndarray, u0: np.ndarray) -> LinearROM:
         r0, u0 = np.asarray(r0, dtype=float), np.asarray(u0, dtype=float)
