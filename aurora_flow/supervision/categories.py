@@ -8,7 +8,8 @@ Each :class:`DiagnosticCategory` holds what the rest of the supervision reads fr
   the classifier (:mod:`aurora_flow.supervision.classifier`) checks the categories of a zone
   in declaration order, and the first whose evidence holds is the candidate;
 - its **response recipe**: the operation of the :class:`~aurora_flow.supervision.responses.Redesigner`
-  (which re-executes ``rebuilds`` through the engine) and the event it is recorded as;
+  (``enrich`` and ``rls_update`` re-execute an adaptation node and the control node through the
+  engine, ``retune`` the control node) and the event it is recorded as;
 - its **fault injector** for the routing experiment (:mod:`aurora_flow.supervision.faults`);
 - its **label**, for reports and the CLI.
 
@@ -45,13 +46,12 @@ class Evidence:
 
 @dataclass(frozen=True)
 class Response:
-    """A category's response recipe: the Redesigner ``operation`` (re-executing ``rebuilds``),
-    the event name per evidence ``cause`` (key None: any cause), the setting that bounds the
-    responses asked for in one run (None: unbounded), whether it needs the RLS estimator and whether
-    it needs a linear ROM (enrichment and the RLS update project a linear full-order model)."""
+    """A category's response recipe: the Redesigner ``operation`` (module docstring), the event
+    name per evidence ``cause`` (key None: any cause), the setting that bounds the responses asked
+    for in one run (None: unbounded), whether it needs the RLS estimator and whether it needs a
+    linear ROM (enrichment and the RLS update project a linear full-order model)."""
 
     operation: Literal["enrich", "rls_update", "retune"]
-    rebuilds: tuple[str, ...]
     events: Mapping[str | None, str]
     max_attempts_setting: str | None = None
     needs_estimator: bool = False
@@ -117,20 +117,20 @@ CATEGORIES: dict[str, DiagnosticCategory] = {c.name: c for c in (
         "C1", "subspace inadequacy",
         "ρ̄_w > ρ_hi and (rank ≥ r + max(2, ⌈0.2r⌉) or θ_prin > θ_thr), for c1_windows consecutive windows",
         "rom_inadequate", _subspace_evidence, lambda n, h, t: n >= t.c1_windows,
-        Response("enrich", ("adaptation", "control"), {None: "enrichment"}, needs_linear_rom=True),
+        Response("enrich", {None: "enrichment"}, needs_linear_rom=True),
         "aurora_flow.supervision.faults:inject_forcing"),
     DiagnosticCategory(
         "C2", "parametric drift",
         "ρ̄_w > ρ_hi, rank ≤ r + 1 and θ_prin ≤ θ_thr, and ρ̄_w rose strictly over c2_windows windows",
         "rom_inadequate", _parametric_evidence, lambda n, h, t: _rising(h, t.c2_windows),
-        Response("rls_update", ("adaptation", "control"), {None: "rls_update"}, needs_estimator=True,
+        Response("rls_update", {None: "rls_update"}, needs_estimator=True,
                  needs_linear_rom=True),
         "aurora_flow.supervision.faults:inject_ramp"),
     DiagnosticCategory(
         "C3", "control inadequacy",
         "ρ̄_w < ρ_lo, ē_w > e_hi and (s̄_w > 0.3 or a margin deficit), for c3_windows consecutive windows",
         "rom_accurate", _control_evidence, lambda n, h, t: n >= t.c3_windows,
-        Response("retune", ("control",), {"saturation": "retune_rho_down", "margins": "retune_rho_up"},
+        Response("retune", {"saturation": "retune_rho_down", "margins": "retune_rho_up"},
                  max_attempts_setting="c3_max_attempts"),
         "aurora_flow.supervision.faults:inject_limit_cut"),
 )}

@@ -178,7 +178,7 @@ def test_a_declared_category_is_diagnosed_without_editing_the_classifier(monkeyp
         "C4", "test category", "ē_w > 3 e_hi with an accurate ROM", "rom_accurate",
         lambda m, t, margins_ok: cat_mod.Evidence({"why": "big"}) if m.e_bar > 3 * t.e_hi else None,
         lambda n, h, t: n >= 2,
-        cat_mod.Response("retune", ("control",), {None: "retune_test"}),
+        cat_mod.Response("retune", {None: "retune_test"}),
         "aurora_flow.supervision.faults:inject_limit_cut")
     monkeypatch.setattr(cat_mod, "CATEGORIES", {"C4": extra, **cat_mod.CATEGORIES})
     import aurora_flow.supervision.classifier as clf_mod
