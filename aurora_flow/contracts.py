@@ -337,8 +337,45 @@ class NonlinearSystem(System):
         return LinearSystem(A=self.jacobian(x, u), B=self.input_jacobian(x, u), C=self.C,
                             metadata=replace(self.metadata, linear=True))
 
+    def experiment_feedback(self, bandwidth_hz: float, damping_ratio: float, sample_time: float) -> ExperimentFeedback:
+        """The stabilizer the Data stage closes around an experiment on a model that is unstable
+        about its trim (``data.stabilizer``); a model that offers none raises NotImplementedError."""
+        raise NotImplementedError(f"system {self.metadata.name!r} offers no experiment stabilizer "
+                                  "(data.stabilizer needs one; leave it out for an open-loop experiment)")
+
 
 # --------------------------------------------------------------------------- data
+
+
+@dataclass(frozen=True)
+class ExperimentFeedback:
+    """Stabilizing feedback of an excitation experiment sampled at ``sample_time``:
+    u = sat(w − K (x − x̄)).
+
+    The excitation is a reference r(t) (m channels, in the units of the states ``P`` selects)
+    and its rate ṙ; the feedforward w = K (P r + V ṙ) makes u = sat(K (x̄ + P r + V ṙ − x)),
+    a state-feedback tracker of x_ref = x̄ + P r + V ṙ. ``lower``/``upper`` are the input limits
+    (the saturation every actuator applies); the recorded input is the saturated one.
+    """
+
+    K: np.ndarray  # m × N
+    x_bar: np.ndarray  # N
+    P: np.ndarray  # N × m: reference positions → states
+    V: np.ndarray  # N × m: reference rates → states
+    lower: np.ndarray  # m
+    upper: np.ndarray  # m
+    sample_time: float
+    description: str = ""
+
+    def feedforward(self, R: np.ndarray) -> np.ndarray:
+        """W (K×m) for a reference R (K×m): w_k = K (P r_k + V ṙ_k), ṙ by central differences."""
+        R = np.asarray(R, dtype=float)
+        R_dot = np.gradient(R, self.sample_time, axis=0) if R.shape[0] > 1 else np.zeros_like(R)
+        return R @ (self.K @ self.P).T + R_dot @ (self.K @ self.V).T
+
+    def input(self, w: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """u = sat(w − K (x − x̄))."""
+        return np.clip(w - self.K @ (x - self.x_bar), self.lower, self.upper)
 
 
 @dataclass(frozen=True)
@@ -349,12 +386,14 @@ class Trajectory:
     U: np.ndarray
     X: np.ndarray
     Y: np.ndarray
+    R: np.ndarray | None = None  # K×m reference of a stabilized experiment (U is then the applied input)
 
 
 @dataclass(frozen=True)
 class Dataset:
     """Data-stage artifact: a training and a validation experiment plus the quality checks;
-    ``more_validation`` holds further validation experiments (multi-trajectory validation)."""
+    ``more_validation`` holds further validation experiments (multi-trajectory validation);
+    ``feedback`` the stabilizer of closed-loop experiments (their trajectories carry R)."""
 
     train: Trajectory
     validation: Trajectory
@@ -363,6 +402,7 @@ class Dataset:
     checks: tuple[Check, ...] = ()
     noise_std: float = 0.0
     more_validation: tuple[Trajectory, ...] = ()
+    feedback: ExperimentFeedback | None = None  # the stabilizer the experiments ran under, if any
 
     @property
     def validations(self) -> tuple[Trajectory, ...]:

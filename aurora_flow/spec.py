@@ -56,10 +56,23 @@ class DataQualitySpec(_Model):
     enforce: bool = True
 
 
+class StabilizerSpec(_Model):
+    """``data.stabilizer``: run the experiments in closed loop under the system's own stabilizer
+    (:meth:`~aurora_flow.contracts.NonlinearSystem.experiment_feedback`), the excitation read as
+    a reference of amplitude ``reference_amplitude`` in the reference channels' units."""
+
+    bandwidth_hz: float = Field(default=2.0, gt=0.0, description="closed-loop bandwidth of the stabilizer [Hz]")
+    damping_ratio: float = Field(default=1.0, gt=0.0, description="closed-loop damping ratio ζ")
+    reference_amplitude: float = Field(default=0.1, gt=0.0, description=(
+        "peak of each reference channel (e.g. rad for joint references); replaces data.amplitude"))
+
+
 class DataSpec(_Model):
     excitation: PluginRef = Field(default_factory=lambda: PluginRef(plugin="auto"))
     duration: float | None = Field(default=None, gt=0.0, description="seconds; default 10 τ_dom")
     amplitude: float = Field(default=1.0, gt=0.0, description="fraction of the input limit (or absolute if none)")
+    stabilizer: StabilizerSpec | None = Field(default=None, description=(
+        "closed-loop experiments for a model unstable about its trim (the robot arms); default open loop"))
     seed: int = 0
     validation_seed: int = 1
     validation_experiments: int = Field(default=1, ge=1, le=100, description=(
@@ -157,6 +170,9 @@ class EvaluationSpec(_Model):
     disturbance: DisturbanceSpec | None = Field(default=None, description="default for scenarios without one")
     scenarios: list[ScenarioSpec] = Field(default_factory=_default_scenarios, min_length=1)
     noise_std: float = Field(default=0.0, ge=0.0, description="measurement noise, relative to max |y_ref|")
+    simulator: str | None = Field(default=None, min_length=1, description=(
+        "full-order simulator of the closed-loop runs: default the pipeline's `simulation`; a nonlinear "
+        "system may offer others (panda, tiago: 'mujoco', the same flexible robot stepped by MuJoCo)"))
     plot: bool = True
 
 

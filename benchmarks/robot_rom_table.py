@@ -161,7 +161,7 @@ def rom_row(robot: str, label: str, plugin_name: str, params: dict[str, Any], sy
     rom = plugin.reduce(system, data, plugin.Params.model_validate(params), data.sample_time)
     reduce_s = time.perf_counter() - start
     checks = {c.name: c for c in rom_stage.validate(rom, system, data, limits)}
-    errors = [rom_stage.prediction_nrmse(rom, trajectory) for trajectory in data.validations]
+    errors = [rom_stage.prediction_nrmse(rom, trajectory, data.feedback) for trajectory in data.validations]
     val = data.validation
     r = rom.project(val.X[:, 0])
     states = [r]

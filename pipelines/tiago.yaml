@@ -2,9 +2,12 @@
 # ROM stages end to end (docs/robots.md, "Nonlinear ROMs on the robots").
 #   aurora run pipelines/tiago.yaml --out out/
 # Open-loop unstable about its trim (λ = 2.3, 1.5, 0.22 s⁻¹; the base and joint 1 are free), so
-# the experiments are short smooth open-loop multisines faded in from the trim. Ts = 0.2 ms keeps
-# the sampling_factor check (f_max = 210 Hz) at its default. spectral_radius cannot pass for a
-# faithful ROM of an unstable plant (full model: ρ = 1.00046 at 0.2 ms).
+# the experiments run under a PD stabilizer on the torso and arm joints (data.stabilizer, 1.5 Hz,
+# ζ = 1) tracking random smooth references of 0.05 rad / 0.05 m faded in from the trim (at
+# 0.2 rad the light wrist joints swing to 1.4 rad); the ROM is validated in the same loop. The
+# base stays free (stabilizer_radius 1: its integrators). Ts = 0.2 ms keeps the sampling_factor
+# check (f_max = 210 Hz) at its default. spectral_radius linearizes the ROM open loop and cannot
+# pass for a faithful ROM of an unstable plant (full model: ρ = 1.00046 at 0.2 ms).
 name: tiago-rom
 description: POD-Galerkin ROM of the full nonlinear rhs of TIAGo (kinetic test basis), validated on 15 unseen runs.
 
@@ -15,11 +18,11 @@ system:
 data:
   excitation:
     plugin: smooth_multisine
-    params: {f_low: 1.0, f_high: 5.0, fade_in: 0.2}
-  amplitude: 0.01                           # 1 % of the effort limits
-  duration: 1.0
+    params: {f_low: 0.25, f_high: 3.0, fade_in: 0.5}
+  stabilizer: {bandwidth_hz: 1.5, damping_ratio: 1.0, reference_amplitude: 0.05}   # rad (m for the torso)
+  duration: 4.0
   validation_experiments: 15
-  max_snapshots: 5001                       # consecutive snapshots: the ROM replays the training input
+  max_snapshots: 20001                      # consecutive snapshots: the ROM replays the training input
 
 rom:
   plugin: nonlinear_pod

@@ -9,6 +9,12 @@ sᵢⱼ ∈ {−1, +1} and, with ``permute``, the channels shuffled by a seeded 
 (only meaningful when the channels share one amplitude). The copies keep the training input's
 spectrum, amplitude and fade-in; the draws exclude the identity, and they never use the
 validation inputs. Cost: ``count`` full-order simulations.
+
+A stabilized experiment (:class:`~aurora_flow.contracts.ExperimentFeedback`) is replayed as it
+was run: its reference R is what gets flipped (each joint's reference mirrored), and every run
+closes the same loop u_k = sat(w_k − K (x_k − x̄)), w the reference's feedforward
+(:func:`closed_loop_run`), so the copies stay as bounded as the original; the applied inputs
+are returned with the states.
 """
 
 from __future__ import annotations
@@ -16,6 +22,8 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+
+from aurora_flow.contracts import ExperimentFeedback
 
 
 def flipped_inputs(U: np.ndarray, count: int, seed: int = 0, permute: bool = False) -> list[np.ndarray]:
@@ -38,14 +46,36 @@ def flipped_inputs(U: np.ndarray, count: int, seed: int = 0, permute: bool = Fal
     return out
 
 
-def simulate_runs(step: Callable[[np.ndarray, np.ndarray], np.ndarray], x0: np.ndarray,
-                  inputs: list[np.ndarray]) -> list[np.ndarray]:
-    """States (N × (K+1)) of x_{k+1} = step(x_k, u_k) from x0 for each input sequence."""
+Step = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+def simulate_runs(step: Step, x0: np.ndarray, inputs: list[np.ndarray],
+                  feedback: ExperimentFeedback | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(U, X) per input sequence: X (N × (K+1)) of x_{k+1} = step(x_k, u_k) from x0, with U the
+    sequence itself, or, under ``feedback``, the applied inputs of the loop tracking it as a reference."""
     runs = []
-    for U in inputs:
-        X = np.empty((x0.size, U.shape[0] + 1))
+    for W in inputs:
+        if feedback is not None:
+            X, U = closed_loop_run(step, x0, W, feedback)
+            runs.append((U, X))
+            continue
+        X = np.empty((x0.size, W.shape[0] + 1))
         X[:, 0] = x0
-        for k, u in enumerate(U):
+        for k, u in enumerate(W):
             X[:, k + 1] = step(X[:, k], u)
-        runs.append(X)
+        runs.append((W, X))
     return runs
+
+
+def closed_loop_run(step: Step, x0: np.ndarray, R: np.ndarray,
+                    feedback: ExperimentFeedback) -> tuple[np.ndarray, np.ndarray]:
+    """X (N × (K+1)) and the applied U (K×m) of x_{k+1} = step(x_k, sat(w_k − K (x_k − x̄))),
+    W the feedforward of the reference R."""
+    W = feedback.feedforward(R)
+    X = np.empty((x0.size, W.shape[0] + 1))
+    U = np.empty_like(W, dtype=float)
+    X[:, 0] = x0
+    for k, w in enumerate(W):
+        U[k] = feedback.input(w, X[:, k])
+        X[:, k + 1] = step(X[:, k], U[k])
+    return X, U

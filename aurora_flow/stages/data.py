@@ -12,7 +12,15 @@ pipeline (paper defaults, Sec. 3.1):
   κ(XᵀX) of K ≫ r snapshots is infinite for any low-rank trajectory, so the check asks that
   the retained directions be excited evenly enough to identify (our reading, documented);
 - ``sampling_factor``: f_s / f_max ≥ 20, f_max = 1/(2π τ_fast) from the system's fastest
-  relevant time constant.
+  relevant time constant;
+- ``stabilizer_radius`` (stabilized experiments only): ρ(A_d − B_d K) of the sampled loop
+  linearized at the trim ≤ 1 + 1e-9 (marginal modes such as a free base allowed): a gain that
+  is stable in continuous time can still destabilize the loop sampled at Ts.
+
+With ``stabilizer`` the experiments run in closed loop under the system's own stabilizer
+(:class:`~aurora_flow.contracts.ExperimentFeedback`, for models unstable about their trim): the
+excitation is a reference R of peak ``reference_amplitude``, recorded with the trajectory, and
+U is the input the plant received. The ROM stage replays the same loop.
 
 A failed check (with ``quality.enforce``) is a :class:`~aurora_flow.contracts.StageFailure`
 naming the check and its value — the Code stage feeds it back as judge feedback.
@@ -25,12 +33,28 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+import scipy.sparse as sp
 
+from aurora_flow.algorithms.discretization import zoh
+from aurora_flow.algorithms.metrics import spectral_radius
 from aurora_flow.algorithms.simulation import simulate
-from aurora_flow.contracts import Check, Dataset, LinearSystem, StageFailure, System, Trajectory
+from aurora_flow.algorithms.training_runs import closed_loop_run
+from aurora_flow.contracts import (
+    Check,
+    Dataset,
+    ExperimentFeedback,
+    LinearSystem,
+    NonlinearSystem,
+    StageFailure,
+    System,
+    Trajectory,
+)
 from aurora_flow.graph import StageOutput
 from aurora_flow.stages import plant
 from aurora_flow.stages._common import plugin_and_params
+
+#: ρ tolerance of ``stabilizer_radius``: integrators the stabilizer does not act on (a free base) sit at 1
+STABILIZER_MARGIN = 1e-9
 
 
 def sample_time(config: Mapping[str, Any], system: System) -> float:
@@ -51,9 +75,11 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     Ts = sample_time(config, system)
     duration = config.get("duration") or 10.0 * system.metadata.dominant_time_constant
     n_steps = max(int(math.ceil(duration / Ts)), 10)
-    amplitude = input_amplitude(system, config["amplitude"])
     stepper = plant.stepper(system, Ts, config.get("simulation_method", "auto"))
     x0 = plant.initial_state(system)
+    feedback = experiment_feedback(system, config.get("stabilizer"), Ts)
+    amplitude = (input_amplitude(system, config["amplitude"]) if feedback is None
+                 else np.full(system.m, float(config["stabilizer"]["reference_amplitude"])))
     max_snapshots = int(config["max_snapshots"])
 
     experiments = []
@@ -62,8 +88,13 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     for seed in seeds:
         signal = plugin.generate(params, system.m, n_steps, Ts, seed, amplitude)
         stepper.reset()
-        X = simulate(stepper, x0, signal.U).T  # N × (K+1)
-        U_ext = np.vstack([signal.U, signal.U[-1:]])
+        if feedback is None:
+            R, U = None, signal.U
+            X = simulate(stepper, x0, U).T  # N × (K+1)
+        else:
+            R = signal.U
+            X, U = closed_loop_run(stepper.step, x0, R, feedback)
+        U_ext = np.vstack([U, U[-1:]])
         Y_clean = system.output(X)
         if isinstance(system, LinearSystem):
             Y_clean = Y_clean + U_ext @ system.dense_D().T
@@ -71,12 +102,14 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
         rms = np.sqrt(np.mean(Y_clean**2, axis=0))
         noise = rng.standard_normal(Y_clean.shape) * (config["noise_std"] * rms)
         t = np.arange(n_steps + 1) * Ts
-        experiments.append((Trajectory(t, signal.U, _subsample(X, max_snapshots), Y_clean + noise), noise, Y_clean))
+        experiments.append((Trajectory(t, U, _subsample(X, max_snapshots), Y_clean + noise, R), noise, Y_clean))
 
     (train, noise, y_clean), (validation, _, _), *more = experiments
     checks = quality_checks(train, noise, y_clean, Ts, system, config["quality"])
+    if feedback is not None:
+        checks.append(stabilizer_check(system, feedback, x0, Ts))
     dataset = Dataset(train, validation, Ts, config["excitation"]["plugin"], tuple(checks), config["noise_std"],
-                      tuple(trajectory for trajectory, _, _ in more))
+                      tuple(trajectory for trajectory, _, _ in more), feedback)
     quality = config["quality"]
     if quality.get("enforce", True) and not all(c.passed for c in checks):
         raise StageFailure("data", "data-quality check failed", checks)
@@ -86,9 +119,34 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
         "n_steps": n_steps,
         "n_snapshots": int(train.X.shape[1]),
         "validation_experiments": len(dataset.validations),
+        "stabilizer": None if feedback is None else feedback.description,
         "checks": [c.to_dict() for c in checks],
     }
     return StageOutput(dataset, report)
+
+
+def experiment_feedback(system: System, stabilizer: Mapping[str, Any] | None, Ts: float) -> ExperimentFeedback | None:
+    """The system's stabilizer for ``data.stabilizer`` (None: open-loop experiments)."""
+    if stabilizer is None:
+        return None
+    if not isinstance(system, NonlinearSystem):
+        raise ValueError(f"data.stabilizer: system {system.metadata.name!r} is linear; its experiments run open loop")
+    try:
+        return system.experiment_feedback(float(stabilizer["bandwidth_hz"]), float(stabilizer["damping_ratio"]), Ts)
+    except NotImplementedError as exc:
+        raise ValueError(f"data.stabilizer: {exc}") from None
+
+
+def stabilizer_check(system: NonlinearSystem, feedback: ExperimentFeedback, x0: np.ndarray, Ts: float) -> Check:
+    """ρ of the ZOH-sampled loop x_{k+1} = (A_d − B_d K) x_k linearized at the trim (module docstring)."""
+    A = system.jacobian(x0, np.zeros(system.m))
+    B = system.input_jacobian(x0, np.zeros(system.m))
+    Ad, Bd = zoh(A.toarray() if sp.issparse(A) else np.asarray(A),
+                 B.toarray() if sp.issparse(B) else np.asarray(B), Ts)
+    rho = spectral_radius(Ad - Bd @ feedback.K)
+    return Check.compare("stabilizer_radius", rho, 1.0 + STABILIZER_MARGIN, "<=",
+                         f"sampled loop at the trim under {feedback.description}; above 1: lower "
+                         "data.stabilizer.bandwidth_hz or the sample time")
 
 
 def _subsample(X: np.ndarray, max_columns: int) -> np.ndarray:

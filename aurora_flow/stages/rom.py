@@ -16,9 +16,12 @@ Named checks, thresholds from ``rom.validation`` (paper defaults, Sec. 3.1; docs
 A nonlinear ROM (or any ROM of a nonlinear model) gets the checks the paper states for
 nonlinear ROMs instead:
 
-- ``nrmse``: the worst open-loop output prediction NRMSE ‖Y − Ŷ‖_F / ‖Y − Ȳ‖_F over the
-  validation experiments (``data.validation_experiments``, not used for training), ROM from
-  r₀ = Ψᵀx₀ with the recorded inputs; < ``nrmse_max`` (0.05);
+- ``nrmse``: the worst output prediction NRMSE ‖Y − Ŷ‖_F / ‖Y − Ȳ‖_F over the validation
+  experiments (``data.validation_experiments``, not used for training), ROM from r₀ = Ψᵀx₀
+  with the recorded inputs; < ``nrmse_max`` (0.05). A stabilized experiment is predicted in
+  its own loop, u_k = sat(w_k − K (x̂_k − x̄)) with x̂ the ROM's lifted state: on a plant
+  unstable about its trim an open-loop replay measures the instability's growth e^{λt}, not
+  the model's error;
 - ``spectral_radius``: of the ROM linearized at the last training state (the paper's proxy);
 - ``linearization_error``: the ROM's Jacobian against the projected full-order Jacobian
   Ψᵀ(∂f/∂x)Φ at the lifted state, relative Frobenius error < ``linearization_error_max``;
@@ -45,6 +48,7 @@ from aurora_flow.algorithms.stability import consistent_radius_bound
 from aurora_flow.contracts import (
     Check,
     Dataset,
+    ExperimentFeedback,
     LinearROM,
     LinearSystem,
     NonlinearSystem,
@@ -119,11 +123,12 @@ def validate_nonlinear(rom: ReducedModel, system: System, data: Dataset, limits:
     """The checks the paper states for nonlinear ROMs (see module docstring)."""
     Ts, meta = rom.sample_time, system.metadata
     checks = []
-    errors = [prediction_nrmse(rom, trajectory) for trajectory in data.validations]
+    errors = [prediction_nrmse(rom, trajectory, data.feedback) for trajectory in data.validations]
     worst = max(errors)
+    loop = "open loop" if data.feedback is None else "in the experiments' stabilizing loop"
     checks.append(Check.compare("nrmse", worst, limits["nrmse_max"], "<",
                                 f"worst of {len(errors)} validation experiments (mean {np.mean(errors):.3g}); "
-                                "NRMSE = ‖Y − Ŷ‖_F / ‖Y − mean Y‖_F, ROM from r₀ = Ψᵀx₀"))
+                                f"NRMSE = ‖Y − Ŷ‖_F / ‖Y − mean Y‖_F, ROM from r₀ = Ψᵀx₀, {loop}"))
     r0 = rom.project(data.train.X[:, -1])
     u0 = np.zeros(system.m)
     lin = rom.linearize(r0, u0)
@@ -142,13 +147,15 @@ def validate_nonlinear(rom: ReducedModel, system: System, data: Dataset, limits:
     return checks
 
 
-def prediction_nrmse(rom: ReducedModel, trajectory: Trajectory) -> float:
-    """NRMSE of the ROM's open-loop output prediction over one experiment (inputs held, r₀ = Ψᵀx₀)."""
+def prediction_nrmse(rom: ReducedModel, trajectory: Trajectory, feedback: ExperimentFeedback | None = None) -> float:
+    """NRMSE of the ROM's output prediction over one experiment (inputs held, r₀ = Ψᵀx₀), in the
+    experiment's stabilizing loop when it ran in one."""
     r = rom.project(trajectory.X[:, 0])
     Y_hat = np.empty_like(trajectory.Y)
-    for k, u in enumerate(trajectory.U):
+    closed = feedback is not None and trajectory.R is not None
+    for k, u in enumerate(feedback.feedforward(trajectory.R) if closed else trajectory.U):
         Y_hat[k] = rom.output(r)
-        r = rom.step(r, u)
+        r = rom.step(r, feedback.input(u, rom.lift(r)) if closed else u)
     Y_hat[-1] = rom.output(r)
     Y = trajectory.Y
     spread = float(np.linalg.norm(Y - Y.mean(axis=0)))

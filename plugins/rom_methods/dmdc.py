@@ -14,7 +14,8 @@ coordinates of Û (leading left singular vectors of X'), so
   the poles back by log(λ)/Ts (``info['continuous_equivalent']`` says which).
 
 The data must be consecutive samples: a training set subsampled by the data stage
-(``max_snapshots``) is refused with the reason. ``info['energy']`` is the fraction of
+(``max_snapshots``) is refused with the reason, and so is a nonlinear model whose trim is not
+x = 0 (the model has no offset term). ``info['energy']`` is the fraction of
 ‖X'‖²_F captured by Û (checked against ``energy_min`` by the ROM stage).
 """
 
@@ -27,7 +28,7 @@ from pydantic import Field
 
 from aurora_flow.algorithms.discretization import zoh_inverse
 from aurora_flow.algorithms.dmd import dmdc
-from aurora_flow.contracts import Dataset, LinearROM, LinearSystem, PluginParams, ROMMethodPlugin
+from aurora_flow.contracts import Dataset, LinearROM, LinearSystem, NonlinearSystem, PluginParams, ROMMethodPlugin
 from aurora_flow.hookspecs import hookimpl
 
 
@@ -59,6 +60,9 @@ class DMDc(ROMMethodPlugin):
         assert isinstance(params, DMDcParams)
         if not np.isclose(sample_time, data.sample_time):
             raise ValueError(f"dmdc identifies at the data's sample time {data.sample_time}, not {sample_time}")
+        if isinstance(system, NonlinearSystem) and np.any(system.equilibrium(np.zeros(system.m))):
+            raise ValueError(f"dmdc identifies x_{{k+1}} = A x_k + B u_k with no offset, but the trim of "
+                             f"{system.metadata.name!r} is not x = 0; use edmdc (lifted, with its offset)")
         X, U = training_pairs(data)
         res = dmdc(X, U, energy=params.energy, order=params.order, output_order=params.output_order)
         basis = res.basis
@@ -69,7 +73,7 @@ class DMDc(ROMMethodPlugin):
         energy = float(np.sum((basis.T @ X1) ** 2) / np.sum(X1**2))
         return LinearROM(
             method=self.name, basis=basis, left_basis=basis, Ar=Ar, Br=Br, Cr=np.asarray(system.C @ basis),
-            Dr=system.dense_D(), Ad=res.Ar_d, Bd=res.Br_d, sample_time=sample_time, Er=None,
+            Dr=system.dense_D() if isinstance(system, LinearSystem) else np.zeros((system.p, m)), Ad=res.Ar_d, Bd=res.Br_d, sample_time=sample_time, Er=None,
             info={
                 "energy": energy,
                 "omega_rank": res.order,

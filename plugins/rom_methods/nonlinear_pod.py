@@ -192,17 +192,18 @@ def system_step(system: System, sample_time: float) -> Any:
 def extra_training_runs(system: System, data: Dataset, sample_time: float, count: int, seed: int,
                         permute: bool = False) -> list[tuple[np.ndarray, np.ndarray]]:
     """(U, X) of ``count`` runs of ``system`` from the training run's x₀ under sign-flipped (and,
-    with ``permute``, channel-permuted) copies of the training input; [] for ``count = 0``."""
+    with ``permute``, channel-permuted) copies of the training input — of its reference R, in
+    the same loop, for a stabilized experiment; [] for ``count = 0``."""
     if count == 0:
         return []
     from aurora_flow.algorithms.training_runs import flipped_inputs, simulate_runs
 
-    U = data.train.U
+    U = data.train.U if data.feedback is None else data.train.R
     if data.train.X.shape[1] != U.shape[0] + 1:
         raise ValueError(f"training runs replay the training input, but the training states were subsampled to "
                          f"{data.train.X.shape[1]} of {U.shape[0] + 1} samples; raise data.max_snapshots")
     inputs = flipped_inputs(U, count, seed, permute)
-    return list(zip(inputs, simulate_runs(system_step(system, sample_time), data.train.X[:, 0], inputs)))
+    return simulate_runs(system_step(system, sample_time), data.train.X[:, 0], inputs, data.feedback)
 
 
 class NonlinearPOD(ROMMethodPlugin):

@@ -16,11 +16,14 @@ static bending) for the model's own θ, so u = 0 is the trim at every parameter 
 about the trim, not where the trim is. ``equilibrium(u)`` for u ≠ 0 solves the statics from
 there (:meth:`aurora_flow.algorithms.robots.arm.ArmDynamics.static_pose`). Outputs: q and q̇ of the measured joints
 (default the actuated ones). Stepping: RK4 while Ts/substeps ≤ ½ of the RK4 step limit
-measured from the Jacobian's spectrum at the trim, SDIRK2 beyond (:mod:`aurora_flow.algorithms.robots.integrators`).
+measured from the Jacobian's spectrum at the trim, SDIRK2 beyond (:mod:`aurora_flow.algorithms.robots.integrators`);
+``method="mujoco"``: the same flexible model simulated by MuJoCo instead
+(:mod:`aurora_flow.algorithms.robots.mujoco_sim`), an independent full-order plant.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
@@ -35,7 +38,7 @@ from aurora_flow.algorithms.robots.flexible import (
     log_spaced_frequencies,
     split_links,
 )
-from aurora_flow.algorithms.robots.integrators import make_stepper
+from aurora_flow.algorithms.robots.integrators import METHODS, make_stepper
 from aurora_flow.algorithms.robots.rigid import (
     RobotSpec,
     base_indices,
@@ -46,7 +49,7 @@ from aurora_flow.algorithms.robots.rigid import (
     rigid_model,
 )
 from aurora_flow.algorithms.robots.spectrum import rk4_step_limit, time_scales
-from aurora_flow.contracts import NonlinearSystem, PhysicalParameter, SystemMetadata
+from aurora_flow.contracts import ExperimentFeedback, NonlinearSystem, PhysicalParameter, SystemMetadata
 
 if TYPE_CHECKING:
     import pinocchio as pin
@@ -57,6 +60,9 @@ PARAMETERS = ("mass", "damping")
 #: parameter changes: mass × 0.8 raises the bending frequencies by 12 %; at the full limit
 #: RK4 is stable but its joint-rate error under a ±2 N·m PRBS reaches ≈ 40 %).
 RK4_SAFETY = 0.5
+#: the ``method`` values :meth:`FlexibleArmSystem.stepper` takes ("zoh", a linear model's
+#: default, is read as "auto")
+STEPPER_METHODS = ("auto", *METHODS, "mujoco")
 
 
 @dataclass(frozen=True, eq=False)
@@ -119,14 +125,33 @@ class FlexibleArmSystem(NonlinearSystem):
         return np.concatenate([q, np.zeros(self.dynamics.nv)])
 
     def integrator_for(self, sample_time: float, method: str = "auto") -> str:
-        """The scheme ``stepper`` uses: ``"auto"`` → RK4 if Ts/substeps ≤ RK4_SAFETY·h*, else SDIRK2."""
+        """The scheme ``stepper`` uses: ``"auto"`` → RK4 if Ts/substeps ≤ RK4_SAFETY·h*, else SDIRK2;
+        ``"mujoco"`` → MuJoCo's RK4 on the same model (:meth:`stepper`). ``ValueError`` for any
+        other name than :data:`STEPPER_METHODS`."""
         choice = self.method if method in ("auto", "zoh") else method
+        if choice not in STEPPER_METHODS:
+            raise ValueError(f"unknown integrator {method!r} for {self.metadata.name!r}; expected one of "
+                             f"{', '.join(STEPPER_METHODS)}")
         if choice == "auto":
             return "rk4" if sample_time / self.substeps <= RK4_SAFETY * self.rk4_limit else "sdirk2"
         return choice
 
     def stepper(self, sample_time: float, method: str = "auto") -> Any:
+        """One-step map at ``sample_time`` (:meth:`integrator_for`). ``"mujoco"``: MuJoCo plant of
+        this flexible model at this θ — the MJCF written from the θ-scaled split model with its K
+        and D (:func:`aurora_flow.algorithms.robots.mujoco_sim.mujoco_from_pinocchio`), inputs about
+        this θ's trim, RK4 with max(substeps, ⌈Ts / (RK4_SAFETY·h*)⌉) steps per sample so that each
+        stays within the safe fraction of the measured RK4 limit (implicitfast, MuJoCo's implicit
+        choice, treats the springs explicitly and is first order: ≈190× RK4's joint-rate error on
+        the Panda at 1 ms)."""
         scheme = self.integrator_for(sample_time, method)
+        if scheme == "mujoco":
+            from aurora_flow.algorithms.robots.mujoco_sim import MujocoStepper, mujoco_from_pinocchio
+
+            dyn = self.dynamics
+            substeps = max(self.substeps, math.ceil(sample_time / (RK4_SAFETY * self.rk4_limit)))
+            plant = mujoco_from_pinocchio(dyn.model, dyn.stiffness, dyn.damping)
+            return MujocoStepper(plant, dyn.model, dyn.actuated, dyn.trim, sample_time, substeps)
         return make_stepper(scheme, self.rhs, self.jacobian, self.n, self.m, sample_time, self.substeps)
 
     def bending_modes(self, include_gravity: bool = True) -> np.ndarray:
@@ -139,7 +164,7 @@ class FlexibleArmSystem(NonlinearSystem):
         nominal pose (:class:`aurora_flow.algorithms.robots.mujoco_sim.MujocoStepper`; state [q; v] of the rigid model)."""
         import pinocchio as pin
 
-        from aurora_flow.algorithms.robots.mujoco_sim import MujocoStepper
+        from aurora_flow.algorithms.robots.mujoco_sim import MujocoStepper, build_mujoco_model, dof_permutation
 
         rigid = self.bench.rigid
         scale = dict(self.scales).get("mass", 1.0)
@@ -148,8 +173,30 @@ class FlexibleArmSystem(NonlinearSystem):
         q_rigid = self.bench.q_pose[self.bench.layout.rigid_v]
         actuated = np.array([dof_index(rigid, j) for j in self.bench.spec.actuated])
         trim = np.array(pin.computeGeneralizedGravity(rigid, rigid.createData(), q_rigid))[actuated]
-        damping = self.dynamics.damping[self.bench.layout.rigid_v]
-        return MujocoStepper(self.bench.spec, rigid, actuated, trim, damping, sample_time, substeps)
+        plant = build_mujoco_model(self.bench.spec)
+        plant.dof_damping[dof_permutation(plant, rigid)] = self.dynamics.damping[self.bench.layout.rigid_v]
+        return MujocoStepper(plant, rigid, actuated, trim, sample_time, substeps)
+
+    def experiment_feedback(self, bandwidth_hz: float, damping_ratio: float, sample_time: float) -> ExperimentFeedback:
+        """PD on the actuated joints about the trim, scaled by their inertia at the nominal pose:
+        u = sat(K_p (q_ref − q) + K_d (q̇_ref − q̇)), K_p = ω² M_aa(q̄), K_d = 2ζω M_aa(q̄),
+        ω = 2π·``bandwidth_hz``; the reference channels are the actuated joints' offsets from q̄
+        [rad or m]. ω must exceed the trim's gravity instability rate, and the loop sampled at
+        ``sample_time`` must stay stable (the Data stage's ``stabilizer_radius`` check)."""
+        if not (bandwidth_hz > 0 and damping_ratio > 0):
+            raise ValueError(f"need bandwidth_hz > 0 and damping_ratio > 0, got {bandwidth_hz!r}, {damping_ratio!r}")
+        a, nv = self.dynamics.actuated, self.dynamics.nv
+        omega = 2.0 * np.pi * bandwidth_hz
+        M_aa = self.dynamics.mass_matrix(self.q_bar)[np.ix_(a, a)]
+        P = np.zeros((self.n, a.size))
+        P[a, np.arange(a.size)] = 1.0
+        V = np.zeros_like(P)
+        V[nv + a, np.arange(a.size)] = 1.0
+        K = (omega**2 * M_aa) @ P.T + (2.0 * damping_ratio * omega * M_aa) @ V.T
+        lower, upper = (np.array(bound, dtype=float) for bound in zip(*self.metadata.input_limits))
+        return ExperimentFeedback(K, self.equilibrium(np.zeros(self.m)), P, V, lower, upper, sample_time,
+                                  f"PD on the actuated joints, K_p = ω²M_aa(q̄), K_d = 2ζωM_aa(q̄), "
+                                  f"ω = 2π·{bandwidth_hz:g} Hz, ζ = {damping_ratio:g}")
 
     def at(self, scales: Mapping[str, float]) -> FlexibleArmSystem:
         current = dict(self.scales)

@@ -53,8 +53,8 @@ class PandaParams(PluginParams):
     structural_damping_ratio: float = Field(default=0.02, ge=0.0, lt=1.0, description="ζ of every bending DOF")
     pose: tuple[float, ...] = Field(default=READY_POSE, min_length=7, max_length=7,
                                     description="nominal joint angles q̄ [rad] (the trim pose)")
-    integrator: str = Field(default="auto", pattern="^(auto|rk4|sdirk2|ros2)$",
-                            description="auto: RK4 within half its measured step limit, else SDIRK2")
+    integrator: str = Field(default="auto", pattern="^(auto|rk4|sdirk2|ros2|mujoco)$",
+                            description="auto: RK4 within half its measured step limit, else SDIRK2; mujoco: MuJoCo steps the same flexible model")
     substeps: int = Field(default=1, ge=1, le=1000, description="integration steps per sample")
 
 

@@ -48,8 +48,8 @@ class TiagoParams(PluginParams):
     base_time_constant: float = Field(default=1.0, gt=0.0, description="τ_b [s] of the idle base's viscous damping")
     pose: tuple[float, ...] = Field(default=HOME_POSE, min_length=8, max_length=8,
                                     description="nominal torso [m] and arm [rad] positions (the trim pose)")
-    integrator: str = Field(default="auto", pattern="^(auto|rk4|sdirk2|ros2)$",
-                            description="auto: RK4 within half its measured step limit, else SDIRK2")
+    integrator: str = Field(default="auto", pattern="^(auto|rk4|sdirk2|ros2|mujoco)$",
+                            description="auto: RK4 within half its measured step limit, else SDIRK2; mujoco: MuJoCo steps the same flexible model")
     substeps: int = Field(default=1, ge=1, le=1000, description="integration steps per sample")
 
 

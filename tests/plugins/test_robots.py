@@ -11,7 +11,10 @@ What is compared, exactly:
   is the declared diagonal K;
 - damping: dE/dt = −vᵀDv along f(·, 0) and ∂f/∂q̇ moves by −M⁻¹ΔD when D is scaled;
   MuJoCo with the same joint damping agrees with Pinocchio's ABA + (−D q̇);
-- MuJoCo vs Pinocchio forward dynamics on random (q, v, τ), rigid, gravity on: ≤ 1e-8.
+- MuJoCo vs Pinocchio forward dynamics on random (q, v, τ), rigid, gravity on: ≤ 1e-8;
+- the flexible model written to MuJoCo (``mujoco_from_pinocchio``) vs ``ArmDynamics.rhs`` with
+  K and D on, nominal and perturbed θ: ≤ 1e-8; its MuJoCo RK4 plant vs Pinocchio's RK4 over
+  0.2 s: ≤ 1e-9 of the excursion.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import os
 import pickle
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -494,6 +498,114 @@ def test_mujoco_rigid_plant_matches_a_pinocchio_rigid_simulation(panda):
     assert np.abs(y - x).max() < 1e-12  # the rigid trim holds the pose in MuJoCo too
 
 
+@needs_mujoco
+@pytest.mark.parametrize("scales", [{}, {"mass": 1.2, "damping": 0.8}], ids=["nominal", "perturbed"])
+def test_mujoco_flexible_model_forward_dynamics_match_pinocchio(arm, scales):
+    """The MJCF written from the split model: q̈ on 50 random (rigid q within the limits, bending
+    angles q̄_e + N(0, 1e-6), v ~ N(0, 1), u ~ N(0, 1)) against ArmDynamics.rhs, K and D on."""
+    import mujoco
+
+    from aurora_flow.algorithms.robots.mujoco_sim import dof_permutation, mujoco_acceleration, mujoco_from_pinocchio
+
+    system = arm.at(scales) if scales else arm
+    dyn, elastic = system.dynamics, system.bench.layout.elastic_v
+    mj = mujoco_from_pinocchio(dyn.model, dyn.stiffness, dyn.damping)
+    perm = dof_permutation(mj, dyn.model)
+    np.testing.assert_array_equal(perm, np.arange(dyn.nv))  # written depth-first in Pinocchio's order
+    assert mj.body_mass.sum() == pytest.approx(scales.get("mass", 1.0) * sum(Y.mass for Y in arm.bench.model.inertias))
+    data = mujoco.MjData(mj)
+    rng = np.random.default_rng(23)
+    worst = 0.0
+    for k in range(50):
+        q = _pose(system, 100 + k)[0]
+        q[elastic] = system.q_bar[elastic] + 1e-3 * rng.standard_normal(elastic.size)
+        v, u = rng.standard_normal(dyn.nv), rng.standard_normal(dyn.m)
+        tau = np.zeros(dyn.nv)
+        tau[dyn.actuated] = dyn.trim + u
+        a_pin = dyn.rhs(np.concatenate([q, v]), u)[dyn.nv:]
+        a_mj = mujoco_acceleration(mj, data, perm, q, v, tau)
+        worst = max(worst, float(np.linalg.norm(a_mj - a_pin) / np.linalg.norm(a_pin)))
+    assert worst <= 1e-8
+    passive = dyn.stiffness * q + dyn.damping * v  # springs at rest at q = 0, dampers on every dof
+    np.testing.assert_allclose(data.qfrc_passive[perm], -passive, rtol=1e-12, atol=1e-12 * np.abs(passive).max())
+
+
+@needs_mujoco
+def test_mujoco_writer_reproduces_any_tree_of_single_dof_joints():
+    """Random placements and inertias, aligned and unaligned axes, hinges and slides, massless
+    bodies lending their joint to a rotated child, a branch added out of depth-first order."""
+    pin = pytest.importorskip("pinocchio", reason="pinocchio (PyPI 'pin') is not installed")
+    import mujoco
+
+    from aurora_flow.algorithms.robots.mujoco_sim import dof_permutation, mujoco_acceleration, mujoco_from_pinocchio
+
+    rng = np.random.default_rng(5)
+    pin.seed(5)
+
+    def unit():
+        a = rng.standard_normal(3)
+        return a / np.linalg.norm(a)
+
+    def body():
+        ellipsoid = pin.Inertia.FromEllipsoid(rng.uniform(0.5, 2.0), *rng.uniform(0.05, 0.3, 3))
+        return pin.SE3(pin.exp3(rng.standard_normal(3)), 0.2 * rng.standard_normal(3)).act(ellipsoid)
+
+    tree = [(pin.JointModelRX(), 0, True), (pin.JointModelPrismaticUnaligned(unit()), 1, False),
+            (pin.JointModelRY(), 1, True), (pin.JointModelRevoluteUnaligned(unit()), 2, True),
+            (pin.JointModelRevoluteUnaligned(unit()), 3, False), (pin.JointModelPZ(), 5, False),
+            (pin.JointModelRZ(), 6, True)]  # (joint, parent, has mass)
+    model = pin.Model()
+    for k, (joint, parent, massive) in enumerate(tree):
+        jid = model.addJoint(parent, joint, pin.SE3.Random(), f"j{k}")
+        model.appendBodyToJoint(jid, body() if massive else pin.Inertia.Zero(), pin.SE3.Identity())
+    K, D = rng.uniform(0.0, 50.0, model.nv), rng.uniform(0.0, 2.0, model.nv)
+    mj = mujoco_from_pinocchio(model, K, D)
+    perm = dof_permutation(mj, model)
+    assert mj.nbody == 5 and np.any(perm != np.arange(model.nv))  # world + 4 massive bodies, reordered dofs
+    data, pdata = mujoco.MjData(mj), model.createData()
+    for _ in range(10):
+        q, v, tau = rng.standard_normal((3, model.nv))
+        a_pin = pin.aba(model, pdata, q, v, tau - K * q - D * v)
+        a_mj = mujoco_acceleration(mj, data, perm, q, v, tau)
+        assert np.linalg.norm(a_mj - a_pin) <= 1e-10 * np.linalg.norm(a_pin)
+    ball = pin.Model()
+    ball.appendBodyToJoint(ball.addJoint(0, pin.JointModelSpherical(), pin.SE3.Identity(), "ball"), body(),
+                           pin.SE3.Identity())
+    with pytest.raises(ValueError, match="not a 1-DOF revolute or prismatic"):
+        mujoco_from_pinocchio(ball, np.zeros(3), np.zeros(3))
+
+
+@needs_mujoco
+def test_mujoco_flexible_plant_matches_the_pinocchio_rk4_simulation(panda):
+    plant, reference = panda.stepper(1e-3, "mujoco"), panda.stepper(1e-3, "rk4")
+    assert plant.substeps == reference.substeps == 1
+    x = xm = xp = panda.equilibrium(np.zeros(7))
+    t = 1e-3 * np.arange(200)
+    U = 0.5 * np.sin(2 * np.pi * np.outer(t, np.linspace(1.0, 3.0, 7)))  # N·m, 1–3 Hz
+    excursion = gap = 0.0
+    for u in U:
+        xm, xp = plant.step(xm, u), reference.step(xp, u)
+        excursion, gap = max(excursion, np.abs(xp - x).max()), max(gap, np.abs(xm - xp).max())
+    assert excursion > 0.1  # rad/s
+    assert gap <= 1e-9 * excursion  # measured 1e-15 rad/s, round-off
+    assert np.abs(plant.step(x, np.zeros(7)) - x).max() < 1e-9  # the flexible trim holds the deflected pose
+
+
+@needs_mujoco
+def test_mujoco_is_a_stepper_method_of_the_arms(tiago, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # MuJoCo logs its instability warning to MUJOCO_LOG.TXT in the working directory
+    plant = tiago.stepper(1e-3, "mujoco")
+    assert plant.method == tiago.integrator_for(1e-3, "mujoco") == "mujoco"
+    assert (plant.n, plant.m, plant.Ts, plant.substeps) == (tiago.n, tiago.m, 1e-3, 1)
+    assert tiago.stepper(4e-3, "mujoco").substeps == 4  # each substep within ½ h* = 1.03 ms
+    with pytest.raises(ValueError, match="auto, rk4, ros2, sdirk2, mujoco"):
+        tiago.stepper(1e-3, "euler")
+    x = tiago.equilibrium(np.zeros(tiago.m))
+    with pytest.raises(FloatingPointError):  # MuJoCo would reset to q = 0 and carry on
+        plant.step(np.full(tiago.n, np.nan), np.zeros(tiago.m))
+    assert np.abs(plant.step(x, np.zeros(tiago.m)) - x).max() < 1e-9
+
+
 # --------------------------------------------------------------------------- pickling
 
 
@@ -504,3 +616,39 @@ def test_perturbed_systems_pickle_exactly(panda, quad):
         again = pickle.loads(pickle.dumps(system))
         np.testing.assert_array_equal(again.rhs(x, u), system.rhs(x, u))
         assert again.scales == system.scales
+
+
+class _TrackingPD:
+    """The arm's experiment PD as a policy tracking r(t) = 0.05 sin(2π t) on every joint (full state)."""
+
+    def __init__(self, feedback):
+        self.feedback = feedback
+        self.state_estimate = np.zeros(0)
+
+    def reset(self, y0, x0=None):
+        pass
+
+    def step(self, y, y_ref, x=None, *, t=0.0):
+        r = np.full(self.feedback.K.shape[0], 0.05 * np.sin(2 * np.pi * t))
+        return self.feedback.input(self.feedback.K @ (self.feedback.P @ r), x)
+
+
+@needs_pin
+@needs_mujoco
+def test_evaluation_runs_on_the_simulator_the_pipeline_chooses(panda):
+    from aurora_flow.pipeline import parse_pipeline
+    from aurora_flow.stages.central import assemble
+    from aurora_flow.stages.runner import run, scenario_signals
+
+    text = (Path(__file__).resolve().parents[2] / "pipelines" / "panda.yaml").read_text()
+    pipeline = parse_pipeline(text.replace("evaluation:\n", "evaluation:\n  simulator: mujoco\n", 1))
+    config = assemble(pipeline).graph.nodes["evaluation[nominal]"]["node"].config
+    assert config["simulation_method"] == "mujoco"
+    Ts = 0.001
+    results = {}
+    for simulator in ("auto", "mujoco"):
+        signals = scenario_signals(dict(config, simulation_method=simulator, duration=0.2), panda, Ts)
+        results[simulator] = run(signals, _TrackingPD(panda.experiment_feedback(1.5, 1.0, Ts)), oracle_state=True)
+    excursion = np.abs(results["auto"].Y).max()
+    assert excursion > 0.01
+    assert np.abs(results["mujoco"].Y - results["auto"].Y).max() < 1e-9 * excursion

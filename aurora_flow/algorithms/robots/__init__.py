@@ -10,7 +10,7 @@ model is built), so the plugins that use them are cheap to discover.
 - :mod:`.arm` — ẋ = f(x, u) on ABA with joint/structural damping, analytical Jacobians, statics.
 - :mod:`.integrators` — RK4, Rosenbrock ROS2 and SDIRK2 (simplified Newton) one-step maps.
 - :mod:`.spectrum` — time scales and the explicit-RK4 step limit of a linearization.
-- :mod:`.mujoco_sim` — MuJoCo model of the rigid arms, cross-check and plant stepper.
+- :mod:`.mujoco_sim` — MuJoCo models of the arms (the URDF cross-check, the flexible plant) and their stepper.
 - :mod:`.rotations` — rotation-vector attitude kinematics and derivatives.
 - :mod:`.quadrotor` — quadrotor rigid body plus a lumped elastic cord and payload.
 """
