@@ -21,7 +21,7 @@ from aurora_flow.graph import NodeResult, PlanEntry, ProgressHook, plan as plan_
 from aurora_flow.pipeline import Pipeline, from_spec, load_pipeline
 from aurora_flow.registry import Registry, default_registry
 from aurora_flow.spec import PipelineSpec
-from aurora_flow.stages.central import Assembly, assemble
+from aurora_flow.stages.central import REFERENCE, Assembly, assemble, is_reference
 from aurora_flow.supervision.categories import FAULT_TRIALS, single_trials, truth
 
 RUN_JSON = "run.json"
@@ -129,7 +129,8 @@ def run(
         out.mkdir(parents=True, exist_ok=True)
         (out / RUN_JSON).write_text(json.dumps(result, indent=2, allow_nan=False, default=_json_default) + "\n")
         if pipeline.spec.evaluation.plot:
-            scenarios = [n.output.artifact for n in nodes.values() if n.stage == "evaluation" and n.output is not None]
+            scenarios = [n.output.artifact for n in nodes.values()
+                         if n.stage == "evaluation" and n.output is not None and not is_reference(n.id)]
             if scenarios:
                 from aurora_flow.plots import plot_tracking
 
@@ -174,17 +175,47 @@ def run_record(assembly: Assembly, nodes: dict[str, NodeResult], seconds: float,
     for stage in ("system", "data", "rom", "control"):
         node = nodes.get(stage)
         record[stage] = dict(node.output.report) if node is not None and node.output is not None else None
-    scenarios = [dict(n.output.report) for n in nodes.values() if n.stage == "evaluation" and n.output is not None]
-    scores = [s["j_track"] for s in scenarios]
-    finite = [s for s in scores if isinstance(s, float)]
-    mean = sum(finite) / len(finite) if finite and len(finite) == len(scores) else ("inf" if scores else None)
-    record["evaluation"] = {"scenarios": scenarios, "j_track_mean": mean}
+    evaluated = [n for n in nodes.values() if n.stage == "evaluation" and n.output is not None]
+    scenarios = [dict(n.output.report) for n in evaluated if not is_reference(n.id)]
+    record["evaluation"] = {"scenarios": scenarios, "j_track_mean": _mean_score([s["j_track"] for s in scenarios])}
+    if spec.evaluation.reference_design != "none":
+        record["evaluation"] |= reference_scores(scenarios, nodes)
+        record["reference_design"] = {stage: dict(node.output.report) if node.output is not None else
+                                      {"status": node.status, "error": node.error}
+                                      for stage in ("rom", "control") if (node := nodes.get(REFERENCE + stage))}
     if spec.supervision.mode != "none":
         record["supervision"] = {"mode": spec.supervision.mode, "settings": spec.supervision.model_dump(mode="json"),
                                  "scenarios": {s["name"]: s.get("supervision") for s in scenarios}}
     if spec.code.tasks:
         record["code"] = code_record(nodes)
     return _finite(record)
+
+
+def _mean_score(scores: list[Any]) -> float | str | None:
+    """Mean of the scores; "inf" when any is not finite, None when there are none."""
+    finite = [s for s in scores if isinstance(s, float)]
+    return sum(finite) / len(finite) if finite and len(finite) == len(scores) else ("inf" if scores else None)
+
+
+def reference_scores(scenarios: list[dict[str, Any]], nodes: dict[str, NodeResult]) -> dict[str, Any]:
+    """J* per scenario (``j_star``, the full-order design's J_track, "failed" when its node did
+    not run) and ``j_ratio`` = J / J*; their means ``j_star_mean`` and ``j_ratio`` (mean J over
+    mean J*, Criterion 3's ratio for the design)."""
+    stars = []
+    for sc in scenarios:
+        node = nodes.get(f"{REFERENCE}evaluation[{sc['name']}]")
+        star = node.output.report["j_track"] if node is not None and node.output is not None else "failed"
+        sc["j_star"] = star
+        sc["j_ratio"] = _ratio(sc["j_track"], star)
+        stars.append(star)
+    star_mean = None if "failed" in stars else _mean_score(stars)
+    ratio = None if star_mean is None else _ratio(_mean_score([s["j_track"] for s in scenarios]), star_mean)
+    return {"j_star_mean": star_mean, "j_ratio": ratio}
+
+
+def _ratio(j: Any, j_star: Any) -> float | None:
+    ok = isinstance(j, float) and isinstance(j_star, float) and j_star > 0
+    return j / j_star if ok else None
 
 
 def code_record(nodes: dict[str, NodeResult]) -> dict[str, Any]:
@@ -307,7 +338,8 @@ def _fault_trials(source: str | Path | PipelineSpec, cats: list[str], seeds: int
     sup = pipeline.spec.supervision.model_copy(update={"mode": "aurora",
                                                        "thresholds": {**pipeline.spec.supervision.thresholds,
                                                                       **(thresholds or {})}})
-    spec = pipeline.spec.model_copy(update={"supervision": sup})
+    evaluation = pipeline.spec.evaluation.model_copy(update={"reference_design": "none"})  # trials only
+    spec = pipeline.spec.model_copy(update={"supervision": sup, "evaluation": evaluation})
     pipeline = from_spec(spec, registry, name=pipeline.filename)
     assembly = assemble(pipeline, registry)
     graph = assembly.graph
@@ -500,7 +532,9 @@ def compare(
     evaluation shared through the cache.
 
     Returns ``{pipeline, modes, scenarios: [{name, perturbation, <mode>: {j_track, stable}}],
-    mean: {<mode>: {all, nominal, perturbed}}, failed: [...], warnings: [{mode, scenario, warning}]}``;
+    mean: {<mode>: {all, nominal, perturbed}}, failed: [...], warnings: [{mode, scenario, warning}]}``,
+    with a column ``j_star`` (the full-order design's J*) beside the modes under
+    ``evaluation.reference_design: full_order``;
     a mode whose run fails is reported in ``failed`` with its first error line, the others still
     run; ``warnings`` carries the scenarios' supervision warnings (an AURORA run whose horizon
     ended before τ was calibrated could not act, so it equals the static design by construction).
@@ -525,10 +559,13 @@ def compare(
         for sc in outcome.result["evaluation"]["scenarios"]:
             row = rows.setdefault(sc["name"], {"name": sc["name"], "perturbation": sc["perturbation"]})
             row[mode] = {"j_track": sc["j_track"], "stable": sc["stable"]}
+            if "j_star" in sc:  # the same reference design in every mode (shared through the cache)
+                row["j_star"] = {"j_track": sc["j_star"], "stable": isinstance(sc["j_star"], float)}
             if (sc.get("supervision") or {}).get("warning"):  # e.g. a horizon too short to calibrate τ
                 warnings.append({"mode": mode, "scenario": sc["name"], "warning": sc["supervision"]["warning"]})
     mean: dict[str, dict[str, float | None]] = {}
-    for mode in modes:
+    columns = [*modes, "j_star"] if pipeline.spec.evaluation.reference_design != "none" else modes
+    for mode in columns:
         def avg(sel: list[dict[str, Any]]) -> float | None:
             vals = [r[mode]["j_track"] for r in sel if mode in r]
             return sum(vals) / len(vals) if vals and all(isinstance(v, float) for v in vals) else None

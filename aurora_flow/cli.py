@@ -267,11 +267,19 @@ def _print_summary(result: dict[str, Any], out: str) -> None:
     evaluation = result.get("evaluation") or {}
     for sc in evaluation.get("scenarios", []):
         kind = " (relative to the open loop)" if sc.get("j_track_kind") == "relative_to_open_loop" else ""
-        print(f"  J_track[{sc['name']}] = {_percent(sc['j_track'])}{kind}")
+        star = ""
+        if "j_star" in sc:
+            ratio = "—" if sc["j_ratio"] is None else f"{sc['j_ratio']:.3f}"
+            star = f"   J* = {_percent(sc['j_star'])}, J/J* = {ratio}"
+        print(f"  J_track[{sc['name']}] = {_percent(sc['j_track'])}{kind}{star}")
         if (sc.get("supervision") or {}).get("warning"):
             print(f"    warning: {sc['supervision']['warning']}")
     if evaluation.get("j_track_mean") is not None:
-        print(f"  J_track mean = {_percent(evaluation['j_track_mean'])}")
+        star = ""
+        if "j_star_mean" in evaluation:
+            ratio = "—" if evaluation["j_ratio"] is None else f"{evaluation['j_ratio']:.3f}"
+            star = f"   J* mean = {_percent(evaluation['j_star_mean'])}, J/J* = {ratio}"
+        print(f"  J_track mean = {_percent(evaluation['j_track_mean'])}{star}")
     print(f"wrote {os.path.join(out, 'run.json')}")
 
 
@@ -441,7 +449,8 @@ def _compare(args: argparse.Namespace) -> int:
     if args.json:
         _print_json(result)
         return EXIT_OK if not result["failed"] else EXIT_FAILED
-    names = {"none": "expert", "gain_scheduled": "GS", "rls": "RLS-A", "aurora": "AURORA"}
+    names = {"none": "expert", "gain_scheduled": "GS", "rls": "RLS-A", "aurora": "AURORA", "j_star": "J*"}
+    modes = [*modes, "j_star"] if "j_star" in result["mean"] else modes
 
     def cell(entry: dict[str, Any] | None) -> str:
         if entry is None:

@@ -109,6 +109,7 @@ class ControlVerificationSpec(_Model):
     phase_margin_deg_min: float = 30.0
     sigma_min_min: float = 0.5
     full_order: bool = Field(default=True, description="also check the loop closed on the full-order model")
+    robustness: bool = Field(default=True, description="compute the margins (SISO) or min σ_min(I + L) (MIMO)")
     time_limit: float = Field(default=120.0, gt=0.0, description="seconds per expensive check (named failure on excess)")
     enforce: bool = False
 
@@ -173,6 +174,9 @@ class EvaluationSpec(_Model):
     simulator: str | None = Field(default=None, min_length=1, description=(
         "full-order simulator of the closed-loop runs: default the pipeline's `simulation`; a nonlinear "
         "system may offer others (panda, tiago: 'mujoco', the same flexible robot stepped by MuJoCo)"))
+    reference_design: Literal["none", "full_order"] = Field(default="none", description=(
+        "full_order: also design the same controller (plugin and params) on the full-order model and "
+        "evaluate it on the same scenarios: J* (Criterion 3), reported beside J_track as j_star and j_ratio"))
     plot: bool = True
 
 

@@ -1,7 +1,9 @@
 """The Central Agent: turns a validated pipeline into the DAG of stage nodes.
 
 Graph: ``system → data → rom → control → evaluation[<scenario>]`` (one evaluation node per
-scenario, so the scenario grid runs in parallel on the executor). Each ``code.tasks`` entry
+scenario, so the scenario grid runs in parallel on the executor); with
+``evaluation.reference_design: full_order`` also ``data → reference_rom → reference_control →
+reference_evaluation[<scenario>]``, the same design on the full-order model (J*). Each ``code.tasks`` entry
 is a node ``code[<name>]`` (the Code Agent) upstream of the node whose slot names the
 generated plugin (system, data for an excitation, rom, control), feeding it input
 ``code[<name>]``; a generated controller also feeds the evaluation nodes. Open choices in the
@@ -117,7 +119,7 @@ def assemble(pipeline: Pipeline, registry: Registry | None = None, *, llm_cache_
     add_node(graph, _node(registry, "control", "control", "controller", spec.control.plugin, control_cfg),
              {"system": "system", "data": "data", "rom": "rom"} | _code_inputs(spec, "controller", spec.control.plugin))
 
-    evaluation = spec.evaluation.model_dump(mode="json", exclude={"scenarios", "plot", "simulator"})
+    evaluation = spec.evaluation.model_dump(mode="json", exclude={"scenarios", "plot", "simulator", "reference_design"})
     evaluation["simulation_method"] = spec.evaluation.simulator or spec.simulation
     supervised = _supervision_config(graph, pipeline)
     for scenario in spec.evaluation.scenarios:
@@ -130,7 +132,40 @@ def assemble(pipeline: Pipeline, registry: Registry | None = None, *, llm_cache_
             stage = "supervised_evaluation"
         module = registry.stage_module(stage)
         add_node(graph, Node(f"evaluation[{scenario.name}]", "evaluation", module, "", "", "", cfg), inputs)
+    if spec.evaluation.reference_design == "full_order":
+        _reference_design(graph, pipeline, registry, rom_cfg["validation"], control_cfg, evaluation)
     return Assembly(graph, pipeline, tuple(decisions))
+
+
+#: node ids of the reference design (J*) start with this
+REFERENCE = "reference_"
+
+
+def is_reference(node_id: str) -> bool:
+    """Whether ``node_id`` belongs to the reference design (J*), not to the design itself."""
+    return node_id.startswith(REFERENCE)
+
+
+def _reference_design(graph: nx.DiGraph, pipeline: Pipeline, registry: Registry, rom_validation: dict[str, Any],
+                      control_cfg: dict[str, Any], evaluation: dict[str, Any]) -> None:
+    """J* (Criterion 3): the pipeline's controller plugin and params designed on the full-order
+    model (ROM method ``full_order``) and evaluated, unsupervised, on the same scenarios. Its
+    verification keeps the closed-loop spectral radius: the loop *is* the full-order one, and
+    the robustness sweep on an N-state loop is the cost the reduction exists to avoid."""
+    spec = pipeline.spec
+    rom_cfg = {"plugin": "full_order", "params": {}, "validation": rom_validation}
+    add_node(graph, _node(registry, f"{REFERENCE}rom", "rom", "rom_method", "full_order", rom_cfg),
+             {"system": "system", "data": "data"})
+    verification = control_cfg["verification"] | {"full_order": False, "robustness": False}
+    code = _code_inputs(spec, "controller", spec.control.plugin)
+    add_node(graph, _node(registry, f"{REFERENCE}control", "control", "controller", spec.control.plugin,
+                          control_cfg | {"verification": verification}),
+             {"system": "system", "data": "data", "rom": f"{REFERENCE}rom"} | code)
+    module = registry.stage_module("evaluation")
+    for scenario in spec.evaluation.scenarios:
+        cfg = evaluation | {"scenario": scenario.model_dump(mode="json")}
+        add_node(graph, Node(f"{REFERENCE}evaluation[{scenario.name}]", "evaluation", module, "", "", "", cfg),
+                 code | {"system": "system", "control": f"{REFERENCE}control"})
 
 
 def _supervision_config(graph: nx.DiGraph, pipeline: Pipeline) -> dict[str, Any] | None:

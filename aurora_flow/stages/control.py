@@ -6,7 +6,8 @@ Named checks, thresholds from ``control.verification`` (paper Sec. 3.1; docs/rea
   equivalent (decay-rate margin relative to the full model's slowest rate 1/τ_dom);
 - SISO (m = p = 1): ``gain_margin_db`` > 6 dB and ``phase_margin_deg`` > 30°;
 - MIMO: ``sigma_min_return_difference`` = min_ω σ_min(I + L(e^{jωTs})) > 0.5, the loop L
-  broken at the plant input on a log grid refined at the loop's resonances.
+  broken at the plant input on a log grid refined at the loop's resonances
+  (both off with ``verification.robustness: false``).
 
 - ``full_order_spectral_radius``: the observer-based controller closed around the *full-order*
   plant (E, A, B, C) sampled at Ts — states [x; ξ], x_{k+1} = Φ x_k + Γ u_k,
@@ -97,18 +98,8 @@ def verify(controller: Controller, rom: ReducedModel, system: System, limits: Ma
     checks = [Check.compare("closed_loop_spectral_radius", spectral_radius(Acl), bound, "<", reason)]
     seconds = float(limits.get("time_limit", 120.0))
 
-    AL, BL, CL, DL = controller.loop_state_space()
-    siso = BL.shape[1] == 1 and CL.shape[0] == 1 and system.p == 1
-    names = ["gain_margin_db", "phase_margin_deg"] if siso else ["sigma_min_return_difference"]
-    try:
-        values, detail = call_with_time_limit(robustness_measures, AL, BL, CL, DL, Ts, siso, seconds=seconds)
-    except TimeLimitExceeded:
-        values, detail = [math.nan] * len(names), f"time limit exceeded ({seconds:g} s)"
-    if siso:
-        checks.append(Check.compare("gain_margin_db", values[0], limits["gain_margin_db_min"], ">", detail))
-        checks.append(Check.compare("phase_margin_deg", values[1], limits["phase_margin_deg_min"], ">", detail))
-    else:
-        checks.append(Check.compare("sigma_min_return_difference", values[0], limits["sigma_min_min"], ">", detail))
+    if limits.get("robustness", True):
+        checks.extend(robustness_checks(controller, system, limits, seconds))
 
     if limits.get("full_order", True):
         compensator = getattr(controller, "compensator_state_space", None)
@@ -126,6 +117,22 @@ def verify(controller: Controller, rom: ReducedModel, system: System, limits: Ma
                 checks.append(Check("full_order_spectral_radius", math.nan, 1.0, False, "<",
                                     f"time limit exceeded ({seconds:g} s)"))
     return checks
+
+
+def robustness_checks(controller: Controller, system: System, limits: Mapping[str, Any], seconds: float) -> list[Check]:
+    """SISO: ``gain_margin_db``, ``phase_margin_deg``; MIMO: ``sigma_min_return_difference``."""
+    AL, BL, CL, DL = controller.loop_state_space()
+    siso = BL.shape[1] == 1 and CL.shape[0] == 1 and system.p == 1
+    names = ["gain_margin_db", "phase_margin_deg"] if siso else ["sigma_min_return_difference"]
+    try:
+        values, detail = call_with_time_limit(robustness_measures, AL, BL, CL, DL, controller.sample_time, siso,
+                                              seconds=seconds)
+    except TimeLimitExceeded:
+        values, detail = [math.nan] * len(names), f"time limit exceeded ({seconds:g} s)"
+    if siso:
+        return [Check.compare("gain_margin_db", values[0], limits["gain_margin_db_min"], ">", detail),
+                Check.compare("phase_margin_deg", values[1], limits["phase_margin_deg_min"], ">", detail)]
+    return [Check.compare("sigma_min_return_difference", values[0], limits["sigma_min_min"], ">", detail)]
 
 
 def robustness_measures(AL: np.ndarray, BL: np.ndarray, CL: np.ndarray, DL: np.ndarray, Ts: float,
