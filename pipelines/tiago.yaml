@@ -28,8 +28,8 @@ rom:
   plugin: nonlinear_pod
   # one configuration basis for q and v (k = 20 of 25 DOF, r = 40), accelerations projected with the
   # kinetic-energy test basis M̄V(VᵀM̄V)⁻¹ (the Euclidean one gives unstable spurious modes), snapshots
-  # from the training run and 8 runs under sign-flipped copies of its input (one run alone leaves the
-  # basis blind to directions other realizations excite: NRMSE 0.53 instead of 0.002)
+  # from the training run and 8 runs under sign-flipped copies of its reference (one run alone leaves the
+  # basis blind to directions other realizations excite: NRMSE 0.042 instead of 0.0056)
   params: {structure: second_order, test_basis: kinetic, order: 20, training_runs: 8}
 
 # Required by the schema; control is the next issue's job: lqr designs on a LinearROM and rejects
