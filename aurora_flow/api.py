@@ -28,6 +28,7 @@ RUN_JSON = "run.json"
 LLM_TRANSCRIPT = "llm-transcript.jsonl"  # Code nodes' LLM exchanges (replay backend input)
 GENERATED_STORE = "generated"  # validated generated modules, <cache dir>/generated/<sha256>.py (a record only)
 TRACKING_PNG = "tracking.png"
+DESIGN_YAML = "design.yaml"  # a design loop's final design
 SUPERVISION_PNG = "supervision.png"
 
 
@@ -91,14 +92,29 @@ def run(
     progress: ProgressHook | None = None,
     registry: Registry | None = None,
 ) -> RunOutcome:
-    """Run a pipeline; write ``run.json`` (and ``tracking.png``) into ``out`` if given."""
+    """Run a pipeline — through its design loop when it has a ``design_loop`` section — and write
+    ``run.json`` (and ``tracking.png``; the loop's final ``design.yaml``) into ``out`` if given."""
     registry = registry or default_registry()
     pipeline = validate(source, registry)
+    rerun = list(rerun)
+    if pipeline.spec.design_loop is not None:
+        outcome = design_loop(pipeline, out=out, cache_dir=cache_dir, no_cache=no_cache, rerun=rerun,
+                              executor=executor, progress=progress, registry=registry)
+    else:
+        outcome = _execute(pipeline, registry, out=out, cache_dir=cache_dir, no_cache=no_cache, rerun=rerun,
+                           executor=executor, progress=progress)
+    if out is not None:
+        _write(Path(out), outcome)
+    return outcome
+
+
+def _execute(pipeline: Pipeline, registry: Registry, *, out: str | Path | None, cache_dir: str | Path | None,
+             no_cache: bool, rerun: list[str], executor: str | None, progress: ProgressHook | None) -> RunOutcome:
+    """Assemble and run the graph of ``pipeline`` once; the run record, nothing written."""
     directory = _cache_directory(pipeline, cache_dir, no_cache)
     transcript = str(Path(out).resolve() / LLM_TRANSCRIPT) if out is not None and pipeline.spec.code.tasks else None
     assembly = assemble(pipeline, registry, llm_cache_dir=str(directory) if directory else None,
                         transcript=transcript)
-    rerun = list(rerun)
     from aurora_flow.graph import affected
 
     affected(assembly.graph, rerun)  # unknown stage names fail before any work
@@ -123,24 +139,128 @@ def run(
         for node in nodes.values():
             if node.output is not None and isinstance(node.output.artifact, GeneratedModule):
                 store_module(node.output.artifact.source, directory / GENERATED_STORE)
-    result = run_record(assembly, nodes, time.perf_counter() - start, executor_name)
-    if out is not None:
-        out = Path(out)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / RUN_JSON).write_text(json.dumps(result, indent=2, allow_nan=False, default=_json_default) + "\n")
-        if pipeline.spec.evaluation.plot:
-            scenarios = [n.output.artifact for n in nodes.values()
-                         if n.stage == "evaluation" and n.output is not None and not is_reference(n.id)]
-            if scenarios:
-                from aurora_flow.plots import plot_tracking
+    return RunOutcome(run_record(assembly, nodes, time.perf_counter() - start, executor_name), nodes, assembly)
 
-                plot_tracking(scenarios, out / TRACKING_PNG, title=pipeline.spec.name)
-            supervised = [sc for sc in scenarios if getattr(sc, "series", None)]
-            if supervised:
-                from aurora_flow.plots import plot_supervision
 
-                plot_supervision(supervised, out / SUPERVISION_PNG, title=f"{pipeline.spec.name}: supervision")
-    return RunOutcome(result, nodes, assembly)
+def _write(out: Path, outcome: RunOutcome) -> None:
+    """run.json, the figures, and a design loop's final design.yaml, into ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    result, nodes, spec = outcome.result, outcome.nodes, outcome.assembly.pipeline.spec
+    (out / RUN_JSON).write_text(json.dumps(result, indent=2, allow_nan=False, default=_json_default) + "\n")
+    if "design_loop" in result:
+        (out / DESIGN_YAML).write_text(result["design_loop"]["final_design_yaml"])
+    if spec.evaluation.plot:
+        scenarios = [n.output.artifact for n in nodes.values()
+                     if n.stage == "evaluation" and n.output is not None and not is_reference(n.id)]
+        if scenarios:
+            from aurora_flow.plots import plot_tracking
+
+            plot_tracking(scenarios, out / TRACKING_PNG, title=spec.name)
+        supervised = [sc for sc in scenarios if getattr(sc, "series", None)]
+        if supervised:
+            from aurora_flow.plots import plot_supervision
+
+            plot_supervision(supervised, out / SUPERVISION_PNG, title=f"{spec.name}: supervision")
+
+
+def design_loop(pipeline: Pipeline, *, out: str | Path | None = None, cache_dir: str | Path | None = None,
+                no_cache: bool = False, rerun: Iterable[str] = (), executor: str | None = None,
+                progress: ProgressHook | None = None, registry: Registry | None = None) -> RunOutcome:
+    """Algorithm 1's Phase-1 loop (:mod:`aurora_flow.design_loop`): design, evaluate, let the LLM
+    backend route the evidence to one node's redesign, keep it if the mean J_track drops; every
+    run goes through the cached DAG, so only the redesigned node and what follows re-execute.
+    The outcome is the best design's, its record extended by ``design_loop``."""
+    from aurora_flow import design_loop as loop_rules
+
+    registry = registry or default_registry()
+    spec = pipeline.spec.model_copy(update={"design_loop": None})
+    settings = pipeline.spec.design_loop
+    assert settings is not None
+    current = from_spec(spec, registry, name=pipeline.filename)
+    llm = registry.get("llm_backend", spec.llm.plugin)
+    directory = _cache_directory(pipeline, cache_dir, no_cache)
+
+    def execute(p: Pipeline, again: list[str]) -> RunOutcome:
+        return _execute(p, registry, out=out, cache_dir=cache_dir, no_cache=no_cache, rerun=again,
+                        executor=executor, progress=progress)
+
+    best = execute(current, list(rerun))
+    iterations = [_loop_entry(0, "initial design", None, True, best)]
+    rejected: set[str] = set()
+    for k in range(1, settings.iterations + 1):
+        changes = {c.label: c for c in loop_rules.candidates(current, best.result, registry) if c.label not in rejected}
+        facts = loop_rules.evidence(best.result, current) | {"rejected": sorted(rejected)}
+        decision = llm.choose("redesign", [*changes, loop_rules.STOP], facts, current.params[("llm",)],
+                              cache_dir=str(directory) if directory else None)
+        if decision.choice not in changes:
+            iterations.append({"iteration": k, "diagnosis": decision.rationale, "change": None})
+            break
+        change = changes[decision.choice]
+        trial_pipeline = loop_rules.apply(current, change, registry)
+        trial = execute(trial_pipeline, [])
+        accepted = _improves(trial.result, best.result)
+        iterations.append(_loop_entry(k, decision.rationale, change, accepted, trial))
+        if accepted:
+            best, current = trial, trial_pipeline
+        else:
+            rejected.add(change.label)
+    j_values = [e["j_track"] if isinstance(e.get("j_track"), float) else math.inf
+                for e in iterations if "j_track" in e]
+    j_star = iterations[0].get("j_star")
+    etas, k90 = loop_rules.efficiency(j_values, j_star if isinstance(j_star, float) else None)
+    final_yaml = _design_yaml(current)
+    best.result["design_loop"] = {
+        "iterations": iterations, "j0": iterations[0]["j_track"], "j_final": best.result["evaluation"]["j_track_mean"],
+        "j_star": j_star, "eta": etas, "eta_final": etas[-1] if etas else None, "k90": k90,
+        "final_design_yaml": final_yaml,
+    }
+    return best
+
+
+def _improves(trial: dict[str, Any], best: dict[str, Any]) -> bool:
+    """A redesign is kept when it scores lower (:func:`_design_score`)."""
+    return _design_score(trial) < _design_score(best)
+
+
+def _design_score(record: dict[str, Any]) -> tuple[int, float]:
+    """(0, mean J_track) for a design that ran with every scenario stable; otherwise (1, its ROM
+    error): a design that does not run yet improves when its ROM gets more accurate."""
+    j = record["evaluation"]["j_track_mean"]
+    stable = all(s.get("stable", False) for s in record["evaluation"]["scenarios"])
+    if record["status"] == "ok" and stable and isinstance(j, float):
+        return 0, j
+    checks = (record.get("rom") or {}).get("validation") or []
+    error = next((c["value"] for c in checks if c["name"] in ("l2_error", "nrmse")), math.inf)
+    return 1, error if isinstance(error, float) else math.inf
+
+
+def _loop_entry(k: int, diagnosis: str, change: Any, accepted: bool, outcome: RunOutcome) -> dict[str, Any]:
+    statuses = {n.id: n.status for n in outcome.nodes.values()}
+    evaluation = outcome.result["evaluation"]
+    return {
+        "iteration": k, "diagnosis": diagnosis, "change": None if change is None else change.to_dict(),
+        "accepted": accepted,
+        "executed": [i for i, st in statuses.items() if st == "executed"],
+        "cached": [i for i, st in statuses.items() if st == "cached"],
+        "failed": [i for i, st in statuses.items() if st in ("failed", "skipped")],
+        "j_track": evaluation["j_track_mean"], "j_star": evaluation.get("j_star_mean"),
+        "j_ratio": evaluation.get("j_ratio"),
+        "failed_checks": [f"{n.stage}:{c['name']}" for n in outcome.nodes.values() if n.output is not None
+                          for c in _node_checks(n.output.report) if not c["passed"]],
+    }
+
+
+def _node_checks(report: dict[str, Any]) -> list[dict[str, Any]]:
+    return [*report.get("checks", []), *report.get("validation", []), *report.get("verification", [])]
+
+
+def _design_yaml(pipeline: Pipeline) -> str:
+    """The final design as a pipeline file: ``aurora run`` of it reproduces it."""
+    import yaml
+
+    body = pipeline.spec.model_dump(mode="json", exclude={"design_loop"})
+    header = f"# Final design of the design loop of {pipeline.spec.name!r} (aurora run reproduces it).\n"
+    return header + yaml.safe_dump(body, sort_keys=False, allow_unicode=True, width=100)
 
 
 def _json_default(value: Any) -> Any:

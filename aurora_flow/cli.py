@@ -280,6 +280,17 @@ def _print_summary(result: dict[str, Any], out: str) -> None:
             ratio = "—" if evaluation["j_ratio"] is None else f"{evaluation['j_ratio']:.3f}"
             star = f"   J* mean = {_percent(evaluation['j_star_mean'])}, J/J* = {ratio}"
         print(f"  J_track mean = {_percent(evaluation['j_track_mean'])}{star}")
+    loop = result.get("design_loop")
+    if loop:
+        for step in loop["iterations"][1:]:
+            change = step["change"]
+            what = "stop" if change is None else f"{change['node']}.{change['parameter']} {change['from']:g} → {change['to']:g}"
+            verdict = "" if change is None else ("  kept" if step["accepted"] else "  rejected")
+            score = "" if change is None else f"  J = {_percent(step['j_track'])}"
+            print(f"  design loop {step['iteration']}: {what}{score}{verdict}  ({step['diagnosis']})")
+        eta = "—" if loop["eta_final"] is None else f"{loop['eta_final']:.3f}"
+        print(f"  design loop: J {_percent(loop['j0'])} → {_percent(loop['j_final'])}, η = {eta}, k90 = {loop['k90']}")
+        print(f"wrote {os.path.join(out, 'design.yaml')}")
     print(f"wrote {os.path.join(out, 'run.json')}")
 
 

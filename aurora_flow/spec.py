@@ -289,6 +289,17 @@ class CodeSpec(_Model):
         return self
 
 
+class DesignLoopSpec(_Model):
+    """``design_loop``: Algorithm 1's Phase-1 iterations — design, evaluate, diagnose, redesign the
+    responsible node only (:mod:`aurora_flow.design_loop`). Absent: the pipeline is designed once."""
+
+    iterations: int = Field(default=10, ge=1, le=50, description="redesigns tried at most")
+    j_tolerance: float = Field(default=0.10, gt=0.0, description=(
+        "with a reference design: stop once J/J* ≤ 1 + j_tolerance (Criterion 3's 1.10)"))
+    order_growth: float = Field(default=1.5, gt=1.0, description="a C1 redesign sets the ROM order to ⌈growth·r⌉")
+    rho_factor: float = Field(default=4.0, gt=1.0, description="a C3 redesign divides or multiplies ρ by this")
+
+
 class PipelineSpec(_Model):
     """A whole pipeline: system → data → rom → control → evaluation (→ supervision)."""
 
@@ -308,6 +319,7 @@ class PipelineSpec(_Model):
     llm: PluginRef = Field(default_factory=lambda: PluginRef(plugin="rule_based"))
     executor: PluginRef = Field(default_factory=lambda: PluginRef(plugin="serial"))
     cache: CacheSpec = Field(default_factory=CacheSpec)
+    design_loop: DesignLoopSpec | None = None
 
 
 # --------------------------------------------------------------------------- errors

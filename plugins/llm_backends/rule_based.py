@@ -31,6 +31,7 @@ Selection (``DesignChoice``, paper Sec. 3.1, Central and Data Agents):
 
 from __future__ import annotations
 
+import math
 import re
 import time
 from collections.abc import Mapping, Sequence
@@ -241,6 +242,9 @@ class RuleBasedBackend(LLMBackendPlugin):
         if question == "controller":
             choice, why = select_controller(context.get("profile", context), options)
             return Decision(question, choice, why)
+        if question == "redesign":
+            choice, why = select_redesign(options, context)
+            return Decision(question, choice, why)
         raise ValueError(f"the rule-based backend has no rule for {question!r}")
 
     def complete_json(self, messages: Sequence[Mapping[str, str]], schema: type[BaseModel], params: PluginParams,
@@ -266,6 +270,50 @@ class RuleBasedBackend(LLMBackendPlugin):
             raise NotImplementedError(f"the rule-based backend cannot answer {kind!r}; use an LLM backend")
         return schema.model_validate(answer), CallRecord(self.name, "decision-tree",
                                                          seconds=time.perf_counter() - start)
+
+
+def select_redesign(options: Sequence[str], ev: Mapping[str, Any]) -> tuple[str, str]:
+    """The design loop's routing (:mod:`aurora_flow.design_loop`): Definition 1's zones on the
+    ROM error ε, then the controller's evidence; ``stop`` when nothing applicable is left."""
+    def first(prefix: str) -> str | None:
+        return next((o for o in options if o.startswith(prefix)), None)
+
+    rom = first("rom.order=")
+    rhos = [o for o in options if o.startswith("control.rho=")]
+    current = float(ev.get("rho", "nan")) if ev.get("rho") is not None else math.nan
+    gentler = next((o for o in rhos if float(o.split("=", 1)[1]) > current), None)
+    bolder = next((o for o in rhos if float(o.split("=", 1)[1]) < current), None)
+    eps, lo, hi = ev.get("rom_error"), ev["rho_lo"], ev["rho_hi"]
+    eps_text = "n/a" if eps is None else f"{eps:.3g}"
+    failed = ev.get("failed_nodes", ())
+    if "rom" in failed or "data" in failed:
+        return "stop", f"stop: the {'/'.join(failed)} node failed; nothing to diagnose"
+    if ev.get("rom_failed_checks") or (eps is not None and eps > hi):
+        why = (f"C1: ROM error ε = {eps:.3g} > ρ_hi = {hi:g}" if eps is not None and eps > hi else
+               f"C1: ROM checks failed ({', '.join(ev['rom_failed_checks'])})")
+        if rom:
+            return rom, f"{why} → enrich the ROM ({rom})"
+    elif eps is not None and eps >= lo:
+        if rom:
+            return rom, f"indeterminate: ρ_lo = {lo:g} ≤ ε = {eps:.3g} ≤ ρ_hi = {hi:g} → escalate to a richer ROM ({rom})"
+    if "control" in failed:
+        return "stop", "stop: the control node failed although the ROM is accurate; nothing to retune"
+    fragile = ev.get("control_failed_checks") or ev.get("unstable_scenarios")
+    saturated = ev.get("saturation", 0.0) > ev["saturation_hi"]
+    if fragile or saturated:
+        cause = (f"failed {', '.join(ev.get('control_failed_checks') or [])}" if ev.get("control_failed_checks") else
+                 "unstable scenarios" if ev.get("unstable_scenarios") else
+                 f"saturation {ev['saturation']:.2f} > {ev['saturation_hi']:g}")
+        if gentler:
+            return gentler, f"C3: ROM accurate (ε = {eps_text}), controller fragile ({cause}) → gentler ({gentler})"
+        return "stop", f"C3 ({cause}) but no gentler design is left to try"
+    ratio, tol = ev.get("j_ratio"), ev["j_tolerance"]
+    if isinstance(ratio, float) and ratio <= 1.0 + tol:
+        return "stop", f"J/J* = {ratio:.3f} ≤ {1 + tol:g}: the design is at its yardstick"
+    if bolder:
+        at = f"J/J* = {ratio:.3f}" if isinstance(ratio, float) else f"J = {ev.get('j_track')}"
+        return bolder, f"C3: ROM accurate (ε = {eps_text}), {at} → bolder ({bolder})"
+    return "stop", "nothing routes: every applicable redesign was tried"
 
 
 @hookimpl

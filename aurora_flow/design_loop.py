@@ -1,0 +1,124 @@
+"""The design loop (Algorithm 1, Phase 1): what is diagnosed, which node is redesigned, and η.
+
+After each design the evidence is read from the run itself (:func:`evidence`): the ROM's
+accuracy ε — its relative output error on the unseen validation experiment (``l2_error``, or
+``nrmse`` for a nonlinear ROM), the design-time reading of Definition 1's ROM residual ρ̄
+(docs/readings.md §13) — the failed named checks, the mean saturation of the evaluation and,
+with a reference design, J/J*. Definition 1's zones route it:
+
+- ε > ρ_hi, or a failed accuracy check (``l2_error``, ``hinf_relative``, ``nrmse``): **C1**, the
+  ROM's subspace is inadequate → the ROM node's ``order`` becomes ⌈growth·r⌉ (≤ N);
+- ρ_lo ≤ ε ≤ ρ_hi: **indeterminate** → escalate to the richer ROM as for C1;
+- ε < ρ_lo (the ROM is accurate): **C3**, the controller is responsible → ρ × factor when a
+  robustness check failed, a loop is unstable or the inputs saturate (s̄ > saturation_hi);
+  ρ / factor otherwise, unless J/J* ≤ 1 + j_tolerance (the design is at its yardstick: stop).
+
+C2 (parametric drift) has no design-time meaning: the ROM is built at the nominal θ. The choice
+among the :func:`candidates` is the LLM backend's (``choose("redesign", …)``; the rule-based one
+applies the zones above); the loop keeps a redesign only when it lowers the mean J_track, and a
+rejected one is not offered again. η(k) = (J⁽⁰⁾ − J⁽ᵏ⁾) / (J⁽⁰⁾ − J*) with J* the reference
+design's at iteration 0, k90 the first k with η ≥ 0.9 (:func:`efficiency`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from aurora_flow.pipeline import Pipeline, from_spec
+from aurora_flow.registry import Registry
+from aurora_flow.spec import PipelineSpec
+from aurora_flow.supervision.thresholds import SupervisorThresholds
+
+#: ROM checks whose failure says the ROM is inaccurate (not, e.g., an unstable plant's ρ)
+ACCURACY_CHECKS = ("l2_error", "hinf_relative", "nrmse")
+#: control checks whose failure says the loop is fragile
+ROBUSTNESS_CHECKS = ("gain_margin_db", "phase_margin_deg", "sigma_min_return_difference",
+                     "closed_loop_spectral_radius", "full_order_spectral_radius")
+STOP = "stop"
+
+
+@dataclass(frozen=True)
+class Change:
+    """One redesign: ``node``'s plugin parameter ``parameter`` from ``old`` to ``new``."""
+
+    node: str
+    parameter: str
+    old: Any
+    new: Any
+
+    @property
+    def label(self) -> str:
+        return f"{self.node}.{self.parameter}={self.new:g}" if isinstance(self.new, float) else \
+            f"{self.node}.{self.parameter}={self.new}"
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"node": self.node, "parameter": self.parameter, "from": self.old, "to": self.new}
+
+
+def evidence(record: Mapping[str, Any], pipeline: Pipeline) -> dict[str, Any]:
+    """The facts a redesign is decided on (module docstring), from a run record."""
+    thresholds = SupervisorThresholds(**pipeline.spec.supervision.thresholds)
+    rom_checks = (record.get("rom") or {}).get("validation") or []
+    control_checks = (record.get("control") or {}).get("verification") or []
+    accuracy = next((c["value"] for c in rom_checks if c["name"] in ("l2_error", "nrmse")), None)
+    scenarios = (record.get("evaluation") or {}).get("scenarios") or []
+    saturation = [s.get("saturation_fraction", 0.0) for s in scenarios]
+    failed_nodes = [n["id"] for n in record["nodes"] if n["status"] == "failed"]
+    loop = pipeline.spec.design_loop
+    control = pipeline.params.get(("control",))
+    return {
+        "rom_error": accuracy if isinstance(accuracy, float) else (math.inf if accuracy is not None else None),
+        "rom_order": (record.get("rom") or {}).get("order"),
+        "rom_failed_checks": [c["name"] for c in rom_checks if not c["passed"] and c["name"] in ACCURACY_CHECKS],
+        "control_failed_checks": [c["name"] for c in control_checks
+                                  if not c["passed"] and c["name"] in ROBUSTNESS_CHECKS],
+        "unstable_scenarios": [s["name"] for s in scenarios if not s.get("stable", True)],
+        "saturation": sum(saturation) / len(saturation) if saturation else 0.0,
+        "j_track": (record.get("evaluation") or {}).get("j_track_mean"),
+        "j_ratio": (record.get("evaluation") or {}).get("j_ratio"),
+        "failed_nodes": failed_nodes,
+        "rho": float(control.rho) if control is not None and hasattr(control, "rho") else None,
+        "rho_lo": thresholds.rho_lo, "rho_hi": thresholds.rho_hi, "saturation_hi": thresholds.saturation_hi,
+        "j_tolerance": loop.j_tolerance if loop is not None else 0.1,
+    }
+
+
+def candidates(pipeline: Pipeline, record: Mapping[str, Any], registry: Registry) -> list[Change]:
+    """The redesigns the two nodes allow: a richer ROM (its ``order``), a gentler and a bolder ρ."""
+    spec, loop = pipeline.spec, pipeline.spec.design_loop
+    growth, factor = (loop.order_growth, loop.rho_factor) if loop is not None else (1.5, 4.0)
+    out = []
+    rom_fields = registry.get("rom_method", spec.rom.plugin).Params.model_fields
+    order, n = (record.get("rom") or {}).get("order"), (record.get("system") or {}).get("n_states")
+    if "order" in rom_fields and isinstance(order, int) and isinstance(n, int) and order < n:
+        out.append(Change("rom", "order", order, min(n, math.ceil(growth * order))))
+    control = pipeline.params[("control",)]
+    if "rho" in type(control).model_fields:
+        rho = float(control.rho)
+        out += [Change("control", "rho", rho, rho * factor), Change("control", "rho", rho, rho / factor)]
+    return out
+
+
+def apply(pipeline: Pipeline, change: Change, registry: Registry) -> Pipeline:
+    """The pipeline with ``change`` made (the plugin's params re-validated)."""
+    spec = pipeline.spec
+    section = getattr(spec, change.node)
+    params = pipeline.params[(change.node,)].model_dump(mode="json") | {change.parameter: change.new}
+    updated = spec.model_copy(update={change.node: section.model_copy(update={"params": params})})
+    return from_spec(PipelineSpec.model_validate(updated.model_dump(mode="json")), registry, name=pipeline.filename)
+
+
+def efficiency(j_values: Sequence[float], j_star: float | None) -> tuple[list[float | None], int | None]:
+    """η(k) over the best J after k iterations, and k90 (module docstring); None without J* < J⁽⁰⁾."""
+    j0 = j_values[0]
+    if j_star is None or not (math.isfinite(j0) and j0 > j_star):
+        return [None] * len(j_values), None
+    best, etas = j0, []
+    for j in j_values:
+        best = min(best, j) if math.isfinite(j) else best
+        etas.append((j0 - best) / (j0 - j_star))
+    k90 = next((k for k, eta in enumerate(etas) if eta >= 0.9), None)
+    return etas, k90

@@ -1,0 +1,88 @@
+"""The design loop (``design_loop``, Algorithm 1 Phase 1; :mod:`aurora_flow.design_loop`).
+
+What is checked, exactly:
+
+- on a small heat plate whose initial POD ROM is inaccurate (ε ≈ 0.48), the loop routes C1,
+  enriches the ROM, keeps only redesigns that lower the mean J_track, stops with its reason
+  (here: J/J* within the tolerance), reports η and k90 against J*, and its ``design.yaml``
+  reproduces the final design;
+- with an accurate ROM (ε < ρ_lo) the evidence routes C3: only the control node and the
+  evaluations re-execute, system, data and ROM come from the cache;
+- the routing rule itself on hand-made evidence: each zone of Definition 1 and the stops.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from aurora_flow_plugins.llm_backends.rule_based import select_redesign
+
+from aurora_flow import api
+from aurora_flow.testing import small_pipeline_yaml
+
+
+def _pipeline(tmp_path, rom: str, order: int, *, reference: bool, iterations: int = 10):
+    text = small_pipeline_yaml("loop", n=5, rom=rom, rom_params=f"{{order: {order}}}")
+    if reference:
+        text = text.replace("evaluation:\n", "evaluation:\n  reference_design: full_order\n", 1)
+    path = tmp_path / f"{rom}-{order}.yaml"
+    path.write_text(text + f"design_loop: {{iterations: {iterations}}}\n")
+    return path
+
+
+def test_design_loop_enriches_an_inaccurate_rom_and_stops_at_the_yardstick(tmp_path):
+    out = tmp_path / "out"
+    outcome = api.run(_pipeline(tmp_path, "pod_galerkin", 4, reference=True), out=out, cache_dir=tmp_path / "c")
+    loop = outcome.result["design_loop"]
+    steps = loop["iterations"]
+    assert steps[1]["diagnosis"].startswith("C1") and steps[1]["change"]["node"] == "rom"
+    accepted = [s for s in steps if s.get("accepted")]
+    assert all(b["j_track"] < a["j_track"] for a, b in zip(accepted, accepted[1:]))
+    assert loop["j_final"] == accepted[-1]["j_track"] < loop["j0"] / 10
+    assert steps[-1]["change"] is None and steps[-1]["diagnosis"]  # the stop, with its reason
+    assert outcome.result["evaluation"]["j_ratio"] <= 1.1
+    assert loop["eta_final"] >= 0.95 and loop["k90"] is not None and loop["k90"] <= 5
+
+    again = api.run(out / "design.yaml", cache_dir=tmp_path / "c")
+    assert "design_loop" not in again.result
+    assert again.result["evaluation"]["j_track_mean"] == pytest.approx(loop["j_final"], rel=1e-12)
+    assert json.loads((out / "run.json").read_text())["design_loop"]["j_final"] == loop["j_final"]
+
+
+def test_an_accurate_rom_routes_c3_and_only_the_control_node_reruns(tmp_path):
+    outcome = api.run(_pipeline(tmp_path, "balanced_truncation", 12, reference=False, iterations=1),
+                      cache_dir=tmp_path / "c")
+    step = outcome.result["design_loop"]["iterations"][1]
+    assert step["diagnosis"].startswith("C3") and step["change"]["node"] == "control"
+    assert step["change"]["parameter"] == "rho" and step["change"]["to"] == pytest.approx(step["change"]["from"] / 4)
+    assert {"system", "data", "rom"} <= set(step["cached"])
+    assert set(step["executed"]) == {"control", "evaluation[nominal]", "evaluation[conductivity-20pct]",
+                                     "evaluation[conductivity+20pct]"}
+
+
+EVIDENCE = {"rho_lo": 0.05, "rho_hi": 0.15, "saturation_hi": 0.3, "j_tolerance": 0.1, "rho": 1.0,
+            "rom_failed_checks": [], "control_failed_checks": [], "unstable_scenarios": [], "failed_nodes": [],
+            "saturation": 0.0, "j_ratio": None, "j_track": 2.0}
+OPTIONS = ["rom.order=9", "control.rho=4", "control.rho=0.25", "stop"]
+
+
+@pytest.mark.parametrize("facts, choice, cause", [
+    ({"rom_error": 0.3}, "rom.order=9", "C1"),
+    ({"rom_error": 0.01, "rom_failed_checks": ["hinf_relative"]}, "rom.order=9", "C1"),
+    ({"rom_error": 0.1}, "rom.order=9", "indeterminate"),
+    ({"rom_error": 0.01}, "control.rho=0.25", "C3"),
+    ({"rom_error": 0.01, "saturation": 0.5}, "control.rho=4", "C3"),
+    ({"rom_error": 0.01, "control_failed_checks": ["sigma_min_return_difference"]}, "control.rho=4", "C3"),
+    ({"rom_error": 0.01, "j_ratio": 1.05}, "stop", "J/J*"),
+    ({"rom_error": 0.01, "failed_nodes": ["control"]}, "stop", "stop"),
+    ({"rom_error": 0.3, "failed_nodes": ["rom"]}, "stop", "stop"),
+])
+def test_redesign_rule_follows_the_zones(facts, choice, cause):
+    picked, why = select_redesign(OPTIONS, EVIDENCE | facts)
+    assert picked == choice and why.startswith(cause)
+
+
+def test_redesign_rule_stops_when_the_routed_change_is_used_up():
+    picked, why = select_redesign(["control.rho=4", "stop"], EVIDENCE | {"rom_error": 0.01})
+    assert picked == "stop" and "nothing routes" in why
