@@ -13,7 +13,11 @@ the left singular vectors U_k of the ROM DC gain with σᵢ ≥ integral_rcond·
 z_{k+1} = z_k + Ts U_kᵀ(y_ref − C_r r_k) (weight U_kᵀ diag(1/Var y) U_k): in a DC direction
 weaker than the ROM error the model may have the wrong sign, and an integrator there
 destabilises the true plant (:func:`~aurora_flow.algorithms.lqr.dc_gain_directions`); the
-feedforward still serves those directions, without integral correction. Gain K from the DARE; steady-state maps
+feedforward still serves those directions, without integral correction. Without
+``integral_rcond``, when the DC gain has rank k < p (more outputs than inputs, or a ROM of
+order below p), only its range is integrated (:func:`reachable_directions`): k independent
+input directions cannot null p independent error integrals.
+Gain K from the DARE; steady-state maps
 (N_x, N_u) from [[A_d − I, B_d], [C_r, D_r]] [N_x; N_u] = [0; I]. The control law
 
     u_k = N_u y_ref − K_x (r̂_k − N_x y_ref) − K_z z_k,
@@ -53,6 +57,23 @@ from aurora_flow.contracts import Controller, ControllerPlugin, Dataset, LinearR
 from aurora_flow.hookspecs import hookimpl
 
 
+#: numerical rank of the DC gain: directions with σᵢ below this fraction of σ₁ are unreachable
+REACHABLE_RCOND = 1e-8
+
+
+def reachable_directions(rom: LinearROM) -> np.ndarray | None:
+    """The output directions the inputs can hold at a constant reference, when they are not all
+    of them: the DC gain's range (σᵢ ≥ REACHABLE_RCOND·σ₁; its rank k ≤ min(m, r) < p with more
+    outputs than inputs, or a ROM of lower order than p). Integrating the other p − k error
+    directions would make the augmented pair unstabilizable — no LQR gain exists. None (every
+    output) when the DC gain has full row rank or is undefined (the ROM has an integrator)."""
+    try:
+        directions, _ = dc_gain_directions(rom.Ad, rom.Bd, rom.Cr, rom.Dr, REACHABLE_RCOND)
+    except ValueError:
+        return None
+    return None if directions.shape[1] == rom.Cr.shape[0] else directions
+
+
 class LQRParams(PluginParams):
     rho: float = Field(default=1.0, gt=0.0, description="input weight R = ρ I")
     input_weighting: Literal["identity", "limits"] = Field(
@@ -62,7 +83,7 @@ class LQRParams(PluginParams):
     integral_rcond: float | None = Field(
         default=None, gt=0.0, lt=1.0,
         description="integrate only the error along ROM DC-gain directions with σᵢ ≥ integral_rcond·σ₁ "
-                    "(None: every output)")
+                    "(None: every output, or only the DC gain's range when its rank is below p)")
     state_weight: Literal["variance", "output"] = Field(
         default="variance", description="Q_r = ΦᵀQ_xΦ, Q_x = diag(1/Var x) (paper), or "
         "C_rᵀ diag(1/Var y) C_r + state_weight_floor·ΦᵀQ_xΦ (outputs weighted)")
@@ -299,6 +320,8 @@ class LQR(ControllerPlugin):
         directions = None
         if params.integral and params.integral_rcond is not None:
             directions, _ = dc_gain_directions(rom.Ad, rom.Bd, rom.Cr, rom.Dr, params.integral_rcond)
+        elif params.integral:
+            directions = reachable_directions(rom)
         Aw, Bw = internal_model(p, rom.sample_time, integral=params.integral, omega=omega, directions=directions)
         nz = Aw.shape[0]
         if nz:

@@ -211,3 +211,26 @@ def test_output_state_weight_minimises_the_output_cost():
         cost = output_cost(out.K, x0)
         np.testing.assert_allclose(cost, x0 @ out.P @ x0, rtol=1e-6)
         assert cost < output_cost(var.K, x0)
+
+
+def test_default_integral_action_acts_only_where_the_inputs_reach():
+    """p > m: integrating every output is unstabilizable (no LQR gain exists); the default
+    integrates the DC gain's range (rank m), and the loop holds a reachable constant reference."""
+    from dataclasses import replace
+
+    system, data, rom, plant = _setup()
+    m = rom.Bd.shape[1]
+    C = np.vstack([plant.C, plant.C[:1] + plant.C[-1:]])  # a third output, the sum of the two
+    widen = lambda tr: replace(tr, Y=np.hstack([tr.Y, tr.Y[:, :1] + tr.Y[:, -1:]]))  # noqa: E731
+    data_wide = replace(data, train=widen(data.train), validation=widen(data.validation))
+    rom_wide = replace(rom, Cr=C, Dr=np.zeros((C.shape[0], m)))
+    controller = LQR().design(rom_wide, data_wide, system.metadata, LQRParams())
+    assert controller.summary()["integral_directions"] == m
+    assert LQR().design(rom, data, system.metadata, LQRParams()).integral_directions is None  # square: as before
+
+    G = C @ np.linalg.solve(np.eye(rom.order) - rom.Ad, rom.Bd)  # DC gain: y_ref = G u is reachable
+    y_ref = G @ np.full(m, 0.2)
+    Ts = rom.sample_time
+    res = run_closed_loop(make_stepper(0.9 * plant.A, plant.B, Ts), C, controller.policy(),
+                          np.tile(y_ref, (3000, 1)))
+    assert np.linalg.norm(res.Y[-1] - y_ref) < 1e-3 * np.linalg.norm(y_ref)  # integral action under a model error
