@@ -20,7 +20,7 @@ from aurora_flow.cache import ResultCache, default_cache_dir
 from aurora_flow.graph import NodeResult, PlanEntry, ProgressHook, plan as plan_graph, run_graph
 from aurora_flow.pipeline import Pipeline, from_spec, load_pipeline
 from aurora_flow.registry import Registry, default_registry
-from aurora_flow.spec import PipelineSpec
+from aurora_flow.spec import PipelineSpec, SpecError
 from aurora_flow.stages.central import REFERENCE, Assembly, assemble, is_reference
 from aurora_flow.supervision.categories import FAULT_TRIALS, single_trials, truth
 
@@ -196,9 +196,15 @@ def design_loop(pipeline: Pipeline, *, out: str | Path | None = None, cache_dir:
             iterations.append({"iteration": k, "diagnosis": decision.rationale, "change": None})
             break
         change = changes[decision.choice]
-        trial_pipeline = loop_rules.apply(current, change, registry)
+        try:
+            trial_pipeline = loop_rules.apply(current, change, registry)
+        except SpecError as exc:  # the plugin refuses the value: a rejected redesign, said so
+            iterations.append({"iteration": k, "diagnosis": decision.rationale, "change": change.to_dict(),
+                               "accepted": False, "error": str(exc).splitlines()[0]})
+            rejected.add(change.label)
+            continue
         trial = execute(trial_pipeline, [])
-        accepted = _improves(trial.result, best.result)
+        accepted = _improves(trial.result, best.result, settings.min_improvement)
         iterations.append(_loop_entry(k, decision.rationale, change, accepted, trial))
         if accepted:
             best, current = trial, trial_pipeline
@@ -217,9 +223,10 @@ def design_loop(pipeline: Pipeline, *, out: str | Path | None = None, cache_dir:
     return best
 
 
-def _improves(trial: dict[str, Any], best: dict[str, Any]) -> bool:
-    """A redesign is kept when it scores lower (:func:`_design_score`)."""
-    return _design_score(trial) < _design_score(best)
+def _improves(trial: dict[str, Any], best: dict[str, Any], fraction: float) -> bool:
+    """A redesign is kept when it scores lower (:func:`_design_score`) by at least ``fraction``."""
+    (kind, score), (best_kind, best_score) = _design_score(trial), _design_score(best)
+    return kind < best_kind or (kind == best_kind and score < (1.0 - fraction) * best_score)
 
 
 def _design_score(record: dict[str, Any]) -> tuple[int, float]:
@@ -258,7 +265,7 @@ def _design_yaml(pipeline: Pipeline) -> str:
     """The final design as a pipeline file: ``aurora run`` of it reproduces it."""
     import yaml
 
-    body = pipeline.spec.model_dump(mode="json", exclude={"design_loop"})
+    body = pipeline.spec.model_dump(mode="json", exclude={"design_loop"}, exclude_unset=True)
     header = f"# Final design of the design loop of {pipeline.spec.name!r} (aurora run reproduces it).\n"
     return header + yaml.safe_dump(body, sort_keys=False, allow_unicode=True, width=100)
 

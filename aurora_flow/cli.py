@@ -286,7 +286,8 @@ def _print_summary(result: dict[str, Any], out: str) -> None:
             change = step["change"]
             what = "stop" if change is None else f"{change['node']}.{change['parameter']} {change['from']:g} → {change['to']:g}"
             verdict = "" if change is None else ("  kept" if step["accepted"] else "  rejected")
-            score = "" if change is None else f"  J = {_percent(step['j_track'])}"
+            score = "" if change is None else (f"  J = {_percent(step['j_track'])}" if "j_track" in step
+                                                else f"  invalid: {step.get('error', '')}")
             print(f"  design loop {step['iteration']}: {what}{score}{verdict}  ({step['diagnosis']})")
         eta = "—" if loop["eta_final"] is None else f"{loop['eta_final']:.3f}"
         print(f"  design loop: J {_percent(loop['j0'])} → {_percent(loop['j_final'])}, η = {eta}, k90 = {loop['k90']}")

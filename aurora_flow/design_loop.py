@@ -11,12 +11,14 @@ with a reference design, J/J*. Definition 1's zones route it:
 - ρ_lo ≤ ε ≤ ρ_hi: **indeterminate** → escalate to the richer ROM as for C1;
 - ε < ρ_lo (the ROM is accurate): **C3**, the controller is responsible → ρ × factor when a
   robustness check failed, a loop is unstable or the inputs saturate (s̄ > saturation_hi);
-  ρ / factor otherwise, unless J/J* ≤ 1 + j_tolerance (the design is at its yardstick: stop).
+  ρ / factor otherwise, unless J/J* ≤ 1 + j_tolerance (the design is at its yardstick: stop);
+- a routed response used up (rejected, or no option left) while J/J* > 1 + j_tolerance:
+  **escalate** to the richer ROM (Remark "Indeterminate Cases": the Central Agent redesigns).
 
 C2 (parametric drift) has no design-time meaning: the ROM is built at the nominal θ. The choice
 among the :func:`candidates` is the LLM backend's (``choose("redesign", …)``; the rule-based one
-applies the zones above); the loop keeps a redesign only when it lowers the mean J_track, and a
-rejected one is not offered again. η(k) = (J⁽⁰⁾ − J⁽ᵏ⁾) / (J⁽⁰⁾ − J*) with J* the reference
+applies the zones above); the loop keeps a redesign only when it lowers the mean J_track by
+``min_improvement`` (1 %), and a rejected one is not offered again. η(k) = (J⁽⁰⁾ − J⁽ᵏ⁾) / (J⁽⁰⁾ − J*) with J* the reference
 design's at iteration 0, k90 the first k with η ≥ 0.9 (:func:`efficiency`).
 """
 
@@ -38,6 +40,8 @@ ACCURACY_CHECKS = ("l2_error", "hinf_relative", "nrmse")
 ROBUSTNESS_CHECKS = ("gain_margin_db", "phase_margin_deg", "sigma_min_return_difference",
                      "closed_loop_spectral_radius", "full_order_spectral_radius")
 STOP = "stop"
+#: ROM params that choose the order other than ``order`` itself: unset when the loop sets the order
+ORDER_CRITERIA = ("tol", "rel_tol", "energy")
 
 
 @dataclass(frozen=True)
@@ -106,9 +110,11 @@ def apply(pipeline: Pipeline, change: Change, registry: Registry) -> Pipeline:
     """The pipeline with ``change`` made (the plugin's params re-validated)."""
     spec = pipeline.spec
     section = getattr(spec, change.node)
-    params = pipeline.params[(change.node,)].model_dump(mode="json") | {change.parameter: change.new}
+    params = {k: v for k, v in pipeline.params[(change.node,)].model_dump(mode="json", exclude_unset=True).items()
+              if not (change.parameter == "order" and k in ORDER_CRITERIA)} | {change.parameter: change.new}
     updated = spec.model_copy(update={change.node: section.model_copy(update={"params": params})})
-    return from_spec(PipelineSpec.model_validate(updated.model_dump(mode="json")), registry, name=pipeline.filename)
+    return from_spec(PipelineSpec.model_validate(updated.model_dump(mode="json", exclude_unset=True)), registry,
+                     name=pipeline.filename)
 
 
 def efficiency(j_values: Sequence[float], j_star: float | None) -> tuple[list[float | None], int | None]:

@@ -298,6 +298,8 @@ class DesignLoopSpec(_Model):
         "with a reference design: stop once J/J* ≤ 1 + j_tolerance (Criterion 3's 1.10)"))
     order_growth: float = Field(default=1.5, gt=1.0, description="a C1 redesign sets the ROM order to ⌈growth·r⌉")
     rho_factor: float = Field(default=4.0, gt=1.0, description="a C3 redesign divides or multiplies ρ by this")
+    min_improvement: float = Field(default=0.01, ge=0.0, lt=1.0, description=(
+        "a redesign is kept when it lowers the mean J_track by at least this fraction"))
 
 
 class PipelineSpec(_Model):

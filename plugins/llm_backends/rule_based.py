@@ -306,13 +306,17 @@ def select_redesign(options: Sequence[str], ev: Mapping[str, Any]) -> tuple[str,
                  f"saturation {ev['saturation']:.2f} > {ev['saturation_hi']:g}")
         if gentler:
             return gentler, f"C3: ROM accurate (ε = {eps_text}), controller fragile ({cause}) → gentler ({gentler})"
+        if rom:
+            return rom, f"escalate: C3 ({cause}) with no gentler design left → a richer ROM ({rom})"
         return "stop", f"C3 ({cause}) but no gentler design is left to try"
     ratio, tol = ev.get("j_ratio"), ev["j_tolerance"]
     if isinstance(ratio, float) and ratio <= 1.0 + tol:
         return "stop", f"J/J* = {ratio:.3f} ≤ {1 + tol:g}: the design is at its yardstick"
+    at = f"J/J* = {ratio:.3f}" if isinstance(ratio, float) else f"J = {ev.get('j_track')}"
     if bolder:
-        at = f"J/J* = {ratio:.3f}" if isinstance(ratio, float) else f"J = {ev.get('j_track')}"
         return bolder, f"C3: ROM accurate (ε = {eps_text}), {at} → bolder ({bolder})"
+    if rom:  # Remark "Indeterminate Cases": the routed response is used up, the Central Agent escalates
+        return rom, f"escalate: {at} and the C3 retunes are used up → a richer ROM ({rom})"
     return "stop", "nothing routes: every applicable redesign was tried"
 
 

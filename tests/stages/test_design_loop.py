@@ -83,6 +83,12 @@ def test_redesign_rule_follows_the_zones(facts, choice, cause):
     assert picked == choice and why.startswith(cause)
 
 
+def test_redesign_rule_escalates_to_a_richer_rom_when_the_retunes_are_used_up():
+    picked, why = select_redesign(["rom.order=9", "control.rho=4", "stop"],
+                                  EVIDENCE | {"rom_error": 0.01, "j_ratio": 3.0})
+    assert picked == "rom.order=9" and why.startswith("escalate")
+
+
 def test_redesign_rule_stops_when_the_routed_change_is_used_up():
     picked, why = select_redesign(["control.rho=4", "stop"], EVIDENCE | {"rom_error": 0.01})
     assert picked == "stop" and "nothing routes" in why
