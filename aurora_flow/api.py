@@ -23,6 +23,7 @@ from aurora_flow.registry import Registry, default_registry
 from aurora_flow.spec import PipelineSpec, SpecError
 from aurora_flow.stages.central import REFERENCE, Assembly, assemble, is_reference
 from aurora_flow.supervision.categories import FAULT_TRIALS, single_trials, truth
+from aurora_flow.verdict import verdict
 
 RUN_JSON = "run.json"
 LLM_TRANSCRIPT = "llm-transcript.jsonl"  # Code nodes' LLM exchanges (replay backend input)
@@ -315,6 +316,7 @@ def run_record(assembly: Assembly, nodes: dict[str, NodeResult], seconds: float,
                                  "scenarios": {s["name"]: s.get("supervision") for s in scenarios}}
     if spec.code.tasks:
         record["code"] = code_record(nodes)
+    record["verdict"] = verdict(record, spec)
     return _finite(record)
 
 

@@ -17,7 +17,7 @@ from typing import Any
 from aurora_flow import __version__
 from aurora_flow.supervision.categories import FAULT_TRIALS, single_trials
 
-EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_CHECKS = 0, 1, 2, 3
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -252,7 +252,16 @@ def _run(args: argparse.Namespace) -> int:
     for node in result["nodes"]:
         if node["status"] == "failed":
             print(f"error: node {node['id']} failed: {node.get('error', '').splitlines()[0]}", file=sys.stderr)
-    return EXIT_OK if outcome.ok else EXIT_FAILED
+    if not outcome.ok:
+        return EXIT_FAILED
+    return EXIT_CHECKS if failing(result["verdict"], result["evaluation"]["scenarios"]) else EXIT_OK
+
+
+def failing(judged: dict[str, Any], scenarios: list[dict[str, Any]]) -> bool:
+    """Exit 3: a failed check the pipeline did not accept (``enforce: false``), an unstable
+    scenario or a violated input constraint."""
+    return bool(judged["failed_checks"]) or not judged["criteria"]["constraints"] or \
+        not all(s.get("stable", False) for s in scenarios)
 
 
 def _percent(value: Any) -> str:
@@ -292,7 +301,30 @@ def _print_summary(result: dict[str, Any], out: str) -> None:
         eta = "—" if loop["eta_final"] is None else f"{loop['eta_final']:.3f}"
         print(f"  design loop: J {_percent(loop['j0'])} → {_percent(loop['j_final'])}, η = {eta}, k90 = {loop['k90']}")
         print(f"wrote {os.path.join(out, 'design.yaml')}")
+    _print_verdict(result.get("verdict"))
     print(f"wrote {os.path.join(out, 'run.json')}")
+
+
+def _print_verdict(judged: dict[str, Any] | None) -> None:
+    """The failed checks (name, value, threshold, meaning) and the success criterion's verdict."""
+    if judged is None:
+        return
+    for title, entries in (("failed checks", judged["failed_checks"]),
+                           ("failed checks accepted (enforce: false in the pipeline)", judged["accepted"])):
+        if entries:
+            print(f"  {title}:")
+        for c in entries:
+            value = _number(c["value"])
+            print(f"    {c['stage']}: {c['name']} = {value} (required {c['comparison']} {_number(c['threshold'])}): "
+                  f"{c['meaning']}")
+    if judged["passed"]:
+        print("  verdict: passed (stable closed loop, ε_L2 < 0.05, no constraint violated)")
+    else:
+        print(f"  verdict: FAILED — {'; '.join(judged['reasons'])}")
+
+
+def _number(value: Any) -> str:
+    return f"{value:.4g}" if isinstance(value, (int, float)) else str(value)
 
 
 class _progress:

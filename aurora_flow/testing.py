@@ -838,7 +838,9 @@ def small_pipeline_yaml(
     executor: str = "serial",
 ) -> str:
     """A fast variant of ``pipelines/demo.yaml`` (heat2d n×n, short experiments, three scenarios,
-    no plot) as YAML text, for trying a plugin in a whole pipeline; swap in your plugin's name."""
+    no plot) as YAML text, for trying a plugin in a whole pipeline; swap in your plugin's name.
+    Its coarse grid fails the ROM and control checks, so it sets ``enforce: false`` on purpose:
+    they are reported, and the run exits 0 (the CLI's exit 3 is for checks a pipeline enforces)."""
     return f"""\
 name: {name}
 system:
@@ -851,9 +853,11 @@ data:
 rom:
   plugin: {rom}
   params: {rom_params}
+  validation: {{enforce: false}}
 control:
   plugin: {controller}
   params: {{}}
+  verification: {{enforce: false}}
 evaluation:
   duration: {eval_duration}
   reference: {{kind: step, amplitude: 1.0, start: 1.0}}

@@ -69,7 +69,7 @@ def test_raising_plugin_fails_its_node_and_skips_descendants(exploding_registry,
 def test_failed_checks_exit_1_and_are_reported(tmp_path: Path):
     pipe = tmp_path / "p.yaml"
     text = small_pipeline_yaml("enforced", n=8).replace(
-        "  params: {energy: 0.995}", "  params: {energy: 0.995}\n  validation: {enforce: true, l2_error_max: 1.0e-12}")
+        "  validation: {enforce: false}", "  validation: {enforce: true, l2_error_max: 1.0e-12}")
     pipe.write_text(text)
     env = dict(os.environ, OMP_NUM_THREADS="1")
     proc = subprocess.run([sys.executable, "-m", "aurora_flow.cli", "--quiet", "run", str(pipe), "--out",

@@ -108,8 +108,8 @@ evaluation:
   scenarios: [{name: nominal}, {name: harder, perturbation: {hardening: 1.2}}]
 """)
     proc = _aurora(["run", str(pipe), "--out", str(tmp_path / "out"), "--quiet"], installed, tmp_path)
-    assert proc.returncode == 0, proc.stderr
     record = json.loads((tmp_path / "out" / "run.json").read_text())
+    assert proc.returncode == (3 if record["verdict"]["failed_checks"] else 0), proc.stderr  # 3: failed checks
     assert record["status"] == "ok" and record["system"]["linear"] is False
     assert {c["name"] for c in record["rom"]["validation"]} >= {"nrmse", "linearization_error"}
     assert all(s["stable"] for s in record["evaluation"]["scenarios"])

@@ -1,0 +1,88 @@
+"""A run's verdict: the paper's success criterion and every failed named check, said plainly.
+
+Rule (Table "Evaluation protocol"): a design succeeds when
+
+1. the closed loop is **stable** — every scenario's simulation stayed bounded and, where the
+   Control stage checked it, the loop closed on the full-order model is asymptotically stable
+   (``full_order_spectral_radius`` < 1; a nonlinear model's linearization at its trim). A
+   bounded simulation of a loop that check calls unstable is "bounded only by saturation":
+   the actuator limits, not the design, kept the state finite;
+2. the **ROM is accurate**: ε_L2 < 0.05 on unseen data (``l2_error``; ``nrmse`` for a nonlinear
+   ROM);
+3. **no constraint is violated**: no input commanded outside the actuator limits.
+
+Every failed named check is listed with what it means. A stage whose pipeline section sets
+``enforce: false`` explicitly has its failures accepted on purpose (listed, not failing the
+run); the CLI exits 3 when the verdict fails or an unaccepted check fails.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from aurora_flow.spec import PipelineSpec
+
+#: what a failed check means, for people
+MEANINGS: dict[str, str] = {
+    "snr_db": "the measurement noise drowns the excited response",
+    "snapshot_condition": "the experiment excites the retained directions too unevenly to identify them",
+    "sampling_factor": "the sample rate is too low for the fastest relevant dynamics",
+    "stabilizer_radius": "the experiment's stabilizer does not stabilize the loop sampled at Ts",
+    "spectral_radius": "the ROM decays slower than the bound (or grows)",
+    "l2_error": "the ROM does not reproduce unseen data (ε_L2 too large)",
+    "hinf_relative": "the ROM's frequency response departs from the full model's",
+    "nrmse": "the nonlinear ROM does not predict the unseen experiments",
+    "linearization_error": "the ROM's Jacobian disagrees with the projected full-order Jacobian",
+    "energy": "the POD basis misses snapshot energy",
+    "closed_loop_spectral_radius": "the loop closed on the ROM decays too slowly (or is unstable)",
+    "gain_margin_db": "too little gain margin",
+    "phase_margin_deg": "too little phase margin",
+    "sigma_min_return_difference": "the loop is close to instability at some frequency (σ_min(I + L) small)",
+    "full_order_spectral_radius": "the controller destabilizes the full-order plant",
+}
+STAGES = (("data", "checks", ("data", "quality")), ("rom", "validation", ("rom", "validation")),
+          ("control", "verification", ("control", "verification")))
+
+
+def _accepted_on_purpose(spec: PipelineSpec, path: tuple[str, str]) -> bool:
+    section = getattr(getattr(spec, path[0]), path[1])
+    return "enforce" in section.model_fields_set and not section.enforce
+
+
+def verdict(record: Mapping[str, Any], spec: PipelineSpec) -> dict[str, Any]:
+    """``{passed, criteria: {stable, rom_accurate, constraints}, reasons, failed_checks, accepted}``."""
+    failed, accepted = [], []
+    for stage, key, path in STAGES:
+        for check in (record.get(stage) or {}).get(key) or []:
+            if check["passed"]:
+                continue
+            entry = {"stage": stage, **{k: check[k] for k in ("name", "value", "threshold", "comparison")},
+                     "meaning": MEANINGS.get(check["name"], check.get("detail", ""))}
+            (accepted if _accepted_on_purpose(spec, path) else failed).append(entry)
+    scenarios = (record.get("evaluation") or {}).get("scenarios") or []
+    checks = {c["name"]: c for c in ((record.get("control") or {}).get("verification") or [])}
+    rom_checks = {c["name"]: c for c in ((record.get("rom") or {}).get("validation") or [])}
+    reasons = []
+    bounded = bool(scenarios) and all(s.get("stable", False) for s in scenarios)
+    full = checks.get("full_order_spectral_radius")
+    full_stable = full is None or full["passed"] or "skipped" in str(full.get("detail", ""))
+    if not scenarios:
+        reasons.append("no scenario was evaluated")
+    elif not bounded:
+        reasons.append("unstable: " + ", ".join(s["name"] for s in scenarios if not s.get("stable", False)))
+    elif not full_stable:
+        reasons.append(f"bounded only by saturation: the full-order closed loop has ρ = {full['value']:.4g} ≥ 1")
+    accuracy = rom_checks.get("l2_error") or rom_checks.get("nrmse")
+    rom_accurate = accuracy is not None and accuracy["passed"]
+    if accuracy is None:
+        reasons.append("the ROM's accuracy was not measured")
+    elif not rom_accurate:
+        reasons.append(f"ROM inaccurate: {accuracy['name']} = {accuracy['value']:.4g} "
+                       f"(required {accuracy['comparison']} {accuracy['threshold']:g})")
+    violated = [s["name"] for s in scenarios if s.get("input_constraint_violation")]
+    if violated:
+        reasons.append("input constraints violated: " + ", ".join(violated))
+    criteria = {"stable": bounded and full_stable, "rom_accurate": rom_accurate, "constraints": not violated}
+    return {"passed": all(criteria.values()), "criteria": criteria, "reasons": reasons,
+            "failed_checks": failed, "accepted": accepted}
