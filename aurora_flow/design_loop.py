@@ -7,7 +7,8 @@ accuracy ε — its relative output error on the unseen validation experiment (`
 with a reference design, J/J*. Definition 1's zones route it:
 
 - ε > ρ_hi, or a failed accuracy check (``l2_error``, ``hinf_relative``, ``nrmse``): **C1**, the
-  ROM's subspace is inadequate → the ROM node's ``order`` becomes ⌈growth·r⌉ (≤ N);
+  ROM's subspace is inadequate → the ROM node's ``order`` becomes ⌈growth·r⌉ (≤ N), and if that
+  is rejected ⌈growth²·r⌉ (J need not fall monotonically with r);
 - ρ_lo ≤ ε ≤ ρ_hi: **indeterminate** → escalate to the richer ROM as for C1;
 - ε < ρ_lo (the ROM is accurate): **C3**, the controller is responsible → ρ × factor when a
   robustness check failed, a loop is unstable or the inputs saturate (s̄ > saturation_hi);
@@ -91,14 +92,16 @@ def evidence(record: Mapping[str, Any], pipeline: Pipeline) -> dict[str, Any]:
 
 
 def candidates(pipeline: Pipeline, record: Mapping[str, Any], registry: Registry) -> list[Change]:
-    """The redesigns the two nodes allow: a richer ROM (its ``order``), a gentler and a bolder ρ."""
+    """The redesigns the two nodes allow: a richer ROM (its ``order``, one and two growth steps),
+    a gentler and a bolder ρ."""
     spec, loop = pipeline.spec, pipeline.spec.design_loop
     growth, factor = (loop.order_growth, loop.rho_factor) if loop is not None else (1.5, 4.0)
     out = []
     rom_fields = registry.get("rom_method", spec.rom.plugin).Params.model_fields
     order, n = (record.get("rom") or {}).get("order"), (record.get("system") or {}).get("n_states")
     if "order" in rom_fields and isinstance(order, int) and isinstance(n, int) and order < n:
-        out.append(Change("rom", "order", order, min(n, math.ceil(growth * order))))
+        steps = sorted({min(n, math.ceil(growth**k * order)) for k in (1, 2)})  # J(r) need not be monotone
+        out += [Change("rom", "order", order, new) for new in steps if new > order]
     control = pipeline.params[("control",)]
     if "rho" in type(control).model_fields:
         rho = float(control.rho)
