@@ -225,21 +225,23 @@ def design_loop(pipeline: Pipeline, *, out: str | Path | None = None, cache_dir:
 
 
 def _improves(trial: dict[str, Any], best: dict[str, Any], fraction: float) -> bool:
-    """A redesign is kept when it scores lower (:func:`_design_score`) by at least ``fraction``."""
-    (kind, score), (best_kind, best_score) = _design_score(trial), _design_score(best)
-    return kind < best_kind or (kind == best_kind and score < (1.0 - fraction) * best_score)
+    """A redesign is kept when it scores lower (:func:`_design_score`), the last entry by at least
+    ``fraction``."""
+    (*rank, score), (*best_rank, best_score) = _design_score(trial), _design_score(best)
+    return rank < best_rank or (rank == best_rank and score < (1.0 - fraction) * best_score)
 
 
-def _design_score(record: dict[str, Any]) -> tuple[int, float]:
-    """(0, mean J_track) for a design that ran with every scenario stable; otherwise (1, its ROM
-    error): a design that does not run yet improves when its ROM gets more accurate."""
+def _design_score(record: dict[str, Any]) -> tuple[int, int, float]:
+    """(0, failed checks, mean J_track) for a design that ran with every scenario stable: fewer
+    failed named checks first, then J; otherwise (1, 0, its ROM error): a design that does not run
+    yet improves when its ROM gets more accurate."""
     j = record["evaluation"]["j_track_mean"]
     stable = all(s.get("stable", False) for s in record["evaluation"]["scenarios"])
     if record["status"] == "ok" and stable and isinstance(j, float):
-        return 0, j
+        return 0, len(record["verdict"]["failed_checks"]) + len(record["verdict"]["accepted"]), j
     checks = (record.get("rom") or {}).get("validation") or []
     error = next((c["value"] for c in checks if c["name"] in ("l2_error", "nrmse")), math.inf)
-    return 1, error if isinstance(error, float) else math.inf
+    return 1, 0, error if isinstance(error, float) else math.inf
 
 
 def _loop_entry(k: int, diagnosis: str, change: Any, accepted: bool, outcome: RunOutcome) -> dict[str, Any]:

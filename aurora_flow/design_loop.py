@@ -18,8 +18,9 @@ with a reference design, J/J*. Definition 1's zones route it:
 
 C2 (parametric drift) has no design-time meaning: the ROM is built at the nominal θ. The choice
 among the :func:`candidates` is the LLM backend's (``choose("redesign", …)``; the rule-based one
-applies the zones above); the loop keeps a redesign only when it lowers the mean J_track by
-``min_improvement`` (1 %), and a rejected one is not offered again. η(k) = (J⁽⁰⁾ − J⁽ᵏ⁾) / (J⁽⁰⁾ − J*) with J* the reference
+applies the zones above); the loop keeps a redesign when it fails fewer named checks, or as
+many and lowers the mean J_track by ``min_improvement`` (1 %); a rejected one is not offered
+again. η(k) = (J⁽⁰⁾ − J⁽ᵏ⁾) / (J⁽⁰⁾ − J*) with J* the reference
 design's at iteration 0, k90 the first k with η ≥ 0.9 (:func:`efficiency`).
 """
 
@@ -92,8 +93,8 @@ def evidence(record: Mapping[str, Any], pipeline: Pipeline) -> dict[str, Any]:
 
 
 def candidates(pipeline: Pipeline, record: Mapping[str, Any], registry: Registry) -> list[Change]:
-    """The redesigns the two nodes allow: a richer ROM (its ``order``, one and two growth steps),
-    a gentler and a bolder ρ."""
+    """The redesigns the two nodes allow: a richer ROM (its ``order``), a gentler and a bolder ρ,
+    each one and two steps away (a rejected first step is followed by the second)."""
     spec, loop = pipeline.spec, pipeline.spec.design_loop
     growth, factor = (loop.order_growth, loop.rho_factor) if loop is not None else (1.5, 4.0)
     out = []
@@ -105,7 +106,8 @@ def candidates(pipeline: Pipeline, record: Mapping[str, Any], registry: Registry
     control = pipeline.params[("control",)]
     if "rho" in type(control).model_fields:
         rho = float(control.rho)
-        out += [Change("control", "rho", rho, rho * factor), Change("control", "rho", rho, rho / factor)]
+        out += [Change("control", "rho", rho, rho * factor**k) for k in (1, 2)]
+        out += [Change("control", "rho", rho, rho / factor**k) for k in (1, 2)]
     return out
 
 
