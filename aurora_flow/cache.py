@@ -8,7 +8,9 @@ store makes concurrent runs on one directory safe; results are stored node by no
 finish, so a killed run resumes from what it completed.
 
 An index entry per (pipeline, node) remembers the last fingerprint stored, so a plan can say
-why a node is stale (params, code or upstream changed).
+why a node is stale (params, code or upstream changed). An entry also keeps the output's
+content digest (:func:`aurora_flow.fingerprint.content_digest`), which the engine compares for
+early cut-off.
 """
 
 from __future__ import annotations
@@ -87,16 +89,26 @@ class ResultCache:
             self._discard(fp.key)
             return None
 
-    def put(self, fp: Fingerprint, output: Any, seconds: float) -> None:
+    def put(self, fp: Fingerprint, output: Any, seconds: float, content: str | None = None) -> None:
+        """Store ``output`` under ``fp``, with its ``content`` digest when known (early cut-off)."""
         payload = pickle.dumps(output, protocol=pickle.HIGHEST_PROTOCOL)
         entry = {
             "payload": payload,
             "sha256": hashlib.sha256(payload).hexdigest(),
+            "content": content,
             "fingerprint": fp.to_dict(),
             "created": time.time(),
             "seconds": seconds,
         }
         self._store.set(fp.key, entry, retry=True)
+
+    def content(self, fp: Fingerprint) -> str | None:
+        """The content digest stored with ``fp``'s output (None when absent, unknown or unreadable)."""
+        try:
+            entry = self._store.get(fp.key, default=None, retry=True)
+        except Exception:  # noqa: BLE001 - an unreadable row has no digest
+            return None
+        return None if entry is None else entry.get("content")
 
     def contains(self, fp: Fingerprint) -> bool:
         return fp.key in self._store

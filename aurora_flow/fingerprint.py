@@ -166,3 +166,70 @@ def decode_key(key: str) -> dict[str, str]:
     node_id, plugin_part, digest = key[len(KEY_PREFIX) + 1 :].rsplit("/", 2)
     plugin, _, version = plugin_part.partition("@")
     return {"node_id": node_id, "plugin": "" if plugin == "-" else plugin, "version": version, "digest": digest}
+
+
+def content_digest(value: Any) -> str | None:
+    """SHA-256 of what a value holds, independent of object identity (early cut-off).
+
+    Pickle bytes are not a content digest: an array whose dtype came out of an unpickled input
+    is a separate dtype object, which pickle memoizes differently, so equal outputs computed
+    from cached and from fresh inputs pickle to different bytes. Rule: scalars by type and repr;
+    arrays by dtype, shape and C-order bytes; sparse matrices by their CSR arrays; mappings by
+    sorted keys; sequences in order; other objects by class and ``__getstate__()`` (pickle's own
+    state, so what a cache stores is what is compared), falling back to their pickle. None when
+    some part cannot be serialized at all: the caller then treats the value as changed."""
+    digest = hashlib.sha256()
+    try:
+        _feed(digest, value, set())
+    except Exception:  # noqa: BLE001 - an unhashable part: no claim of equality
+        return None
+    return digest.hexdigest()
+
+
+def _feed(digest: Any, value: Any, active: set[int]) -> None:
+    import pickle
+
+    import numpy as np
+
+    if value is None or isinstance(value, (bool, int, float, complex, str, bytes)):
+        digest.update(f"{type(value).__name__}:{value!r};".encode())
+    elif isinstance(value, np.ndarray) and not value.dtype.hasobject:
+        array = np.ascontiguousarray(value)
+        digest.update(f"ndarray:{array.dtype.str}:{array.shape};".encode())
+        digest.update(array.tobytes())
+    elif isinstance(value, np.generic):
+        digest.update(f"scalar:{value.dtype.str}:".encode() + value.tobytes())
+    elif type(value).__module__.startswith("scipy.sparse"):
+        csr = value.tocsr()
+        digest.update(f"sparse:{csr.shape};".encode())
+        for part in (csr.data, csr.indices, csr.indptr):
+            _feed(digest, part, active)
+    elif isinstance(value, (type, types.FunctionType, types.BuiltinFunctionType, types.ModuleType)):
+        digest.update(f"ref:{getattr(value, '__module__', '')}.{getattr(value, '__qualname__', value)};".encode())
+    elif id(value) in active:
+        digest.update(b"<cycle>;")
+    else:
+        active.add(id(value))
+        try:
+            if isinstance(value, Mapping):
+                digest.update(f"map:{len(value)};".encode())
+                for key in sorted(value, key=repr):
+                    _feed(digest, key, active)
+                    _feed(digest, value[key], active)
+            elif isinstance(value, (list, tuple)) or (isinstance(value, np.ndarray)):
+                digest.update(f"seq:{type(value).__name__}:{len(value)};".encode())
+                for item in value:
+                    _feed(digest, item, active)
+            elif isinstance(value, (set, frozenset)):
+                digest.update(f"set:{len(value)};".encode())
+                for item in sorted(value, key=repr):
+                    _feed(digest, item, active)
+            else:
+                digest.update(f"obj:{type(value).__module__}.{type(value).__qualname__};".encode())
+                state = value.__getstate__()
+                if state is None:
+                    digest.update(pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL))
+                else:
+                    _feed(digest, state, active)
+        finally:
+            active.discard(id(value))

@@ -23,7 +23,7 @@ import networkx as nx
 
 from aurora_flow.cache import ResultCache
 from aurora_flow.contracts import ExecutorPlugin, PluginParams, StageFailure
-from aurora_flow.fingerprint import Fingerprint, fingerprint
+from aurora_flow.fingerprint import Fingerprint, content_digest, fingerprint
 
 @dataclass(frozen=True)
 class Node:
@@ -70,6 +70,7 @@ class NodeResult:
     output: StageOutput | None = None
     error: str | None = None
     checks: list[dict[str, Any]] = field(default_factory=list)
+    early_cutoff: bool = False  # cached although a --rerun reached it: its inputs came out unchanged
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -81,6 +82,8 @@ class NodeResult:
             "fingerprint": self.fingerprint.digest,
             "cache_key": self.fingerprint.key,
         }
+        if self.early_cutoff:
+            out["early_cutoff"] = True
         if self.error:
             out["error"] = self.error
         if self.checks:
@@ -225,10 +228,15 @@ def run_graph(
 ) -> dict[str, NodeResult]:
     """Execute the graph: cached nodes are served, the rest run generation by generation.
 
-    ``rerun`` names stages or node ids to recompute together with their descendants.
+    ``rerun`` names stages or node ids to recompute together with their descendants. Early
+    cut-off (Bazel, Hamilton): a descendant whose re-executed upstream nodes all produced the
+    output they had cached (same content digest) is served from the cache, marked
+    ``early_cutoff``: recomputing it from the same inputs would give the same result.
     """
     fps = fingerprints(graph)
     forced = affected(graph, rerun) if rerun else set()
+    targets = {n for n in forced if n in set(rerun) or node_of(graph, n).stage in set(rerun)}
+    changed: set[str] = set()  # executed nodes whose output differs from the one cached before
     results: dict[str, NodeResult] = {}
     total, done = graph.number_of_nodes(), 0
     for generation in nx.topological_generations(graph):
@@ -241,12 +249,13 @@ def run_graph(
                                               error="an upstream node failed")
                 done += 1
                 continue
-            if cache is not None and node_id not in forced:
+            cut_off = node_id in forced and node_id not in targets and not changed.intersection(upstream_ids)
+            if cache is not None and (node_id not in forced or cut_off):
                 start = time.perf_counter()
                 cached = cache.get(fp)
                 if cached is not None:
                     results[node_id] = NodeResult(node_id, node.stage, node.plugin, "cached",
-                                                  time.perf_counter() - start, fp, cached)
+                                                  time.perf_counter() - start, fp, cached, early_cutoff=cut_off)
                     done += 1
                     if progress:
                         progress("cached", node_id, done, total)
@@ -264,8 +273,13 @@ def run_graph(
             else:
                 results[task.node_id] = NodeResult(task.node_id, node.stage, node.plugin, "executed", outcome.seconds,
                                                    fp, outcome.output)
-                if cache is not None:
-                    cache.put(fp, outcome.output, outcome.seconds)
+                if cache is None:
+                    changed.add(task.node_id)
+                else:
+                    before, content = (cache.content(fp), content_digest(outcome.output))
+                    if content is None or content != before:
+                        changed.add(task.node_id)
+                    cache.put(fp, outcome.output, outcome.seconds, content)
                     cache.remember(pipeline_name, fp)
             done += 1
             if progress:

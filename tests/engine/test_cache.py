@@ -121,3 +121,22 @@ def test_stored_payload_is_a_pickle_with_checksum(tmp_path: Path):
     store.close()
     assert pickle.loads(entry["payload"]).artifact == [1, 2]
     assert entry["fingerprint"]["digest"] == fp.digest and entry["seconds"] == 0.25
+
+
+def test_content_digest_ignores_object_identity_and_sees_every_value():
+    import pickle
+
+    import numpy as np
+    import scipy.sparse as sp
+
+    from aurora_flow.fingerprint import content_digest
+    from aurora_flow.testing import tiny_dataset, tiny_rom
+
+    rom = tiny_rom()
+    value = {"rom": rom, "data": tiny_dataset(), "sparse": sp.random(20, 20, density=0.1, random_state=0),
+             "shared": [rom.Ad, rom.Ad]}
+    copy = pickle.loads(pickle.dumps(value))
+    assert content_digest(copy) == content_digest(value) is not None
+    changed = dict(value, shared=[rom.Ad, rom.Ad + np.finfo(float).eps])
+    assert content_digest(changed) != content_digest(value)
+    assert content_digest({"x": np.float32(1.0)}) != content_digest({"x": np.float64(1.0)})

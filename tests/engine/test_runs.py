@@ -57,14 +57,33 @@ def test_cold_then_cached_run(pipe: Path, tmp_path: Path):
     assert [n["fingerprint"] for n in one["nodes"]] == [n["fingerprint"] for n in two["nodes"]]
 
 
-def test_rerun_control_executes_control_and_evaluations_only(pipe: Path, tmp_path: Path):
+def test_rerun_control_with_an_unchanged_artifact_cuts_off_the_evaluations(pipe: Path, tmp_path: Path):
     cache = tmp_path / "cache"
     first = api.run(pipe, cache_dir=cache)
     again = api.run(pipe, cache_dir=cache, rerun=["control"])
     statuses = _statuses(again)
-    assert {k for k, v in statuses.items() if v == "executed"} == {"control", *EVALUATIONS}
-    assert {k for k, v in statuses.items() if v == "cached"} == {"system", "data", "rom"}
+    assert {k for k, v in statuses.items() if v == "executed"} == {"control"}
+    assert {k for k, v in statuses.items() if v == "cached"} == {"system", "data", "rom", *EVALUATIONS}
+    cut = {n["id"] for n in again.result["nodes"] if n.get("early_cutoff")}
+    assert cut == set(EVALUATIONS)  # run.json says why they were not recomputed
     assert again.result["evaluation"] == first.result["evaluation"]  # deterministic recomputation
+
+
+def test_rerun_whose_artifact_changed_re_executes_the_dependents(pipe: Path, tmp_path: Path):
+    from aurora_flow.graph import fingerprints
+    from aurora_flow.stages.central import assemble
+
+    cache = tmp_path / "cache"
+    api.run(pipe, cache_dir=cache)
+    pipeline = api.validate(pipe)
+    fp = fingerprints(assemble(pipeline).graph)["control"]
+    with ResultCache(cache) as store:  # a stale control artifact under the same key
+        output = store.get(fp)
+        store.put(fp, type(output)(output.artifact, {**output.report, "stale": True}), 0.0)
+    again = api.run(pipe, cache_dir=cache, rerun=["control"])
+    statuses = _statuses(again)
+    assert {k for k, v in statuses.items() if v == "executed"} == {"control", *EVALUATIONS}
+    assert not any(n.get("early_cutoff") for n in again.result["nodes"])
 
 
 def test_rerun_of_an_unknown_stage_is_a_usage_error_before_any_work(pipe: Path, tmp_path: Path):
