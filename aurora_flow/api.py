@@ -211,8 +211,11 @@ def design_loop(pipeline: Pipeline, *, out: str | Path | None = None, cache_dir:
             best, current = trial, trial_pipeline
         else:
             rejected.add(change.label)
-    j_values = [e["j_track"] if isinstance(e.get("j_track"), float) else math.inf
-                for e in iterations if "j_track" in e]
+    j_values, kept = [], math.inf  # the kept design's J after each iteration
+    for entry in iterations:
+        if entry.get("accepted") and isinstance(entry.get("j_track"), float):
+            kept = entry["j_track"]
+        j_values.append(kept)
     j_star = iterations[0].get("j_star")
     etas, k90 = loop_rules.efficiency(j_values, j_star if isinstance(j_star, float) else None)
     final_yaml = _design_yaml(current)

@@ -123,7 +123,8 @@ def apply(pipeline: Pipeline, change: Change, registry: Registry) -> Pipeline:
 
 
 def efficiency(j_values: Sequence[float], j_star: float | None) -> tuple[list[float | None], int | None]:
-    """η(k) over the best J after k iterations, and k90 (module docstring); None without J* < J⁽⁰⁾."""
+    """η(k) of the kept design's J after k iterations (``j_values``), and k90 (module docstring);
+    None without J* < J⁽⁰⁾."""
     j0 = j_values[0]
     if j_star is None or not (math.isfinite(j0) and j0 > j_star):
         return [None] * len(j_values), None
