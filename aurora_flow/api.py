@@ -168,8 +168,9 @@ def design_loop(pipeline: Pipeline, *, out: str | Path | None = None, cache_dir:
                 no_cache: bool = False, rerun: Iterable[str] = (), executor: str | None = None,
                 progress: ProgressHook | None = None, registry: Registry | None = None) -> RunOutcome:
     """Algorithm 1's Phase-1 loop (:mod:`aurora_flow.design_loop`): design, evaluate, let the LLM
-    backend route the evidence to one node's redesign, keep it if the mean J_track drops; every
-    run goes through the cached DAG, so only the redesigned node and what follows re-execute.
+    backend route the evidence to one node's redesign, keep it if it fails fewer named checks or
+    lowers the mean J_track (:func:`_improves`); every run goes through the cached DAG, so only
+    the redesigned node and what follows re-execute.
     The outcome is the best design's, its record extended by ``design_loop``."""
     from aurora_flow import design_loop as loop_rules
 
@@ -258,7 +259,8 @@ def _loop_entry(k: int, diagnosis: str, change: Any, accepted: bool, outcome: Ru
         "failed": [i for i, st in statuses.items() if st in ("failed", "skipped")],
         "j_track": evaluation["j_track_mean"], "j_star": evaluation.get("j_star_mean"),
         "j_ratio": evaluation.get("j_ratio"),
-        "failed_checks": [f"{n.stage}:{c['name']}" for n in outcome.nodes.values() if n.output is not None
+        "failed_checks": [f"{n.stage}:{c['name']}" for n in outcome.nodes.values()
+                          if n.output is not None and not is_reference(n.id)
                           for c in _node_checks(n.output.report) if not c["passed"]],
     }
 
