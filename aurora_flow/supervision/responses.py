@@ -96,6 +96,7 @@ class _LayeredCache:
 
     def __init__(self, disk: ResultCache | None) -> None:
         self.memory: dict[str, StageOutput] = {}
+        self.contents: dict[str, str | None] = {}
         self.disk = disk
 
     def get(self, fp: Fingerprint) -> Any | None:
@@ -106,10 +107,16 @@ class _LayeredCache:
             self.memory[fp.key] = out
         return out
 
-    def put(self, fp: Fingerprint, output: Any, seconds: float) -> None:
+    def put(self, fp: Fingerprint, output: Any, seconds: float, content: str | None = None) -> None:
         self.memory[fp.key] = output
+        self.contents[fp.key] = content
         if self.disk is not None:
-            self.disk.put(fp, output, seconds)
+            self.disk.put(fp, output, seconds, content)
+
+    def content(self, fp: Fingerprint) -> str | None:
+        if fp.key in self.contents:
+            return self.contents[fp.key]
+        return self.disk.content(fp) if self.disk is not None else None
 
     def contains(self, fp: Fingerprint) -> bool:
         return fp.key in self.memory or (self.disk is not None and self.disk.contains(fp))
