@@ -63,7 +63,8 @@ def plan(source: str | Path | PipelineSpec, *, cache_dir: str | Path | None = No
     """The graph and, per node, cached / stale (with cause) / new."""
     pipeline = validate(source, registry)
     assembly = assemble(pipeline, registry)
-    cache = _cache(pipeline, cache_dir, False)
+    directory = _cache_directory(pipeline, cache_dir, False)
+    cache = ResultCache(directory) if directory is not None and directory.is_dir() else None  # a plan creates nothing
     try:
         return assembly, plan_graph(assembly.graph, cache, pipeline.spec.name)
     finally:
@@ -146,6 +147,8 @@ def _execute(pipeline: Pipeline, registry: Registry, *, out: str | Path | None, 
 def _write(out: Path, outcome: RunOutcome) -> None:
     """run.json, the figures, and a design loop's final design.yaml, into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
+    for stale in (TRACKING_PNG, SUPERVISION_PNG, DESIGN_YAML):  # a previous run's files never sit beside this one's
+        (out / stale).unlink(missing_ok=True)
     result, nodes, spec = outcome.result, outcome.nodes, outcome.assembly.pipeline.spec
     (out / RUN_JSON).write_text(json.dumps(result, indent=2, allow_nan=False, default=_json_default) + "\n")
     if "design_loop" in result:

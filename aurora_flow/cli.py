@@ -18,6 +18,7 @@ from aurora_flow import __version__
 from aurora_flow.supervision.categories import FAULT_TRIALS, single_trials
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_CHECKS = 0, 1, 2, 3
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, the shell's convention
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -161,6 +162,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:  # the reader left (`aurora schema | head`): stop writing, quietly
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_OK
+    except KeyboardInterrupt:  # every finished node is already in the cache
+        print("\ninterrupted; the nodes that finished are cached; re-run the same command to resume", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except Exception as exc:  # noqa: BLE001 - classified below
         return _report_error(exc, args.debug)
 

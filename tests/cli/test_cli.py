@@ -165,3 +165,31 @@ def test_a_reader_that_leaves_early_ends_the_command_quietly():
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 0, err.decode()
     assert b"BrokenPipe" not in err and b"Traceback" not in err
+
+
+def test_interrupt_is_one_line_and_exit_130(tmp_path: Path, capsys, monkeypatch):
+    from aurora_flow import api
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(api, "run", interrupted)
+    pipe = tmp_path / "p.yaml"
+    pipe.write_text(BASE)
+    assert cli.main(["run", str(pipe), "--out", str(tmp_path / "out")]) == 130
+    err = capsys.readouterr().err
+    assert "interrupted;" in err and "re-run the same command to resume" in err and "Traceback" not in err
+
+
+def test_plan_creates_no_cache_folder_and_a_run_leaves_no_stale_figure(tmp_path: Path):
+    from aurora_flow import api
+
+    pipe = tmp_path / "p.yaml"
+    pipe.write_text(BASE)
+    _, entries = api.plan(pipe, cache_dir=tmp_path / "nowhere")
+    assert {e.status for e in entries} == {"new"} and not (tmp_path / "nowhere").exists()
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "tracking.png").write_bytes(b"a previous run's figure")
+    api.run(pipe, out=out, cache_dir=tmp_path / "c")  # BASE has plot: false
+    assert not (out / "tracking.png").exists() and (out / "run.json").exists()
