@@ -14,7 +14,6 @@ from typing import ClassVar
 
 import numpy as np
 from pydantic import Field
-from scipy.signal import max_len_seq
 
 from aurora_flow.contracts import ExcitationPlugin, ExcitationSignal, PluginParams
 from aurora_flow.hookspecs import hookimpl
@@ -35,6 +34,8 @@ class PRBS(ExcitationPlugin):
     def generate(self, params: PluginParams, n_inputs: int, n_steps: int, sample_time: float, seed: int,
                  amplitude: np.ndarray) -> ExcitationSignal:
         assert isinstance(params, PRBSParams)
+        from scipy.signal import max_len_seq  # scipy.signal costs 0.6 s to import: not at plugin discovery
+
         hold = max(1, math.ceil(1.0 / params.band))
         n_bits_needed = math.ceil(n_steps / hold) + 1
         nbits = params.nbits or max(3, min(24, math.ceil(math.log2(n_bits_needed + 1))))
