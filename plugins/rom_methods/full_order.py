@@ -5,12 +5,16 @@ procedure to the full-order model", so the reference design runs the pipeline's 
 plugin and weights on this ROM (``evaluation.reference_design: full_order``). Rule: Φ = Ψ = I_N
 (the controller's snapshot state weight Q_r = ΦᵀQ_xΦ becomes Q_x itself), A_r = A, B_r = B,
 C_r = C, D_r = D, E_r = E, and (A_d, B_d) the exact ZOH of (E, A, B) at Ts. Dense: for
-N ≤ ``max_states``; beyond that the dense Riccati, Kalman and ZOH are impractical and the
-plugin refuses with the reason.
+N ≤ ``max_states``. Beyond that a dense Riccati, Kalman filter and ZOH of size N are impractical,
+and a balanced truncation of order ``stand_in_order`` stands in for the full model (the
+option the yardstick allows: a high-order ROM whose distance to the full model is shown). Its
+distance is measured like any ROM's — the ROM stage's ``l2_error`` and ``hinf_relative`` of the
+reference ROM, reported in run.json's ``reference_design`` — and ``info['stand_in']`` says which.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import ClassVar
 
 import numpy as np
@@ -24,6 +28,8 @@ from aurora_flow.hookspecs import hookimpl
 
 class FullOrderParams(PluginParams):
     max_states: int = Field(default=2000, ge=1, description="largest N for the dense full-order design")
+    stand_in_order: int = Field(default=200, ge=1, description=(
+        "beyond max_states: the order of the balanced truncation that stands in for the full model"))
 
 
 class FullOrder(ROMMethodPlugin):
@@ -39,8 +45,7 @@ class FullOrder(ROMMethodPlugin):
         if not isinstance(system, LinearSystem):
             raise TypeError(f"full_order needs a linear full-order model; {system.metadata.name!r} is nonlinear")
         if system.n > params.max_states:
-            raise ValueError(f"full_order designs densely; N = {system.n} > max_states = {params.max_states} "
-                             "(a dense Riccati solve, Kalman filter and ZOH of this size are impractical)")
+            return self._stand_in(system, data, params, sample_time)
         A, B, C = as_dense(system.A), as_dense(system.B), as_dense(system.C)
         E = None if system.E is None else as_dense(system.E)
         Ad, Bd = zoh(A, B, sample_time, E=E)
@@ -48,6 +53,18 @@ class FullOrder(ROMMethodPlugin):
         return LinearROM(method=self.name, basis=identity, left_basis=identity, Ar=A, Br=B, Cr=C,
                          Dr=system.dense_D(), Ad=Ad, Bd=Bd, sample_time=sample_time, Er=E,
                          info={"full_order": True})
+
+
+    def _stand_in(self, system: LinearSystem, data: Dataset, params: FullOrderParams, sample_time: float) -> LinearROM:
+        """Balanced truncation of order ``stand_in_order`` (module docstring)."""
+        from aurora_flow_plugins.rom_methods.balanced_truncation import BalancedTruncation, BTParams
+
+        rom = BalancedTruncation().reduce(system, data, BTParams(order=min(params.stand_in_order, system.n)),
+                                          sample_time)
+        return replace(rom, method=self.name,
+                       info=dict(rom.info) | {"full_order": False,
+                                              "stand_in": f"balanced_truncation r = {rom.order} (N = {system.n} "
+                                                          f"> max_states = {params.max_states})"})
 
 
 @hookimpl

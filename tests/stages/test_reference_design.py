@@ -64,16 +64,21 @@ def test_truncated_rom_is_measured_against_j_star(tmp_path):
     assert "j_star_mean" not in without.result["evaluation"] and "reference_design" not in without.result
 
 
-def test_full_order_refuses_nonlinear_and_oversized_models():
+def test_full_order_refuses_nonlinear_models_and_stands_in_for_oversized_ones():
     from aurora_flow_plugins.rom_methods.full_order import FullOrder, FullOrderParams
 
+    from aurora_flow.stages.rom import validate
     from aurora_flow.testing import tiny_dataset
 
     data = tiny_dataset()
     with pytest.raises(TypeError, match="nonlinear"):
         FullOrder().reduce(tiny_semilinear_system(), data, FullOrderParams(), data.sample_time)
-    with pytest.raises(ValueError, match="N = 40 > max_states = 10"):
-        FullOrder().reduce(tiny_system(), data, FullOrderParams(max_states=10), data.sample_time)
+    stand_in = FullOrder().reduce(tiny_system(), data, FullOrderParams(max_states=10, stand_in_order=12),
+                                  data.sample_time)
+    assert stand_in.order == 12 and "balanced_truncation r = 12 (N = 40 > max_states = 10)" in stand_in.info["stand_in"]
+    checks = {c.name: c for c in validate(stand_in, tiny_system(), data, {
+        "spectral_radius_max": 0.98, "l2_error_max": 0.05, "hinf_relative_max": 0.1, "energy_min": 0.99})}
+    assert checks["l2_error"].value < 1e-3 and checks["hinf_relative"].value < 1e-3  # its distance, shown
 
 
 def test_compare_puts_j_star_beside_the_modes(tmp_path):
