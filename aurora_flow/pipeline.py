@@ -63,9 +63,30 @@ class Pipeline:
         return obj
 
 
+def shipped_pipelines() -> dict[str, FsPath]:
+    """The pipelines installed with the package (``aurora_flow_pipelines``: the repository's
+    ``pipelines/`` folder), by name: ``demo``, ``cdplayer``, ``expert/cdplayer``, …"""
+    import importlib.util
+
+    spec = importlib.util.find_spec("aurora_flow_pipelines")  # a data-only (namespace) package
+    roots = [FsPath(d) for d in (spec.submodule_search_locations or [])] if spec is not None else []
+    found: dict[str, FsPath] = {}
+    for root in roots:  # the first portion on the path wins, as for modules
+        for path in sorted(root.rglob("*.yaml")):
+            found.setdefault(str(path.relative_to(root).with_suffix("")), path)
+    return found
+
+
 def load_pipeline(path: str | FsPath, registry: Registry | None = None) -> Pipeline:
-    """Read, parse and validate a pipeline file; :class:`SpecError` on any problem."""
+    """Read, parse and validate a pipeline file — or a shipped pipeline by name, when no such
+    file exists (``aurora run demo``); :class:`SpecError` on any problem."""
     path = FsPath(path)
+    if not path.exists() and path.suffix == "":
+        shipped = shipped_pipelines()
+        if str(path) not in shipped:
+            raise SpecError([SpecIssue(str(path), 1, 1, "", "no such pipeline file, and no shipped pipeline of that "
+                                       f"name (shipped: {', '.join(shipped)})")])
+        path = shipped[str(path)]
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:

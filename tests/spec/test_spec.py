@@ -153,3 +153,16 @@ def test_spec_and_plugin_problems_are_reported_together():
     messages = [str(i) for i in info.value.issues]
     assert any(m.startswith("p.yaml:4:14: evaluation.duraton: unknown key") for m in messages), messages
     assert any(m.startswith("p.yaml:2:45: rom.params.order: must be ≥ 1") for m in messages), messages
+
+
+def test_shipped_pipelines_load_by_name_and_an_unknown_name_lists_them(tmp_path, monkeypatch):
+    from aurora_flow.pipeline import load_pipeline, shipped_pipelines
+    from aurora_flow.spec import SpecError
+
+    shipped = shipped_pipelines()
+    assert {"demo", "cdplayer", "expert/cdplayer", "panda"} <= set(shipped)
+    assert shipped["demo"].read_text() == (REPO / "pipelines" / "demo.yaml").read_text()
+    monkeypatch.chdir(tmp_path)  # no file called "demo" here: the name is the shipped pipeline
+    assert load_pipeline("demo").spec.name == "heat2d-demo"
+    with pytest.raises(SpecError, match="no shipped pipeline of that name .*demo"):
+        load_pipeline("nosuch")
