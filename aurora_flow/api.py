@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -91,11 +92,13 @@ def run(
     no_cache: bool = False,
     rerun: Iterable[str] = (),
     executor: str | None = None,
-    progress: ProgressHook | None = None,
+    progress: ProgressHook | bool | None = None,
     registry: Registry | None = None,
 ) -> RunOutcome:
     """Run a pipeline — through its design loop when it has a ``design_loop`` section — and write
-    ``run.json`` (and ``tracking.png``; the loop's final ``design.yaml``) into ``out`` if given."""
+    ``run.json`` (and ``tracking.png``; the loop's final ``design.yaml``) into ``out`` if given.
+    ``progress=True`` prints a line per node to stderr as it starts and ends."""
+    progress = print_progress if progress is True else (progress or None)
     registry = registry or default_registry()
     pipeline = validate(source, registry)
     rerun = list(rerun)
@@ -108,6 +111,11 @@ def run(
     if out is not None:
         _write(Path(out), outcome)
     return outcome
+
+
+def print_progress(event: str, node_id: str, done: int, total: int) -> None:
+    """The Python API's progress (``progress=True``): one line per node event on stderr."""
+    print(f"[{done}/{total}] {node_id}: {event}", file=sys.stderr, flush=True)
 
 
 def _execute(pipeline: Pipeline, registry: Registry, *, out: str | Path | None, cache_dir: str | Path | None,

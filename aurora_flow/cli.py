@@ -341,15 +341,31 @@ class _progress:
     def __enter__(self):
         if not self.enabled:
             return None
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+        from rich.markup import escape
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
 
         self._bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                             transient=True)
+                             TimeRemainingColumn(), transient=True)
         self._bar.start()
-        task = self._bar.add_task("running", total=None)
+        task = self._bar.add_task("starting", total=None)
+        running: list[str] = []
 
         def hook(event: str, node_id: str, done: int, total: int) -> None:
-            self._bar.update(task, completed=done, total=total, description=f"{node_id}: {event}")
+            if event == "running":
+                running.append(node_id)
+            elif node_id in running:
+                running.remove(node_id)
+            names = running[:1] + ([f"+{len(running) - 1}"] if len(running) > 1 else [])
+            # node ids such as evaluation[nominal-1] are rich markup unless escaped
+            label = "running " + escape(" ".join(names)) if running else escape(f"{node_id}: {event}")
+            self._bar.update(task, completed=done, total=total, description=label)
 
         return hook
 

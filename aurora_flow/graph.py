@@ -213,7 +213,8 @@ def execute_task(task: Task) -> TaskOutcome:
         return TaskOutcome(None, time.perf_counter() - start, f"{type(exc).__name__}: {exc}\n{tb}")
 
 
-ProgressHook = Callable[[str, str, int, int], None]  # (event, node_id, done, total)
+#: (event, node_id, done, total); event: "running" when a node starts, then its status
+ProgressHook = Callable[[str, str, int, int], None]
 
 
 def run_graph(
@@ -264,6 +265,9 @@ def run_graph(
             pending.append(Task(node_id, node.module, {**node.config, **node.runtime}, inputs))
         if not pending:
             continue
+        if progress:
+            for task in pending:
+                progress("running", task.node_id, done, total)
         for index, outcome in executor.run_tasks(execute_task, pending, executor_params):
             task = pending[index]
             node, fp = node_of(graph, task.node_id), fps[task.node_id]

@@ -178,3 +178,13 @@ def test_full_demo_cold_then_cached(tmp_path: Path):
         expected = "executed" if out == "cold" else "cached"
         assert {n["status"] for n in record["nodes"]} == {expected}
     assert timings[1] < timings[0]
+
+
+def test_progress_names_each_node_when_it_starts_and_when_it_ends(pipe: Path, tmp_path: Path, capsys):
+    events: list[tuple[str, str]] = []
+    api.run(pipe, cache_dir=tmp_path / "cache", progress=lambda event, node, done, total: events.append((event, node)))
+    for node in ALL_NODES:
+        assert events.index(("running", node)) < events.index(("executed", node))
+    api.run(pipe, cache_dir=tmp_path / "cache", progress=True)  # the Python API's own printer
+    err = capsys.readouterr().err
+    assert "[1/7] system: cached" in err and "evaluation[nominal]: cached" in err
