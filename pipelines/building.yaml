@@ -3,7 +3,8 @@
 # under a band-limited random force entering at the actuator channel (Gaussian, held 0.1 s,
 # σ = 0.3 × input limit). J_track is then reported relative to the open loop under the same
 # disturbance (j_track_kind: relative_to_open_loop; 100 % = no better than no control).
-# Expert design: balanced truncation + LQR (Bryson-weighted R), Kalman filter, no integrator.
+# AURORA's design: balanced truncation + LQR (Bryson-weighted R), Kalman filter, no integrator;
+# the expert baseline of the comparison tables is pipelines/expert/building.yaml.
 #   AURORA_DATA_DIR=/path/to/benchmarks aurora run pipelines/building.yaml --out out/building
 name: building
 description: Building vibration suppression with a balanced-truncation ROM and LQR (paper Table 1).

@@ -1,5 +1,6 @@
 # CD player (SLICOT, N = 120, m = p = 2): radial tracking — a unit step on both outputs.
-# Expert design (paper "Expert Baselines"): balanced truncation + LQR with integral action.
+# AURORA's design: balanced truncation (r = 9) + LQR with integral action; the expert baseline
+# of the comparison tables is pipelines/expert/cdplayer.yaml (r = 6).
 # 8 scenarios: 4 nominal (measurement-noise seeds 0-3, reference ±1 / ±0.5) and ±20 % mass, damping.
 #   AURORA_DATA_DIR=/path/to/benchmarks aurora run pipelines/cdplayer.yaml --out out/cdplayer
 name: cdplayer

@@ -1,6 +1,6 @@
 # The embedded default: 2-D heat plate (N = 2500), POD-Galerkin ROM, LQR with a Kalman
 # filter, evaluated in closed loop on the full model at nominal and ±20 % conductivity.
-# Runs offline in well under a minute:  aurora run pipelines/demo.yaml --out out/
+# Runs offline in well under a minute:  aurora run demo --out out/  (shipped in the package)
 name: heat2d-demo
 description: Thermal regulation of a plate with four heaters (vertical slice of AURORA).
 

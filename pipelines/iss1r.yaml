@@ -1,3 +1,4 @@
+# AURORA's design (the expert baseline of the comparison tables is pipelines/expert/iss1r.yaml).
 # ISS 1R (SLICOT, N = 270, m = p = 3): attitude(-rate) tracking. The outputs are angular
 # rates (zero DC gain), so each follows a sine of period 50 s (below the first flexible mode)
 # and the LQR uses the harmonic feedforward at that frequency (reference_period), no

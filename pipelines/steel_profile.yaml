@@ -1,3 +1,4 @@
+# AURORA's design (the expert baseline of the comparison tables is pipelines/expert/steel_profile.yaml).
 # Steel profile cooling (Oberwolfach rail, E ẋ = A x + B u): thermal regulation. The six outputs
 # are not six temperatures: the rows of C are 3x59 − x3 − x21 (row sum 1: a temperature level)
 # and five temperature DIFFERENCES (row sums 0, e.g. x50 − x42). A common set-point on all six
