@@ -1,45 +1,23 @@
 """``lqr``: discrete LQR on the ROM with reference feedforward, integral action and a
 steady-state Kalman filter (paper Sec. 2.2 and 3.1, Control Agent).
 
-Weights: Q_r = ΦᵀQ_xΦ with Q_x = diag(1/Var(xᵢ)) from the Data stage's snapshots, R = ρ I
-(``state_weight: variance``, the paper's). ``state_weight: output`` weights what is tracked,
-Q_r = C_rᵀ diag(1/Var(yᵢ)) C_r + ``state_weight_floor``·ΦᵀQ_xΦ: the variance weight spreads the
-cost over every state direction in proportion to how much it moved in the data, so with
-few outputs it may barely penalise the outputs themselves; the small floor keeps (A_d, Q_r^{1/2})
-detectable so the DARE has its stabilising solution (C_r alone may not see every mode).
-With integral action the ROM is augmented with z_{k+1} = z_k + Ts (y_ref − C_r r_k),
-weighted by ``integral_weight``·diag(1/Var(yᵢ)). With ``integral_rcond`` only the error along
-the left singular vectors U_k of the ROM DC gain with σᵢ ≥ integral_rcond·σ₁ is integrated,
-z_{k+1} = z_k + Ts U_kᵀ(y_ref − C_r r_k) (weight U_kᵀ diag(1/Var y) U_k): in a DC direction
-weaker than the ROM error the model may have the wrong sign, and an integrator there
-destabilises the true plant (:func:`~aurora_flow.algorithms.lqr.dc_gain_directions`); the
-feedforward still serves those directions, without integral correction. Without
-``integral_rcond``, when the DC gain has rank k < p (more outputs than inputs, or a ROM of
-order below p), only its range is integrated (:func:`reachable_directions`): k independent
-input directions cannot null p independent error integrals.
-Gain K from the DARE; steady-state maps
-(N_x, N_u) from [[A_d − I, B_d], [C_r, D_r]] [N_x; N_u] = [0; I]. The control law
-
-    u_k = N_u y_ref − K_x (r̂_k − N_x y_ref) − K_z z_k,
-
-clipped to the actuator limits; the integrator is frozen while the input saturates
-(conditional integration, anti-windup). r̂_k is the Kalman filter's current estimate,
-r̂_k = r̂_k⁻ + M (y_k − C_r r̂_k⁻), r̂_{k+1}⁻ = A_d r̂_k + B_d u_k (noise covariances
-``process_noise``²·diag(Var(Ψᵀx)) and (``measurement_noise``·RMS(y))²·I from the data), or
-with ``estimator: projection`` the oracle r̂ = Ψᵀx of the full state.
-
-Sinusoidal references (``reference_period`` T, ω = 2π/T): the zero-frequency maps are wrong
-there (for velocity outputs they do not even exist — zero DC gain). The feedforward is then
-the steady-state response at the reference frequency (regulator equations for a harmonic
-exosystem, Francis 1977): with z = e^{jωTs}, [[zI − A_d, −B_d], [C_r, D_r]] [X; U] = [0; I]
-gives complex maps; the reference phasor a_k (y_ref,k = Im a_k) is recovered from two
-consecutive samples, Re a_k = (y_ref,k cos ωTs − y_ref,k−1) / sin ωTs, and
-r_ff = Im(X a_k), u_ff = Im(U a_k) satisfy r_ff,k+1 = A_d r_ff,k + B_d u_ff,k exactly. The law
-is u_k = u_ff − K_x (r̂_k − r_ff) (− K_z z_k). ``reference_period: null`` is the step case.
-With ``resonator: true`` the internal model also holds a discrete resonator at ω per output
-(:func:`~aurora_flow.algorithms.lqr.internal_model`, weighted like the integrator), so the
-tracking error at the reference frequency is driven to zero despite model error; z then
-stands for the whole internal-model state, z_{k+1} = A_w z_k + B_w (y_ref − y_k).
+- Weights: Q_r = ΦᵀQ_xΦ, Q_x = diag(1/Var xᵢ) of the snapshots (paper), R = ρ I; or
+  (``state_weight: output``) C_rᵀ diag(1/Var yᵢ) C_r + floor·ΦᵀQ_xΦ, which penalises what is
+  tracked while the floor keeps (A_d, Q_r^{1/2}) detectable.
+- Integral action: z_{k+1} = z_k + Ts Pᵀ(y_ref − C_r r_k), weight integral_weight·diag(1/Var y).
+  P = I, or the DC-gain directions with σᵢ ≥ integral_rcond·σ₁ (in a weaker direction the
+  model's sign is not trustworthy and an integrator destabilises the plant), or, by default when
+  the DC gain has rank k < p, its range (:func:`reachable_directions`: k input directions cannot
+  null p error integrals).
+- Law: u_k = N_u y_ref − K_x (r̂_k − N_x y_ref) − K_z z_k, K from the DARE, [[A_d − I, B_d],
+  [C_r, D_r]] [N_x; N_u] = [0; I]; clipped to the limits with the integrator frozen while
+  saturated (anti-windup). r̂ is the Kalman filter's current estimate (noise sized from the data,
+  :func:`~aurora_flow.algorithms.estimation.kalman_noise`), or Ψᵀx with ``estimator: projection``.
+- Sinusoidal references (``reference_period``, ω = 2π/T): the DC maps are wrong there (zero for
+  velocity outputs), so the feedforward solves the harmonic regulator equations (Francis 1977)
+  [[e^{jωTs}I − A_d, −B_d], [C_r, D_r]] [X; U] = [0; I], with the reference phasor recovered from
+  two samples; ``resonator: true`` adds a resonator at ω per output to the internal model, so
+  the error at ω goes to zero despite model error.
 """
 
 from __future__ import annotations
