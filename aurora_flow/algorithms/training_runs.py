@@ -51,19 +51,18 @@ Step = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 def simulate_runs(step: Step, x0: np.ndarray, inputs: list[np.ndarray],
                   feedback: ExperimentFeedback | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
-    """(U, X) per input sequence: X (N × (K+1)) of x_{k+1} = step(x_k, u_k) from x0, with U the
+    """(U, X) per sequence: X (N × (K+1)) of x_{k+1} = step(x_k, u_k) from x0, with U the
     sequence itself, or, under ``feedback``, the applied inputs of the loop tracking it as a reference."""
     runs = []
-    for W in inputs:
+    for sequence in inputs:
         if feedback is not None:
-            X, U = closed_loop_run(step, x0, W, feedback)
-            runs.append((U, X))
-            continue
-        X = np.empty((x0.size, W.shape[0] + 1))
-        X[:, 0] = x0
-        for k, u in enumerate(W):
-            X[:, k + 1] = step(X[:, k], u)
-        runs.append((W, X))
+            X, U = closed_loop_run(step, x0, sequence, feedback)
+        else:
+            U, X = sequence, np.empty((x0.size, sequence.shape[0] + 1))
+            X[:, 0] = x0
+            for k, u in enumerate(U):
+                X[:, k + 1] = step(X[:, k], u)
+        runs.append((U, X))
     return runs
 
 
