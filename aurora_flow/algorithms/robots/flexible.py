@@ -79,17 +79,22 @@ def _bending_axes(beam: np.ndarray, joint_axis: np.ndarray) -> tuple[np.ndarray,
     return b1, np.cross(e, b1)
 
 
-def _joint_axis(model: pin.Model, jid: int) -> np.ndarray:
-    """Motion axis of a single-DOF joint in its own frame (the S matrix's angular or linear part)."""
+def joint_motion(model: pin.Model, jid: int) -> tuple[bool, np.ndarray]:
+    """(revolute?, unit axis in the joint frame) of joint ``jid``, read from its motion subspace S
+    (6×1, linear part first): a revolute joint moves along a pure rotation, a prismatic one along
+    a pure translation. Anything else is refused (ValueError)."""
     import pinocchio as pin
 
+    joint = model.joints[jid]
     data = model.createData()
-    q = pin.neutral(model)
-    pin.computeJointJacobians(model, data, q)
-    S = data.joints[jid].S
-    col = np.asarray(S).reshape(6, -1)[:, 0]
-    ang, lin = col[3:], col[:3]
-    return ang if np.linalg.norm(ang) > 0.5 else lin
+    pin.computeJointJacobians(model, data, pin.neutral(model))
+    S = np.asarray(data.joints[jid].S).reshape(6, -1)
+    lin, ang = S[:3, 0], S[3:, 0]
+    if joint.nq != 1 or joint.nv != 1 or (np.linalg.norm(ang) == 0.0) == (np.linalg.norm(lin) == 0.0):
+        raise ValueError(f"joint {model.names[jid]!r} ({joint.shortname()}) is not a 1-DOF revolute or prismatic joint")
+    revolute = bool(np.linalg.norm(ang) > 0.0)
+    axis = ang if revolute else lin
+    return revolute, axis / np.linalg.norm(axis)
 
 
 def _copy_joint(model: pin.Model, rigid: pin.Model, jid: int, parent: int, placement: pin.SE3) -> int:
@@ -171,7 +176,7 @@ def split_links(rigid: pin.Model, flexible: Sequence[str], suffix: str = "_flexi
         if np.linalg.norm(beam) < MIN_BEAM:
             raise ValueError(f"link of {names[jid]!r} is {1e3 * np.linalg.norm(beam):.1f} mm from its joint to its mass "
                              f"centre (< {1e3 * MIN_BEAM:g} mm): too short to split, keep it rigid")
-        b1, b2 = _bending_axes(beam, _joint_axis(rigid, jid))
+        b1, b2 = _bending_axes(beam, joint_motion(rigid, jid)[1])
         half = pin.Inertia(0.5 * Y.mass, c, 0.5 * np.array(Y.inertia))
         model.appendBodyToJoint(new, half, pin.SE3.Identity())
         zeros = np.zeros(1)

@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from aurora_flow.algorithms.robots.base import BASE_DOFS, BASE_JOINT
+from aurora_flow.algorithms.robots.flexible import joint_motion
 from aurora_flow.algorithms.robots.rigid import RobotSpec
 
 if TYPE_CHECKING:
@@ -66,29 +67,6 @@ def build_mujoco_model(spec: RobotSpec) -> mujoco.MjModel:
     return model
 
 
-def _joint_motions(model: pin.Model) -> list[tuple[bool, np.ndarray]]:
-    """(revolute?, unit axis in the joint frame) of joints 1 … njoints−1, read from each joint's
-    motion subspace S (6×1, linear part first): a revolute joint moves along a pure rotation,
-    a prismatic one along a pure translation. Anything else is refused."""
-    import pinocchio as pin
-
-    data = model.createData()
-    pin.computeJointJacobians(model, data, pin.neutral(model))
-    out = []
-    for jid in range(1, model.njoints):
-        joint = model.joints[jid]
-        S = np.asarray(data.joints[jid].S).reshape(6, -1)
-        lin, ang = S[:3, 0], S[3:, 0]
-        pure = (np.linalg.norm(ang) == 0.0) != (np.linalg.norm(lin) == 0.0)
-        if joint.nq != 1 or joint.nv != 1 or not pure:
-            raise ValueError(f"joint {model.names[jid]!r} ({joint.shortname()}) is not a 1-DOF revolute or prismatic "
-                             "joint: only those are written to MuJoCo")
-        revolute = bool(np.linalg.norm(ang) > 0.0)
-        axis = ang if revolute else lin
-        out.append((revolute, axis / np.linalg.norm(axis)))
-    return out
-
-
 def mujoco_from_pinocchio(model: pin.Model, stiffness: np.ndarray, damping: np.ndarray) -> mujoco.MjModel:
     """MuJoCo model of a Pinocchio tree of 1-DOF revolute/prismatic joints (module docstring):
     joint force −kᵢ qᵢ − dᵢ q̇ᵢ on velocity index i (``stiffness``, ``damping`` (nv,)), springs at
@@ -109,7 +87,8 @@ def mujoco_from_pinocchio(model: pin.Model, stiffness: np.ndarray, damping: np.n
     # in the joint frame)
     carrier: dict[int, tuple[Any, Any, list[tuple[str, Any, np.ndarray, np.ndarray, int]]]] = {
         0: (spec.worldbody, pin.SE3.Identity(), [])}
-    for jid, (revolute, axis) in enumerate(_joint_motions(model), start=1):
+    for jid in range(1, model.njoints):
+        revolute, axis = joint_motion(model, jid)
         body, X, pending = carrier[int(model.parents[jid])]
         P = model.jointPlacements[jid]
         R, t = np.asarray(P.rotation), np.asarray(P.translation)
