@@ -24,7 +24,7 @@ from aurora_flow.registry import Registry, default_registry
 from aurora_flow.spec import PipelineSpec, SpecError
 from aurora_flow.stages.central import REFERENCE, Assembly, assemble, is_reference
 from aurora_flow.supervision.categories import FAULT_TRIALS, single_trials, truth
-from aurora_flow.verdict import verdict
+from aurora_flow.verdict import rom_accuracy_check, verdict
 
 RUN_JSON = "run.json"
 LLM_TRANSCRIPT = "llm-transcript.jsonl"  # Code nodes' LLM exchanges (replay backend input)
@@ -254,8 +254,8 @@ def _design_score(record: dict[str, Any]) -> tuple[int, int, float]:
     stable = all(s.get("stable", False) for s in record["evaluation"]["scenarios"])
     if record["status"] == "ok" and stable and isinstance(j, float):
         return 0, len(record["verdict"]["failed_checks"]) + len(record["verdict"]["accepted"]), j
-    checks = (record.get("rom") or {}).get("validation") or []
-    error = next((c["value"] for c in checks if c["name"] in ("l2_error", "nrmse")), math.inf)
+    check = rom_accuracy_check(record)
+    error = math.inf if check is None else check["value"]
     return 1, 0, error if isinstance(error, float) else math.inf
 
 
@@ -270,14 +270,9 @@ def _loop_entry(k: int, diagnosis: str, change: Any, accepted: bool, outcome: Ru
         "failed": [i for i, st in statuses.items() if st in ("failed", "skipped")],
         "j_track": evaluation["j_track_mean"], "j_star": evaluation.get("j_star_mean"),
         "j_ratio": evaluation.get("j_ratio"),
-        "failed_checks": [f"{n.stage}:{c['name']}" for n in outcome.nodes.values()
-                          if n.output is not None and not is_reference(n.id)
-                          for c in _node_checks(n.output.report) if not c["passed"]],
+        "failed_checks": [f"{c['stage']}:{c['name']}" for key in ("failed_checks", "accepted")
+                          for c in outcome.result["verdict"][key]],
     }
-
-
-def _node_checks(report: dict[str, Any]) -> list[dict[str, Any]]:
-    return [*report.get("checks", []), *report.get("validation", []), *report.get("verification", [])]
 
 
 def _design_yaml(pipeline: Pipeline) -> str:

@@ -35,6 +35,7 @@ from aurora_flow.pipeline import Pipeline, from_spec
 from aurora_flow.registry import Registry
 from aurora_flow.spec import PipelineSpec
 from aurora_flow.supervision.thresholds import SupervisorThresholds
+from aurora_flow.verdict import rom_accuracy_check
 
 #: ROM checks whose failure says the ROM is inaccurate (not, e.g., an unstable plant's ρ)
 ACCURACY_CHECKS = ("l2_error", "hinf_relative", "nrmse")
@@ -69,7 +70,8 @@ def evidence(record: Mapping[str, Any], pipeline: Pipeline) -> dict[str, Any]:
     thresholds = SupervisorThresholds(**pipeline.spec.supervision.thresholds)
     rom_checks = (record.get("rom") or {}).get("validation") or []
     control_checks = (record.get("control") or {}).get("verification") or []
-    accuracy = next((c["value"] for c in rom_checks if c["name"] in ("l2_error", "nrmse")), None)
+    check = rom_accuracy_check(record)
+    accuracy = None if check is None else check["value"]
     scenarios = (record.get("evaluation") or {}).get("scenarios") or []
     saturation = [s.get("saturation_fraction", 0.0) for s in scenarios]
     failed_nodes = [n["id"] for n in record["nodes"] if n["status"] == "failed"]

@@ -45,6 +45,13 @@ STAGES = (("data", "checks", ("data", "quality")), ("rom", "validation", ("rom",
           ("control", "verification", ("control", "verification")))
 
 
+def rom_accuracy_check(record: Mapping[str, Any]) -> Mapping[str, Any] | None:
+    """The ROM's accuracy on unseen data in a run record: its ``l2_error`` check, or ``nrmse``
+    for a nonlinear ROM (None when the ROM stage did not run)."""
+    checks = {c["name"]: c for c in ((record.get("rom") or {}).get("validation") or [])}
+    return checks.get("l2_error") or checks.get("nrmse")
+
+
 def _accepted_on_purpose(spec: PipelineSpec, path: tuple[str, str]) -> bool:
     section = getattr(getattr(spec, path[0]), path[1])
     return "enforce" in section.model_fields_set and not section.enforce
@@ -62,7 +69,6 @@ def verdict(record: Mapping[str, Any], spec: PipelineSpec) -> dict[str, Any]:
             (accepted if _accepted_on_purpose(spec, path) else failed).append(entry)
     scenarios = (record.get("evaluation") or {}).get("scenarios") or []
     checks = {c["name"]: c for c in ((record.get("control") or {}).get("verification") or [])}
-    rom_checks = {c["name"]: c for c in ((record.get("rom") or {}).get("validation") or [])}
     reasons = []
     bounded = bool(scenarios) and all(s.get("stable", False) for s in scenarios)
     full = checks.get("full_order_spectral_radius")
@@ -73,7 +79,7 @@ def verdict(record: Mapping[str, Any], spec: PipelineSpec) -> dict[str, Any]:
         reasons.append("unstable: " + ", ".join(s["name"] for s in scenarios if not s.get("stable", False)))
     elif not full_stable:
         reasons.append(f"bounded only by saturation: the full-order closed loop has ρ = {full['value']:.4g} ≥ 1")
-    accuracy = rom_checks.get("l2_error") or rom_checks.get("nrmse")
+    accuracy = rom_accuracy_check(record)
     rom_accurate = accuracy is not None and accuracy["passed"]
     if accuracy is None:
         reasons.append("the ROM's accuracy was not measured")
