@@ -26,7 +26,8 @@ Selection (``DesignChoice``, paper Sec. 3.1, Central and Data Agents):
 - params: only those the chosen plugin's ``Params`` declares (e.g. POD energy 0.995, the
   paper's value); everything else keeps the plugin's defaults.
 
-``choose`` (for ``plugin: auto`` slots) applies the same rules to one question.
+``choose`` (for ``plugin: auto`` slots) applies the same rules to one question; its
+``redesign`` question is the design loop's routing (:func:`select_redesign`).
 """
 
 from __future__ import annotations
@@ -280,11 +281,12 @@ def select_redesign(options: Sequence[str], ev: Mapping[str, Any]) -> tuple[str,
 
     rom = first("rom.order=")
     rhos = [o for o in options if o.startswith("control.rho=")]
-    current = float(ev.get("rho", "nan")) if ev.get("rho") is not None else math.nan
+    current = math.nan if ev.get("rho") is None else float(ev["rho"])
     gentler = next((o for o in rhos if float(o.split("=", 1)[1]) > current), None)
     bolder = next((o for o in rhos if float(o.split("=", 1)[1]) < current), None)
     eps, lo, hi = ev.get("rom_error"), ev["rho_lo"], ev["rho_hi"]
     eps_text = "n/a" if eps is None else f"{eps:.3g}"
+    rom_state = f"ROM accurate (ε = {eps_text})" if eps is not None and eps < lo else f"no richer ROM left (ε = {eps_text})"
     failed = ev.get("failed_nodes", ())
     if "rom" in failed or "data" in failed:
         return "stop", f"stop: the {'/'.join(failed)} node failed; nothing to diagnose"
@@ -305,7 +307,7 @@ def select_redesign(options: Sequence[str], ev: Mapping[str, Any]) -> tuple[str,
                  "unstable scenarios" if ev.get("unstable_scenarios") else
                  f"saturation {ev['saturation']:.2f} > {ev['saturation_hi']:g}")
         if gentler:
-            return gentler, f"C3: ROM accurate (ε = {eps_text}), controller fragile ({cause}) → gentler ({gentler})"
+            return gentler, f"C3: {rom_state}, controller fragile ({cause}) → gentler ({gentler})"
         if rom:
             return rom, f"escalate: C3 ({cause}) with no gentler design left → a richer ROM ({rom})"
         return "stop", f"C3 ({cause}) but no gentler design is left to try"
@@ -314,7 +316,7 @@ def select_redesign(options: Sequence[str], ev: Mapping[str, Any]) -> tuple[str,
         return "stop", f"J/J* = {ratio:.3f} ≤ {1 + tol:g}: the design is at its yardstick"
     at = f"J/J* = {ratio:.3f}" if isinstance(ratio, float) else f"J = {ev.get('j_track')}"
     if bolder:
-        return bolder, f"C3: ROM accurate (ε = {eps_text}), {at} → bolder ({bolder})"
+        return bolder, f"C3: {rom_state}, {at} → bolder ({bolder})"
     if rom:  # Remark "Indeterminate Cases": the routed response is used up, the Central Agent escalates
         return rom, f"escalate: {at} and the C3 retunes are used up → a richer ROM ({rom})"
     return "stop", "nothing routes: every applicable redesign was tried"
