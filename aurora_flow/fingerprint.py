@@ -187,7 +187,7 @@ def content_digest(value: Any) -> str | None:
 
 
 def _feed(digest: Any, value: Any, active: set[int]) -> None:
-    import pickle
+    import pickle  # both already loaded by then: a lookup in sys.modules per call
 
     import numpy as np
 

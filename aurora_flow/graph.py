@@ -236,7 +236,8 @@ def run_graph(
     """
     fps = fingerprints(graph)
     forced = affected(graph, rerun) if rerun else set()
-    targets = {n for n in forced if n in set(rerun) or node_of(graph, n).stage in set(rerun)}
+    wanted = set(rerun)
+    targets = {n for n in forced if n in wanted or node_of(graph, n).stage in wanted}
     changed: set[str] = set()  # executed nodes whose output differs from the one cached before
     results: dict[str, NodeResult] = {}
     total, done = graph.number_of_nodes(), 0
