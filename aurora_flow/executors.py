@@ -70,7 +70,8 @@ class DaskExecutor(ExecutorPlugin):
         try:
             from distributed import Client, LocalCluster, as_completed as dask_completed
         except ImportError as exc:  # pragma: no cover - depends on the extra
-            raise RuntimeError("the dask executor needs the 'dask' extra: pip install 'aurora-flow[dask]'") from exc
+            raise ImportError("the dask executor needs the 'dask' extra: pip install 'aurora-flow[dask]'",
+                              name=exc.name) from exc
         assert isinstance(params, DaskParams)
         if not tasks:  # do not start a cluster for nothing
             return

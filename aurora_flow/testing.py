@@ -14,6 +14,10 @@ writes::
         check(plugin)
 
 or, outside pytest, ``problems = check_plugin(MyReductor())`` (an empty list means compliant).
+A plugin whose ``Params`` has required fields (a file path, say) is checked with the params
+given by :func:`with_params` (``with_params(plugin, {"path": ...})``, or a zero-argument
+callable returning them) or by a ``contract_params`` attribute or method of the plugin class;
+otherwise its behavioural checks skip.
 
 Checks, by kind (:func:`checks_for` lists them):
 
@@ -37,14 +41,20 @@ Checks, by kind (:func:`checks_for` lists them):
 - ``executor``: ``run_tasks`` yields every index exactly once with the right result;
 - ``stage``: ``module`` imports and has a callable ``run(config, inputs)``.
 
-System plugins whose data files are missing (``FileNotFoundError`` from ``build``) and plugins
-whose optional dependency is missing (``ImportError``) are skipped with the reason.
+Only two errors raised inside plugin code become skips, with the reason: benchmark data that is
+absent (:class:`aurora_flow.datasets.DataNotFoundError`) and a missing optional package (a
+``ModuleNotFoundError``, or an ``ImportError`` raised ``from`` one, whose top-level package or
+distribution is not installed). Any other error — a ``FileNotFoundError`` for another file, an
+``ImportError`` of an installed package — is a violation: skipping it would hide a bug.
 """
 
 from __future__ import annotations
 
+import copy
 import functools
 import importlib
+import importlib.metadata
+import importlib.util
 import inspect
 import json
 import math
@@ -78,6 +88,7 @@ from aurora_flow.contracts import (
     SystemMetadata,
     Trajectory,
 )
+from aurora_flow.datasets import DataNotFoundError
 
 __all__ = [
     "CheckSkipped",
@@ -85,6 +96,7 @@ __all__ = [
     "check_plugin",
     "checks_for",
     "parametrize_with_checks",
+    "with_params",
     "small_pipeline_yaml",
     "tiny_dataset",
     "tiny_rom",
@@ -113,23 +125,83 @@ def _label(plugin: Any) -> str:
     return f"{getattr(plugin, 'kind', '?')} plugin {getattr(plugin, 'name', type(plugin).__name__)!r}"
 
 
+def with_params(plugin: Plugin, params: Mapping[str, Any] | Callable[[], Mapping[str, Any]]) -> Plugin:
+    """A copy of ``plugin`` whose checks use ``Params.model_validate(params)`` instead of ``Params()``.
+
+    For a plugin with required params (a file path, say). ``params`` may be a zero-argument
+    callable, called once when a check first needs it (e.g. to write a small input file).
+    """
+    clone = copy.copy(plugin)
+    clone.contract_params = functools.cache(params) if callable(params) else dict(params)  # type: ignore[attr-defined]
+    return clone
+
+
+def _contract_params(plugin: Plugin) -> PluginParams | None:
+    """The params given by :func:`with_params` / ``contract_params``, validated; None if none."""
+    given = getattr(plugin, "contract_params", None)
+    if given is None:
+        return None
+    return plugin.Params.model_validate(dict(given() if callable(given) else given))
+
+
 def _default_params(plugin: Plugin) -> PluginParams:
+    given = _contract_params(plugin)
+    if given is not None:
+        return given
     try:
         return plugin.Params()
     except ValidationError as exc:
         required = [e["loc"][0] for e in exc.errors() if e["type"] == "missing"]
-        raise CheckSkipped(f"{_label(plugin)}: Params has required fields {required}; "
-                           "behavioural checks need default-constructible params") from None
+        raise CheckSkipped(f"{_label(plugin)}: Params has required fields {required}; behavioural checks need "
+                           "default-constructible params or aurora_flow.testing.with_params(plugin, {...})") from None
+
+
+def _is_installed(name: str) -> bool:
+    try:
+        return importlib.util.find_spec(name) is not None
+    except (ImportError, ValueError):  # ValueError: imported, but without __spec__
+        return True
+
+
+def _missing_optional_package(exc: BaseException) -> str | None:
+    """The package whose absence ``exc`` reports, or None if it reports something else.
+
+    ``exc`` or an ImportError it was raised ``from`` (its ``__cause__`` chain) must be a
+    ``PackageNotFoundError`` of an uninstalled distribution, or a ``ModuleNotFoundError`` whose
+    top-level package ``importlib.util.find_spec`` cannot find. ``import numpy.no_such`` (numpy
+    installed) or a hand-raised ``ImportError`` without such a cause is not a missing package.
+    """
+    seen: BaseException | None = exc
+    while isinstance(seen, ImportError):
+        if isinstance(seen, importlib.metadata.PackageNotFoundError):
+            try:
+                importlib.metadata.distribution(seen.name)
+            except importlib.metadata.PackageNotFoundError:
+                return seen.name
+        elif isinstance(seen, ModuleNotFoundError) and seen.name:
+            top = seen.name.partition(".")[0]
+            if not _is_installed(top):
+                return top
+        seen = seen.__cause__
+    return None
 
 
 def _guard(plugin: Plugin, what: str, call: Callable[[], Any]) -> Any:
-    """Run a plugin method; missing data or optional dependencies become skips."""
+    """Run a plugin method; absent benchmark data or a missing optional package become skips,
+    any other ``FileNotFoundError`` / ``ImportError`` a :class:`ContractViolation` (module docstring)."""
     try:
         return call()
-    except FileNotFoundError as exc:
+    except DataNotFoundError as exc:
         raise CheckSkipped(f"{_label(plugin)}: {what} needs data that is not available here: {exc}") from None
+    except FileNotFoundError as exc:
+        raise ContractViolation(f"{_label(plugin)}: {what} raised {type(exc).__name__} ({exc}), which is not "
+                                "absent benchmark data (aurora_flow.datasets.DataNotFoundError)") from exc
     except ImportError as exc:
-        raise CheckSkipped(f"{_label(plugin)}: {what} needs an optional dependency: {exc}") from None
+        package = _missing_optional_package(exc)
+        if package is not None:
+            raise CheckSkipped(f"{_label(plugin)}: {what} needs the optional package {package!r}: {exc}") from None
+        raise ContractViolation(f"{_label(plugin)}: {what} raised {type(exc).__name__} ({exc}), which is not a "
+                                "missing optional package (its top-level package is installed)") from exc
 
 
 # --------------------------------------------------------------------------- small fixtures
@@ -322,7 +394,8 @@ def check_kind_base(plugin: Plugin) -> None:
 
 def check_params_model(plugin: Plugin) -> None:
     """``Params``: pydantic, ``extra='forbid'``, rejects unknown keys, defaults or documented
-    required fields, and its JSON dump validates back to the same value."""
+    required fields, and its JSON dump (of the defaults, or of the :func:`with_params` params
+    when fields are required) validates back to the same value."""
     params = getattr(plugin, "Params", None)
     _require(isinstance(params, type) and issubclass(params, BaseModel),
              f"{_label(plugin)}: Params must be a pydantic BaseModel subclass (use contracts.PluginParams)")
@@ -337,9 +410,9 @@ def check_params_model(plugin: Plugin) -> None:
     required = [name for name, f in params.model_fields.items() if f.is_required()]
     undocumented = [name for name in required if not params.model_fields[name].description]
     _require(not undocumented, f"{_label(plugin)}: required Params fields {undocumented} need a description")
-    if required:
+    default = _contract_params(plugin) if required else params()
+    if default is None:
         return
-    default = params()
     dumped = default.model_dump(mode="json")
     try:
         json.dumps(dumped, allow_nan=False)
@@ -705,18 +778,22 @@ def check_controller_loop(plugin: Plugin) -> None:
 # --------------------------------------------------------------------------- LLM backends
 
 
+#: The (question, options, context) that :func:`check_llm_choose` asks, e.g. to record a transcript.
+LLM_CHOOSE_CASES: tuple[tuple[str, tuple[str, ...], Mapping[str, Any]], ...] = (
+    ("excitation", ("prbs", "multisine", "chirp"), {"rom_method": "pod_galerkin", "preferred_excitation": "prbs"}),
+    ("excitation", ("multisine", "chirp"), {"rom_method": "pod_galerkin", "preferred_excitation": "prbs"}),
+)
+
+
 def check_llm_choose(plugin: Plugin) -> None:
     """``choose`` answers the excitation question with a Decision among the options, with a rationale."""
     params = _default_params(plugin)
-    cases = [
-        (["prbs", "multisine", "chirp"], {"rom_method": "pod_galerkin", "preferred_excitation": "prbs"}),
-        (["multisine", "chirp"], {"rom_method": "pod_galerkin", "preferred_excitation": "prbs"}),
-    ]
-    for options, context in cases:
-        decision = _guard(plugin, "choose", lambda: plugin.choose("excitation", options, context, params))
+    for question, choices, context in LLM_CHOOSE_CASES:
+        options = list(choices)
+        decision = _guard(plugin, "choose", lambda: plugin.choose(question, options, dict(context), params))
         _require(isinstance(decision, Decision), f"{_label(plugin)}: choose must return a Decision")
         _require(decision.choice in options, f"{_label(plugin)}: choice {decision.choice!r} not among {options}")
-        _require(decision.question == "excitation", f"{_label(plugin)}: Decision.question must echo the question")
+        _require(decision.question == question, f"{_label(plugin)}: Decision.question must echo the question")
         _require(isinstance(decision.rationale, str) and bool(decision.rationale.strip()),
                  f"{_label(plugin)}: Decision needs a rationale")
 
@@ -749,7 +826,11 @@ def check_stage_module(plugin: Plugin) -> None:
         module = importlib.import_module(module_name)
     except ModuleNotFoundError as exc:
         _require(exc.name != module_name, f"{_label(plugin)}: no module named {module_name!r}")
-        raise CheckSkipped(f"{_label(plugin)}: module needs an optional dependency: {exc}") from None
+        package = _missing_optional_package(exc)
+        if package is None:
+            raise ContractViolation(f"{_label(plugin)}: importing {module_name!r} raised {exc}, and that "
+                                    "package is installed: not a missing optional package") from exc
+        raise CheckSkipped(f"{_label(plugin)}: module needs the optional package {package!r}: {exc}") from None
     run = getattr(module, "run", None)
     _require(callable(run), f"{_label(plugin)}: module {module_name!r} has no callable run(config, inputs)")
     names = list(inspect.signature(run).parameters)
@@ -780,7 +861,7 @@ def checks_for(plugin: Plugin) -> list[Check]:
 def check_plugin(plugin: Plugin) -> list[str]:
     """Run every check on ``plugin``; the list of violations (empty when compliant).
 
-    Skipped checks (missing data or optional dependency) are reported as ``"skipped: …"``.
+    Skipped checks (absent benchmark data or a missing optional package) are reported as ``"skipped: …"``.
     Unexpected exceptions from the plugin count as violations.
     """
     problems: list[str] = []

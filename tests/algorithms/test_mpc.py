@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -236,9 +238,13 @@ def test_fallback_on_direct_solver_exception_and_bad_status(monkeypatch):
         x = [0.0] * 6
 
     monkeypatch.setattr(mpc, "_clarabel", _FakeSolver(lambda: _Sol()))
+    mpc.last_solve_seconds = float("nan")  # the fallback call itself must set it
+    t0 = time.perf_counter()
     mpc.solve(r)
+    elapsed = time.perf_counter() - t0
     assert mpc.events[-1]["step"] == 2 and "MaxIterations" in mpc.events[-1]["reason"]
-    assert mpc.last_solve_seconds >= 0.0
+    # last_solve_seconds is this call's wall time (fallback included), not a sum over calls
+    assert 0.0 < mpc.last_solve_seconds <= elapsed
 
 
 def _tracking_case(seed=10, p=3):

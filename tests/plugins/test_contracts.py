@@ -2,18 +2,25 @@
 
 Plugins are taken from the registry at collection time, so a plugin added later (built-in or
 installed third-party) is checked automatically. System plugins whose benchmark data are
-absent skip with the reason. The second half shows the checks can fail: deliberately broken
-plugins are reported with the rule they break.
+absent skip with the reason. Plugins with required params get them here (``matrix_file``: a
+small .mat file of the tiny rod; ``replay``: a transcript recorded for the kit's questions), so
+their checks run. The second half shows the checks can fail: deliberately broken plugins are
+reported with the rule they break.
 """
 
 from __future__ import annotations
 
+import functools
+import json
 import os
+import tempfile
 from pathlib import Path
+from types import SimpleNamespace
 from typing import ClassVar
 
 import numpy as np
 import pytest
+import scipy.io
 from pydantic import BaseModel
 
 from aurora_flow import testing
@@ -29,7 +36,64 @@ if "AURORA_DATA_DIR" not in os.environ and (_BENCHMARKS / "cdplayer.mat").is_fil
 # falling back.
 _SLOW = {("executor", "dask"), ("llm_backend", "litellm")}
 
-_PLUGINS = [info.plugin for info in default_registry().infos()]
+
+@functools.cache
+def _fixture_dir() -> Path:
+    """One temporary directory per test process for the contract-param files (removed at exit)."""
+    holder = tempfile.TemporaryDirectory(prefix="aurora-contract-")
+    _fixture_dir.holder = holder  # type: ignore[attr-defined]  # keep it alive until exit
+    return Path(holder.name)
+
+
+@functools.cache
+def _matrix_file_params() -> dict:
+    """The tiny rod (A sparse, B, C) saved as .mat; its diffusivity scales A (term operator A)."""
+    rod = testing.tiny_system()
+    path = _fixture_dir() / "tiny_rod.mat"
+    scipy.io.savemat(path, {"A": rod.A, "B": rod.B, "C": rod.C})
+    return {"path": str(path), "name": "tiny_rod", "origin": "PDE", "input_limits": 5.0,
+            "parameters": [{"name": "diffusivity", "nominal": 0.1, "unit": "m²/s",
+                            "terms": [{"matrix": "A", "function": "linear", "variable": "A"}]}]}
+
+
+class _ScriptedTextBackend:
+    """A text backend that answers with the reply it is given, to record a transcript."""
+
+    name = "scripted"
+    reply = ""
+
+    def complete_text(self, messages, params):
+        from aurora_flow.llm import CallRecord
+
+        return self.reply, CallRecord(self.name, "scripted-model")
+
+
+@functools.cache
+def _replay_params() -> dict:
+    """A transcript of the kit's choose questions, recorded through LLMClient + Transcript (the
+    path a live run takes); each recorded answer is the last option."""
+    from aurora_flow.agent_schemas import choice_reply_model
+    from aurora_flow.llm import LLMClient, Transcript, choice_messages
+
+    path = _fixture_dir() / "choose.jsonl"
+    backend = _ScriptedTextBackend()
+    client = LLMClient(backend, SimpleNamespace(model="scripted-model"), transcript=Transcript(path))
+    for question, options, context in testing.LLM_CHOOSE_CASES:
+        backend.reply = json.dumps({"choice": options[-1], "rationale": f"recorded answer: {options[-1]}"})
+        client.json(choice_messages(question, options, context), choice_reply_model(list(options)))
+    return {"transcript": str(path)}
+
+
+#: Params for the plugins whose Params have required fields (written lazily, on first use).
+CONTRACT_PARAMS = {("system", "matrix_file"): _matrix_file_params, ("llm_backend", "replay"): _replay_params}
+
+
+def _with_contract_params(plugin):
+    given = CONTRACT_PARAMS.get((plugin.kind, plugin.name))
+    return plugin if given is None else testing.with_params(plugin, given)
+
+
+_PLUGINS = [_with_contract_params(info.plugin) for info in default_registry().infos()]
 
 
 @testing.parametrize_with_checks([p for p in _PLUGINS if (p.kind, p.name) not in _SLOW])
@@ -53,6 +117,24 @@ def test_parametrize_ids_are_readable():
     ids = [param.id for param in mark.args[1]]
     assert "excitation:prbs-check_params_model" in ids
     assert "excitation:prbs-check_excitation_seeds" in ids
+
+
+def test_plugins_with_required_params_are_checked_not_skipped():
+    """matrix_file and replay have required params: with CONTRACT_PARAMS every check runs."""
+    for kind, name in CONTRACT_PARAMS:
+        plugin = next(p for p in _PLUGINS if (p.kind, p.name) == (kind, name))
+        assert testing.check_plugin(plugin) == [], (kind, name)
+        bare = default_registry().get(kind, name)
+        assert any(p.startswith("skipped:") and "required fields" in p for p in testing.check_plugin(bare))
+
+
+def test_replay_answers_the_kit_questions_from_the_transcript():
+    """The replayed Decision is the recorded one (last option), not merely some option."""
+    plugin = default_registry().get("llm_backend", "replay")
+    params = plugin.Params(**_replay_params())
+    for question, options, context in testing.LLM_CHOOSE_CASES:
+        decision = plugin.choose(question, list(options), dict(context), params)
+        assert decision.choice == options[-1] and decision.rationale == f"recorded answer: {options[-1]}"
 
 
 def test_tiny_fixtures_are_consistent():
@@ -154,7 +236,9 @@ class _MissingDataSystem(_WrongMetaSystem):
     name: ClassVar[str] = "missing_data"
 
     def build(self, params, data_dir=None):
-        raise FileNotFoundError("cdplayer.mat not found")
+        from aurora_flow.datasets import DataNotFoundError
+
+        raise DataNotFoundError("benchmark file 'cdplayer.mat' of dataset 'cdplayer' not found")
 
 
 def test_system_checks_detect_inconsistent_metadata_and_inert_parameters():

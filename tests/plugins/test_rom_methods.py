@@ -279,6 +279,7 @@ def test_sindy_nonlinear_interface():
     json.dumps({k: v.tolist() if isinstance(v, np.ndarray) else v for k, v in rom.info.items()})
     model = nonlinear_model(rom.info, rom.sample_time)
     A, B = model.linearize()
-    np.testing.assert_allclose(A, rom.Ar) and np.testing.assert_allclose(B, rom.Br)
+    np.testing.assert_allclose(A, rom.Ar)
+    np.testing.assert_allclose(B, rom.Br)
     r, u = 1e-6 * np.ones(rom.order), 1e-6 * np.ones(system.m)  # near 0 the model is its linearization
     np.testing.assert_allclose(model.rhs(r, u), A @ r + B @ u, rtol=1e-4, atol=1e-12)

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from aurora_flow.algorithms.dwell_sdp import dwell_bound, strict_steps
 from aurora_flow.algorithms.lqr import lyapunov_matrix
 from aurora_flow.supervision import SwitchSupervisor, dwell_time, switch_dwell
 
@@ -22,8 +23,89 @@ def test_mu_and_tau_on_known_matrices() -> None:
 
 @pytest.mark.parametrize(("lam", "mu", "steps"), [(0.94, 1.8, 10), (0.91, 2.1, 8), (0.96, 3.2, 29), (0.97, 4.1, 47)])
 def test_integer_dwell_reproduces_paper_table(lam: float, mu: float, steps: int) -> None:
-    bound = math.log(mu) / math.log(1 / lam)
-    assert math.floor(bound) + 1 == steps
+    """Paper Table "dwell": (λ̄, μ) → τ_d steps, the least integer > ln μ / ln(1/λ̄).
+
+    Through the library three ways: the bound itself, :func:`dwell_time` on P_prev = I,
+    P_new = μ I, and :func:`switch_dwell` on Acl_prev = a I, Acl_new = λ̄ I with
+    a² = 1 − μ(1 − λ̄²), so that P = I/(1 − a²) gives exactly this μ and λ̄."""
+    assert strict_steps(dwell_bound(mu, lam)) == steps
+    mu_got, tau = dwell_time(np.eye(2), mu * np.eye(2), lam)
+    assert mu_got == pytest.approx(mu) and strict_steps(tau) == steps
+    a = math.sqrt(1.0 - mu * (1.0 - lam**2))
+    d = switch_dwell(a * np.eye(2), lam * np.eye(2), certificate="lyapunov")
+    assert d.lambda_bar == pytest.approx(lam) and d.mu == pytest.approx(mu) and d.steps == steps
+
+
+def test_integer_dwell_is_strictly_above_the_bound() -> None:
+    """τ_d > bound is strict: an integral bound needs one more step; no bound needs one step."""
+    assert strict_steps(3.0) == 4 and strict_steps(2.999) == 3
+    assert strict_steps(dwell_bound(1.0, 0.9)) == 1  # μ = 1: ln μ = 0
+
+
+#: Theorem-1 pair whose OLD loop is the slower one. Diagonal loops: P = diag(1/(1 − a_i²)) solves
+#: AᵀPA − P = −I. λ_min(P_prev) = 1/(1 − 0.6²) = 1/0.64, λ_max(P_new) = 1/(1 − 0.8²) = 1/0.36.
+SLOW_OLD = np.diag([0.95, 0.6])
+FAST_NEW = np.diag([0.8, 0.5])
+LAM_BAR = 0.95  # max(ρ(A_prev) = 0.95, ρ(A_new) = 0.8): the old loop sets it
+MU = 0.64 / 0.36  # = 16/9
+TAU_D = math.log(16 / 9) / math.log(1 / 0.95)  # = 11.217…
+STEPS = 12  # ⌊11.217⌋ + 1; λ̄ from the new loop alone would give ⌊2.578⌋ + 1 = 3
+
+
+def test_theorem1_quantities_when_the_old_loop_is_slower() -> None:
+    """λ̄ = max(ρ(A_prev), ρ(A_new)) (the interval before the switch runs in the old loop),
+    μ = max(1, λ_max(P_new)/λ_min(P_prev)), τ_d = ln μ / ln(1/λ̄), steps = ⌊τ_d⌋ + 1;
+    γ = max over both loops of 1 − 1/λ_max(P) = 1 − (1 − 0.95²)."""
+    d = switch_dwell(SLOW_OLD, FAST_NEW, certificate="lyapunov")
+    assert d.certificate == "lyapunov"
+    assert d.lambda_bar == pytest.approx(LAM_BAR, rel=1e-12)
+    assert d.mu == pytest.approx(MU, rel=1e-10)
+    assert d.tau_d == pytest.approx(TAU_D, rel=1e-9)
+    assert d.steps == STEPS
+    assert d.gamma == pytest.approx(0.95**2, rel=1e-10)
+
+
+def test_withheld_switch_deploys_exactly_at_the_dwell_when_the_old_loop_is_slower() -> None:
+    """A proposal before last_switch_step + steps is withheld; poll deploys it at that step, not
+    one earlier; a proposal made at that step deploys at once."""
+    sup = SwitchSupervisor("K0", SLOW_OLD, step=100, certificate="lyapunov")
+    ev = sup.propose(103, "K1", FAST_NEW)
+    assert ev.kind == "withheld" and ev.earliest_step == 100 + STEPS and ev.dwell.steps == STEPS
+    for k in range(103, 100 + STEPS):
+        assert sup.poll(k) is None and sup.active == "K0" and sup.has_pending
+    dep = sup.poll(100 + STEPS)
+    assert dep is not None and dep.kind == "deployed" and dep.step == 100 + STEPS
+    assert sup.active == "K1" and sup.last_switch_step == 100 + STEPS and not sup.has_pending
+    assert sup.poll(100 + STEPS + 1) is None  # deployed once
+    assert [e.kind for e in sup.events] == ["withheld", "deployed"]
+
+    early = SwitchSupervisor("K0", SLOW_OLD, step=100, certificate="lyapunov")
+    assert early.propose(100 + STEPS - 1, "K1", FAST_NEW).kind == "withheld"
+    on_time = SwitchSupervisor("K0", SLOW_OLD, step=100, certificate="lyapunov")
+    assert on_time.propose(100 + STEPS, "K1", FAST_NEW).kind == "deployed" and on_time.active == "K1"
+
+
+def test_a_later_proposal_replaces_the_withheld_one_and_revert_drops_it() -> None:
+    """The newest withheld redesign is the one deployed, at its own dwell from the active loop's
+    deployment (A_new = diag(0.85, 0.5): μ = 0.64/(1 − 0.85²), ⌊16.29⌋ + 1 = 17 steps); an
+    emergency revert drops whatever is pending."""
+    sup = SwitchSupervisor("K0", SLOW_OLD, step=100, certificate="lyapunov")
+    assert sup.propose(103, "K1", FAST_NEW, label="first").earliest_step == 100 + STEPS
+    ev = sup.propose(105, "K2", np.diag([0.85, 0.5]), label="second")
+    assert ev.kind == "withheld" and ev.earliest_step == 100 + 17
+    assert ev.dwell.mu == pytest.approx(0.64 / (1 - 0.85**2), rel=1e-10)
+    for k in range(105, 117):
+        assert sup.poll(k) is None and sup.active == "K0"  # K1's earlier deadline no longer applies
+    dep = sup.poll(117)
+    assert dep is not None and dep.label == "second" and sup.active == "K2"
+    assert [(e.kind, e.label) for e in sup.events] == [("withheld", "first"), ("withheld", "second"),
+                                                       ("deployed", "second")]
+
+    sup = SwitchSupervisor("K0", SLOW_OLD, step=100, certificate="lyapunov")
+    sup.propose(103, "K1", FAST_NEW)
+    rev = sup.revert(104)
+    assert rev.kind == "reverted" and rev.emergency and not sup.has_pending
+    assert sup.poll(100 + STEPS) is None and sup.poll(10_000) is None and sup.active == "K0"
 
 
 def test_switch_dwell_on_scaled_identity_loops() -> None:
