@@ -113,6 +113,36 @@ def test_plan_reports_params_and_upstream_causes(pipe: Path, tmp_path: Path):
     assert {e.status for e in entries} == {"new"}
 
 
+def test_plan_reports_a_code_change_of_a_stage_module(pipe: Path, tmp_path: Path):
+    """A copy of the engine package ahead on PYTHONPATH: unchanged, every node is cached (the
+    code hash reads the source, not its path); with one statement added to the ROM stage's
+    module, the ROM node is stale for "code" and its dependents for "upstream"."""
+    import shutil
+
+    import aurora_flow
+
+    cache = tmp_path / "cache"
+    api.run(pipe, cache_dir=cache)
+    site = tmp_path / "site"
+    shutil.copytree(Path(aurora_flow.__file__).parent, site / "aurora_flow",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+
+    def plan() -> dict[str, dict]:
+        proc = subprocess.run(_cli("plan", str(pipe), "--json", "--cache-dir", str(cache)), capture_output=True,
+                              text=True, env=_env(PYTHONPATH=str(site)), cwd=tmp_path, timeout=120)
+        assert proc.returncode == 0, proc.stderr
+        return {n["id"]: n for n in json.loads(proc.stdout)["nodes"]}
+
+    assert {n["status"] for n in plan().values()} == {"cached"}
+    rom_stage = site / "aurora_flow" / "stages" / "rom.py"
+    rom_stage.write_text(rom_stage.read_text() + "\n_EDITED = True\n")
+    entries = plan()
+    assert entries["system"]["status"] == entries["data"]["status"] == "cached"
+    assert entries["rom"]["status"] == "stale" and entries["rom"]["cause"] == ["code"]
+    for node_id in ["control", *EVALUATIONS]:
+        assert entries[node_id]["cause"] == ["upstream"], node_id
+
+
 def test_concurrent_runs_share_one_cache(tmp_path: Path):
     pipe = tmp_path / "p.yaml"
     pipe.write_text(small_pipeline_yaml("concurrent", n=12))

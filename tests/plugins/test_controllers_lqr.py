@@ -234,3 +234,26 @@ def test_default_integral_action_acts_only_where_the_inputs_reach():
     res = run_closed_loop(make_stepper(0.9 * plant.A, plant.B, Ts), C, controller.policy(),
                           np.tile(y_ref, (3000, 1)))
     assert np.linalg.norm(res.Y[-1] - y_ref) < 1e-3 * np.linalg.norm(y_ref)  # integral action under a model error
+
+
+def test_runtime_policy_runs_the_verified_compensator():
+    """The policy's recursion (filter r̂_k = r̂⁻_k + M(y_k − C r̂⁻_k), u_k = −K_x r̂_k − K_z z_k,
+    r̂⁻_{k+1} = A_d r̂_k + B_d u_k, z_{k+1} = A_w z_k − B_w y_k) is the compensator
+    (A_K, B_K, C_K, D_K) the control stage verifies on the full-order model: on the same
+    measurements (y_ref = 0, inside the limits) both give the same inputs. Feeding back the
+    prior r̂⁻ instead of the filtered r̂ would deploy a loop that was never verified."""
+    system, data, rom, _ = _setup()
+    rng = np.random.default_rng(3)
+    for integral in (False, True):
+        c = LQR().design(rom, data, system.metadata, LQRParams(integral=integral, estimator="kalman"))
+        AK, BK, CK, DK = c.compensator_state_space()
+        Y = 1e-3 * rng.standard_normal((200, system.p))
+        policy, xi = c.policy(), np.zeros(AK.shape[0])
+        policy.reset(Y[0])
+        zero = np.zeros(system.p)
+        for y in Y:
+            u = policy.step(y, zero)
+            u_ref = CK @ xi + DK @ y
+            xi = AK @ xi + BK @ y
+            np.testing.assert_allclose(u, u_ref, rtol=1e-9, atol=1e-15)
+        assert np.max(np.abs(u_ref)) > 1e-6  # the inputs are not trivially zero

@@ -3,7 +3,10 @@ the open-loop-relative regulation score, the input-constraint flag and MPC event
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+import pytest
 
 from aurora_flow.spec import EvaluationSpec, ScenarioSpec
 from aurora_flow.stages import evaluation, runner
@@ -54,3 +57,36 @@ def test_mpc_reports_events_and_no_input_violation():
     out = evaluation.run(_config(disturbance={"kind": "step", "amplitude": 0.8}), inputs).report
     assert out["controller_events"] == {} or out["controller_events"].get("fallback", 0) == 0
     assert not out["input_constraint_violation"]
+
+
+def _j_track_after(t, Y, Y_ref, t0):
+    """Eq. (jtrack) computed here by hand: trapezoids on a fine linear interpolation of the
+    samples, from t0 to the end."""
+    grid = np.linspace(t0, t[-1], 20001)
+    E = np.column_stack([np.interp(grid, t, Y[:, i] - Y_ref[:, i]) for i in range(Y.shape[1])])
+    R = np.column_stack([np.interp(grid, t, Y_ref[:, i]) for i in range(Y.shape[1])])
+    return 100.0 * math.sqrt(np.trapezoid(np.sum(E**2, axis=1), grid) / np.trapezoid(np.sum(R**2, axis=1), grid))
+
+
+def test_j_track_is_scored_after_two_closed_loop_time_constants():
+    """T_trans = start + 2 τ_dom (τ_dom: slowest time constant of the ROM closed loop, its
+    discrete eigenvalues λ mapped to −ln|λ|/T_s), capped at half the horizon; J_track integrates
+    from T_trans only. Both come out of the stage equal to an independent computation, and the
+    step transient it leaves out is large enough to matter."""
+    spec = EvaluationSpec(duration=12.0, reference={"kind": "step", "amplitude": 0.5, "start": 1.0},
+                          scenarios=[ScenarioSpec(name="s")])
+    cfg = spec.model_dump(mode="json", exclude={"scenarios", "plot"}) | {
+        "scenario": spec.scenarios[0].model_dump(mode="json")}
+    inputs = _inputs(LQR(), LQRParams(rho=1.0, integral=True))
+    out = evaluation.run(cfg, inputs)
+    controller = inputs["control"]
+    lam = np.abs(np.linalg.eigvals(controller.closed_loop_matrix()))
+    tau = max(-controller.sample_time / math.log(v) for v in lam if 0.0 < v < 1.0)
+    t_trans = min(1.0 + 2.0 * tau, 6.0)
+    assert 1.0 < t_trans < 6.0  # the cap does not decide this case
+    assert out.report["t_trans"] == pytest.approx(t_trans, rel=1e-9)
+    a = out.artifact
+    np.testing.assert_allclose(np.diff(a.t), controller.sample_time)  # not subsampled: the samples scored
+    assert out.report["j_track"] == pytest.approx(_j_track_after(a.t, a.Y, a.Y_ref, t_trans), rel=1e-3)
+    with_transient = _j_track_after(a.t, a.Y, a.Y_ref, 1.0)
+    assert with_transient > 1.5 * out.report["j_track"]
