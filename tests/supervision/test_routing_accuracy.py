@@ -1,0 +1,60 @@
+"""Routing accuracy of the fault-injection experiment (paper Sec. "Diagnostic validation") on the
+suite's small supervised heat plate, under the paper's protocol: each category injected 10 times
+(5 seeds × 2 magnitudes), the first decisive diagnosis compared with the injected category. The
+paper's table reports 80–100 % per category on every system; a category below 80 % here is a
+routing failure, not noise."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_runtime import PIPELINE  # noqa: E402
+
+from aurora_flow import api  # noqa: E402
+from aurora_flow.spec import PipelineSpec  # noqa: E402
+
+PAPER_LOWEST = 0.80  # the lowest per-category accuracy of the paper's routing table
+
+
+@pytest.fixture(scope="module")
+def routing(tmp_path_factory):
+    spec = PipelineSpec.model_validate(PIPELINE | {"supervision": {"mode": "aurora"}})
+    return api.faults(spec, categories=["C1", "C2", "C3"], seeds=5, magnitudes=2,
+                      cache_dir=tmp_path_factory.mktemp("routing"))
+
+
+def _trials(routing, category):
+    trials = [t for t in routing["trials"] if t["truth"] == category]
+    assert len(trials) == 10 and all(t["degraded"] for t in trials)  # every injection degraded the loop
+    return trials
+
+
+@pytest.mark.parametrize("category", [
+    pytest.param("C1", marks=pytest.mark.xfail(strict=True, reason=(
+        "8 of 10 C1 trials are first diagnosed 'instability': while the unmeasured forcing ramps in, "
+        "the window fit of the ROM-state motion reads the drift as growth (ρ̂_w > 1.02 for 2 windows, "
+        "confirmed before C1's 3); the decision belongs to the supervision issue"))),
+    pytest.param("C2", marks=pytest.mark.xfail(strict=True, reason=(
+        "4 of 10 C2 trials (magnitude 1) end undiagnosed: the ramp sized to degrade the loop holds at "
+        "θ = 1.23 θ₀ with ρ̄_w ≈ 0.13 < ρ_hi, five windows indeterminate, then ē_w < τ; the protocol-valid "
+        "injection belongs to the supervision issue"))),
+    "C3",
+])
+def test_each_category_is_routed_as_often_as_the_paper_reports(routing, category):
+    trials = _trials(routing, category)
+    correct = sum(t["predicted"] == category for t in trials)
+    assert routing["accuracy"][category] == pytest.approx(correct / 10)
+    assert correct / 10 >= PAPER_LOWEST, [t["predicted"] for t in trials]
+
+
+def test_no_trial_is_routed_to_a_response_of_the_other_residual_zone(routing):
+    """C3 injections keep the ROM accurate (ρ̄_w < ρ_lo): never answered by enrichment or RLS;
+    C1/C2 injections make it inadequate: never answered by a retune."""
+    for t in _trials(routing, "C3"):
+        assert t["predicted"] not in ("C1", "C2")
+    for category in ("C1", "C2"):
+        assert all(t["predicted"] != "C3" for t in _trials(routing, category))
