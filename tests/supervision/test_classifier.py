@@ -42,21 +42,54 @@ def test_subspace_fault_is_c1_after_three_windows(seed: int) -> None:
 
 
 def test_drift_in_span_is_c2() -> None:
-    """Ramp drift of A_r inside span(Φ), 8 random systems: C2 must be the first decisive
-    diagnosis in most of them and the rule must never misroute to C1/C3. Measured: 6/8 (the
-    other two escalate after > 5 windows in the indeterminate zone while ρ̄ climbs from ρ_lo to
-    ρ_hi — the conservative fallback, not a misroute)."""
+    """Ramp drift of A_r inside span(Φ), 8 random systems. By Definition 1 the first decisive
+    diagnosis of each run is C2 — or, when ρ̄ lingers while it climbs through the band
+    ρ_lo ≤ ρ̄ ≤ ρ_hi (or the rank sits in the gap r + 1 < rank < r + margin), an escalation
+    after more than 5 consecutive indeterminate windows (Remark "Indeterminate Cases"), the
+    conservative fallback. Never C1 or C3. The test checks the reason from the windows' own
+    metrics, not a count: every C2 meets C2's conditions, and every escalation is preceded by
+    6 consecutive degraded windows in the band or the gap, before which no window met C2's
+    conditions (C2 evidence with ρ̄ strictly rising over its last 3 windows) — so a run that
+    should have given C2 but escalates for another reason fails."""
+    t = SupervisorThresholds()
+    theta_thr = math.radians(t.theta_thr_deg)
+
+    def c2_evidence(m):  # ρ̄ > ρ_hi, rank ≤ r + 1, θ_prin ≤ θ_thr
+        return m.rho_bar > t.rho_hi and m.rank is not None and m.rank <= m.order + 1 and m.theta_max <= theta_thr
+
+    def band_or_gap(m):  # the indeterminate zone of the ROM-related cases
+        if t.rho_lo <= m.rho_bar <= t.rho_hi or math.isnan(m.rho_bar):
+            return True
+        return (m.rho_bar > t.rho_hi and m.rank is not None and m.order + 1 < m.rank < m.order + t.rank_margin(m.order)
+                and m.theta_max <= theta_thr)
+
     firsts = []
     for seed in range(8):
-        _, diags = _diagnose(simulate(make_system(seed=seed), "drift", magnitude=3.0))
+        ms = simulate(make_system(seed=seed), "drift", magnitude=3.0)
+        clf, diags = _diagnose(ms)
         assert not any(d.category in ("C1", "C3") for d in diags)
-        firsts.append(_first_decisive(diags))
-    c2 = [d for d in firsts if d is not None and d.category == "C2"]
-    assert len(c2) >= 6
-    assert all(d.category in ("C2", "escalate") for d in firsts)
+        first = _first_decisive(diags)
+        assert first is not None and first.category in ("C2", "escalate"), seed
+        i = diags.index(first)
+        rho = [m.rho_bar for m in ms]
+        # no window before the first decisive one (after the 3 calibration windows) met C2's
+        # conditions: degraded, C2 evidence, ρ̄ strictly rising over its last 3 windows
+        for j in range(3, i):
+            assert not (ms[j].e_bar > clf.tau and c2_evidence(ms[j]) and rho[j - 2] < rho[j - 1] < rho[j]), (seed, j)
+        if first.category == "escalate":
+            n = t.indeterminate_limit + 1
+            run = ms[i - n + 1 : i + 1]
+            assert i >= n and all(m.e_bar > clf.tau and band_or_gap(m) for m in run), seed
+            assert [d.category for d in diags[i - n + 1 : i + 1]] == ["indeterminate"] * (n - 1) + ["escalate"]
+            assert all(d.evidence["reason"] in ("residual_in_indeterminate_zone", "rom_residual_high_subspace_unresolved")
+                       for d in diags[i - n + 1 : i + 1])
+            assert diags[i - n].category != "indeterminate"  # the 6th, not a later one
+        firsts.append(first)
+    c2 = [d for d in firsts if d.category == "C2"]
+    assert c2  # the drift does reach C2's conditions in some runs (the test is not vacuous)
     for d in c2:
         h = d.evidence["rho_history"]
-        assert len(h) == 3 and h[0] < h[1] < h[2]
+        assert len(h) == 3 and h[0] < h[1] < h[2] and d.evidence["rho_bar"] > t.rho_hi
         assert d.evidence["rank"] <= d.evidence["order"] + 1 and d.evidence["theta_deg"] < 1.0
 
 
