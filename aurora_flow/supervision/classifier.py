@@ -140,8 +140,8 @@ class DegradationClassifier:
             return out("pending", candidate="instability", unstable_windows=self._n_unstable)
 
         rho = m.rho_bar
-        zone = ("rom_inadequate" if math.isfinite(rho) and rho > t.rho_hi
-                else "rom_accurate" if math.isfinite(rho) and rho < t.rho_lo else None)
+        # NaN (no prediction) compares false: no zone; +∞ (a diverged prediction) is above ρ_hi
+        zone = "rom_inadequate" if rho > t.rho_hi else "rom_accurate" if rho < t.rho_lo else None
         for category in in_zone(zone) if zone else ():
             found = category.evidence(m, t, margins_ok)
             if found is None:

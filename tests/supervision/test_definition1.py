@@ -426,12 +426,7 @@ def test_indeterminate_streak_restarts_after_a_decisive_diagnosis() -> None:
     assert cats[6] == "C3" and "escalate" not in cats[:12] and cats[12] == "escalate"
 
 
-# ------------------------------------------------------------------ library bug (reported)
-
-
-@pytest.mark.xfail(strict=True, reason=(
-    "classifier.update reads the zone with math.isfinite(ρ̄): ρ̄_w = +∞ (a diverged ROM prediction, "
-    "which the monitor reports as +∞) falls into the indeterminate zone and escalates instead of "
-    "being ROM-inadequate (Definition 1: ρ̄_w > ρ_hi; classifier docstring rule 6 exempts NaN only)"))
 def test_diverged_prediction_is_rom_inadequate() -> None:
+    """ρ̄_w = +∞ (the monitor's value for a diverged ROM prediction) is above ρ_hi: the ROM is
+    inadequate, not indeterminate."""
     assert _cats([dict(C1_ANGLE, rho=math.inf)] * 3) == ["pending", "pending", "C1"]
