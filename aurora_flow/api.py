@@ -618,6 +618,7 @@ def threshold_sweep(source: str | Path | PipelineSpec, *, rho_hi: Iterable[float
     every threshold value — the metrics do not depend on the thresholds until a response acts.
     """
     from aurora_flow.supervision.classifier import DegradationClassifier, SupervisorThresholds
+    from aurora_flow.supervision.monitor import windows_per_length
 
     cats = list(categories)
     _, sup, nodes, _ = _fault_trials(source, cats, seeds, magnitudes, None, {**(options or {}), "respond": False},
@@ -630,7 +631,7 @@ def threshold_sweep(source: str | Path | PipelineSpec, *, rho_hi: Iterable[float
             thr = SupervisorThresholds.model_validate({**sup.thresholds, key: v})
             hits: dict[str, list[bool]] = {}
             for fault, metrics in trials:
-                clf = DegradationClassifier(thr)
+                clf = DegradationClassifier(thr, windows_per_length=windows_per_length(sup.window, sup.overlap))
                 first = next((d for d in (clf.update(m, margins_ok=fault.get("margins_ok")) for m in metrics)
                               if d.step >= fault["onset_step"] and d.decisive), None)
                 hits.setdefault(fault["category"], []).append((first.category if first else "none") == truth(fault["category"]))

@@ -3,9 +3,13 @@
 
 Rules, in the order they are checked for each window (r = ROM order of the window):
 
-1. Instability: ρ̂_w > 1.02 for 2 consecutive windows → ``instability`` (revert + emergency);
-   a first such window, if degraded, reports ``pending`` (no other route is taken while
-   instability is being confirmed).
+1. Instability: ρ̂_w > 1.02 over 2 consecutive windows that share no sample → ``instability``
+   (revert + emergency): with windows closing every hop < W samples that is every window from
+   the first to the one ⌈W/hop⌉ later (``windows_per_length``; docs/readings.md §6). Two
+   overlapping windows fit ρ̂ on nearly the same samples, and a forced transient — an unmeasured
+   load ramping in — reads as growth for about one window length; an unstable loop keeps growing
+   in fresh data. A degraded window while instability is being confirmed reports ``pending``
+   (no other route is taken).
 2. Calibration (docs/readings.md §5): if τ is not configured, it is set from the first
    ``calibration_windows`` windows after deployment,
    τ = max(tau_factor · q_{tau_quantile}(ē_w), tau_floor) — a high quantile, not the median:
@@ -83,8 +87,13 @@ class Diagnosis:
 class DegradationClassifier:
     """Stateful Definition-1 classifier; feed windows in order with :meth:`update`."""
 
-    def __init__(self, thresholds: SupervisorThresholds | None = None) -> None:
+    def __init__(self, thresholds: SupervisorThresholds | None = None, *, windows_per_length: int = 1) -> None:
         self.thresholds = thresholds or SupervisorThresholds()
+        if windows_per_length < 1:
+            raise ValueError(f"windows_per_length must be ≥ 1, got {windows_per_length}")
+        # instability is confirmed on windows that share no sample: the first, the one a window
+        # length later, and every window between them
+        self._unstable_needed = (self.thresholds.instability_windows - 1) * windows_per_length + 1
         self._tau: float | None = self.thresholds.tau
         self._calib: list[float] = []
         self.reset()
@@ -122,9 +131,9 @@ class DegradationClassifier:
 
         self._rho_hist.append(m.rho_bar)
         self._n_unstable = self._n_unstable + 1 if m.rho_hat > t.instability_rho else 0
-        if self._n_unstable >= t.instability_windows:
+        if self._n_unstable >= self._unstable_needed:
             self._n_unstable = 0
-            return out("instability", unstable_windows=t.instability_windows)
+            return out("instability", unstable_windows=self._unstable_needed)
 
         if self._tau is None:
             if math.isfinite(m.e_bar):

@@ -92,6 +92,17 @@ class WindowMetrics:
         }
 
 
+def window_hop(window: int, overlap: float) -> int:
+    """Samples between two window closes: max(1, round(W (1 − overlap)))."""
+    return max(1, int(round(window * (1.0 - overlap))))
+
+
+def windows_per_length(window: int, overlap: float) -> int:
+    """How many consecutive windows a window length spans, ⌈W / hop⌉: window j and window
+    j + windows_per_length share no sample."""
+    return -(-int(window) // window_hop(window, overlap))
+
+
 def _lapack_ok(info: int, what: str) -> None:
     if info != 0:
         raise np.linalg.LinAlgError(f"{what} failed (LAPACK info = {info})")
@@ -228,8 +239,8 @@ class WindowMonitor:
             raise ValueError("snapshot_noise, rel_floor and abs_floor must be non-negative")
         self.window = int(window)
         self._stride = int(stride)
-        self.hop = max(1, int(round(window * (1.0 - overlap))))
-        self._n_pred = -(-self.window // self.hop)
+        self.hop = window_hop(window, overlap)
+        self._n_pred = windows_per_length(window, overlap)
         self._sat_frac = float(saturation_frac)
         self._snapshot_noise = float(snapshot_noise)
         self._rank_rtol = float(rank_rtol)

@@ -61,7 +61,7 @@ from aurora_flow.stages import runner
 from aurora_flow.stages.runner import ScenarioSignals
 from aurora_flow.supervision.categories import CATEGORIES
 from aurora_flow.supervision.classifier import DegradationClassifier, Diagnosis, SupervisorThresholds
-from aurora_flow.supervision.monitor import WindowMetrics, WindowMonitor
+from aurora_flow.supervision.monitor import WindowMetrics, WindowMonitor, windows_per_length
 from aurora_flow.supervision.plan import FaultPlan
 from aurora_flow.supervision.responses import Design, Event, GraphWork, Redesigner
 from aurora_flow.supervision.switching import SwitchSupervisor
@@ -183,7 +183,8 @@ class SupervisedLoop:
         self.u_min0, self.u_max0 = u_min, u_max
         self.monitor_start = monitor_start
         self.thresholds = settings.thresholds
-        self.classifier = DegradationClassifier(self.thresholds)
+        self.classifier = DegradationClassifier(self.thresholds,
+                                                windows_per_length=windows_per_length(settings.window, settings.overlap))
         self.design = initial
         self.policy = _SwitchedPolicy(initial, u_min, u_max)
         self.monitor = self._monitor(initial)

@@ -148,6 +148,29 @@ def test_indeterminate_streak_restarts_when_degradation_clears() -> None:
     assert "escalate" not in [clf.update(m).category for m in seq]
 
 
+def test_instability_is_confirmed_on_windows_that_share_no_sample() -> None:
+    """With windows closing every W/5 samples (80 % overlap), "two consecutive windows" are the
+    first and the one five later, and every window between: a burst of apparent growth shorter
+    than a window length (a load ramping in) is not instability; growth that lasts is."""
+    from aurora_flow.supervision.monitor import windows_per_length
+
+    per_length = windows_per_length(50, 0.8)
+    assert per_length == 5 and windows_per_length(50, 0.0) == 1 and windows_per_length(50, 0.9) == 10
+
+    def cats(rho_hats):
+        clf = DegradationClassifier(SupervisorThresholds(tau=0.05), windows_per_length=per_length)
+        return [clf.update(_m(i, e=0.01, rho_hat=rh)).category for i, rh in enumerate(rho_hats)]
+
+    assert "instability" not in cats([1.1] * 5 + [0.9] + [1.1] * 5)
+    assert cats([1.1] * 6) == ["none"] * 5 + ["instability"]
+    _, diags = _diagnose(simulate(make_system(seed=0), "unstable"))
+    clf = DegradationClassifier(SupervisorThresholds(calibration_windows=3), windows_per_length=per_length)
+    late = [clf.update(m) for m in simulate(make_system(seed=0), "unstable")]
+    first, first_late = _first_decisive(diags), _first_decisive(late)
+    assert first_late is not None and first_late.category == "instability"
+    assert first_late.window == first.window + per_length - 1  # reverted one window length later
+
+
 def test_instability_needs_two_consecutive_windows() -> None:
     clf = DegradationClassifier(SupervisorThresholds(tau=0.05))
     cats = [clf.update(_m(i, e=0.01, rho_hat=rh)).category for i, rh in enumerate([1.05, 0.9, 1.05, 1.03])]

@@ -34,10 +34,7 @@ def _trials(routing, category):
 
 
 @pytest.mark.parametrize("category", [
-    pytest.param("C1", marks=pytest.mark.xfail(strict=True, reason=(
-        "8 of 10 C1 trials are first diagnosed 'instability': while the unmeasured forcing ramps in, "
-        "the window fit of the ROM-state motion reads the drift as growth (ρ̂_w > 1.02 for 2 windows, "
-        "confirmed before C1's 3); the decision belongs to the supervision issue"))),
+    "C1",
     pytest.param("C2", marks=pytest.mark.xfail(strict=True, reason=(
         "4 of 10 C2 trials (magnitude 1) end undiagnosed: the ramp sized to degrade the loop holds at "
         "θ = 1.23 θ₀ with ρ̄_w ≈ 0.13 < ρ_hi, five windows indeterminate, then ē_w < τ; the protocol-valid "
