@@ -519,7 +519,9 @@ def _fault_trials(source: str | Path | PipelineSpec, cats: list[str], seeds: int
 
 
 def fault_summary(name: str, nodes: dict[str, NodeResult], seconds: float, thresholds: dict[str, Any]) -> dict[str, Any]:
-    """Trials, accuracy per category and overall (fractions), recovery and dwell statistics."""
+    """Trials, accuracy per category and overall (fractions) over all trials and over the valid
+    ones (their injection met the protocol, :mod:`aurora_flow.supervision.protocol`), the
+    escalations, recovery and dwell statistics."""
     trials, failed = [], []
     for n in nodes.values():
         if not n.id.startswith("fault["):
@@ -532,6 +534,7 @@ def fault_summary(name: str, nodes: dict[str, NodeResult], seconds: float, thres
         deployed = [s for e in rep["supervision"]["events"] for s in e["switch"] if s.get("kind") == "deployed"]
         trials.append({"id": n.id, "category": f["category"], "seed": f["seed"], "magnitude": f["magnitude"],
                        "truth": f["truth"], "predicted": f["predicted"], "correct": f["truth"] == f["predicted"],
+                       "valid": f.get("valid"), "invalid_reason": f.get("invalid_reason"),
                        "degraded": f.get("degraded"), "peak_e_bar_over_tau": f.get("peak_e_bar_over_tau"),
                        "detected_after_windows": f["detected_after_windows"], "sequence": f["decisive_sequence"],
                        "recovered": f["recovered"], "recovery_windows": f["recovery_windows"],
@@ -547,6 +550,7 @@ def fault_summary(name: str, nodes: dict[str, NodeResult], seconds: float, thres
     # the same over the trials whose injection pushed ē_w above τ at least once: a trial that never
     # degraded the loop has nothing to route (Definition 1 starts at ē_w > τ), whatever was injected
     degraded = [t for t in trials if t["degraded"]]
+    valid = [t for t in trials if t["valid"]]
     routed = [t for t in trials if t["correct"]]
     rec = [t for t in routed if t["recovered"]]
     dwell = [d for t in trials for d in t["dwell"]]
@@ -560,6 +564,12 @@ def fault_summary(name: str, nodes: dict[str, NodeResult], seconds: float, thres
         "accuracy": accuracy,
         "degraded": {"trials": {c: sum(t["category"] == c for t in degraded) for c in FAULT_CATEGORIES},
                      "accuracy": _accuracy(degraded)},
+        # the headline: trials whose injection met its category's protocol premise
+        "valid": {"trials": {c: sum(t["category"] == c for t in valid) for c in FAULT_CATEGORIES},
+                  "accuracy": _accuracy(valid),
+                  "invalid": [{"id": t["id"], "reason": t["invalid_reason"]} for t in trials if not t["valid"]]},
+        "escalations": {c: sum(t["category"] == c and t["predicted"] == "escalate" for t in trials)
+                        for c in FAULT_CATEGORIES},
         # C2 trials whose drift met the protocol (degraded the loop with θ_prin ≤ θ_thr on the probe)
         "c2_in_span": _in_span([t for t in trials if t["category"] == "C2"]),
         "recovery": {"routed": len(routed), "recovered": len(rec),

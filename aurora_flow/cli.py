@@ -473,11 +473,21 @@ def _faults(args: argparse.Namespace) -> int:
         ramp = t.get("ramp") or {}
         left = (f" (the drift left span Φ: θ {ramp['theta_deg']:.0f}°)"
                 if ramp.get("in_span") is False and ramp.get("theta_deg") is not None else "")
-        print(f"{mark} {t['id']:<28} truth {t['truth']:<4} predicted {t['predicted']:<13} {rec}{left}")
+        invalid = "" if t["valid"] else f" [invalid: {t['invalid_reason']}]"
+        print(f"{mark} {t['id']:<28} truth {t['truth']:<4} predicted {t['predicted']:<13} {rec}{left}{invalid}")
     for f in result["failed"]:
         print(f"FAILED {f['id']}: {f['error']}")
+    val = result["valid"]
+    print("accuracy on valid trials: " + ("  ".join(f"{k} {100 * v:.0f} %" for k, v in val["accuracy"].items()
+                                                    if v is not None) or "—")
+          + "  (valid: " + "  ".join(f"{k} {n}/{sum(t['category'] == k for t in result['trials'])}"
+                                     for k, n in val["trials"].items() if any(t["category"] == k for t in result["trials"]))
+          + ")")
     acc = result["accuracy"]
-    print("accuracy: " + "  ".join(f"{k} {100 * v:.0f} %" for k, v in acc.items() if v is not None))
+    print("accuracy on all trials: " + "  ".join(f"{k} {100 * v:.0f} %" for k, v in acc.items() if v is not None))
+    esc = {k: n for k, n in result["escalations"].items() if n}
+    if esc:
+        print("escalated (counted as misses): " + "  ".join(f"{k} {n}" for k, n in esc.items()))
     deg = result["degraded"]
     print("trials that degraded the loop (ē_w > τ): " + "  ".join(f"{k} {n}" for k, n in deg["trials"].items() if n)
           + "; accuracy on them: " + ("  ".join(f"{k} {100 * v:.0f} %" for k, v in deg["accuracy"].items() if v is not None)

@@ -10,7 +10,8 @@ Each :class:`DiagnosticCategory` holds what the rest of the supervision reads fr
 - its **response recipe**: the operation of the :class:`~aurora_flow.supervision.responses.Redesigner`
   (``enrich`` and ``rls_update`` re-execute an adaptation node and the control node through the
   engine, ``retune`` the control node) and the event it is recorded as;
-- its **fault injector** for the routing experiment (:mod:`aurora_flow.supervision.faults`);
+- its **fault injector** for the routing experiment (:mod:`aurora_flow.supervision.faults`) and
+  the **premise** a trial must meet to be scored (:mod:`aurora_flow.supervision.protocol`);
 - its **label**, for reports and the CLI.
 
 A fault trial (:data:`FAULT_TRIALS`) injects one or more categories; its ground truth is the
@@ -77,10 +78,20 @@ class DiagnosticCategory:
     confirmed: Confirmation
     response: Response
     injector: str  # "module:function" (fault, InjectionContext) -> FaultPlan fields, imported on use
+    premise: str  # "module:function" (windows, thresholds, τ) -> None if the protocol was met, else why
 
     def inject(self, fault: Mapping[str, Any], context: Any) -> dict[str, Any]:
-        module, _, function = self.injector.partition(":")
-        return getattr(importlib.import_module(module), function)(fault, context)
+        return _load(self.injector)(fault, context)
+
+    def premise_unmet(self, windows: Sequence[WindowMetrics], thresholds: SupervisorThresholds,
+                      tau: float) -> str | None:
+        """Why a trial of this category did not do what the protocol says (None: it did)."""
+        return _load(self.premise)(windows, thresholds, tau)
+
+
+def _load(target: str) -> Callable[..., Any]:
+    module, _, function = target.partition(":")
+    return getattr(importlib.import_module(module), function)
 
 
 def _subspace_evidence(m: WindowMetrics, t: SupervisorThresholds, margins_ok: bool | None) -> Evidence | None:
@@ -118,21 +129,21 @@ CATEGORIES: dict[str, DiagnosticCategory] = {c.name: c for c in (
         "ρ̄_w > ρ_hi and (rank ≥ r + max(2, ⌈0.2r⌉) or θ_prin > θ_thr), for c1_windows consecutive windows",
         "rom_inadequate", _subspace_evidence, lambda n, h, t: n >= t.c1_windows,
         Response("enrich", {None: "enrichment"}, needs_linear_rom=True),
-        "aurora_flow.supervision.faults:inject_forcing"),
+        "aurora_flow.supervision.faults:inject_forcing", "aurora_flow.supervision.protocol:subspace_premise"),
     DiagnosticCategory(
         "C2", "parametric drift",
         "ρ̄_w > ρ_hi, rank ≤ r + 1 and θ_prin ≤ θ_thr, and ρ̄_w rose strictly over c2_windows windows",
         "rom_inadequate", _parametric_evidence, lambda n, h, t: _rising(h, t.c2_windows),
         Response("rls_update", {None: "rls_update"}, needs_estimator=True,
                  needs_linear_rom=True),
-        "aurora_flow.supervision.faults:inject_ramp"),
+        "aurora_flow.supervision.faults:inject_ramp", "aurora_flow.supervision.protocol:parametric_premise"),
     DiagnosticCategory(
         "C3", "control inadequacy",
         "ρ̄_w < ρ_lo, ē_w > e_hi and (s̄_w > 0.3 or a margin deficit), for c3_windows consecutive windows",
         "rom_accurate", _control_evidence, lambda n, h, t: n >= t.c3_windows,
         Response("retune", {"saturation": "retune_rho_down", "margins": "retune_rho_up"},
                  max_attempts_setting="c3_max_attempts"),
-        "aurora_flow.supervision.faults:inject_limit_cut"),
+        "aurora_flow.supervision.faults:inject_limit_cut", "aurora_flow.supervision.protocol:control_premise"),
 )}
 
 #: The fault trials of the routing experiment: the categories each injects (truth: the first).

@@ -221,11 +221,19 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
         later = [d.category for d in outcome.diagnoses if d.step >= onset and d.decisive]
         after = [m.e_bar for m in outcome.metrics if m.step >= onset and math.isfinite(m.e_bar)]
         e_peak = max(after) / outcome.tau if after and outcome.tau else None
+        truth = categories.truth(fault["category"])
+        # the injected loop: from the onset to the first decisive diagnosis (a response changes it)
+        injected = [m for m in outcome.metrics if m.step >= onset and (first is None or m.step <= first.step)]
+        unmet = ("τ was never calibrated" if outcome.tau is None
+                 else categories.CATEGORIES[truth].premise_unmet(injected, sup.thresholds, outcome.tau))
         report["fault"] = {
             **{k: v for k, v in fault.items()},
             "onset": onset * Ts,
-            "truth": categories.truth(fault["category"]),
+            "truth": truth,
             "predicted": first.category if first else "none",
+            # did the injection meet its category's protocol premise (aurora_flow.supervision.protocol)?
+            "valid": unmet is None,
+            "invalid_reason": unmet,
             # did the injection degrade the loop at all (Definition 1's trigger ē_w > τ, any window)?
             "degraded": e_peak is not None and e_peak > 1.0,
             "peak_e_bar_over_tau": e_peak,

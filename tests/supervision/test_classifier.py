@@ -235,7 +235,7 @@ def test_a_declared_category_is_diagnosed_without_editing_the_classifier(monkeyp
         lambda m, t, margins_ok: cat_mod.Evidence({"why": "big"}) if m.e_bar > 3 * t.e_hi else None,
         lambda n, h, t: n >= 2,
         cat_mod.Response("retune", {None: "retune_test"}),
-        "aurora_flow.supervision.faults:inject_limit_cut")
+        "aurora_flow.supervision.faults:inject_limit_cut", "aurora_flow.supervision.protocol:control_premise")
     monkeypatch.setattr(cat_mod, "CATEGORIES", {"C4": extra, **cat_mod.CATEGORIES})
     import aurora_flow.supervision.classifier as clf_mod
 

@@ -30,21 +30,23 @@ def routing(tmp_path_factory):
 def _trials(routing, category):
     trials = [t for t in routing["trials"] if t["truth"] == category]
     assert len(trials) == 10 and all(t["degraded"] for t in trials)  # every injection degraded the loop
+    # and met its category's protocol premise, so every trial is scored (aurora_flow.supervision.protocol)
+    assert [t["invalid_reason"] for t in trials if not t["valid"]] == []
     return trials
 
 
 @pytest.mark.parametrize("category", [
     "C1",
     pytest.param("C2", marks=pytest.mark.xfail(strict=True, reason=(
-        "4 of 10 C2 trials (magnitude 1) end undiagnosed: the ramp sized to degrade the loop holds at "
-        "θ = 1.23 θ₀ with ρ̄_w ≈ 0.13 < ρ_hi, five windows indeterminate, then ē_w < τ; the protocol-valid "
-        "injection belongs to the supervision issue"))),
+        "4 of 10 C2 trials (magnitude 1, all protocol-valid) end undiagnosed: the ramp sized to degrade the "
+        "loop holds at θ = 1.23 θ₀, where ρ̄_w ≈ 0.13 stays below ρ_hi = 0.15 (five windows indeterminate, "
+        "then ē_w < τ); sizing the drift so Definition 1 can decide belongs to the supervision issue"))),
     "C3",
 ])
 def test_each_category_is_routed_as_often_as_the_paper_reports(routing, category):
     trials = _trials(routing, category)
     correct = sum(t["predicted"] == category for t in trials)
-    assert routing["accuracy"][category] == pytest.approx(correct / 10)
+    assert routing["accuracy"][category] == routing["valid"]["accuracy"][category] == pytest.approx(correct / 10)
     assert correct / 10 >= PAPER_LOWEST, [t["predicted"] for t in trials]
 
 

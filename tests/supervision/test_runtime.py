@@ -126,7 +126,8 @@ def test_faults_cli_text_reports_the_c2_protocol_check(tmp_path, capsys):
                  "--cache-dir", str(tmp_path / "c"), "--quiet"])
     assert code == 0
     out = capsys.readouterr().out
-    assert "fault[C2:seed0:mag1]" in out and "truth C2" in out and "accuracy: C2" in out
+    assert "fault[C2:seed0:mag1]" in out and "truth C2" in out and "accuracy on all trials: C2" in out
+    assert "accuracy on valid trials: " in out and "(valid: C2 " in out
     assert "C2 trials whose drift stayed in span Φ (probe θ_prin ≤ θ_thr): 1/1" in out
 
 
