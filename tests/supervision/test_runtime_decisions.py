@@ -30,7 +30,9 @@ def c3_trial(tmp_path_factory):
     cfg = dict(node.config) | {"fault": {"category": "C3", "seed": 0, "magnitude": 1, "post_windows": 60},
                                "scenario": {"name": "c3", "perturbation": {}, "reference": None, "seed": 0}}
     res = supervised.run(cfg, inputs)
-    return res.report["supervision"] | {"deployment_times": res.artifact.deployments, "Ts": inputs["control"].sample_time}
+    return res.report["supervision"] | {"deployment_times": res.artifact.deployments, "Ts": inputs["control"].sample_time,
+                                        "window_step": res.artifact.series["step"],
+                                        "window_diagnosis": res.artifact.series["diagnosis"]}
 
 
 def test_saturation_retunes_toward_cheaper_control_effort(c3_trial):
@@ -79,3 +81,19 @@ def test_a_redesign_inside_the_dwell_time_is_withheld_until_it_elapses(c3_trial)
     w = withheld[0]
     assert any(s["kind"] == "deployed" and s["label"] == w["label"] and s["step"] == w["earliest_step"]
                for s in switches)
+
+
+def test_a_deployment_restarts_the_persistence_counts(c3_trial):
+    """The classifier restarts when a new design deploys: windows of the old loop do not count
+    toward a diagnosis of the new one, so the first decisive diagnosis after a deployment needs
+    c3_windows windows closed at or after it."""
+    from aurora_flow.supervision.classifier import is_decisive
+
+    windows = list(zip(c3_trial["window_step"], c3_trial["window_diagnosis"]))
+    need = LoopSettings().thresholds.c3_windows
+    deployed = [s["step"] for s in c3_trial["switches"] if s["kind"] == "deployed"]
+    assert deployed
+    for step in deployed:
+        after = [cat for k, cat in windows if k >= step]
+        first = next((i for i, cat in enumerate(after) if is_decisive(cat)), None)
+        assert first is None or first + 1 >= need, (step, after[: need + 1])
