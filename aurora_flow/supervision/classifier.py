@@ -34,7 +34,8 @@ Rules 4 and 5 are the rows of :mod:`aurora_flow.supervision.categories` (evidenc
 confirmation), checked zone by zone in declaration order; this module holds the rest.
 
 After a decisive diagnosis (C1, C2, C3, escalate, instability) the counters restart, so a response
-is asked for once; the caller resets the classifier when it deploys a new ROM/controller.
+is asked for once; the caller resets the classifier when it deploys a new ROM/controller (τ is
+kept: re-calibrating on a degraded loop would hide the degradation).
 The rule uses only the monitored metrics: no per-system branch, no fault ground truth.
 
 Hand-written: the rule itself is the paper's contribution; there is nothing to reuse.
@@ -103,15 +104,12 @@ class DegradationClassifier:
         """Current degradation threshold τ (None while calibrating)."""
         return self._tau
 
-    def reset(self, *, recalibrate: bool = False) -> None:
-        """Restart all persistence counters; optionally re-measure the nominal ē (if τ is auto)."""
+    def reset(self) -> None:
+        """Restart all persistence counters and the ρ̄ history; τ is kept."""
         self._n_unstable = 0
         self._persistence: dict[str, int] = dict.fromkeys(CATEGORIES, 0)
         self._n_indet = 0
         self._rho_hist: deque[float] = deque(maxlen=self.thresholds.c2_windows)
-        if recalibrate and self.thresholds.tau is None:
-            self._tau = None
-            self._calib = []
 
     def _restart(self) -> None:
         self._persistence = dict.fromkeys(CATEGORIES, 0)
