@@ -247,3 +247,12 @@ def test_a_declared_category_is_diagnosed_without_editing_the_classifier(monkeyp
     assert first.category == "pending" and first.evidence["candidate"] == "C4"
     assert second.category == "C4" and second.decisive and second.evidence["why"] == "big"
     assert clf.update(replace(big, index=2, step=2)).category == "pending"  # counters restarted
+
+
+def test_a_threshold_sweep_scores_the_single_category_trials_of_its_zone():
+    """ρ_hi and θ_thr move the ROM-inadequate categories (C1, C2); ρ_lo and e_hi the accurate one
+    (C3). A composite trial (mixed) is no single category's score."""
+    from aurora_flow.supervision.categories import single_trials
+
+    assert single_trials("rom_inadequate") == ("C1", "C2")
+    assert single_trials("rom_accurate") == ("C3",)
