@@ -4,10 +4,12 @@
 upstream fingerprints)``. The code hash covers the plugin's module and the stage's module and,
 transitively, the numerics they use (:func:`code_closure`: modules of the plugin's own
 package, the built-in plugins, ``aurora_flow.algorithms``, ``.stages``, ``.supervision``,
-``.contracts`` and ``.datasets`` reached through module globals; engine modules such as the
-graph or the cache do not change results and are left out), each parsed and unparsed with
-:mod:`ast` so comments, docstrings and formatting do not count. Imports made inside function
-bodies are not seen.
+``.contracts`` and ``.datasets`` named by an ``import`` statement anywhere in the source —
+heavy dependencies are imported inside functions, so a module's globals would miss them;
+engine modules such as the graph or the cache do not change
+results and are left out), each parsed and unparsed with :mod:`ast` so comments, docstrings
+and formatting do not count. A module found only in the source is hashed from its file,
+without importing it.
 Cache keys spell their parts out (``rom/pod_galerkin@0.1.0/<sha256>``) so a key can be
 decoded by eye or by :func:`decode_key` (Hamilton's habit of readable cache keys).
 """
@@ -18,6 +20,7 @@ import ast
 import functools
 import hashlib
 import importlib
+import importlib.util
 import inspect
 import json
 import sys
@@ -41,14 +44,25 @@ def sha256_text(text: str) -> str:
 @functools.cache
 def module_code_hash(module_name: str) -> str:
     """SHA-256 of a module's source with comments and docstrings removed."""
-    module = sys.modules.get(module_name)
-    if module is None:
-        module = __import__(module_name, fromlist=["_"])
-    try:
-        source = inspect.getsource(module)
-    except (OSError, TypeError):
+    source = _source(module_name)
+    if source is None:
         return sha256_text(f"<no source for {module_name}>")
     return sha256_text(_strip_docstrings(source))
+
+
+def _source(module_name: str) -> str | None:
+    """The module's source: from the imported module, else from its file (not imported)."""
+    module = sys.modules.get(module_name)
+    try:
+        if module is not None:
+            return inspect.getsource(module)
+        spec = importlib.util.find_spec(module_name)
+        if spec is None or not spec.origin or not spec.origin.endswith(".py"):
+            return None
+        with open(spec.origin, encoding="utf-8") as handle:
+            return handle.read()
+    except (OSError, TypeError, ImportError, ValueError):
+        return None
 
 
 #: Modules (and their submodules) whose code can change a node's result.
@@ -68,7 +82,9 @@ def _counts(name: str, own: str) -> bool:
 
 @functools.cache
 def code_closure(module_name: str) -> tuple[str, ...]:
-    """``module_name`` and, transitively, the result-relevant modules its globals refer to."""
+    """``module_name`` and, transitively, the result-relevant modules its source imports
+    (module docstring). Read from the sources only, so the closure does not depend on what the
+    process happens to have imported."""
     own = module_name.split(".")[0]
     own = "" if own == "aurora_flow" else own  # the engine package itself is filtered by RESULT_PACKAGES
     seen: set[str] = set()
@@ -78,15 +94,52 @@ def code_closure(module_name: str) -> tuple[str, ...]:
         if name in seen:
             continue
         seen.add(name)
-        module = sys.modules.get(name) or importlib.import_module(name)
-        for value in list(vars(module).values()):
-            try:
-                dep = value.__name__ if isinstance(value, types.ModuleType) else getattr(value, "__module__", None)
-            except Exception:  # noqa: BLE001 - exotic objects in a module namespace
-                continue
-            if isinstance(dep, str) and dep not in seen and dep in sys.modules and _counts(dep, own):
-                stack.append(dep)
+        stack.extend(dep for dep in _imported_in_source(name, own) if dep not in seen)
     return tuple(sorted(seen))
+
+
+def _imported_in_source(module_name: str, own: str) -> list[str]:
+    """Result-relevant modules named by the ``import`` statements anywhere in the module's
+    source (function bodies included); ``from package import name`` counts ``package.name``
+    when that is a module. Nothing else is looked up, so no heavy package gets imported."""
+    source = _source(module_name)
+    if source is None:
+        return []
+    try:
+        spec = importlib.util.find_spec(module_name)
+    except (ImportError, ValueError):
+        spec = None
+    is_package = spec is not None and spec.submodule_search_locations is not None
+    package = module_name if is_package else module_name.rpartition(".")[0]
+    found: list[str] = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            found.extend(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                try:
+                    base = importlib.util.resolve_name("." * node.level + base, package)
+                except ImportError:
+                    continue
+            if _counts(base, own):
+                found.append(base)
+                found.extend(f"{base}.{alias.name}" for alias in node.names if _is_module(f"{base}.{alias.name}"))
+    return [name for name in found if _counts(name, own)]
+
+
+def _is_module(name: str) -> bool:
+    """Whether ``name`` is a module, importing at most the packages above it (a submodule can
+    only live in a package, so a plain module's attribute is answered without importing it)."""
+    if name in sys.modules:
+        return True
+    try:
+        parent = importlib.util.find_spec(name.rpartition(".")[0])
+        if parent is None or parent.submodule_search_locations is None:
+            return False
+        return importlib.util.find_spec(name) is not None
+    except (ImportError, ValueError):
+        return False
 
 
 def _strip_docstrings(source: str) -> str:
