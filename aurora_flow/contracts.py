@@ -167,6 +167,9 @@ class SystemMetadata:
     description: str = ""
     input_names: tuple[str, ...] = ()
     output_names: tuple[str, ...] = ()
+    #: (i, j): output i is the time derivative of output j (a joint rate beside its angle);
+    #: references of output i are then the derivative of output j's
+    output_rates: tuple[tuple[int, int], ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -183,6 +186,7 @@ class SystemMetadata:
             "input_limits": [list(lim) for lim in self.input_limits] if self.input_limits else None,
             "objective": self.objective,
             "description": self.description,
+            "output_rates": [list(pair) for pair in self.output_rates],
         }
 
 

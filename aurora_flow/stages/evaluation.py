@@ -4,7 +4,8 @@ The designed controller runs on the *full-order* model through the scenario runn
 (:mod:`aurora_flow.stages.runner`): perturbed as the scenario says (θ = s·θ₀ per parameter),
 from the plant's initial state, tracking the scenario's reference, with seeded measurement
 noise of standard deviation ``noise_std · max|y_ref|``, inputs clipped to the system's
-actuator limits. The score is J_track (paper Eq. (jtrack)) with
+actuator limits. The score is J_track (paper Eq. (jtrack)) of the excursions y − ȳ from the
+trim output ȳ (0 for a linear model; :func:`~aurora_flow.stages.runner.trim_output`), with
 T_trans = 2 τ_dom after the reference starts, τ_dom the slowest time constant of the ROM
 closed loop A_d − B_d K (docs/readings.md §11), capped at half the horizon so a run always
 keeps a scoring window.
@@ -91,7 +92,8 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     duration = signals.duration
     t_trans = min(signals.reference["start"] + 2.0 * tau, 0.5 * duration)
     window = result.t >= t_trans
-    regulation = signals.disturbance is not None and not np.any(result.Y_ref[window])
+    offset = signals.offset
+    regulation = signals.disturbance is not None and not np.any(result.Y_ref[window] - offset)
     kind = "paper"
     if not result.stable:
         score = math.inf
@@ -99,7 +101,7 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
         score = runner.regulation_score(signals, result, t_trans)
         kind = "relative_to_open_loop"
     else:
-        score = j_track(result.t, result.Y, result.Y_ref, t_trans=t_trans)
+        score = j_track(result.t, result.Y - offset, result.Y_ref - offset, t_trans=t_trans)
     saturated = 0.0
     if limits:
         sat = (np.abs(result.U - u_max) < 1e-12) | (np.abs(result.U - u_min) < 1e-12)

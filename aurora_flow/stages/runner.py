@@ -4,7 +4,8 @@ and ``aurora compare`` (through those nodes) all run a scenario here.
 A scenario (the evaluation config's ``scenario``) fixes:
 
 - the plant, θ = s·θ₀ per parameter;
-- the horizon, and the reference y_ref(t) (:func:`reference_signal`);
+- the horizon, and the reference y_ref(t) = ȳ + r(t) (:func:`reference_signal`; ȳ the trim's
+  output, :func:`trim_output`);
 - seeded measurement noise v of standard deviation ``noise_std·max|y_ref|``;
 - the actuator limits, and a disturbance w(t) through G or the input channel
   (:func:`disturbance_signal`).
@@ -35,7 +36,8 @@ from aurora_flow.stages.plant import initial_state, stepper as plant_stepper
 Observer = Callable[[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray], None]
 
 
-def reference_signal(spec: Mapping[str, Any], t: np.ndarray, p: int) -> np.ndarray:
+def reference_signal(spec: Mapping[str, Any], t: np.ndarray, p: int,
+                     rates: Sequence[tuple[int, int]] = ()) -> np.ndarray:
     """y_ref(t) for every output: step, square wave or sine of the given amplitude(s), from ``start``.
 
     With ``ramp`` = T_r > 0 the signal is faded in by the raised-cosine envelope
@@ -43,22 +45,44 @@ def reference_signal(spec: Mapping[str, Any], t: np.ndarray, p: int) -> np.ndarr
     switched on at full amplitude (a sine's slope, a step's jump) excites the lightly damped
     modes the controller cannot reach (truncated or weakly controllable), and their decay — not
     the tracking — then dominates the score. ``ramp`` absent, None or 0: switched on at once.
+
+    ``rates``: pairs (i, j) of outputs where output i is the time derivative of output j (a
+    joint's rate beside its angle, :attr:`~aurora_flow.contracts.SystemMetadata.output_rates`).
+    Output i's reference is then the exact derivative of output j's (product rule on envelope
+    and shape; a step's or a square wave's jumps count as zero), so a trajectory and its rate
+    agree; output i's own amplitude is not used.
     """
     amp = np.broadcast_to(np.asarray(spec["amplitude"], dtype=float), (p,))
-    active = (t >= spec["start"]).astype(float)
-    ramp = spec.get("ramp") or 0.0
-    if ramp > 0.0:
-        rising = (t >= spec["start"]) & (t < spec["start"] + ramp)
-        active[rising] = 0.5 * (1.0 - np.cos(math.pi * (t[rising] - spec["start"]) / ramp))
-    active = active[:, None]
+    active, d_active = _envelope(spec, t)
     kind = spec["kind"]
     if kind == "step":
-        shape = np.ones_like(t)
+        shape, d_shape = np.ones_like(t), np.zeros_like(t)
     else:
         period = spec.get("period") or (t[-1] - spec["start"]) / 2.0
         phase = 2.0 * math.pi * (t - spec["start"]) / period
-        shape = np.sign(np.sin(phase) + 1e-12) if kind == "square" else np.sin(phase)
-    return active * shape[:, None] * amp[None, :]
+        if kind == "square":
+            shape, d_shape = np.sign(np.sin(phase) + 1e-12), np.zeros_like(t)
+        else:
+            shape, d_shape = np.sin(phase), np.cos(phase) * (2.0 * math.pi / period)
+    Y = (active * shape)[:, None] * amp[None, :]
+    if rates:
+        rate = (d_active * shape + active * d_shape)[:, None]
+        for i, j in rates:
+            Y[:, i] = rate[:, 0] * amp[j]
+    return Y
+
+
+def _envelope(spec: Mapping[str, Any], t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The switch-on envelope of :func:`reference_signal` and its time derivative."""
+    start = spec["start"]
+    active = (t >= start).astype(float)
+    d_active = np.zeros_like(t)
+    ramp = spec.get("ramp") or 0.0
+    if ramp > 0.0:
+        rising = (t >= start) & (t < start + ramp)
+        active[rising] = 0.5 * (1.0 - np.cos(math.pi * (t[rising] - start) / ramp))
+        d_active[rising] = 0.5 * math.pi / ramp * np.sin(math.pi * (t[rising] - start) / ramp)
+    return active, d_active
 
 
 def disturbance_signal(spec: Mapping[str, Any], t: np.ndarray, scale: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -114,6 +138,12 @@ class ScenarioSignals:
     reference: Mapping[str, Any]
     duration: float
     simulation: str = "auto"
+    output_offset: np.ndarray | None = None
+
+    @property
+    def offset(self) -> np.ndarray:
+        """ȳ, the output the references are measured from (0 for a linear model)."""
+        return np.zeros(self.Y_ref.shape[1]) if self.output_offset is None else self.output_offset
 
     @property
     def n_steps(self) -> int:
@@ -135,16 +165,27 @@ def scenario_signals(config: Mapping[str, Any], system: System, Ts: float, *, n_
         duration = n_steps * Ts
     t = np.arange(n_steps) * Ts
     ref_spec = reference or scenario.get("reference") or config["reference"]
-    Y_ref = reference_signal(ref_spec, t, system.p)
+    offset = trim_output(system)
+    excursion = reference_signal(ref_spec, t, system.p, system.metadata.output_rates)
+    Y_ref = offset[None, :] + excursion
     rng = np.random.default_rng(scenario["seed"] if noise_seed is None else noise_seed)
-    scale = config["noise_std"] * float(np.max(np.abs(Y_ref))) if Y_ref.size else 0.0
+    scale = config["noise_std"] * float(np.max(np.abs(excursion))) if Y_ref.size else 0.0
     noise = rng.standard_normal(Y_ref.shape) * scale if scale > 0 else None
     limits = system.metadata.input_limits
     u_min = np.array([lo for lo, _ in limits]) if limits else None
     u_max = np.array([hi for _, hi in limits]) if limits else None
     disturbance = scenario_disturbance(config, scenario, plant, t, u_max)
     return ScenarioSignals(scenario["name"], plant, Ts, t, Y_ref, noise, u_min, u_max, disturbance, ref_spec,
-                           duration, config.get("simulation_method", "auto"))
+                           duration, config.get("simulation_method", "auto"), offset if np.any(offset) else None)
+
+
+def trim_output(system: System) -> np.ndarray:
+    """ȳ = C x̄: the nominal model's output at its initial state (0 for a linear model, the
+    trim's output for a nonlinear one). References are excursions from it, and J_track
+    scores y − ȳ against y_ref − ȳ: a robot's pose is where the task starts, not part of the
+    trajectory it must track (docs/readings.md §14)."""
+    x0 = initial_state(system)
+    return np.asarray(system.C @ x0, dtype=float).ravel()
 
 
 class PlantModifier(Protocol):
@@ -247,4 +288,5 @@ def regulation_score(signals: ScenarioSignals, result: ClosedLoopResult, t_trans
     under the same disturbance (a regulation scenario, y_ref ≡ 0: the paper's J_track divides by
     ‖y_ref‖ = 0). One open-loop simulation, through j_track's windowing."""
     open_loop = run(signals, ZeroPolicy(signals.plant.m), steps=result.Y_ref.shape[0], clip=False)
-    return j_track(result.t, open_loop.Y + (result.Y - result.Y_ref), open_loop.Y, t_trans=t_trans)
+    excursion = open_loop.Y - signals.offset
+    return j_track(result.t, excursion + (result.Y - result.Y_ref), excursion, t_trans=t_trans)

@@ -283,7 +283,8 @@ def build_flexible_arm(spec: RobotSpec, options: ArmOptions) -> FlexibleArmSyste
                      f"{options.lowest_bending_hz:g}–{options.highest_bending_hz:g} Hz; inputs are efforts minus "
                      "the trim that holds the nominal pose"),
         input_names=tuple(f"{j} effort − trim" for j in spec.actuated),
-        output_names=tuple(f"q {j}" for j in spec.outputs) + tuple(f"dq {j}" for j in spec.outputs))
+        output_names=tuple(f"q {j}" for j in spec.outputs) + tuple(f"dq {j}" for j in spec.outputs),
+        output_rates=tuple((p + i, i) for i in range(p)))
     parameters = (
         PhysicalParameter("mass", float(sum(Y.mass for Y in rigid.inertias)), "kg",
                           "total mass; every link mass and rotational inertia scales with it (M, g ∝ s)", ()),
