@@ -34,7 +34,8 @@ Checks, by kind (:func:`checks_for` lists them):
   :func:`tiny_semilinear_system` for a method with ``requires = "semilinear"``) gives a
   consistent, finite, picklable :class:`~aurora_flow.contracts.LinearROM`, or another
   :class:`~aurora_flow.contracts.ReducedModel` with consistent step, output and linearization;
-- ``controller``: ``design`` on :func:`tiny_rom` gives a picklable
+- ``controller``: ``design`` on :func:`tiny_rom` (on :func:`tiny_lagrangian` for a controller
+  with ``requires = "lagrangian"``) gives a picklable
   :class:`~aurora_flow.contracts.Controller` whose policy returns (m,) inputs, fresh policies
   are independent, ``closed_loop_matrix`` is square and ``loop_state_space`` is consistent;
 - ``llm_backend``: ``choose`` returns a :class:`~aurora_flow.contracts.Decision` among the options;
@@ -99,6 +100,7 @@ __all__ = [
     "with_params",
     "small_pipeline_yaml",
     "tiny_dataset",
+    "tiny_lagrangian",
     "tiny_rom",
     "tiny_system",
 ]
@@ -712,8 +714,31 @@ def check_rom_artifact(plugin: Plugin) -> None:
 # --------------------------------------------------------------------------- controllers
 
 
-def _design(plugin: Plugin) -> tuple[Controller, LinearSystem, LinearROM]:
-    system, data, rom = _tiny()
+def tiny_lagrangian() -> tuple[Any, Dataset, Any]:
+    """The registered ``panda`` at 1 ms with its rigid Lagrangian ROM (``second_order_galerkin``,
+    ``elastic_modes = 0``), and a 20-sample dataset from its trim: the smallest mechanical model
+    aurora-flow ships, for controllers that need a rigid-body structure. Needs the ``robots``
+    extra (pin, example-robot-data)."""
+    from aurora_flow.registry import default_registry
+    from aurora_flow.stages.plant import initial_state
+
+    registry = default_registry()
+    arm = registry.get("system", "panda")
+    system = arm.build(arm.Params(sample_time=1e-3))
+    reductor = registry.get("rom_method", "second_order_galerkin")
+    x0 = initial_state(system)
+    X = np.repeat(x0[:, None], 21, axis=1)
+    run = Trajectory(t=np.arange(21) * 1e-3, U=np.zeros((20, system.m)), X=X, Y=np.asarray(system.C @ X).T)
+    data = Dataset(train=run, validation=run, sample_time=1e-3, excitation="none (the trim)")
+    rom = reductor.reduce(system, data, reductor.Params(elastic_modes=0), 1e-3)
+    return system, data, rom
+
+
+def _design(plugin: Plugin) -> tuple[Controller, Any, Any]:
+    if getattr(plugin, "requires", "linear") == "lagrangian":
+        system, data, rom = _guard(plugin, "the Lagrangian fixture", tiny_lagrangian)
+    else:
+        system, data, rom = _tiny()
     params = _default_params(plugin)
     controller = _guard(plugin, "design", lambda: plugin.design(rom, data, system.metadata, params))
     return controller, system, rom
@@ -733,18 +758,21 @@ def check_controller_design(plugin: Plugin) -> None:
         raise ContractViolation(f"{_label(plugin)}: summary() is not JSON-ready: {exc}") from None
 
 
-def _run_policy(controller: Controller, system: LinearSystem, steps: int) -> list[np.ndarray]:
+def _run_policy(controller: Controller, system: Any, steps: int) -> list[np.ndarray]:
     policy = controller.policy()
     for attr in ("reset", "step"):
         _require(callable(getattr(policy, attr, None)), f"policy has no {attr}()")
-    x = np.zeros(system.n)
-    policy.reset(np.zeros(system.p), x)
-    y_ref = np.ones(system.p)
+    nonlinear = isinstance(system, NonlinearSystem)
+    x = np.asarray(system.equilibrium(np.zeros(system.m)), dtype=float) if nonlinear else np.zeros(system.n)
+    y0 = np.asarray(system.C @ x).ravel()
+    policy.reset(y0, x)
+    y_ref = y0 + 0.01 if nonlinear else np.ones(system.p)
+    stepper = system.stepper(controller.sample_time) if nonlinear else None
     out = []
     for k in range(steps):
         u = np.asarray(policy.step(np.asarray(system.C @ x).ravel(), y_ref, x, t=k * controller.sample_time))
         out.append(u)
-        x = x + 0.01 * np.asarray(system.B @ u).ravel()
+        x = stepper.step(x, u) if nonlinear else x + 0.01 * np.asarray(system.B @ u).ravel()
     _ = policy.state_estimate
     return out
 

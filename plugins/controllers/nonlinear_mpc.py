@@ -31,6 +31,7 @@ import scipy.linalg as sla
 from pydantic import Field
 
 from aurora_flow.algorithms.estimation import kalman_noise, steady_state_kalman
+from aurora_flow.algorithms.interconnection import closed_loop, loop_at_input
 from aurora_flow.algorithms.lqr import dlqr
 from aurora_flow.contracts import Controller, ControllerPlugin, Dataset, PluginParams, ReducedModel, SystemMetadata
 from aurora_flow.hookspecs import hookimpl
@@ -107,18 +108,10 @@ class NMPCController(Controller):
         return Acl @ I_MC, Acl @ self.M, self.F_u @ I_MC, self.F_u @ self.M
 
     def closed_loop_matrix(self) -> np.ndarray:
-        AK, BK, CK, DK = self.compensator_state_space()
-        A, B, C = self.Ad, self.Bd, self.Cr
-        return np.block([[A + B @ DK @ C, B @ CK], [BK @ C, AK]])
+        return closed_loop(self.Ad, self.Bd, self.Cr, self.compensator_state_space())
 
     def loop_state_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        AK, BK, CK, DK = self.compensator_state_space()
-        A, B, C = self.Ad, self.Bd, self.Cr
-        n, q, m = A.shape[0], AK.shape[0], B.shape[1]
-        AL = np.block([[A, np.zeros((n, q))], [BK @ C, AK]])
-        BL = np.vstack([B, np.zeros((q, m))])
-        CL = np.hstack([-DK @ C, -CK])
-        return AL, BL, CL, np.zeros((m, m))
+        return loop_at_input(self.Ad, self.Bd, self.Cr, self.compensator_state_space())
 
     def policy(self) -> NMPCPolicy:
         return NMPCPolicy(self)

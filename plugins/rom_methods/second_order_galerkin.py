@@ -94,6 +94,33 @@ class SecondOrderGalerkinROM:
     def lift(self, r: np.ndarray) -> np.ndarray:
         return affine_lift(self.basis, self.x_bar, r)
 
+    def rigid_body(self) -> Any:
+        """The rigid robot this ROM keeps, with where its coordinates are measured
+        (:class:`~aurora_flow.algorithms.robots.lagrangian.RigidBody`); ValueError when a rigid
+        coordinate's angle or rate is not among the outputs."""
+        from aurora_flow.algorithms.robots.lagrangian import RigidBody
+
+        g = self.galerkin
+        rigid_v, nv = np.asarray(g.rigid_v, dtype=int), g.T.shape[0]
+        rows = []
+        for offset in (0, nv):
+            found = []
+            for v in rigid_v:
+                hit = np.flatnonzero((np.abs(self.C[:, offset + v] - 1.0) < 1e-12)
+                                     & (np.count_nonzero(self.C, axis=1) == 1))
+                if not hit.size:
+                    what = "angle" if offset == 0 else "rate"
+                    raise ValueError(f"rigid coordinate {int(v)}'s {what} is not a measured output; a model-based "
+                                     "law on the rigid robot needs every rigid angle and rate measured")
+                found.append(int(hit[0]))
+            rows.append(np.array(found))
+        actuated = np.searchsorted(rigid_v, g.actuated)
+        if np.any(actuated >= rigid_v.size) or not np.array_equal(rigid_v[np.minimum(actuated, rigid_v.size - 1)],
+                                                                  g.actuated):
+            raise ValueError("an actuated joint is not a rigid coordinate of this ROM")
+        return RigidBody(g.rigid_model(), g.q_bar[rigid_v], actuated, np.asarray(g.trim, dtype=float),
+                         np.asarray(g.damping, dtype=float)[rigid_v], rows[0], rows[1])
+
     def linearize(self, r0: np.ndarray, u0: np.ndarray) -> LinearROM:
         r0, u0 = np.asarray(r0, dtype=float), np.asarray(u0, dtype=float)
         Ar, Br = self.galerkin.jacobian(r0, u0)

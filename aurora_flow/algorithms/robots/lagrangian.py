@@ -70,6 +70,28 @@ def locked_model(model: pin.Model, q_bar: np.ndarray, locked_v: np.ndarray) -> p
     return pin.buildReducedModel(full, joints, np.asarray(q_bar, dtype=float))
 
 
+@dataclass(frozen=True, eq=False)
+class RigidBody:
+    """The rigid robot of a Lagrangian ROM, as a model-based controller reads it.
+
+    M(q) q̈ + h(q, q̇) + D q̇ = τ on ``model`` (bending locked at the trim deflection), with
+    τ[actuated[j]] = τ̄_j + u_j; the measured output y holds q at ``position_outputs`` and q̇ at
+    ``velocity_outputs`` (one entry per rigid coordinate, in the model's order).
+    """
+
+    model: pin.Model
+    q_bar: np.ndarray  # (n,) the trim configuration of the rigid coordinates
+    actuated: np.ndarray  # (m,) coordinate driven by input j
+    trim: np.ndarray  # (m,) τ̄
+    damping: np.ndarray  # (n,) viscous joint damping D
+    position_outputs: np.ndarray  # (n,)
+    velocity_outputs: np.ndarray  # (n,)
+
+    @property
+    def n(self) -> int:
+        return int(self.q_bar.size)
+
+
 @dataclass(eq=False)
 class LagrangianGalerkin:
     """ξ̈ = a_r(ξ, ξ̇, u) of q = q̄ + Tξ (module docstring); pickles (Pinocchio data rebuilt).
@@ -83,7 +105,7 @@ class LagrangianGalerkin:
         stiffness, damping: (nv,) K and D diagonals.
         locked: the model with the elastic joints locked at q̄ when T is the column selection of
             ``rigid_v`` (then ξ̈ is one ABA on it), else None.
-        rigid_v: (k,) the selected indices when ``locked`` is set.
+        rigid_v: (n_rigid,) velocity indices of the rigid coordinates, the first columns of T.
     """
 
     model: pin.Model
@@ -111,6 +133,17 @@ class LagrangianGalerkin:
         state = dict(self.__dict__)
         state["_data"] = state["_locked_data"] = None
         return state
+
+    def rigid_model(self) -> pin.Model:
+        """The rigid robot this ROM keeps: the full model with every joint outside ``rigid_v``
+        locked at q̄ (the trim deflection frozen in), its coordinates ξ[:n_rigid] + q̄[rigid_v]
+        in the full model's joint order. With k_e = 0 it is the model ξ̈ is evaluated on."""
+        if self.rigid_v is None:
+            raise ValueError("this Galerkin model does not record its rigid coordinates (rigid_v)")
+        if self.locked is not None:
+            return self.locked
+        others = np.setdiff1d(np.arange(int(self.model.nv)), self.rigid_v)
+        return locked_model(self.model, self.q_bar, others) if others.size else self.model
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
@@ -192,5 +225,5 @@ def build_galerkin(model: pin.Model, q_bar: np.ndarray, rigid_v: np.ndarray, ela
         locked = model
     galerkin = LagrangianGalerkin(model, T, np.asarray(q_bar, dtype=float), np.asarray(actuated, dtype=int),
                                   np.asarray(trim, dtype=float), np.asarray(stiffness, dtype=float),
-                                  np.asarray(damping, dtype=float), locked, rigid_v if locked is not None else None)
+                                  np.asarray(damping, dtype=float), locked, rigid_v)
     return galerkin, hz
