@@ -114,3 +114,23 @@ def test_integral_action_removes_the_steady_error_of_a_wrong_mass(panda):
 
 def test_contract_on_the_lagrangian_fixture():
     assert testing.check_plugin(ComputedTorque()) == []
+
+
+@pytest.mark.slow  # about 100 s: 16 stabilized 4 s experiments at 5 kHz, 15 ROM validations, 8 scenarios
+def test_the_shipped_panda_pipeline_tracks_every_scenario(tmp_path):
+    from pathlib import Path
+
+    from aurora_flow import api
+
+    path = Path(__file__).resolve().parents[2] / "pipelines" / "panda.yaml"
+    outcome = api.run(path, out=tmp_path / "out", cache_dir=tmp_path / "cache")
+    assert outcome.ok
+    result = outcome.result
+    assert result["control"]["controller"] == "computed_torque"
+    assert all(c["passed"] for c in result["control"]["verification"]), result["control"]["verification"]
+    scenarios = result["evaluation"]["scenarios"]
+    assert len(scenarios) == 8
+    for scenario in scenarios:
+        assert scenario["stable"] and not scenario["input_constraint_violation"], scenario
+        assert scenario["j_track"] < 20.0, scenario  # measured 0.0066-11.1 %
+    assert result["verdict"]["passed"]
