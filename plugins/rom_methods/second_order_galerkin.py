@@ -85,7 +85,11 @@ class SecondOrderGalerkinROM:
         return scheme(self.galerkin.rhs, np.asarray(r, dtype=float), np.asarray(u, dtype=float), self.sample_time,
                       self.substeps)
 
-    def output(self, r: np.ndarray) -> np.ndarray:
+    def output(self, r: Any) -> Any:
+        if not isinstance(r, np.ndarray) and type(r).__module__.startswith("casadi"):  # an NMPC's expression
+            import casadi as ca
+
+            return ca.DM(self.C @ self.x_bar) + ca.DM(self.C @ self.basis) @ r
         return self.C @ self.lift(r)
 
     def project(self, x: np.ndarray) -> np.ndarray:

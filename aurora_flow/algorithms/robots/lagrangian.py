@@ -119,6 +119,7 @@ class LagrangianGalerkin:
     rigid_v: np.ndarray | None = None
     _data: Any = field(default=None, repr=False)
     _locked_data: Any = field(default=None, repr=False)
+    _symbolic_aba: Any = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         T = self.T
@@ -131,7 +132,7 @@ class LagrangianGalerkin:
 
     def __getstate__(self) -> dict[str, Any]:
         state = dict(self.__dict__)
-        state["_data"] = state["_locked_data"] = None
+        state["_data"] = state["_locked_data"] = state["_symbolic_aba"] = None
         return state
 
     def rigid_model(self) -> pin.Model:
@@ -177,10 +178,31 @@ class LagrangianGalerkin:
             raise np.linalg.LinAlgError(f"reduced mass matrix not positive definite (LAPACK dposv info {info})")
         return a
 
-    def rhs(self, z: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """d/dt [ξ; ξ̇] (2k,)."""
+    def rhs(self, z: Any, u: Any) -> Any:
+        """d/dt [ξ; ξ̇] (2k,); on CasADi symbols (2k, 1), (m, 1) a CasADi expression
+        (:meth:`symbolic_rhs`)."""
+        if not isinstance(z, np.ndarray) and type(z).__module__.startswith("casadi"):
+            return self.symbolic_rhs(z, u)
         k = self.k
         return np.concatenate([z[k:], self.acceleration(z[:k], z[k:], u)])
+
+    def symbolic_rhs(self, z: Any, u: Any) -> Any:
+        """d/dt [ξ; ξ̇] as a CasADi expression: the reduced forces (affine in [u; ξ̇; ξ]) and one
+        symbolic ABA on the locked model (:func:`~aurora_flow.algorithms.robots.symbolic.casadi_aba`),
+        for an NMPC that needs the expression graph. Only with k_e = 0 (the locked model);
+        ValueError otherwise."""
+        import casadi as ca
+
+        from aurora_flow.algorithms.robots.symbolic import casadi_aba
+
+        if self.locked is None:
+            raise ValueError("a symbolic right-hand side needs the locked rigid model (elastic_modes = 0)")
+        if self._symbolic_aba is None:
+            self._symbolic_aba = casadi_aba(self.locked)
+        k = self.k
+        xi, dxi = z[:k], z[k:]
+        F = ca.DM(self._c) + ca.DM(self._G) @ ca.vertcat(u, dxi, xi)
+        return ca.vertcat(dxi, self._symbolic_aba(ca.DM(self._q_lock) + xi, dxi, F))
 
     def jacobian(self, z: np.ndarray, u: np.ndarray, rel: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
         """(∂ż/∂z (2k × 2k), ∂ż/∂u (2k × m)) by central differences of :meth:`rhs` (error
