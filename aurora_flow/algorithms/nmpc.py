@@ -344,10 +344,10 @@ class NonlinearMPC:
         Rm = ca.reshape(w[: n * (N + 1)], n, N + 1)
         Um = ca.reshape(w[n * (N + 1) : n * (N + 1) + m * N], m, N)
         eps = w[n * (N + 1) + m * N :]
-        u_prev, y_ref = Sym.sym("u_prev", m), Sym.sym("y_ref", p)
+        u_prev, y_ref = Sym.sym("u_prev", m), Sym.sym("y_ref", p * N)  # stage-major
         u_ref, r_ref = Sym.sym("u_ref", m), Sym.sym("r_ref", n)
         Y = self._h.map(N + 1)(Rm)
-        Ey = Y[:, :N] - ca.repmat(y_ref, 1, N)
+        Ey = Y[:, :N] - ca.reshape(y_ref, p, N)
         Eu = Um - ca.repmat(u_ref, 1, N)
         dU = Um - ca.horzcat(u_prev, Um[:, : N - 1])
         eN = Rm[:, N] - r_ref
@@ -365,6 +365,11 @@ class NonlinearMPC:
         nlp = {"x": w, "p": ca.vertcat(u_prev, y_ref, u_ref, r_ref), "f": f, "g": ca.vertcat(*g)}
         opts = {**IPOPT_OPTIONS, "error_on_fail": False, **(ipopt_options or {})}
         return ca.nlpsol("nmpc_ipopt", "ipopt", nlp, opts)
+
+    def set_input_bounds(self, lower: np.ndarray, upper: np.ndarray) -> None:
+        """The input box of the next solves (both modes read it per solve; e.g. the actuator box
+        shifted by an estimated input disturbance, when the model's input is u + d̂)."""
+        self.u_min, self.u_max = _box((lower, upper), self.m, "u_bounds")
 
     def reset(self) -> None:
         """Forget the plan and the previous input: the next solve starts at :meth:`initial_plan`."""
@@ -399,9 +404,9 @@ class NonlinearMPC:
         u_prev: np.ndarray | None = None,
         warm_start: NMPCPlan | None = None,
     ) -> NMPCSolution:
-        """One NMPC sample at the state estimate r0 (n,) for the targets y_ref (p,), u_ref (m,),
-        r_ref (n,) (defaults 0; consistent targets F(r_ref, u_ref) = r_ref, h(r_ref) = y_ref
-        avoid an offset).
+        """One NMPC sample at the state estimate r0 (n,) for the targets y_ref (p,) — or one per
+        stage k = 0..N−1, (N, p), a previewed trajectory — u_ref (m,), r_ref (n,) (defaults 0;
+        consistent targets F(r_ref, u_ref) = r_ref, h(r_ref) = y_ref avoid an offset).
 
         ``warm_start``: the plan to linearize at (RTI) or start from (IPOPT), used as given;
         default the previous plan shifted by :func:`shift_plan`, or :meth:`initial_plan` on the
@@ -418,7 +423,8 @@ class NonlinearMPC:
         t0 = time.perf_counter()
         n, m, p = self.n, self.m, self.p
         r0 = np.asarray(r0, dtype=float).reshape(n)
-        y_ref = np.asarray(y_ref, dtype=float).reshape(p)
+        y_ref = np.asarray(y_ref, dtype=float)
+        y_ref = np.broadcast_to(y_ref.reshape(p) if y_ref.ndim < 2 else y_ref.reshape(self.N, p), (self.N, p))
         u_ref = np.zeros(m) if u_ref is None else np.asarray(u_ref, dtype=float).reshape(m)
         r_ref = np.zeros(n) if r_ref is None else np.asarray(r_ref, dtype=float).reshape(n)
         if u_prev is None:
@@ -458,8 +464,9 @@ class NonlinearMPC:
         free = np.full(n * N, np.inf)
         lbw = np.concatenate([r0, -free, np.tile(self.u_min, N), np.zeros(qs)])
         ubw = np.concatenate([r0, free, np.tile(self.u_max, N), np.full(qs, np.inf)])
-        sol = self._nlp(x0=w0, p=np.concatenate(refs), lbx=lbw, ubx=ubw, lbg=self._lbg,
-                        ubg=self._ubg)  # fmt: skip
+        u_prev, y_ref, u_ref, r_ref = refs
+        params = np.concatenate([u_prev, y_ref.ravel(), u_ref, r_ref])
+        sol = self._nlp(x0=w0, p=params, lbx=lbw, ubx=ubw, lbg=self._lbg, ubg=self._ubg)
         st = self._nlp.stats()
         w = np.asarray(sol["x"], dtype=float).reshape(-1)
         plan = NMPCPlan(U=w[nr : nr + m * N].reshape(N, m), R=w[:nr].reshape(N + 1, n),

@@ -10,6 +10,19 @@ point, the finite horizon loses nothing against the infinite one). Q = diag(1/va
 R = ρ diag(1/u_max²) (Bryson). Real-time iteration by default (one Gauss–Newton SQP step per
 sample on a condensed QP, DAQP), IPOPT as the reference mode.
 
+``disturbance: input`` estimates a constant input disturbance instead, r⁺ = F(r, u + d)
+(A_a = [[A_d, B_d], [0, I]], C_a = [C_r, 0], Qd from the input spans): a plant with an
+integrator in its outputs (a robot's base joint, a vehicle's position) makes a constant output
+disturbance undetectable, and a wrong mass or friction *is* an input (torque) disturbance. The
+NMPC then plans v = u + d̂ inside the box shifted by d̂ and applies v − d̂.
+
+``control_period`` T_c = D·T_s (D an integer): the NMPC solves every D samples and holds its
+input in between, predicting with D-sample stages — the ROM's continuous right-hand side
+integrated by RK4 over T_c (substeps from its spectral radius) — while the estimator runs
+every sample. For a robot sampled at kHz rates for its bending modes the optimization cannot
+run at every sample. When the system declares rate outputs (``output_rates``) the horizon
+previews the reference: stage k targets y_ref + k T_c ẏ_ref on the angles, the rates held.
+
 A failed solve is an event of the policy (``nmpc_fallback``): it applies the first input of
 the shifted previous plan (the solver's own fallback); without a finite one, the linearized
 law. Per-step solve times and iterations are kept for the run report.
@@ -17,20 +30,22 @@ law. Per-step solve times and iterations are kept for the run report.
 The linear-loop capability is the NMPC law *linearized* at the operating point — its
 Jacobians ∂u₀/∂r̂ and ∂u₀/∂y_t taken from the solver itself by central differences (SQP
 iterated to convergence) — closed with the estimator: the paper's proxy for nonlinear designs
-(spectral radius of the linearized closed loop), and the loop transfer for σ_min(I + L).
+(spectral radius of the linearized closed loop), and the loop transfer for σ_min(I + L). With
+a control period above T_s the proxy applies the law at every sample (the hold is not in it).
 """
 
 from __future__ import annotations
 
 import statistics
 import time
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 import scipy.linalg as sla
 from pydantic import Field
 
 from aurora_flow.algorithms.estimation import kalman_noise, steady_state_kalman
+from aurora_flow.algorithms.integrators import rk4, rk4_substeps, step_jacobians
 from aurora_flow.algorithms.interconnection import closed_loop, loop_at_input
 from aurora_flow.algorithms.lqr import dlqr
 from aurora_flow.contracts import Controller, ControllerPlugin, Dataset, PluginParams, ReducedModel, SystemMetadata
@@ -45,6 +60,13 @@ class NMPCParams(PluginParams):
     process_noise: float = Field(default=0.1, gt=0.0, description="Kalman: state noise, relative to snapshot spread")
     disturbance_noise: float = Field(default=0.2, gt=0.0, description="Kalman: output-disturbance drift, relative")
     measurement_noise: float = Field(default=0.01, gt=0.0, description="Kalman: sensor noise, relative to RMS(y)")
+    disturbance: Literal["output", "input"] = Field(default="output", description=(
+        "the estimated constant disturbance: on the outputs (y = h(r) + d) or on the inputs (F(r, u + d))"))
+    control_period: float | None = Field(default=None, gt=0.0, description=(
+        "seconds between solves, a multiple of the ROM's sample time (default: that sample time)"))
+    symbolic: Literal["MX", "SX"] = Field(default="MX", description=(
+        "CasADi expression graph: MX keeps matrix products (dense ROM matrices), SX scalar expressions "
+        "(a robot's rigid-body dynamics: several times faster there)"))
 
 
 def output_disturbance_model(Ad: np.ndarray, Bd: np.ndarray, Cr: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -55,6 +77,18 @@ def output_disturbance_model(Ad: np.ndarray, Bd: np.ndarray, Cr: np.ndarray) -> 
     return Aa, np.vstack([Bd, np.zeros((p, Bd.shape[1]))]), np.hstack([Cr, np.eye(p)])
 
 
+def input_disturbance_model(Ad: np.ndarray, Bd: np.ndarray, Cr: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(A_a, B_a, C_a) of [r; d] with a constant input disturbance d: A_a = [[A_d, B_d], [0, I]],
+    B_a = [B_d; 0], C_a = [C_r, 0]."""
+    n, m = Bd.shape
+    Aa = np.block([[Ad, Bd], [np.zeros((m, n)), np.eye(m)]])
+    return Aa, np.vstack([Bd, np.zeros((m, m))]), np.hstack([Cr, np.zeros((Cr.shape[0], m))])
+
+
+def disturbance_model(kind: str, Ad: np.ndarray, Bd: np.ndarray, Cr: np.ndarray) -> tuple[np.ndarray, ...]:
+    return (input_disturbance_model if kind == "input" else output_disturbance_model)(Ad, Bd, Cr)
+
+
 class NMPCController(Controller):
     """The designed NMPC (picklable: the CasADi solver is built by each policy)."""
 
@@ -62,26 +96,64 @@ class NMPCController(Controller):
 
     def __init__(self, rom: ReducedModel, params: NMPCParams, Q: np.ndarray, R: np.ndarray, P: np.ndarray,
                  u_bounds: tuple[np.ndarray, np.ndarray] | None, r_op: np.ndarray, M: np.ndarray,
-                 lin: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+                 lin: tuple[np.ndarray, np.ndarray, np.ndarray], decimation: int = 1, substeps: int = 1,
+                 rates: tuple[tuple[int, int], ...] = (), targets: np.ndarray | None = None) -> None:
         self.rom, self.params = rom, params
         self.Q, self.R, self.P, self.u_bounds = Q, R, P, u_bounds
         self.r_op, self.M = r_op, M
         self.Ad, self.Bd, self.Cr = lin
         self.sample_time = rom.sample_time
+        self.decimation, self.substeps, self.rates = decimation, substeps, rates
+        self.targets = targets
+        self.input_disturbance = params.disturbance == "input"
         m, p = self.Bd.shape[1], self.Cr.shape[0]
-        self.F_u, self.G_r, self.G_y = np.zeros((m, rom.order + p)), np.zeros((m, rom.order)), np.zeros((m, p))
+        nd = m if self.input_disturbance else p
+        self.F_u, self.G_r, self.G_y = np.zeros((m, rom.order + nd)), np.zeros((m, rom.order)), np.zeros((m, p))
+
+    @property
+    def control_period(self) -> float:
+        return self.decimation * self.sample_time
+
+    def predict(self, r: Any, u: Any) -> Any:
+        """One prediction stage over the control period: the ROM's step, or RK4 of its rhs."""
+        if self.decimation == 1:
+            return self.rom.step(r, u)
+        return rk4(self.rom.rhs, r, u, self.control_period, self.substeps)
 
     def solver(self, mode: str | None = None, sqp_iterations: int | None = None, sqp_tol: float = 1e-9) -> Any:
-        """The CasADi NMPC on the ROM's own step and output (evaluated on symbols)."""
+        """The CasADi NMPC on the prediction stage and the ROM's output (evaluated on symbols)."""
         from aurora_flow.algorithms.nmpc import DiscreteModel, NonlinearMPC
 
         p = self.params
-        model = DiscreteModel(self.rom.step, self.rom.output, self.rom.order, self.Bd.shape[1], self.Cr.shape[0])
+        model = DiscreteModel(self.predict, self.rom.output, self.rom.order, self.Bd.shape[1], self.Cr.shape[0])
         return NonlinearMPC(model, p.horizon, self.Q, self.R, self.P, u_bounds=self.u_bounds,
-                            mode=mode or p.mode, sqp_iterations=sqp_iterations or p.sqp_iterations, sqp_tol=sqp_tol)
+                            mode=mode or p.mode, sqp_iterations=sqp_iterations or p.sqp_iterations, sqp_tol=sqp_tol,
+                            symbolic=p.symbolic)
+
+    def steady_target(self, y_t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(r_s, u_s) of the linearization's steady state for the output target y_t (least
+        squares: A r_s + B u_s = r_s, C r_s = y_t, about the operating point)."""
+        m = self.Bd.shape[1]
+        if self.targets is None:
+            return self.r_op, np.zeros(m)
+        n = self.rom.order
+        dy = np.asarray(y_t, dtype=float) - self.rom.output(self.r_op)
+        delta = self.targets @ dy
+        return self.r_op + delta[:n], delta[n:]
+
+    def preview(self, y_ref: np.ndarray) -> np.ndarray:
+        """Stage targets (N, p): y_ref, with each declared angle ramped by its rate reference."""
+        N = self.params.horizon
+        if not self.rates:
+            return np.asarray(y_ref, dtype=float)
+        slope = np.zeros_like(y_ref)
+        for i, j in self.rates:
+            slope[j] = y_ref[i]
+        return y_ref[None, :] + (self.control_period * np.arange(N))[:, None] * slope[None, :]
 
     def linearize_law(self) -> None:
-        """F_u = [∂u₀/∂r̂, −∂u₀/∂y_t] at (r_op, y_t = C_r r_op), central differences of converged solves."""
+        """F_u = [∂u₀/∂r̂, ∂u₀/∂d̂] at (r_op, y_t = C_r r_op), central differences of converged solves
+        (output disturbance: ∂u₀/∂d̂ = −∂u₀/∂y_t; input disturbance: −I, u = v − d̂)."""
         solver = self.solver("rti", 50, sqp_tol=1e-10)
         y_op = self.rom.output(self.r_op)
         n, p = self.rom.order, self.Cr.shape[0]
@@ -97,12 +169,13 @@ class NMPCController(Controller):
         h = 1e-4 * max(1.0, float(np.linalg.norm(self.r_op)))
         G_r = np.column_stack([(u0(self.r_op + h * e, y_op) - u0(self.r_op - h * e, y_op)) / (2 * h) for e in np.eye(n)])
         G_y = np.column_stack([(u0(self.r_op, y_op + h * e) - u0(self.r_op, y_op - h * e)) / (2 * h) for e in np.eye(p)])
-        self.F_u, self.G_r, self.G_y = np.hstack([G_r, -G_y]), G_r, G_y
+        G_d = -np.eye(self.Bd.shape[1]) if self.input_disturbance else -G_y
+        self.F_u, self.G_r, self.G_y = np.hstack([G_r, G_d]), G_r, G_y
 
     def compensator_state_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The linearized law with its estimator, y ↦ u (y_ref = 0): ξ = [r̂⁻; d̂⁻] prior,
-        x̂ = (I − M C_a) ξ + M y, u = F_u x̂, ξ⁺ = (A_a + B_a F_u) x̂."""
-        Aa, Ba, Ca = output_disturbance_model(self.Ad, self.Bd, self.Cr)
+        x̂ = (I − M C_a) ξ + M y, u = F_u x̂, ξ⁺ = A_a x̂ + B_a u."""
+        Aa, Ba, Ca = disturbance_model(self.params.disturbance, self.Ad, self.Bd, self.Cr)
         I_MC = np.eye(Aa.shape[0]) - self.M @ Ca
         Acl = Aa + Ba @ self.F_u
         return Acl @ I_MC, Acl @ self.M, self.F_u @ I_MC, self.F_u @ self.M
@@ -120,7 +193,9 @@ class NMPCController(Controller):
         p = self.params
         return {"horizon": p.horizon, "mode": p.mode, "sqp_iterations": p.sqp_iterations, "rho": p.rho,
                 "order": self.rom.order, "linearized_gain_norm": float(np.linalg.norm(self.F_u, 2)),
-                "estimator": "nonlinear ROM predictor + steady-state Kalman gain (output disturbance)"}
+                "control_period": self.control_period, "prediction_substeps": self.substeps,
+                "reference_preview": bool(self.rates),
+                "estimator": f"nonlinear ROM predictor + steady-state Kalman gain ({p.disturbance} disturbance)"}
 
 
 class NMPCPolicy:
@@ -137,8 +212,12 @@ class NMPCPolicy:
     def reset(self, y0: np.ndarray, x0: np.ndarray | None = None) -> None:
         c = self.c
         self.r_prior = c.rom.project(x0) if x0 is not None else c.r_op.copy()
-        self.d_prior = np.asarray(y0, dtype=float) - c.rom.output(self.r_prior)
+        if c.input_disturbance:
+            self.d_prior = np.zeros(c.Bd.shape[1])
+        else:
+            self.d_prior = np.asarray(y0, dtype=float) - c.rom.output(self.r_prior)
         self.r_hat, self.d_hat = self.r_prior, self.d_prior
+        self.k, self.u_hold = 0, None
         self.solver.reset()
 
     @property
@@ -148,26 +227,41 @@ class NMPCPolicy:
     def step(self, y: np.ndarray, y_ref: np.ndarray, x: np.ndarray | None = None, *, t: float = 0.0) -> np.ndarray:
         c = self.c
         n = c.rom.order
-        innovation = np.asarray(y, dtype=float) - (c.rom.output(self.r_prior) + self.d_prior)
+        offset = 0.0 if c.input_disturbance else self.d_prior
+        innovation = np.asarray(y, dtype=float) - (c.rom.output(self.r_prior) + offset)
         correction = c.M @ innovation
         self.r_hat, self.d_hat = self.r_prior + correction[:n], self.d_prior + correction[n:]
-        target = np.asarray(y_ref, dtype=float) - self.d_hat
+        if self.u_hold is None or self.k % c.decimation == 0:
+            self.u_hold = self._solve(np.asarray(y_ref, dtype=float))
+        self.k += 1
+        self._predict(self.u_hold)
+        return self.u_hold
+
+    def _solve(self, y_ref: np.ndarray) -> np.ndarray:
+        c = self.c
+        shift = self.d_hat if c.input_disturbance else 0.0
+        target = c.preview(y_ref if c.input_disturbance else y_ref - self.d_hat)
+        if c.input_disturbance and c.u_bounds is not None:
+            self.solver.set_input_bounds(c.u_bounds[0] + shift, c.u_bounds[1] + shift)
+        r_s, u_s = c.steady_target(target if target.ndim == 1 else target[-1])
         t0 = time.perf_counter()
-        sol = self.solver.solve(self.r_hat, target)
+        sol = self.solver.solve(self.r_hat, target, u_s, r_s)
         self.solve_seconds.append(time.perf_counter() - t0)
         self.iterations.append(int(sol.iterations))
-        u = sol.u0
+        u = sol.u0 - shift
         if not sol.converged:
             self.events.append({"kind": "nmpc_fallback", "status": str(sol.status)[:200]})
             if not np.all(np.isfinite(u)):  # the linearized law
-                u = c.G_r @ (self.r_hat - c.r_op) + c.G_y @ (target - c.rom.output(c.r_op))
-                if c.u_bounds is not None:
-                    u = np.clip(u, *c.u_bounds)
-        self._predict(u)
+                y_t = target if target.ndim == 1 else target[0]
+                u = c.G_r @ (self.r_hat - c.r_op) + c.G_y @ (y_t - c.rom.output(c.r_op)) - shift
+        if c.u_bounds is not None:
+            u = np.clip(u, *c.u_bounds)
         return u
 
     def _predict(self, u: np.ndarray) -> None:
-        self.r_prior = np.asarray(self.c.rom.step(self.r_hat, u), dtype=float)
+        c = self.c
+        applied = u + self.d_hat if c.input_disturbance else u
+        self.r_prior = np.asarray(c.rom.step(self.r_hat, applied), dtype=float)
         self.d_prior = self.d_hat
 
     def applied(self, u: np.ndarray) -> None:
@@ -180,7 +274,8 @@ class NMPCPolicy:
             return {}
         ms = sorted(1e3 * s for s in self.solve_seconds)
         return {"solves": len(ms), "solve_ms_median": statistics.median(ms), "solve_ms_p95": ms[int(0.95 * (len(ms) - 1))],
-                "iterations_mean": float(np.mean(self.iterations)), "fallbacks": len(self.events)}
+                "iterations_mean": float(np.mean(self.iterations)), "fallbacks": len(self.events),
+                "control_period": self.c.control_period}
 
 
 class NonlinearMPC(ControllerPlugin):
@@ -195,23 +290,59 @@ class NonlinearMPC(ControllerPlugin):
         m = data.train.U.shape[1]
         lin = rom.linearize(r_op, np.zeros(m))
         Ad, Bd, Cr = lin.Ad, lin.Bd, lin.Cr
+        decimation, substeps = control_decimation(rom, lin, params.control_period)
         Y = data.train.Y
         var_y = np.maximum(Y.var(axis=0), 1e-12 * max(float(Y.var(axis=0).max()), 1e-300))
         Q = np.diag(1.0 / var_y)
         span = (np.array([max(abs(lo), abs(hi)) for lo, hi in system.input_limits]) if system.input_limits
                 else np.ones(m))
         R = params.rho * np.diag(1.0 / span**2)
-        P = dlqr(Ad, Bd, Cr.T @ Q @ Cr + 1e-9 * np.eye(rom.order), R).P
+        if decimation == 1:
+            Ac, Bc = Ad, Bd
+        else:
+            Ac, Bc = step_jacobians(lambda r, u: rk4(rom.rhs, r, u, decimation * rom.sample_time, substeps),
+                                    r_op, np.zeros(m))
+        P = dlqr(Ac, Bc, Cr.T @ Q @ Cr + 1e-9 * np.eye(rom.order), R).P
         noise = kalman_noise(rom.project(data.train.X), Y, process=params.process_noise,
                              measurement=params.measurement_noise, disturbance=params.disturbance_noise)
-        Aa, _, Ca = output_disturbance_model(Ad, Bd, Cr)
-        M = steady_state_kalman(Aa, Ca, sla.block_diag(noise.Qw, noise.Qd), noise.Rv).M
+        Aa, _, Ca = disturbance_model(params.disturbance, Ad, Bd, Cr)
+        Qd = np.diag((params.disturbance_noise * span) ** 2) if params.disturbance == "input" else noise.Qd
+        M = steady_state_kalman(Aa, Ca, sla.block_diag(noise.Qw, Qd), noise.Rv).M
         u_bounds = None
         if system.input_limits:
             u_bounds = (np.array([lo for lo, _ in system.input_limits]), np.array([hi for _, hi in system.input_limits]))
-        ctrl = NMPCController(rom, params, Q, R, P, u_bounds, r_op, M, (Ad, Bd, Cr))
+        ctrl = NMPCController(rom, params, Q, R, P, u_bounds, r_op, M, (Ad, Bd, Cr), decimation, substeps,
+                              tuple(system.output_rates), steady_state_map(Ad, Bd, Cr))
         ctrl.linearize_law()
         return ctrl
+
+
+def steady_state_map(Ad: np.ndarray, Bd: np.ndarray, Cr: np.ndarray) -> np.ndarray:
+    """T with [δr_s; u_s] = T δy: the least-squares steady state [[A − I, B], [C, 0]] [δr; u] =
+    [0; δy] of the linearization (Muske & Rawlings' target calculation), (n + m) × p."""
+    n, m = Bd.shape
+    p = Cr.shape[0]
+    K = np.block([[Ad - np.eye(n), Bd], [Cr, np.zeros((p, m))]])
+    return np.linalg.pinv(K)[:, n:]
+
+
+def control_decimation(rom: ReducedModel, lin: Any, control_period: float | None) -> tuple[int, int]:
+    """(D, RK4 substeps over D·T_s): D = control_period / T_s (an integer, else ValueError), the
+    substeps from the spectral radius of the ROM's continuous Jacobian at the operating point."""
+    if control_period is None:
+        return 1, 1
+    ratio = control_period / rom.sample_time
+    D = int(round(ratio))
+    if D < 1 or abs(ratio - D) > 1e-6 * ratio:
+        raise ValueError(f"control_period {control_period:g} s is not a multiple of the ROM's sample time "
+                         f"{rom.sample_time:g} s")
+    if D == 1:
+        return 1, 1
+    if not callable(getattr(rom, "rhs", None)) or lin.Ar is None or not np.size(lin.Ar):
+        raise ValueError(f"control_period above the sample time needs a ROM with a continuous right-hand side "
+                         f"(rhs); {rom.method!r} has none")
+    rho = float(np.max(np.abs(np.linalg.eigvals(lin.Ar))))
+    return D, rk4_substeps(rho, D * rom.sample_time)
 
 
 @hookimpl

@@ -148,6 +148,32 @@ def test_iterated_rti_converges_to_the_ipopt_solution(y_max):
         assert a.plan.slack[0] < 1e-7 and b.plan.slack[0] < 1e-7
 
 
+def test_a_previewed_reference_is_tracked_stage_by_stage_in_both_modes():
+    """y_ref per stage (N, p): a constant one is the vector reference; a ramp moves the plan,
+    and iterated RTI and IPOPT reach the same optimum on it."""
+    rti = pendulum_mpc("rti", sqp_iterations=100, sqp_tol=1e-11)
+    ipopt = pendulum_mpc("ipopt")
+    r0 = np.array([0.1, 0.0])
+    flat = rti.solve(r0, [0.3])
+    rti.reset()
+    staged = rti.solve(r0, np.full((rti.N, 1), 0.3))
+    np.testing.assert_allclose(staged.plan.U, flat.plan.U, atol=1e-12)
+    ramp = np.linspace(0.1, 0.5, rti.N)[:, None]
+    rti.reset()
+    a, b = rti.solve(r0, ramp), ipopt.solve(r0, ramp)
+    assert a.converged and b.converged, (a.status, b.status)
+    np.testing.assert_allclose(a.plan.U, b.plan.U, atol=1e-5)
+    assert np.max(np.abs(a.plan.U - flat.plan.U)) > 1e-3
+
+
+def test_set_input_bounds_moves_the_box_of_the_next_solve():
+    mpc = pendulum_mpc("rti")
+    mpc.set_input_bounds([-0.05], [0.05])
+    sol = mpc.solve(np.array([0.0, 0.0]), [0.4])
+    assert sol.converged and np.max(np.abs(sol.plan.U)) <= 0.05 + 1e-12
+    assert np.max(np.abs(sol.plan.U)) == pytest.approx(0.05)
+
+
 def _finite_horizon_lqr_gain(A, B, Qx, R, P, N, S=None):
     """u_0 = −K_0 x_0 of Σ_{k<N} x_kᵀQx x_k + u_kᵀR u_k + Δu_kᵀS Δu_k + x_NᵀP x_N by the backward
     Riccati recursion; with S the state is augmented by u_{k−1} (ξ = [x; u_prev]) and the rate
