@@ -101,6 +101,7 @@ __all__ = [
     "small_pipeline_yaml",
     "tiny_dataset",
     "tiny_lagrangian",
+    "closed_loop_dataset",
     "tiny_rom",
     "tiny_system",
 ]
@@ -732,6 +733,30 @@ def tiny_lagrangian() -> tuple[Any, Dataset, Any]:
     data = Dataset(train=run, validation=run, sample_time=1e-3, excitation="none (the trim)")
     rom = reductor.reduce(system, data, reductor.Params(elastic_modes=0), 1e-3)
     return system, data, rom
+
+
+def closed_loop_dataset(system: Any, controller: Controller, reference: Mapping[str, Any], duration: float) -> Dataset:
+    """A Dataset recorded from ``controller`` tracking ``reference`` on ``system`` for ``duration``
+    seconds (the evaluation's scenario runner, full state kept): training data for a design that
+    needs motion a trim cannot give (e.g. an NMPC's output weights and noise sizing on a robot)."""
+    from aurora_flow.stages import runner
+
+    config = {"scenario": {"name": "train", "perturbation": {}, "seed": 0, "reference": dict(reference)},
+              "reference": dict(reference), "noise_std": 0.0, "duration": duration}
+    signals = runner.scenario_signals(config, system, controller.sample_time)
+    states: list[np.ndarray] = []
+    policy = controller.policy()
+
+    def record(k: int, x: np.ndarray, y: np.ndarray, u: np.ndarray, y_ref: np.ndarray) -> None:
+        states.append(np.array(x, dtype=float))
+
+    loop = runner.run(signals, policy, observers=(record,))
+    if not loop.stable:
+        raise RuntimeError("closed_loop_dataset: the recording loop diverged")
+    X = np.column_stack(states + [states[-1]])
+    Ts = controller.sample_time
+    run = Trajectory(t=np.arange(X.shape[1]) * Ts, U=loop.U, X=X, Y=np.asarray(system.C @ X).T)
+    return Dataset(train=run, validation=run, sample_time=Ts, excitation=f"closed loop of {controller.name}")
 
 
 def _design(plugin: Plugin) -> tuple[Controller, Any, Any]:

@@ -16,8 +16,6 @@ from aurora_flow_plugins.controllers.computed_torque import ComputedTorque, Comp
 from aurora_flow_plugins.controllers.nonlinear_mpc import NMPCParams, NonlinearMPC
 
 from aurora_flow import testing
-from aurora_flow.contracts import Dataset, Trajectory
-from aurora_flow.stages import runner
 from aurora_flow.stages.plant import initial_state
 
 pytest.importorskip("pinocchio")
@@ -31,31 +29,7 @@ def arm():
     system, _, rom = testing.tiny_lagrangian()
     ct = ComputedTorque().design(rom, None, system.metadata, ComputedTorqueParams(bandwidth_hz=2.0))
     ref = {"kind": "sine", "amplitude": [0.1] * 7 + [0.0] * 7, "period": 1.0, "start": 0.0, "ramp": 0.3}
-    config = {"scenario": {"name": "train", "perturbation": {}, "seed": 0, "reference": ref}, "reference": ref,
-              "noise_std": 0.0, "duration": 1.0}
-    signals = runner.scenario_signals(config, system, rom.sample_time)
-    states = []
-
-    class Recording:
-        def __init__(self, policy):
-            self.policy = policy
-
-        def reset(self, y0, x0=None):
-            self.policy.reset(y0, x0)
-
-        @property
-        def state_estimate(self):
-            return self.policy.state_estimate
-
-        def step(self, y, y_ref, x=None, *, t=0.0):
-            states.append(np.array(x))
-            return self.policy.step(y, y_ref, x, t=t)
-
-    loop = runner.run(signals, Recording(ct.policy()), oracle_state=True)
-    assert loop.stable
-    X = np.column_stack(states + [states[-1]])
-    run = Trajectory(t=np.arange(X.shape[1]) * rom.sample_time, U=loop.U, X=X, Y=np.asarray(system.C @ X).T)
-    return system, Dataset(train=run, validation=run, sample_time=rom.sample_time, excitation="computed torque"), rom
+    return system, testing.closed_loop_dataset(system, ct, ref, 1.0), rom
 
 
 def test_the_symbolic_right_hand_side_is_the_numeric_one(arm):
