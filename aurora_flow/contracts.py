@@ -171,6 +171,13 @@ class SystemMetadata:
     #: references of output i are then the derivative of output j's
     output_rates: tuple[tuple[int, int], ...] = ()
 
+    def input_bounds(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(u_min, u_max) arrays of the actuator limits, or None without limits."""
+        if not self.input_limits:
+            return None
+        return (np.array([lo for lo, _ in self.input_limits], dtype=float),
+                np.array([hi for _, hi in self.input_limits], dtype=float))
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "name": self.name,

@@ -168,9 +168,7 @@ class ComputedTorque(ControllerPlugin):
         omega = 2.0 * np.pi * params.bandwidth_hz
         gains = ((3 * omega**2, 3 * omega, omega**3) if params.integral
                  else (omega**2, 2 * params.damping_ratio * omega, 0.0))
-        u_bounds = None
-        if system.input_limits:
-            u_bounds = (np.array([lo for lo, _ in system.input_limits]), np.array([hi for _, hi in system.input_limits]))
+        u_bounds = system.input_bounds()
         return ComputedTorqueController(rom, body, params, gains, u_bounds)
 
 

@@ -300,9 +300,7 @@ class LinearMPCPlugin(ControllerPlugin):
                 M = steady_state_kalman(Aa, Ca, sla.block_diag(noise.Qw, noise.Qd), noise.Rv).M
             else:
                 M[:r] = steady_state_kalman(rom.Ad, rom.Cr, noise.Qw, noise.Rv).M
-        limits = None
-        if system.input_limits:
-            limits = (np.array([lo for lo, _ in system.input_limits]), np.array([hi for _, hi in system.input_limits]))
+        limits = system.input_bounds()
         return LinearMPCController(rom, np.asarray(Q), R, gain.K, gain.P, Nx, Nu, M, limits, params, Np, Nc, Np_paper)
 
 

@@ -319,9 +319,7 @@ class LQR(ControllerPlugin):
             coords = rom.project(X) if rom.left_basis is not None else np.eye(r)
             noise = kalman_noise(coords, Y, process=params.process_noise, measurement=params.measurement_noise)
             M = steady_state_kalman(rom.Ad, rom.Cr, noise.Qw, noise.Rv).M
-        limits = None
-        if system.input_limits:
-            limits = (np.array([lo for lo, _ in system.input_limits]), np.array([hi for _, hi in system.input_limits]))
+        limits = system.input_bounds()
         return LQRController(rom, gain.K, gain.P, Nx, Nu, M, limits, params.integral, params.estimator, params.rho,
                              params.reference_period, params.resonator, directions)
 

@@ -308,9 +308,7 @@ class NonlinearMPC(ControllerPlugin):
         Aa, _, Ca = disturbance_model(params.disturbance, Ad, Bd, Cr)
         Qd = np.diag((params.disturbance_noise * span) ** 2) if params.disturbance == "input" else noise.Qd
         M = steady_state_kalman(Aa, Ca, sla.block_diag(noise.Qw, Qd), noise.Rv).M
-        u_bounds = None
-        if system.input_limits:
-            u_bounds = (np.array([lo for lo, _ in system.input_limits]), np.array([hi for _, hi in system.input_limits]))
+        u_bounds = system.input_bounds()
         ctrl = NMPCController(rom, params, Q, R, P, u_bounds, r_op, M, (Ad, Bd, Cr), decimation, substeps,
                               tuple(system.output_rates), steady_state_map(Ad, Bd, Cr))
         ctrl.linearize_law()
