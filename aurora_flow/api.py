@@ -7,6 +7,7 @@ anything: a bad pipeline changes nothing on disk.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import sys
@@ -34,17 +35,28 @@ DESIGN_YAML = "design.yaml"  # a design loop's final design
 SUPERVISION_PNG = "supervision.png"
 
 
-def validate(source: str | Path | PipelineSpec, registry: Registry | None = None) -> Pipeline:
+def validate(source: str | Path | PipelineSpec, registry: Registry | None = None, *,
+             download: bool = False) -> Pipeline:
     """Load and validate a pipeline (file path or spec) and preflight its system plugin.
 
     Raises ``SpecError`` for an invalid pipeline and ``FileNotFoundError`` (naming the file,
-    where it was looked for and where to get it) when the system's data is missing.
+    where it was looked for and where to get it) when the system's data is missing and cannot
+    be had. Without ``download`` (``aurora validate``, ``plan``) nothing touches the network:
+    data a run would download is a note in ``pipeline.notes``; with it (a run) the data is
+    fetched now, so a run without its data fails before anything executes.
     """
+    from aurora_flow.datasets import DataNotLocal, without_downloads
+
     registry = registry or default_registry()
     pipeline = from_spec(source, registry) if isinstance(source, PipelineSpec) else load_pipeline(source, registry)
     if ("system",) in pipeline.params:  # a generated system (code.tasks) has nothing to preflight yet
         system = registry.get("system", pipeline.spec.system.plugin)
-        system.preflight(pipeline.params[("system",)], data_dir=pipeline.data_dir())
+        guard = contextlib.nullcontext() if download else without_downloads()
+        try:
+            with guard:
+                system.preflight(pipeline.params[("system",)], data_dir=pipeline.data_dir())
+        except DataNotLocal as exc:
+            pipeline.notes.append(str(exc).splitlines()[0])
     return pipeline
 
 
@@ -100,7 +112,7 @@ def run(
     ``progress=True`` prints a line per node to stderr as it starts and ends."""
     progress = print_progress if progress is True else (progress or None)
     registry = registry or default_registry()
-    pipeline = validate(source, registry)
+    pipeline = validate(source, registry, download=True)
     rerun = list(rerun)
     if pipeline.spec.design_loop is not None:
         outcome = design_loop(pipeline, out=out, cache_dir=cache_dir, no_cache=no_cache, rerun=rerun,
@@ -476,7 +488,7 @@ def _fault_trials(source: str | Path | PipelineSpec, cats: list[str], seeds: int
     from aurora_flow.graph import Node, add_node
 
     registry = registry or default_registry()
-    pipeline = validate(source, registry)
+    pipeline = validate(source, registry, download=True)
     sup = pipeline.spec.supervision.model_copy(update={"mode": "aurora",
                                                        "thresholds": {**pipeline.spec.supervision.thresholds,
                                                                       **(thresholds or {})}})
@@ -693,7 +705,7 @@ def compare(
     ended before τ was calibrated could not act, so it equals the static design by construction).
     """
     registry = registry or default_registry()
-    pipeline = validate(source, registry)
+    pipeline = validate(source, registry, download=True)
     modes = list(modes)
     for mode in modes:
         if mode not in SUPERVISION_MODES:

@@ -201,6 +201,8 @@ def _validate(args: argparse.Namespace) -> int:
     from aurora_flow import api
 
     pipeline = api.validate(args.file)
+    for note in pipeline.notes:
+        print(f"note: {note}", file=sys.stderr)
     print(f"{args.file}: valid pipeline {pipeline.spec.name!r}")
     return EXIT_OK
 

@@ -17,7 +17,9 @@ Search order of :func:`locate` (first hit wins):
 
 In a directory a file is looked for at its relative path (``rail_1357/rail_1357_c60.A``) and
 by its bare name. Downloads use a (connect, read) timeout of (5 s, 60 s), so an offline
-machine fails fast; ``AURORA_OFFLINE=1`` skips the download altogether. When nothing works
+machine fails fast; ``AURORA_OFFLINE=1`` skips the download altogether, and inside
+:func:`without_downloads` (``aurora validate``) a missing file raises :class:`DataNotLocal`
+instead of being fetched: checking a pipeline never touches the network. When nothing works
 a :class:`DataNotFoundError` (a ``FileNotFoundError``, exit code 2 on the CLI) says which
 file, where it was looked for, why the download failed and where to get the file.
 Sparse matrices stay sparse (``scipy.io.loadmat`` / ``mmread`` already return them so).
@@ -25,9 +27,11 @@ Sparse matrices stay sparse (``scipy.io.loadmat`` / ``mmread`` already return th
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import hashlib
 import os
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -44,6 +48,24 @@ CACHE_APP = "aurora-flow"
 
 class DataNotFoundError(FileNotFoundError):
     """A benchmark file is neither in a data directory nor downloadable; the message says all."""
+
+
+class DataNotLocal(DataNotFoundError):
+    """A benchmark file is not in a data directory and downloads are off for this caller
+    (:func:`without_downloads`); a run would download it."""
+
+
+_NO_DOWNLOADS: contextvars.ContextVar[bool] = contextvars.ContextVar("aurora_no_downloads", default=False)
+
+
+@contextlib.contextmanager
+def without_downloads() -> Iterator[None]:
+    """Within the block :func:`locate` finds local files only (:class:`DataNotLocal` otherwise)."""
+    token = _NO_DOWNLOADS.set(True)
+    try:
+        yield
+    finally:
+        _NO_DOWNLOADS.reset(token)
 
 
 class DataMismatchError(ValueError):
@@ -242,15 +264,18 @@ def locate(name: str, data_dir: str | os.PathLike[str] | None = None) -> list[Pa
 
 
 def _fetch_or_fail(dataset: BenchmarkData, file: DataFile, dirs: Sequence[tuple[str, Path]]) -> Path:
+    error: type[DataNotFoundError] = DataNotFoundError
     if os.environ.get("AURORA_OFFLINE", "").strip() not in ("", "0"):
         reason = "download skipped (AURORA_OFFLINE is set)"
+    elif _NO_DOWNLOADS.get():
+        reason, error = "not downloaded here (`aurora run` downloads it into the download cache)", DataNotLocal
     else:
         try:
             return _download(file, dirs[-1][1])
         except Exception as exc:  # noqa: BLE001 - any download failure becomes the clear message below
             reason = f"download failed ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})"
     places = "; ".join(f"{origin}: {d}" for origin, d in dirs)
-    raise DataNotFoundError(
+    raise error(
         f"benchmark file '{file.path}' of dataset '{dataset.name}' not found (looked in {places}) "
         f"and {reason}.\n"
         f"  Get it from {file.url}\n"

@@ -44,6 +44,7 @@ class Pipeline:
     spec: PipelineSpec
     source: SourceMap
     params: dict[Path, PluginParams] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)  # what validation found that is not an error
 
     @property
     def filename(self) -> str:

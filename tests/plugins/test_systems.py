@@ -305,6 +305,32 @@ def test_right_name_wrong_content_is_refused(isolated, benchmark_dir, tmp_path):
     assert datasets.load_matrices("cdplayer", fake)["A"].shape == (120, 120)
 
 
+def test_validate_never_downloads_and_says_what_a_run_will(isolated, monkeypatch):
+    from aurora_flow import api
+
+    calls = []
+    monkeypatch.delenv("AURORA_OFFLINE")
+    monkeypatch.setattr(datasets, "downloader", lambda url, out, p: calls.append(url))
+    pipeline = api.validate(REPO / "pipelines" / "cdplayer.yaml")
+    assert calls == []
+    assert len(pipeline.notes) == 1 and "cdplayer.mat" in pipeline.notes[0] and "aurora run" in pipeline.notes[0]
+
+
+def test_a_run_fetches_missing_data_before_it_executes(isolated, benchmark_dir, monkeypatch):
+    from aurora_flow import api
+
+    calls = []
+
+    def fake_download(url, output_file, pooch_obj):
+        calls.append(url)
+        shutil.copy(benchmark_dir / "cdplayer.mat", output_file)
+
+    monkeypatch.delenv("AURORA_OFFLINE")
+    monkeypatch.setattr(datasets, "downloader", fake_download)
+    pipeline = api.validate(REPO / "pipelines" / "cdplayer.yaml", download=True)
+    assert calls == [datasets.REGISTRY["cdplayer"].files[0].url] and pipeline.notes == []
+
+
 @pytest.mark.parametrize("command", ["validate", "run"])
 def test_cli_missing_data_exits_cleanly(tmp_path, command):
     env = dict(os.environ)
