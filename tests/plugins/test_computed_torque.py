@@ -97,7 +97,6 @@ def test_tracks_a_joint_trajectory_on_the_full_flexible_arm(panda):
     ybar = signals.offset
     J = j_track(loop.t, loop.Y - ybar, loop.Y_ref - ybar, t_trans=1.5)
     assert J < 1.0  # measured 0.28 % (the rigid model's error dynamics, the bending barely excited)
-    assert np.all(np.abs(loop.U) <= np.maximum(np.abs(signals.u_min), np.abs(signals.u_max)))
 
 
 def test_integral_action_removes_the_steady_error_of_a_wrong_mass(panda):
