@@ -114,7 +114,7 @@ def _imported_in_source(module_name: str, own: str) -> list[str]:
     found: list[str] = []
     for node in ast.walk(ast.parse(source)):
         if isinstance(node, ast.Import):
-            found.extend(alias.name for alias in node.names)
+            found.extend(alias.name for alias in node.names if _counts(alias.name, own))
         elif isinstance(node, ast.ImportFrom):
             base = node.module or ""
             if node.level:
@@ -125,7 +125,7 @@ def _imported_in_source(module_name: str, own: str) -> list[str]:
             if _counts(base, own):
                 found.append(base)
                 found.extend(f"{base}.{alias.name}" for alias in node.names if _is_module(f"{base}.{alias.name}"))
-    return [name for name in found if _counts(name, own)]
+    return found
 
 
 def _is_module(name: str) -> bool:

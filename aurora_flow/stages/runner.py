@@ -171,9 +171,7 @@ def scenario_signals(config: Mapping[str, Any], system: System, Ts: float, *, n_
     rng = np.random.default_rng(scenario["seed"] if noise_seed is None else noise_seed)
     scale = config["noise_std"] * float(np.max(np.abs(excursion))) if Y_ref.size else 0.0
     noise = rng.standard_normal(Y_ref.shape) * scale if scale > 0 else None
-    limits = system.metadata.input_limits
-    u_min = np.array([lo for lo, _ in limits]) if limits else None
-    u_max = np.array([hi for _, hi in limits]) if limits else None
+    u_min, u_max = system.metadata.input_bounds() or (None, None)
     disturbance = scenario_disturbance(config, scenario, plant, t, u_max)
     return ScenarioSignals(scenario["name"], plant, Ts, t, Y_ref, noise, u_min, u_max, disturbance, ref_spec,
                            duration, config.get("simulation_method", "auto"), offset if np.any(offset) else None)

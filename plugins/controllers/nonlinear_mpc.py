@@ -96,15 +96,15 @@ class NMPCController(Controller):
 
     def __init__(self, rom: ReducedModel, params: NMPCParams, Q: np.ndarray, R: np.ndarray, P: np.ndarray,
                  u_bounds: tuple[np.ndarray, np.ndarray] | None, r_op: np.ndarray, M: np.ndarray,
-                 lin: tuple[np.ndarray, np.ndarray, np.ndarray], decimation: int = 1, substeps: int = 1,
-                 rates: tuple[tuple[int, int], ...] = (), targets: np.ndarray | None = None) -> None:
+                 lin: tuple[np.ndarray, np.ndarray, np.ndarray], targets: np.ndarray, decimation: int = 1,
+                 substeps: int = 1, rates: tuple[tuple[int, int], ...] = ()) -> None:
         self.rom, self.params = rom, params
         self.Q, self.R, self.P, self.u_bounds = Q, R, P, u_bounds
         self.r_op, self.M = r_op, M
         self.Ad, self.Bd, self.Cr = lin
         self.sample_time = rom.sample_time
         self.decimation, self.substeps, self.rates = decimation, substeps, rates
-        self.targets = targets
+        self.targets, self.y_op = targets, np.asarray(rom.output(r_op), dtype=float)
         self.input_disturbance = params.disturbance == "input"
         m, p = self.Bd.shape[1], self.Cr.shape[0]
         nd = m if self.input_disturbance else p
@@ -133,12 +133,8 @@ class NMPCController(Controller):
     def steady_target(self, y_t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(r_s, u_s) of the linearization's steady state for the output target y_t (least
         squares: A r_s + B u_s = r_s, C r_s = y_t, about the operating point)."""
-        m = self.Bd.shape[1]
-        if self.targets is None:
-            return self.r_op, np.zeros(m)
         n = self.rom.order
-        dy = np.asarray(y_t, dtype=float) - self.rom.output(self.r_op)
-        delta = self.targets @ dy
+        delta = self.targets @ (np.asarray(y_t, dtype=float) - self.y_op)
         return self.r_op + delta[:n], delta[n:]
 
     def preview(self, y_ref: np.ndarray) -> np.ndarray:
@@ -155,7 +151,7 @@ class NMPCController(Controller):
         """F_u = [∂u₀/∂r̂, ∂u₀/∂d̂] at (r_op, y_t = C_r r_op), central differences of converged solves
         (output disturbance: ∂u₀/∂d̂ = −∂u₀/∂y_t; input disturbance: −I, u = v − d̂)."""
         solver = self.solver("rti", 50, sqp_tol=1e-10)
-        y_op = self.rom.output(self.r_op)
+        y_op = self.y_op
         n, p = self.rom.order, self.Cr.shape[0]
 
         def u0(r: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -253,7 +249,7 @@ class NMPCPolicy:
             self.events.append({"kind": "nmpc_fallback", "status": str(sol.status)[:200]})
             if not np.all(np.isfinite(u)):  # the linearized law
                 y_t = target if target.ndim == 1 else target[0]
-                u = c.G_r @ (self.r_hat - c.r_op) + c.G_y @ (y_t - c.rom.output(c.r_op)) - shift
+                u = c.G_r @ (self.r_hat - c.r_op) + c.G_y @ (y_t - c.y_op) - shift
         if c.u_bounds is not None:
             u = np.clip(u, *c.u_bounds)
         return u
@@ -309,8 +305,8 @@ class NonlinearMPC(ControllerPlugin):
         Qd = np.diag((params.disturbance_noise * span) ** 2) if params.disturbance == "input" else noise.Qd
         M = steady_state_kalman(Aa, Ca, sla.block_diag(noise.Qw, Qd), noise.Rv).M
         u_bounds = system.input_bounds()
-        ctrl = NMPCController(rom, params, Q, R, P, u_bounds, r_op, M, (Ad, Bd, Cr), decimation, substeps,
-                              tuple(system.output_rates), steady_state_map(Ad, Bd, Cr))
+        ctrl = NMPCController(rom, params, Q, R, P, u_bounds, r_op, M, (Ad, Bd, Cr), steady_state_map(Ad, Bd, Cr),
+                              decimation, substeps, tuple(system.output_rates))
         ctrl.linearize_law()
         return ctrl
 

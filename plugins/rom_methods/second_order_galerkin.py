@@ -86,7 +86,9 @@ class SecondOrderGalerkinROM:
                       self.substeps)
 
     def output(self, r: Any) -> Any:
-        if not isinstance(r, np.ndarray) and type(r).__module__.startswith("casadi"):  # an NMPC's expression
+        from aurora_flow.algorithms.robots.symbolic import is_symbolic
+
+        if is_symbolic(r):  # an NMPC's expression
             import casadi as ca
 
             return ca.DM(self.C @ self.x_bar) + ca.DM(self.C @ self.basis) @ r
@@ -118,10 +120,10 @@ class SecondOrderGalerkinROM:
                                      "law on the rigid robot needs every rigid angle and rate measured")
                 found.append(int(hit[0]))
             rows.append(np.array(found))
-        actuated = np.searchsorted(rigid_v, g.actuated)
-        if np.any(actuated >= rigid_v.size) or not np.array_equal(rigid_v[np.minimum(actuated, rigid_v.size - 1)],
-                                                                  g.actuated):
+        coordinate = {int(v): i for i, v in enumerate(rigid_v)}
+        if not all(int(a) in coordinate for a in g.actuated):
             raise ValueError("an actuated joint is not a rigid coordinate of this ROM")
+        actuated = np.array([coordinate[int(a)] for a in g.actuated])
         return RigidBody(g.rigid_model(), g.q_bar[rigid_v], actuated, np.asarray(g.trim, dtype=float),
                          np.asarray(g.damping, dtype=float)[rigid_v], rows[0], rows[1])
 

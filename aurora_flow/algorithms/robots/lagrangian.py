@@ -181,7 +181,9 @@ class LagrangianGalerkin:
     def rhs(self, z: Any, u: Any) -> Any:
         """d/dt [ξ; ξ̇] (2k,); on CasADi symbols (2k, 1), (m, 1) a CasADi expression
         (:meth:`symbolic_rhs`)."""
-        if not isinstance(z, np.ndarray) and type(z).__module__.startswith("casadi"):
+        from aurora_flow.algorithms.robots.symbolic import is_symbolic
+
+        if is_symbolic(z):
             return self.symbolic_rhs(z, u)
         k = self.k
         return np.concatenate([z[k:], self.acceleration(z[:k], z[k:], u)])

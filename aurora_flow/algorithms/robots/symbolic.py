@@ -88,6 +88,12 @@ class _Joint:
     armature: float
 
 
+def is_symbolic(x: Any) -> bool:
+    """Whether ``x`` is a CasADi symbol or expression (SX, MX, DM) rather than a numpy array:
+    a model's callables take this branch to build the graph an NMPC differentiates."""
+    return not isinstance(x, np.ndarray) and type(x).__module__.startswith("casadi")
+
+
 def _joints(model: pin.Model) -> list[_Joint]:
     """The joints 1 … njoints−1 in Pinocchio's order (parents first); ValueError for any joint
     that is not a supported single-DOF revolute or prismatic joint."""
