@@ -268,8 +268,9 @@ def test_search_order_pipeline_dir_before_env(isolated, benchmark_dir, tmp_path,
     assert datasets.locate("building") == [benchmark_dir / "building.mat"]
 
 
-def test_download_is_verified_and_cached(isolated, benchmark_dir, monkeypatch):
-    calls = []
+def _serve_cdplayer(benchmark_dir, monkeypatch) -> list[str]:
+    """Online, with a downloader that serves the local cdplayer.mat and records each URL."""
+    calls: list[str] = []
 
     def fake_download(url, output_file, pooch_obj):
         calls.append(url)
@@ -277,6 +278,11 @@ def test_download_is_verified_and_cached(isolated, benchmark_dir, monkeypatch):
 
     monkeypatch.delenv("AURORA_OFFLINE")
     monkeypatch.setattr(datasets, "downloader", fake_download)
+    return calls
+
+
+def test_download_is_verified_and_cached(isolated, benchmark_dir, monkeypatch):
+    calls = _serve_cdplayer(benchmark_dir, monkeypatch)
     mats = datasets.load_matrices("cdplayer")
     assert calls == [datasets.REGISTRY["cdplayer"].files[0].url]
     assert sp.issparse(mats["A"]) and mats["A"].shape == (120, 120)
@@ -319,14 +325,7 @@ def test_validate_never_downloads_and_says_what_a_run_will(isolated, monkeypatch
 def test_a_run_fetches_missing_data_before_it_executes(isolated, benchmark_dir, monkeypatch):
     from aurora_flow import api
 
-    calls = []
-
-    def fake_download(url, output_file, pooch_obj):
-        calls.append(url)
-        shutil.copy(benchmark_dir / "cdplayer.mat", output_file)
-
-    monkeypatch.delenv("AURORA_OFFLINE")
-    monkeypatch.setattr(datasets, "downloader", fake_download)
+    calls = _serve_cdplayer(benchmark_dir, monkeypatch)
     pipeline = api.validate(REPO / "pipelines" / "cdplayer.yaml", download=True)
     assert calls == [datasets.REGISTRY["cdplayer"].files[0].url] and pipeline.notes == []
 
