@@ -15,13 +15,15 @@ import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any, ClassVar, Literal, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, ClassVar, Literal, Protocol, runtime_checkable
 
 import numpy as np
-import scipy.sparse as sp
 from pydantic import BaseModel, ConfigDict
 
-Matrix = np.ndarray | sp.spmatrix | sp.sparray
+if TYPE_CHECKING:  # scipy costs a few tenths of a second to import: not at plugin discovery
+    import scipy.sparse as sp
+
+    Matrix = np.ndarray | sp.spmatrix | sp.sparray
 
 PLUGIN_KINDS: tuple[str, ...] = (
     "system",

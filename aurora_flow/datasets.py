@@ -34,13 +34,14 @@ import os
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import scipy.io
-import scipy.sparse as sp
 
-from aurora_flow.contracts import Matrix
+if TYPE_CHECKING:
+    import scipy.sparse as sp
+
+    from aurora_flow.contracts import Matrix
 
 DOWNLOAD_TIMEOUT = (5.0, 60.0)  # seconds: (connect, read)
 CACHE_APP = "aurora-flow"
@@ -178,6 +179,8 @@ REGISTRY: dict[str, BenchmarkData] = {
 
 def canonical_csr(M: Any) -> sp.csr_array:
     """``M`` (dense or sparse, any numeric dtype) as CSR float64, sorted indices, no stored zeros."""
+    import scipy.sparse as sp
+
     S = sp.csr_array(M, dtype=np.float64) if sp.issparse(M) else sp.csr_array(np.asarray(M, dtype=np.float64))
     S = S.copy()
     S.eliminate_zeros()
@@ -293,6 +296,9 @@ def read_matrix_file(path: str | os.PathLike[str]) -> dict[str, Any]:
     A MatrixMarket file holds one matrix; it is returned under the key ``"matrix"``. Sparse
     matrices come back as scipy sparse (CSR/CSC), dense ones as ndarrays.
     """
+    import scipy.io
+    import scipy.sparse as sp
+
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix == ".mat":
@@ -310,6 +316,8 @@ def read_matrix_file(path: str | os.PathLike[str]) -> dict[str, Any]:
 
 
 def _tidy(M: Any) -> Matrix:
+    import scipy.sparse as sp
+
     if sp.issparse(M):
         return sp.csr_matrix(M, dtype=np.float64)
     return np.asarray(M, dtype=np.float64)

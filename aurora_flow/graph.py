@@ -17,13 +17,15 @@ import time
 import traceback
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
-
-import networkx as nx
+from typing import TYPE_CHECKING, Any
 
 from aurora_flow.cache import ResultCache
 from aurora_flow.contracts import ExecutorPlugin, PluginParams, StageFailure
 from aurora_flow.fingerprint import Fingerprint, content_digest, fingerprint
+
+if TYPE_CHECKING:
+    import networkx as nx
+
 
 @dataclass(frozen=True)
 class Node:
@@ -129,6 +131,8 @@ def node_of(graph: nx.DiGraph, node_id: str) -> Node:
 
 def fingerprints(graph: nx.DiGraph) -> dict[str, Fingerprint]:
     """Fingerprint of every node, upstream first."""
+    import networkx as nx
+
     out: dict[str, Fingerprint] = {}
     for node_id in nx.topological_sort(graph):
         node = node_of(graph, node_id)
@@ -141,6 +145,8 @@ def fingerprints(graph: nx.DiGraph) -> dict[str, Fingerprint]:
 
 def affected(graph: nx.DiGraph, targets: Iterable[str]) -> set[str]:
     """Nodes named by id or by stage in ``targets``, and all their descendants."""
+    import networkx as nx
+
     selected: set[str] = set()
     targets = set(targets)
     for node_id in graph:
@@ -157,6 +163,8 @@ def affected(graph: nx.DiGraph, targets: Iterable[str]) -> set[str]:
 
 def plan(graph: nx.DiGraph, cache: ResultCache | None, pipeline_name: str) -> list[PlanEntry]:
     """For each node: its fingerprint and whether it is cached, stale (and why) or new."""
+    import networkx as nx
+
     fps = fingerprints(graph)
     entries = []
     for node_id in nx.topological_sort(graph):
@@ -235,6 +243,8 @@ def run_graph(
     ``early_cutoff``: recomputing it from the same inputs would give the same result.
     """
     fps = fingerprints(graph)
+    import networkx as nx
+
     forced = affected(graph, rerun) if rerun else set()
     wanted = set(rerun)
     targets = {n for n in forced if n in wanted or node_of(graph, n).stage in wanted}

@@ -30,7 +30,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import scipy.linalg
 
 from aurora_flow import contracts
 from aurora_flow.contracts import Check
@@ -186,6 +185,8 @@ def _dense(M: Any) -> np.ndarray:
 
 
 def _system(j: _Judge, plugin: Any, params: Any, fix: Mapping[str, Any]) -> None:
+    import scipy.linalg
+
     system = j.attempt("execution", plugin.build, params)
     n, meta = system.n, system.metadata
     m, p = system.B.shape[1], system.C.shape[0]

@@ -85,9 +85,16 @@ class Registry:
     def from_entry_points(cls, group: str = hookspecs.ENTRY_POINT_GROUP) -> Registry:
         """Registry of every plugin module advertised under entry-point ``group``."""
         registry = cls()
-        for ep in sorted(metadata.entry_points(group=group), key=lambda e: (e.dist.name if e.dist else "", e.name)):
-            dist_name = ep.dist.name if ep.dist else "<unknown distribution>"
-            dist_version = ep.dist.version if ep.dist else ""
+        about: dict[int, tuple[str, str]] = {}  # per distribution: each read of .name or .version parses its METADATA
+
+        def distribution(ep: metadata.EntryPoint) -> tuple[str, str]:
+            if id(ep.dist) not in about:
+                about[id(ep.dist)] = (ep.dist.name, ep.dist.version) if ep.dist else ("<unknown distribution>", "")
+            return about[id(ep.dist)]
+
+        entry_points = list(metadata.entry_points(group=group))  # alive while ``about`` is keyed by their ids
+        for ep in sorted(entry_points, key=lambda e: (distribution(e)[0] if e.dist else "", e.name)):
+            dist_name, dist_version = distribution(ep)
             try:
                 module = ep.load()
             except Exception as exc:  # noqa: BLE001 - reported with the distribution's name

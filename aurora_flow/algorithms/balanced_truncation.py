@@ -15,19 +15,20 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.linalg as sla
-import scipy.sparse as sp
 
 from aurora_flow.algorithms.lyapunov import (
-    Matrix,
     block_diagonal_structure,
     dense_gramian_factor,
     lradi,
     modal_gramian_factor,
 )
 from aurora_flow.algorithms.projection import petrov_galerkin
+
+if TYPE_CHECKING:
+    from aurora_flow.algorithms.lyapunov import Matrix
 
 #: Auto mode uses the dense solver up to this order (or for dense input of any size).
 DENSE_MAX_ORDER = 800
@@ -69,6 +70,8 @@ class BTResult:
 
 
 def _dense_io(B: Matrix, C: Matrix) -> tuple[np.ndarray, np.ndarray]:
+    import scipy.sparse as sp
+
     Bd = B.toarray() if sp.issparse(B) else np.asarray(B)
     Cd = C.toarray() if sp.issparse(C) else np.asarray(C)
     Bd = np.asarray(Bd, dtype=float).reshape(Bd.shape[0], -1)
@@ -78,6 +81,8 @@ def _dense_io(B: Matrix, C: Matrix) -> tuple[np.ndarray, np.ndarray]:
 
 def _hankel_svd(Lc: np.ndarray, Lo: np.ndarray, E: Matrix | None):
     """SVD of Lo^T E Lc = U diag(s) Vh: s are the Hankel singular values sqrt(eig(P E^T Q E))."""
+    import scipy.linalg as sla
+
     M = Lo.T @ (Lc if E is None else E @ Lc)
     return sla.svd(M, full_matrices=False, lapack_driver="gesvd")
 
@@ -165,6 +170,9 @@ def balanced_truncation(
     Cost: dense O(N^3); modal O(N^2) solves + two eigh and one SVD of N x N (O(N^3), small
     constants); low-rank O(ADI) + O(N k^2) for the SVD/projection, k = factor rank.
     """
+    import scipy.linalg as sla
+    import scipy.sparse as sp
+
     if method not in ("sr", "bfsr"):
         raise ValueError(f"method must be 'sr' or 'bfsr', got {method!r}")
     Bd, Cd = _dense_io(B, C)

@@ -26,10 +26,13 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
 
 SCHEMES = ("crank_nicolson", "bdf2")
 #: Simplified Newton refactorizes the iteration matrix at the current iterate when a Newton
@@ -115,6 +118,8 @@ def burgers_operators(
 
     Cost: O(N (m + p)).
     """
+    import scipy.sparse as sp
+
     if n < 1:
         raise ValueError(f"n must be at least 1, got {n!r}")
     if not nu > 0:
@@ -171,6 +176,8 @@ def rhs(ops: BurgersOperators, x: np.ndarray, u: np.ndarray) -> np.ndarray:
 
 def jacobian(ops: BurgersOperators, x: np.ndarray) -> sp.csr_array:
     """Exact ``∂f/∂x = ν L − D diag(x)`` (g'(x) = diag(x)) at x (N,): (N, N) tridiagonal CSR. Cost O(N)."""
+    import scipy.sparse as sp
+
     x = _vector(x, ops.n, "x")
     return sp.csr_array(ops.nu * ops.L - ops.D @ sp.diags_array(x))
 
@@ -187,6 +194,8 @@ class _IterationMatrix:
     (scipy's sparse arithmetic for the same matrix costs ~0.7 ms at N = 1000, more than its LU)."""
 
     def __init__(self, ops: BurgersOperators) -> None:
+        import scipy.sparse as sp
+
         n = ops.n
         pattern = sp.csc_array(sp.identity(n, format="csc") + abs(ops.L) + abs(ops.D))
         pattern.sort_indices()
@@ -198,6 +207,8 @@ class _IterationMatrix:
         self._D = np.asarray(ops.D[rows, self._cols], dtype=float)
 
     def __call__(self, y: np.ndarray, c0: float, c1: float) -> sp.csc_array:
+        import scipy.sparse as sp
+
         data = c0 * self._eye - c1 * (self._nuL - self._D * y[self._cols])
         return sp.csc_array((data, self._indices, self._indptr), shape=self._shape)
 
@@ -221,6 +232,8 @@ class _SimplifiedNewton:
         self.factorizations = 0
 
     def _factorize(self, y: np.ndarray, what: str) -> None:
+        import scipy.sparse.linalg as spla
+
         try:
             self._lu = spla.splu(self._matrix(y), permc_spec="NATURAL")
         except RuntimeError as err:  # SuperLU: "Factor is exactly singular"
@@ -304,6 +317,8 @@ class BurgersStepper:
         tol: float = 1e-10,
         max_newton: int = 20,
     ) -> None:
+        import scipy.sparse as sp
+
         if not sample_time > 0:
             raise ValueError(f"sample time must be positive, got {sample_time!r}")
         if substeps < 1 or max_newton < 1:

@@ -26,12 +26,14 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.linalg as sla
-import scipy.sparse as sp
 
 from aurora_flow.algorithms.pod import pod
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 #: Singular values (and greedy residuals) below this fraction of the largest are exact zeros.
 _RANK_RTOL = 1e-10
@@ -118,6 +120,8 @@ class DEIMInterpolant:
 
         Cost: O(m² K) (triangular solves with the stored LU factors).
         """
+        import scipy.linalg as sla
+
         v = np.asarray(values_at_indices, dtype=float)
         if v.ndim not in (1, 2) or v.shape[0] != self.order:
             raise ValueError(
@@ -149,6 +153,8 @@ class DEIMInterpolant:
 
         Cost: O(N r m + r m²), once per ROM; a ROM step then costs O(r m) for this product.
         """
+        import scipy.linalg as sla
+
         P = np.asarray(Phi, dtype=float)
         if P.ndim != 2 or P.shape[0] != self.basis.shape[0]:
             raise ValueError(f"Phi must be 2-D with N = {self.basis.shape[0]} rows, got shape {P.shape}")
@@ -179,6 +185,8 @@ def deim(snapshots: np.ndarray, *, order: int | None = None, energy: float | Non
 
     Cost: O(N K min(N, K)) for the SVD, plus O(N m² + m⁴) for the indices.
     """
+    import scipy.linalg as sla
+
     res = pod(snapshots, energy=energy, order=order, method="svd")
     s = res.singular_values
     rank = int(np.sum(s > _RANK_RTOL * s[0]))
@@ -220,6 +228,8 @@ def deim_error_bound(interp: DEIMInterpolant, Phi: np.ndarray | None = None) -> 
 
     Cost: O(m³) without Phi; O(N r (m + r)) with Phi.
     """
+    import scipy.linalg as sla
+
     if Phi is None:
         sampled = interp.basis[interp.indices]
         return float(1.0 / sla.svdvals(sampled)[-1])
@@ -257,6 +267,8 @@ def sample_stencil(
 
     Cost: O(m w log(m w)) for stencil width w, plus O(nnz) once to convert a non-CSR pattern.
     """
+    import scipy.sparse as sp
+
     idx = np.asarray(indices)
     if idx.ndim != 1 or not (idx.size == 0 or np.issubdtype(idx.dtype, np.integer)):
         raise ValueError(f"indices must be a 1-D integer array, got shape {idx.shape}, dtype {idx.dtype}")

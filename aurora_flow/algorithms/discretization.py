@@ -16,14 +16,18 @@ of (N + m)³ and gives a sparse Ad (O(nnz) per simulated step instead of O(N²))
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import scipy.linalg as sla
-import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 
 def _dense(M: np.ndarray | sp.sparray | sp.spmatrix) -> np.ndarray:
     """Float64 dense copy of a dense or scipy.sparse matrix."""
+    import scipy.sparse as sp
+
     return M.toarray().astype(float) if sp.issparse(M) else np.asarray(M, dtype=float)
 
 
@@ -57,6 +61,8 @@ def zoh(
 
     Cost: O((N + m)^3) for the exponential, plus O(N^3) for the LU of ``E``.
     """
+    import scipy.linalg as sla
+
     if not Ts > 0:
         raise ValueError(f"sample time Ts must be positive, got {Ts!r}")
     A_ = _dense(A)
@@ -79,6 +85,8 @@ def zoh(
 def _van_loan(A: np.ndarray, B: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
     """(Ad, Bd) from expm([[A, B], [0, 0]]·Ts) = [[Ad, Bd], [0, I]]; A (..., n, n) and B (..., n, m)
     may be stacks (``scipy.linalg.expm`` works on the last two axes)."""
+    import scipy.linalg as sla
+
     n, m = B.shape[-2], B.shape[-1]
     M = np.zeros(A.shape[:-2] + (n + m, n + m))
     M[..., :n, :n] = A * Ts
@@ -105,6 +113,8 @@ def zoh_inverse(
     Args: Ad (n, n), Bd (n, m), Ts > 0. Returns (A (n, n), B (n, m)) or None.
     Cost: O((n + m)^3) (Schur-based ``scipy.linalg.logm`` and one ``expm`` for the check).
     """
+    import scipy.linalg as sla
+
     if not Ts > 0:
         raise ValueError(f"sample time Ts must be positive, got {Ts!r}")
     Ad_ = _dense(Ad)
@@ -135,6 +145,9 @@ def decoupled_blocks(A: np.ndarray | sp.sparray | sp.spmatrix, E: np.ndarray | s
     components of the sparsity graph of |A| + |E| (symmetrized). None when there is a single one
     or the largest holds more than ``max_fraction`` of the states (nothing to gain).
     Cost O(nnz(A) + nnz(E) + N)."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+
     n = A.shape[0]
     pattern = sp.csr_array(A, dtype=float) != 0
     if E is not None:
@@ -162,6 +175,8 @@ def zoh_decoupled(A: np.ndarray | sp.sparray | sp.spmatrix, B: np.ndarray | sp.s
     solve), so a modal form with hundreds of oscillators costs a few array operations, not
     hundreds of sparse slicings (ISS 12A, 706 blocks: re-discretized at every step of a C2 ramp).
     Cost Σ O((bᵢ + m)³)."""
+    import scipy.sparse as sp
+
     if not Ts > 0:
         raise ValueError(f"sample time Ts must be positive, got {Ts!r}")
     B_ = _dense(B)

@@ -20,7 +20,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 
 from aurora_flow.algorithms.lqr import is_stabilizable
 
@@ -85,6 +84,8 @@ def steady_state_kalman(
     Raises:
         ValueError: if (Ad, Cd) is not detectable or the DARE has no stabilizing solution.
     """
+    import scipy.linalg as sla
+
     A = np.atleast_2d(np.asarray(Ad, dtype=float))
     C = np.atleast_2d(np.asarray(Cd, dtype=float))
     Qw = np.atleast_2d(np.asarray(Qw, dtype=float))

@@ -9,8 +9,6 @@ sup_ω σ̄(G(jω) − G_r(jω)), reported absolute and relative to sup_ω σ̄(
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 
 def log_grid(w_min: float, w_max: float, n: int = 200) -> np.ndarray:
@@ -22,6 +20,9 @@ def log_grid(w_min: float, w_max: float, n: int = 200) -> np.ndarray:
 
 def frequency_response(A, B, C, D=None, E=None, omegas: np.ndarray = np.array([1.0])) -> np.ndarray:
     """G(jω) for each ω: array of shape (len(omegas), p, m)."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
     n = A.shape[0]
     sparse = sp.issparse(A)
     Bd = B.toarray() if sp.issparse(B) else np.asarray(B, dtype=float)

@@ -12,10 +12,12 @@ Conventions: x_{k+1} = Ad x_k + Bd u_k, y_k = Cd x_k + Dd u_k, control u_k = -K 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.linalg as sla
-import scipy.sparse as sps
+
+if TYPE_CHECKING:
+    import scipy.sparse as sps
 
 __all__ = [
     "LQRGain",
@@ -100,6 +102,8 @@ def dlqr(
         ValueError: if (Ad, Bd) is not stabilizable (PBH test) or the DARE has no
             stabilizing solution (e.g. a unit-circle mode of Ad invisible to Q).
     """
+    import scipy.linalg as sla
+
     A = _as_2d(Ad, "Ad")
     B = _as_2d(Bd, "Bd")
     Q = _as_2d(Q, "Q")
@@ -293,6 +297,8 @@ def state_variance_weights(
     Raises:
         ValueError: if every state has zero variance (nothing to normalise by).
     """
+    import scipy.sparse as sps
+
     if sps.issparse(snapshots):
         X = sps.csr_matrix(snapshots, dtype=float)
         K = X.shape[1]
@@ -328,6 +334,8 @@ def state_weight_from_snapshots(
     ``basis=None`` (full-order design) the result is Qx itself as a sparse diagonal
     (N, N) ``scipy.sparse.dia_array``. Cost: O(N K + N r²).
     """
+    import scipy.sparse as sps
+
     q = state_variance_weights(snapshots, eps=eps)
     if basis is None:
         return sps.dia_array((q[np.newaxis, :], [0]), shape=(q.size, q.size))
@@ -349,6 +357,8 @@ def lyapunov_matrix(Acl: np.ndarray) -> np.ndarray:
     Raises:
         ValueError: if Acl is not Schur stable (no positive definite solution exists).
     """
+    import scipy.linalg as sla
+
     A = _as_2d(Acl, "Acl")
     rho = float(max(abs(np.linalg.eigvals(A)))) if A.size else 0.0
     if rho >= 1.0:

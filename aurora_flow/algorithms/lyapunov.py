@@ -23,18 +23,20 @@ observability equation is the controllability equation of ``(A^T, C^T, E^T)``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
-import scipy.linalg as sla
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
-Matrix = np.ndarray | sp.spmatrix | sp.sparray
+if TYPE_CHECKING:
+    import scipy.sparse as sp
+
+    Matrix = np.ndarray | sp.spmatrix | sp.sparray
 
 
 def _rhs_dense(B: Matrix, n: int, trans: bool) -> np.ndarray:
     """Right-hand-side factor as a dense float N x m array (C is given p x N when trans)."""
+    import scipy.sparse as sp
+
     Bd = B.toarray() if sp.issparse(B) else np.asarray(B)
     Bd = np.asarray(Bd, dtype=float)
     if Bd.ndim == 1:
@@ -62,6 +64,9 @@ def dense_gramian_factor(
 
     Cost: O(N^3) time, O(N^2) memory (dense; sparse input is densified -- meant for N <~ 2000).
     """
+    import scipy.linalg as sla
+    import scipy.sparse as sp
+
     Ad = A.toarray() if sp.issparse(A) else np.asarray(A, dtype=float)
     n = Ad.shape[0]
     G = _rhs_dense(B, n, trans)
@@ -156,6 +161,8 @@ def _half_pairs(values: np.ndarray) -> np.ndarray:
 
 def _projected_eigs(Aop: Matrix, Eop: Matrix | None, V: np.ndarray) -> np.ndarray:
     """Eigenvalues of the Galerkin-projected pencil (Q^T A Q, Q^T E Q), Q = orth(V). O(N q^2 + nnz q)."""
+    import scipy.linalg as sla
+
     Q = sla.orth(V)
     if Q.shape[1] == 0:
         return np.empty(0, dtype=complex)
@@ -167,6 +174,8 @@ def _projected_eigs(Aop: Matrix, Eop: Matrix | None, V: np.ndarray) -> np.ndarra
 
 def _arnoldi_ritz(apply: Callable[[np.ndarray], np.ndarray], v0: np.ndarray, k: int) -> np.ndarray:
     """Ritz values of k Arnoldi steps (modified Gram--Schmidt, one re-orthogonalization)."""
+    import scipy.linalg as sla
+
     n = v0.shape[0]
     k = min(k, n)
     Vb = np.zeros((n, k + 1))
@@ -218,6 +227,10 @@ def penzl_shifts(
 
 def _factorize(M: Matrix) -> Callable[[np.ndarray], np.ndarray]:
     """LU of a square matrix (SuperLU for sparse, LAPACK getrf for dense); returns x -> M^{-1} x."""
+    import scipy.linalg as sla
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
     if sp.issparse(M):
         lu = spla.splu(sp.csc_matrix(M))
         return lu.solve
@@ -227,6 +240,8 @@ def _factorize(M: Matrix) -> Callable[[np.ndarray], np.ndarray]:
 
 def _shifted(A: Matrix, E: Matrix | None, p: complex) -> Matrix:
     """A + p E (E = I if None), sparse stays sparse; complex only when Im p != 0."""
+    import scipy.sparse as sp
+
     p = complex(p)
     s = p.real if p.imag == 0 else p
     if sp.issparse(A):
@@ -242,6 +257,8 @@ def _shifted(A: Matrix, E: Matrix | None, p: complex) -> Matrix:
 
 
 def _prepare(A: Matrix, E: Matrix | None, trans: bool) -> tuple[Matrix, Matrix | None]:
+    import scipy.sparse as sp
+
     if sp.issparse(A):
         A = sp.csr_matrix(A, dtype=float)
         E = None if E is None else sp.csr_matrix(E, dtype=float)
@@ -256,6 +273,8 @@ def _prepare(A: Matrix, E: Matrix | None, trans: bool) -> tuple[Matrix, Matrix |
 
 def _is_symmetric(M: Matrix) -> bool:
     """M == M^T up to 1e-14 max|M| (O(nnz) for sparse)."""
+    import scipy.sparse as sp
+
     D = M - M.T
     dmax = abs(D).max() if sp.issparse(M) else np.abs(D).max()
     mmax = abs(M).max() if sp.issparse(M) else np.abs(M).max()
@@ -426,6 +445,7 @@ def block_diagonal_structure(
     gets the identity permutation. Shapes: A, E N x N (dense or sparse). Cost O(nnz + N) for
     sparse input (O(N^2) to scan a dense one).
     """
+    import scipy.sparse as sp
     from scipy.sparse.csgraph import connected_components
 
     if not 1 <= max_block <= 2:
@@ -443,6 +463,8 @@ def block_diagonal_structure(
 
 def _padded_blocks(M: Matrix, structure: BlockDiagonalStructure, pad: np.ndarray | None) -> np.ndarray:
     """(nb, 2, 2) diagonal blocks of M in ``structure``; a 1 x 1 block a becomes diag(a, pad)."""
+    import scipy.sparse as sp
+
     Ms = sp.csr_matrix(M)
     starts = np.r_[0, np.cumsum(structure.sizes)[:-1]]
     first = structure.perm[starts]

@@ -6,9 +6,12 @@ zero-energy references) is specific to the paper's Criterion 2 (Eq. (jtrack)).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import scipy.sparse as sps
-import scipy.sparse.linalg as spla
+
+if TYPE_CHECKING:
+    import scipy.sparse as sps
 
 __all__ = [
     "continuous_eigenvalues",
@@ -134,6 +137,9 @@ def spectral_radius(A: np.ndarray | sps.spmatrix) -> float:
     (``eigs(k=1, which='LM')``, O(nnz) per iteration); small sparse inputs (n ≤ 2) are
     densified since ARPACK needs k < n − 1. Shapes: (n, n) → float.
     """
+    import scipy.sparse as sps
+    import scipy.sparse.linalg as spla
+
     if sps.issparse(A):
         n = A.shape[0]
         if n <= 2:

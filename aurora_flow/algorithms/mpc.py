@@ -41,12 +41,14 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.linalg as sla
-import scipy.sparse as sps
 
 from aurora_flow.algorithms.lqr import dlqr
+
+if TYPE_CHECKING:
+    import scipy.sparse as sps
 
 __all__ = [
     "CLARABEL_SETTINGS",
@@ -223,6 +225,8 @@ def build_condensed_qp(
     Shapes: Ad (n, n), Bd (n, m), Q, P_terminal (n, n), R (m, m), output_matrix (q, n),
     bounds broadcastable to (m,) / (q,), output_steps (N_s,). Cost: O(Np² n² Nc m) once.
     """
+    import scipy.sparse as sps
+
     A = np.atleast_2d(np.asarray(Ad, dtype=float))
     B = np.asarray(Bd, dtype=float).reshape(A.shape[0], -1)
     n, m = B.shape
@@ -399,6 +403,8 @@ class LinearMPC:
         constraint_horizon: int | None = None,
     ) -> None:
         import cvxpy as cp
+        import scipy.linalg as sla
+        import scipy.sparse as sps
 
         self.Ad = np.atleast_2d(np.asarray(Ad, dtype=float))
         self.Bd = np.asarray(Bd, dtype=float).reshape(self.Ad.shape[0], -1)
@@ -542,6 +548,7 @@ class LinearMPC:
         (≈ 0.5 ms); at most n_output_rows + 1 rounds, the last being the full QP.
         """
         import clarabel
+        import scipy.linalg as sla
 
         if self._H_chol is not None:
             return -sla.cho_solve(self._H_chol, g), "optimal"

@@ -10,7 +10,6 @@ the rank threshold are written here.
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg as sla
 
 #: Safety factor on the Marchenko–Pastur edge: covers the finite-size (Tracy–Widom)
 #: fluctuation of the largest noise singular value for matrices of a few dozen rows and up.
@@ -60,6 +59,8 @@ def numerical_rank(snapshots: np.ndarray, *, noise_level: float = 0.0, rtol: flo
 
     Cost: O(N K min(N, K)) for the singular values.
     """
+    import scipy.linalg as sla
+
     X = _as_2d(snapshots, "snapshots")
     s = sla.svdvals(X)
     if s[0] == 0:
@@ -120,6 +121,8 @@ def principal_angles(basis: np.ndarray, snapshots: np.ndarray, *, noise_level: f
 
     Cost: O(N (r + K) min(N, K)).
     """
+    import scipy.linalg as sla
+
     Phi = _as_2d(basis, "basis")
     X = _as_2d(snapshots, "snapshots")
     if Phi.shape[0] != X.shape[0]:

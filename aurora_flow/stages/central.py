@@ -15,15 +15,15 @@ run.json. With the built-in ``rule_based`` backend this is the paper's Scripted 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
-
-import networkx as nx
+from typing import TYPE_CHECKING, Any
 
 from aurora_flow.contracts import Decision, Plugin
 from aurora_flow.graph import Node, add_node
 from aurora_flow.pipeline import AUTO, Pipeline, generated_names, with_choice
 from aurora_flow.registry import Registry, default_registry
-from aurora_flow.stages import code as code_stage
+
+if TYPE_CHECKING:
+    import networkx as nx
 
 
 @dataclass(frozen=True)
@@ -53,6 +53,8 @@ def _ref_config(pipeline: Pipeline, slot: tuple[str, ...]) -> dict[str, Any]:
 
 
 def _code_nodes(graph: nx.DiGraph, pipeline: Pipeline, registry: Registry, runtime: dict[str, Any]) -> None:
+    from aurora_flow.stages import code as code_stage  # the Code Agent, judge and sandbox: only for code.tasks
+
     spec = pipeline.spec
     for i, task in enumerate(spec.code.tasks):
         ref = task.llm or spec.llm
@@ -75,6 +77,8 @@ def assemble(pipeline: Pipeline, registry: Registry | None = None, *, llm_cache_
     ``llm_cache_dir`` and ``transcript`` are where Code nodes keep LLM replies and the
     exchange log (runtime only: not part of any fingerprint).
     """
+    import networkx as nx
+
     registry = registry or default_registry()
     spec = pipeline.spec
     llm = registry.get("llm_backend", spec.llm.plugin)

@@ -10,12 +10,15 @@ experiments and scenarios start: x = 0 for a linear model, the trim at u = 0 oth
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from aurora_flow.algorithms.simulation import make_stepper, stack_inputs
-from aurora_flow.contracts import LinearSystem, Matrix, NonlinearSystem, System
+from aurora_flow.contracts import LinearSystem, NonlinearSystem, System
+
+if TYPE_CHECKING:
+    from aurora_flow.contracts import Matrix
 
 
 class InputDisturbed:

@@ -47,7 +47,6 @@ import copy
 from typing import Any, ClassVar, Literal
 
 import numpy as np
-import scipy.linalg as sla
 from pydantic import Field
 
 from aurora_flow.algorithms.estimation import kalman_noise, steady_state_kalman
@@ -128,6 +127,8 @@ class LinearMPCController(Controller):
 
     def augmented_model(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(A_d ⊕ I_p, [B_d; 0], [C_r, I_p]): the ROM with a constant output disturbance."""
+        import scipy.linalg as sla
+
         r, m = self.Bd.shape
         p = self.Cr.shape[0]
         return (sla.block_diag(self.Ad, np.eye(p)), np.vstack([self.Bd, np.zeros((p, m))]),
@@ -135,6 +136,8 @@ class LinearMPCController(Controller):
 
     def make_solver(self) -> LinearMPC:
         """A fresh :class:`LinearMPC` on the augmented model (see module docstring)."""
+        import scipy.linalg as sla
+
         r, m = self.Bd.shape
         p = self.Cr.shape[0]
         Aa, Ba, Ca = self.augmented_model()
@@ -269,6 +272,8 @@ class LinearMPCPlugin(ControllerPlugin):
                                  "offset-free output-disturbance estimate, LQR fallback"
 
     def design(self, rom: LinearROM, data: Dataset, system: SystemMetadata, params: PluginParams) -> Controller:
+        import scipy.linalg as sla
+
         assert isinstance(params, LinearMPCParams)
         if not isinstance(rom, LinearROM):
             raise TypeError(f"linear_mpc designs on a linear ROM (A_d, B_d); ROM {rom.method!r} is nonlinear "

@@ -25,7 +25,6 @@ from __future__ import annotations
 from typing import Any, ClassVar, Literal
 
 import numpy as np
-from scipy.linalg import block_diag
 from pydantic import Field, model_validator
 
 from aurora_flow.algorithms.estimation import kalman_noise, steady_state_kalman
@@ -281,6 +280,8 @@ class LQR(ControllerPlugin):
     description: ClassVar[str] = "discrete LQR on the ROM, feedforward + integral action, Kalman filter"
 
     def design(self, rom: LinearROM, data: Dataset, system: SystemMetadata, params: PluginParams) -> Controller:
+        from scipy.linalg import block_diag
+
         assert isinstance(params, LQRParams)
         if not isinstance(rom, LinearROM):
             raise TypeError(f"lqr designs on a linear ROM (A_d, B_d); ROM {rom.method!r} is nonlinear "

@@ -41,7 +41,6 @@ import time
 from typing import Any, ClassVar, Literal
 
 import numpy as np
-import scipy.linalg as sla
 from pydantic import Field
 
 from aurora_flow.algorithms.estimation import kalman_noise, steady_state_kalman
@@ -281,6 +280,8 @@ class NonlinearMPC(ControllerPlugin):
     description: ClassVar[str] = "offset-free nonlinear MPC on the ROM (CasADi multiple shooting, RTI or IPOPT)"
 
     def design(self, rom: ReducedModel, data: Dataset, system: SystemMetadata, params: PluginParams) -> NMPCController:
+        import scipy.linalg as sla
+
         assert isinstance(params, NMPCParams)
         r_op = rom.project(data.train.X[:, 0])
         m = data.train.U.shape[1]

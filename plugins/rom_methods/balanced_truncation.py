@@ -30,7 +30,6 @@ from __future__ import annotations
 from typing import ClassVar, Literal
 
 import numpy as np
-import scipy.sparse as sp
 from pydantic import Field, model_validator
 
 from aurora_flow.algorithms.balanced_truncation import balanced_truncation
@@ -73,6 +72,8 @@ class BalancedTruncation(ROMMethodPlugin):
     preferred_excitation: ClassVar[str] = "impulse"
 
     def reduce(self, system: LinearSystem, data: Dataset, params: PluginParams, sample_time: float) -> LinearROM:
+        import scipy.sparse as sp
+
         assert isinstance(params, BTParams)
         criterion = {"order": params.order, "tol": params.tol, "rel_tol": params.rel_tol}
         if all(v is None for v in criterion.values()):

@@ -29,7 +29,6 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal
 
 import numpy as np
-import scipy.sparse as sp
 from pydantic import Field
 
 from aurora_flow.algorithms.discretization import zoh_inverse
@@ -178,6 +177,8 @@ class EDMDc(ROMMethodPlugin):
     requires: ClassVar[str] = "data"
 
     def reduce(self, system: System, data: Dataset, params: PluginParams, sample_time: float) -> EDMDcROM:
+        import scipy.sparse as sp
+
         assert isinstance(params, EDMDcParams)
         from aurora_flow_plugins.rom_methods.nonlinear_pod import extra_training_runs
 

@@ -22,7 +22,6 @@ from __future__ import annotations
 from typing import ClassVar
 
 import numpy as np
-import scipy.linalg as sla
 from pydantic import Field, model_validator
 
 from aurora_flow.algorithms.discretization import zoh
@@ -49,6 +48,8 @@ class ModalParams(PluginParams):
 def modal_weights(A: np.ndarray, B: np.ndarray, C: np.ndarray, E: np.ndarray | None
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(λ, V, Wᴴ with Wᴴ E V = I, weights ‖C vᵢ wᵢᴴ B‖₂ / |Re λᵢ|) of the pencil (A, E)."""
+    import scipy.linalg as sla
+
     lam, V = (np.linalg.eig(A) if E is None else sla.eig(A, E))
     EV = V if E is None else E @ V
     WH = np.linalg.solve(EV, np.eye(A.shape[0], dtype=complex))  # rows wᵢᴴ, Wᴴ E V = I

@@ -46,7 +46,6 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal
 
 import numpy as np
-import scipy.sparse as sp
 from pydantic import Field
 
 from aurora_flow.algorithms.deim import deim
@@ -82,6 +81,8 @@ class NonlinearPODParams(PluginParams):
 
 
 def _dense(M: Any) -> np.ndarray:
+    import scipy.sparse as sp
+
     return M.toarray() if sp.issparse(M) else np.asarray(M, dtype=float)
 
 

@@ -23,24 +23,31 @@ them) instead of computing them on every build.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.linalg as sla
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
-from aurora_flow.contracts import AffineTerm, Matrix
+from aurora_flow.contracts import AffineTerm
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
+
+    from aurora_flow.contracts import Matrix
 
 REL_TOL = 1e-3
 LIMIT_MARGIN = 3.0
 
 
 def dense(M: Matrix) -> np.ndarray:
+    import scipy.sparse as sp
+
     return M.toarray() if sp.issparse(M) else np.asarray(M, dtype=float)
 
 
 def time_scales(A: Matrix, B: Matrix, C: Matrix, E: Matrix | None = None, rel_tol: float = REL_TOL) -> tuple[float, float]:
     """(τ_dom, τ_fast) over the relevant poles (module docstring). Dense eig: O(N³)."""
+    import scipy.linalg as sla
+
     Ad, Bd, Cd = dense(A), dense(B), dense(C)
     if E is None:
         lam, V = np.linalg.eig(Ad)
@@ -80,6 +87,9 @@ def default_sample_time(tau_fast: float, factor: float = 20.0) -> float:
 
 def input_limit(A: Matrix, B: Matrix, C: Matrix, E: Matrix | None, omega: float) -> float:
     """``LIMIT_MARGIN`` · max|u| with G(jω) u = 1 (least squares), rounded up; one sparse LU."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
     n = A.shape[0]
     Es = sp.identity(n, format="csc") if E is None else sp.csc_matrix(E)
     M = (1j * omega * Es - sp.csc_matrix(A)).tocsc()
@@ -95,6 +105,8 @@ def input_limit(A: Matrix, B: Matrix, C: Matrix, E: Matrix | None, omega: float)
 def first_order_blocks(A: Matrix, B: Matrix) -> tuple[sp.csr_matrix, sp.csr_matrix, sp.csr_matrix]:
     """For A = [[0, I], [L, R]] (x = [q; q̇], L = −M⁻¹K, R = −M⁻¹D) and B = [0; M⁻¹F]:
     the N×N embeddings of L and R and the lower part of B. Raises if A is not of that form."""
+    import scipy.sparse as sp
+
     A = sp.csr_matrix(A)
     n = A.shape[0] // 2
     upper = A[:n]
@@ -114,6 +126,8 @@ def first_order_terms(A: Matrix, B: Matrix) -> dict[str, tuple[AffineTerm, ...]]
     """Exact affine terms of a uniform mass, damping and stiffness scaling (M → sM, …) for the
     form of :func:`first_order_blocks`: mass scales L, R and B's lower part by 1/s
     (``inverse``), damping scales R by s, stiffness scales L by s (``linear``)."""
+    import scipy.sparse as sp
+
     L, R, Bl = first_order_blocks(A, B)
     Bop = Bl.toarray() if not sp.issparse(B) else Bl
     return {
@@ -126,6 +140,8 @@ def first_order_terms(A: Matrix, B: Matrix) -> dict[str, tuple[AffineTerm, ...]]
 def modal_split(A: Matrix) -> tuple[sp.csr_matrix, sp.csr_matrix]:
     """A = Σ + Ω for a real modal form: Σ the diagonal (damping part), Ω the rest, which must
     pair states (each row and column at most one off-diagonal entry, Ω antisymmetric)."""
+    import scipy.sparse as sp
+
     A = sp.csr_matrix(A)
     diag = sp.diags(A.diagonal()).tocsr()
     off = (A - diag).tocsr()

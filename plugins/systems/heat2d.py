@@ -17,15 +17,16 @@ resolve is taken at wave numbers (5, 5), λ = −50π²κ.
 from __future__ import annotations
 
 import math
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 from pydantic import Field
 
 from aurora_flow.contracts import AffineTerm, LinearSystem, PhysicalParameter, PluginParams, SystemMetadata, SystemPlugin
 from aurora_flow.hookspecs import hookimpl
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 QUADRANTS = ((0.25, 0.25), (0.75, 0.25), (0.25, 0.75), (0.75, 0.75))
 
@@ -41,6 +42,8 @@ class Heat2DParams(PluginParams):
 
 def laplacian_2d(n: int) -> sp.csr_matrix:
     """5-point Laplacian on an n × n interior grid of the unit square, Dirichlet, (N × N)."""
+    import scipy.sparse as sp
+
     h = 1.0 / (n + 1)
     main = -2.0 * np.ones(n)
     off = np.ones(n - 1)
@@ -68,6 +71,8 @@ class Heat2D(SystemPlugin):
     description: ClassVar[str] = "2-D heat conduction on a plate (sparse FD), heaters and patch sensors"
 
     def build(self, params: PluginParams, data_dir: str | None = None) -> LinearSystem:
+        import scipy.sparse.linalg as spla
+
         assert isinstance(params, Heat2DParams)
         n, kappa = params.n, params.conductivity
         A0 = (kappa * laplacian_2d(n)).tocsc()

@@ -27,7 +27,6 @@ from pathlib import Path
 from typing import ClassVar, Literal
 
 import numpy as np
-import scipy.sparse as sp
 from pydantic import Field
 
 from aurora_flow.contracts import AffineTerm, LinearSystem, PhysicalParameter, PluginParams, SystemMetadata, SystemPlugin
@@ -109,6 +108,8 @@ class _Source:
         return name in self._vars if self._vars is not None else self._mtx_file(name) is not None
 
     def get(self, name: str):
+        import scipy.sparse as sp
+
         if not self.has(name):
             known = ", ".join(sorted(self._vars)) if self._vars is not None else "MatrixMarket files in the directory"
             raise KeyError(f"matrix_file: no matrix {name!r} in {self.path} (available: {known})")
@@ -127,6 +128,8 @@ class MatrixFile(SystemPlugin):
         resolve_path(params.path, data_dir)
 
     def build(self, params: PluginParams, data_dir: str | None = None) -> LinearSystem:
+        import scipy.sparse as sp
+
         assert isinstance(params, MatrixFileParams)
         src = _Source(resolve_path(params.path, data_dir), params.format)
         A, B, C = src.get(params.a), src.get(params.b), src.get(params.c)

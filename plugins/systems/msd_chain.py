@@ -18,15 +18,17 @@ dense eigendecomposition — N ≤ 1000 here.
 
 from __future__ import annotations
 
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
-import scipy.sparse as sp
 from pydantic import Field, model_validator
 
 from aurora_flow.contracts import LinearSystem, PhysicalParameter, PluginParams, SystemMetadata, SystemPlugin
 from aurora_flow.hookspecs import hookimpl
 from aurora_flow_plugins.systems._structure import default_sample_time, first_order_terms, input_limit, time_scales
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 
 class MSDChainParams(PluginParams):
@@ -50,6 +52,8 @@ class MSDChainParams(PluginParams):
 
 def chain_matrix(n: int) -> sp.csr_matrix:
     """T (n×n): tridiag(−1, 2, −1), last diagonal entry 1 (free end)."""
+    import scipy.sparse as sp
+
     main = np.full(n, 2.0)
     main[-1] = 1.0
     off = -np.ones(n - 1)
@@ -63,6 +67,8 @@ class MSDChain(SystemPlugin):
     description: ClassVar[str] = "mass-spring-damper chain / shear building with N masses (generated)"
 
     def build(self, params: PluginParams, data_dir: str | None = None) -> LinearSystem:
+        import scipy.sparse as sp
+
         assert isinstance(params, MSDChainParams)
         n, mass = params.n_masses, params.mass
         T = chain_matrix(n)

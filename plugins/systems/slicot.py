@@ -32,15 +32,17 @@ reference is a sine at ω_ref below the first resonance and limits are sized for
 from __future__ import annotations
 
 import math
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
-import scipy.sparse as sp
 from pydantic import Field
 
 from aurora_flow import datasets
 from aurora_flow.contracts import AffineTerm, LinearSystem, PhysicalParameter, PluginParams, SystemMetadata, SystemPlugin
 from aurora_flow.hookspecs import hookimpl
 from aurora_flow_plugins.systems._structure import default_sample_time, dense, first_order_terms, input_limit, modal_split
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 
 class BenchmarkParams(PluginParams):
