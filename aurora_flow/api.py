@@ -68,7 +68,7 @@ def _cache_directory(pipeline: Pipeline, cache_dir: str | Path | None, no_cache:
 
 def _cache(pipeline: Pipeline, cache_dir: str | Path | None, no_cache: bool) -> ResultCache | None:
     directory = _cache_directory(pipeline, cache_dir, no_cache)
-    return None if directory is None else ResultCache(directory)
+    return None if directory is None else ResultCache(directory, max_size=pipeline.spec.cache.max_size)
 
 
 def plan(source: str | Path | PipelineSpec, *, cache_dir: str | Path | None = None,
@@ -77,7 +77,7 @@ def plan(source: str | Path | PipelineSpec, *, cache_dir: str | Path | None = No
     pipeline = validate(source, registry)
     assembly = assemble(pipeline, registry)
     directory = _cache_directory(pipeline, cache_dir, False)
-    cache = ResultCache(directory) if directory is not None and directory.is_dir() else None  # a plan creates nothing
+    cache = ResultCache(directory, max_size=None) if directory is not None and directory.is_dir() else None  # creates nothing
     try:
         return assembly, plan_graph(assembly.graph, cache, pipeline.spec.name)
     finally:
@@ -406,13 +406,16 @@ def json_schema() -> dict[str, Any]:
 
 
 def cache_info(cache_dir: str | Path | None = None) -> dict[str, Any]:
-    with ResultCache(cache_dir or default_cache_dir()) as cache:
+    with ResultCache(cache_dir or default_cache_dir(), max_size=None) as cache:
         info = cache.info()
-    return {"directory": info.directory, "entries": info.entries, "size_bytes": info.size_bytes, "nodes": info.nodes}
+    return {"directory": info.directory, "entries": info.entries, "size_bytes": info.size_bytes,
+            "max_size_bytes": info.max_size_bytes, "nodes": info.nodes, "pipelines": info.pipelines}
 
 
 def cache_clear(cache_dir: str | Path | None = None) -> int:
-    with ResultCache(cache_dir or default_cache_dir()) as cache:
+    """What the result store holds: entries and bytes, its size limit, counts by node, and per
+    pipeline its latest run's nodes still stored and their bytes."""
+    with ResultCache(cache_dir or default_cache_dir(), max_size=None) as cache:
         return cache.clear()
 
 

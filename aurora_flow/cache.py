@@ -7,10 +7,14 @@ deleted, a warning is logged, and the node is recomputed and replaced. diskcache
 store makes concurrent runs on one directory safe; results are stored node by node as they
 finish, so a killed run resumes from what it completed.
 
+The store has a size limit (``cache.max_size`` in a pipeline, default 4 GiB) and evicts the
+least recently used entries beyond it (diskcache's culling on write, up to ten at a time), so a
+cache used for months stays bounded and keeps what recent runs read.
+
 An index entry per (pipeline, node) remembers the last fingerprint stored, so a plan can say
-why a node is stale (params, code or upstream changed). An entry also keeps the output's
-content digest (:func:`aurora_flow.fingerprint.content_digest`), which the engine compares for
-early cut-off.
+why a node is stale (params, code or upstream changed) and ``aurora cache info`` can say what
+each pipeline's latest run holds. An entry also keeps the output's content digest
+(:func:`aurora_flow.fingerprint.content_digest`), which the engine compares for early cut-off.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ from typing import Any
 import diskcache
 
 from aurora_flow.fingerprint import KEY_PREFIX, Fingerprint, decode_key
+from aurora_flow.spec import DEFAULT_CACHE_MAX_SIZE
 
 log = logging.getLogger(__name__)
 
@@ -48,16 +53,22 @@ class CacheInfo:
     directory: str
     entries: int
     size_bytes: int
+    max_size_bytes: int
     nodes: dict[str, int]
+    #: per pipeline: its latest run's nodes, how many of them are still stored and their bytes
+    pipelines: dict[str, dict[str, int]]
 
 
 class ResultCache:
     """Fingerprint-addressed store of stage outputs."""
 
-    def __init__(self, directory: str | Path) -> None:
+    def __init__(self, directory: str | Path, max_size: int | None = DEFAULT_CACHE_MAX_SIZE) -> None:
+        """Open (or create) the store at ``directory``; ``max_size`` bytes sets its size limit,
+        None keeps the limit it was last opened with (inspection commands)."""
         self.directory = Path(directory)
         self.directory.mkdir(parents=True, exist_ok=True)
-        self._store = diskcache.Cache(str(self.directory), timeout=60, size_limit=2**40)
+        limit = {} if max_size is None else {"size_limit": int(max_size)}
+        self._store = diskcache.Cache(str(self.directory), timeout=60, eviction_policy="least-recently-used", **limit)
 
     def close(self) -> None:
         self._store.close()
@@ -99,6 +110,7 @@ class ResultCache:
             "fingerprint": fp.to_dict(),
             "created": time.time(),
             "seconds": seconds,
+            "bytes": len(payload),
         }
         self._store.set(fp.key, entry, retry=True)
 
@@ -132,13 +144,35 @@ class ResultCache:
     # ----------------------------------------------------------------- admin
     def info(self) -> CacheInfo:
         nodes: dict[str, int] = {}
+        pipelines: dict[str, dict[str, int]] = {}
         entries = 0
-        for key in self._store.iterkeys():
-            if isinstance(key, str) and key.startswith(KEY_PREFIX + "/"):
+        for key in list(self._store.iterkeys()):
+            if not isinstance(key, str):
+                continue
+            if key.startswith(KEY_PREFIX + "/"):
                 entries += 1
                 node = decode_key(key)["node_id"]
                 nodes[node] = nodes.get(node, 0) + 1
-        return CacheInfo(str(self.directory), entries, int(self._store.volume()), dict(sorted(nodes.items())))
+            elif key.startswith(INDEX_PREFIX + "/"):
+                pipeline = key[len(INDEX_PREFIX) + 1:].rsplit("/", 1)[0]
+                row = pipelines.setdefault(pipeline, {"nodes": 0, "stored": 0, "bytes": 0})
+                row["nodes"] += 1
+                size = self._entry_bytes(self._store.get(key, default=None, retry=True))
+                if size is not None:
+                    row["stored"] += 1
+                    row["bytes"] += size
+        return CacheInfo(str(self.directory), entries, int(self._store.volume()), int(self._store.size_limit),
+                         dict(sorted(nodes.items())), dict(sorted(pipelines.items())))
+
+    def _entry_bytes(self, fingerprint: dict[str, Any] | None) -> int | None:
+        """Bytes of the result an index entry points at; None when it was evicted or replaced."""
+        if not isinstance(fingerprint, dict):
+            return None
+        try:
+            entry = self._store.get(Fingerprint(**fingerprint).key, default=None, retry=True)
+        except Exception:  # noqa: BLE001 - an unreadable row holds nothing
+            return None
+        return None if entry is None else int(entry.get("bytes", len(entry["payload"])))
 
     def clear(self) -> int:
         return int(self._store.clear(retry=True))

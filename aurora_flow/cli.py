@@ -332,6 +332,15 @@ def _print_verdict(judged: dict[str, Any] | None) -> None:
 def _number(value: Any) -> str:
     return f"{value:.4g}" if isinstance(value, (int, float)) else str(value)
 
+def _bytes(n: int) -> str:
+    value, unit = float(n), "B"
+    for unit in ("B", "KiB", "MiB", "GiB"):
+        if value < 1024 or unit == "GiB":
+            break
+        value /= 1024
+    return f"{value:.4g} {unit}"
+
+
 
 class _progress:
     """A rich progress bar on a terminal; silent with --quiet or without a TTY."""
@@ -384,9 +393,18 @@ def _cache(args: argparse.Namespace) -> int:
         if args.json:
             _print_json(info)
         else:
-            print(f"directory: {info['directory']}\nentries:   {info['entries']}\nsize:      {info['size_bytes']} bytes")
+            print(f"directory: {info['directory']}\nentries:   {info['entries']}\n"
+                  f"size:      {_bytes(info['size_bytes'])} of {_bytes(info['max_size_bytes'])} "
+                  "(least recently used entries are evicted beyond it; cache.max_size)")
+            if info["pipelines"]:
+                width = max(len(name) for name in info["pipelines"])
+                print("by pipeline (its latest run's nodes still stored):")
+                for name, row in info["pipelines"].items():
+                    print(f"  {name:<{width}}  {row['stored']:>3}/{row['nodes']:<3} nodes  {_bytes(row['bytes']):>10}")
+            width = max([0] + [len(node) for node in info["nodes"]])
+            print("entries by node:")
             for node, count in info["nodes"].items():
-                print(f"  {node}: {count}")
+                print(f"  {node:<{width}}  {count}")
         return EXIT_OK
     removed = api.cache_clear(args.cache_dir)
     print(f"removed {removed} entries")

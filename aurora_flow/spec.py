@@ -20,7 +20,7 @@ import difflib
 from dataclasses import dataclass
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ByteSize, ConfigDict, Field, ValidationError, model_validator
 
 from aurora_flow.yamlsource import Path, SourceMap
 
@@ -234,9 +234,15 @@ class SupervisionSpec(_Model):
         return self
 
 
+#: the result store's size limit when a pipeline sets none (bytes)
+DEFAULT_CACHE_MAX_SIZE = 4 * 1024**3
+
+
 class CacheSpec(_Model):
     enabled: bool = True
     dir: str | None = None
+    #: size limit of the result store ("2GiB", "500MB" or bytes); least recently used entries go first
+    max_size: ByteSize = Field(default=ByteSize(DEFAULT_CACHE_MAX_SIZE), gt=0)
 
 
 class CodeTaskSpec(_Model):

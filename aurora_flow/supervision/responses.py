@@ -150,7 +150,7 @@ class Redesigner:
                        "control": {"system": "system", "data": "data", "rom": "rom"}}
         for nid in BASE_NODES:
             self._defs[nid] = (_node(upstream[nid]), base_inputs[nid])
-        self._cache = _LayeredCache(ResultCache(cache_dir) if cache_dir else None)
+        self._cache = _LayeredCache(ResultCache(cache_dir, max_size=None) if cache_dir else None)
         self._pipeline = f"{pipeline_name}/supervision"
         fps = fingerprints(self._graph(BASE_NODES))
         self._deployed_control = fps["control"]

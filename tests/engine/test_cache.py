@@ -108,8 +108,37 @@ def test_cache_info_and_clear(tmp_path: Path):
         assert cache.last_fingerprint("pipe", "rom")["digest"] == fp.digest
     info = api.cache_info(tmp_path / "c")
     assert info["entries"] == 1 and info["nodes"] == {"rom": 1}
+    stored = len(pickle.dumps(StageOutput(np.ones(3), {}), protocol=pickle.HIGHEST_PROTOCOL))
+    assert info["pipelines"] == {"pipe": {"nodes": 1, "stored": 1, "bytes": stored}}
     assert api.cache_clear(tmp_path / "c") >= 1
     assert api.cache_info(tmp_path / "c")["entries"] == 0
+
+
+def test_beyond_its_size_limit_the_store_evicts_the_least_recently_used(tmp_path: Path):
+    entry = StageOutput(np.zeros(150 * 1024 // 8), {})  # 150 KiB each, stored as a file
+    limit = 3 * 2**20  # about 20 of them
+    fps = [_fp(config={"i": i}) for i in range(25)]
+    with ResultCache(tmp_path / "c", max_size=limit) as cache:
+        for fp in fps[:19]:
+            cache.put(fp, entry, 0.0)
+        assert cache.get(fps[0]) is not None  # read: now the most recently used
+        for fp in fps[19:]:
+            cache.put(fp, entry, 0.0)
+        assert cache.info().size_bytes <= limit
+        assert cache.contains(fps[0]) and cache.contains(fps[-1])
+        assert not cache.contains(fps[1])  # the oldest entry nobody read since
+    with ResultCache(tmp_path / "c", max_size=None) as cache:  # inspection keeps the limit it was given
+        assert cache.info().max_size_bytes == limit
+
+
+def test_cache_max_size_reads_units_and_rejects_nonsense():
+    from aurora_flow.spec import CacheSpec
+
+    assert CacheSpec(max_size="2GiB").max_size == 2 * 1024**3 and CacheSpec(max_size="500MB").max_size == 500 * 10**6
+    assert CacheSpec().max_size == 4 * 1024**3
+    for bad in ("lots", 0):
+        with pytest.raises(ValueError):
+            CacheSpec(max_size=bad)
 
 
 def test_stored_payload_is_a_pickle_with_checksum(tmp_path: Path):
