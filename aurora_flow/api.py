@@ -127,6 +127,8 @@ def run(
 
 def print_progress(event: str, node_id: str, done: int, total: int) -> None:
     """The Python API's progress (``progress=True``): one line per node event on stderr."""
+    if event == "planned":
+        return
     print(f"[{done}/{total}] {node_id}: {event}", file=sys.stderr, flush=True)
 
 

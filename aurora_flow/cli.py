@@ -342,8 +342,14 @@ def _bytes(n: int) -> str:
 
 
 
+def stage_of(node_id: str) -> str:
+    """The stage a node id belongs to: ``evaluation[nominal-1]`` → ``evaluation``."""
+    return node_id.split("[", 1)[0]
+
+
 class _progress:
-    """A rich progress bar on a terminal; silent with --quiet or without a TTY."""
+    """Rich progress on a terminal, one bar per stage (its nodes done of planned, elapsed time,
+    ETA) naming the node running now; silent with --quiet or without a TTY."""
 
     def __init__(self, quiet: bool) -> None:
         self.enabled = not quiet and sys.stderr.isatty()
@@ -362,21 +368,34 @@ class _progress:
             TimeRemainingColumn,
         )
 
-        self._bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                             TimeRemainingColumn(), transient=True)
-        self._bar.start()
-        task = self._bar.add_task("starting", total=None)
-        running: list[str] = []
+        self._bar = bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                                   TimeElapsedColumn(), TimeRemainingColumn(), transient=True)
+        bar.start()
+        tasks: dict[str, Any] = {}
+        running: dict[str, list[str]] = {}
+
+        def describe(stage: str) -> str:
+            names = running.get(stage) or []
+            now = f" · running {names[0]}" + (f" +{len(names) - 1}" if len(names) > 1 else "") if names else ""
+            return escape(f"{stage:<12}{now}")  # node ids such as evaluation[nominal-1] are rich markup unless escaped
 
         def hook(event: str, node_id: str, done: int, total: int) -> None:
+            stage = stage_of(node_id)
+            if stage not in tasks:
+                tasks[stage] = bar.add_task(describe(stage), total=0, start=False)
+            task = tasks[stage]
+            if event == "planned":
+                bar.update(task, total=bar.tasks[task].total + 1)
+                return
+            bar.start_task(task)  # elapsed time and ETA count from the stage's first node
+            names = running.setdefault(stage, [])
             if event == "running":
-                running.append(node_id)
-            elif node_id in running:
-                running.remove(node_id)
-            names = running[:1] + ([f"+{len(running) - 1}"] if len(running) > 1 else [])
-            # node ids such as evaluation[nominal-1] are rich markup unless escaped
-            label = "running " + escape(" ".join(names)) if running else escape(f"{node_id}: {event}")
-            self._bar.update(task, completed=done, total=total, description=label)
+                names.append(node_id)
+            else:
+                if node_id in names:
+                    names.remove(node_id)
+                bar.advance(task)
+            bar.update(task, description=describe(stage))
 
         return hook
 

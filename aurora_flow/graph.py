@@ -221,7 +221,8 @@ def execute_task(task: Task) -> TaskOutcome:
         return TaskOutcome(None, time.perf_counter() - start, f"{type(exc).__name__}: {exc}\n{tb}")
 
 
-#: (event, node_id, done, total); event: "running" when a node starts, then its status
+#: (event, node_id, done, total); event: "planned" for every node before the run starts,
+#: "running" when a node starts, then its status ("cached", "executed", "failed", "skipped")
 ProgressHook = Callable[[str, str, int, int], None]
 
 
@@ -242,6 +243,8 @@ def run_graph(
     output they had cached (same content digest) is served from the cache, marked
     ``early_cutoff``: recomputing it from the same inputs would give the same result.
     """
+    import networkx as nx
+
     fps = fingerprints(graph)
     import networkx as nx
 
@@ -251,6 +254,9 @@ def run_graph(
     changed: set[str] = set()  # executed nodes whose output differs from the one cached before
     results: dict[str, NodeResult] = {}
     total, done = graph.number_of_nodes(), 0
+    if progress:
+        for node_id in nx.topological_sort(graph):
+            progress("planned", node_id, 0, total)
     for generation in nx.topological_generations(graph):
         pending: list[Task] = []
         for node_id in sorted(generation):
@@ -260,6 +266,8 @@ def run_graph(
                 results[node_id] = NodeResult(node_id, node.stage, node.plugin, "skipped", 0.0, fp,
                                               error="an upstream node failed")
                 done += 1
+                if progress:
+                    progress("skipped", node_id, done, total)
                 continue
             cut_off = node_id in forced and node_id not in targets and not changed.intersection(upstream_ids)
             if cache is not None and (node_id not in forced or cut_off):

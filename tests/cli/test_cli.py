@@ -193,3 +193,25 @@ def test_plan_creates_no_cache_folder_and_a_run_leaves_no_stale_figure(tmp_path:
     (out / "tracking.png").write_bytes(b"a previous run's figure")
     api.run(pipe, out=out, cache_dir=tmp_path / "c")  # BASE has plot: false
     assert not (out / "tracking.png").exists() and (out / "run.json").exists()
+
+
+def test_progress_has_a_bar_per_stage_naming_the_running_node(monkeypatch):
+    from rich.text import Text
+
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
+    progress = cli._progress(quiet=False)
+    hook = progress.__enter__()
+    try:
+        for node in ("system", "evaluation[nominal-1]", "evaluation[mass+20pct]"):
+            hook("planned", node, 0, 3)
+        hook("cached", "system", 1, 3)
+        hook("running", "evaluation[nominal-1]", 1, 3)
+        tasks = {cli.stage_of(Text.from_markup(t.description).plain.split()[0]): t for t in progress._bar.tasks}
+        assert tasks["system"].total == 1 and tasks["system"].finished
+        evaluation = tasks["evaluation"]
+        assert evaluation.total == 2 and evaluation.completed == 0 and evaluation.started
+        assert "running evaluation[nominal-1]" in Text.from_markup(evaluation.description).plain
+        hook("executed", "evaluation[nominal-1]", 2, 3)
+        assert evaluation.completed == 1 and "running" not in Text.from_markup(evaluation.description).plain
+    finally:
+        progress.__exit__(None, None, None)

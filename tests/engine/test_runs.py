@@ -213,8 +213,10 @@ def test_full_demo_cold_then_cached(tmp_path: Path):
 def test_progress_names_each_node_when_it_starts_and_when_it_ends(pipe: Path, tmp_path: Path, capsys):
     events: list[tuple[str, str]] = []
     api.run(pipe, cache_dir=tmp_path / "cache", progress=lambda event, node, done, total: events.append((event, node)))
+    planned = [node for event, node in events if event == "planned"]
+    assert sorted(planned) == sorted(ALL_NODES) and events[:len(planned)] == [("planned", n) for n in planned]
     for node in ALL_NODES:
         assert events.index(("running", node)) < events.index(("executed", node))
     api.run(pipe, cache_dir=tmp_path / "cache", progress=True)  # the Python API's own printer
     err = capsys.readouterr().err
-    assert "[1/7] system: cached" in err and "evaluation[nominal]: cached" in err
+    assert "[1/7] system: cached" in err and "evaluation[nominal]: cached" in err and "planned" not in err
