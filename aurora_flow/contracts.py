@@ -169,6 +169,9 @@ class SystemMetadata:
     description: str = ""
     input_names: tuple[str, ...] = ()
     output_names: tuple[str, ...] = ()
+    #: physical unit of each input / output channel ("rad", "K", …; empty when the model is scaled)
+    input_units: tuple[str, ...] = ()
+    output_units: tuple[str, ...] = ()
     #: (i, j): output i is the time derivative of output j (a joint rate beside its angle);
     #: references of output i are then the derivative of output j's
     output_rates: tuple[tuple[int, int], ...] = ()

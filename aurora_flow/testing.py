@@ -527,7 +527,8 @@ def check_system_metadata(plugin: Plugin) -> None:
                  f"{_label(plugin)}: {len(meta.input_limits)} input limits for {system.m} inputs")
         for lo, hi in meta.input_limits:
             _require(lo < hi, f"{_label(plugin)}: input limit ({lo}, {hi}) is empty")
-    for attr, count in (("input_names", system.m), ("output_names", system.p)):
+    for attr, count in (("input_names", system.m), ("output_names", system.p),
+                        ("input_units", system.m), ("output_units", system.p)):
         names = getattr(meta, attr)
         _require(not names or len(names) == count, f"{_label(plugin)}: {len(names)} {attr} for {count} channels")
     json.dumps(meta.to_dict(), allow_nan=False)

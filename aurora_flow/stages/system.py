@@ -20,7 +20,9 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     perturbation = config.get("perturbation")
     if perturbation:
         system = system.at({perturbation["parameter"]: perturbation["scale"]})
-    report = system.metadata.to_dict()
+    meta = system.metadata
+    report = meta.to_dict() | {"input_names": list(meta.input_names), "output_names": list(meta.output_names),
+                               "input_units": list(meta.input_units), "output_units": list(meta.output_units)}
     report["parameters"] = [
         {"name": p.name, "nominal": p.nominal, "unit": p.unit, "description": p.description} for p in system.parameters
     ]

@@ -238,6 +238,14 @@ class ArmOptions:
     pose: tuple[float, ...] | None = None
 
 
+PRISMATIC_JOINTS = ("JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned")
+
+
+def _prismatic(model: pin.Model, joint: str) -> bool:
+    """Whether ``joint`` slides (its coordinate in metres) rather than turns (radians)."""
+    return model.joints[model.getJointId(joint)].shortname() in PRISMATIC_JOINTS
+
+
 def build_flexible_arm(spec: RobotSpec, options: ArmOptions) -> FlexibleArmSystem:
     """The benchmark model of ``spec`` (module docstring). Cost: tens of milliseconds."""
     rigid = rigid_model(spec)
@@ -284,6 +292,9 @@ def build_flexible_arm(spec: RobotSpec, options: ArmOptions) -> FlexibleArmSyste
                      "the trim that holds the nominal pose"),
         input_names=tuple(f"{j} effort − trim" for j in spec.actuated),
         output_names=tuple(f"q {j}" for j in spec.outputs) + tuple(f"dq {j}" for j in spec.outputs),
+        input_units=tuple("N" if _prismatic(model, j) else "N·m" for j in spec.actuated),
+        output_units=(tuple("m" if _prismatic(model, j) else "rad" for j in spec.outputs)
+                      + tuple("m/s" if _prismatic(model, j) else "rad/s" for j in spec.outputs)),
         output_rates=tuple((p + i, i) for i in range(p)))
     parameters = (
         PhysicalParameter("mass", float(sum(Y.mass for Y in rigid.inertias)), "kg",

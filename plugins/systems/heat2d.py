@@ -101,6 +101,7 @@ class Heat2D(SystemPlugin):
             description=f"2-D heat plate, {n}×{n} grid, {m} heaters with collocated patch sensors",
             input_names=tuple(f"heater{j}" for j in range(m)),
             output_names=tuple(f"T{j}" for j in range(m)),
+            input_units=("K-eq.",) * m, output_units=("K",) * m,
         )
         conductivity = PhysicalParameter(
             "conductivity", kappa, "m²/s", "thermal diffusivity κ; A(κ) = (κ/κ₀)·A₀",

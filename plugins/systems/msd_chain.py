@@ -90,6 +90,7 @@ class MSDChain(SystemPlugin):
             input_limits=tuple((-limit, limit) for _ in range(m)), objective="position tracking",
             description=f"chain of {n} masses (m={mass} kg, k={params.stiffness} N/m, c={params.damping} N s/m)",
             input_names=tuple(f"F{i}" for i in inputs), output_names=tuple(f"q{i}" for i in outputs),
+            input_units=("N",) * m, output_units=("m",) * p,
         )
         terms = first_order_terms(A, B)
         parameters = (

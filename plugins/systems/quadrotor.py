@@ -154,7 +154,8 @@ class Quadrotor(SystemPlugin):
                          f"{params.cable_length:g} m elastic cord of {params.nodes} point masses: N = {model.n}, "
                          "m = 4 normalized squared rotor speeds minus hover, p = 6 (position, rotation vector)"),
             input_names=tuple(f"rotor {i} Ω²/Ω²max − hover" for i in range(4)),
-            output_names=("x", "y", "z", "φx", "φy", "φz"))
+            output_names=("x", "y", "z", "φx", "φy", "φz"),
+            input_units=("1",) * 4, output_units=("m", "m", "m", "rad", "rad", "rad"))
         parameters = (
             PhysicalParameter("rotor_thrust", IRIS_MOTOR_CONSTANT, "N/(rad/s)^2", "rotor thrust constant k_F", ()),
             PhysicalParameter("rotor_drag", IRIS_MOMENT_CONSTANT * IRIS_MOTOR_CONSTANT, "N·m/(rad/s)^2",
