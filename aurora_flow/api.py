@@ -25,9 +25,9 @@ from aurora_flow.registry import Registry, default_registry
 from aurora_flow.spec import PipelineSpec, SpecError
 from aurora_flow.stages.central import REFERENCE, Assembly, assemble, is_reference
 from aurora_flow.supervision.categories import FAULT_TRIALS, single_trials, truth
+from aurora_flow.report import REPORT_HTML, RUN_JSON, write_report
 from aurora_flow.verdict import rom_accuracy_check, verdict
 
-RUN_JSON = "run.json"
 LLM_TRANSCRIPT = "llm-transcript.jsonl"  # Code nodes' LLM exchanges (replay backend input)
 GENERATED_STORE = "generated"  # validated generated modules, <cache dir>/generated/<sha256>.py (a record only)
 TRACKING_PNG = "tracking.png"
@@ -108,8 +108,8 @@ def run(
     registry: Registry | None = None,
 ) -> RunOutcome:
     """Run a pipeline — through its design loop when it has a ``design_loop`` section — and write
-    ``run.json`` (and ``tracking.png``; the loop's final ``design.yaml``) into ``out`` if given.
-    ``progress=True`` prints a line per node to stderr as it starts and ends."""
+    ``run.json``, the figures and ``report.html`` (a design loop adds its final ``design.yaml``)
+    into ``out`` if given. ``progress=True`` prints a line per node to stderr as it starts and ends."""
     progress = print_progress if progress is True else (progress or None)
     registry = registry or default_registry()
     pipeline = validate(source, registry, download=True)
@@ -169,7 +169,7 @@ def _execute(pipeline: Pipeline, registry: Registry, *, out: str | Path | None, 
 def _write(out: Path, outcome: RunOutcome) -> None:
     """run.json, the figures, and a design loop's final design.yaml, into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
-    for stale in (TRACKING_PNG, SUPERVISION_PNG, DESIGN_YAML):  # a previous run's files never sit beside this one's
+    for stale in (TRACKING_PNG, SUPERVISION_PNG, DESIGN_YAML, REPORT_HTML):  # no previous run's file sits beside this one's
         (out / stale).unlink(missing_ok=True)
     result, nodes, spec = outcome.result, outcome.nodes, outcome.assembly.pipeline.spec
     (out / RUN_JSON).write_text(json.dumps(result, indent=2, allow_nan=False, default=_json_default) + "\n")
@@ -181,12 +181,19 @@ def _write(out: Path, outcome: RunOutcome) -> None:
         if scenarios:
             from aurora_flow.plots import plot_tracking
 
-            plot_tracking(scenarios, out / TRACKING_PNG, title=spec.name)
+            records = {sc["name"]: sc for sc in result["evaluation"]["scenarios"]}
+            plot_tracking(scenarios, out / TRACKING_PNG, records=records, system=result.get("system"), title=spec.name)
         supervised = [sc for sc in scenarios if getattr(sc, "series", None)]
         if supervised:
             from aurora_flow.plots import plot_supervision
 
             plot_supervision(supervised, out / SUPERVISION_PNG, title=f"{spec.name}: supervision")
+    write_report(out)
+
+
+def report(directory: str | Path) -> Path:
+    """Rebuild ``directory/report.html`` from the run.json and figures in ``directory``."""
+    return write_report(directory)
 
 
 def design_loop(pipeline: Pipeline, *, out: str | Path | None = None, cache_dir: str | Path | None = None,
@@ -408,6 +415,8 @@ def json_schema() -> dict[str, Any]:
 
 
 def cache_info(cache_dir: str | Path | None = None) -> dict[str, Any]:
+    """What the result store holds: entries and bytes, its size limit, counts by node, and per
+    pipeline its latest run's nodes still stored and their bytes."""
     with ResultCache(cache_dir or default_cache_dir(), max_size=None) as cache:
         info = cache.info()
     return {"directory": info.directory, "entries": info.entries, "size_bytes": info.size_bytes,
@@ -415,8 +424,6 @@ def cache_info(cache_dir: str | Path | None = None) -> dict[str, Any]:
 
 
 def cache_clear(cache_dir: str | Path | None = None) -> int:
-    """What the result store holds: entries and bytes, its size limit, counts by node, and per
-    pipeline its latest run's nodes still stored and their bytes."""
     with ResultCache(cache_dir or default_cache_dir(), max_size=None) as cache:
         return cache.clear()
 

@@ -54,13 +54,16 @@ def _parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", help="run a pipeline")
     p.add_argument("file")
-    p.add_argument("--out", required=True, help="directory for run.json and figures")
+    p.add_argument("--out", required=True, help="directory for run.json, the figures and report.html")
     p.add_argument("--json", action="store_true", help="print run.json to stdout")
     p.add_argument("--cache-dir", help="result cache (default: $AURORA_CACHE_DIR or the user cache dir)")
     p.add_argument("--rerun", action="append", default=[], metavar="STAGE",
                    help="recompute STAGE (or node id) and its descendants; repeatable")
     p.add_argument("--no-cache", action="store_true", help="neither read nor write the cache")
     p.add_argument("--executor", help="serial | process | dask (or any executor plugin)")
+
+    p = sub.add_parser("report", help="rebuild DIR/report.html from DIR/run.json and the figures beside it")
+    p.add_argument("dir", help="a run's output directory (aurora run FILE --out DIR)")
 
     p = sub.add_parser("design", help="Central Agent: natural-language description -> pipeline YAML")
     p.add_argument("description")
@@ -308,7 +311,7 @@ def _print_summary(result: dict[str, Any], out: str) -> None:
         print(f"  design loop: J {_percent(loop['j0'])} → {_percent(loop['j_final'])}, η = {eta}, k90 = {loop['k90']}")
         print(f"wrote {os.path.join(out, 'design.yaml')}")
     _print_verdict(result.get("verdict"))
-    print(f"wrote {os.path.join(out, 'run.json')}")
+    print(f"wrote {os.path.join(out, 'run.json')} and {os.path.join(out, 'report.html')}")
 
 
 def _print_verdict(judged: dict[str, Any] | None) -> None:
@@ -332,6 +335,7 @@ def _print_verdict(judged: dict[str, Any] | None) -> None:
 def _number(value: Any) -> str:
     return f"{value:.4g}" if isinstance(value, (int, float)) else str(value)
 
+
 def _bytes(n: int) -> str:
     value, unit = float(n), "B"
     for unit in ("B", "KiB", "MiB", "GiB"):
@@ -339,7 +343,6 @@ def _bytes(n: int) -> str:
             break
         value /= 1024
     return f"{value:.4g} {unit}"
-
 
 
 def stage_of(node_id: str) -> str:
@@ -402,6 +405,13 @@ class _progress:
     def __exit__(self, *exc: object) -> None:
         if self._bar is not None:
             self._bar.stop()
+
+
+def _report(args: argparse.Namespace) -> int:
+    from aurora_flow import api
+
+    print(f"wrote {api.report(args.dir)}")
+    return EXIT_OK
 
 
 def _cache(args: argparse.Namespace) -> int:
@@ -592,6 +602,7 @@ _COMMANDS = {
     "plan": _plan,
     "run": _run,
     "cache": _cache,
+    "report": _report,
     "faults": _faults,
     "compare": _compare,
     "design": _design,

@@ -70,6 +70,9 @@ class SupervisedScenarioResult(ScenarioResult):
     series: Mapping[str, Any] = field(default_factory=dict)
     triggers: tuple[float, ...] = ()
     deployments: tuple[float, ...] = ()
+    #: what each trigger diagnosed (C1, C2, C3, instability) and which design each deployment brought
+    trigger_labels: tuple[str, ...] = ()
+    deployment_labels: tuple[str, ...] = ()
 
 
 def _schedule_parameter(settings: LoopSettings, scenario: Mapping[str, Any], fault: Mapping[str, Any] | None,
@@ -184,11 +187,14 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
             j = math.nan
 
     series = window_series(outcome.metrics, outcome.diagnoses)
-    triggers = tuple(e.step * Ts for e in outcome.events if e.diagnosis in (*categories.CATEGORIES, "instability"))
+    decisive = [e for e in outcome.events if e.diagnosis in (*categories.CATEGORIES, "instability")]
+    triggers = tuple(e.step * Ts for e in decisive)
     step = max(1, n_steps // MAX_PLOT_SAMPLES)
     artifact = SupervisedScenarioResult(scenario["name"], res.t[::step], res.Y[::step], res.Y_ref[::step],
                                         res.U[::step], j, res.stable, series=series | {"Ts": Ts, "tau": outcome.tau},
-                                        triggers=triggers, deployments=tuple(k * Ts for k in outcome.deployments))
+                                        triggers=triggers, deployments=tuple(k * Ts for k in outcome.deployments),
+                                        trigger_labels=tuple(e.diagnosis for e in decisive),
+                                        deployment_labels=tuple(outcome.designs_deployed))
     report: dict[str, Any] = {
         "name": scenario["name"],
         "perturbation": dict(scenario["perturbation"]),
