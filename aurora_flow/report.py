@@ -173,8 +173,8 @@ def _decisions(decisions: Sequence[Mapping[str, Any]]) -> str:
 
 
 def _nodes(nodes: Sequence[Mapping[str, Any]]) -> str:
-    rows = [(n["id"], n.get("plugin") or "—", n["status"], _number(n.get("seconds")),
-             (n.get("fingerprint") or "")[:12]) for n in nodes]
+    rows = [(n["id"], n.get("plugin") or "—", n["status"] + (" (early cut-off)" if n.get("early_cutoff") else ""),
+             _number(n.get("seconds")), (n.get("fingerprint") or "")[:12]) for n in nodes]
     total = sum(n.get("seconds") or 0.0 for n in nodes)
     cached = sum(n["status"] == "cached" for n in nodes)
     return (f"<p>{len(nodes)} nodes, {cached} from the cache, {_number(total)} s of node time</p>"

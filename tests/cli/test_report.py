@@ -64,7 +64,7 @@ def test_text_from_the_run_is_escaped(run_dir: Path):
     assert "<script>alert(1)</script>" not in page and "&lt;script&gt;alert(1)&lt;/script&gt;" in page
 
 
-def test_a_failing_verdict_lists_the_failed_check_with_its_meaning(run_dir: Path):
+def test_a_failing_verdict_lists_the_failed_check_and_nodes_show_their_cache_state(run_dir: Path):
     record = json.loads((run_dir / "run.json").read_text())
     record["verdict"] = {"passed": False, "reasons": ["the loop closed on the full model is unstable"],
                          "criteria": {"stable": False, "rom_accurate": True, "constraints": True},
@@ -72,8 +72,10 @@ def test_a_failing_verdict_lists_the_failed_check_with_its_meaning(run_dir: Path
                                             "threshold": 1.0, "comparison": "<",
                                             "meaning": "the controller destabilizes the full-order plant"}],
                          "accepted": []}
+    record["nodes"][-1] |= {"status": "cached", "early_cutoff": True}
     page = report.render(record)
     assert "FAILED: the loop closed on the full model is unstable" in page
+    assert "<td>cached (early cut-off)</td>" in page
     assert "<td>full_order_spectral_radius</td>" in page and "1.142" in page and "destabilizes" in page
 
 
