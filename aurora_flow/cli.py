@@ -240,10 +240,12 @@ def _plan(args: argparse.Namespace) -> int:
     if args.json:
         _print_json({"pipeline": assembly.pipeline.spec.name, "nodes": [e.to_dict() for e in entries], "edges": edges})
         return EXIT_OK
+    id_width = max(len(e.id) for e in entries)
+    plugin_width = max(len(e.plugin or "-") for e in entries)
     for e in entries:
         cause = f" ({', '.join(e.cause)} changed)" if e.cause else ""
         deps = f" <- {', '.join(e.upstream)}" if e.upstream else ""
-        print(f"{e.id:<28} {e.plugin or '-':<14} {e.fingerprint.digest[:12]}  {e.status}{cause}{deps}")
+        print(f"{e.id:<{id_width}}  {e.plugin or '-':<{plugin_width}}  {e.fingerprint.digest[:12]}  {e.status}{cause}{deps}")
     return EXIT_OK
 
 

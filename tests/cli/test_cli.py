@@ -215,3 +215,13 @@ def test_progress_has_a_bar_per_stage_naming_the_running_node(monkeypatch):
         assert evaluation.completed == 1 and "running" not in Text.from_markup(evaluation.description).plain
     finally:
         progress.__exit__(None, None, None)
+
+
+def test_plan_columns_stay_aligned_for_long_node_ids(tmp_path: Path, capsys):
+    pipe = tmp_path / "p.yaml"
+    pipe.write_text(BASE.replace("name: nominal", "name: a-scenario-name-longer-than-the-old-column"))
+    assert cli.main(["plan", str(pipe), "--cache-dir", str(tmp_path / "c")]) == cli.EXIT_OK
+    lines = capsys.readouterr().out.splitlines()
+    assert any("a-scenario-name-longer-than-the-old-column" in line for line in lines)
+    columns = {line.index(" new") for line in lines}  # the status column starts at one offset
+    assert len(columns) == 1
