@@ -193,10 +193,12 @@ def zoh_decoupled(A: np.ndarray | sp.sparray | sp.spmatrix, B: np.ndarray | sp.s
     E_coo = None if E is None else sp.coo_array(E, dtype=float)
 
     def stacked(coo: sp.coo_array, members: np.ndarray, b: int) -> np.ndarray:
-        """The diagonal blocks ``members`` (all of size b) of a COO matrix as a (len(members), b, b) stack."""
+        """The diagonal blocks ``members`` (all of size b) of a COO matrix as a (len(members), b, b) stack.
+        Stored entries between blocks are explicit zeros (the blocks are the components of the
+        nonzero pattern) and are skipped."""
         slot = np.full(len(blocks), -1, dtype=np.intp)
         slot[members] = np.arange(members.size)
-        keep = slot[label[coo.row]] >= 0
+        keep = (slot[label[coo.row]] >= 0) & (label[coo.row] == label[coo.col])
         out = np.zeros((members.size, b, b))
         r, c = coo.row[keep], coo.col[keep]
         np.add.at(out, (slot[label[r]], pos[r], pos[c]), coo.data[keep])

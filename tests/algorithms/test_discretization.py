@@ -138,3 +138,23 @@ def test_decoupled_zoh_equals_the_dense_exponential_of_a_permuted_block_diagonal
     np.testing.assert_allclose(Bd_s, Bd, rtol=1e-12, atol=1e-13)
     coupled = A + 1e-3 * np.ones_like(A)
     assert decoupled_blocks(coupled) is None
+
+
+def test_decoupled_zoh_skips_explicit_zeros_stored_between_blocks() -> None:
+    """A linearization assembled from a sparse Jacobian (the quadrotor's) can store zeros
+    between otherwise independent blocks; they are not couplings and must not be read as
+    entries of the block they point into."""
+    rng = np.random.default_rng(7)
+    big, small = _random_stable(rng, 3, 1)[0], np.array([[-1.0]])
+    A = sla.block_diag(big, small)
+    B = rng.standard_normal((4, 1))
+    dense = sp.coo_array(A)
+    rows = np.concatenate([dense.row, [3, 0]])  # stored zeros from the small block into the big one and back
+    cols = np.concatenate([dense.col, [2, 3]])
+    stored = sp.csr_array((np.concatenate([dense.data, [0.0, 0.0]]), (rows, cols)), shape=A.shape)
+    blocks = decoupled_blocks(stored, max_fraction=1.0)
+    assert blocks is not None and sorted(b.size for b in blocks) == [1, 3]
+    Ad_s, Bd_s = zoh_decoupled(stored, B, 0.05, blocks)
+    Ad, Bd = zoh(A, B, 0.05)
+    np.testing.assert_allclose(Ad_s.toarray(), Ad, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(Bd_s, Bd, rtol=1e-12, atol=1e-14)
