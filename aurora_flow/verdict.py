@@ -5,8 +5,9 @@ Rule (Table "Evaluation protocol"): a design succeeds when
 1. the closed loop is **stable** — every scenario's simulation stayed bounded and, where the
    Control stage checked it, the loop closed on the full-order model is asymptotically stable
    (``full_order_spectral_radius`` < 1; a nonlinear model's linearization at its trim). A
-   bounded simulation of a loop that check calls unstable is "bounded only by saturation":
-   the actuator limits, not the design, kept the state finite;
+   bounded simulation of a loop that check calls unstable is "bounded only by saturation"
+   when an input saturated (the actuator limits, not the design, kept the state finite), else
+   "bounded only over the simulated horizon" (a slow or undamped mode);
 2. the **ROM is accurate**: ε_L2 < 0.05 on unseen data (``l2_error``; ``nrmse`` for a nonlinear
    ROM);
 3. **no constraint is violated**: no input commanded outside the actuator limits.
@@ -57,6 +58,16 @@ def _accepted_on_purpose(spec: PipelineSpec, path: tuple[str, str]) -> bool:
     return "enforce" in section.model_fields_set and not section.enforce
 
 
+def _bounded_why(rho: Any, scenarios: list[Mapping[str, Any]]) -> str:
+    """Why a loop the full-order check calls unstable stayed bounded in every scenario: the
+    actuator limits when an input saturated, else only the simulated horizon (a slow growth)."""
+    radius = f"ρ = {rho:.8g}" if isinstance(rho, (int, float)) else f"ρ = {rho}"
+    if any((s.get("saturation_fraction") or 0.0) > 0.0 for s in scenarios):
+        return f"bounded only by saturation: the full-order closed loop has {radius} ≥ 1"
+    return (f"bounded only over the simulated horizon: the full-order closed loop has {radius} ≥ 1 "
+            "and no input saturated (a slowly growing or undamped mode)")
+
+
 def verdict(record: Mapping[str, Any], spec: PipelineSpec) -> dict[str, Any]:
     """``{passed, criteria: {stable, rom_accurate, constraints}, reasons, failed_checks, accepted}``."""
     failed, accepted = [], []
@@ -78,7 +89,7 @@ def verdict(record: Mapping[str, Any], spec: PipelineSpec) -> dict[str, Any]:
     elif not bounded:
         reasons.append("unstable: " + ", ".join(s["name"] for s in scenarios if not s.get("stable", False)))
     elif not full_stable:
-        reasons.append(f"bounded only by saturation: the full-order closed loop has ρ = {full['value']:.4g} ≥ 1")
+        reasons.append(_bounded_why(full["value"], scenarios))
     accuracy = rom_accuracy_check(record)
     rom_accurate = accuracy is not None and accuracy["passed"]
     if accuracy is None:

@@ -50,17 +50,19 @@ def _check(name, passed, value=0.1, threshold=1.0, comparison="<"):
             "detail": ""}
 
 
-def _record(*, full_passed=True, stable=True, violation=False, l2_passed=True):
+def _record(*, full_passed=True, stable=True, violation=False, l2_passed=True, saturated=0.3):
     return {"rom": {"validation": [_check("l2_error", l2_passed, 0.01 if l2_passed else 0.4, 0.05)]},
             "control": {"verification": [_check("full_order_spectral_radius", full_passed,
                                                 0.99 if full_passed else 1.142)]},
-            "evaluation": {"scenarios": [{"name": "nominal", "stable": stable,
+            "evaluation": {"scenarios": [{"name": "nominal", "stable": stable, "saturation_fraction": saturated,
                                           "input_constraint_violation": violation}]}}
 
 
 @pytest.mark.parametrize("record, passed, reason", [
     (_record(), True, None),
     (_record(full_passed=False), False, "bounded only by saturation: the full-order closed loop has ρ = 1.142"),
+    (_record(full_passed=False, saturated=0.0), False,
+     "bounded only over the simulated horizon: the full-order closed loop has ρ = 1.142 ≥ 1 and no input saturated"),
     (_record(stable=False), False, "unstable: nominal"),
     (_record(violation=True), False, "input constraints violated: nominal"),
     (_record(l2_passed=False), False, "ROM inaccurate: l2_error = 0.4"),
