@@ -1,13 +1,15 @@
-# EDMDc (Koopman with control) ROM of the Iris quadrotor with a payload on an elastic cord
-# (N = 288, m = 4, p = 6), Data and ROM stages end to end (docs/robots.md, "Nonlinear ROMs on
-# the robots").
-#   aurora run pipelines/quadrotor.yaml --out out/
+# Iris quadrotor with a payload on an elastic cord (N = 288, m = 4, p = 6): position and yaw
+# tracking. An EDMDc (Koopman with control) ROM and LQR with integral action designed on its
+# linearization at hover (a stand-in for the paper's "DMD-Koopman with nonlinear MPC"; see
+# docs/robots.md, "Control: the quadrotor"), evaluated on the full model: 4 flight paths and
+# ±20 % payload mass and rotor thrust constant on the first.
+#   aurora run pipelines/quadrotor.yaml --out out/quadrotor
 # Hover is not asymptotically stable open loop (position, yaw: integrators; attitude: double
 # integrators; λ = 0.0044 s⁻¹), so the experiments are short (2 s) open-loop rotor multisines
 # faded in from hover: excursions ≤ 0.4 m and 0.06 rad. spectral_radius cannot pass for a faithful
 # ROM (the full model's ρ ≥ 1).
-name: quadrotor-rom
-description: EDMDc of the quadrotor with a cord-suspended payload, validated on 15 unseen runs.
+name: quadrotor
+description: Position and yaw tracking of a quadrotor carrying a cord-suspended payload; EDMDc ROM + LQR on its linearization.
 
 system:
   plugin: quadrotor
@@ -35,14 +37,26 @@ rom:
   # fitted on the training run and 7 runs under sign-flipped, channel-permuted copies of its input
   params: {order: 4, training_runs: 7, permute_inputs: true}
 
-# Required by the schema; control is the next issue's job: lqr designs on a LinearROM and rejects
-# this nonlinear ROM, so the control node fails and the evaluation is skipped.
+# LQR on the ROM linearized at hover. Outputs weighted by their training variance
+# (state_weight: output), integral action on the reachable output directions (x, y, z, yaw:
+# 4 rotors cannot hold a tilt), integral weight 100 (10: J 14.4 %, 100: 9.3 % on the first path;
+# rho changes nothing between 0.001 and 100, the output weights dominate). The full-order check
+# cannot pass: the cord's transverse modes have no damping in the model (axial damping only), and
+# two of them, which no rotor command reaches, keep |μ| = 1.000002 at 15 Hz.
 control:
   plugin: lqr
-  params: {}
+  params: {integral: true, state_weight: output, integral_weight: 100.0}
 
 evaluation:
-  duration: 0.5
-  plot: false
+  duration: 6.0
+  # outputs x, y, z [m], rotation vector φx, φy, φz [rad]; a raised-cosine move over 1.5 s
+  reference: {kind: step, amplitude: [0.3, 0.2, 0.3, 0.0, 0.0, 0.2], start: 0.5, ramp: 1.5}
   scenarios:
-    - {name: nominal}
+    - {name: nominal}                        # diagonal climb with a yaw turn
+    - {name: nominal-climb, reference: {kind: step, amplitude: [0.0, 0.0, 0.5, 0.0, 0.0, 0.0], start: 0.5, ramp: 1.5}}
+    - {name: nominal-lateral, reference: {kind: step, amplitude: [-0.4, 0.0, 0.0, 0.0, 0.0, 0.0], start: 0.5, ramp: 1.5}}
+    - {name: nominal-descent-turn, reference: {kind: step, amplitude: [0.0, -0.3, -0.2, 0.0, 0.0, -0.3], start: 0.5, ramp: 1.5}}
+    - {name: payload+20pct, perturbation: {payload_mass: 1.2}}
+    - {name: payload-20pct, perturbation: {payload_mass: 0.8}}
+    - {name: thrust+20pct, perturbation: {rotor_thrust: 1.2}}
+    - {name: thrust-20pct, perturbation: {rotor_thrust: 0.8}}

@@ -18,6 +18,11 @@ steady-state Kalman filter (paper Sec. 2.2 and 3.1, Control Agent).
   [[e^{jωTs}I − A_d, −B_d], [C_r, D_r]] [X; U] = [0; I], with the reference phasor recovered from
   two samples; ``resonator: true`` adds a resonator at ω per output to the internal model, so
   the error at ω goes to zero despite model error.
+- A nonlinear ROM (EDMDc, POD-DEIM, SINDy, …) is designed on through its linearization at the
+  operating point the experiments start from (r_op = project(x₀), u = 0: inputs are deviations
+  from the trim), the classical LQR-on-the-linearization; the law then works in deviations
+  δy = y − h(r_op) of the outputs and their references. The Kalman filter is required there
+  (the projection estimator reads Ψᵀx, which is only linear for a linear ROM).
 """
 
 from __future__ import annotations
@@ -30,7 +35,8 @@ from pydantic import Field, model_validator
 from aurora_flow.algorithms.estimation import kalman_noise, steady_state_kalman
 from aurora_flow.algorithms.lqr import (dc_gain_directions, dlqr, internal_model, internal_model_augment,
                                         state_weight_from_snapshots, tracking_feedforward)
-from aurora_flow.contracts import Controller, ControllerPlugin, Dataset, LinearROM, PluginParams, SystemMetadata
+from aurora_flow.contracts import (Controller, ControllerPlugin, Dataset, LinearROM, PluginParams, ReducedModel,
+                                   SystemMetadata)
 from aurora_flow.hookspecs import hookimpl
 
 
@@ -111,8 +117,11 @@ class LQRController(Controller):
     def __init__(self, rom: LinearROM, K: np.ndarray, P: np.ndarray, Nx: np.ndarray, Nu: np.ndarray, M: np.ndarray,
                  u_limits: tuple[np.ndarray, np.ndarray] | None, integral: bool, estimator: str, rho: float,
                  reference_period: float | None = None, resonator: bool = False,
-                 integral_directions: np.ndarray | None = None) -> None:
+                 integral_directions: np.ndarray | None = None,
+                 operating_point: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         self.Ad, self.Bd, self.Cr, self.Dr = rom.Ad, rom.Bd, rom.Cr, rom.Dr
+        #: (x_op, y_op) of a design on a nonlinear ROM's linearization (module docstring); None: linear
+        self.operating_point = operating_point
         self.left_basis = rom.left_basis
         self.sample_time = rom.sample_time
         self.K, self.P, self.Nx, self.Nu, self.M = K, P, Nx, Nu, M
@@ -206,6 +215,7 @@ class LQRController(Controller):
             "reference_period": self.reference_period,
             "resonator": self.resonator,
             "estimator": self.estimator,
+            "linearized": self.operating_point is not None,
             "order": int(self.Ad.shape[0]),
             "gain_norm": float(np.linalg.norm(self.K, 2)),
         }
@@ -223,7 +233,11 @@ class LQRPolicy:
         self.ref_prev = np.zeros(design.Cr.shape[0])
 
     def reset(self, y0: np.ndarray, x0: np.ndarray | None = None) -> None:
-        self.prior = np.zeros(self.d.Ad.shape[0]) if x0 is None else self.d.left_basis.T @ x0
+        op = self.d.operating_point
+        if x0 is None or self.d.left_basis is None:
+            self.prior = np.zeros(self.d.Ad.shape[0])
+        else:
+            self.prior = self.d.left_basis.T @ (x0 if op is None else x0 - op[0])
         self.r_hat = self.prior.copy()
         self.z = np.zeros(self.d.nz)
         self._z_before = self.z
@@ -245,6 +259,8 @@ class LQRPolicy:
 
     def step(self, y: np.ndarray, y_ref: np.ndarray, x: np.ndarray | None = None, *, t: float = 0.0) -> np.ndarray:
         d = self.d
+        if d.operating_point is not None:
+            y, y_ref = y - d.operating_point[1], y_ref - d.operating_point[1]
         if d.needs_full_state:
             self.r_hat = d.left_basis.T @ x
         else:
@@ -279,14 +295,16 @@ class LQR(ControllerPlugin):
     Params: ClassVar[type[PluginParams]] = LQRParams
     description: ClassVar[str] = "discrete LQR on the ROM, feedforward + integral action, Kalman filter"
 
-    def design(self, rom: LinearROM, data: Dataset, system: SystemMetadata, params: PluginParams) -> Controller:
+    def design(self, rom: ReducedModel, data: Dataset, system: SystemMetadata, params: PluginParams) -> Controller:
         from scipy.linalg import block_diag
 
         assert isinstance(params, LQRParams)
-        if not isinstance(rom, LinearROM):
-            raise TypeError(f"lqr designs on a linear ROM (A_d, B_d); ROM {rom.method!r} is nonlinear "
-                            "(use nonlinear_mpc, or a linear ROM method)")
         X, Y = data.train.X, data.train.Y
+        operating_point = None
+        coords = None
+        if not isinstance(rom, LinearROM):
+            rom, operating_point, coords = _linearized(rom, data, params)
+            Y = Y - operating_point[1]
         Qr = state_weight_from_snapshots(X, rom.basis) if rom.basis is not None else rom.Cr.T @ rom.Cr
         m, p, r = rom.Bd.shape[1], rom.Cr.shape[0], rom.order
         var_y = np.maximum(Y.var(axis=0), 1e-12 * max(float(Y.var(axis=0).max()), 1e-300))
@@ -317,12 +335,28 @@ class LQR(ControllerPlugin):
         Nx, Nu = tracking_feedforward(rom.Ad, rom.Bd, rom.Cr, rom.Dr)
         M = np.zeros((r, p))
         if params.estimator == "kalman":
-            coords = rom.project(X) if rom.left_basis is not None else np.eye(r)
+            if coords is None:
+                coords = rom.project(X) if rom.left_basis is not None else np.eye(r)
             noise = kalman_noise(coords, Y, process=params.process_noise, measurement=params.measurement_noise)
             M = steady_state_kalman(rom.Ad, rom.Cr, noise.Qw, noise.Rv).M
         limits = system.input_bounds()
         return LQRController(rom, gain.K, gain.P, Nx, Nu, M, limits, params.integral, params.estimator, params.rho,
-                             params.reference_period, params.resonator, directions)
+                             params.reference_period, params.resonator, directions, operating_point)
+
+
+def _linearized(rom: ReducedModel, data: Dataset,
+                params: LQRParams) -> tuple[LinearROM, tuple[np.ndarray, np.ndarray], np.ndarray]:
+    """(the linearization of a nonlinear ``rom`` at the operating point the experiments start
+    from, (x_op, y_op), the training snapshots' coordinates relative to r_op) — module docstring."""
+    if params.estimator != "kalman":
+        raise ValueError(f"lqr on the nonlinear ROM {rom.method!r} needs estimator: kalman (the projection "
+                         "estimator is only linear for a linear ROM)")
+    x_op = np.asarray(data.train.X[:, 0], dtype=float)
+    r_op = np.asarray(rom.project(x_op), dtype=float)
+    m = data.train.U.shape[1]
+    linear = rom.linearize(r_op, np.zeros(m))
+    coords = np.asarray(rom.project(data.train.X), dtype=float) - r_op[:, None]
+    return linear, (x_op, np.asarray(rom.output(r_op), dtype=float)), coords
 
 
 @hookimpl

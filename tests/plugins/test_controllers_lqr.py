@@ -257,3 +257,45 @@ def test_runtime_policy_runs_the_verified_compensator():
             xi = AK @ xi + BK @ y
             np.testing.assert_allclose(u, u_ref, rtol=1e-9, atol=1e-15)
         assert np.max(np.abs(u_ref)) > 1e-6  # the inputs are not trivially zero
+
+
+def test_on_a_nonlinear_rom_lqr_designs_on_its_linearization_and_tracks_the_nonlinear_plant():
+    """A nonlinear ROM is linearized at the experiments' starting point; the law runs in output
+    deviations from that point, and with integral action the nonlinear plant tracks a step."""
+    import copy
+
+    from aurora_flow.testing import _tiny_semilinear
+    from aurora_flow_plugins.rom_methods.nonlinear_pod import NonlinearPOD, NonlinearPODParams
+
+    system, data = _tiny_semilinear()
+    rom = NonlinearPOD().reduce(system, data, NonlinearPODParams(order=8), data.sample_time)
+    c = LQR().design(rom, data, system.metadata, LQRParams(integral=True))
+    assert c.operating_point is not None and c.summary()["linearized"]
+    np.testing.assert_allclose(c.Ad, rom.linearize(rom.project(data.train.X[:, 0]), np.zeros(system.m)).Ad)
+    assert max(abs(np.linalg.eigvals(c.closed_loop_matrix()))) < 1.0
+    Ts = data.sample_time
+    Y_ref = np.full((1500, system.p), 0.5)
+    res = run_closed_loop(system.stepper(Ts), system.C, c.policy(), Y_ref)
+    assert np.all(np.isfinite(res.Y)) and np.max(np.abs(res.Y[-100:] - 0.5)) < 1e-3
+
+    # the same law seen through an output offset: measurements and references shifted alike
+    shifted = copy.copy(c)
+    y_op = np.linspace(1.0, 2.0, system.p)
+    shifted.operating_point = (c.operating_point[0], c.operating_point[1] + y_op)
+    plain, moved = c.policy(), shifted.policy()
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        y, y_ref = rng.standard_normal(system.p), rng.standard_normal(system.p)
+        np.testing.assert_allclose(moved.step(y + y_op, y_ref + y_op), plain.step(y, y_ref), atol=1e-12)
+
+
+def test_on_a_nonlinear_rom_the_projection_estimator_is_refused():
+    import pytest
+
+    from aurora_flow.testing import _tiny_semilinear
+    from aurora_flow_plugins.rom_methods.nonlinear_pod import NonlinearPOD, NonlinearPODParams
+
+    system, data = _tiny_semilinear()
+    rom = NonlinearPOD().reduce(system, data, NonlinearPODParams(order=8), data.sample_time)
+    with pytest.raises(ValueError, match="needs estimator: kalman"):
+        LQR().design(rom, data, system.metadata, LQRParams(estimator="projection"))

@@ -353,3 +353,25 @@ def test_robot_pipelines_validate(robot):
     path = Path(__file__).resolve().parents[2] / "pipelines" / f"{robot}.yaml"
     pipeline = api.validate(path)
     assert pipeline.spec.data.validation_experiments == 15
+
+
+@pytest.mark.slow  # about 70 s: 16 open-loop flights, the EDMDc fit and 8 closed-loop scenarios of 6 s
+def test_the_shipped_quadrotor_pipeline_tracks_every_flight_path(tmp_path):
+    from pathlib import Path
+
+    from aurora_flow import api
+
+    path = Path(__file__).resolve().parents[2] / "pipelines" / "quadrotor.yaml"
+    outcome = api.run(path, out=tmp_path / "out", cache_dir=tmp_path / "cache")
+    assert outcome.ok
+    result = outcome.result
+    assert result["control"]["controller"] == "lqr" and result["control"]["linearized"]
+    scenarios = result["evaluation"]["scenarios"]
+    assert len(scenarios) == 8
+    for scenario in scenarios:
+        assert scenario["stable"] and not scenario["input_constraint_violation"], scenario
+        assert scenario["j_track"] < 50.0, scenario  # measured 5.9-31 %
+    full = {c["name"]: c for c in result["control"]["verification"]}["full_order_spectral_radius"]
+    assert full["value"] < 1.0001  # measured 1.0000025: the cord's undamped transverse modes, which no rotor reaches
+    if not full["passed"]:
+        assert any(r.startswith("bounded only over the simulated horizon") for r in result["verdict"]["reasons"])
