@@ -118,7 +118,7 @@ def plot_tracking(scenarios: Sequence[Any], path: Path, *, records: Mapping[str,
     ncols = min(MAX_COLUMNS, len(ordered))
     nrows = math.ceil(len(ordered) / ncols)
     ratios = [3.0, 1.4] + ([1.0] if layout.zoomed else [])
-    fig = plt.figure(figsize=(4.3 * ncols, (sum(ratios) * 0.95 + 0.7) * nrows + 0.9), layout="constrained")
+    fig = plt.figure(figsize=(max(9.0, 4.3 * ncols), (sum(ratios) * 0.95 + 0.7) * nrows + 0.9), layout="constrained")
     cells = fig.subfigures(nrows, ncols, squeeze=False)
     saturated = False
     for k, sc in enumerate(ordered):
