@@ -167,8 +167,7 @@ def _draw_cell(axes: Sequence[Any], sc: Any, record: Mapping[str, Any], system: 
                 saturated = True
                 ax_u.plot(sc.t[at_limit], sc.U[at_limit, j], ls="none", marker="|", ms=5, color="tab:red")
     if layout.limits:
-        for value in sorted({v for j in layout.shown_u for v in layout.limits[j]}):
-            ax_u.axhline(value, color="tab:red", lw=0.8, ls=":")
+        _draw_limits(ax_u, sc.U[:, layout.shown_u], sorted({v for j in layout.shown_u for v in layout.limits[j]}))
     ax_u.set_ylabel(_axis_label("input", system.get("input_units") or (), layout.shown_u), fontsize=8)
     if layout.zoomed:
         ax_full = axes[2]
@@ -179,6 +178,22 @@ def _draw_cell(axes: Sequence[Any], sc: Any, record: Mapping[str, Any], system: 
         ax_full.set_ylabel("whole run", fontsize=8)
     axes[-1].set_xlabel("time [s]", fontsize=8)
     return saturated
+
+
+def _draw_limits(ax: Any, U: np.ndarray, limits: Sequence[float]) -> None:
+    """Dotted lines at the limits that lie within one data range of the inputs drawn; a limit
+    farther off would squash the inputs to a flat line (TIAGo: a ±2000 N torso beside arm
+    torques of a few N·m), so it is written in the corner instead."""
+    lo, hi = float(np.nanmin(U)), float(np.nanmax(U))
+    span = max(hi - lo, 1e-12 * max(abs(lo), abs(hi), 1.0))
+    near = [v for v in limits if lo - span <= v <= hi + span]
+    for value in near:
+        ax.axhline(value, color="tab:red", lw=0.8, ls=":")
+    far = [v for v in limits if v not in near]
+    if far:
+        ax.set_ylim(min([lo - 0.1 * span, *near]), max([hi + 0.1 * span, *near]))
+        ax.text(0.99, 0.04, f"{len(far)} limit(s) off scale, up to {max(abs(v) for v in far):.3g}",
+                transform=ax.transAxes, ha="right", va="bottom", fontsize=6, color="tab:red", clip_on=True)
 
 
 def _legend_handles(system: Mapping[str, Any], layout: _Layout, saturated: bool) -> list[Any]:
