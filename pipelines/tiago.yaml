@@ -1,6 +1,9 @@
-# Nonlinear ROM of TIAGo (planar base + flexible torso and arm, N = 50, m = 8, p = 14), Data and
-# ROM stages end to end (docs/robots.md, "Nonlinear ROMs on the robots").
-#   aurora run pipelines/tiago.yaml --out out/
+# TIAGo (planar base + flexible torso and arm, N = 50, m = 8, p = 14): arm joint tracking with the
+# base free. A POD-Galerkin ROM of the full nonlinear rhs (docs/robots.md, "Nonlinear ROMs on the
+# robots") and LQR with integral action designed on its linearization at the trim (a stand-in for
+# the paper's "nonlinear POD with cascaded MPC"; docs/robots.md, "Control: TIAGo"), evaluated on
+# the full model: 4 arm trajectories and ±20 % mass and joint damping on the first.
+#   aurora run pipelines/tiago.yaml --out out/tiago
 # Open-loop unstable about its trim (λ = 2.3, 1.5, 0.22 s⁻¹; the base and joint 1 are free), so
 # the experiments run under a PD stabilizer on the torso and arm joints (data.stabilizer, 1.5 Hz,
 # ζ = 1) tracking random smooth references of 0.05 rad / 0.05 m faded in from the trim (at
@@ -8,8 +11,8 @@
 # base stays free (stabilizer_radius 1: its integrators). Ts = 0.2 ms keeps the sampling_factor
 # check (f_max = 210 Hz) at its default. spectral_radius linearizes the ROM open loop and cannot
 # pass for a faithful ROM of an unstable plant (full model: ρ = 1.00046 at 0.2 ms).
-name: tiago-rom
-description: POD-Galerkin ROM of the full nonlinear rhs of TIAGo (kinetic test basis), validated on 15 unseen runs.
+name: tiago
+description: Arm joint tracking of TIAGo with its base free; POD-Galerkin ROM of the nonlinear rhs + LQR on its linearization.
 
 system:
   plugin: tiago
@@ -32,14 +35,26 @@ rom:
   # basis blind to directions other realizations excite: NRMSE 0.042 instead of 0.0056)
   params: {structure: second_order, test_basis: kinetic, order: 20, training_runs: 8}
 
-# Required by the schema; control is the next issue's job: lqr designs on a LinearROM and rejects
-# this nonlinear ROM, so the control node fails and the evaluation is skipped.
+# LQR on the ROM linearized at the trim (lqr takes a nonlinear ROM that way), outputs weighted
+# by their training variance, integral action. The base is free (unactuated, viscous damping
+# only): the loop tracks the arm and lets the base move, so the checks that ask every mode of the
+# loop to decay cannot pass (the base position is an integrator nothing acts on).
+# No harmonic feedforward on the sine: with `reference_period` the phasor read from two samples
+# of the faded-in sine drove the torso to its ±2000 N limit for 0.5 s (arm joints swinging 4 rad).
 control:
   plugin: lqr
-  params: {}
+  params: {integral: true, state_weight: output}
 
 evaluation:
-  duration: 0.2
-  plot: false
+  duration: 4.0
+  # the 7 arm joints [rad] (their rates follow as derivatives): 0.1 rad over a 0.6 s raised cosine
+  reference: {kind: step, amplitude: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0, 0, 0, 0, 0, 0, 0], start: 0.2, ramp: 0.6}
   scenarios:
     - {name: nominal}
+    - {name: nominal-large, reference: {kind: step, amplitude: [0.3, 0.3, 0.3, 0.3, 0.3, 0.3, 0.3, 0, 0, 0, 0, 0, 0, 0], start: 0.2, ramp: 1.0}}
+    - {name: nominal-mixed, reference: {kind: step, amplitude: [0.2, -0.15, 0.2, -0.2, 0.3, -0.3, 0.3, 0, 0, 0, 0, 0, 0, 0], start: 0.2, ramp: 0.8}}
+    - {name: nominal-sine, reference: {kind: sine, amplitude: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0, 0, 0, 0, 0, 0, 0], period: 2.0, start: 0.2, ramp: 0.5}}
+    - {name: mass+20pct, perturbation: {mass: 1.2}}
+    - {name: mass-20pct, perturbation: {mass: 0.8}}
+    - {name: damping+20pct, perturbation: {damping: 1.2}}
+    - {name: damping-20pct, perturbation: {damping: 0.8}}

@@ -375,3 +375,23 @@ def test_the_shipped_quadrotor_pipeline_tracks_every_flight_path(tmp_path):
     assert full["value"] < 1.0001  # measured 1.0000025: the cord's undamped transverse modes, which no rotor reaches
     if not full["passed"]:
         assert any(r.startswith("bounded only over the simulated horizon") for r in result["verdict"]["reasons"])
+
+
+@pytest.mark.slow  # about 150 s: 16 stabilized experiments at 5 kHz, 9 training runs, 8 scenarios of 4 s
+def test_the_shipped_tiago_pipeline_tracks_every_arm_trajectory(tmp_path):
+    from pathlib import Path
+
+    from aurora_flow import api
+
+    path = Path(__file__).resolve().parents[2] / "pipelines" / "tiago.yaml"
+    outcome = api.run(path, out=tmp_path / "out", cache_dir=tmp_path / "cache")
+    assert outcome.ok
+    result = outcome.result
+    assert result["control"]["controller"] == "lqr" and result["control"]["linearized"]
+    scenarios = result["evaluation"]["scenarios"]
+    assert len(scenarios) == 8
+    for scenario in scenarios:
+        assert scenario["stable"] and not scenario["input_constraint_violation"], scenario
+        assert scenario["j_track"] < 10.0, scenario  # measured 0.051-3.2 %
+    full = {c["name"]: c for c in result["control"]["verification"]}["full_order_spectral_radius"]
+    assert full["value"] < 1.0 + 1e-9  # the free base's position: an integrator nothing acts on
