@@ -5,6 +5,8 @@ What is checked, exactly:
 - a run whose ROM and control checks fail, with the pipeline not accepting them, exits 3 and its
   summary names each failed check with value, threshold and meaning; the same run with
   ``enforce: false`` set on purpose exits 0 and lists them as accepted;
+- an own model (matrix_file) whose design destabilizes its full-order loop while saturation keeps
+  the simulation bounded exits 3, naming the unstable loop;
 - the verdict on hand-made records: all criteria met; "bounded only by saturation" when the
   full-order check fails while the simulation stayed bounded; an unstable scenario; a violated
   input constraint; an inaccurate ROM.
@@ -74,3 +76,34 @@ def test_verdict_criteria(record, passed, reason):
         assert judged["reasons"] == [] and judged["failed_checks"] == []
     else:
         assert any(r.startswith(reason) for r in judged["reasons"]), judged["reasons"]
+
+
+def test_an_own_model_whose_design_destabilizes_it_exits_3_naming_the_unstable_loop(tmp_path, capsys):
+    """The case that used to say `status: ok`: a 30-state model of one's own (15 modes at 1 %
+    damping, a rotated basis), balanced truncation to r = 4 and an aggressive LQR. The loop
+    on the full model is unstable, the simulation stays bounded because the inputs saturate."""
+    import numpy as np
+    import scipy.io as sio
+
+    rng = np.random.default_rng(1)
+    n = 30
+    A = np.zeros((n, n))
+    for i, w in enumerate(np.sort(rng.uniform(0.5, 30.0, n // 2))):
+        A[2 * i:2 * i + 2, 2 * i:2 * i + 2] = [[0.0, w], [-w, -0.02 * w]]
+    T = np.linalg.qr(rng.standard_normal((n, n)))[0]
+    sio.savemat(tmp_path / "own.mat", {"A": T @ A @ T.T, "B": rng.standard_normal((n, 2)),
+                                       "C": rng.standard_normal((2, n))})
+    pipe = tmp_path / "own.yaml"
+    pipe.write_text(f"""name: own
+system: {{plugin: matrix_file, params: {{path: {tmp_path / 'own.mat'}, input_limits: 5.0}}}}
+rom: {{plugin: balanced_truncation, params: {{order: 4}}}}
+control: {{plugin: lqr, params: {{rho: 0.001}}}}
+evaluation: {{duration: 10.0, plot: false, scenarios: [{{name: nominal}}]}}
+""")
+    code = cli.main(["run", str(pipe), "--out", str(tmp_path / "out"), "--cache-dir", str(tmp_path / "c")])
+    out = capsys.readouterr().out
+    assert code == cli.EXIT_CHECKS
+    assert "control: full_order_spectral_radius = " in out and "destabilizes the full-order plant" in out
+    assert "verdict: FAILED — bounded only by saturation: the full-order closed loop has ρ = " in out
+    record = json.loads((tmp_path / "out" / "run.json").read_text())
+    assert record["evaluation"]["scenarios"][0]["stable"] and not record["verdict"]["criteria"]["stable"]
