@@ -156,9 +156,23 @@ def affected(graph: nx.DiGraph, targets: Iterable[str]) -> set[str]:
             selected |= nx.descendants(graph, node_id)
     unknown = targets - {node_of(graph, n).stage for n in graph} - set(graph)
     if unknown:
-        stages = sorted({node_of(graph, n).stage for n in graph})
-        raise KeyError(f"no stage or node named {', '.join(sorted(unknown))} (stages: {', '.join(stages)})")
+        raise UnknownNodeError(sorted(unknown), sorted({node_of(graph, n).stage for n in graph}), sorted(graph))
     return selected
+
+
+class UnknownNodeError(KeyError):
+    """``--rerun`` named no stage and no node of the graph."""
+
+    def __init__(self, unknown: list[str], stages: list[str], nodes: list[str]) -> None:
+        import difflib
+
+        hints = [repr(close[0]) + (f" for {name!r}" if len(unknown) > 1 else "") for name in unknown
+                 if (close := difflib.get_close_matches(name, stages + nodes, n=1))]
+        hint = f"; did you mean {', '.join(hints)}?" if hints else ""
+        super().__init__(f"no stage or node named {', '.join(map(repr, unknown))}{hint} (stages: {', '.join(stages)})")
+
+    def __str__(self) -> str:  # KeyError quotes its message otherwise
+        return str(self.args[0])
 
 
 def plan(graph: nx.DiGraph, cache: ResultCache | None, pipeline_name: str) -> list[PlanEntry]:
@@ -246,8 +260,6 @@ def run_graph(
     import networkx as nx
 
     fps = fingerprints(graph)
-    import networkx as nx
-
     forced = affected(graph, rerun) if rerun else set()
     wanted = set(rerun)
     targets = {n for n in forced if n in wanted or node_of(graph, n).stage in wanted}

@@ -134,7 +134,10 @@ def test_run_json_and_cache_commands(tmp_path: Path, capsys):
     assert cli.main(["cache", "clear", "--cache-dir", cache]) == 0
     assert "removed" in capsys.readouterr().out
     assert cli.main(["run", str(pipe), "--out", str(tmp_path / "o2"), "--cache-dir", cache, "--rerun", "nosuch"]) == 2
-    assert "no stage or node named nosuch" in capsys.readouterr().err
+    assert "no stage or node named 'nosuch'" in capsys.readouterr().err
+    assert cli.main(["run", str(pipe), "--out", str(tmp_path / "o2"), "--cache-dir", cache, "--rerun", "contrl"]) == 2
+    err = capsys.readouterr().err
+    assert "error: no stage or node named 'contrl'; did you mean 'control'?" in err and '"' not in err
 
 
 def test_python_m_entry_point_and_debug_traceback(tmp_path: Path):

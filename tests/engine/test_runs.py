@@ -87,7 +87,7 @@ def test_rerun_whose_artifact_changed_re_executes_the_dependents(pipe: Path, tmp
 
 
 def test_rerun_of_an_unknown_stage_is_a_usage_error_before_any_work(pipe: Path, tmp_path: Path):
-    with pytest.raises(KeyError, match="no stage or node named bogus"):
+    with pytest.raises(KeyError, match="no stage or node named 'bogus'"):
         api.run(pipe, cache_dir=tmp_path / "cache", out=tmp_path / "out", rerun=["bogus"])
     assert not (tmp_path / "cache").exists() and not (tmp_path / "out").exists()
 
