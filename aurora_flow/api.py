@@ -20,9 +20,9 @@ from typing import Any
 from aurora_flow import __version__
 from aurora_flow.cache import ResultCache, default_cache_dir
 from aurora_flow.graph import NodeResult, PlanEntry, ProgressHook, plan as plan_graph, run_graph
-from aurora_flow.pipeline import Pipeline, from_spec, load_pipeline
+from aurora_flow.pipeline import Pipeline, from_spec, load_pipeline, outline_issues
 from aurora_flow.registry import Registry, default_registry
-from aurora_flow.spec import PipelineSpec, SpecError
+from aurora_flow.spec import PipelineSpec, SpecError, SpecIssue
 from aurora_flow.stages.central import REFERENCE, Assembly, assemble, is_reference
 from aurora_flow.supervision.categories import FAULT_TRIALS, single_trials, truth
 from aurora_flow.report import REPORT_HTML, RUN_JSON, write_report
@@ -52,11 +52,21 @@ def validate(source: str | Path | PipelineSpec, registry: Registry | None = None
     if ("system",) in pipeline.params:  # a generated system (code.tasks) has nothing to preflight yet
         system = registry.get("system", pipeline.spec.system.plugin)
         guard = contextlib.nullcontext() if download else without_downloads()
+        params = pipeline.params[("system",)]
         try:
             with guard:
-                system.preflight(pipeline.params[("system",)], data_dir=pipeline.data_dir())
+                system.preflight(params, data_dir=pipeline.data_dir())
         except DataNotLocal as exc:
             pipeline.notes.append(str(exc).splitlines()[0])
+        else:
+            try:
+                outline = system.outline(params, data_dir=pipeline.data_dir())
+            except ValueError as exc:  # the plugin's own description of what cannot be built
+                line, col = pipeline.source.locate(("system", "params"))
+                raise SpecError([SpecIssue(pipeline.filename, line, col, "system.params", str(exc))]) from None
+            issues = outline_issues(pipeline, outline)
+            if issues:
+                raise SpecError(issues)
     return pipeline
 
 

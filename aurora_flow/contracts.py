@@ -622,12 +622,27 @@ class Plugin(ABC):
     description: ClassVar[str] = ""
 
 
+@dataclass(frozen=True)
+class SystemOutline:
+    """What :meth:`SystemPlugin.build` will produce, known without building it (no assembly,
+    no download): what validation compares a pipeline against. None: not known beforehand."""
+
+    n_states: int | None = None
+    parameters: tuple[str, ...] | None = None
+
+
 class SystemPlugin(Plugin):
     kind = "system"
 
     def preflight(self, params: PluginParams, data_dir: str | None = None) -> None:
         """Cheap check, run when a pipeline is validated, that :meth:`build` can find what it
         needs (e.g. data files); raise ``FileNotFoundError`` with where to get them. Default: nothing."""
+
+    def outline(self, params: PluginParams, data_dir: str | None = None) -> SystemOutline:
+        """The model's size and physical parameter names as far as they are known before
+        :meth:`build` (a header read at most); raise ``ValueError`` for a model that cannot be
+        built (e.g. a missing or mis-shaped matrix). Default: nothing known."""
+        return SystemOutline()
 
     @abstractmethod
     def build(self, params: PluginParams, data_dir: str | None = None) -> System:

@@ -8,6 +8,11 @@ Two passes, both reporting every problem with file, line, column and field path:
    A name declared in ``code.tasks`` (a plugin the Code Agent will write) is accepted; its
    params can only be validated once the module exists, by the consuming stage.
 
+3. what can be checked against the system before anything is built
+   (:func:`outline_issues`, from the system plugin's :meth:`~aurora_flow.contracts.SystemPlugin.outline`):
+   perturbed and scheduled parameters the system declares, ROM orders within N. Scenario names
+   are unique.
+
 Nothing is written and no numerics run here.
 """
 
@@ -19,7 +24,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from aurora_flow.contracts import PluginParams
+from aurora_flow.contracts import PluginParams, SystemOutline
 from aurora_flow.registry import Registry, UnknownPluginError, default_registry
 from aurora_flow.spec import PipelineSpec, PluginRef, SpecError, SpecIssue, dotted, issues_from_validation
 from aurora_flow.yamlsource import Path, SourceMap, YAMLSyntaxError, load_yaml
@@ -173,9 +178,58 @@ def resolve(spec: PipelineSpec, source: SourceMap, registry: Registry | None = N
         except ValidationError as exc:
             issues.extend(issues_from_validation(exc, plugin.Params, source, prefix=slot + ("params",)))
     issues += _resolve_code_tasks(spec, source, registry, params)
+    issues += _scenario_name_issues(spec, source)
     if issues:
         raise SpecError(issues)
     return Pipeline(spec, source, params)
+
+
+def _scenario_name_issues(spec: PipelineSpec, source: SourceMap) -> list[SpecIssue]:
+    """A second scenario of the same name would replace the first's evaluation node."""
+    issues, first = [], {}
+    for i, scenario in enumerate(spec.evaluation.scenarios):
+        if scenario.name in first:
+            line, col = source.locate(("evaluation", "scenarios", i, "name"))
+            issues.append(SpecIssue(source.filename, line, col, f"evaluation.scenarios[{i}].name",
+                                    f"duplicate scenario name {scenario.name!r} (scenarios[{first[scenario.name]}] "
+                                    "has it already)"))
+        first.setdefault(scenario.name, i)
+    return issues
+
+
+def outline_issues(pipeline: Pipeline, outline: SystemOutline) -> list[SpecIssue]:
+    """What the pipeline asks of its system that the system's outline rules out: a perturbed or
+    scheduled parameter the system does not declare (with a did-you-mean), a ROM order above N."""
+    import difflib
+
+    spec, source = pipeline.spec, pipeline.source
+    issues: list[SpecIssue] = []
+
+    def issue(path: Path, message: str) -> None:
+        line, col = source.locate(path)
+        issues.append(SpecIssue(source.filename, line, col, dotted(path), message))
+
+    if outline.parameters is not None:
+        declared = outline.parameters
+
+        def check(name: str, path: Path) -> None:
+            if name not in declared:
+                close = difflib.get_close_matches(name, declared, n=1)
+                hint = f"; did you mean {close[0]!r}?" if close else ""
+                issue(path, f"system {spec.system.plugin!r} has no parameter {name!r}{hint} "
+                            f"(declared: {', '.join(declared) or 'none'})")
+
+        for i, scenario in enumerate(spec.evaluation.scenarios):
+            for name in scenario.perturbation:
+                check(name, ("evaluation", "scenarios", i, "perturbation", name))
+        if spec.system.perturbation is not None:
+            check(spec.system.perturbation.parameter, ("system", "perturbation", "parameter"))
+        if spec.supervision.gs_parameter is not None:
+            check(spec.supervision.gs_parameter, ("supervision", "gs_parameter"))
+    order = getattr(pipeline.params.get(("rom",)), "order", None)
+    if outline.n_states is not None and isinstance(order, int) and order > outline.n_states:
+        issue(("rom", "params", "order"), f"order {order} exceeds the system's N = {outline.n_states}")
+    return issues
 
 
 def generated_names(spec: PipelineSpec, kind: str) -> set[str]:

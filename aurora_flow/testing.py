@@ -534,6 +534,20 @@ def check_system_metadata(plugin: Plugin) -> None:
     json.dumps(meta.to_dict(), allow_nan=False)
 
 
+def check_system_outline(plugin: Plugin) -> None:
+    """What ``outline`` promises before building (validation relies on it) is what ``build`` gives:
+    the same N and the same parameter names, where the outline says."""
+    data_dir = os.environ.get("AURORA_DATA_DIR")
+    outline = _guard(plugin, "outline", lambda: plugin.outline(_default_params(plugin), data_dir=data_dir))
+    system = _built(plugin)
+    if outline.n_states is not None:
+        _require(outline.n_states == system.n, f"{_label(plugin)}: outline says N = {outline.n_states}, build gives {system.n}")
+    if outline.parameters is not None:
+        built = tuple(p.name for p in system.parameters)
+        _require(tuple(outline.parameters) == built,
+                 f"{_label(plugin)}: outline declares parameters {outline.parameters}, build gives {built}")
+
+
 def check_system_parameters(plugin: Plugin) -> None:
     """Parameter terms fit their matrices; ``at({p: 1})`` is the identity, ``at({p: 1.2})`` changes
     the model and ``at({p: 1.2}).at({p: 1})`` returns to nominal."""
@@ -897,7 +911,8 @@ def check_stage_module(plugin: Plugin) -> None:
 GENERIC_CHECKS: tuple[Check, ...] = (check_class_attributes, check_kind_base, check_params_model)
 
 KIND_CHECKS: dict[str, tuple[Check, ...]] = {
-    "system": (check_system_build, check_system_metadata, check_system_parameters, check_system_pickles),
+    "system": (check_system_build, check_system_metadata, check_system_outline, check_system_parameters,
+               check_system_pickles),
     "excitation": (check_excitation_signal, check_excitation_seeds),
     "rom_method": (check_rom_reduce, check_rom_artifact),
     "controller": (check_controller_design, check_controller_policy, check_controller_loop),

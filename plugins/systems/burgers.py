@@ -20,7 +20,8 @@ import numpy as np
 from pydantic import Field
 
 from aurora_flow.algorithms import burgers
-from aurora_flow.contracts import NonlinearSystem, PhysicalParameter, PluginParams, SystemMetadata, SystemPlugin
+from aurora_flow.contracts import (NonlinearSystem, PhysicalParameter, PluginParams, SystemMetadata,
+                                   SystemOutline, SystemPlugin)
 from aurora_flow.hookspecs import hookimpl
 
 
@@ -121,6 +122,10 @@ class Burgers(SystemPlugin):
     version: ClassVar[str] = "0.1.0"
     Params: ClassVar[type[PluginParams]] = BurgersParams
     description: ClassVar[str] = "controlled 1-D viscous Burgers equation (nonlinear PDE, finite differences)"
+
+    def outline(self, params: PluginParams, data_dir: str | None = None) -> SystemOutline:
+        assert isinstance(params, BurgersParams)
+        return SystemOutline(n_states=params.n, parameters=("viscosity",))
 
     def build(self, params: PluginParams, data_dir: str | None = None) -> BurgersSystem:
         assert isinstance(params, BurgersParams)

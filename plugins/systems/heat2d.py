@@ -22,7 +22,8 @@ from typing import TYPE_CHECKING, ClassVar
 import numpy as np
 from pydantic import Field
 
-from aurora_flow.contracts import AffineTerm, LinearSystem, PhysicalParameter, PluginParams, SystemMetadata, SystemPlugin
+from aurora_flow.contracts import (AffineTerm, LinearSystem, PhysicalParameter, PluginParams, SystemMetadata,
+                                   SystemOutline, SystemPlugin)
 from aurora_flow.hookspecs import hookimpl
 
 if TYPE_CHECKING:
@@ -69,6 +70,10 @@ class Heat2D(SystemPlugin):
     version: ClassVar[str] = "0.1.0"
     Params: ClassVar[type[PluginParams]] = Heat2DParams
     description: ClassVar[str] = "2-D heat conduction on a plate (sparse FD), heaters and patch sensors"
+
+    def outline(self, params: PluginParams, data_dir: str | None = None) -> SystemOutline:
+        assert isinstance(params, Heat2DParams)
+        return SystemOutline(n_states=params.n**2, parameters=("conductivity",))
 
     def build(self, params: PluginParams, data_dir: str | None = None) -> LinearSystem:
         import scipy.sparse.linalg as spla

@@ -29,7 +29,8 @@ from typing import ClassVar, Literal
 import numpy as np
 from pydantic import Field
 
-from aurora_flow.contracts import AffineTerm, LinearSystem, PhysicalParameter, PluginParams, SystemMetadata, SystemPlugin
+from aurora_flow.contracts import (AffineTerm, LinearSystem, PhysicalParameter, PluginParams, SystemMetadata,
+                                   SystemOutline, SystemPlugin)
 from aurora_flow.datasets import DataNotFoundError, read_matrix_file
 from aurora_flow.hookspecs import hookimpl
 from aurora_flow_plugins.systems._structure import default_sample_time, time_scales
@@ -87,12 +88,54 @@ def resolve_path(path: str, data_dir: str | None) -> Path:
         "path, or a path relative to the pipeline's data_dir or AURORA_DATA_DIR")
 
 
+def header_shapes(path: Path, fmt: str, names: tuple[str, ...]) -> dict[str, tuple[int, int]]:
+    """Shapes of the matrices ``names`` of a ``.mat``, ``.npz`` or MatrixMarket directory that
+    exist, read from their headers only (``scipy.io.whosmat``, the ``.npy`` headers inside the
+    zip, ``scipy.io.mminfo``)."""
+    import zipfile
+
+    import scipy.io
+
+    fmt = _format(path, fmt)
+    if fmt == "mat":
+        found = {name: shape for name, shape, _ in scipy.io.whosmat(str(path))}
+    elif fmt == "npz":
+        found = {}
+        with zipfile.ZipFile(path) as archive:
+            members = {Path(n).stem: n for n in archive.namelist() if n.endswith(".npy")}
+            if {"data", "indices", "indptr", "shape"} <= members.keys():  # scipy.sparse.save_npz: one matrix
+                with archive.open(members["shape"]) as f:
+                    found["matrix"] = tuple(np.lib.format.read_array(f))
+            else:
+                for name, member in members.items():
+                    with archive.open(member) as f:
+                        version = np.lib.format.read_magic(f)
+                        read = np.lib.format.read_array_header_1_0 if version == (1, 0) else \
+                            np.lib.format.read_array_header_2_0
+                        found[name] = read(f)[0]
+    else:
+        source = _Source(path, "mtx")
+        found = {name: scipy.io.mminfo(str(f))[:2] for name in names if (f := source._mtx_file(name)) is not None}
+    return {name: _as_matrix_shape(shape) for name, shape in found.items() if name in names}
+
+
+def _as_matrix_shape(shape: tuple[int, ...]) -> tuple[int, int]:
+    """The 2-D shape numpy's ``atleast_2d`` gives (a vector is one row)."""
+    dims = tuple(int(d) for d in shape)
+    return dims[:2] if len(dims) >= 2 else ((1, dims[0]) if dims else (1, 1))
+
+
+def _format(path: Path, fmt: str) -> str:
+    if fmt == "auto":
+        return "mtx" if path.is_dir() else {".mat": "mat", ".npz": "npz"}.get(path.suffix.lower(), "mtx")
+    return fmt
+
+
 class _Source:
     """Variables of one file, or of a directory of MatrixMarket files, by name."""
 
     def __init__(self, path: Path, fmt: str) -> None:
-        if fmt == "auto":
-            fmt = "mtx" if path.is_dir() else {".mat": "mat", ".npz": "npz"}.get(path.suffix.lower(), "mtx")
+        fmt = _format(path, fmt)
         self.path, self.fmt = path, fmt
         self._vars = read_matrix_file(path) if fmt in ("mat", "npz") else None
 
@@ -126,6 +169,27 @@ class MatrixFile(SystemPlugin):
     def preflight(self, params: PluginParams, data_dir: str | None = None) -> None:
         assert isinstance(params, MatrixFileParams)
         resolve_path(params.path, data_dir)
+
+    def outline(self, params: PluginParams, data_dir: str | None = None) -> SystemOutline:
+        """N and the declared parameters, from the file's headers (no matrix is loaded): the
+        named matrices must exist and fit together, or validation names what is wrong."""
+        assert isinstance(params, MatrixFileParams)
+        path = resolve_path(params.path, data_dir)
+        names = {"A": params.a, "B": params.b, "C": params.c}
+        shapes = header_shapes(path, params.format, (params.a, params.b, params.c, params.d or "D", params.e or "E"))
+        missing = [name for name in names.values() if name not in shapes]
+        if missing:
+            raise ValueError(f"{path}: no matrix {', '.join(map(repr, missing))} (found of A, B, C, D, E: "
+                             f"{', '.join(sorted(shapes)) or 'none'})")
+        A, B, C = (shapes[names[k]] for k in ("A", "B", "C"))
+        n = A[0]
+        optional = {k: shapes.get(v) for k, v in (("D", params.d or "D"), ("E", params.e or "E"))}
+        expected = {"A": (n, n), "B": (n, B[1]), "C": (C[0], n), "D": (C[0], B[1]), "E": (n, n)}
+        found = {"A": A, "B": B, "C": C, **{k: v for k, v in optional.items() if v is not None}}
+        wrong = [f"{k} {found[k]} (expected {expected[k]})" for k in found if found[k] != expected[k]]
+        if wrong:
+            raise ValueError(f"{path}: inconsistent shapes: {', '.join(wrong)}")
+        return SystemOutline(n_states=n, parameters=tuple(ps.name for ps in params.parameters))
 
     def build(self, params: PluginParams, data_dir: str | None = None) -> LinearSystem:
         import scipy.sparse as sp

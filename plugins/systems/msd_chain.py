@@ -23,7 +23,8 @@ from typing import TYPE_CHECKING, ClassVar
 import numpy as np
 from pydantic import Field, model_validator
 
-from aurora_flow.contracts import LinearSystem, PhysicalParameter, PluginParams, SystemMetadata, SystemPlugin
+from aurora_flow.contracts import (LinearSystem, PhysicalParameter, PluginParams, SystemMetadata,
+                                   SystemOutline, SystemPlugin)
 from aurora_flow.hookspecs import hookimpl
 from aurora_flow_plugins.systems._structure import default_sample_time, first_order_terms, input_limit, time_scales
 
@@ -65,6 +66,10 @@ class MSDChain(SystemPlugin):
     version: ClassVar[str] = "0.1.0"
     Params: ClassVar[type[PluginParams]] = MSDChainParams
     description: ClassVar[str] = "mass-spring-damper chain / shear building with N masses (generated)"
+
+    def outline(self, params: PluginParams, data_dir: str | None = None) -> SystemOutline:
+        assert isinstance(params, MSDChainParams)
+        return SystemOutline(n_states=2 * params.n_masses, parameters=("mass", "damping", "stiffness"))
 
     def build(self, params: PluginParams, data_dir: str | None = None) -> LinearSystem:
         import scipy.sparse as sp

@@ -26,7 +26,7 @@ from typing import Any, ClassVar
 
 from pydantic import Field
 
-from aurora_flow.contracts import PluginParams, SystemPlugin
+from aurora_flow.contracts import PluginParams, SystemOutline, SystemPlugin
 from aurora_flow.hookspecs import hookimpl
 
 JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
@@ -77,6 +77,9 @@ class Panda(SystemPlugin):
         from aurora_flow.algorithms.robots.urdf import urdf_path
 
         urdf_path("panda")
+
+    def outline(self, params: PluginParams, data_dir: str | None = None) -> SystemOutline:
+        return SystemOutline(parameters=("mass", "damping"))
 
     def build(self, params: PluginParams, data_dir: str | None = None) -> Any:
         assert isinstance(params, PandaParams)

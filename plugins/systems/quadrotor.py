@@ -32,7 +32,8 @@ from typing import Any, ClassVar
 import numpy as np
 from pydantic import Field
 
-from aurora_flow.contracts import NonlinearSystem, PhysicalParameter, PluginParams, SystemMetadata, SystemPlugin
+from aurora_flow.contracts import (NonlinearSystem, PhysicalParameter, PluginParams, SystemMetadata,
+                                   SystemOutline, SystemPlugin)
 from aurora_flow.hookspecs import hookimpl
 
 #: PX4 SITL iris.sdf motor model constants (the airframe of example-robot-data's iris.urdf)
@@ -128,6 +129,10 @@ class Quadrotor(SystemPlugin):
         from aurora_flow.algorithms.robots.urdf import urdf_path
 
         urdf_path("iris")
+
+    def outline(self, params: PluginParams, data_dir: str | None = None) -> SystemOutline:
+        assert isinstance(params, QuadrotorParams)
+        return SystemOutline(n_states=12 + 6 * params.nodes, parameters=("rotor_thrust", "rotor_drag", "payload_mass"))
 
     def build(self, params: PluginParams, data_dir: str | None = None) -> QuadrotorSystem:
         assert isinstance(params, QuadrotorParams)

@@ -37,7 +37,8 @@ from typing import TYPE_CHECKING, ClassVar
 from pydantic import Field
 
 from aurora_flow import datasets
-from aurora_flow.contracts import AffineTerm, LinearSystem, PhysicalParameter, PluginParams, SystemMetadata, SystemPlugin
+from aurora_flow.contracts import (AffineTerm, LinearSystem, PhysicalParameter, PluginParams, SystemMetadata,
+                                   SystemOutline, SystemPlugin)
 from aurora_flow.hookspecs import hookimpl
 from aurora_flow_plugins.systems._structure import default_sample_time, dense, first_order_terms, input_limit, modal_split
 
@@ -74,6 +75,10 @@ class SlicotSystem(DataBackedSystem):
     omega_ref: ClassVar[float]  # rad/s; 0 for a step reference
     objective: ClassVar[str]
     title: ClassVar[str]
+    n_states: ClassVar[int]
+
+    def outline(self, params: PluginParams, data_dir: str | None = None) -> SystemOutline:
+        return SystemOutline(n_states=self.n_states, parameters=("mass", "damping", "actuator_gain"))
 
     def build(self, params: PluginParams, data_dir: str | None = None) -> LinearSystem:
         assert isinstance(params, BenchmarkParams)
@@ -113,6 +118,7 @@ class CDPlayer(SlicotSystem):
     name: ClassVar[str] = "cdplayer"
     dataset: ClassVar[str] = "cdplayer"
     description: ClassVar[str] = "CD player swing arm and lens actuator (SLICOT, N=120, m=p=2)"
+    n_states: ClassVar[int] = 120
     form: ClassVar[str] = "modal_complex"
     tau_dom: ClassVar[float] = 4.430542   # 1/0.22571 (pole −0.2257 ± 22.57j)
     tau_fast: ClassVar[float] = 3.259608e-3  # 1/306.79
@@ -125,6 +131,7 @@ class Building(SlicotSystem):
     name: ClassVar[str] = "building"
     dataset: ClassVar[str] = "building"
     description: ClassVar[str] = "Los Angeles University Hospital building, 8 floors × 3 DOF (SLICOT, N=48, m=p=1)"
+    n_states: ClassVar[int] = 48
     form: ClassVar[str] = "first_order"
     tau_dom: ClassVar[float] = 3.819676   # 1/0.26180
     tau_fast: ClassVar[float] = 1.543217e-2  # 1/64.80
@@ -137,6 +144,7 @@ class ISS1R(SlicotSystem):
     name: ClassVar[str] = "iss1r"
     dataset: ClassVar[str] = "iss1r"
     description: ClassVar[str] = "ISS component 1R structural model (SLICOT, N=270, m=p=3)"
+    n_states: ClassVar[int] = 270
     form: ClassVar[str] = "first_order"
     tau_dom: ClassVar[float] = 320.7922   # 1/0.0031173
     tau_fast: ClassVar[float] = 2.084182e-2  # 1/47.98
@@ -149,6 +157,7 @@ class ISS12A(SlicotSystem):
     name: ClassVar[str] = "iss12a"
     dataset: ClassVar[str] = "iss12a"
     description: ClassVar[str] = "ISS component 12A structural model (SLICOT, N=1412, m=p=3)"
+    n_states: ClassVar[int] = 1412
     form: ClassVar[str] = "modal_scaled"
     tau_dom: ClassVar[float] = 484.9391   # 1/0.0020621
     tau_fast: ClassVar[float] = 3.191297e-2  # 1/31.336

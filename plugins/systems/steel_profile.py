@@ -24,7 +24,8 @@ from typing import ClassVar, Literal
 from pydantic import Field
 
 from aurora_flow import datasets
-from aurora_flow.contracts import AffineTerm, LinearSystem, PhysicalParameter, PluginParams, SystemMetadata, SystemPlugin
+from aurora_flow.contracts import (AffineTerm, LinearSystem, PhysicalParameter, PluginParams, SystemMetadata,
+                                   SystemOutline, SystemPlugin)
 from aurora_flow.hookspecs import hookimpl
 from aurora_flow_plugins.systems._structure import default_sample_time
 from aurora_flow_plugins.systems.slicot import DataBackedSystem
@@ -49,6 +50,10 @@ class SteelProfile(DataBackedSystem):
     def dataset_name(self, params: PluginParams) -> str:
         assert isinstance(params, SteelProfileParams)
         return f"rail_{params.refinement}"
+
+    def outline(self, params: PluginParams, data_dir: str | None = None) -> SystemOutline:
+        assert isinstance(params, SteelProfileParams)
+        return SystemOutline(n_states=params.refinement, parameters=("conductivity",))
 
     def build(self, params: PluginParams, data_dir: str | None = None) -> LinearSystem:
         assert isinstance(params, SteelProfileParams)

@@ -30,7 +30,7 @@ from typing import Any, ClassVar
 
 from pydantic import Field
 
-from aurora_flow.contracts import PluginParams, SystemPlugin
+from aurora_flow.contracts import PluginParams, SystemOutline, SystemPlugin
 from aurora_flow.hookspecs import hookimpl
 
 ARM = tuple(f"arm_{i}_joint" for i in range(1, 8))
@@ -85,6 +85,9 @@ class Tiago(SystemPlugin):
         from aurora_flow.algorithms.robots.urdf import urdf_path
 
         urdf_path("tiago")
+
+    def outline(self, params: PluginParams, data_dir: str | None = None) -> SystemOutline:
+        return SystemOutline(parameters=("mass", "damping"))
 
     def build(self, params: PluginParams, data_dir: str | None = None) -> Any:
         assert isinstance(params, TiagoParams)

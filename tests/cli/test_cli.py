@@ -53,6 +53,15 @@ CASES = {
     "nonpositive_scale": (lambda t: t.replace("conductivity: 0.8}", "conductivity: -0.8}"), ("-0.8", "{conductivity: -0.8"),
                           "evaluation.scenarios[1].perturbation", ""),
     "unknown_section": (lambda t: t + "sytem: {}\n", ("sytem:", "sytem"), "sytem", "unknown key 'sytem'; did you mean 'system'?"),
+    # checked against the system plugin's outline and across scenarios (what failed at run time before)
+    "duplicate_scenario": (lambda t: t.replace("{name: conductivity+20pct,", "{name: nominal,"),
+                           ("{name: nominal, perturbation", "nominal"), "evaluation.scenarios[2].name",
+                           "duplicate scenario name 'nominal' (scenarios[0] has it already)"),
+    "unknown_parameter": (lambda t: t.replace("{conductivity: 1.2}", "{conductivty: 1.2}"), ("conductivty: 1.2", "1.2"),
+                          "evaluation.scenarios[2].perturbation.conductivty",
+                          "system 'heat2d' has no parameter 'conductivty'; did you mean 'conductivity'?"),
+    "order_above_n": (lambda t: t.replace("{energy: 0.995}", "{energy: 0.995, order: 80}"), ("order: 80", "80"),
+                      "rom.params.order", "order 80 exceeds the system's N = 64"),
 }
 
 

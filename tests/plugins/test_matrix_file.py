@@ -113,3 +113,40 @@ def test_time_scales_helper_agrees_with_analytic_first_order_system():
     C = np.array([[1.0, 1.0, 1e-9]])  # the −1000 pole is invisible in the output
     tau_dom, tau_fast = time_scales(A, B, C)
     assert tau_dom == pytest.approx(1.0) and tau_fast == pytest.approx(0.1)
+
+
+def test_the_outline_reads_headers_only_and_agrees_with_build(tmp_path, chain):
+    """.mat, .npz and a MatrixMarket directory: N from the headers equals the built model's."""
+    from aurora_flow_plugins.systems.matrix_file import header_shapes
+
+    scipy.io.savemat(tmp_path / "sys.mat", {"A": sp.csr_matrix(chain.A), "B": chain.B, "C": chain.C})
+    np.savez(tmp_path / "sys.npz", A=dense(chain.A), B=chain.B, C=chain.C)
+    folder = tmp_path / "mtx"
+    folder.mkdir()
+    for name, M in (("A", sp.coo_matrix(chain.A)), ("B", chain.B), ("C", sp.coo_matrix(chain.C))):
+        scipy.io.mmwrite(folder / f"chain.{name}", M)
+    for path in (tmp_path / "sys.mat", tmp_path / "sys.npz", folder):
+        shapes = header_shapes(path, "auto", ("A", "B", "C", "D", "E"))
+        assert shapes == {"A": (chain.n, chain.n), "B": chain.B.shape, "C": chain.C.shape}, path
+        p = plugin()
+        params = p.Params(path=str(path), parameters=[{"name": "k", "terms": [
+            {"matrix": "A", "function": "linear", "variable": "A"}]}])
+        assert p.outline(params) == type(p.outline(params))(n_states=build(path=str(path)).n, parameters=("k",))
+
+
+@pytest.mark.parametrize("matrices, message", [
+    ({"A": np.eye(4), "B": np.ones((4, 1))}, r"no matrix 'C' \(found of A, B, C, D, E: A, B\)"),
+    ({"A": np.eye(4), "B": np.ones((3, 1)), "C": np.ones((1, 4))}, r"inconsistent shapes: B \(3, 1\) \(expected \(4, 1\)\)"),
+])
+def test_validate_names_a_missing_or_mis_shaped_matrix_with_exit_2(tmp_path, capsys, matrices, message):
+    import re
+
+    from aurora_flow import cli
+
+    scipy.io.savemat(tmp_path / "own.mat", matrices)
+    pipe = tmp_path / "own.yaml"
+    pipe.write_text(f"system:\n  plugin: matrix_file\n  params: {{path: {tmp_path / 'own.mat'}}}\n"
+                    "rom: {plugin: balanced_truncation, params: {order: 2}}\ncontrol: {plugin: lqr}\n")
+    assert cli.main(["validate", str(pipe)]) == cli.EXIT_USAGE
+    err = capsys.readouterr().err
+    assert f"error: {pipe}:3:11: system.params: " in err and re.search(message, err), err
