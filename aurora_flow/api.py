@@ -12,7 +12,7 @@ import json
 import math
 import sys
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -20,7 +20,7 @@ from typing import Any
 from aurora_flow import __version__
 from aurora_flow.cache import ResultCache, default_cache_dir
 from aurora_flow.graph import NodeResult, PlanEntry, ProgressHook, plan as plan_graph, run_graph
-from aurora_flow.pipeline import Pipeline, from_spec, load_pipeline, outline_issues
+from aurora_flow.pipeline import Pipeline, from_mapping, from_spec, load_pipeline, outline_issues, parse_pipeline
 from aurora_flow.registry import Registry, default_registry
 from aurora_flow.spec import PipelineSpec, SpecError, SpecIssue
 from aurora_flow.stages.central import REFERENCE, Assembly, assemble, is_reference
@@ -35,9 +35,25 @@ DESIGN_YAML = "design.yaml"  # a design loop's final design
 SUPERVISION_PNG = "supervision.png"
 
 
-def validate(source: str | Path | PipelineSpec, registry: Registry | None = None, *,
+#: what the API reads a pipeline from: a file path or shipped name, YAML text (a string with a
+#: newline), a dict (as the YAML parses to) or a :class:`PipelineSpec`
+PipelineSource = str | Path | Mapping[str, Any] | PipelineSpec
+
+
+def _load(source: PipelineSource, registry: Registry) -> Pipeline:
+    if isinstance(source, PipelineSpec):
+        return from_spec(source, registry)
+    if isinstance(source, str) and "\n" in source:
+        return parse_pipeline(source, "<string>", registry)
+    if isinstance(source, (str, Path)):
+        return load_pipeline(source, registry)
+    return from_mapping(dict(source) if isinstance(source, Mapping) else source, registry)
+
+
+def validate(source: PipelineSource, registry: Registry | None = None, *,
              download: bool = False) -> Pipeline:
-    """Load and validate a pipeline (file path or spec) and preflight its system plugin.
+    """Load and validate a pipeline (:data:`PipelineSource`: a file path or shipped name, YAML
+    text, a dict, or a spec) and preflight its system plugin.
 
     Raises ``SpecError`` for an invalid pipeline and ``FileNotFoundError`` (naming the file,
     where it was looked for and where to get it) when the system's data is missing and cannot
@@ -48,7 +64,7 @@ def validate(source: str | Path | PipelineSpec, registry: Registry | None = None
     from aurora_flow.datasets import DataNotLocal, without_downloads
 
     registry = registry or default_registry()
-    pipeline = from_spec(source, registry) if isinstance(source, PipelineSpec) else load_pipeline(source, registry)
+    pipeline = _load(source, registry)
     if ("system",) in pipeline.params:  # a generated system (code.tasks) has nothing to preflight yet
         system = registry.get("system", pipeline.spec.system.plugin)
         guard = contextlib.nullcontext() if download else without_downloads()
@@ -81,7 +97,7 @@ def _cache(pipeline: Pipeline, cache_dir: str | Path | None, no_cache: bool) -> 
     return None if directory is None else ResultCache(directory, max_size=pipeline.spec.cache.max_size)
 
 
-def plan(source: str | Path | PipelineSpec, *, cache_dir: str | Path | None = None,
+def plan(source: PipelineSource, *, cache_dir: str | Path | None = None,
          registry: Registry | None = None) -> tuple[Assembly, list[PlanEntry]]:
     """The graph and, per node, cached / stale (with cause) / new."""
     pipeline = validate(source, registry)
@@ -107,7 +123,7 @@ class RunOutcome:
 
 
 def run(
-    source: str | Path | PipelineSpec,
+    source: PipelineSource,
     *,
     out: str | Path | None = None,
     cache_dir: str | Path | None = None,
@@ -459,7 +475,7 @@ FAULT_CATEGORIES = tuple(FAULT_TRIALS)
 
 
 def faults(
-    source: str | Path | PipelineSpec,
+    source: PipelineSource,
     *,
     categories: Iterable[str] = FAULT_CATEGORIES,
     seeds: int = 5,
@@ -502,7 +518,7 @@ def faults(
     return summary
 
 
-def _fault_trials(source: str | Path | PipelineSpec, cats: list[str], seeds: int, magnitudes: int,
+def _fault_trials(source: PipelineSource, cats: list[str], seeds: int, magnitudes: int,
                   thresholds: dict[str, Any] | None, options: dict[str, Any] | None, cache_dir: str | Path | None,
                   no_cache: bool, executor: str | None, progress: ProgressHook | None,
                   registry: Registry | None) -> tuple[str, Any, dict[str, NodeResult], float]:
@@ -650,7 +666,7 @@ def _median(values: list[float]) -> float | None:
     return float(vals[len(vals) // 2]) if vals else None
 
 
-def threshold_sweep(source: str | Path | PipelineSpec, *, rho_hi: Iterable[float] = (0.10, 0.15, 0.20),
+def threshold_sweep(source: PipelineSource, *, rho_hi: Iterable[float] = (0.10, 0.15, 0.20),
                     theta_thr_deg: Iterable[float] = (10.0, 15.0, 20.0), categories: Iterable[str] = single_trials("rom_inadequate"),
                     seeds: int = 5, magnitudes: int = 2, options: dict[str, Any] | None = None,
                     cache_dir: str | Path | None = None, no_cache: bool = False, executor: str | None = None,
@@ -704,7 +720,7 @@ SUPERVISION_MODES = ("none", "gain_scheduled", "rls", "aurora")
 
 
 def compare(
-    source: str | Path | PipelineSpec,
+    source: PipelineSource,
     *,
     modes: Iterable[str] = SUPERVISION_MODES,
     cache_dir: str | Path | None = None,

@@ -106,8 +106,15 @@ def parse_pipeline(text: str, filename: str = "<string>", registry: Registry | N
         data, source = load_yaml(text, filename)
     except YAMLSyntaxError as exc:
         raise SpecError([SpecIssue(exc.filename, exc.line, exc.column, "", str(exc).split(": ", 1)[1])]) from None
+    return from_mapping(data, registry, source)
+
+
+def from_mapping(data: Any, registry: Registry | None = None, source: SourceMap | None = None) -> Pipeline:
+    """Validate a pipeline given as plain data (a dict as the YAML would parse to); without a
+    ``source`` its errors name the field path only."""
+    source = source or SourceMap("<python>")
     if not isinstance(data, dict):
-        raise SpecError([SpecIssue(filename, 1, 1, "", "a pipeline must be a mapping of sections (system, rom, …)")])
+        raise SpecError([SpecIssue(source.filename, 1, 1, "", "a pipeline must be a mapping of sections (system, rom, …)")])
     try:
         spec = PipelineSpec.model_validate(data)
     except ValidationError as exc:

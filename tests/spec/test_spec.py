@@ -166,3 +166,23 @@ def test_shipped_pipelines_load_by_name_and_an_unknown_name_lists_them(tmp_path,
     assert load_pipeline("demo").spec.name == "heat2d-demo"
     with pytest.raises(SpecError, match="no shipped pipeline of that name .*demo"):
         load_pipeline("nosuch")
+
+
+def test_the_api_reads_a_pipeline_from_yaml_text_a_dict_or_a_file_alike(tmp_path: Path):
+    import yaml
+
+    from aurora_flow.testing import small_pipeline_yaml
+
+    text = small_pipeline_yaml("sources", n=8)
+    path = tmp_path / "p.yaml"
+    path.write_text(text)
+    from_file, from_text, from_dict = api.validate(path), api.validate(text), api.validate(yaml.safe_load(text))
+    assert from_file.spec == from_text.spec == from_dict.spec
+    assert (from_text.filename, from_dict.filename) == ("<string>", "<python>")
+    bad = yaml.safe_load(text)
+    bad["rom"]["params"]["order"] = -1
+    with pytest.raises(SpecError) as err:
+        api.validate(bad)
+    assert [i.path for i in err.value.issues] == ["rom.params.order"]
+    with pytest.raises(SpecError, match="must be a mapping"):
+        api.validate(["not", "a", "pipeline"])
