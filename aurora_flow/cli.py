@@ -68,6 +68,7 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("design", help="Central Agent: natural-language description -> pipeline YAML")
     p.add_argument("description")
     p.add_argument("--out", required=True, help="pipeline YAML to write")
+    p.add_argument("--force", action="store_true", help="overwrite --out if it exists")
     p.add_argument("--system", help="registered system plugin (default: recognized from the description)")
     _llm_arguments(p, default_backend="rule_based")
     p.add_argument("--single-agent", action="store_true", help="ablation A: one monolithic LLM call")
@@ -448,6 +449,9 @@ def _design(args: argparse.Namespace) -> int:
     from aurora_flow.cache import default_cache_dir
     from aurora_flow.design import design
 
+    if Path(args.out).exists() and not args.force:
+        print(f"error: {args.out} exists; choose another --out or add --force to overwrite it", file=sys.stderr)
+        return EXIT_USAGE
     result = design(args.description, system=args.system, backend=args.backend, llm_params=_llm_params(args),
                     single_agent=args.single_agent, cache_dir=args.cache_dir or default_cache_dir(),
                     transcript=args.transcript, data_dir=args.data_dir)

@@ -60,3 +60,14 @@ def test_cli_design_writes_a_valid_pipeline(tmp_path):
     rc = main(["-q", "design", "Thermal regulation of a 2-D heat plate with four heaters.", "--out", str(out),
                "--cache-dir", str(tmp_path / "c")])
     assert rc == 0 and main(["validate", str(out)]) == 0
+
+
+def test_cli_design_does_not_overwrite_without_force(tmp_path, capsys):
+    from aurora_flow.cli import EXIT_USAGE, main
+
+    out = tmp_path / "p.yaml"
+    out.write_text("# mine\n")
+    args = ["-q", "design", "Thermal regulation of a 2-D heat plate.", "--out", str(out), "--cache-dir", str(tmp_path / "c")]
+    assert main(args) == EXIT_USAGE
+    assert out.read_text() == "# mine\n" and "add --force" in capsys.readouterr().err
+    assert main([*args, "--force"]) == 0 and out.read_text() != "# mine\n"
