@@ -432,6 +432,32 @@ def plugin_table(registry: Registry | None = None) -> list[dict[str, str]]:
     return [info.to_dict() | {"description": info.plugin.description} for info in registry.infos()]
 
 
+def plugin_params(name: str, registry: Registry | None = None) -> list[dict[str, Any]]:
+    """The params of every plugin registered as ``name`` (one per kind): per field its type,
+    default (None when required) and description, and the Params' JSON Schema. Raises
+    :class:`UnknownPluginError` (with a did-you-mean) when no kind has that name."""
+    from aurora_flow.registry import UnknownPluginError
+
+    registry = registry or default_registry()
+    found = []
+    for info in registry.infos():
+        if info.name != name:
+            continue
+        fields = []
+        for field, spec in info.plugin.Params.model_fields.items():
+            annotation = spec.annotation
+            type_name = getattr(annotation, "__name__", None) if isinstance(annotation, type) else None
+            fields.append({"name": field, "type": type_name or str(annotation).replace("typing.", ""),
+                           "required": spec.is_required(),
+                           "default": None if spec.is_required() else spec.get_default(call_default_factory=True),
+                           "description": spec.description or ""})
+        found.append({"kind": info.kind, "name": name, "fields": fields,
+                      "schema": info.plugin.Params.model_json_schema()})
+    if not found:
+        raise UnknownPluginError("", name, sorted({info.name for info in registry.infos()}))
+    return found
+
+
 def json_schema() -> dict[str, Any]:
     """JSON Schema of a pipeline file (for editor completion)."""
     schema = PipelineSpec.model_json_schema()

@@ -44,8 +44,9 @@ def _parser() -> argparse.ArgumentParser:
 
     sub.add_parser("schema", help="print the JSON Schema of pipeline files")
 
-    p = sub.add_parser("plugins", help="list registered plugins")
+    p = sub.add_parser("plugins", help="list registered plugins, or one plugin's params")
     p.add_argument("--json", action="store_true")
+    p.add_argument("--params", metavar="NAME", help="the params of plugin NAME: type, default, description")
 
     p = sub.add_parser("plan", help="show the DAG: nodes, edges, fingerprints, cached/stale and why")
     p.add_argument("file")
@@ -221,6 +222,8 @@ def _schema(args: argparse.Namespace) -> int:
 def _plugins(args: argparse.Namespace) -> int:
     from aurora_flow import api
 
+    if args.params:
+        return _plugin_params(args.params, as_json=args.json)
     table = api.plugin_table()
     if args.json:
         _print_json(table)
@@ -230,6 +233,26 @@ def _plugins(args: argparse.Namespace) -> int:
     print(header)
     for row in table:
         print("  ".join(row[k].ljust(widths[k]) for k in widths) + f"  {row['module']}")
+    return EXIT_OK
+
+
+def _plugin_params(name: str, as_json: bool) -> int:
+    from aurora_flow import api
+
+    found = api.plugin_params(name)
+    if as_json:
+        _print_json(found)
+        return EXIT_OK
+    for plugin in found:
+        print(f"{plugin['kind']} {plugin['name']}:")
+        rows = [(f["name"], f["type"], "required" if f["required"] else json.dumps(f["default"], default=str),
+                 f["description"]) for f in plugin["fields"]]
+        widths = [max([len(h)] + [len(r[i]) for r in rows]) for i, h in enumerate(("NAME", "TYPE", "DEFAULT"))]
+        print("  " + "  ".join(h.ljust(w) for h, w in zip(("NAME", "TYPE", "DEFAULT"), widths)) + "  DESCRIPTION")
+        for row in rows:
+            print("  " + "  ".join(c.ljust(w) for c, w in zip(row[:3], widths)) + f"  {row[3]}")
+        if not rows:
+            print("  (no params)")
     return EXIT_OK
 
 

@@ -43,7 +43,8 @@ class UnknownPluginError(KeyError):
         self.kind, self.name, self.known = kind, name, known
         close = difflib.get_close_matches(name, known, n=1)
         hint = f"; did you mean {close[0]!r}?" if close else ""
-        super().__init__(f"unknown {kind} plugin {name!r}{hint} (registered: {', '.join(known) or 'none'})")
+        what = f"{kind} plugin" if kind else "plugin"
+        super().__init__(f"unknown {what} {name!r}{hint} (registered: {', '.join(known) or 'none'})")
 
     def __str__(self) -> str:  # KeyError quotes its message otherwise
         return str(self.args[0])

@@ -237,3 +237,17 @@ def test_plan_columns_stay_aligned_for_long_node_ids(tmp_path: Path, capsys):
     assert any("a-scenario-name-longer-than-the-old-column" in line for line in lines)
     columns = {line.index(" new") for line in lines}  # the status column starts at one offset
     assert len(columns) == 1
+
+
+def test_plugins_params_lists_types_defaults_and_descriptions(capsys):
+    assert cli.main(["plugins", "--params", "heat2d"]) == cli.EXIT_OK
+    out = capsys.readouterr().out
+    assert out.startswith("system heat2d:")
+    row = next(line for line in out.splitlines() if line.strip().startswith("n "))
+    assert row.split()[:3] == ["n", "int", "50"] and "interior grid points" in row
+    assert cli.main(["plugins", "--params", "matrix_file", "--json"]) == cli.EXIT_OK
+    (found,) = json.loads(capsys.readouterr().out)
+    path = next(f for f in found["fields"] if f["name"] == "path")
+    assert path["required"] and found["schema"]["required"] == ["path"]
+    assert cli.main(["plugins", "--params", "lqrr"]) == cli.EXIT_USAGE
+    assert "unknown plugin 'lqrr'; did you mean 'lqr'?" in capsys.readouterr().err
