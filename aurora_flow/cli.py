@@ -71,6 +71,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="pipeline YAML to write")
     p.add_argument("--force", action="store_true", help="overwrite --out if it exists")
     p.add_argument("--system", help="registered system plugin (default: recognized from the description)")
+    p.add_argument("--own-model", metavar="FILE", help="your own linear model (.mat, .npz or a MatrixMarket "
+                                                      "directory) as the system, through matrix_file")
     _llm_arguments(p, default_backend="rule_based")
     p.add_argument("--single-agent", action="store_true", help="ablation A: one monolithic LLM call")
     p.add_argument("--data-dir", help="benchmark data directory for building the system")
@@ -175,6 +177,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _report_error(exc: Exception, debug: bool) -> int:
+    from aurora_flow.errors import UsageError
     from aurora_flow.registry import RegistryError, UnknownPluginError
     from aurora_flow.spec import SpecError
 
@@ -186,7 +189,7 @@ def _report_error(exc: Exception, debug: bool) -> int:
         for issue in exc.issues:
             print(f"error: {issue}", file=sys.stderr)
         return EXIT_USAGE
-    if isinstance(exc, (RegistryError, UnknownPluginError, KeyError, FileNotFoundError)):
+    if isinstance(exc, (RegistryError, UnknownPluginError, KeyError, FileNotFoundError, UsageError)):
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     print(f"error: {type(exc).__name__}: {exc}", file=sys.stderr)
@@ -477,7 +480,7 @@ def _design(args: argparse.Namespace) -> int:
         return EXIT_USAGE
     result = design(args.description, system=args.system, backend=args.backend, llm_params=_llm_params(args),
                     single_agent=args.single_agent, cache_dir=args.cache_dir or default_cache_dir(),
-                    transcript=args.transcript, data_dir=args.data_dir)
+                    transcript=args.transcript, data_dir=args.data_dir, model=args.own_model)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(result.yaml_text, encoding="utf-8")
     if args.json:

@@ -34,6 +34,7 @@ from aurora_flow.agent_schemas import (
     design_choice_model,
     single_agent_model,
 )
+from aurora_flow.errors import UsageError
 from aurora_flow.llm import CallRecord, LLMCache, LLMClient, LLMUnavailable, Transcript, redact, totals
 from aurora_flow.pipeline import Pipeline, parse_pipeline
 from aurora_flow.registry import Registry, default_registry
@@ -59,18 +60,44 @@ class DesignResult:
                 "calls": [c.to_dict() for c in self.calls], "totals": totals(self.calls)}
 
 
-def _system_facts(registry: Registry, name: str, data_dir: str | None) -> tuple[dict[str, Any] | None, list[str], str]:
-    """(metadata dict with parameter names, parameter names, note) of a registered system at default params."""
+def _system_facts(registry: Registry, name: str, data_dir: str | None,
+                  params: Mapping[str, Any] | None = None) -> tuple[dict[str, Any] | None, list[str], str]:
+    """(metadata dict with parameter names, parameter names, note) of a registered system at
+    ``params`` (default: the plugin's defaults)."""
     plugin = registry.get("system", name)
     try:
-        system = plugin.build(plugin.Params(), data_dir=data_dir)
+        system = plugin.build(plugin.Params.model_validate(dict(params or {})), data_dir=data_dir)
     except Exception as exc:  # noqa: BLE001 - facts are optional; the design goes on from the text
         return None, [], f"system {name!r} could not be built for its metadata ({type(exc).__name__}: {exc})"
     meta = system.metadata.to_dict()
     names = [p.name for p in system.parameters]
     meta["parameters"] = names
     meta["dc_gain_sigma_min"], meta["dc_gain_sigma_max"] = _dc_gain_sigmas(system)
+    if params:  # a user's own model: is it stable? (dense, as its time scales were)
+        meta["stability"] = _stability(system)
     return meta, names, ""
+
+
+def _model_facts(model: str | Path | None, meta: Mapping[str, Any]) -> str:
+    """What was read from a user's model file, for the YAML header."""
+    return (f"read from {model}: N = {meta['n_states']}, m = {meta['n_inputs']}, p = {meta['n_outputs']}, "
+            f"τ_dom = {meta['dominant_time_constant']:.4g} s, τ_fast = {meta['fastest_time_constant']:.4g} s, "
+            f"open loop {meta.get('stability', 'stability not computed')}")
+
+
+def _stability(system: Any) -> str:
+    """"stable" / "unstable (max Re λ = …)" of a linear system up to N = 2000, else "not computed"."""
+    import numpy as np
+    import scipy.linalg as sla
+
+    def dense(M: Any) -> np.ndarray:
+        return M.toarray() if hasattr(M, "toarray") else np.asarray(M, dtype=float)
+
+    if system.n > 2000:
+        return "stability not computed (N > 2000)"
+    lam = sla.eigvals(dense(system.A), None if system.E is None else dense(system.E))
+    growth = float(np.max(lam[np.isfinite(lam)].real))
+    return "stable" if growth < 0 else f"unstable (max Re λ = {growth:.4g} s⁻¹)"
 
 
 def _dc_gain_sigmas(system: Any) -> tuple[float | None, float | None]:
@@ -169,9 +196,19 @@ def _ask(client: LLMClient, description: str, systems: Mapping[str, str], system
 def design(description: str, *, system: str | None = None, backend: str = "rule_based",
            llm_params: Mapping[str, Any] | None = None, single_agent: bool = False,
            cache_dir: str | Path | None = None, transcript: str | Path | None = None,
-           data_dir: str | None = None, name: str | None = None, registry: Registry | None = None) -> DesignResult:
-    """Design a pipeline for ``description`` (see module docstring)."""
+           data_dir: str | None = None, name: str | None = None, registry: Registry | None = None,
+           model: str | Path | None = None) -> DesignResult:
+    """Design a pipeline for ``description`` (see module docstring). ``model``: the user's own
+    linear model (a ``.mat``, ``.npz`` or MatrixMarket directory) as the system, through
+    ``matrix_file`` with its path; the facts read from it (N, m, p, time scales, stability)
+    are the profile's and are stated in the YAML header."""
     registry = registry or default_registry()
+    own: dict[str, Any] = {}
+    if model is not None:
+        if system not in (None, "matrix_file"):
+            raise UsageError(f"--own-model names the system (matrix_file); it cannot go with --system {system}")
+        system, own = "matrix_file", {"path": str(Path(model).expanduser().resolve())}
+        name = name or f"{Path(model).stem}-designed"
     systems = {n: registry.get("system", n).description for n in registry.names("system")}
     if system is not None:
         registry.get("system", system)  # unknown names fail here, with a did-you-mean
@@ -183,8 +220,12 @@ def design(description: str, *, system: str | None = None, backend: str = "rule_
                        Transcript(transcript) if transcript else None)
     metadata, param_names, notes = None, [], []
     if system is not None:
-        metadata, param_names, note = _system_facts(registry, system, data_dir)
+        metadata, param_names, note = _system_facts(registry, system, data_dir, own)
+        if own and metadata is None:
+            raise UsageError(f"{model}: cannot be read as a linear model ({note})")
         notes += [note] if note else []
+        if own:
+            notes.append(_model_facts(model, metadata))
     ctx = _context(registry)
     fallback = None
     try:
@@ -204,9 +245,12 @@ def design(description: str, *, system: str | None = None, backend: str = "rule_
         client.close()
     param_names = param_names or names
     notes += more
+    if own:  # the file the user named is the system, whatever the description said
+        profile = profile.model_copy(update={"system": "matrix_file", "system_params": {**profile.system_params, **own}})
     if profile.system is None or profile.system not in systems:
-        raise ValueError(f"no registered system matches the description (the agent said {profile.system!r}); "
-                         f"name one with --system (registered: {', '.join(systems)}) or write a system plugin")
+        raise UsageError(f"no registered system matches the description (the agent said {profile.system!r}); "
+                         f"name one with --system (registered: {', '.join(systems)}), give your own model with "
+                         "--own-model FILE, or write a system plugin")
     spec, more_notes = _pipeline_dict(description, profile, choice, param_names, registry, name)
     more_notes += _dc_gain_rule(spec, (metadata or {}).get("dc_gain_sigma_min"),
                                 (metadata or {}).get("dc_gain_sigma_max"), registry)
@@ -294,8 +338,10 @@ def _block(key: str, value: Any) -> str:
 def render_yaml(spec: Mapping[str, Any], profile: SystemProfile, choice: DesignChoice, backend: str, model: str,
                 fallback: str | None, notes: list[str]) -> str:
     """The pipeline as YAML with a comment giving the rationale above each section."""
+    tau = profile.dominant_time_constant
     facts = (f"{profile.origin}, {'linear' if profile.linear else 'nonlinear'}, N = {profile.n_states}, "
-             f"m = {profile.n_inputs}, p = {profile.n_outputs}, τ_dom = {profile.dominant_time_constant}, "
+             f"m = {profile.n_inputs}, p = {profile.n_outputs}, "
+             f"τ_dom = {f'{tau:.4g} s' if isinstance(tau, (int, float)) else tau}, "
              f"constrained: {profile.constrained}, objective: {profile.objective}")
     header = (f"Designed by `aurora design` (Central Agent, backend {backend}, model {model}"
               f"{', fallback ' + fallback if fallback else ''}).\nProblem: {spec['description']}\nProfile: {facts}")

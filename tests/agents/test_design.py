@@ -71,3 +71,43 @@ def test_cli_design_does_not_overwrite_without_force(tmp_path, capsys):
     assert main(args) == EXIT_USAGE
     assert out.read_text() == "# mine\n" and "add --force" in capsys.readouterr().err
     assert main([*args, "--force"]) == 0 and out.read_text() != "# mine\n"
+
+
+def test_own_model_file_to_designed_pipeline_to_run(tmp_path, capsys):
+    """A user's .mat file → `aurora design --own-model` → `aurora run`: the pipeline names the
+    file through matrix_file and its header states what was read from it."""
+    import json
+
+    import numpy as np
+    import scipy.io
+
+    from aurora_flow.cli import EXIT_CHECKS, EXIT_OK, EXIT_USAGE, main
+
+    rng = np.random.default_rng(0)
+    n = 12
+    A = -np.eye(n) + 0.3 * rng.standard_normal((n, n))
+    A -= (np.max(np.linalg.eigvals(A).real) + 0.2) * np.eye(n)
+    scipy.io.savemat(tmp_path / "mine.mat", {"A": A, "B": rng.standard_normal((n, 2)), "C": rng.standard_normal((2, n))})
+    out = tmp_path / "mine.yaml"
+    assert main(["-q", "design", "regulate my system", "--own-model", str(tmp_path / "mine.mat"), "--out", str(out),
+                 "--cache-dir", str(tmp_path / "c")]) == EXIT_OK
+    text = out.read_text()
+    assert "plugin: matrix_file" in text and f"path: {tmp_path / 'mine.mat'}" in text
+    assert f"read from {tmp_path / 'mine.mat'}: N = 12, m = 2, p = 2" in text and "open loop stable" in text
+    code = main(["-q", "run", str(out), "--out", str(tmp_path / "run"), "--cache-dir", str(tmp_path / "c")])
+    assert code in (EXIT_OK, EXIT_CHECKS)
+    record = json.loads((tmp_path / "run" / "run.json").read_text())
+    assert record["status"] == "ok" and record["system"]["n_states"] == 12
+    assert all(s["stable"] for s in record["evaluation"]["scenarios"])
+    assert main(["-q", "design", "x", "--own-model", str(tmp_path / "mine.mat"), "--system", "heat2d",
+                 "--out", str(tmp_path / "other.yaml")]) == EXIT_USAGE
+    assert "cannot go with --system heat2d" in capsys.readouterr().err and not (tmp_path / "other.yaml").exists()
+
+
+def test_a_description_no_system_matches_is_bad_input(tmp_path, capsys):
+    from aurora_flow.cli import EXIT_USAGE, main
+
+    assert main(["-q", "design", "a blue teapot singing", "--out", str(tmp_path / "p.yaml"),
+                 "--cache-dir", str(tmp_path / "c")]) == EXIT_USAGE
+    err = capsys.readouterr().err
+    assert "no registered system matches" in err and "--own-model FILE" in err and not (tmp_path / "p.yaml").exists()
