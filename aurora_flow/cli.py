@@ -15,6 +15,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from aurora_flow import __version__
+from aurora_flow.errors import UsageError
 from aurora_flow.supervision.categories import FAULT_TRIALS, single_trials
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_CHECKS = 0, 1, 2, 3
@@ -134,6 +135,8 @@ def _llm_arguments(p: argparse.ArgumentParser, default_backend: str) -> None:
     p.add_argument("--api-base", help="server URL for the litellm backend (local Ollama / vLLM)")
     p.add_argument("--llm-param", action="append", default=[], metavar="KEY=JSON",
                    help="another backend param (e.g. temperature=0.2, transcript=\"run.jsonl\" for replay)")
+    p.add_argument("--no-fallback", action="store_true", help="an unreachable LLM or one whose reply stays invalid "
+                                                              "is an error (default: the rule-based tree answers)")
     p.add_argument("--transcript", help="write every LLM exchange to this JSON-lines file (replayable)")
     p.add_argument("--cache-dir", help="LLM reply cache (default: $AURORA_CACHE_DIR or the user cache dir)")
     p.add_argument("--json", action="store_true", help="print the result record as JSON")
@@ -151,6 +154,12 @@ def _llm_params(args: argparse.Namespace) -> dict[str, Any]:
         params["model"] = args.model
     if args.api_base:
         params["api_base"] = args.api_base
+    if args.no_fallback:
+        from aurora_flow.registry import default_registry
+
+        if "fallback" not in default_registry().get("llm_backend", args.backend).Params.model_fields:
+            raise UsageError(f"--no-fallback: backend {args.backend!r} has no fallback to turn off")
+        params["fallback"] = "none"
     return params
 
 
@@ -177,7 +186,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _report_error(exc: Exception, debug: bool) -> int:
-    from aurora_flow.errors import UsageError
     from aurora_flow.registry import RegistryError, UnknownPluginError
     from aurora_flow.spec import SpecError
 

@@ -35,7 +35,7 @@ from aurora_flow.agent_schemas import (
     single_agent_model,
 )
 from aurora_flow.errors import UsageError
-from aurora_flow.llm import CallRecord, LLMCache, LLMClient, LLMUnavailable, Transcript, redact, totals
+from aurora_flow.llm import CallRecord, LLMCache, LLMClient, LLMError, LLMUnavailable, Transcript, redact, totals
 from aurora_flow.pipeline import Pipeline, parse_pipeline
 from aurora_flow.registry import Registry, default_registry
 
@@ -232,11 +232,12 @@ def design(description: str, *, system: str | None = None, backend: str = "rule_
         try:
             profile, choice, metadata, names, more = _ask(client, description, systems, system, metadata, ctx,
                                                           single_agent, registry, data_dir)
-        except LLMUnavailable as exc:
+        except LLMError as exc:  # unreachable, timed out, or a reply that stayed invalid after the repairs
             if getattr(params, "fallback", "none") != "rule_based":
                 raise
             fallback = "rule_based"
-            notes.append(f"LLM unavailable ({redact(str(exc))[:300]}); the rule-based decision tree answered")
+            why = "LLM unavailable" if isinstance(exc, LLMUnavailable) else "LLM reply invalid"
+            notes.append(f"{why} ({redact(str(exc))[:300]}); the rule-based decision tree answered")
             rule = registry.get("llm_backend", "rule_based")
             rule_client = LLMClient(rule, rule.Params(), records=client.records)
             profile, choice, metadata, names, more = _ask(rule_client, description, systems, system, metadata, ctx,

@@ -173,3 +173,33 @@ def test_central_agent_choice_is_cached_in_the_pipeline_cache(server, fake_key, 
     b = api.run(pipe, cache_dir=tmp_path / "cache", out=tmp_path / "o2")
     assert b.result["decisions"][0]["choice"] == "multisine"
     assert len(server.requests) == 1, "the second run must be answered from the pipeline's LLM cache"
+
+
+def test_a_reply_that_stays_invalid_falls_back_like_an_unreachable_llm(server, fake_key):
+    server.script = [{"content": "not json at all"}] * 8
+    result = design(DESCRIPTION, backend="litellm", llm_params=_params(server, max_retries=1))
+    assert result.fallback == "rule_based" and result.choice.rom_method == "pod_galerkin"
+    assert any(n.startswith("LLM reply invalid") for n in result.notes)
+    assert "fallback rule_based" in result.yaml_text.splitlines()[0]
+
+
+@pytest.mark.parametrize("script", [[{"status": 503}] * 4, [{"content": "not json at all"}] * 8,
+                                    [{"sleep": 2.0, "content": PROFILE}] * 4])
+def test_with_no_fallback_every_llm_failure_is_a_clear_error(server, fake_key, tmp_path, capsys, script):
+    from aurora_flow.cli import main
+
+    server.script = script
+    out = tmp_path / "p.yaml"
+    code = main(["-q", "design", DESCRIPTION, "--out", str(out), "--backend", "litellm", "--model", "openai/fake-model",
+                 "--api-base", server.api_base, "--llm-param", "timeout=0.7", "--llm-param", "backoff=0.0",
+                 "--llm-param", "max_retries=1", "--no-fallback", "--cache-dir", str(tmp_path / "c")])
+    err = capsys.readouterr().err
+    assert code == 1 and "error: LLM" in err and "Traceback" not in err and not out.exists()
+    assert fake_key not in err
+
+
+def test_no_fallback_on_a_backend_without_one_is_bad_input(tmp_path, capsys):
+    from aurora_flow.cli import EXIT_USAGE, main
+
+    assert main(["-q", "design", DESCRIPTION, "--out", str(tmp_path / "p.yaml"), "--no-fallback"]) == EXIT_USAGE
+    assert "has no fallback to turn off" in capsys.readouterr().err
