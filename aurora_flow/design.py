@@ -149,6 +149,17 @@ def _choice_messages(profile: SystemProfile, ctx: Mapping[str, Any]) -> list[dic
     ]
 
 
+def _conflicts(stated: SystemProfile, metadata: Mapping[str, Any] | None) -> list[str]:
+    """Where the numbers the description states disagree with the chosen system's (the model's
+    are used: a pipeline runs the model)."""
+    if not metadata:
+        return []
+    return [f"you said {symbol} = {getattr(stated, key)}; {metadata.get('name')} has {symbol} = {metadata[key]} "
+            "(the model's value is used)"
+            for key, symbol in (("n_states", "N"), ("n_inputs", "m"), ("n_outputs", "p"))
+            if getattr(stated, key) is not None and metadata.get(key) is not None and getattr(stated, key) != metadata[key]]
+
+
 def _merge_facts(profile: SystemProfile, metadata: Mapping[str, Any] | None) -> SystemProfile:
     if not metadata:
         return profile
@@ -177,8 +188,10 @@ def _ask(client: LLMClient, description: str, systems: Mapping[str, str], system
     if system is not None:
         profile = profile.model_copy(update={"system": system})
     if metadata is None and profile.system in systems:
+        stated = profile  # read from the text alone
         metadata, params_names, note = _system_facts(registry, profile.system, data_dir)
         notes += [note] if note else []
+        notes += _conflicts(stated, metadata)
         if metadata is not None and client.backend.structured_native and not single_agent:
             # the decision tree re-reads the description with the built model's facts
             base_ctx = {**base_ctx, "system": profile.system, "metadata": metadata}

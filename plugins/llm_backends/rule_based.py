@@ -4,13 +4,17 @@ It answers the Central Agent's structured questions (:mod:`aurora_flow.agent_sch
 the facts in ``context`` — never from free text it would have to understand:
 
 Extraction (``SystemProfile``) from a plain description plus, when the system is known, its
-metadata (which wins over the text for numbers): the system is recognized by plugin name or
-an alias (``CD player`` → ``cdplayer``); PDE if the metadata says so or the text names a
-field equation (heat, thermal, diffusion, FEM, PDE…); nonlinear only if the text says
-"nonlinear"; dimensions and time constants from "N = 270", "48 states", "3 inputs",
-"time constant 2 s"; constraints only when the text asks for them ("constraint",
-"saturation", "must not exceed", "bounded input" — input limits in the metadata alone are
-handled by clipping and do not make a problem "constrained").
+metadata (which wins over the text for numbers): the text is read with hyphens and
+underscores as spaces; the system is the plugin name or alias with the longest match
+(``CD player`` → ``cdplayer``; "steel rail profile … heat conduction" is the steel profile,
+not the heat plate); PDE if the metadata says so or the text names a field equation (heat,
+thermal, diffusion, FEM, PDE…); nonlinear only if the text says "nonlinear"; dimensions and time
+constants from "N = 270", "about 5000 states", "3 inputs", "seven actuators", "six sensors",
+"time constant 2 s"; constraints only when the text asks for them, and not when it negates them
+(:func:`constraint_cue`: "constraint", "saturation", "input/actuator/torque limits", "actuator
+range", "must not exceed", a bound written as a range; "no", "without", "not", "never", "un-"
+before the cue cancel it). Input limits in the metadata alone are handled by clipping and do
+not make a problem "constrained".
 
 Selection (``DesignChoice``, paper Sec. 3.1, Central and Data Agents):
 
@@ -66,7 +70,18 @@ SYSTEM_ALIASES: dict[str, tuple[str, ...]] = {
 PDE_WORDS = ("pde", "partial differential", "heat", "thermal", "diffusion", "conduction", "finite element", "fem",
              "finite-element", "finite difference", "plate", "temperature field")
 CONSTRAINT_WORDS = ("constraint", "constrained", "saturat", "must not exceed", "must stay", "bounded input",
-                    "input bound", "hard limit", "state limit")
+                    "input bound", "hard limit", "state limit", "input limit", "actuator limit", "torque limit",
+                    "thrust limit", "voltage limit", "force limit", "limits on the input", "limited input",
+                    "actuator range", "input range", "bounds on the input", "bounded actuat")
+#: words that, within a few words before a cue, negate it ("no input limits", "without saturation")
+NEGATIONS = ("no", "not", "without", "never", "free of", "ignore", "ignoring", "neglect", "neglecting", "nor")
+#: a bound written as a range: "|u| ≤ 2", "u in [-1, 1]", "between -3 and 3 N", "±2 n·m"
+RANGE_PATTERNS = (r"\|\s*u\w*\s*\|\s*(?:<=|≤|<)", r"\bu\w*\s*(?:∈|in)\s*\[", r"between\s*[-−]\s*[\d.]+\s*and\s*[\d.]+",
+                  r"(?:±|\+/-)\s*[\d.]+")
+NUMBER_WORDS = {w: i for i, w in enumerate(("zero", "one", "two", "three", "four", "five", "six", "seven", "eight",
+                                              "nine", "ten", "eleven", "twelve"))}
+INPUT_NOUNS = ("inputs?", "actuators?", "heaters?", "nozzles?", "motors?", "rotors?", "controls?", "control inputs?")
+OUTPUT_NOUNS = ("outputs?", "sensors?", "measurements?", "measured outputs?")
 KOOPMAN_WORDS = ("koopman", "dmd", "dynamic mode decomposition", "black-box", "black box", "data only",
                  "only measured data")
 IO_WORDS = ("input-output", "input–output", "input/output", "transfer", "vibration", "attitude", "servo",
@@ -77,7 +92,42 @@ OBJECTIVES = (("vibration", "vibration suppression"), ("attitude", "attitude tra
 
 
 def _number(text: str) -> int:
-    return int(text.replace(",", "").replace("_", ""))
+    return NUMBER_WORDS[text] if text in NUMBER_WORDS else int(text.replace(",", "").replace("_", ""))
+
+
+def normalized(description: str) -> str:
+    """Lower case, hyphens and underscores read as spaces, whitespace collapsed."""
+    return re.sub(r"\s+", " ", re.sub(r"(?<=\w)[-_‐–](?=\w)", " ", description.lower())).strip()
+
+
+def constraint_cue(text: str) -> tuple[str | None, str | None]:
+    """(the first constraint cue that is not negated, the first negated one) in normalized text.
+
+    A cue is negated when a negation word stands within the four words before it in the same
+    clause, or when it is written with the prefix "un" ("unconstrained", "unbounded")."""
+    asked = negated = None
+    for clause in re.split(r"[.;,:!?]|\bbut\b|\bhowever\b", text):
+        for cue in CONSTRAINT_WORDS:
+            for hit in re.finditer(rf"(?<![a-z]){re.escape(cue)}", clause):
+                before = clause[:hit.start()].split()[-4:]
+                if any(" ".join(before[i:]).startswith(n) or w == n for i, w in enumerate(before) for n in NEGATIONS) \
+                        or re.search(rf"\bun{re.escape(cue)}", clause):
+                    negated = negated or cue
+                else:
+                    asked = asked or cue
+        if asked is None:
+            asked = next((f"bound {m.group(0).strip()!r}" for pat in RANGE_PATTERNS
+                          if (m := re.search(pat, clause))), None)
+    if asked is None and re.search(r"\bun(?:constrained|bounded|limited|saturated)\b", text):
+        negated = negated or "unconstrained"
+    return asked, negated
+
+
+def _count(text: str, nouns: Sequence[str]) -> int | None:
+    """"3 inputs", "seven actuators", "four heaters"; None when the text gives no count."""
+    number = r"(\d+|(?<![a-z])(?:" + "|".join(NUMBER_WORDS) + r"))"
+    m = re.search(rf"(?<![\d.,]){number}\s+(?:[a-z]+\s+)?(?:{'|'.join(nouns)})\b", text)
+    return _number(m.group(1)) if m else None
 
 
 _TIME_UNITS = {"ms": 1e-3, "s": 1.0, "sec": 1.0, "second": 1.0, "seconds": 1.0, "min": 60.0, "minute": 60.0,
@@ -87,17 +137,21 @@ _TIME_UNITS = {"ms": 1e-3, "s": 1.0, "sec": 1.0, "second": 1.0, "seconds": 1.0, 
 def extract_profile(description: str, metadata: Mapping[str, Any] | None, systems: Sequence[str],
                     forced_system: str | None = None) -> dict[str, Any]:
     """The ``SystemProfile`` fields (as a dict) of a plain description (see module docstring)."""
-    text = description.lower()
+    text = normalized(description)
     evidence: list[str] = []
     system = forced_system
     if system is None:
+        hits = []
         for name in systems:
-            aliases = (name, name.replace("_", " ")) + SYSTEM_ALIASES.get(name, ())
-            hit = next((a for a in aliases if re.search(rf"(?<![a-z0-9]){re.escape(a)}(?![a-z0-9])", text)), None)
-            if hit:
-                system = name
-                evidence.append(f"system {name!r}: the description mentions {hit!r}")
-                break
+            aliases = {normalized(a) for a in (name, *SYSTEM_ALIASES.get(name, ()))}
+            found = [a for a in aliases if re.search(rf"(?<![a-z0-9]){re.escape(a)}(?![a-z0-9])", text)]
+            if found:
+                hits.append((max(len(a) for a in found), name, max(found, key=len)))
+        if hits:
+            hits.sort(key=lambda h: -h[0])  # the most specific mention wins; registry order breaks ties
+            _, system, alias = hits[0]
+            evidence.append(f"system {system!r}: the description mentions {alias!r}")
+            evidence += [f"also mentioned: {name!r} ({a!r}), less specific" for _, name, a in hits[1:]]
     profile: dict[str, Any] = {"system": system, "system_params": {}}
 
     pde_hit = next((w for w in PDE_WORDS if re.search(rf"(?<![a-z]){re.escape(w)}", text)), None)
@@ -108,23 +162,23 @@ def extract_profile(description: str, metadata: Mapping[str, Any] | None, system
     if not profile["linear"]:
         evidence.append("nonlinear: the description says so")
 
-    m = re.search(r"\bn\s*=\s*([\d,_]+)", description) or re.search(
-        r"([\d,]+)\s*(?:states|state variables|degrees of freedom|dofs?\b|-dimensional|unknowns)", text)
+    m = re.search(r"\bn\s*=\s*([\d,_]+)", text) or re.search(
+        r"([\d,]+)\s*(?:states|state variables|degrees of freedom|dofs?\b| dimensional|unknowns)", text)
     profile["n_states"] = _number(m.group(1)) if m else None
-    for key, word in (("n_inputs", "input"), ("n_outputs", "output")):
-        mm = re.search(rf"(\d+)\s*(?:\w+\s)?{word}s?\b", text)
-        profile[key] = int(mm.group(1)) if mm else None
-    if profile["n_inputs"] is None and ("siso" in text or "single-input" in text or "single input" in text):
+    profile["n_inputs"], profile["n_outputs"] = _count(text, INPUT_NOUNS), _count(text, OUTPUT_NOUNS)
+    if profile["n_inputs"] is None and ("siso" in text or "single input" in text):
         profile["n_inputs"] = profile["n_outputs"] = 1
     tm = re.search(r"time constants?\s*(?:of|is|≈|~|about|=)?\s*([\d.]+(?:e-?\d+)?)\s*([a-z]+)", text)
     if tm and tm.group(2) in _TIME_UNITS:
         profile["dominant_time_constant"] = float(tm.group(1)) * _TIME_UNITS[tm.group(2)]
 
-    constraint = next((w for w in CONSTRAINT_WORDS if w in text), None)
+    constraint, negated = constraint_cue(text)
     profile["constrained"] = constraint is not None
     profile["constraints"] = [f"text: {constraint!r}"] if constraint else []
     if constraint:
         evidence.append(f"constrained: the description mentions {constraint!r}")
+    elif negated:
+        evidence.append(f"unconstrained: the description negates {negated!r}")
     profile["objective"] = next((obj for cue, obj in OBJECTIVES if cue in text), "regulation")
     koopman = next((w for w in KOOPMAN_WORDS if w in text), None)
     profile["koopman_linearizable"] = koopman is not None
