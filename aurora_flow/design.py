@@ -40,6 +40,9 @@ from aurora_flow.pipeline import Pipeline, parse_pipeline
 from aurora_flow.registry import Registry, default_registry
 
 PERTURBATION_SCALES = (0.8, 1.2)  # paper Sec. 4: ±20 % on the dominant physical parameter
+#: samples per data experiment and per evaluation scenario a designed pipeline may ask for; the
+#: shipped ISS pipelines use 20,000–30,000 (10–12 τ_dom of ISS 1R would be 770,000 at 5 ms)
+STEP_BUDGET = 30_000
 
 
 @dataclass
@@ -266,11 +269,12 @@ def design(description: str, *, system: str | None = None, backend: str = "rule_
                          f"name one with --system (registered: {', '.join(systems)}), give your own model with "
                          "--own-model FILE, or write a system plugin")
     spec, more_notes = _pipeline_dict(description, profile, choice, param_names, registry, name)
+    said = horizons(spec, metadata)
     more_notes += _dc_gain_rule(spec, (metadata or {}).get("dc_gain_sigma_min"),
                                 (metadata or {}).get("dc_gain_sigma_max"), registry)
     notes += more_notes
     yaml_text = render_yaml(spec, profile, choice, plugin.name, str(getattr(params, "model", "") or plugin.name),
-                            fallback, notes)
+                            fallback, notes, said)
     pipeline = parse_pipeline(yaml_text, f"<design:{spec['name']}>", registry)
     return DesignResult(yaml_text, pipeline, profile, choice, plugin.name,
                         str(getattr(params, "model", "") or plugin.name), notes, list(client.records), fallback)
@@ -339,6 +343,29 @@ def _pipeline_dict(description: str, profile: SystemProfile, choice: DesignChoic
     return spec, notes
 
 
+def horizons(spec: dict[str, Any], metadata: Mapping[str, Any] | None) -> dict[str, str]:
+    """Write ``data.duration`` and ``evaluation.duration`` from the system's time scales: the
+    stages' defaults (10 and 12 τ_dom), capped at :data:`STEP_BUDGET` samples of the system's
+    sample time. Returns the comment that states each choice, by section."""
+    if not metadata or not metadata.get("dominant_time_constant") or not metadata.get("sample_time"):
+        return {}
+    tau, Ts = float(metadata["dominant_time_constant"]), float(metadata["sample_time"])
+    said = {}
+    for section, multiple in (("data", 10.0), ("evaluation", 12.0)):
+        wanted = multiple * tau
+        steps = wanted / Ts
+        if steps > STEP_BUDGET:
+            duration = STEP_BUDGET * Ts
+            said[section] = (f"duration: {multiple:g} τ_dom = {wanted:.4g} s would be {steps:,.0f} samples at "
+                             f"Ts = {Ts:g} s; capped at the {STEP_BUDGET:,}-sample budget: {duration:.4g} s "
+                             f"({duration / tau:.2g} τ_dom)")
+        else:
+            duration = wanted
+            said[section] = f"duration: {multiple:g} τ_dom = {wanted:.4g} s ({steps:,.0f} samples at Ts = {Ts:g} s)"
+        spec[section]["duration"] = float(f"{duration:.6g}")
+    return said
+
+
 def _comment(text: str, indent: str = "") -> str:
     return "\n".join(f"{indent}# {line}".rstrip() for line in text.splitlines()) + "\n"
 
@@ -350,8 +377,10 @@ def _block(key: str, value: Any) -> str:
 
 
 def render_yaml(spec: Mapping[str, Any], profile: SystemProfile, choice: DesignChoice, backend: str, model: str,
-                fallback: str | None, notes: list[str]) -> str:
-    """The pipeline as YAML with a comment giving the rationale above each section."""
+                fallback: str | None, notes: list[str], horizons: Mapping[str, str] | None = None) -> str:
+    """The pipeline as YAML with a comment giving the rationale above each section
+    (``horizons``: what :func:`horizons` said about each section's duration)."""
+    horizons = horizons or {}
     tau = profile.dominant_time_constant
     facts = (f"{profile.origin}, {'linear' if profile.linear else 'nonlinear'}, N = {profile.n_states}, "
              f"m = {profile.n_inputs}, p = {profile.n_outputs}, "
@@ -367,10 +396,12 @@ def render_yaml(spec: Mapping[str, Any], profile: SystemProfile, choice: DesignC
     out += "\n" + _block("name", spec["name"]) + _block("description", spec["description"]) + "\n"
     out += _comment(f"System: {spec['system']['plugin']} (registered plugin; params default unless set)")
     out += _block("system", spec["system"]) + "\n"
-    out += _comment(f"Excitation: {choice.excitation_rationale}") + _block("data", spec["data"]) + "\n"
+    out += _comment(f"Excitation: {choice.excitation_rationale}")
+    out += (_comment(f"Data {horizons['data']}") if "data" in horizons else "") + _block("data", spec["data"]) + "\n"
     out += _comment(f"ROM: {choice.rom_rationale}") + _block("rom", spec["rom"]) + "\n"
     out += _comment(f"Controller: {choice.controller_rationale}") + _block("control", spec["control"]) + "\n"
     out += _comment("Evaluation: nominal plant and ±20 % on the dominant physical parameter (paper Sec. 4)")
+    out += _comment(f"Evaluation {horizons['evaluation']}") if "evaluation" in horizons else ""
     out += _block("evaluation", spec["evaluation"]) + "\n"
     out += _comment("Open choices at run time (plugin: auto) use the offline decision tree")
     out += _block("llm", spec["llm"])

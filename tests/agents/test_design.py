@@ -111,3 +111,17 @@ def test_a_description_no_system_matches_is_bad_input(tmp_path, capsys):
                  "--cache-dir", str(tmp_path / "c")]) == EXIT_USAGE
     err = capsys.readouterr().err
     assert "no registered system matches" in err and "--own-model FILE" in err and not (tmp_path / "p.yaml").exists()
+
+
+def test_designed_horizons_follow_the_time_scales_within_the_step_budget():
+    from aurora_flow.design import STEP_BUDGET, horizons
+
+    slow = {"data": {}, "evaluation": {}}
+    said = horizons(slow, {"dominant_time_constant": 320.8, "sample_time": 0.005})
+    assert slow["data"]["duration"] == slow["evaluation"]["duration"] == STEP_BUDGET * 0.005
+    assert "capped at the 30,000-sample budget" in said["evaluation"] and "769,9" in said["evaluation"]
+    fast = {"data": {}, "evaluation": {}}
+    said = horizons(fast, {"dominant_time_constant": 5.0, "sample_time": 0.05})
+    assert (fast["data"]["duration"], fast["evaluation"]["duration"]) == (50.0, 60.0)
+    assert said["data"] == "duration: 10 τ_dom = 50 s (1,000 samples at Ts = 0.05 s)"
+    assert horizons({"data": {}, "evaluation": {}}, None) == {}
