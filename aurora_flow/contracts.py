@@ -638,6 +638,13 @@ class SystemPlugin(Plugin):
         """Cheap check, run when a pipeline is validated, that :meth:`build` can find what it
         needs (e.g. data files); raise ``FileNotFoundError`` with where to get them. Default: nothing."""
 
+    def source_digest(self, params: PluginParams, data_dir: str | None = None) -> str | None:
+        """A digest of the files :meth:`build` reads that its params do not pin (a user's own
+        matrices: an edited file must be a new system node, not a cache hit). None when the
+        params and the code say everything (generated models, registered benchmark data whose
+        checksums the code holds). Default: None."""
+        return None
+
     def outline(self, params: PluginParams, data_dir: str | None = None) -> SystemOutline:
         """The model's size and physical parameter names as far as they are known before
         :meth:`build` (a header read at most); raise ``ValueError`` for a model that cannot be

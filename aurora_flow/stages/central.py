@@ -104,6 +104,9 @@ def assemble(pipeline: Pipeline, registry: Registry | None = None, *, llm_cache_
     _code_nodes(graph, pipeline, registry, runtime)
     system_cfg = _ref_config(pipeline, ("system",))
     system_cfg["data_dir"] = pipeline.data_dir()
+    if ("system",) in pipeline.params:  # an edited model file is a new node (not a generated plugin's)
+        system_cfg["source_digest"] = registry.get("system", spec.system.plugin).source_digest(
+            pipeline.params[("system",)], pipeline.data_dir())
     system_cfg["perturbation"] = spec.system.perturbation.model_dump() if spec.system.perturbation else None
     add_node(graph, _node(registry, "system", "system", "system", spec.system.plugin, system_cfg),
              _code_inputs(spec, "system", spec.system.plugin))

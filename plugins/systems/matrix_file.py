@@ -170,6 +170,18 @@ class MatrixFile(SystemPlugin):
         assert isinstance(params, MatrixFileParams)
         resolve_path(params.path, data_dir)
 
+    def source_digest(self, params: PluginParams, data_dir: str | None = None) -> str | None:
+        """SHA-256 of the file (of every file of a MatrixMarket directory, by name)."""
+        import hashlib
+
+        assert isinstance(params, MatrixFileParams)
+        path = resolve_path(params.path, data_dir)
+        files = sorted(f for f in path.iterdir() if f.is_file()) if path.is_dir() else [path]
+        digest = hashlib.sha256()
+        for f in files:
+            digest.update(f.name.encode() + b"\0" + hashlib.sha256(f.read_bytes()).digest())
+        return digest.hexdigest()
+
     def outline(self, params: PluginParams, data_dir: str | None = None) -> SystemOutline:
         """N and the declared parameters, from the file's headers (no matrix is loaded): the
         named matrices must exist and fit together, or validation names what is wrong."""

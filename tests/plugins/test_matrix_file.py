@@ -150,3 +150,20 @@ def test_validate_names_a_missing_or_mis_shaped_matrix_with_exit_2(tmp_path, cap
     assert cli.main(["validate", str(pipe)]) == cli.EXIT_USAGE
     err = capsys.readouterr().err
     assert f"error: {pipe}:3:11: system.params: " in err and re.search(message, err), err
+
+
+def test_an_edited_model_file_is_a_new_system_node_not_a_cache_hit(tmp_path, chain):
+    from aurora_flow import api
+
+    path = tmp_path / "sys.npz"
+    np.savez(path, A=dense(chain.A), B=chain.B, C=chain.C)
+    pipe = tmp_path / "p.yaml"
+    pipe.write_text(f"system: {{plugin: matrix_file, params: {{path: {path}}}}}\n"
+                    "rom: {plugin: balanced_truncation, params: {order: 4}}\ncontrol: {plugin: lqr}\n"
+                    "evaluation: {duration: 5.0, plot: false}\n")
+    api.run(pipe, cache_dir=tmp_path / "c")
+    _, entries = api.plan(pipe, cache_dir=tmp_path / "c")
+    assert {e.id: e.status for e in entries}["system"] == "cached"
+    np.savez(path, A=dense(chain.A), B=2.0 * chain.B, C=chain.C)  # same path, other matrices
+    _, entries = api.plan(pipe, cache_dir=tmp_path / "c")
+    assert {e.id: e.status for e in entries}["system"] == "stale"
