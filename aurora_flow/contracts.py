@@ -42,6 +42,11 @@ class PluginParams(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
+#: ``json_schema_extra`` of a params field that names a file: a relative value is looked for
+#: next to the pipeline file first (``Field(..., json_schema_extra=PIPELINE_RELATIVE_PATH)``)
+PIPELINE_RELATIVE_PATH = {"pipeline_relative_path": True}
+
+
 class NoParams(PluginParams):
     """Params model of a plugin that takes none."""
 

@@ -181,7 +181,7 @@ def resolve(spec: PipelineSpec, source: SourceMap, registry: Registry | None = N
             issues.append(SpecIssue(source.filename, line, col, dotted(slot + ("plugin",)), str(exc)))
             continue
         try:
-            params[slot] = plugin.Params.model_validate(ref.params)
+            params[slot] = _anchored(plugin.Params.model_validate(ref.params), source.filename)
         except ValidationError as exc:
             issues.extend(issues_from_validation(exc, plugin.Params, source, prefix=slot + ("params",)))
     issues += _resolve_code_tasks(spec, source, registry, params)
@@ -237,6 +237,21 @@ def outline_issues(pipeline: Pipeline, outline: SystemOutline) -> list[SpecIssue
     if outline.n_states is not None and isinstance(order, int) and order > outline.n_states:
         issue(("rom", "params", "order"), f"order {order} exceeds the system's N = {outline.n_states}")
     return issues
+
+
+def _anchored(params: PluginParams, filename: str) -> PluginParams:
+    """``params`` with each relative file path (fields marked ``PIPELINE_RELATIVE_PATH``) that
+    exists next to the pipeline file made absolute; others keep their plugin's own search."""
+    folder = FsPath(filename).resolve().parent if FsPath(filename).is_file() else None
+    if folder is None:
+        return params
+    update = {}
+    for name, info in type(params).model_fields.items():
+        value = getattr(params, name)
+        marked = isinstance(info.json_schema_extra, dict) and info.json_schema_extra.get("pipeline_relative_path")
+        if marked and isinstance(value, str) and not FsPath(value).expanduser().is_absolute() and (folder / value).exists():
+            update[name] = str(folder / value)
+    return params.model_copy(update=update) if update else params
 
 
 def generated_names(spec: PipelineSpec, kind: str) -> set[str]:

@@ -29,8 +29,8 @@ from typing import ClassVar, Literal
 import numpy as np
 from pydantic import Field
 
-from aurora_flow.contracts import (AffineTerm, LinearSystem, PhysicalParameter, PluginParams, SystemMetadata,
-                                   SystemOutline, SystemPlugin)
+from aurora_flow.contracts import (PIPELINE_RELATIVE_PATH, AffineTerm, LinearSystem, PhysicalParameter, PluginParams,
+                                   SystemMetadata, SystemOutline, SystemPlugin)
 from aurora_flow.datasets import DataNotFoundError, read_matrix_file
 from aurora_flow.hookspecs import hookimpl
 from aurora_flow_plugins.systems._structure import default_sample_time, time_scales
@@ -53,7 +53,9 @@ class ParameterSpec(PluginParams):
 
 
 class MatrixFileParams(PluginParams):
-    path: str = Field(min_length=1, description=".mat / .npz file, or a directory of MatrixMarket files")
+    path: str = Field(min_length=1, json_schema_extra=PIPELINE_RELATIVE_PATH,
+                      description=".mat / .npz file, or a directory of MatrixMarket files (a relative path: "
+                                  "next to the pipeline file first)")
     format: Literal["auto", "mat", "npz", "mtx"] = "auto"
     a: str = "A"
     b: str = "B"

@@ -167,3 +167,36 @@ def test_an_edited_model_file_is_a_new_system_node_not_a_cache_hit(tmp_path, cha
     np.savez(path, A=dense(chain.A), B=2.0 * chain.B, C=chain.C)  # same path, other matrices
     _, entries = api.plan(pipe, cache_dir=tmp_path / "c")
     assert {e.id: e.status for e in entries}["system"] == "stale"
+
+
+def test_a_relative_path_is_found_next_to_the_pipeline_file(tmp_path, chain, monkeypatch):
+    from aurora_flow import api
+
+    (tmp_path / "models").mkdir()
+    np.savez(tmp_path / "models" / "sys.npz", A=dense(chain.A), B=chain.B, C=chain.C)
+    pipe = tmp_path / "p.yaml"
+    pipe.write_text("system: {plugin: matrix_file, params: {path: models/sys.npz}}\n"
+                    "rom: {plugin: balanced_truncation, params: {order: 4}}\ncontrol: {plugin: lqr}\n")
+    monkeypatch.chdir(tmp_path.parent)  # not where the model is
+    pipeline = api.validate(pipe)
+    assert pipeline.params[("system",)].path == str(tmp_path / "models" / "sys.npz")
+
+
+def test_the_shipped_own_model_example_is_generated_and_runs(tmp_path):
+    import importlib.util
+    from pathlib import Path
+
+    from aurora_flow import api
+
+    root = Path(__file__).resolve().parents[2] / "pipelines" / "own_model"
+    spec = importlib.util.spec_from_file_location("make_model", root / "make_model.py")
+    maker = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(maker)
+    regenerated = maker.write(tmp_path / "model.npz")
+    with np.load(regenerated) as new, np.load(root / "model.npz") as shipped:
+        assert sorted(new.files) == sorted(shipped.files) == ["A", "B", "C"]
+        for key in new.files:
+            np.testing.assert_array_equal(new[key], shipped[key])
+    outcome = api.run("own_model", out=tmp_path / "out", cache_dir=tmp_path / "c")
+    assert outcome.ok and outcome.result["verdict"]["passed"]
+    assert outcome.result["system"]["n_states"] == 10
