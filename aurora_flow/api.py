@@ -426,6 +426,40 @@ def code_record(nodes: dict[str, NodeResult]) -> dict[str, Any]:
     return {"tasks": tasks, "totals": totals}
 
 
+def design(description: str, *, model: Any = None, model_path: str | Path | None = None, **options: Any) -> Any:
+    """The Central Agent (:func:`aurora_flow.design.design`; ``options`` are its keywords).
+    ``model``: the user's own linear model as the system: a file path, a continuous-time
+    ``control.StateSpace``, or matrices ``(A, B, C)`` / ``(A, B, C, D)``; an in-memory model is
+    written to ``model_path`` (``.npz``), the file the designed pipeline reads."""
+    from aurora_flow.design import design as central_agent
+    from aurora_flow.errors import UsageError
+
+    if model is not None and not isinstance(model, (str, Path)):
+        if model_path is None:
+            raise UsageError("an in-memory model needs model_path: the .npz file the designed pipeline will read")
+        model = _write_model(model, Path(model_path))
+    return central_agent(description, model=model, **options)
+
+
+def _write_model(model: Any, path: Path) -> Path:
+    """Save (A, B, C[, D]) of a continuous-time model as ``path`` (.npz)."""
+    import numpy as np
+
+    from aurora_flow.errors import UsageError
+
+    if hasattr(model, "A") and hasattr(model, "dt"):  # python-control's StateSpace
+        if model.dt not in (0, None):
+            raise UsageError(f"the model is discrete-time (dt = {model.dt}); give the continuous-time system")
+        matrices = {"A": model.A, "B": model.B, "C": model.C, "D": model.D}
+    elif isinstance(model, (tuple, list)) and len(model) in (3, 4):
+        matrices = dict(zip("ABCD", model))
+    else:
+        raise UsageError(f"model: expected a file path, a control.StateSpace or (A, B, C[, D]); got {type(model).__name__}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(path, **{k: np.atleast_2d(np.asarray(v, dtype=float)) for k, v in matrices.items()})
+    return path
+
+
 def plugin_table(registry: Registry | None = None) -> list[dict[str, str]]:
     """Kind, name, version, distribution and module of every registered plugin."""
     registry = registry or default_registry()

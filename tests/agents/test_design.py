@@ -125,3 +125,30 @@ def test_designed_horizons_follow_the_time_scales_within_the_step_budget():
     assert (fast["data"]["duration"], fast["evaluation"]["duration"]) == (50.0, 60.0)
     assert said["data"] == "duration: 10 τ_dom = 50 s (1,000 samples at Ts = 0.05 s)"
     assert horizons({"data": {}, "evaluation": {}}, None) == {}
+
+
+def test_the_api_designs_for_a_python_control_statespace_as_for_its_file(tmp_path):
+    import control
+    import numpy as np
+
+    from aurora_flow import api
+    from aurora_flow.errors import UsageError
+
+    rng = np.random.default_rng(1)
+    n = 8
+    A = -np.eye(n) + 0.2 * rng.standard_normal((n, n))
+    A -= (np.max(np.linalg.eigvals(A).real) + 0.3) * np.eye(n)
+    sys = control.ss(A, rng.standard_normal((n, 2)), rng.standard_normal((2, n)), np.zeros((2, 2)))
+    result = api.design("regulate my plant", model=sys, model_path=tmp_path / "plant.npz", cache_dir=tmp_path / "c")
+    assert result.pipeline.spec.system.plugin == "matrix_file" and result.profile.n_states == n
+    with np.load(tmp_path / "plant.npz") as saved:
+        np.testing.assert_array_equal(saved["A"], A)
+    same = api.design("regulate my plant", model=(A, sys.B, sys.C), model_path=tmp_path / "plant.npz",
+                      cache_dir=tmp_path / "c")
+    assert same.yaml_text == result.yaml_text
+    outcome = api.run(result.yaml_text, cache_dir=tmp_path / "c")
+    assert outcome.ok and all(s["stable"] for s in outcome.result["evaluation"]["scenarios"])
+    with pytest.raises(UsageError, match="needs model_path"):
+        api.design("x", model=sys)
+    with pytest.raises(UsageError, match="discrete-time"):
+        api.design("x", model=control.c2d(sys, 0.1), model_path=tmp_path / "d.npz")
