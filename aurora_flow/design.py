@@ -265,9 +265,13 @@ def design(description: str, *, system: str | None = None, backend: str = "rule_
     if own:  # the file the user named is the system, whatever the description said
         profile = profile.model_copy(update={"system": "matrix_file", "system_params": {**profile.system_params, **own}})
     if profile.system is None or profile.system not in systems:
-        raise UsageError(f"no registered system matches the description (the agent said {profile.system!r}); "
-                         f"name one with --system (registered: {', '.join(systems)}), give your own model with "
-                         "--own-model FILE, or write a system plugin")
+        read = ", ".join(f"{symbol} = {value}" for symbol, value in (
+            ("N", profile.n_states), ("m", profile.n_inputs), ("p", profile.n_outputs)) if value is not None)
+        read = f"{read}, " if read else ""
+        raise UsageError(f"no registered system matches the description (the agent said {profile.system!r}; read: "
+                         f"{read}{'linear' if profile.linear else 'nonlinear'} {profile.origin}"
+                         f"{', constrained' if profile.constrained else ''}); name one with --system (registered: "
+                         f"{', '.join(systems)}), give your own model with --own-model FILE, or write a system plugin")
     spec, more_notes = _pipeline_dict(description, profile, choice, param_names, registry, name)
     said = horizons(spec, metadata)
     more_notes += _dc_gain_rule(spec, (metadata or {}).get("dc_gain_sigma_min"),

@@ -111,6 +111,9 @@ def test_a_description_no_system_matches_is_bad_input(tmp_path, capsys):
                  "--cache-dir", str(tmp_path / "c")]) == EXIT_USAGE
     err = capsys.readouterr().err
     assert "no registered system matches" in err and "--own-model FILE" in err and not (tmp_path / "p.yaml").exists()
+    assert main(["-q", "design", "my plant: 30 states, 2 inputs, 2 outputs, with input limits", "--out",
+                 str(tmp_path / "p.yaml"), "--cache-dir", str(tmp_path / "c")]) == EXIT_USAGE
+    assert "read: N = 30, m = 2, p = 2, linear ODE, constrained" in capsys.readouterr().err
 
 
 def test_designed_horizons_follow_the_time_scales_within_the_step_budget():
