@@ -492,11 +492,32 @@ def plugin_params(name: str, registry: Registry | None = None) -> list[dict[str,
     return found
 
 
-def json_schema() -> dict[str, Any]:
-    """JSON Schema of a pipeline file (for editor completion)."""
+def json_schema(registry: Registry | None = None) -> dict[str, Any]:
+    """JSON Schema of a pipeline file (for editor completion), with every registered plugin's
+    params: each plugin slot (``system``, ``data.excitation``, ``rom``, ``control``, ``llm``,
+    ``executor``) says, per plugin name, which params that plugin takes (``if plugin is …
+    then params is …``)."""
+    from aurora_flow.pipeline import PLUGIN_SLOTS
+
+    registry = registry or default_registry()
     schema = PipelineSpec.model_json_schema()
     schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
     schema["title"] = "aurora-flow pipeline"
+    defs = schema.setdefault("$defs", {})
+    for slot, kind in PLUGIN_SLOTS:
+        variants = []
+        for name in registry.names(kind):
+            params = registry.get(kind, name).Params.model_json_schema(ref_template=f"#/$defs/{kind}.{name}.{{model}}")
+            for key, sub in params.pop("$defs", {}).items():
+                defs[f"{kind}.{name}.{key}"] = sub
+            defs[f"{kind}.{name}.params"] = params
+            variants.append({"if": {"properties": {"plugin": {"const": name}}, "required": ["plugin"]},
+                             "then": {"properties": {"params": {"$ref": f"#/$defs/{kind}.{name}.params"}}}})
+        parent = schema
+        for part in slot[:-1]:  # the slot's section definition (data → DataSpec)
+            parent = defs[parent["properties"][part]["$ref"].rsplit("/", 1)[1]]
+        prop = parent["properties"][slot[-1]]
+        parent["properties"][slot[-1]] = {"allOf": [prop, *variants]}
     return schema
 
 

@@ -186,3 +186,17 @@ def test_the_api_reads_a_pipeline_from_yaml_text_a_dict_or_a_file_alike(tmp_path
     assert [i.path for i in err.value.issues] == ["rom.params.order"]
     with pytest.raises(SpecError, match="must be a mapping"):
         api.validate(["not", "a", "pipeline"])
+
+
+def test_the_schema_knows_each_plugins_params():
+    jsonschema = pytest.importorskip("jsonschema")
+    validator = jsonschema.Draft202012Validator(api.json_schema())
+    demo = yaml.safe_load((REPO / "pipelines" / "demo.yaml").read_text())
+    assert list(validator.iter_errors(demo)) == []
+    for section, params in (("control", {"rhoo": 2.0}), ("system", {"n": "fifty"}), ("rom", {"energy": 2.0})):
+        bad = json.loads(json.dumps(demo))
+        bad[section]["params"] = params
+        assert list(validator.iter_errors(bad)), (section, params)
+    other = json.loads(json.dumps(demo))
+    other["control"] = {"plugin": "linear_mpc", "params": {"horizon": 20}}
+    assert list(validator.iter_errors(other)) == []
