@@ -220,6 +220,9 @@ def design(description: str, *, system: str | None = None, backend: str = "rule_
     are the profile's and are stated in the YAML header."""
     registry = registry or default_registry()
     own: dict[str, Any] = {}
+    if system == "matrix_file" and model is None:
+        raise UsageError("matrix_file reads your own model: give the file with --own-model FILE "
+                         "(api.design(..., model=...)) instead of --system matrix_file")
     if model is not None:
         if system not in (None, "matrix_file"):
             raise UsageError(f"--own-model names the system (matrix_file); it cannot go with --system {system}")

@@ -102,6 +102,8 @@ def test_own_model_file_to_designed_pipeline_to_run(tmp_path, capsys):
     assert main(["-q", "design", "x", "--own-model", str(tmp_path / "mine.mat"), "--system", "heat2d",
                  "--out", str(tmp_path / "other.yaml")]) == EXIT_USAGE
     assert "cannot go with --system heat2d" in capsys.readouterr().err and not (tmp_path / "other.yaml").exists()
+    assert main(["-q", "design", "x", "--system", "matrix_file", "--out", str(tmp_path / "other.yaml")]) == EXIT_USAGE
+    assert "give the file with --own-model FILE" in capsys.readouterr().err
 
 
 def test_a_description_no_system_matches_is_bad_input(tmp_path, capsys):
