@@ -7,7 +7,7 @@ Extraction (``SystemProfile``) from a plain description plus, when the system is
 metadata (which wins over the text for numbers): the text is read with hyphens and
 underscores as spaces; the system is the plugin name or alias with the longest match
 (``CD player`` → ``cdplayer``; "steel rail profile … heat conduction" is the steel profile,
-not the heat plate); PDE if the metadata says so or the text names a field equation (heat,
+not the heat plate), else the closest misspelling of one (difflib ratio ≥ 0.88: "cd pleyer"); PDE if the metadata says so or the text names a field equation (heat,
 thermal, diffusion, FEM, PDE…); nonlinear only if the text says "nonlinear"; dimensions and time
 constants from "N = 270", "about 5000 states", "3 inputs", "seven actuators", "six sensors",
 "time constant 2 s"; constraints only when the text asks for them, and not when it negates them
@@ -123,6 +123,30 @@ def constraint_cue(text: str) -> tuple[str | None, str | None]:
     return asked, negated
 
 
+#: how close a run of words must be to an alias (difflib ratio) to be read as a misspelling of it
+TYPO_RATIO = 0.88
+
+
+def _misspelled_alias(text: str, systems: Sequence[str]) -> tuple[str, str, str] | None:
+    """(system, alias, the words written) for the closest near-match of an alias of at least
+    five letters ("cd pleyer" → "cd player"), or None when no run of words is that close."""
+    import difflib
+
+    words = text.split()
+    best: tuple[float, str, str, str] | None = None
+    for name in systems:
+        for alias in {normalized(a) for a in (name, *SYSTEM_ALIASES.get(name, ()))}:
+            k = len(alias.split())
+            if len(alias) < 5:
+                continue
+            for i in range(len(words) - k + 1):
+                written = re.sub(r"[^\w ]", "", " ".join(words[i:i + k]))
+                ratio = difflib.SequenceMatcher(None, written, alias).ratio()
+                if ratio >= TYPO_RATIO and (best is None or ratio > best[0]):
+                    best = (ratio, name, alias, written)
+    return None if best is None else best[1:]
+
+
 def _count(text: str, nouns: Sequence[str]) -> int | None:
     """"3 inputs", "seven actuators", "four heaters"; None when the text gives no count."""
     number = r"(\d+|(?<![a-z])(?:" + "|".join(NUMBER_WORDS) + r"))"
@@ -152,6 +176,11 @@ def extract_profile(description: str, metadata: Mapping[str, Any] | None, system
             _, system, alias = hits[0]
             evidence.append(f"system {system!r}: the description mentions {alias!r}")
             evidence += [f"also mentioned: {name!r} ({a!r}), less specific" for _, name, a in hits[1:]]
+        else:
+            typo = _misspelled_alias(text, systems)
+            if typo is not None:
+                system, alias, written = typo
+                evidence.append(f"system {system!r}: the description's {written!r} reads as {alias!r}")
     profile: dict[str, Any] = {"system": system, "system_params": {}}
 
     pde_hit = next((w for w in PDE_WORDS if re.search(rf"(?<![a-z]){re.escape(w)}", text)), None)

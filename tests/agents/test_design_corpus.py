@@ -71,6 +71,10 @@ CORPUS: list[tuple[str, tuple[str | None, str, str, str, bool] | None]] = [
     # DMD / Koopman on linear systems
     ("Black-box model of the building from data only, then LQR", ("building", DMDC, LQR, "multisine", False)),
     ("DMD of the CD player", ("cdplayer", DMDC, LQR, "multisine", False)),
+    # typos
+    ("Radial tracking of a cd pleyer", ("cdplayer", BT, LQR, "impulse", False)),
+    ("suppress the vibrations of the hospital buildng", ("building", BT, LQR, "impulse", False)),
+    ("joint tracking of the franka pnda arm", ("panda", SINDY, NMPC, "prbs", False)),
     # own models and nonsense
     ("A blue teapot singing in the rain.", None),
     ("My own plant: 30 states, 2 inputs, 2 outputs, in a .mat file.", None),
