@@ -643,6 +643,13 @@ class SystemPlugin(Plugin):
         """Cheap check, run when a pipeline is validated, that :meth:`build` can find what it
         needs (e.g. data files); raise ``FileNotFoundError`` with where to get them. Default: nothing."""
 
+    def params_for(self, facts: Mapping[str, int | None]) -> dict[str, Any] | None:
+        """Params that give the model the stated ``facts`` (``n_states``, ``n_inputs``,
+        ``n_outputs``; None = not stated), for a plugin whose size is a choice (a generated
+        plate or chain); None when they cannot be realized. Default: None (the size is the
+        data's)."""
+        return None
+
     def source_digest(self, params: PluginParams, data_dir: str | None = None) -> str | None:
         """A digest of the files :meth:`build` reads that its params do not pin (a user's own
         matrices: an edited file must be a new system node, not a cache hit). None when the

@@ -152,6 +152,23 @@ def _choice_messages(profile: SystemProfile, ctx: Mapping[str, Any]) -> list[dic
     ]
 
 
+def _fit_stated_facts(registry: Registry, stated: SystemProfile, metadata: dict[str, Any] | None,
+                      names: list[str], data_dir: str | None) -> tuple[dict[str, Any] | None, list[str], dict[str, Any], list[str]]:
+    """The user's numbers win over a system's defaults where its params can realize them
+    (:meth:`~aurora_flow.contracts.SystemPlugin.params_for`): (metadata, parameter names, the
+    params that realize them or {} when none do, what to say)."""
+    plugin = registry.get("system", stated.system)
+    facts = {k: getattr(stated, k) for k in ("n_states", "n_inputs", "n_outputs")}
+    overrides = plugin.params_for(facts)
+    if not overrides:
+        return metadata, names, {}, []
+    refit, refit_names, note = _system_facts(registry, stated.system, data_dir, overrides)
+    if refit is None or _conflicts(stated, refit):
+        return metadata, names, {}, [note] if note else []
+    said = ", ".join(f"{k} = {v}" for k, v in overrides.items())
+    return refit, refit_names, overrides, [f"the description's numbers win over {stated.system}'s defaults: {said}"]
+
+
 def _conflicts(stated: SystemProfile, metadata: Mapping[str, Any] | None) -> list[str]:
     """Where the numbers the description states disagree with the chosen system's (the model's
     are used: a pipeline runs the model)."""
@@ -194,12 +211,24 @@ def _ask(client: LLMClient, description: str, systems: Mapping[str, str], system
         stated = profile  # read from the text alone
         metadata, params_names, note = _system_facts(registry, profile.system, data_dir)
         notes += [note] if note else []
-        notes += _conflicts(stated, metadata)
+        fitted: dict[str, Any] = {}
+        conflicts = _conflicts(stated, metadata)
+        if conflicts:
+            metadata, params_names, fitted, said = _fit_stated_facts(registry, stated, metadata, params_names, data_dir)
+            notes += said
+            if not fitted and system is None:
+                raise UsageError("the description's facts rule out the system it names: "
+                                 + "; ".join(c.replace(" (the model's value is used)", ": not chosen") for c in conflicts)
+                                 + f". Name it with --system {stated.system} to use it anyway, or give your own model "
+                                   "with --own-model FILE")
+            notes += [] if fitted else conflicts
         if metadata is not None and client.backend.structured_native and not single_agent:
             # the decision tree re-reads the description with the built model's facts
             base_ctx = {**base_ctx, "system": profile.system, "metadata": metadata}
             profile = client.json(_profile_messages(description, systems, metadata), SystemProfile,
                                   purpose="design:profile", context=base_ctx)
+        if fitted:
+            profile = profile.model_copy(update={"system_params": {**profile.system_params, **fitted}})
     elif metadata is not None:
         params_names = list(metadata.get("parameters", []))
     profile = _merge_facts(profile, metadata)

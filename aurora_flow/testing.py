@@ -548,6 +548,19 @@ def check_system_outline(plugin: Plugin) -> None:
                  f"{_label(plugin)}: outline declares parameters {outline.parameters}, build gives {built}")
 
 
+def check_system_params_for(plugin: Plugin) -> None:
+    """Params ``params_for`` proposes for stated facts build a model with exactly those facts."""
+    for facts in ({"n_inputs": 3, "n_outputs": None, "n_states": None}, {"n_inputs": 2, "n_outputs": 2, "n_states": 64}):
+        overrides = plugin.params_for(facts)
+        if not overrides:
+            continue
+        params = plugin.Params.model_validate(overrides)
+        system = _guard(plugin, "build", lambda: plugin.build(params, data_dir=os.environ.get("AURORA_DATA_DIR")))
+        got = {"n_inputs": system.m, "n_outputs": system.p, "n_states": system.n}
+        wrong = {k: (v, got[k]) for k, v in facts.items() if v is not None and got[k] != v}
+        _require(not wrong, f"{_label(plugin)}: params_for({facts}) → {overrides} builds {wrong} (stated, built)")
+
+
 def check_system_parameters(plugin: Plugin) -> None:
     """Parameter terms fit their matrices; ``at({p: 1})`` is the identity, ``at({p: 1.2})`` changes
     the model and ``at({p: 1.2}).at({p: 1})`` returns to nominal."""
@@ -911,8 +924,8 @@ def check_stage_module(plugin: Plugin) -> None:
 GENERIC_CHECKS: tuple[Check, ...] = (check_class_attributes, check_kind_base, check_params_model)
 
 KIND_CHECKS: dict[str, tuple[Check, ...]] = {
-    "system": (check_system_build, check_system_metadata, check_system_outline, check_system_parameters,
-               check_system_pickles),
+    "system": (check_system_build, check_system_metadata, check_system_outline, check_system_params_for,
+               check_system_parameters, check_system_pickles),
     "excitation": (check_excitation_signal, check_excitation_seeds),
     "rom_method": (check_rom_reduce, check_rom_artifact),
     "controller": (check_controller_design, check_controller_policy, check_controller_loop),

@@ -17,7 +17,8 @@ resolve is taken at wave numbers (5, 5), λ = −50π²κ.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, ClassVar
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from pydantic import Field
@@ -70,6 +71,28 @@ class Heat2D(SystemPlugin):
     version: ClassVar[str] = "0.1.0"
     Params: ClassVar[type[PluginParams]] = Heat2DParams
     description: ClassVar[str] = "2-D heat conduction on a plate (sparse FD), heaters and patch sensors"
+
+    def params_for(self, facts: Mapping[str, int | None]) -> dict[str, Any] | None:
+        """A grid of n² points and k collocated heater/sensor patches centred on a cols × rows
+        lattice of the plate (patch side ≤ 0.8 of a lattice cell)."""
+        m, p, N = facts.get("n_inputs"), facts.get("n_outputs"), facts.get("n_states")
+        if m is not None and p is not None and m != p:
+            return None  # every heater has its collocated sensor
+        out: dict[str, Any] = {}
+        if N is not None:
+            n = math.isqrt(N)
+            if n * n != N or not 3 <= n <= 400:
+                return None
+            out["n"] = n
+        k = m if m is not None else p
+        if k is not None:
+            if k < 1:
+                return None
+            cols = math.ceil(math.sqrt(k))
+            rows = math.ceil(k / cols)
+            out["heaters"] = [(round((i % cols + 0.5) / cols, 4), round((i // cols + 0.5) / rows, 4)) for i in range(k)]
+            out["patch"] = min(0.1, 0.8 / max(cols, rows))
+        return out or None
 
     def outline(self, params: PluginParams, data_dir: str | None = None) -> SystemOutline:
         assert isinstance(params, Heat2DParams)

@@ -18,7 +18,8 @@ dense eigendecomposition — N ≤ 1000 here.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, ClassVar
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from pydantic import Field, model_validator
@@ -66,6 +67,20 @@ class MSDChain(SystemPlugin):
     version: ClassVar[str] = "0.1.0"
     Params: ClassVar[type[PluginParams]] = MSDChainParams
     description: ClassVar[str] = "mass-spring-damper chain / shear building with N masses (generated)"
+
+    def params_for(self, facts: Mapping[str, int | None]) -> dict[str, Any] | None:
+        """N = 2·masses; the last m masses driven, the last p measured."""
+        N, m, p = facts.get("n_states"), facts.get("n_inputs"), facts.get("n_outputs")
+        masses = MSDChainParams().n_masses if N is None else N // 2
+        if (N is not None and (N % 2 or not 1 <= masses <= 500)) or any(k is not None and not 1 <= k <= masses
+                                                                         for k in (m, p)):
+            return None
+        out: dict[str, Any] = {} if N is None else {"n_masses": masses}
+        if m is not None:
+            out["inputs"] = list(range(masses - m, masses))
+        if p is not None:
+            out["outputs"] = list(range(masses - p, masses))
+        return out or None
 
     def outline(self, params: PluginParams, data_dir: str | None = None) -> SystemOutline:
         assert isinstance(params, MSDChainParams)

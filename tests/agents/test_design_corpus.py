@@ -107,8 +107,18 @@ def test_the_corpus_score_is_complete(outcomes):
     assert not wrong, "\n".join(f"{d!r}: got {got}, expected {exp}" for d, (got, exp) in wrong.items())
 
 
-def test_a_stated_fact_the_chosen_system_contradicts_is_reported(tmp_path):
+def test_stated_numbers_win_where_the_system_can_realize_them(tmp_path):
+    """A plate is built with as many heaters as the description asks for; a chain with its N."""
     result = design("Thermal regulation of a heat plate with seven heaters.", cache_dir=tmp_path)
-    assert result.profile.system == "heat2d" and result.profile.n_inputs == 4
-    assert "you said m = 7; heat2d has m = 4 (the model's value is used)" in result.notes
-    assert "you said m = 7; heat2d has m = 4" in result.yaml_text
+    assert result.profile.system == "heat2d" and result.profile.n_inputs == 7
+    assert len(result.pipeline.params[("system",)].heaters) == 7
+    assert any(n.startswith("the description's numbers win over heat2d's defaults") for n in result.notes)
+    chain = design("mass spring damper chain with 40 states and 2 inputs", cache_dir=tmp_path)
+    assert (chain.profile.n_states, chain.profile.n_inputs) == (40, 2)
+
+
+def test_stated_numbers_a_fixed_benchmark_contradicts_rule_it_out(tmp_path, benchmark_dir):
+    with pytest.raises(UsageError, match="you said m = 3; cdplayer has m = 2: not chosen"):
+        design("CD player tracking with 3 inputs", cache_dir=tmp_path, data_dir=str(benchmark_dir))
+    with pytest.raises(UsageError, match="you said p = 5; heat2d has p = 4: not chosen"):
+        design("a heat plate with seven heaters and five sensors", cache_dir=tmp_path)
