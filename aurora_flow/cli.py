@@ -73,7 +73,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="overwrite --out if it exists")
     p.add_argument("--system", help="registered system plugin (default: recognized from the description)")
     p.add_argument("--own-model", metavar="FILE", help="your own linear model (.mat, .npz or a MatrixMarket "
-                                                      "directory) as the system, through matrix_file")
+                                                      "directory) as the system, through matrix_file; --model FILE "
+                                                      "with an existing such file means the same")
     _llm_arguments(p, default_backend="rule_based")
     p.add_argument("--single-agent", action="store_true", help="ablation A: one monolithic LLM call")
     p.add_argument("--data-dir", help="benchmark data directory for building the system")
@@ -477,6 +478,11 @@ def _cache(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _is_model_file(path: Any) -> bool:
+    """An existing .mat / .npz file or directory: what ``matrix_file`` reads."""
+    return path.is_dir() or (path.is_file() and path.suffix.lower() in (".mat", ".npz", ".mtx"))
+
+
 def _design(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -486,6 +492,8 @@ def _design(args: argparse.Namespace) -> int:
     if Path(args.out).exists() and not args.force:
         print(f"error: {args.out} exists; choose another --out or add --force to overwrite it", file=sys.stderr)
         return EXIT_USAGE
+    if args.model and args.own_model is None and _is_model_file(Path(args.model)):
+        args.own_model, args.model = args.model, None  # `--model mine.mat`: a model file, not an LLM's name
     result = design(args.description, system=args.system, backend=args.backend, llm_params=_llm_params(args),
                     single_agent=args.single_agent, cache_dir=args.cache_dir or default_cache_dir(),
                     transcript=args.transcript, data_dir=args.data_dir, model=args.own_model)

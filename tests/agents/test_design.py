@@ -94,6 +94,10 @@ def test_own_model_file_to_designed_pipeline_to_run(tmp_path, capsys):
     text = out.read_text()
     assert "plugin: matrix_file" in text and f"path: {tmp_path / 'mine.mat'}" in text
     assert f"read from {tmp_path / 'mine.mat'}: N = 12, m = 2, p = 2" in text and "open loop stable" in text
+    same = tmp_path / "same.yaml"  # --model with an existing model file is the same request
+    assert main(["-q", "design", "regulate my system", "--model", str(tmp_path / "mine.mat"), "--out", str(same),
+                 "--cache-dir", str(tmp_path / "c")]) == EXIT_OK
+    assert same.read_text() == text
     code = main(["-q", "run", str(out), "--out", str(tmp_path / "run"), "--cache-dir", str(tmp_path / "c")])
     assert code in (EXIT_OK, EXIT_CHECKS)
     record = json.loads((tmp_path / "run" / "run.json").read_text())
