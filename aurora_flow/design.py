@@ -35,7 +35,8 @@ from aurora_flow.agent_schemas import (
     single_agent_model,
 )
 from aurora_flow.errors import UsageError
-from aurora_flow.llm import CallRecord, LLMCache, LLMClient, LLMError, LLMUnavailable, Transcript, redact, totals
+from aurora_flow.llm import (CallRecord, LLMCache, LLMClient, LLMInvalidReply, LLMUnavailable, Transcript, redact,
+                             totals)
 from aurora_flow.pipeline import Pipeline, parse_pipeline
 from aurora_flow.registry import Registry, default_registry
 
@@ -231,6 +232,17 @@ def _ask(client: LLMClient, description: str, systems: Mapping[str, str], system
             profile = profile.model_copy(update={"system_params": {**profile.system_params, **fitted}})
     elif metadata is not None:
         params_names = list(metadata.get("parameters", []))
+        if client.backend.structured_native and not single_agent and system is not None:
+            # a system named with --system: the text's own numbers, read without the model's, still count
+            stated = client.json(_profile_messages(description, systems, None), SystemProfile,
+                                 purpose="design:profile", context={**base_ctx, "metadata": None})
+            stated = stated.model_copy(update={"system": system})
+            if _conflicts(stated, metadata):
+                metadata, params_names, fitted, said = _fit_stated_facts(registry, stated, metadata, params_names,
+                                                                         data_dir)
+                notes += said + ([] if fitted else _conflicts(stated, metadata))
+                if fitted:
+                    profile = profile.model_copy(update={"system_params": {**profile.system_params, **fitted}})
     profile = _merge_facts(profile, metadata)
     if not single_agent:
         choice = client.json(_choice_messages(profile, ctx), choice_model, purpose="design:choice",
@@ -280,7 +292,7 @@ def design(description: str, *, system: str | None = None, backend: str = "rule_
         try:
             profile, choice, metadata, names, more = _ask(client, description, systems, system, metadata, ctx,
                                                           single_agent, registry, data_dir)
-        except LLMError as exc:  # unreachable, timed out, or a reply that stayed invalid after the repairs
+        except (LLMUnavailable, LLMInvalidReply) as exc:  # unreachable, timed out, or a reply still invalid
             if getattr(params, "fallback", "none") != "rule_based":
                 raise
             fallback = "rule_based"

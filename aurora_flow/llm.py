@@ -46,6 +46,10 @@ class LLMUnavailable(LLMError):
     """The backend could not be reached or timed out after its retries (candidate for fallback)."""
 
 
+class LLMInvalidReply(LLMError):
+    """The reply did not become valid within the repair attempts (candidate for fallback)."""
+
+
 # --------------------------------------------------------------------------- secrets
 
 
@@ -228,7 +232,7 @@ def json_with_repair(text_fn: Callable[[list[dict[str, str]], str], str], messag
         except (ValueError, ValidationError) as exc:
             problem = str(exc)
             if attempt == repair_retries:
-                raise LLMError(f"{purpose or 'reply'} still invalid after {repair_retries} repair attempt(s): "
+                raise LLMInvalidReply(f"{purpose or 'reply'} still invalid after {repair_retries} repair attempt(s): "
                                f"{redact(problem)[:2000]}") from None
             convo = convo + [{"role": "assistant", "content": reply},
                              {"role": "user", "content": f"Your reply was invalid: {problem[:2000]}\n"

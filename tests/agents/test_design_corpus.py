@@ -122,3 +122,12 @@ def test_stated_numbers_a_fixed_benchmark_contradicts_rule_it_out(tmp_path, benc
         design("CD player tracking with 3 inputs", cache_dir=tmp_path, data_dir=str(benchmark_dir))
     with pytest.raises(UsageError, match="you said p = 5; heat2d has p = 4: not chosen"):
         design("a heat plate with seven heaters and five sensors", cache_dir=tmp_path)
+
+
+def test_with_system_named_the_text_numbers_still_count(tmp_path, benchmark_dir):
+    kept = design("CD player tracking with 3 inputs", system="cdplayer", cache_dir=tmp_path,
+                  data_dir=str(benchmark_dir))
+    assert kept.profile.system == "cdplayer" and kept.profile.n_inputs == 2
+    assert "you said m = 3; cdplayer has m = 2 (the model's value is used)" in kept.notes
+    fitted = design("a plate with seven heaters", system="heat2d", cache_dir=tmp_path)
+    assert fitted.profile.n_inputs == 7 and len(fitted.pipeline.params[("system",)].heaters) == 7
