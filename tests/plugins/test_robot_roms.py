@@ -355,13 +355,14 @@ def test_robot_pipelines_validate(robot):
     assert pipeline.spec.data.validation_experiments == 15
 
 
-@pytest.mark.slow  # about 70 s: 16 open-loop flights, the EDMDc fit and 8 closed-loop scenarios of 6 s
-def test_the_shipped_quadrotor_pipeline_tracks_every_flight_path(tmp_path):
+def _shipped_lqr_run(robot: str, tmp_path, j_max: float) -> dict:
+    """Run ``pipelines/<robot>.yaml``: lqr on the ROM's linearization, 8 scenarios, each stable,
+    inside its limits and below ``j_max``; returns the run record."""
     from pathlib import Path
 
     from aurora_flow import api
 
-    path = Path(__file__).resolve().parents[2] / "pipelines" / "quadrotor.yaml"
+    path = Path(__file__).resolve().parents[2] / "pipelines" / f"{robot}.yaml"
     outcome = api.run(path, out=tmp_path / "out", cache_dir=tmp_path / "cache")
     assert outcome.ok
     result = outcome.result
@@ -370,8 +371,18 @@ def test_the_shipped_quadrotor_pipeline_tracks_every_flight_path(tmp_path):
     assert len(scenarios) == 8
     for scenario in scenarios:
         assert scenario["stable"] and not scenario["input_constraint_violation"], scenario
-        assert scenario["j_track"] < 50.0, scenario  # measured 5.9-31 %
-    full = {c["name"]: c for c in result["control"]["verification"]}["full_order_spectral_radius"]
+        assert scenario["j_track"] < j_max, scenario
+    return result
+
+
+def _full_order_check(result: dict) -> dict:
+    return {c["name"]: c for c in result["control"]["verification"]}["full_order_spectral_radius"]
+
+
+@pytest.mark.slow  # about 70 s: 16 open-loop flights, the EDMDc fit and 8 closed-loop scenarios of 6 s
+def test_the_shipped_quadrotor_pipeline_tracks_every_flight_path(tmp_path):
+    result = _shipped_lqr_run("quadrotor", tmp_path, j_max=50.0)  # measured 5.9-31 %
+    full = _full_order_check(result)
     assert full["value"] < 1.0001  # measured 1.0000025: the cord's undamped transverse modes, which no rotor reaches
     if not full["passed"]:
         assert any(r.startswith("bounded only over the simulated horizon") for r in result["verdict"]["reasons"])
@@ -379,19 +390,5 @@ def test_the_shipped_quadrotor_pipeline_tracks_every_flight_path(tmp_path):
 
 @pytest.mark.slow  # about 150 s: 16 stabilized experiments at 5 kHz, 9 training runs, 8 scenarios of 4 s
 def test_the_shipped_tiago_pipeline_tracks_every_arm_trajectory(tmp_path):
-    from pathlib import Path
-
-    from aurora_flow import api
-
-    path = Path(__file__).resolve().parents[2] / "pipelines" / "tiago.yaml"
-    outcome = api.run(path, out=tmp_path / "out", cache_dir=tmp_path / "cache")
-    assert outcome.ok
-    result = outcome.result
-    assert result["control"]["controller"] == "lqr" and result["control"]["linearized"]
-    scenarios = result["evaluation"]["scenarios"]
-    assert len(scenarios) == 8
-    for scenario in scenarios:
-        assert scenario["stable"] and not scenario["input_constraint_violation"], scenario
-        assert scenario["j_track"] < 10.0, scenario  # measured 0.051-3.2 %
-    full = {c["name"]: c for c in result["control"]["verification"]}["full_order_spectral_radius"]
-    assert full["value"] < 1.0 + 1e-9  # the free base's position: an integrator nothing acts on
+    result = _shipped_lqr_run("tiago", tmp_path, j_max=10.0)  # measured 0.051-3.2 %
+    assert _full_order_check(result)["value"] < 1.0 + 1e-9  # the free base's position: an integrator nothing acts on
