@@ -26,7 +26,7 @@ from pydantic import ValidationError
 
 from aurora_flow.contracts import PluginParams, SystemOutline
 from aurora_flow.registry import Registry, UnknownPluginError, default_registry
-from aurora_flow.spec import PipelineSpec, PluginRef, SpecError, SpecIssue, dotted, issues_from_validation
+from aurora_flow.spec import PipelineSpec, PluginRef, SpecError, SpecIssue, did_you_mean, dotted, issues_from_validation
 from aurora_flow.yamlsource import Path, SourceMap, YAMLSyntaxError, load_yaml
 
 #: (path of the plugin reference in the spec, plugin kind)
@@ -207,8 +207,6 @@ def _scenario_name_issues(spec: PipelineSpec, source: SourceMap) -> list[SpecIss
 def outline_issues(pipeline: Pipeline, outline: SystemOutline) -> list[SpecIssue]:
     """What the pipeline asks of its system that the system's outline rules out: a perturbed or
     scheduled parameter the system does not declare (with a did-you-mean), a ROM order above N."""
-    import difflib
-
     spec, source = pipeline.spec, pipeline.source
     issues: list[SpecIssue] = []
 
@@ -221,9 +219,7 @@ def outline_issues(pipeline: Pipeline, outline: SystemOutline) -> list[SpecIssue
 
         def check(name: str, path: Path) -> None:
             if name not in declared:
-                close = difflib.get_close_matches(name, declared, n=1)
-                hint = f"; did you mean {close[0]!r}?" if close else ""
-                issue(path, f"system {spec.system.plugin!r} has no parameter {name!r}{hint} "
+                issue(path, f"system {spec.system.plugin!r} has no parameter {name!r}{did_you_mean(name, declared)} "
                             f"(declared: {', '.join(declared) or 'none'})")
 
         for i, scenario in enumerate(spec.evaluation.scenarios):

@@ -14,7 +14,6 @@ Every violation raises :class:`RegistryError` naming the offending distribution 
 
 from __future__ import annotations
 
-import difflib
 import functools
 import re
 import types
@@ -28,6 +27,7 @@ from pydantic import BaseModel
 
 from aurora_flow import hookspecs
 from aurora_flow.contracts import PLUGIN_BASES, PLUGIN_KINDS, Plugin
+from aurora_flow.spec import did_you_mean
 
 _NAME_RE = re.compile(r"^[a-z][a-z0-9_]*$")
 
@@ -41,10 +41,8 @@ class UnknownPluginError(KeyError):
 
     def __init__(self, kind: str, name: str, known: list[str]) -> None:
         self.kind, self.name, self.known = kind, name, known
-        close = difflib.get_close_matches(name, known, n=1)
-        hint = f"; did you mean {close[0]!r}?" if close else ""
         what = f"{kind} plugin" if kind else "plugin"
-        super().__init__(f"unknown {what} {name!r}{hint} (registered: {', '.join(known) or 'none'})")
+        super().__init__(f"unknown {what} {name!r}{did_you_mean(name, known)} (registered: {', '.join(known) or 'none'})")
 
     def __str__(self) -> str:  # KeyError quotes its message otherwise
         return str(self.args[0])

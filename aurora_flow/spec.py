@@ -17,6 +17,7 @@ carrying the file, line, column and dotted field path.
 from __future__ import annotations
 
 import difflib
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -24,6 +25,12 @@ from pydantic import BaseModel, ByteSize, ConfigDict, Field, ValidationError, mo
 
 from aurora_flow.yamlsource import Path, SourceMap
 
+
+
+def did_you_mean(name: str, known: Iterable[str]) -> str:
+    """"; did you mean 'x'?" for the closest of ``known`` to ``name`` (difflib), or ""."""
+    close = difflib.get_close_matches(name, list(known), n=1)
+    return f"; did you mean {close[0]!r}?" if close else ""
 
 class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid")
@@ -393,12 +400,8 @@ def _message(err: dict[str, Any], model: type[BaseModel], loc: Path) -> str:
     if kind == "extra_forbidden":
         allowed = _fields_at(model, loc[:-1])
         name = str(loc[-1]) if loc else ""
-        hint = ""
-        close = difflib.get_close_matches(name, allowed, n=1)
-        if close:
-            hint = f"; did you mean {close[0]!r}?"
         listing = f" (allowed: {', '.join(allowed)})" if allowed else ""
-        return f"unknown key {name!r}{hint}{listing}"
+        return f"unknown key {name!r}{did_you_mean(name, allowed)}{listing}"
     if kind == "literal_error":
         return f"must be one of {ctx.get('expected')} (got {err.get('input')!r})"
     if kind.endswith("_type") or kind.endswith("_parsing"):
