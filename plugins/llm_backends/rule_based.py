@@ -110,8 +110,7 @@ def constraint_cue(text: str) -> tuple[str | None, str | None]:
         for cue in CONSTRAINT_WORDS:
             for hit in re.finditer(rf"(?<![a-z]){re.escape(cue)}", clause):
                 before = clause[:hit.start()].split()[-4:]
-                if any(" ".join(before[i:]).startswith(n) or w == n for i, w in enumerate(before) for n in NEGATIONS) \
-                        or re.search(rf"\bun{re.escape(cue)}", clause):
+                if _has_negation(before) or re.search(rf"\bun{re.escape(cue)}", clause):
                     negated = negated or cue
                 else:
                     asked = asked or cue
@@ -145,6 +144,11 @@ def _misspelled_alias(text: str, systems: Sequence[str]) -> tuple[str, str, str]
                 if ratio >= TYPO_RATIO and (best is None or ratio > best[0]):
                     best = (ratio, name, alias, written)
     return None if best is None else best[1:]
+
+
+def _has_negation(words: Sequence[str]) -> bool:
+    """Whether a negation (whole words: "no", "free of", …) stands among ``words``."""
+    return any(words[i:i + len(n.split())] == n.split() for n in NEGATIONS for i in range(len(words)))
 
 
 def _count(text: str, nouns: Sequence[str]) -> int | None:

@@ -46,6 +46,7 @@ CORPUS: list[tuple[str, tuple[str | None, str, str, str, bool] | None]] = [
     ("steel rail-profile cooling, 2-D heat conduction, 7 inputs", ("steel_profile", POD, LQR, "prbs", False)),
     ("Rail profile cooling where the nozzle flow is bounded: the inputs must stay within their range",
      ("steel_profile", POD, MPC, "prbs", True)),
+    ("steel profile where the nozzle input limits apply", ("steel_profile", POD, MPC, "prbs", True)),  # "nozzle" ≠ "no"
     # heat plate
     ("Thermal regulation of a 2-D heat plate with four heaters.", ("heat2d", POD, LQR, "prbs", False)),
     ("a heated plate, four heaters, heater power must not exceed 3", ("heat2d", POD, MPC, "prbs", True)),
