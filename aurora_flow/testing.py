@@ -24,10 +24,11 @@ Checks, by kind (:func:`checks_for` lists them):
 - every plugin: class attributes ``name`` (lower-case identifier), ``version``, ``description``
   and ``Params`` (a pydantic model with ``extra="forbid"``, default-constructible or with every
   required field described, JSON round-trip), instance of its kind's base class;
-- ``system``: the default build is a :class:`~aurora_flow.contracts.LinearSystem` with
-  consistent shapes and metadata, finite matrices, positive time constants, a parameter model
-  whose terms fit their matrices, ``at({p: 1})`` is the identity and ``at({p: 1.2})`` changes
-  the model; it pickles;
+- ``system``: the default build has consistent shapes and metadata (one name and unit per
+  channel where declared), finite matrices, positive time constants, a parameter model whose
+  terms fit their matrices, ``at({p: 1})`` is the identity and ``at({p: 1.2})`` changes the
+  model; it pickles; ``outline`` agrees with the build (validation relies on it) and what
+  ``params_for`` proposes builds the stated N, m, p;
 - ``excitation``: ``generate`` gives a finite (K, m) signal within the amplitude, deterministic
   for a seed and different across seeds (a seed-free signal declares ``randomized = False``);
 - ``rom_method``: ``reduce`` on :func:`tiny_system`/:func:`tiny_dataset` (on
