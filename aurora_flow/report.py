@@ -113,8 +113,7 @@ def _verdict(judged: Mapping[str, Any] | None, record: Mapping[str, Any]) -> str
     failed = [n for n in record.get("nodes") or [] if n.get("status") == "failed"]
     if failed:
         parts.append("<h3>Failed nodes</h3>")
-        parts.append(_table(("node", "error"), [(n["id"], (n.get("error") or "").splitlines()[0:1] or [""])
-                                                 for n in failed]))
+        parts.append(_table(("node", "error"), [(n["id"], (n.get("error") or "").split("\n", 1)[0]) for n in failed]))
     return "\n".join(parts)
 
 
