@@ -430,9 +430,13 @@ def design(description: str, *, model: Any = None, model_path: str | Path | None
     """The Central Agent (:func:`aurora_flow.design.design`; ``options`` are its keywords).
     ``model``: the user's own linear model as the system: a file path, a continuous-time
     ``control.StateSpace``, or matrices ``(A, B, C)`` / ``(A, B, C, D)``; an in-memory model is
-    written to ``model_path`` (``.npz``), the file the designed pipeline reads."""
+    written to ``model_path`` (``.npz``), the file the designed pipeline reads. ``system=`` takes
+    the same in-memory models (a string there names a registered system plugin)."""
     from aurora_flow.design import design as central_agent
     from aurora_flow.errors import UsageError
+
+    if model is None and options.get("system") is not None and not isinstance(options["system"], str):
+        model = options.pop("system")
 
     if model is not None and not isinstance(model, (str, Path)):
         if model_path is None:

@@ -155,6 +155,8 @@ def test_the_api_designs_for_a_python_control_statespace_as_for_its_file(tmp_pat
     same = api.design("regulate my plant", model=(A, sys.B, sys.C), model_path=tmp_path / "plant.npz",
                       cache_dir=tmp_path / "c")
     assert same.yaml_text == result.yaml_text
+    as_system = api.design("regulate my plant", system=sys, model_path=tmp_path / "plant.npz", cache_dir=tmp_path / "c")
+    assert as_system.yaml_text == result.yaml_text
     outcome = api.run(result.yaml_text, cache_dir=tmp_path / "c")
     assert outcome.ok and all(s["stable"] for s in outcome.result["evaluation"]["scenarios"])
     with pytest.raises(UsageError, match="needs model_path"):
