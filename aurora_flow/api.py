@@ -587,7 +587,7 @@ def faults(
     cats = list(categories)
     name, sup, nodes, seconds = _fault_trials(source, cats, seeds, magnitudes, thresholds, options, cache_dir,
                                               no_cache, executor, progress, registry)
-    summary = _finite(fault_summary(name, nodes, seconds, sup.thresholds))
+    summary = _finite(fault_summary(name, nodes, seconds, sup.threshold_overrides()))
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
@@ -847,6 +847,8 @@ def compare(
         for sc in outcome.result["evaluation"]["scenarios"]:
             row = rows.setdefault(sc["name"], {"name": sc["name"], "perturbation": sc["perturbation"]})
             row[mode] = {"j_track": sc["j_track"], "stable": sc["stable"]}
+            if sc.get("change"):  # a mid-run change: J_track from its arrival on, and whether it crossed τ
+                row[mode] |= {k: sc["change"][k] for k in ("j_track_after", "peak_e_bar_over_tau") if k in sc["change"]}
             if "j_star" in sc:  # the same reference design in every mode (shared through the cache)
                 row["j_star"] = {"j_track": sc["j_star"], "stable": isinstance(sc["j_star"], float)}
             if (sc.get("supervision") or {}).get("warning"):  # e.g. a horizon too short to calibrate τ
@@ -862,3 +864,94 @@ def compare(
                       "perturbed": avg([r for r in all_rows if r["perturbation"]])}
     return _finite({"pipeline": pipeline.spec.name, "modes": modes, "seconds": round(time.perf_counter() - start, 3),
                     "scenarios": list(rows.values()), "mean": mean, "failed": failed, "warnings": warnings})
+
+
+ROBUSTNESS_JSON, ROBUSTNESS_PNG = "robustness.json", "robustness.png"
+
+
+def robustness_curve(
+    source: PipelineSource,
+    *,
+    sizes: Iterable[float] | None = None,
+    modes: Iterable[str] = SUPERVISION_MODES,
+    out: str | Path | None = None,
+    cache_dir: str | Path | None = None,
+    no_cache: bool = False,
+    executor: str | None = None,
+    progress: ProgressHook | None = None,
+    registry: Registry | None = None,
+) -> dict[str, Any]:
+    """The robustness curve (:mod:`aurora_flow.robustness`): J_track after a mid-run change of
+    each declared parameter by each size (default 1.2, 1.5, 2, 3, 5 and their inverses) and a
+    40 % actuator-gain loss, per supervision mode, in one :func:`compare` run.
+
+    The pipeline's design is evaluated as written (a ``design_loop`` section is not iterated
+    here, nor is a full-order reference design computed). Returns ``{pipeline, change_at,
+    duration, monitor_start, tau, tau_source, rows[], crossing{parameter: {up, down}}, goals,
+    failed, warnings, seconds}``; ``out``: ``robustness.json`` and ``robustness.png``.
+    """
+    from aurora_flow import robustness
+    from aurora_flow.spec import ScenarioSpec
+
+    registry = registry or default_registry()
+    modes = list(modes)
+    pipeline = validate(source, registry, download=True)
+    spec = pipeline.spec.model_copy(update={"design_loop": None})
+    nominal = next((sc for sc in spec.evaluation.scenarios if not sc.perturbation), None)
+    if nominal is None:
+        raise SpecError([SpecIssue(pipeline.source.filename, 0, 0, "evaluation.scenarios",
+                                   "the robustness curve starts from a nominal scenario (one without perturbation)")])
+    start = time.perf_counter()
+    probe_spec = spec.model_copy(update={
+        "supervision": spec.supervision.model_copy(update={"mode": "aurora"}),
+        "evaluation": spec.evaluation.model_copy(update={"scenarios": [nominal], "reference_design": "none"})})
+
+    def nominal_run(spec_: PipelineSpec) -> tuple[RunOutcome, dict[str, Any]]:
+        outcome = run(spec_, cache_dir=cache_dir, no_cache=no_cache, executor=executor, progress=progress,
+                      registry=registry)
+        if not outcome.ok:
+            errors = [n.error.splitlines()[0] for n in outcome.nodes.values() if n.error]
+            raise RuntimeError(f"the nominal AURORA run failed: {errors[0] if errors else outcome.result['status']}")
+        return outcome, outcome.result["evaluation"]["scenarios"][0]
+
+    probe, record = nominal_run(probe_spec)
+    horizon = float(record["duration"])  # the pipeline's own: the sweep runs this long after the change
+    needed = record["supervision"].get("calibration_duration")
+    if needed is not None:  # the pipeline's horizon ends before τ is set: probe the shortest one that sets it
+        longer = probe_spec.evaluation.model_copy(update={"duration": math.ceil(needed * 1.001)})
+        probe, record = nominal_run(probe_spec.model_copy(update={"evaluation": longer}))
+    sup = record["supervision"]
+    if sup.get("tau_set_at") is None:
+        raise RuntimeError(f"the nominal AURORA run of {spec.name!r} never set τ, so no change could be watched: "
+                           f"{sup.get('warning', 'lengthen evaluation.duration')}")
+    at = float(sup["tau_set_at"]) + float(sup["window_seconds"])
+    duration = at + horizon
+    parameters = [p["name"] for p in probe.result["system"].get("parameters") or []]
+    if not parameters:
+        raise RuntimeError(f"system {probe.result['system']['name']!r} declares no physical parameter to change")
+    reference = None if nominal.reference is None else nominal.reference.model_dump()
+    scenarios = robustness.sweep_scenarios(parameters, sizes or robustness.DEFAULT_SIZES, at, reference)
+    sweep_spec = spec.model_copy(update={
+        "name": f"{spec.name}-robustness",
+        "supervision": spec.supervision.model_copy(update={"monitor_start": float(sup["monitor_start"])}),
+        "evaluation": spec.evaluation.model_copy(update={
+            "duration": duration, "reference_design": "none",
+            "scenarios": [ScenarioSpec.model_validate(sc) for sc in scenarios]})})
+    compared = compare(sweep_spec, modes=modes, cache_dir=cache_dir, no_cache=no_cache, executor=executor,
+                       progress=progress, registry=registry)
+    rows = robustness.table(compared, modes)
+    result = _finite({
+        "pipeline": spec.name, "modes": modes, "change_at": at, "duration": duration,
+        "monitor_start": sup["monitor_start"], "tau": sup["tau"], "tau_source": sup.get("tau_source"),
+        "rows": rows, "crossing": robustness.crossing_points(rows), "goals": robustness.goals(rows),
+        "failed": compared["failed"], "warnings": compared["warnings"],
+        "seconds": round(time.perf_counter() - start, 3)})
+    if out is not None:
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / ROBUSTNESS_JSON).write_text(json.dumps(result, indent=2, allow_nan=False, default=_json_default) + "\n")
+        from aurora_flow.plots import plot_robustness
+
+        plot_robustness(rows, modes, out / ROBUSTNESS_PNG, result["crossing"],
+                        title=f"{spec.name}: J_track after a mid-run change at {at:g} s")
+    return result

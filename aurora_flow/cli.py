@@ -110,6 +110,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("file")
     p.add_argument("--modes", default="none,gain_scheduled,rls,aurora",
                    help="comma-separated supervision modes (none = the static expert design)")
+    p.add_argument("--sweep", action="store_true",
+                   help="the robustness curve: J_track after a mid-run change of each declared parameter by each "
+                        "--sizes factor and its inverse, and a 40 %% actuator-gain loss")
+    p.add_argument("--sizes", default="1.2,1.5,2,3,5", help="--sweep: comma-separated change sizes s (and 1/s)")
+    p.add_argument("--out", help="--sweep: directory for robustness.json and robustness.png")
     p.add_argument("--json", action="store_true")
     p.add_argument("--cache-dir")
     p.add_argument("--no-cache", action="store_true")
@@ -614,6 +619,10 @@ def _compare(args: argparse.Namespace) -> int:
     from aurora_flow import api
 
     modes = [m.strip() for m in args.modes.split(",") if m.strip()]
+    if args.sweep:
+        return _robustness(args, modes)
+    if args.out:
+        raise UsageError("--out belongs to --sweep (a plain comparison prints its table)")
     with _progress(quiet=args.quiet) as hook:
         result = api.compare(args.file, modes=modes, cache_dir=args.cache_dir, no_cache=args.no_cache,
                              executor=args.executor, progress=hook)
@@ -640,6 +649,48 @@ def _compare(args: argparse.Namespace) -> int:
         print(f"FAILED {f['mode']}: {f['error']}")
     for w in result["warnings"]:
         print(f"warning: {names.get(w['mode'], w['mode'])} [{w['scenario']}]: {w['warning']}")
+    return EXIT_OK if not result["failed"] else EXIT_FAILED
+
+
+def _robustness(args: argparse.Namespace, modes: list[str]) -> int:
+    from aurora_flow import api
+    from aurora_flow.plots import MODE_LABELS
+
+    try:
+        sizes = [float(v) for v in args.sizes.split(",") if v.strip()]
+    except ValueError:
+        raise UsageError(f"--sizes {args.sizes!r}: expected comma-separated numbers, e.g. 1.2,1.5,2") from None
+    if not sizes or any(not v > 0 for v in sizes):
+        raise UsageError(f"--sizes {args.sizes!r}: every size must be > 0")
+    with _progress(quiet=args.quiet) as hook:
+        result = api.robustness_curve(args.file, sizes=sizes, modes=modes, out=args.out, cache_dir=args.cache_dir,
+                                      no_cache=args.no_cache, executor=args.executor, progress=hook)
+    if args.json:
+        _print_json(result)
+        return EXIT_OK if not result["failed"] else EXIT_FAILED
+    print(f"{result['pipeline']}: change at {result['change_at']:.4g} s (τ = {result['tau']:.3g}, "
+          f"{result['tau_source']}), J_track [%] from the change on")
+    print(f"{'parameter':<16}{'θ/θ₀':>8}" + "".join(f"{MODE_LABELS.get(m, m):>10}" for m in modes) + "   crossed τ")
+
+    def cell(v: Any) -> str:
+        return "—" if v is None else (f"{v:.3g}" if isinstance(v, float) else str(v))
+
+    for row in result["rows"]:
+        mark = {True: "yes", False: "no", None: "—"}[row["crossed"]]
+        print(f"{row['parameter']:<16}{row['scale']:>8.3g}" + "".join(f"{cell(row.get(m)):>10}" for m in modes)
+              + f"   {mark}")
+    for parameter, points in result["crossing"].items():
+        up, down = points["up"], points["down"]
+        print(f"crossing point {parameter}: up {cell(up)}, down {cell(down)}")
+    g = result["goals"]
+    print(f"AURORA worse than static by > 1 %: {len(g['aurora_worse_than_static'])} of {g['points']} "
+          f"{g['aurora_worse_than_static'] or ''}".rstrip())
+    print(f"where τ was crossed ({g['crossed']}): AURORA better than static {g['better_than_static_where_crossed']}, "
+          f"than RLS-A {g['better_than_rls_where_crossed']}")
+    for f in result["failed"]:
+        print(f"FAILED {f['mode']}: {f['error']}")
+    if args.out:
+        print(f"wrote {os.path.join(args.out, api.ROBUSTNESS_JSON)} and {api.ROBUSTNESS_PNG}")
     return EXIT_OK if not result["failed"] else EXIT_FAILED
 
 

@@ -67,7 +67,7 @@ class Change:
 
 def evidence(record: Mapping[str, Any], pipeline: Pipeline) -> dict[str, Any]:
     """The facts a redesign is decided on (module docstring), from a run record."""
-    thresholds = SupervisorThresholds(**pipeline.spec.supervision.thresholds)
+    thresholds = SupervisorThresholds(**pipeline.spec.supervision.threshold_overrides())
     rom_checks = (record.get("rom") or {}).get("validation") or []
     control_checks = (record.get("control") or {}).get("verification") or []
     check = rom_accuracy_check(record)

@@ -27,6 +27,7 @@ from pydantic import ValidationError
 from aurora_flow.contracts import PluginParams, SystemOutline
 from aurora_flow.registry import Registry, UnknownPluginError, default_registry
 from aurora_flow.spec import PipelineSpec, PluginRef, SpecError, SpecIssue, did_you_mean, dotted, issues_from_validation
+from aurora_flow.stages.changes import parameter_scales
 from aurora_flow.yamlsource import Path, SourceMap, YAMLSyntaxError, load_yaml
 
 #: (path of the plugin reference in the spec, plugin kind)
@@ -223,12 +224,18 @@ def outline_issues(pipeline: Pipeline, outline: SystemOutline) -> list[SpecIssue
                             f"(declared: {', '.join(declared) or 'none'})")
 
         for i, scenario in enumerate(spec.evaluation.scenarios):
-            for name in scenario.perturbation:
+            for name in parameter_scales(scenario.perturbation):
                 check(name, ("evaluation", "scenarios", i, "perturbation", name))
         if spec.system.perturbation is not None:
             check(spec.system.perturbation.parameter, ("system", "perturbation", "parameter"))
         if spec.supervision.gs_parameter is not None:
             check(spec.supervision.gs_parameter, ("supervision", "gs_parameter"))
+    duration = spec.evaluation.duration
+    for i, scenario in enumerate(spec.evaluation.scenarios):
+        at = scenario.perturbation.get("at")
+        if duration is not None and at is not None and at >= duration:
+            issue(("evaluation", "scenarios", i, "perturbation", "at"),
+                  f"the change arrives at {at:g} s, after the run ends (evaluation.duration = {duration:g} s)")
     order = getattr(pipeline.params.get(("rom",)), "order", None)
     if outline.n_states is not None and isinstance(order, int) and order > outline.n_states:
         issue(("rom", "params", "order"), f"order {order} exceeds the system's N = {outline.n_states}")

@@ -4,7 +4,8 @@ The tracking figure is a grid with one cell per scenario, nominal scenarios firs
 the outputs against their reference (labelled, drawn over the outputs), the scored window
 t ≥ t_trans shaded (the transient J_track excludes), and the inputs with their actuator limits
 and saturated samples marked. When the action ends long before the horizon, the time axis is
-zoomed to it (:func:`zoom_end`) and a third panel shows the whole horizon. Channel names and
+zoomed to it (:func:`zoom_end`) and a third panel shows the whole horizon. A mid-run parameter
+change is marked where it arrives (its ramp shaded) on every panel. Channel names and
 units come from the system's metadata; outputs that are declared rates of others are not drawn
 (their angle's curve says the same).
 """
@@ -29,7 +30,7 @@ MAX_COLUMNS = 4
 ZOOM_FRACTION = 0.6
 #: settling is judged on a moving average over 1/SMOOTHING of the run (noise averages out)
 SMOOTHING = 100
-SCORED_SHADE, ZOOM_SHADE, REFERENCE_DASH = "0.93", "tab:blue", (0, (4, 2))
+SCORED_SHADE, ZOOM_SHADE, REFERENCE_DASH, CHANGE_COLOR = "0.93", "tab:blue", (0, (4, 2)), "tab:orange"
 
 
 def zoom_end(t: np.ndarray, curves: Sequence[np.ndarray], band: float = 0.05) -> float:
@@ -112,6 +113,9 @@ def plot_tracking(scenarios: Sequence[Any], path: Path, *, records: Mapping[str,
     p, m = ordered[0].Y.shape[1], ordered[0].U.shape[1]
     shown_y, shown_u = _shown_outputs(system, p), list(range(min(m, MAX_CHANNELS)))
     end = max(zoom_end(sc.t, (sc.Y[:, shown_y], sc.Y_ref[:, shown_y], sc.U)) for sc in ordered)
+    for sc in ordered:  # a mid-run change stays in view, with a quarter of what follows it
+        if getattr(sc, "change", None):
+            end = max(end, sc.change[1] + 0.25 * (float(sc.t[-1]) - sc.change[1]))
     layout = _Layout(shown_y, shown_u, system.get("input_limits"), end,
                      end < max(float(sc.t[-1]) for sc in ordered), plt.rcParams["axes.prop_cycle"].by_key()["color"])
 
@@ -147,6 +151,8 @@ def _draw_cell(axes: Sequence[Any], sc: Any, record: Mapping[str, Any], system: 
         ax.set_xlim(sc.t[0], layout.end)
         ax.grid(alpha=0.3)
         ax.tick_params(labelsize=7)
+    for ax in axes:
+        mark_change(ax, getattr(sc, "change", None))
     colors = layout.colors
     for n, i in enumerate(layout.shown_y):
         ax_y.plot(sc.t, sc.Y[:, i], lw=1.3, color=colors[n % len(colors)])
@@ -224,6 +230,16 @@ def _legend_handles(system: Mapping[str, Any], layout: _Layout, saturated: bool)
     return handles
 
 
+def mark_change(ax: Any, change: tuple[float, float] | None) -> None:
+    """A mid-run parameter change on a time axis: a line at its arrival, its ramp shaded."""
+    if change is None:
+        return
+    start, end = change
+    ax.axvline(start, color=CHANGE_COLOR, lw=1.0, zorder=1)
+    if end > start:
+        ax.axvspan(start, end, color=CHANGE_COLOR, alpha=0.12, zorder=0)
+
+
 def plot_supervision(scenarios: Sequence[Any], path: Path, title: str = "") -> None:
     """The four monitored metrics (ē_w, ρ̄_w, s̄_w, ρ̂_w) per window for each supervised scenario:
     τ on the ē_w panel, each trigger (red dashed; its diagnosis written on the ē_w panel unless it
@@ -245,7 +261,12 @@ def plot_supervision(scenarios: Sequence[Any], path: Path, title: str = "") -> N
         t = [k * s["Ts"] for k in s["step"]]
         for i, (key, label) in enumerate(names):
             ax = axes[i, j]
-            ax.plot(t, [float("nan") if v is None else v for v in s[key]], lw=1.1)
+            mark_change(ax, getattr(sc, "change", None))
+            values = [float("nan") if v is None else v for v in s[key]]
+            ax.plot(t, values, lw=1.1)
+            if key == "rho_hat" and values and not np.isfinite(values).any():
+                ax.text(0.5, 0.5, "not estimated in any window: the reference moved\nevery sample, or the loop too little to fit a rate",
+                        transform=ax.transAxes, ha="center", va="center", fontsize=7, color="0.4")
             labels = sc.trigger_labels
             for k, tt in enumerate(sc.triggers):
                 ax.axvline(tt, color="tab:red", ls="--", lw=0.8)
@@ -270,7 +291,67 @@ def plot_supervision(scenarios: Sequence[Any], path: Path, title: str = "") -> N
     handles = [Line2D([], [], color="gray", ls=":", label="τ (degradation threshold)"),
                Line2D([], [], color="tab:red", ls="--", label="trigger (its diagnosis; repeats unnamed)"),
                Line2D([], [], color="tab:green", label="deployment (the design it brought)")]
-    fig.legend(handles=handles, loc="outside lower center", ncol=3 if n > 1 else 1, fontsize=7, frameon=False)
+    if any(getattr(sc, "change", None) for sc in scenarios):
+        handles.append(Line2D([], [], color=CHANGE_COLOR, label="the plant's parameter change (its ramp shaded)"))
+    fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 4) if n > 1 else 1, fontsize=7,
+               frameon=False)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+#: the comparison tables' names of the supervision modes
+MODE_LABELS = {"none": "static", "gain_scheduled": "GS", "rls": "RLS-A", "aurora": "AURORA"}
+
+
+def plot_robustness(rows: Sequence[Mapping[str, Any]], modes: Sequence[str], path: Path,
+                    crossing: Mapping[str, Mapping[str, float | None]], title: str = "") -> None:
+    """The robustness curve (:mod:`aurora_flow.robustness`): one panel per changed parameter,
+    J_track after the change against its size s (log axes), one line per supervision mode;
+    points where AURORA's ē_w crossed τ circled, the smallest crossing changes dotted. An
+    unstable run (J = ∞) is drawn as a cross on the panel's upper edge."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    parameters = list(dict.fromkeys(r["parameter"] for r in rows))
+    fig, axes = plt.subplots(1, len(parameters), figsize=(4.6 * len(parameters) + 0.6, 4.0), squeeze=False,
+                             layout="constrained")
+    for ax, parameter in zip(axes[0], parameters):
+        sel = [r for r in rows if r["parameter"] == parameter]
+        finite = [r[m] for r in sel for m in modes if isinstance(r.get(m), float) and math.isfinite(r[m])]
+        top = max(finite) * 2.0 if finite else 1.0
+        x = [r["scale"] for r in sel]
+        for mode in modes:
+            y = [r.get(mode) if isinstance(r.get(mode), float) else math.nan for r in sel]
+            line, = ax.plot(x, [v if math.isfinite(v) else math.nan for v in y], marker="o", ms=3.5, lw=1.2,
+                            label=MODE_LABELS.get(mode, mode))
+            blown = [(xi, top) for xi, v in zip(x, y) if math.isinf(v)]
+            if blown:
+                ax.plot(*zip(*blown), ls="none", marker="x", ms=7, color=line.get_color())
+        crossed = [(r["scale"], r["aurora"]) for r in sel if r.get("crossed") and isinstance(r.get("aurora"), float)
+                   and math.isfinite(r["aurora"])]
+        if crossed:
+            ax.plot(*zip(*crossed), ls="none", marker="o", ms=10, mfc="none", mec="black", mew=0.8,
+                    label="AURORA's ē_w crossed τ")
+        for s in (crossing.get(parameter) or {}).values():
+            if s is not None:
+                ax.axvline(s, color="0.5", ls=":", lw=0.9)
+        ax.axvline(1.0, color="0.8", lw=0.8)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel(f"{parameter}: θ/θ₀ after the change", fontsize=8)
+        ax.set_ylabel("J_track after the change [%]", fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3, which="both")
+    legend: dict[str, Any] = {}
+    for ax in axes[0]:
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            legend.setdefault(label, handle)
+    fig.legend(list(legend.values()), list(legend), loc="outside lower center", ncol=len(legend), fontsize=7,
+               frameon=False)
     if title:
         fig.suptitle(title, fontsize=10)
     fig.savefig(path, dpi=100)

@@ -249,6 +249,11 @@ def _mark(value: Any) -> str:
 
 
 def perturbation_text(perturbation: Mapping[str, Any]) -> str:
-    """A scenario's perturbation as people read it: ``conductivity ×0.8``, or "nominal"."""
-    return ", ".join(f"{k} ×{v:g}" if isinstance(v, (int, float)) else f"{k}: {v}"
-                     for k, v in perturbation.items()) or "nominal"
+    """A scenario's perturbation as people read it: ``conductivity ×0.8``, ``mass ×1.2 at 15 s``,
+    ``mass ×1.2 from 15 s over 10 s``, or "nominal"."""
+    text = ", ".join(f"{k} ×{v:g}" if isinstance(v, (int, float)) else f"{k}: {v}"
+                     for k, v in perturbation.items() if k not in ("at", "ramp")) or "nominal"
+    at, ramp = perturbation.get("at"), perturbation.get("ramp")
+    if at is not None:
+        text += f" from {at:g} s over {ramp:g} s" if ramp else f" at {at:g} s"
+    return text

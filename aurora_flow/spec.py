@@ -154,17 +154,31 @@ class DisturbanceSpec(_Model):
 
 
 class ScenarioSpec(_Model):
+    """One evaluation scenario. ``perturbation``: θ = s·θ₀ per named parameter, from t = 0, or
+    from ``at`` seconds on (a step), ramped linearly over ``ramp`` seconds when given
+    (:mod:`aurora_flow.stages.changes`): ``{mass: 1.2, at: 15.0, ramp: 10.0}``."""
+
     name: str = Field(min_length=1)
-    perturbation: dict[str, float] = Field(default_factory=dict)
+    perturbation: dict[str, float] = Field(default_factory=dict, description=(
+        "parameter scales s (θ = s·θ₀); optional `at` (s): the change arrives then; `ramp` (s): linearly over it"))
     reference: ReferenceSpec | None = None
     disturbance: DisturbanceSpec | None = None
     seed: int = 0
 
     @model_validator(mode="after")
     def _positive_scales(self) -> ScenarioSpec:
-        for name, scale in self.perturbation.items():
-            if scale <= 0:
+        p = self.perturbation
+        for name, scale in p.items():
+            if name == "at" and scale < 0:
+                raise ValueError("perturbation.at (the time the change arrives) must be ≥ 0 s")
+            if name == "ramp" and scale < 0:
+                raise ValueError("perturbation.ramp (the change's duration) must be ≥ 0 s")
+            if name not in ("at", "ramp") and scale <= 0:
                 raise ValueError(f"perturbation scale for {name!r} must be > 0")
+        if "ramp" in p and "at" not in p:
+            raise ValueError("perturbation.ramp needs perturbation.at: the time the ramp starts")
+        if "at" in p and len(p) == (2 if "ramp" in p else 1):
+            raise ValueError("perturbation.at without a parameter scale: nothing changes")
         return self
 
 
@@ -195,7 +209,8 @@ class SupervisionSpec(_Model):
     ``rls`` (RLS-A: continuous RLS of [A_d B_d], controller recomputed each window when the
     estimate moved), ``aurora`` (Definition-1 routing of C1/C2/C3 to enrichment / RLS /
     retuning, Theorem-1 dwell). ``thresholds`` are :class:`SupervisorThresholds` fields
-    (paper defaults; validated when the run starts).
+    (paper defaults; validated when the run starts). ``tau``: Algorithm 1 takes τ as an input,
+    either calibrated on the healthy loop or given as a specification on ē_w.
     """
 
     mode: Literal["none", "gain_scheduled", "rls", "aurora"] = "none"
@@ -204,6 +219,9 @@ class SupervisionSpec(_Model):
     stride: int | None = Field(default=None, ge=1, description="control steps per monitoring sample; default: "
                                "the window spans window_time_constants closed-loop time constants")
     window_time_constants: float = Field(default=1.0, gt=0.0, description="automatic stride: W·stride·Ts ≈ this × τ_cl")
+    tau: Literal["calibrated"] | float = Field(default="calibrated", description=(
+        "Algorithm 1's degradation threshold on ē_w: `calibrated` (a factor of a high quantile of the healthy "
+        "windows' ē_w) or a number, a performance specification the supervisor redesigns against"))
     thresholds: dict[str, Any] = Field(default_factory=dict, description="SupervisorThresholds overrides")
     redesign_latency: int = Field(default=20, ge=0, description="steps the old controller keeps running while a redesign is computed offline")
     snapshot_noise: float = Field(default=0.0, ge=0.0, description="per-entry noise std of the state snapshots")
@@ -232,8 +250,17 @@ class SupervisionSpec(_Model):
                                          "closed-loop time constants after the reference starts (at most a quarter "
                                          "of the run), so τ is calibrated on settled windows")
 
+    def threshold_overrides(self) -> dict[str, Any]:
+        """The SupervisorThresholds overrides, a specified τ included."""
+        return dict(self.thresholds) | ({} if isinstance(self.tau, str) else {"tau": float(self.tau)})
+
     @model_validator(mode="after")
     def _known_thresholds(self) -> SupervisionSpec:
+        if not isinstance(self.tau, str):
+            if not self.tau > 0:
+                raise ValueError(f"supervision.tau must be 'calibrated' or a number > 0, got {self.tau}")
+            if isinstance(self.thresholds, dict) and self.thresholds.get("tau") is not None:
+                raise ValueError("τ is given twice: as supervision.tau and as supervision.thresholds.tau; keep one")
         if self.thresholds:
             from aurora_flow.supervision.thresholds import SupervisorThresholds  # lazy: keeps spec light
 

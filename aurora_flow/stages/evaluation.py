@@ -1,8 +1,9 @@
 """Evaluation stage (the paper's Evaluation Agent, offline part): one closed-loop scenario.
 
 The designed controller runs on the *full-order* model through the scenario runner
-(:mod:`aurora_flow.stages.runner`): perturbed as the scenario says (θ = s·θ₀ per parameter),
-from the plant's initial state, tracking the scenario's reference, with seeded measurement
+(:mod:`aurora_flow.stages.runner`): perturbed as the scenario says (θ = s·θ₀ per parameter,
+from t = 0 or arriving mid-run, :mod:`aurora_flow.stages.changes`; a mid-run change also gets
+J_track from its arrival on, ``change.j_track_after``), from the plant's initial state, tracking the scenario's reference, with seeded measurement
 noise of standard deviation ``noise_std · max|y_ref|``, inputs clipped to the system's
 actuator limits. The score is J_track (paper Eq. (jtrack)) of the excursions y − ȳ from the
 trim output ȳ (0 for a linear model; :func:`~aurora_flow.stages.runner.trim_output`), with
@@ -52,6 +53,8 @@ class ScenarioResult:
     U: np.ndarray
     j_track: float
     stable: bool
+    #: a mid-run change's (arrival, completion) times in seconds; None for a change from t = 0
+    change: tuple[float, float] | None = None
 
 
 class _Recording:
@@ -76,6 +79,33 @@ class _Recording:
         return u
 
 
+def scenario_score(signals: runner.ScenarioSignals, result: Any, t_from: float, *, regulation: bool) -> float:
+    """J_track over t ≥ ``t_from`` (relative to the open loop for a regulation scenario); ∞
+    for an unstable run."""
+    if not result.stable:
+        return math.inf
+    if regulation:
+        return runner.regulation_score(signals, result, t_from)
+    offset = signals.offset
+    return j_track(result.t, result.Y - offset, result.Y_ref - offset, t_trans=t_from)
+
+
+def change_record(signals: runner.ScenarioSignals, result: Any, t_trans: float, *, regulation: bool) -> dict[str, Any]:
+    """A mid-run change's times and J_track after it arrived (t ≥ max(at, T_trans)): the score
+    the robustness curve compares, the transient of the change included."""
+    change, Ts = signals.change, signals.Ts
+    t_from = max(change.onset * Ts, t_trans)
+    after = scenario_score(signals, result, t_from, regulation=regulation)
+    return {"at": change.onset * Ts, "complete_at": change.end * Ts,
+            "j_track_after": after if math.isfinite(after) else "inf", "scored_from": t_from}
+
+
+def change_times(signals: runner.ScenarioSignals) -> tuple[float, float] | None:
+    """(arrival, completion) of the scenario's mid-run change in seconds, or None."""
+    c = signals.change
+    return None if c is None else (c.onset * signals.Ts, c.end * signals.Ts)
+
+
 def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     system: System = inputs["system"]
     controller: Controller = inputs["control"]
@@ -94,14 +124,8 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     window = result.t >= t_trans
     offset = signals.offset
     regulation = signals.disturbance is not None and not np.any(result.Y_ref[window] - offset)
-    kind = "paper"
-    if not result.stable:
-        score = math.inf
-    elif regulation:
-        score = runner.regulation_score(signals, result, t_trans)
-        kind = "relative_to_open_loop"
-    else:
-        score = j_track(result.t, result.Y - offset, result.Y_ref - offset, t_trans=t_trans)
+    kind = "relative_to_open_loop" if regulation else "paper"
+    score = scenario_score(signals, result, t_trans, regulation=regulation)
     saturated = 0.0
     if limits:
         sat = (np.abs(result.U - u_max) < 1e-12) | (np.abs(result.U - u_min) < 1e-12)
@@ -109,7 +133,7 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
 
     step = max(1, signals.n_steps // MAX_PLOT_SAMPLES)
     artifact = ScenarioResult(scenario["name"], result.t[::step], result.Y[::step], result.Y_ref[::step],
-                              result.U[::step], score, result.stable)
+                              result.U[::step], score, result.stable, change_times(signals))
     report = {
         "name": scenario["name"],
         "perturbation": dict(scenario["perturbation"]),
@@ -123,6 +147,8 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
         "saturation_fraction": saturated,
         "max_abs_input": float(np.nanmax(np.abs(result.U))),
     }
+    if signals.change is not None:
+        report["change"] = change_record(signals, result, t_trans, regulation=regulation)
     events = getattr(policy.policy, "events", None)
     if events is not None:
         counts: dict[str, int] = {}

@@ -3,7 +3,8 @@ and ``aurora compare`` (through those nodes) all run a scenario here.
 
 A scenario (the evaluation config's ``scenario``) fixes:
 
-- the plant, θ = s·θ₀ per parameter;
+- the plant, θ = s·θ₀ per parameter, from t = 0 or from a time ``at`` on, stepped or ramped
+  (:mod:`aurora_flow.stages.changes`);
 - the horizon, and the reference y_ref(t) = ȳ + r(t) (:func:`reference_signal`; ȳ the trim's
   output, :func:`trim_output`);
 - seeded measurement noise v of standard deviation ``noise_std·max|y_ref|``;
@@ -31,6 +32,7 @@ from aurora_flow.algorithms.closed_loop import ClosedLoopResult, run_closed_loop
 from aurora_flow.algorithms.metrics import j_track
 from aurora_flow.algorithms.simulation import stack_inputs
 from aurora_flow.contracts import LinearSystem, System
+from aurora_flow.stages.changes import ScheduledChange, combine, is_mid_run, parameter_scales
 from aurora_flow.stages.plant import initial_state, stepper as plant_stepper
 
 Observer = Callable[[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray], None]
@@ -139,6 +141,8 @@ class ScenarioSignals:
     duration: float
     simulation: str = "auto"
     output_offset: np.ndarray | None = None
+    #: the scenario's mid-run parameter change (``perturbation`` with ``at``), None from t = 0
+    change: ScheduledChange | None = None
 
     @property
     def offset(self) -> np.ndarray:
@@ -157,7 +161,9 @@ def scenario_signals(config: Mapping[str, Any], system: System, Ts: float, *, n_
     reference is the scenario's (else the evaluation's), or ``reference``; the noise is seeded by
     the scenario's seed, or ``noise_seed``."""
     scenario = config["scenario"]
-    plant = system.at(scenario["perturbation"]) if scenario["perturbation"] else system
+    perturbation = scenario["perturbation"]
+    mid_run = is_mid_run(perturbation)
+    plant = system.at(parameter_scales(perturbation)) if perturbation and not mid_run else system
     if n_steps is None:
         duration = config.get("duration") or 12.0 * system.metadata.dominant_time_constant
         n_steps = max(int(math.ceil(duration / Ts)), 20)
@@ -174,7 +180,8 @@ def scenario_signals(config: Mapping[str, Any], system: System, Ts: float, *, n_
     u_min, u_max = system.metadata.input_bounds() or (None, None)
     disturbance = scenario_disturbance(config, scenario, plant, t, u_max)
     return ScenarioSignals(scenario["name"], plant, Ts, t, Y_ref, noise, u_min, u_max, disturbance, ref_spec,
-                           duration, config.get("simulation_method", "auto"), offset if np.any(offset) else None)
+                           duration, config.get("simulation_method", "auto"), offset if np.any(offset) else None,
+                           ScheduledChange.from_perturbation(perturbation, Ts) if mid_run else None)
 
 
 def trim_output(system: System) -> np.ndarray:
@@ -204,15 +211,18 @@ class PlantModifier(Protocol):
 
 class _Retargetable:
     """The plant's stepper, re-targeted when a modifier moves the parameters: a linear stepper
-    updates its operators on [B, G]; a nonlinear one is rebuilt at the new parameters."""
+    updates its operators on [B, G]; a nonlinear one is rebuilt at the new parameters. The
+    scales accumulate: a move of one parameter keeps the others where earlier moves put them."""
 
     def __init__(self, plant: System, Ts: float, simulation: str, G: Any) -> None:
         self.plant, self.Ts, self.simulation, self.G = plant, Ts, simulation, G
         self.inner = plant_stepper(plant, Ts, simulation, G)
         self.n, self.m = self.inner.n, self.inner.m
+        self.scales: dict[str, float] = {}
 
     def retarget(self, scales: Mapping[str, float]) -> None:
-        p = self.plant.at(dict(scales))
+        self.scales.update(scales)
+        p = self.plant.at(self.scales)
         if isinstance(p, LinearSystem):
             self.inner.update_operators(p.A, stack_inputs(p.B, self.G), p.E)
         else:
@@ -246,7 +256,9 @@ def run(signals: ScenarioSignals, policy: Any, *, steps: int | None = None, obse
         modifier: PlantModifier | None = None, clip: bool = True, oracle_state: bool = False) -> ClosedLoopResult:
     """The closed loop of ``policy`` over the first ``steps`` samples (default all) of the
     scenario (module docstring). ``clip`` False leaves the actuator limits to the policy (a
-    supervisor that cuts them mid-run); ``oracle_state`` hands the policy the full state."""
+    supervisor that cuts them mid-run); ``oracle_state`` hands the policy the full state. The
+    scenario's own mid-run change (``signals.change``) applies together with ``modifier``."""
+    modifier = combine(signals.change, modifier)
     G, W = channels(signals, modifier)
     Y_ref = signals.Y_ref if modifier is None else modifier.reference(signals.Y_ref)
     stepper = _Retargetable(signals.plant, signals.Ts, signals.simulation, G)

@@ -58,6 +58,7 @@ from aurora_flow.algorithms.rls import RLSOperatorEstimator
 from aurora_flow.contracts import LinearROM, ReducedModel, System, report_applied
 from aurora_flow.spec import SupervisionSpec
 from aurora_flow.stages import runner
+from aurora_flow.stages.changes import combine
 from aurora_flow.stages.runner import ScenarioSignals
 from aurora_flow.supervision.categories import CATEGORIES
 from aurora_flow.supervision.classifier import DegradationClassifier, Diagnosis, SupervisorThresholds
@@ -220,6 +221,7 @@ class SupervisedLoop:
         self._attempts: dict[str, int] = dict.fromkeys(CATEGORIES, 0)  # responses asked for, per category
         self._withheld: Event | None = None
         self._scales = dict(plant.scales)
+        self._modifier: Any = None  # the run's plant modifier (fault plan and scenario change)
         self._param = schedule_parameter
         self._schedule: list[tuple[float, Design]] = []
         if self.mode == "gain_scheduled":
@@ -266,14 +268,15 @@ class SupervisedLoop:
         self._regulation = not np.any(Y_ref)
         if self.mode == "gain_scheduled":
             self._gs_select(0, initial=True)
+        self._modifier = combine(signals.change, f)  # what moves the plant: GS measures it
         loop = runner.run(signals, self.policy, observers=(self._on_step,), modifier=f, clip=False, oracle_state=True)
         return SupervisedRun(loop, self.metrics, self.diagnoses, self.events, [e.to_dict() for e in self.switch.events],
                              self.deployments, self.classifier.tau, self.monitor_start, self.deployed_labels)
 
     def _on_step(self, k: int, x: np.ndarray, y: np.ndarray, u: np.ndarray, y_ref: np.ndarray) -> None:
-        f = self.fault
-        if f is not None and f.ramp_updates_at(k):  # the runner has moved the plant; GS measures it
-            self._scales[f.ramp_parameter] = f.ramp_scale(k, self.Ts)
+        moved = self._modifier.parameters_at(k, self.Ts) if self._modifier is not None else None
+        if moved:  # the runner has moved the plant; GS measures it
+            self._scales.update(moved)
         limits = self._limits(k + 1)
         if limits[1] is not self.policy.u_max:
             self.policy.u_min, self.policy.u_max = limits

@@ -44,8 +44,9 @@ from aurora_flow.contracts import (
 from aurora_flow.graph import StageOutput
 from aurora_flow.spec import SupervisionSpec
 from aurora_flow.stages import runner
+from aurora_flow.stages.changes import parameter_scales
 from aurora_flow.stages.control import verify  # the Control Agent's margin checks of the deployed design
-from aurora_flow.stages.evaluation import MAX_PLOT_SAMPLES, ScenarioResult
+from aurora_flow.stages.evaluation import MAX_PLOT_SAMPLES, ScenarioResult, change_record, change_times
 from aurora_flow.supervision import categories
 from aurora_flow.supervision import faults as fault_mod
 from aurora_flow.supervision.classifier import SupervisorThresholds
@@ -81,8 +82,9 @@ def _schedule_parameter(settings: LoopSettings, scenario: Mapping[str, Any], fau
         return settings.gs_parameter
     if fault and fault.get("parameter"):
         return fault["parameter"]
-    if scenario.get("perturbation"):
-        return next(iter(scenario["perturbation"]))
+    changed = parameter_scales(scenario.get("perturbation"))
+    if changed:
+        return next(iter(changed))
     return system.parameters[0].name if system.parameters else None
 
 
@@ -107,8 +109,8 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     Ts = controller.sample_time
     stride = monitor_stride(controller, Ts, spec.window, spec.stride, spec.window_time_constants)
     # ``respond: false`` (a fault trial's option): diagnose only (the threshold sweep replays the windows)
-    sup = LoopSettings.model_validate(spec.model_dump(exclude={"stride", "thresholds"}) | {
-        "thresholds": spec.thresholds, "stride": stride, "respond": bool((fault or {}).get("respond", True))})
+    sup = LoopSettings.model_validate(spec.model_dump(exclude={"stride", "thresholds", "tau"}) | {
+        "thresholds": spec.threshold_overrides(), "stride": stride, "respond": bool((fault or {}).get("respond", True))})
     W = sup.window * stride  # control steps per window
     hop = max(1, int(round(sup.window * (1.0 - sup.overlap)))) * stride
     ref_spec = scenario.get("reference") or config["reference"]
@@ -191,7 +193,8 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     triggers = tuple(e.step * Ts for e in decisive)
     step = max(1, n_steps // MAX_PLOT_SAMPLES)
     artifact = SupervisedScenarioResult(scenario["name"], res.t[::step], res.Y[::step], res.Y_ref[::step],
-                                        res.U[::step], j, res.stable, series=series | {"Ts": Ts, "tau": outcome.tau},
+                                        res.U[::step], j, res.stable, change_times(signals),
+                                        series=series | {"Ts": Ts, "tau": outcome.tau},
                                         triggers=triggers, deployments=tuple(k * Ts for k in outcome.deployments),
                                         trigger_labels=tuple(e.diagnosis for e in decisive),
                                         deployment_labels=tuple(outcome.designs_deployed))
@@ -205,6 +208,7 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
         "supervision": {
             "mode": sup.mode,
             "tau": outcome.tau,
+            "tau_source": "calibrated" if sup.thresholds.tau is None else "specified",
             "monitor_start": start * Ts,
             "stride": stride,
             "window_seconds": W * Ts,
@@ -216,11 +220,21 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
             "metrics": _summary(series),
         },
     }
+    set_at = next((d.step * Ts for d in outcome.diagnoses if d.evidence.get("tau") is not None), None)
+    report["supervision"]["tau_set_at"] = set_at
+    if signals.change is not None:
+        report["change"] = change_record(signals, res, t_trans, regulation=regulation and signals.disturbance is not None)
+        onset_step = signals.change.onset
+        after = [m.e_bar for m in outcome.metrics if m.step >= onset_step and math.isfinite(m.e_bar)]
+        # did the change cross τ (Definition 1's trigger)? Known only once τ exists before it arrives
+        report["change"]["peak_e_bar_over_tau"] = max(after) / outcome.tau if after and outcome.tau else None
+        report["change"]["monitored_before"] = set_at is not None and set_at < onset_step * Ts
     if sup.mode == "aurora" and outcome.tau is None:  # Definition 1 never had a threshold to act on
         uncapped = monitor_start_step(controller, ref_spec["start"], Ts, 2**62, sup.monitor_start,
                                       time_constants=settle)
         needed = _calibration_horizon(uncapped, W + (calib - 1) * hop, capped=sup.monitor_start is None)
         report["supervision"]["warning"] = _uncalibrated(len(outcome.metrics), calib, needed * Ts)
+        report["supervision"]["calibration_duration"] = needed * Ts  # the shortest run that sets τ
     if fault:
         first = first_decisive(outcome, onset)
         rec, n_rec = recovery(outcome, onset)

@@ -1,0 +1,210 @@
+"""Mid-run parameter changes (``perturbation: {θ: s, at: t[, ramp: T]}``): the schedule, the
+runner applying it, validation, the supervised loop's response, and the robustness curve's
+bookkeeping."""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+import pytest
+
+from aurora_flow import api
+from aurora_flow.robustness import crossing_points, goals, scales, sweep_scenarios, table
+from aurora_flow.spec import ScenarioSpec, SpecError
+from aurora_flow.stages.changes import RAMP_UPDATES, Combined, ScheduledChange, parameter_scales
+from aurora_flow.stages.runner import _Retargetable
+from aurora_flow.supervision.plan import FaultPlan
+
+HEAT = {
+    "name": "heat-change",
+    "system": {"plugin": "heat2d", "params": {"n": 10, "conductivity": 0.01}},
+    "data": {"excitation": {"plugin": "prbs"}, "amplitude": 0.5},
+    "rom": {"plugin": "pod_galerkin", "params": {"energy": 0.995}},
+    "control": {"plugin": "lqr", "params": {"rho": 1.0, "integral": True, "integral_weight": 100.0,
+                                            "estimator": "kalman", "measurement_noise": 0.3}},
+    "evaluation": {"reference": {"kind": "step", "amplitude": 1.0, "start": 1.0}, "noise_std": 0.005,
+                   "duration": 80.0, "scenarios": [{"name": "nominal"}]},
+}
+
+
+def _pipeline(scenarios, **extra):
+    d = copy.deepcopy(HEAT)
+    d["evaluation"]["scenarios"] = scenarios
+    return d | extra
+
+
+@pytest.fixture(scope="module")
+def cache_dir(tmp_path_factory):
+    return tmp_path_factory.mktemp("change-cache")
+
+
+def test_step_change_switches_at_its_onset_only():
+    c = ScheduledChange.from_perturbation({"mass": 1.2, "at": 1.5}, Ts=0.1)
+    assert (c.onset, c.end) == (15, 15)
+    assert c.parameters_at(14, 0.1) is None
+    assert c.parameters_at(15, 0.1) == {"mass": pytest.approx(1.2)}
+    assert c.parameters_at(16, 0.1) is None
+    assert c.scales_at(14) == {"mass": 1.0} and c.scales_at(400) == {"mass": pytest.approx(1.2)}
+
+
+def test_ramp_moves_linearly_in_equal_updates_and_ends_exactly_at_the_target():
+    Ts, at, ramp = 0.01, 2.0, 10.0
+    c = ScheduledChange.from_perturbation({"mass": 0.5, "at": at, "ramp": ramp}, Ts)
+    updates = [k for k in range(0, 2000) if c.parameters_at(k, Ts) is not None]
+    assert updates[0] == 200 and updates[-1] == 1200
+    assert len(updates) == RAMP_UPDATES + 1
+    assert np.all(np.diff(updates) == 10)
+    for k in updates:  # θ/θ₀ = 1 + (s − 1)(t − at)/T_r at each update
+        assert c.parameters_at(k, Ts)["mass"] == pytest.approx(1.0 - 0.5 * (k - 200) / 1000)
+    assert c.scales_at(5000)["mass"] == 0.5
+
+
+def test_combined_modifier_moves_both_and_the_stepper_keeps_earlier_moves(chain):
+    """A fault's ramp of one parameter after a change of another keeps the first: the
+    re-targeted plant is the nominal at the accumulated scales."""
+    change = ScheduledChange({"mass": 1.5}, onset=3)
+    fault = FaultPlan("C2", onset=5, ramp_parameter="stiffness", ramp_rate=1.0, ramp_every=1)
+    both = Combined(change, fault)
+    assert both.parameters_at(3, 0.1) == {"mass": 1.5}
+    assert both.parameters_at(5, 0.1) == {"stiffness": 1.0}
+    assert both.parameters_at(4, 0.1) is None
+    stepper = _Retargetable(chain, 0.1, "zoh", None)
+    stepper.retarget(both.parameters_at(3, 0.1))
+    stepper.retarget({"stiffness": 1.3})
+    expected = _Retargetable(chain.at({"mass": 1.5, "stiffness": 1.3}), 0.1, "zoh", None)
+    x, u = np.linspace(0.1, 1.0, chain.n), np.ones(chain.m)
+    np.testing.assert_allclose(stepper.step(x, u), expected.step(x, u), rtol=1e-12)
+    forgot = _Retargetable(chain.at({"stiffness": 1.3}), 0.1, "zoh", None)
+    assert not np.allclose(stepper.step(x, u), forgot.step(x, u))
+
+
+@pytest.fixture(scope="module")
+def chain():
+    from aurora_flow.registry import default_registry
+
+    plugin = default_registry().get("system", "msd_chain")
+    return plugin.build(plugin.Params(n_masses=4))
+
+
+def test_timing_keys_are_validated():
+    assert parameter_scales({"mass": 1.2, "at": 3.0, "ramp": 1.0}) == {"mass": 1.2}
+    with pytest.raises(ValueError, match="needs perturbation.at"):
+        ScenarioSpec(name="x", perturbation={"mass": 1.2, "ramp": 1.0})
+    with pytest.raises(ValueError, match="must be ≥ 0"):
+        ScenarioSpec(name="x", perturbation={"mass": 1.2, "at": -1.0})
+    with pytest.raises(ValueError, match="nothing changes"):
+        ScenarioSpec(name="x", perturbation={"at": 1.0})
+
+
+def test_a_change_after_the_run_ends_is_a_located_error():
+    with pytest.raises(SpecError) as err:
+        api.validate(_pipeline([{"name": "late", "perturbation": {"conductivity": 1.2, "at": 90.0}}]))
+    (issue,) = err.value.issues
+    assert issue.path == "evaluation.scenarios[0].perturbation.at"
+    assert "after the run ends" in issue.message
+
+
+def test_change_at_zero_is_the_perturbed_run_and_a_later_one_leaves_the_past_alone(cache_dir):
+    out = api.run(_pipeline([
+        {"name": "nominal"},
+        {"name": "from-start", "perturbation": {"conductivity": 3.0}},
+        {"name": "at-zero", "perturbation": {"conductivity": 3.0, "at": 0.0}},
+        {"name": "at-45", "perturbation": {"conductivity": 3.0, "at": 45.0}},
+    ]), cache_dir=cache_dir)
+    assert out.ok
+    sc = {s["name"]: s for s in out.result["evaluation"]["scenarios"]}
+    art = {n.split("[")[1][:-1]: r.output.artifact for n, r in out.nodes.items() if n.startswith("evaluation[")}
+    assert sc["at-zero"]["j_track"] == pytest.approx(sc["from-start"]["j_track"], rel=1e-12)
+    before = art["at-45"].t < 45.0
+    np.testing.assert_array_equal(art["at-45"].Y[before], art["nominal"].Y[before])
+    assert not np.allclose(art["at-45"].Y[~before], art["nominal"].Y[~before])
+    change = sc["at-45"]["change"]
+    assert change["at"] == pytest.approx(45.0, abs=0.1) and change["scored_from"] == change["at"]
+    assert art["at-45"].change == (change["at"], change["complete_at"])
+    assert sc["at-45"]["j_track"] != sc["nominal"]["j_track"]
+
+
+@pytest.mark.parametrize(("scale", "responses"), [(3.0, 1), (1.05, 0)])
+def test_a_mid_run_step_routes_one_response_when_it_crosses_tau_and_none_when_it_does_not(scale, responses,
+                                                                                          cache_dir):
+    out = api.run(_pipeline([{"name": "step", "perturbation": {"conductivity": scale, "at": 45.0}}],
+                            supervision={"mode": "aurora"}), cache_dir=cache_dir)
+    assert out.ok
+    (sc,) = out.result["evaluation"]["scenarios"]
+    sup, change = sc["supervision"], sc["change"]
+    assert change["monitored_before"] and sup["tau_set_at"] < change["at"]
+    routed = [e for e in sup["events"] if e["diagnosis"] in ("C1", "C2", "C3", "instability")]
+    assert (change["peak_e_bar_over_tau"] > 1.0) == (responses > 0)
+    assert len(routed) == responses
+    Ts = sup["window_seconds"] / sup["window_steps"]
+    assert all(e["step"] * Ts >= change["at"] for e in routed)  # nothing before the change arrived
+
+
+def test_specified_tau_is_used_as_given(cache_dir):
+    out = api.run(_pipeline([{"name": "step", "perturbation": {"conductivity": 3.0, "at": 45.0}}],
+                            supervision={"mode": "aurora", "tau": 0.5}), cache_dir=cache_dir)
+    (sc,) = out.result["evaluation"]["scenarios"]
+    assert sc["supervision"]["tau"] == 0.5 and sc["supervision"]["tau_source"] == "specified"
+    with pytest.raises(SpecError, match="given twice"):
+        api.validate(_pipeline([{"name": "n"}], supervision={"mode": "aurora", "tau": 0.5,
+                                                              "thresholds": {"tau": 0.4}}))
+
+
+def test_sweep_scenarios_and_the_curve_bookkeeping():
+    assert scales([2.0, 1.5]) == pytest.approx([0.5, 2 / 3, 1.5, 2.0])
+    scen = sweep_scenarios(["mass", "actuator_gain"], [2.0], at=10.0, reference=None)
+    assert [s["perturbation"] for s in scen] == [{"mass": 0.5, "at": 10.0}, {"mass": 2.0, "at": 10.0},
+                                                 {"actuator_gain": 0.5, "at": 10.0},
+                                                 {"actuator_gain": 2.0, "at": 10.0},
+                                                 {"actuator_gain": 0.6, "at": 10.0}]
+    compared = {"scenarios": [
+        {"name": "a", "perturbation": {"mass": 2.0, "at": 1.0},
+         "none": {"j_track": 10.0, "j_track_after": 12.0, "stable": True},
+         "rls": {"j_track": 9.0, "j_track_after": 11.0, "stable": True},
+         "aurora": {"j_track": 8.0, "j_track_after": 9.0, "peak_e_bar_over_tau": 2.0, "stable": True}},
+        {"name": "b", "perturbation": {"mass": 3.0, "at": 1.0},
+         "none": {"j_track": 10.0, "j_track_after": 20.0, "stable": True},
+         "rls": {"j_track": "inf", "j_track_after": "inf", "stable": False},
+         "aurora": {"j_track": 8.0, "j_track_after": 21.0, "peak_e_bar_over_tau": 3.0, "stable": True}},
+        {"name": "c", "perturbation": {"mass": 0.8, "at": 1.0},
+         "none": {"j_track": 10.0, "j_track_after": 5.0, "stable": True},
+         "rls": {"j_track": 10.0, "j_track_after": 5.0, "stable": True},
+         "aurora": {"j_track": 10.0, "j_track_after": 5.04, "peak_e_bar_over_tau": 0.5, "stable": True}},
+    ]}
+    rows = table(compared, ["none", "rls", "aurora"])
+    assert [r["scale"] for r in rows] == [0.8, 2.0, 3.0]
+    assert rows[2]["rls"] == math.inf and rows[1]["aurora"] == 9.0
+    assert [r["crossed"] for r in rows] == [False, True, True]
+    assert crossing_points(rows) == {"mass": {"up": 2.0, "down": None}}
+    g = goals(rows)
+    assert g["aurora_worse_than_static"] == ["massx3"]  # 21 > 20·1.01; 5.04 ≤ 5·1.01 is within the tolerance
+    assert (g["crossed"], g["better_than_static_where_crossed"], g["better_than_rls_where_crossed"]) == (2, 1, 2)
+
+
+def test_robustness_curve_end_to_end(cache_dir, tmp_path, capsys):
+    """`aurora compare --sweep`: the change arrives one window after τ was set, every scenario
+    is scored from it, the table, crossing points and figure are written."""
+    from aurora_flow.cli import main
+
+    pipeline = tmp_path / "heat.yaml"
+    import yaml
+
+    pipeline.write_text(yaml.safe_dump(_pipeline([{"name": "nominal"}])))
+    code = main(["compare", str(pipeline), "--sweep", "--sizes", "3", "--modes", "none,aurora",
+                 "--cache-dir", str(cache_dir), "--out", str(tmp_path / "out"), "--quiet"])
+    text = capsys.readouterr().out
+    assert code == 0, text
+    import json
+
+    result = json.loads((tmp_path / "out" / "robustness.json").read_text())
+    assert (tmp_path / "out" / "robustness.png").stat().st_size > 5000
+    assert [(r["parameter"], r["scale"]) for r in result["rows"]] == [("conductivity", pytest.approx(1 / 3)),
+                                                                      ("conductivity", 3.0)]
+    assert result["tau_source"] == "calibrated" and result["change_at"] > result["monitor_start"]
+    assert result["duration"] == pytest.approx(result["change_at"] + 80.0)
+    for row in result["rows"]:
+        assert isinstance(row["none"], float) and isinstance(row["aurora"], float)
+        assert row["crossed"] is not None
+    assert "crossing point conductivity" in text and "J_track [%] from the change on" in text
