@@ -239,6 +239,9 @@ class SupervisionSpec(_Model):
     c3_decrease: float = Field(default=0.7, gt=0.0, lt=1.0, description="ρ ← c3_decrease·ρ when saturation limits")
     c3_increase: float = Field(default=1.3, gt=1.0, description="ρ ← c3_increase·ρ when margins do")
     c3_max_attempts: int = Field(default=2, ge=1, description="escalate after this many retunings")
+    degradation_margin: float | None = Field(default=1.0, ge=0.0, description=(
+        "revert a deployed response whose first full window has ē_w above max((1 + margin)·ē_w before it, τ), "
+        "and escalate that response's category from then on; null: keep every response"))
     monitor_start: float | None = Field(default=None, ge=0.0, description="seconds; default: after the reference transient")
     dwell_certificate: Literal["tight", "lyapunov"] = Field(default="tight", description=(
         "Theorem 1's Lyapunov matrices: tight = chosen by an SDP to minimize τ_d (falls back to lyapunov), "

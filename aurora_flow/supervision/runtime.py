@@ -37,7 +37,9 @@ fix the monitor's healthy reference subspace for θ_prin and, for a regulation l
 the output scale ē_w is measured against (its healthy RMS output).
 
 C3 attempts: ρ ← 0.7ρ (saturation) or 1.3ρ (margins); after ``c3_max_attempts`` retunings a
-further C3 escalates. The classifier sees ``margins_ok`` of the deployed design (control-stage
+further C3 escalates. Revert-on-degradation (``degradation_margin``; the paper reverts on
+instability only): a response whose first full window tracks worse than the window before it is
+reverted, and its operation is not asked for again (docs/readings.md §15). The classifier sees ``margins_ok`` of the deployed design (control-stage
 verification).
 """
 
@@ -104,19 +106,30 @@ Request = tuple[str, Mapping[str, Any]]
 CARRIED_STATE = ("z", "ref_prev")
 
 
-def _transfer(old: Any, new: Any, y: np.ndarray, x: np.ndarray) -> None:
+def _transfer(old: Any, new: Any, y: np.ndarray, x: np.ndarray, *, u_last: np.ndarray | None = None,
+              y_ref: np.ndarray | None = None) -> None:
     """Bumpless hand-over: the new policy's estimate from the projected state, and the loop
     state that belongs to the *signals* rather than to the design carried over when shapes
     agree (``CARRIED_STATE``): the integrator/internal-model state z and the reference memory
     ``ref_prev`` of the harmonic feedforward. Without the latter the new LQR's phasor
     (y_ref cos θ − ref_prev)/sin θ starts from ref_prev = 0: at ISS 1R's θ = ωT_s = 6.3·10⁻⁴ one
     step of an input ≈ 1600·y_ref, which saturated every actuator at every switch (s̄_w = 1) and
-    rang the lightly damped modes for some 40 windows (ē_w 5.7 against τ = 0.08)."""
+    rang the lightly damped modes for some 40 windows (ē_w 5.7 against τ = 0.08).
+
+    Then, with ``u_last`` (the input applied at the previous step) and a policy that can
+    (``align``), the internal-model state is initialized so that the new law continues from
+    ``u_last`` (Åström and Hägglund's bumpless transfer): the carried z held the integral that
+    corrected the *old* design's steady-state error, and under the new feedforward and gains
+    it made the input jump (on the suite's heat plate, from 0.4 to 1.3 at each deployment after
+    a mid-run change, a bump in ē_w that outweighed the redesign's gain)."""
     new.reset(y, x)
     for name in CARRIED_STATE:
         a, b = getattr(old, name, None), getattr(new, name, None)
         if isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and a.shape == b.shape:
             setattr(new, name, a.copy())
+    align = getattr(new, "align", None)
+    if u_last is not None and y_ref is not None and callable(align):
+        align(u_last, y, y_ref, x)
 
 
 class _SwitchedPolicy:
@@ -127,9 +140,11 @@ class _SwitchedPolicy:
         self.policy = design.controller.policy()
         self.pending: Design | None = None
         self.u_min, self.u_max = u_min, u_max
+        self.u_last: np.ndarray | None = None  # the input applied at the previous step
 
     def reset(self, y0: np.ndarray, x0: np.ndarray | None = None) -> None:
         self.policy.reset(y0, x0 if self.design.controller.needs_full_state else None)
+        self.u_last = None
 
     @property
     def state_estimate(self) -> np.ndarray:
@@ -138,13 +153,14 @@ class _SwitchedPolicy:
     def step(self, y: np.ndarray, y_ref: np.ndarray, x: np.ndarray | None = None, *, t: float = 0.0) -> np.ndarray:
         if self.pending is not None:
             new = self.pending.controller.policy()
-            _transfer(self.policy, new, y, x)
+            _transfer(self.policy, new, y, x, u_last=self.u_last, y_ref=y_ref)
             self.design, self.policy, self.pending = self.pending, new, None
         u = np.asarray(self.policy.step(y, y_ref, x if self.design.controller.needs_full_state else None, t=t),
                        dtype=float)
         if self.u_min is not None or self.u_max is not None:
             u_policy, u = u, np.clip(u, self.u_min, self.u_max)
             report_applied(self.policy, u_policy, u)
+        self.u_last = u
         return u
 
 
@@ -219,6 +235,11 @@ class SupervisedLoop:
         self._prev: tuple[np.ndarray, np.ndarray] | None = None
         self._cut: tuple[np.ndarray, np.ndarray] | None = None  # the fault's reduced actuator limits
         self._attempts: dict[str, int] = dict.fromkeys(CATEGORIES, 0)  # responses asked for, per category
+        self._window_steps = settings.window * settings.stride
+        # a deployed response on probation: (deployed at, ē_w before it, its operation)
+        self._probation: tuple[int, float, str] | None = None
+        self._asked: str | None = None  # the operation of the response in flight
+        self._reverted: set[str] = set()  # operations whose response made the loop worse
         self._withheld: Event | None = None
         self._scales = dict(plant.scales)
         self._modifier: Any = None  # the run's plant modifier (fault plan and scenario change)
@@ -318,6 +339,8 @@ class SupervisedLoop:
             if self._regulation:  # ē_w relative to the healthy output level (y_ref ≡ 0)
                 self._error_scale = math.sqrt(self._y_sq / max(self._y_n, 1))
                 self.monitor.set_error_scale(self._error_scale)
+        if self._probation is not None and self._judge_response(k, m):
+            return
         d = self.classifier.update(m, margins_ok=self.design.margins_ok)
         self.diagnoses.append(d)
         if self.mode == "aurora" and self.s.respond:
@@ -328,7 +351,31 @@ class SupervisedLoop:
             self._gs_select(k)
 
     # ------------------------------------------------------------------ modes
+    def _judge_response(self, k: int, m: WindowMetrics) -> bool:
+        """Revert-on-degradation: the first window wholly after a response's deployment must
+        not track worse than the window before it (by ``degradation_margin``) while above τ; a
+        response that does is reverted like an unstable one, and its operation is not asked for
+        again (the category escalates). Returns whether it reverted."""
+        deployed, before, operation = self._probation
+        if m.step - self._window_steps < deployed:
+            return False
+        self._probation = None
+        margin, tau = self.s.degradation_margin, self.classifier.tau
+        if margin is None or tau is None or not math.isfinite(before):
+            return False
+        if not (m.e_bar > max((1.0 + margin) * before, tau)):  # NaN / +∞ (diverged): the instability rule
+            return False
+        ev = self.switch.revert(k, reason="degradation")
+        self.events.append(Event(m.index, k, "degradation", "revert",
+                                 {"e_bar": m.e_bar, "e_bar_before": before, "reverted_operation": operation},
+                                 switch=[ev.to_dict()]))
+        self._reverted.add(operation)
+        self._inflight = None
+        self._deploy(k, self.switch.active, ev)
+        return True
+
     def _ask(self, k: int, request: Request, event: Event, tries: int = 0) -> None:
+        self._asked = request[0]
         design, work = self._respond(*request)
         event.graph = work.to_dict()
         if design is not None:
@@ -389,6 +436,10 @@ class SupervisedLoop:
                 self._prev = None
         self.theta_design = _operators(design.rom)
         self.classifier.reset()
+        self._probation = None
+        if self.mode == "aurora" and ev.kind == "deployed" and self._asked is not None and self.metrics:
+            self._probation = (k, self.metrics[-1].e_bar, self._asked)
+            self._asked = None
 
     def _route(self, k: int, d: Diagnosis) -> None:
         cat = d.category
@@ -410,6 +461,10 @@ class SupervisedLoop:
             return
         if recipe.needs_estimator and self.rls is None:
             self.events.append(Event(d.window, k, cat, "escalate", d.evidence | {"reason": "no projection basis for RLS"}))
+            return
+        if recipe.operation in self._reverted:
+            self.events.append(Event(d.window, k, cat, "escalate", d.evidence | {
+                "reason": f"a {recipe.operation} response made the loop worse and was reverted"}))
             return
         if recipe.max_attempts_setting is not None:
             if self._attempts[cat] >= getattr(self.s, recipe.max_attempts_setting):

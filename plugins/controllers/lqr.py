@@ -243,15 +243,34 @@ class LQRPolicy:
         self._z_before = self.z
         self.ref_prev = np.zeros(self.d.Cr.shape[0])
 
-    def feedforward(self, y_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(r_ff, u_ff) for the current reference sample (module docstring)."""
+    def feedforward(self, y_ref: np.ndarray, *, remember: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """(r_ff, u_ff) for the current reference sample (module docstring); ``remember`` False
+        leaves the harmonic feedforward's reference memory as it was."""
         d = self.d
         if d.Xh is None:
             return d.Nx @ y_ref, d.Nu @ y_ref
         theta = d.omega_ref * d.sample_time
         phasor = (y_ref * np.cos(theta) - self.ref_prev) / np.sin(theta) + 1j * y_ref
-        self.ref_prev = np.array(y_ref, dtype=float)
+        if remember:
+            self.ref_prev = np.array(y_ref, dtype=float)
         return (d.Xh @ phasor).imag, (d.Uh @ phasor).imag
+
+    def align(self, u_target: np.ndarray, y: np.ndarray, y_ref: np.ndarray, x: np.ndarray | None = None) -> None:
+        """Bumpless transfer (integrator initialization): move z by the least-squares
+        δz = K_z⁺ (u − u_target), so the next step's law gives the input the loop applied last
+        instead of jumping to the new design's; without integral action nothing moves."""
+        d = self.d
+        if not d.nz:
+            return
+        if d.operating_point is not None:
+            y, y_ref = y - d.operating_point[1], y_ref - d.operating_point[1]
+        if d.needs_full_state:
+            r_hat = d.left_basis.T @ x
+        else:
+            r_hat = self.prior + d.M @ (y - d.Cr @ self.prior)
+        r_ff, u_ff = self.feedforward(np.asarray(y_ref, dtype=float), remember=False)
+        u = u_ff - d.Kx @ (r_hat - r_ff) - d.Kz @ self.z
+        self.z = self.z + np.linalg.lstsq(d.Kz, u - np.asarray(u_target, dtype=float), rcond=None)[0]
 
     @property
     def state_estimate(self) -> np.ndarray:

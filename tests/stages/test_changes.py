@@ -208,3 +208,61 @@ def test_robustness_curve_end_to_end(cache_dir, tmp_path, capsys):
         assert isinstance(row["none"], float) and isinstance(row["aurora"], float)
         assert row["crossed"] is not None
     assert "crossing point conductivity" in text and "J_track [%] from the change on" in text
+
+
+@pytest.mark.parametrize("margin", [1.0, None])
+def test_a_response_that_makes_the_loop_worse_is_reverted_and_not_asked_again(margin, cache_dir):
+    """Conductivity ×5 needs more heat than the heaters have: the inputs sit at the limit and
+    the RLS estimate of B from that (constant-input) data is wrong, so its redesign drives the
+    heaters to the other limit. The first full window after it tracks > 2× worse than the one
+    before: the design is reverted (revert-on-degradation) and C2 escalates from then on;
+    ``degradation_margin: null`` keeps it."""
+    out = api.run(_pipeline([{"name": "step", "perturbation": {"conductivity": 5.0, "at": 45.0}}],
+                            supervision={"mode": "aurora", "degradation_margin": margin}), cache_dir=cache_dir)
+    (sc,) = out.result["evaluation"]["scenarios"]
+    events = sc["supervision"]["events"]
+    first = next(i for i, e in enumerate(events) if e["response"] == "rls_update")
+    reverts = [e for e in events if e["diagnosis"] == "degradation"]
+    if margin is None:
+        assert reverts == []
+        return
+    (revert,) = reverts
+    assert events[first + 1] is revert and revert["response"] == "revert"
+    assert revert["evidence"]["e_bar"] > 2.0 * revert["evidence"]["e_bar_before"]
+    assert revert["switch"][0]["kind"] == "reverted"
+    later = events[first + 2:]
+    assert later and all(e["response"] == "escalate" for e in later if e["diagnosis"] == "C2")
+    assert sc["supervision"]["deployed"][-1] != "rls"  # the loop ended on the design before the response
+
+
+def test_bumpless_alignment_continues_the_applied_input():
+    """After a hand-over the new LQR's first input equals the one the loop applied last
+    (integrator initialization); a design without integral action has nothing to align."""
+    from aurora_flow.supervision.runtime import _transfer
+    from aurora_flow.testing import tiny_dataset, tiny_rom, tiny_system
+    from aurora_flow_plugins.controllers.lqr import LQR, LQRParams
+
+    system = tiny_system()
+    data = tiny_dataset(system)
+    rom = tiny_rom(system, data)
+    make = LQR()
+    old = make.design(rom, data, system.metadata, LQRParams(rho=1.0, integral=True)).policy()
+    new_design = make.design(rom, data, system.metadata, LQRParams(rho=0.3, integral=True))
+    x = np.linspace(-0.01, 0.01, system.n)
+    y, y_ref = np.asarray(system.C @ x, dtype=float), np.full(system.p, 0.02)
+    old.reset(y, x)
+    old.z = np.full(old.z.shape, 0.01)
+    u_last = old.step(y, y_ref)
+    lo, hi = new_design.u_limits
+    assert np.all((u_last > lo) & (u_last < hi)), "the inputs must stay inside the limits for this test"
+    new = new_design.policy()
+    _transfer(old, new, y, x, u_last=u_last, y_ref=y_ref)
+    np.testing.assert_allclose(new.step(y, y_ref), u_last, atol=1e-10)
+    unaligned = new_design.policy()
+    _transfer(old, unaligned, y, x)
+    assert not np.allclose(unaligned.step(y, y_ref), u_last, atol=1e-3)
+    plain = make.design(rom, data, system.metadata, LQRParams(rho=0.3, integral=False)).policy()
+    plain.reset(y, x)
+    z = plain.z.copy()
+    plain.align(u_last, y, y_ref, x)
+    np.testing.assert_array_equal(plain.z, z)
