@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import copy
 import math
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,16 +19,11 @@ from aurora_flow.stages.changes import RAMP_UPDATES, Combined, ScheduledChange, 
 from aurora_flow.stages.runner import _Retargetable
 from aurora_flow.supervision.plan import FaultPlan
 
-HEAT = {
-    "name": "heat-change",
-    "system": {"plugin": "heat2d", "params": {"n": 10, "conductivity": 0.01}},
-    "data": {"excitation": {"plugin": "prbs"}, "amplitude": 0.5},
-    "rom": {"plugin": "pod_galerkin", "params": {"energy": 0.995}},
-    "control": {"plugin": "lqr", "params": {"rho": 1.0, "integral": True, "integral_weight": 100.0,
-                                            "estimator": "kalman", "measurement_noise": 0.3}},
-    "evaluation": {"reference": {"kind": "step", "amplitude": 1.0, "start": 1.0}, "noise_std": 0.005,
-                   "duration": 80.0, "scenarios": [{"name": "nominal"}]},
-}
+sys.path.insert(0, str(Path(__file__).parents[1] / "supervision"))
+from test_runtime import PIPELINE  # noqa: E402  (the suite's supervised heat plate)
+
+#: its 40 s horizon leaves the monitor too little time after τ is set: 80 s
+HEAT = PIPELINE | {"evaluation": PIPELINE["evaluation"] | {"duration": 80.0}}
 
 
 def _pipeline(scenarios, **extra):
