@@ -953,5 +953,5 @@ def robustness_curve(
         from aurora_flow.plots import plot_robustness
 
         plot_robustness(rows, modes, out / ROBUSTNESS_PNG, result["crossing"],
-                        title=f"{spec.name}: J_track after a mid-run change at {at:g} s")
+                        title=f"{spec.name}: J_track after a mid-run change at {at:.4g} s")
     return result

@@ -303,6 +303,11 @@ def plot_supervision(scenarios: Sequence[Any], path: Path, title: str = "") -> N
 
 #: the comparison tables' names of the supervision modes
 MODE_LABELS = {"none": "static", "gain_scheduled": "GS", "rls": "RLS-A", "aurora": "AURORA"}
+#: line styles of the modes on the robustness curve (drawn in this order, AURORA on top)
+MODE_STYLES = {"none": {"color": "black", "ls": "-", "marker": "s"},
+               "gain_scheduled": {"color": "tab:blue", "ls": "--", "marker": "^"},
+               "rls": {"color": "tab:green", "ls": ":", "marker": "v"},
+               "aurora": {"color": "tab:red", "ls": "-", "marker": "o", "lw": 1.8}}
 
 
 def plot_robustness(rows: Sequence[Mapping[str, Any]], modes: Sequence[str], path: Path,
@@ -312,6 +317,7 @@ def plot_robustness(rows: Sequence[Mapping[str, Any]], modes: Sequence[str], pat
     points where AURORA's ē_w crossed τ circled, the smallest crossing changes dotted. An
     unstable run (J = ∞) is drawn as a cross on the panel's upper edge."""
     import matplotlib
+    import matplotlib.ticker
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -326,8 +332,9 @@ def plot_robustness(rows: Sequence[Mapping[str, Any]], modes: Sequence[str], pat
         x = [r["scale"] for r in sel]
         for mode in modes:
             y = [r.get(mode) if isinstance(r.get(mode), float) else math.nan for r in sel]
-            line, = ax.plot(x, [v if math.isfinite(v) else math.nan for v in y], marker="o", ms=3.5, lw=1.2,
-                            label=MODE_LABELS.get(mode, mode))
+            style = {"lw": 1.2} | MODE_STYLES.get(mode, {"marker": "o"})
+            line, = ax.plot(x, [v if math.isfinite(v) else math.nan for v in y], ms=3.5,
+                            label=MODE_LABELS.get(mode, mode), **style)
             blown = [(xi, top) for xi, v in zip(x, y) if math.isinf(v)]
             if blown:
                 ax.plot(*zip(*blown), ls="none", marker="x", ms=7, color=line.get_color())
@@ -341,7 +348,13 @@ def plot_robustness(rows: Sequence[Mapping[str, Any]], modes: Sequence[str], pat
                 ax.axvline(s, color="0.5", ls=":", lw=0.9)
         ax.axvline(1.0, color="0.8", lw=0.8)
         ax.set_xscale("log")
-        ax.set_yscale("log")
+        if finite and max(finite) > 3.0 * min(finite) > 0:  # a wide range reads on log axes
+            ax.set_yscale("log")
+            ax.yaxis.set_major_locator(matplotlib.ticker.LogLocator(subs=(1.0, 2.0, 5.0)))
+            ax.yaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:g}"))
+            ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        ax.set_xticks(x, [f"{v:.2g}" for v in x], rotation=45)
+        ax.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
         ax.set_xlabel(f"{parameter}: θ/θ₀ after the change", fontsize=8)
         ax.set_ylabel("J_track after the change [%]", fontsize=8)
         ax.tick_params(labelsize=7)
