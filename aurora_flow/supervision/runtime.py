@@ -37,10 +37,10 @@ fix the monitor's healthy reference subspace for θ_prin and, for a regulation l
 the output scale ē_w is measured against (its healthy RMS output).
 
 C3 attempts: ρ ← 0.7ρ (saturation) or 1.3ρ (margins); after ``c3_max_attempts`` retunings a
-further C3 escalates. Revert-on-degradation (``degradation_margin``; the paper reverts on
-instability only): a response whose first full window tracks worse than the window before it is
-reverted, and its operation is not asked for again (docs/readings.md §15). The classifier sees ``margins_ok`` of the deployed design (control-stage
-verification).
+further C3 escalates. The classifier sees ``margins_ok`` of the deployed design (control-stage
+verification). Revert-on-degradation (``degradation_margin``; the paper reverts on instability
+only): a response whose first full window tracks worse than the window before it is reverted,
+and its operation is not asked for again (docs/readings.md §15).
 """
 
 from __future__ import annotations
@@ -363,7 +363,7 @@ class SupervisedLoop:
         margin, tau = self.s.degradation_margin, self.classifier.tau
         if margin is None or tau is None or not math.isfinite(before):
             return False
-        if not (m.e_bar > max((1.0 + margin) * before, tau)):  # NaN / +∞ (diverged): the instability rule
+        if not (m.e_bar > max((1.0 + margin) * before, tau)):  # NaN: no error measured, keep it
             return False
         ev = self.switch.revert(k, reason="degradation")
         self.events.append(Event(m.index, k, "degradation", "revert",

@@ -189,7 +189,7 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
             j = math.nan
 
     series = window_series(outcome.metrics, outcome.diagnoses)
-    decisive = [e for e in outcome.events if e.diagnosis in (*categories.CATEGORIES, "instability")]
+    decisive = [e for e in outcome.events if e.diagnosis in (*categories.CATEGORIES, "instability", "degradation")]
     triggers = tuple(e.step * Ts for e in decisive)
     step = max(1, n_steps // MAX_PLOT_SAMPLES)
     artifact = SupervisedScenarioResult(scenario["name"], res.t[::step], res.Y[::step], res.Y_ref[::step],
