@@ -694,6 +694,7 @@ def fault_summary(name: str, nodes: dict[str, NodeResult], seconds: float, thres
         "pipeline": name,
         "seconds": round(seconds, 3),
         "thresholds": thresholds,
+        "tau": thresholds.get("tau") or "calibrated",  # which τ the table used (a specification or calibrated)
         "trials": trials,
         "failed": failed,
         "accuracy": accuracy,
@@ -819,7 +820,7 @@ def compare(
     ``rls`` RLS-A, ``aurora`` the diagnostic supervisor —, everything upstream of the
     evaluation shared through the cache.
 
-    Returns ``{pipeline, modes, scenarios: [{name, perturbation, <mode>: {j_track, stable}}],
+    Returns ``{pipeline, modes, tau, scenarios: [{name, perturbation, <mode>: {j_track, stable}}],
     mean: {<mode>: {all, nominal, perturbed}}, failed: [...], warnings: [{mode, scenario, warning}]}``,
     with a column ``j_star`` (the full-order design's J*) beside the modes under
     ``evaluation.reference_design: full_order``;
@@ -863,6 +864,7 @@ def compare(
         mean[mode] = {"all": avg(all_rows), "nominal": avg([r for r in all_rows if not r["perturbation"]]),
                       "perturbed": avg([r for r in all_rows if r["perturbation"]])}
     return _finite({"pipeline": pipeline.spec.name, "modes": modes, "seconds": round(time.perf_counter() - start, 3),
+                    "tau": pipeline.spec.supervision.threshold_overrides().get("tau") or "calibrated",
                     "scenarios": list(rows.values()), "mean": mean, "failed": failed, "warnings": warnings})
 
 

@@ -645,6 +645,8 @@ def _compare(args: argparse.Namespace) -> int:
     for key in ("nominal", "perturbed", "all"):
         vals = [result["mean"][m][key] for m in modes]
         print(f"{'mean ' + key:<18}" + "".join(f"{('—' if v is None else f'{v:.3g} %'):>16}" for v in vals))
+    if "aurora" in modes:
+        print(f"τ: {result['tau']}")
     for f in result["failed"]:
         print(f"FAILED {f['mode']}: {f['error']}")
     for w in result["warnings"]:
