@@ -352,19 +352,24 @@ class SupervisedLoop:
 
     # ------------------------------------------------------------------ modes
     def _judge_response(self, k: int, m: WindowMetrics) -> bool:
-        """Revert-on-degradation: the first window wholly after a response's deployment must
-        not track worse than the window before it (by ``degradation_margin``) while above τ; a
-        response that does is reverted like an unstable one, and its operation is not asked for
-        again (the category escalates). Returns whether it reverted."""
+        """Revert-on-degradation: no window closed after a response's deployment, up to the
+        first that lies wholly after it, may track worse than the window before it (by
+        ``degradation_margin``) while above τ; a response that does is reverted like an
+        unstable one, and its operation is not asked for again (the category escalates).
+        Returns whether it reverted. The windows that still hold samples of the old loop are
+        judged too: a redesign that diverges shows within a fraction of a window (the CD player
+        after an actuator-gain step: ē_w 2.5 → 2900 before the first full window closed)."""
         deployed, before, operation = self._probation
-        if m.step - self._window_steps < deployed:
+        if m.step <= deployed:
             return False
-        self._probation = None
+        if m.step - self._window_steps >= deployed:  # the first full window: the last one judged
+            self._probation = None
         margin, tau = self.s.degradation_margin, self.classifier.tau
         if margin is None or tau is None or not math.isfinite(before):
             return False
         if not (m.e_bar > max((1.0 + margin) * before, tau)):  # NaN: no error measured, keep it
             return False
+        self._probation = None
         ev = self.switch.revert(k, reason="degradation")
         self.events.append(Event(m.index, k, "degradation", "revert",
                                  {"e_bar": m.e_bar, "e_bar_before": before, "reverted_operation": operation},
