@@ -239,6 +239,9 @@ class SupervisionSpec(_Model):
     c3_decrease: float = Field(default=0.7, gt=0.0, lt=1.0, description="ρ ← c3_decrease·ρ when saturation limits")
     c3_increase: float = Field(default=1.3, gt=1.0, description="ρ ← c3_increase·ρ when margins do")
     c3_max_attempts: int = Field(default=2, ge=1, description="escalate after this many retunings")
+    validate_rom: bool = Field(default=True, description=(
+        "before a response with a new ROM deploys, a shadow monitor runs that ROM for one window on the live "
+        "loop; it deploys only if its ROM residual ρ̄_w beats the current ROM's"))
     degradation_margin: float | None = Field(default=1.0, ge=0.0, description=(
         "revert a deployed response whose first full window has ē_w above max((1 + margin)·ē_w before it, τ), "
         "and escalate that response's category from then on; null: keep every response"))

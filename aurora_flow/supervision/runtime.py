@@ -38,9 +38,12 @@ the output scale ē_w is measured against (its healthy RMS output).
 
 C3 attempts: ρ ← 0.7ρ (saturation) or 1.3ρ (margins); after ``c3_max_attempts`` retunings a
 further C3 escalates. The classifier sees ``margins_ok`` of the deployed design (control-stage
-verification). Revert-on-degradation (``degradation_margin``; the paper reverts on instability
-only): a response whose first full window tracks worse than the window before it is reverted,
-and its operation is not asked for again (docs/readings.md §15).
+verification). Two guards the paper does not state (docs/readings.md §15): a response with a
+new ROM is first validated on the live loop (``validate_rom``: a shadow monitor's ρ̄_w of that
+ROM over one window must beat the current ROM's), and revert-on-degradation
+(``degradation_margin``; the paper reverts on instability only): a response whose windows up to
+the first full one after it track worse than the window before it is reverted, and its
+operation is not asked for again.
 """
 
 from __future__ import annotations
@@ -240,6 +243,8 @@ class SupervisedLoop:
         self._probation: tuple[int, float, str] | None = None
         self._asked: str | None = None  # the operation of the response in flight
         self._reverted: set[str] = set()  # operations whose response made the loop worse
+        # a redesign whose new ROM is being validated: (shadow monitor, design, event, request, tries)
+        self._trial: tuple[WindowMonitor, Design, Event, Request, int] | None = None
         self._withheld: Event | None = None
         self._scales = dict(plant.scales)
         self._modifier: Any = None  # the run's plant modifier (fault plan and scenario change)
@@ -328,6 +333,10 @@ class SupervisedLoop:
         if self.policy.pending is not None or np.size(r_hat) != self.monitor.r:
             r_hat = None  # the new policy takes over at the next step
         m = self.monitor.update(k, x, y, u, y_ref, r_hat=r_hat, u_model=u_model)
+        if self._trial is not None:
+            shadow = self._trial[0].update(k, x, y, u, y_ref, u_model=u_model)
+            if shadow is not None:
+                self._validated(k, shadow)
         if m is None:
             return
         self.metrics.append(m)
@@ -375,7 +384,7 @@ class SupervisedLoop:
                                  {"e_bar": m.e_bar, "e_bar_before": before, "reverted_operation": operation},
                                  switch=[ev.to_dict()]))
         self._reverted.add(operation)
-        self._inflight = None
+        self._inflight = self._trial = None
         self._deploy(k, self.switch.active, ev)
         return True
 
@@ -412,6 +421,37 @@ class SupervisedLoop:
         if design is None:
             event.switch.append({"kind": "failed", "step": k, "reason": (event.graph or {}).get("error", "redesign failed")})
             return
+        if (self.mode == "aurora" and self.s.validate_rom and design.rom is not self.design.rom
+                and k >= self.monitor_start):
+            shadow = self._monitor(design)
+            if shadow.N is not None:  # the new ROM predicts from Ψᵀx: validate it on the live loop first
+                if self._healthy_X is not None:
+                    shadow.set_healthy_snapshots(self._healthy_X)
+                if self._error_scale is not None:
+                    shadow.set_error_scale(self._error_scale)
+                self._trial = (shadow, design, event, request, tries)
+                event.switch.append({"kind": "validating", "step": k, "label": design.label})
+                return
+        self._propose(k, design, event, request, tries)
+
+    def _validated(self, k: int, shadow: WindowMetrics) -> None:
+        """A redesign's new ROM has predicted one window of the live loop (ρ̄_w of the shadow
+        monitor): it is proposed for deployment when that residual is below the current ROM's
+        latest ρ̄_w, else rejected (a later diagnosis asks again, with more data). RLS fits
+        [A_d B_d] one step ahead; its open-loop prediction over a window is what the loop relies
+        on, and closed-loop data after an abrupt change can fit the first and fail the second."""
+        _, design, event, request, tries = self._trial
+        current = next((w.rho_bar for w in reversed(self.metrics) if math.isfinite(w.rho_bar)), math.nan)
+        self._trial = None
+        record = {"step": k, "label": design.label, "rho_bar_new": shadow.rho_bar, "rho_bar_current": current}
+        if math.isfinite(shadow.rho_bar) and math.isfinite(current) and not shadow.rho_bar < current:
+            event.switch.append({"kind": "rejected", **record,
+                                 "reason": "the new ROM predicted the last window no better than the current one"})
+            return
+        event.switch.append({"kind": "validated", **record})
+        self._propose(k, design, event, request, tries)
+
+    def _propose(self, k: int, design: Design, event: Event, request: Request, tries: int) -> None:
         ev = self.switch.propose(k, design, design.controller.closed_loop_matrix(), label=design.label)
         event.switch.append(ev.to_dict())
         if ev.kind == "deployed":
@@ -451,12 +491,12 @@ class SupervisedLoop:
         if cat == "instability":
             ev = self.switch.revert(k)
             self.events.append(Event(d.window, k, cat, "revert", d.evidence, switch=[ev.to_dict()]))
-            self._inflight = None
+            self._inflight = self._trial = None
             self._deploy(k, self.switch.active, ev)
             return
         if cat != "escalate" and cat not in CATEGORIES:
             return
-        if cat == "escalate" or self._inflight is not None or self.switch.has_pending:
+        if cat == "escalate" or self._inflight is not None or self._trial is not None or self.switch.has_pending:
             self.events.append(Event(d.window, k, cat, "escalate" if cat == "escalate" else "busy", d.evidence))
             return
         recipe = CATEGORIES[cat].response

@@ -123,7 +123,7 @@ def test_change_at_zero_is_the_perturbed_run_and_a_later_one_leaves_the_past_alo
     assert sc["at-45"]["j_track"] != sc["nominal"]["j_track"]
 
 
-@pytest.mark.parametrize(("scale", "responses"), [(3.0, 1), (1.05, 0)])
+@pytest.mark.parametrize(("scale", "responses"), [(2.0, 1), (1.05, 0)])
 def test_a_mid_run_step_routes_one_response_when_it_crosses_tau_and_none_when_it_does_not(scale, responses,
                                                                                           cache_dir):
     out = api.run(_pipeline([{"name": "step", "perturbation": {"conductivity": scale, "at": 45.0}}],
@@ -132,7 +132,8 @@ def test_a_mid_run_step_routes_one_response_when_it_crosses_tau_and_none_when_it
     (sc,) = out.result["evaluation"]["scenarios"]
     sup, change = sc["supervision"], sc["change"]
     assert change["monitored_before"] and sup["tau_set_at"] < change["at"]
-    routed = [e for e in sup["events"] if e["diagnosis"] in ("C1", "C2", "C3", "instability")]
+    routed = [e for e in sup["events"] if e["diagnosis"] in ("C1", "C2", "C3", "instability")
+              and e["response"] not in ("busy", "escalate")]  # a response asked for, not a diagnosis held back
     assert (change["peak_e_bar_over_tau"] > 1.0) == (responses > 0)
     assert len(routed) == responses
     Ts = sup["window_seconds"] / sup["window_steps"]
@@ -224,10 +225,12 @@ def test_a_response_that_makes_the_loop_worse_is_reverted_and_not_asked_again(ma
         assert reverts == []
         return
     (revert,) = reverts
-    assert events[first + 1] is revert and revert["response"] == "revert"
+    after = [e for e in events[first + 1:] if e["response"] != "busy"]  # diagnoses while it was validated
+    assert after[0] is revert and revert["response"] == "revert"
+    assert [s["kind"] for s in events[first]["switch"]] == ["validating", "validated", "deployed"]
     assert revert["evidence"]["e_bar"] > 2.0 * revert["evidence"]["e_bar_before"]
     assert revert["switch"][0]["kind"] == "reverted"
-    later = events[first + 2:]
+    later = after[1:]
     assert later and all(e["response"] == "escalate" for e in later if e["diagnosis"] == "C2")
     assert sc["supervision"]["deployed"][-1] != "rls"  # the loop ended on the design before the response
 
@@ -263,3 +266,25 @@ def test_bumpless_alignment_continues_the_applied_input():
     z = plain.z.copy()
     plain.align(u_last, y, y_ref, x)
     np.testing.assert_array_equal(plain.z, z)
+
+
+@pytest.mark.parametrize(("new", "current", "deployed"), [(0.1, 0.5, True), (0.5, 0.5, False), (0.7, 0.5, False),
+                                                          (float("nan"), 0.5, True)])
+def test_a_new_rom_deploys_only_when_it_predicted_the_live_window_better(new, current, deployed):
+    """ROM validation: the shadow monitor's ρ̄_w of the redesign's ROM against the current ROM's
+    latest ρ̄_w; a window the shadow could not score (NaN) does not hold the redesign back."""
+    from types import SimpleNamespace
+
+    from aurora_flow.supervision.responses import Event
+    from aurora_flow.supervision.runtime import SupervisedLoop
+
+    proposed = []
+    event = Event(0, 10, "C2", "rls_update")
+    loop = SimpleNamespace(_trial=(None, SimpleNamespace(label="rls"), event, ("rls_update", {}), 0),
+                           metrics=[SimpleNamespace(rho_bar=current), SimpleNamespace(rho_bar=float("nan"))],
+                           _propose=lambda k, design, ev, request, tries: proposed.append((k, design.label)))
+    SupervisedLoop._validated(loop, 42, SimpleNamespace(rho_bar=new))
+    assert loop._trial is None
+    assert proposed == ([(42, "rls")] if deployed else [])
+    assert event.switch[-1]["kind"] == ("validated" if deployed else "rejected")
+    assert event.switch[-1]["rho_bar_current"] == current  # the latest finite residual of the current ROM
