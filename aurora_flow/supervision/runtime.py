@@ -135,6 +135,18 @@ def _transfer(old: Any, new: Any, y: np.ndarray, x: np.ndarray, *, u_last: np.nd
         align(u_last, y, y_ref, x)
 
 
+def _same_basis(a: Any, b: Any) -> bool:
+    """Whether two ROMs project with the same left basis Ψ, by value: a ROM read back from the
+    cache holds an equal copy, not the same array (an identity test reset the RLS estimate after
+    a cached redesign and not after a computed one, so a rerun differed from the first run)."""
+    if a.order != b.order:
+        return False
+    pa, pb = getattr(a, "left_basis", None), getattr(b, "left_basis", None)
+    if pa is None or pb is None:
+        return pa is pb
+    return pa is pb or np.array_equal(pa, pb)
+
+
 class _SwitchedPolicy:
     """The policy run_closed_loop sees: the active design's policy, clipped to the current limits."""
 
@@ -421,7 +433,7 @@ class SupervisedLoop:
         if design is None:
             event.switch.append({"kind": "failed", "step": k, "reason": (event.graph or {}).get("error", "redesign failed")})
             return
-        if (self.mode == "aurora" and self.s.validate_rom and design.rom is not self.design.rom
+        if (self.mode == "aurora" and self.s.validate_rom and design.rom_node != self.design.rom_node
                 and k >= self.monitor_start):
             shadow = self._monitor(design)
             if shadow.N is not None:  # the new ROM predicts from Ψᵀx: validate it on the live loop first
@@ -470,13 +482,13 @@ class SupervisedLoop:
         self.policy.pending = design
         self.deployments.append(k)
         self.deployed_labels.append(design.label)
-        if design.rom is not old.rom:
+        if design.rom_node != old.rom_node:
             self.monitor = self._monitor(design)
             if self._healthy_X is not None and self.monitor.N is not None:
                 self.monitor.set_healthy_snapshots(self._healthy_X)
             if self._error_scale is not None:
                 self.monitor.set_error_scale(self._error_scale)
-            if self.rls is None or design.rom.order != old.rom.order or design.rom.left_basis is not old.rom.left_basis:
+            if self.rls is None or not _same_basis(design.rom, old.rom):
                 self.rls = self._rls(design)
                 self._prev = None
         self.theta_design = _operators(design.rom)

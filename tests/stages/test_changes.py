@@ -288,3 +288,18 @@ def test_a_new_rom_deploys_only_when_it_predicted_the_live_window_better(new, cu
     assert proposed == ([(42, "rls")] if deployed else [])
     assert event.switch[-1]["kind"] == ("validated" if deployed else "rejected")
     assert event.switch[-1]["rho_bar_current"] == current  # the latest finite residual of the current ROM
+
+
+def test_a_rerun_from_the_cache_reproduces_the_supervised_run(tmp_path):
+    """Two RLS responses in a row: the second continues the first's estimate when the basis is
+    unchanged. A redesign read back from the cache holds an equal copy of the basis, not the same
+    array; the run must not depend on which (an identity test once made a rerun differ)."""
+    pipeline = _pipeline([{"name": "step", "perturbation": {"conductivity": 0.5, "at": 45.0}}],
+                         supervision={"mode": "aurora"})
+    first = api.run(pipeline, cache_dir=tmp_path)
+    again = api.run(pipeline, cache_dir=tmp_path, rerun=["evaluation"])
+    (a,), (b,) = first.result["evaluation"]["scenarios"], again.result["evaluation"]["scenarios"]
+    rls = [e for e in b["supervision"]["events"] if e["response"] == "rls_update"]
+    assert len(rls) >= 2 and any(e["nodes"]["executed"] == [] for e in rls)  # the rerun read redesigns back
+    assert b["j_track"] == a["j_track"]
+    assert [e["step"] for e in b["supervision"]["events"]] == [e["step"] for e in a["supervision"]["events"]]
