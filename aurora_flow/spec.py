@@ -21,7 +21,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any, Literal
 
-from pydantic import BaseModel, ByteSize, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ByteSize, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from aurora_flow.yamlsource import Path, SourceMap
 
@@ -260,11 +260,16 @@ class SupervisionSpec(_Model):
         """The SupervisorThresholds overrides, a specified τ included."""
         return dict(self.thresholds) | ({} if isinstance(self.tau, str) else {"tau": float(self.tau)})
 
+    @field_validator("tau")
+    @classmethod
+    def _positive_tau(cls, tau: str | float) -> str | float:
+        if not isinstance(tau, str) and not tau > 0:
+            raise ValueError(f"τ must be 'calibrated' or a number > 0, got {tau}")
+        return tau
+
     @model_validator(mode="after")
     def _known_thresholds(self) -> SupervisionSpec:
         if not isinstance(self.tau, str):
-            if not self.tau > 0:
-                raise ValueError(f"supervision.tau must be 'calibrated' or a number > 0, got {self.tau}")
             if isinstance(self.thresholds, dict) and self.thresholds.get("tau") is not None:
                 raise ValueError("τ is given twice: as supervision.tau and as supervision.thresholds.tau; keep one")
         if self.thresholds:
