@@ -255,22 +255,27 @@ class LQRPolicy:
             self.ref_prev = np.array(y_ref, dtype=float)
         return (d.Xh @ phasor).imag, (d.Uh @ phasor).imag
 
+    def _law(self, y: np.ndarray, y_ref: np.ndarray, x: np.ndarray | None, *, remember: bool = True,
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The unclipped law at this sample: (δy, δy_ref, r̂, u), outputs in deviations from the
+        operating point; ``remember`` False leaves the feedforward's reference memory alone."""
+        d = self.d
+        if d.operating_point is not None:
+            y, y_ref = y - d.operating_point[1], y_ref - d.operating_point[1]
+        r_hat = d.left_basis.T @ x if d.needs_full_state else self.prior + d.M @ (y - d.Cr @ self.prior)
+        r_ff, u_ff = self.feedforward(np.asarray(y_ref, dtype=float), remember=remember)
+        u = u_ff - d.Kx @ (r_hat - r_ff)
+        if d.nz:
+            u = u - d.Kz @ self.z
+        return y, y_ref, r_hat, u
+
     def align(self, u_target: np.ndarray, y: np.ndarray, y_ref: np.ndarray, x: np.ndarray | None = None) -> None:
         """Bumpless transfer (integrator initialization): move z by the least-squares
         δz = K_z⁺ (u − u_target), so the next step's law gives the input the loop applied last
         instead of jumping to the new design's; without integral action nothing moves."""
-        d = self.d
-        if not d.nz:
-            return
-        if d.operating_point is not None:
-            y, y_ref = y - d.operating_point[1], y_ref - d.operating_point[1]
-        if d.needs_full_state:
-            r_hat = d.left_basis.T @ x
-        else:
-            r_hat = self.prior + d.M @ (y - d.Cr @ self.prior)
-        r_ff, u_ff = self.feedforward(np.asarray(y_ref, dtype=float), remember=False)
-        u = u_ff - d.Kx @ (r_hat - r_ff) - d.Kz @ self.z
-        self.z = self.z + np.linalg.lstsq(d.Kz, u - np.asarray(u_target, dtype=float), rcond=None)[0]
+        if self.d.nz:
+            u = self._law(y, y_ref, x, remember=False)[3]
+            self.z = self.z + np.linalg.lstsq(self.d.Kz, u - np.asarray(u_target, dtype=float), rcond=None)[0]
 
     @property
     def state_estimate(self) -> np.ndarray:
@@ -278,16 +283,7 @@ class LQRPolicy:
 
     def step(self, y: np.ndarray, y_ref: np.ndarray, x: np.ndarray | None = None, *, t: float = 0.0) -> np.ndarray:
         d = self.d
-        if d.operating_point is not None:
-            y, y_ref = y - d.operating_point[1], y_ref - d.operating_point[1]
-        if d.needs_full_state:
-            self.r_hat = d.left_basis.T @ x
-        else:
-            self.r_hat = self.prior + d.M @ (y - d.Cr @ self.prior)
-        r_ff, u_ff = self.feedforward(np.asarray(y_ref, dtype=float))
-        u = u_ff - d.Kx @ (self.r_hat - r_ff)
-        if d.nz:
-            u = u - d.Kz @ self.z
+        y, y_ref, self.r_hat, u = self._law(y, y_ref, x)
         saturated = False
         if d.u_limits is not None:
             lo, hi = d.u_limits
