@@ -29,9 +29,8 @@ Per step k, on the full-order plant (possibly time-varying, :class:`FaultPlan`):
    :class:`~aurora_flow.supervision.switching.SwitchSupervisor` deploys, withholds (dwell τ_d
    of Theorem 1) or rejects it (λ̄ ≥ 1: one retry, then revert and escalate).
 
-The swap is bumpless: the new policy is reset from the current full state (its estimate starts
-at Ψ_newᵀ x_k) and takes over an integrator state ``z`` of the same shape from the old policy.
-After a deployment the monitor gets the new ROM and the classifier restarts its counters (τ is
+The swap is bumpless (:func:`_transfer`): the new policy's estimate starts at Ψ_newᵀ x_k, and
+its internal-model state is set so that its first input is the one applied last. After a deployment the monitor gets the new ROM and the classifier restarts its counters (τ is
 kept: re-calibrating on a degraded loop would hide the degradation). The calibration windows also
 fix the monitor's healthy reference subspace for θ_prin and, for a regulation loop (y_ref ≡ 0),
 the output scale ē_w is measured against (its healthy RMS output).
@@ -113,18 +112,14 @@ def _transfer(old: Any, new: Any, y: np.ndarray, x: np.ndarray, *, u_last: np.nd
               y_ref: np.ndarray | None = None) -> None:
     """Bumpless hand-over: the new policy's estimate from the projected state, and the loop
     state that belongs to the *signals* rather than to the design carried over when shapes
-    agree (``CARRIED_STATE``): the integrator/internal-model state z and the reference memory
-    ``ref_prev`` of the harmonic feedforward. Without the latter the new LQR's phasor
-    (y_ref cos θ − ref_prev)/sin θ starts from ref_prev = 0: at ISS 1R's θ = ωT_s = 6.3·10⁻⁴ one
-    step of an input ≈ 1600·y_ref, which saturated every actuator at every switch (s̄_w = 1) and
-    rang the lightly damped modes for some 40 windows (ē_w 5.7 against τ = 0.08).
+    agree (``CARRIED_STATE``): the internal-model state z and the reference memory ``ref_prev``
+    of the harmonic feedforward, whose phasor (y_ref cos θ − ref_prev)/sin θ would otherwise
+    start from ref_prev = 0, an input step of order y_ref/θ.
 
     Then, with ``u_last`` (the input applied at the previous step) and a policy that can
-    (``align``), the internal-model state is initialized so that the new law continues from
-    ``u_last`` (Åström and Hägglund's bumpless transfer): the carried z held the integral that
-    corrected the *old* design's steady-state error, and under the new feedforward and gains
-    it made the input jump (on the suite's heat plate, from 0.4 to 1.3 at each deployment after
-    a mid-run change, a bump in ē_w that outweighed the redesign's gain)."""
+    (``align``), z is initialized so that the new law continues from ``u_last`` (Åström and
+    Hägglund's bumpless transfer): the carried z corrects the *old* design's steady-state error,
+    and under the new feedforward and gains it would make the input jump."""
     new.reset(y, x)
     for name in CARRIED_STATE:
         a, b = getattr(old, name, None), getattr(new, name, None)
@@ -137,8 +132,7 @@ def _transfer(old: Any, new: Any, y: np.ndarray, x: np.ndarray, *, u_last: np.nd
 
 def _same_basis(a: Any, b: Any) -> bool:
     """Whether two ROMs project with the same left basis Ψ, by value: a ROM read back from the
-    cache holds an equal copy, not the same array (an identity test reset the RLS estimate after
-    a cached redesign and not after a computed one, so a rerun differed from the first run)."""
+    cache holds an equal copy, not the same array, and a run must not depend on which."""
     if a.order != b.order:
         return False
     pa, pb = getattr(a, "left_basis", None), getattr(b, "left_basis", None)
@@ -378,8 +372,7 @@ class SupervisedLoop:
         ``degradation_margin``) while above τ; a response that does is reverted like an
         unstable one, and its operation is not asked for again (the category escalates).
         Returns whether it reverted. The windows that still hold samples of the old loop are
-        judged too: a redesign that diverges shows within a fraction of a window (the CD player
-        after an actuator-gain step: ē_w 2.5 → 2900 before the first full window closed)."""
+        judged too: a redesign that diverges shows within a fraction of a window."""
         deployed, before, operation = self._probation
         if m.step <= deployed:
             return False
