@@ -5,6 +5,11 @@ Tasks are picklable; results come back as each finishes so the engine can cache 
 once (a killed run loses only what was in flight). ``dask`` is imported only when used; with
 no ``address`` it starts a ``LocalCluster`` on the loopback interface, with an address it
 connects to an existing scheduler — the path for users who outgrow one machine.
+
+``process`` workers share the machine's cores: each limits its BLAS/OpenMP pools to
+⌊CPUs / workers⌋ threads (threadpoolctl), since every spawned worker's OpenBLAS would start one
+thread per core and, with two workers on two cores, their spinning threads slow a dense
+per-sample computation (an NMPC's condensed QP) by about ten times.
 """
 
 from __future__ import annotations
@@ -19,6 +24,10 @@ from pydantic import Field
 
 from aurora_flow.contracts import ExecutorPlugin, NoParams, PluginParams
 from aurora_flow.hookspecs import hookimpl
+
+
+#: the thread-count variables of OpenBLAS, OpenMP and MKL
+THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 class SerialExecutor(ExecutorPlugin):
@@ -49,10 +58,23 @@ class ProcessExecutor(ExecutorPlugin):
         assert isinstance(params, PoolParams)
         workers = min(params.workers or os.cpu_count() or 1, len(tasks))
         context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+        threads = max(1, (os.cpu_count() or 1) // workers)
+        with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=share_cores,
+                                 initargs=(threads,)) as pool:
             futures = {pool.submit(fn, task): index for index, task in enumerate(tasks)}
             for future in as_completed(futures):
                 yield futures[future], future.result()
+
+
+def share_cores(threads: int) -> None:
+    """Limit this process's native thread pools (BLAS, OpenMP) to ``threads`` for its lifetime:
+    the environment for libraries loaded later (OpenBLAS reads it when it loads), threadpoolctl
+    for those already loaded."""
+    from threadpoolctl import threadpool_limits
+
+    for var in THREAD_VARIABLES:
+        os.environ[var] = str(threads)
+    threadpool_limits(limits=threads)
 
 
 class DaskParams(PluginParams):

@@ -53,3 +53,24 @@ def test_executor_from_the_pipeline_and_cache_across_executors(grid: Path, tmp_p
     # the same nodes run by another executor are cache hits (executors are not part of fingerprints)
     second = api.run(pipe, cache_dir=tmp_path / "cache", executor="serial")
     assert {n.status for n in second.nodes.values()} == {"cached"}
+
+
+def _blas_threads(_: object) -> int:
+    from threadpoolctl import threadpool_info
+
+    return max(pool["num_threads"] for pool in threadpool_info() if pool["user_api"] == "blas")
+
+
+def test_process_workers_share_the_cores(monkeypatch: pytest.MonkeyPatch):
+    """Each worker's BLAS pool gets ⌊CPUs / workers⌋ threads, not one per core (two workers'
+    spinning OpenBLAS threads slowed an NMPC's per-sample QP about tenfold on two cores)."""
+    import os
+
+    from aurora_flow.executors import THREAD_VARIABLES, PoolParams, ProcessExecutor
+
+    for var in THREAD_VARIABLES:  # the suite's conftest sets 1
+        monkeypatch.delenv(var, raising=False)
+
+    workers = 2
+    counts = [n for _, n in ProcessExecutor().run_tasks(_blas_threads, [None] * workers, PoolParams(workers=workers))]
+    assert counts == [max(1, (os.cpu_count() or 1) // workers)] * workers
