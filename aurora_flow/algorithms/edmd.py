@@ -31,40 +31,54 @@ become unstable.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
-from aurora_flow.algorithms.robots.rotations import exp_so3
+from aurora_flow.algorithms.robots.rotations import exp_so3, exp_so3_symbolic
+from aurora_flow.algorithms.robots.symbolic import is_symbolic
 
 RIGID_BODY_OBSERVABLES = ("thrust_direction", "rotation", "gyroscopic", "attitude_rates")
 _E_Z = np.array([0.0, 0.0, 1.0])
 _IU = np.triu_indices(3)
 
 
-def rigid_body_observables(s: np.ndarray, names: Sequence[str], attitude: slice = slice(3, 6),
-                           rates: slice = slice(9, 12)) -> np.ndarray:
-    """g(s) for the named observables (module docstring), φ = s[attitude], ω = s[rates]."""
+def rigid_body_observables(s: Any, names: Sequence[str], attitude: slice = slice(3, 6),
+                           rates: slice = slice(9, 12)) -> Any:
+    """g(s) for the named observables (module docstring), φ = s[attitude], ω = s[rates]; ``s`` a
+    numpy vector or a CasADi column (the graph an NMPC differentiates)."""
+    symbolic = is_symbolic(s)
     phi, w = s[attitude], s[rates]
+    R = None
+    if "thrust_direction" in names or "rotation" in names:
+        R = exp_so3_symbolic(phi) if symbolic else exp_so3(phi)
     out = []
-    R = exp_so3(phi) if ("thrust_direction" in names or "rotation" in names) else None
     for name in names:
         if name == "thrust_direction":
-            out.append(R[:, 2] - _E_Z)
+            out += [R[i, 2] - _E_Z[i] for i in range(3)]
         elif name == "rotation":
-            out.append((R - np.eye(3)).ravel())
+            out += [R[i, j] - float(i == j) for i in range(3) for j in range(3)]
         elif name == "gyroscopic":
-            out.append(np.outer(w, w)[_IU])
+            out += [w[i] * w[j] for i, j in zip(*_IU)]
         elif name == "attitude_rates":
-            out.append(np.outer(phi, w).ravel())
+            out += [phi[i] * w[j] for i in range(3) for j in range(3)]
         else:
             raise ValueError(f"unknown rigid-body observable {name!r} (known: {', '.join(RIGID_BODY_OBSERVABLES)})")
-    return np.concatenate(out) if out else np.zeros(0)
+    return _column(out, symbolic)
 
 
-def quadratic_observables(s: np.ndarray, count: int) -> np.ndarray:
-    """The products sᵢsⱼ, i ≤ j < ``count``, of the leading coordinates."""
-    lead = s[:count]
-    return np.outer(lead, lead)[np.triu_indices(lead.size)]
+def quadratic_observables(s: Any, count: int) -> Any:
+    """The products sᵢsⱼ, i ≤ j < ``count``, of the leading coordinates (numpy or CasADi)."""
+    n = min(count, s.shape[0])
+    return _column([s[i] * s[j] for i, j in zip(*np.triu_indices(n))], is_symbolic(s))
+
+
+def _column(entries: list[Any], symbolic: bool) -> Any:
+    if symbolic:
+        import casadi as ca
+
+        return ca.vertcat(*entries) if entries else ca.DM.zeros(0, 1)
+    return np.array(entries, dtype=float)
 
 
 def edmdc_fit(Z: Sequence[np.ndarray], U: Sequence[np.ndarray], ridge: float = 0.0) -> tuple[np.ndarray, np.ndarray]:

@@ -19,7 +19,9 @@ observables stay consistent with its state. ``koopman`` propagates the lifted st
 linearly, z_{k+1} = A z_k + B u_k (order dim ψ; no linear lifting basis, so the ROM stage's
 linearization check does not apply). Linearization: A_d, B_d the Jacobians of the step (central
 differences; for ``koopman`` A and B), A_r, B_r their ZOH preimage by the principal logarithm
-when it is real (else empty: the linearization check is then skipped).
+when it is real (else empty: the linearization check is then skipped). ``step`` and ``output``
+also take CasADi columns (the dictionary is written for both), so ``nonlinear_mpc`` plans on
+the predictor itself: the Koopman-type NMPC of the paper's quadrotor expert.
 """
 
 from __future__ import annotations
@@ -78,17 +80,23 @@ class Dictionary:
         if self.rigid and not rigid_body:
             raise ValueError(f"observables {list(self.rigid)} need rigid-body coordinates (coordinates: rigid_body_cable)")
 
-    def __call__(self, s: np.ndarray) -> np.ndarray:
+    def __call__(self, s: Any) -> Any:
+        """ψ(s) for a numpy vector, or a CasADi column (an NMPC's expression)."""
         from aurora_flow.algorithms.edmd import (
             quadratic_observables,
             rigid_body_observables,
         )
+        from aurora_flow.algorithms.robots.symbolic import is_symbolic
 
         parts = [s]
         if self.rigid:
             parts.append(rigid_body_observables(s, self.rigid))
         if "quadratic" in self.names:
             parts.append(quadratic_observables(s, self.quadratic_terms))
+        if is_symbolic(s):
+            import casadi as ca
+
+            return ca.vertcat(*parts)
         return np.concatenate(parts)
 
 
@@ -124,8 +132,13 @@ class EDMDcROM:
     def left_basis(self) -> np.ndarray | None:
         return self.coordinate_left if self.propagation == "relift" else None
 
-    def step(self, r: np.ndarray, u: np.ndarray) -> np.ndarray:
-        r, u = np.asarray(r, dtype=float), np.asarray(u, dtype=float)
+    def step(self, r: Any, u: Any) -> Any:
+        """The predictor on numpy vectors, or on CasADi columns (the graph ``nonlinear_mpc``
+        differentiates: the dictionary is written for both)."""
+        from aurora_flow.algorithms.robots.symbolic import is_symbolic
+
+        if not (is_symbolic(r) or is_symbolic(u)):
+            r, u = np.asarray(r, dtype=float), np.asarray(u, dtype=float)
         if self.propagation == "koopman":
             return self.A @ r + self.B @ u
         return self.A[:self.n_coordinates] @ self.dictionary(r) + self.B[:self.n_coordinates] @ u
@@ -142,7 +155,12 @@ class EDMDcROM:
         s = r[:self.n_coordinates]
         return (self.x_bar if r.ndim == 1 else self.x_bar[:, None]) + self.coordinates @ s
 
-    def output(self, r: np.ndarray) -> np.ndarray:
+    def output(self, r: Any) -> Any:
+        """y = C(x̄ + Φ s): on numpy vectors (one or a column per sample) or a CasADi column."""
+        from aurora_flow.algorithms.robots.symbolic import is_symbolic
+
+        if is_symbolic(r):
+            return (self.C @ self.x_bar).reshape(-1, 1) + (self.C @ self.coordinates) @ r[:self.n_coordinates]
         return self.C @ self.lift(r)
 
     def linearize(self, r0: np.ndarray, u0: np.ndarray) -> LinearROM:

@@ -341,6 +341,32 @@ def test_edmdc_on_the_quadrotor_needs_more_than_one_run(quadrotor, quadrotor_dat
     assert koopman.project(quadrotor_data.train.X[:, 0]).shape == (29,)
 
 
+@pytest.mark.parametrize("propagation", ["relift", "koopman"])
+def test_edmdc_predictor_as_a_casadi_graph(quadrotor, quadrotor_data, propagation):
+    """The step and output an NMPC differentiates are the numeric ones, and so are their
+    Jacobians, at hover (φ = 0: the small-angle branch of Rodrigues) and away from it."""
+    ca = pytest.importorskip("casadi")
+    Ts = quadrotor_data.sample_time
+    rom = EDMDc().reduce(quadrotor, quadrotor_data, EDMDcParams(order=2, observables=["thrust_direction", "rotation",
+                                                                "gyroscopic", "attitude_rates"],
+                                                                propagation=propagation), Ts)
+    r, u = ca.SX.sym("r", rom.order), ca.SX.sym("u", 4)
+    step = ca.Function("step", [r, u], [rom.step(r, u), ca.jacobian(rom.step(r, u), ca.vertcat(r, u))])
+    output = ca.Function("output", [r], [rom.output(r)])
+    rng = np.random.default_rng(3)
+    r_op = rom.project(quadrotor_data.train.X[:, 0])
+    for k, scale in enumerate((0.0, 1e-6, 0.3)):
+        r0, u0 = r_op + scale * rng.standard_normal(rom.order), 0.01 * k * rng.standard_normal(4)
+        value, jac = (np.asarray(v) for v in step(r0, u0))
+        np.testing.assert_allclose(value.ravel(), rom.step(r0, u0), rtol=1e-12, atol=1e-12)
+        h = 1e-6
+        numeric = np.column_stack([(np.concatenate([rom.step(r0 + h * e[:rom.order], u0 + h * e[rom.order:])])
+                                    - rom.step(r0 - h * e[:rom.order], u0 - h * e[rom.order:])) / (2 * h)
+                                   for e in np.eye(rom.order + 4)])
+        np.testing.assert_allclose(jac, numeric, rtol=0, atol=1e-6 * max(1.0, np.abs(numeric).max()))
+        np.testing.assert_allclose(np.asarray(output(r0)).ravel(), rom.output(r0), rtol=1e-12, atol=1e-12)
+
+
 # --------------------------------------------------------------------------- pipelines
 
 

@@ -15,6 +15,7 @@ perturbations R(φ + δφ) ≈ R exp([J_r(φ) δφ]×) give the Jacobians used b
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -33,6 +34,21 @@ def exp_so3(phi: np.ndarray) -> np.ndarray:
     if theta < _SMALL:
         return np.eye(3) + (1.0 - theta**2 / 6.0) * P + (0.5 - theta**2 / 24.0) * (P @ P)
     return np.eye(3) + math.sin(theta) / theta * P + (1.0 - math.cos(theta)) / theta**2 * (P @ P)
+
+
+def exp_so3_symbolic(phi: Any) -> Any:
+    """R = exp([φ]×) as a CasADi expression of a (3, 1) symbol: the same Rodrigues formula and
+    small-angle series as :func:`exp_so3`, the branch chosen by ``if_else`` (so the graph is
+    differentiable at φ = 0, the hover an NMPC linearizes at)."""
+    import casadi as ca
+
+    P = ca.vertcat(ca.horzcat(0, -phi[2], phi[1]), ca.horzcat(phi[2], 0, -phi[0]), ca.horzcat(-phi[1], phi[0], 0))
+    theta2 = ca.dot(phi, phi)
+    small = theta2 < _SMALL**2
+    theta = ca.sqrt(ca.if_else(small, 1.0, theta2))  # the exact branch never sees θ = 0
+    a = ca.if_else(small, 1.0 - theta2 / 6.0, ca.sin(theta) / theta)
+    b = ca.if_else(small, 0.5 - theta2 / 24.0, (1.0 - ca.cos(theta)) / theta**2)
+    return ca.DM.eye(3) + a * P + b * (P @ P)
 
 
 def right_jacobian(phi: np.ndarray) -> np.ndarray:
