@@ -1,15 +1,14 @@
 # Iris quadrotor with a payload on an elastic cord (N = 288, m = 4, p = 6): position and yaw
-# tracking. An EDMDc (Koopman with control) ROM and LQR with integral action designed on its
-# linearization at hover (a stand-in for the paper's "DMD-Koopman with nonlinear MPC"; see
-# docs/robots.md, "Control: the quadrotor"), evaluated on the full model: 4 flight paths and
-# ±20 % payload mass and rotor thrust constant on the first.
+# tracking. An EDMDc (Koopman with control) ROM and real-time nonlinear MPC on it (the paper's
+# "DMD-Koopman with nonlinear MPC"; docs/robots.md, "Control: the quadrotor"), evaluated on the
+# full model: 4 flight paths and ±20 % payload mass and rotor thrust constant on the first.
 #   aurora run pipelines/quadrotor.yaml --out out/quadrotor
 # Hover is not asymptotically stable open loop (position, yaw: integrators; attitude: double
 # integrators; λ = 0.0044 s⁻¹), so the experiments are short (2 s) open-loop rotor multisines
 # faded in from hover: excursions ≤ 0.4 m and 0.06 rad. spectral_radius cannot pass for a faithful
 # ROM (the full model's ρ ≥ 1).
 name: quadrotor
-description: Position and yaw tracking of a quadrotor carrying a cord-suspended payload; EDMDc ROM + LQR on its linearization.
+description: Position and yaw tracking of a quadrotor carrying a cord-suspended payload; EDMDc ROM + real-time NMPC on it.
 
 system:
   plugin: quadrotor
@@ -37,15 +36,17 @@ rom:
   # fitted on the training run and 7 runs under sign-flipped, channel-permuted copies of its input
   params: {order: 4, training_runs: 7, permute_inputs: true}
 
-# LQR on the ROM linearized at hover. Outputs weighted by their training variance
-# (state_weight: output), integral action on the reachable output directions (x, y, z, yaw:
-# 4 rotors cannot hold a tilt), integral weight 100 (10: J 14.4 %, 100: 9.3 % on the first path;
-# rho changes nothing between 0.001 and 100, the output weights dominate). The full-order check
-# cannot pass: the cord's transverse modes have no damping in the model (axial damping only), and
-# two of them, which no rotor command reaches, keep |μ| = 1.000002 at 15 Hz.
+# Nonlinear MPC on the EDMDc predictor itself (the paper's "DMD-Koopman with nonlinear MPC"): the
+# re-lifted step is a CasADi graph, one Gauss–Newton step per 5 ms sample (RTI, DAQP), horizon 20,
+# the rotor range as hard bounds, a constant input disturbance estimated (position and yaw are
+# integrators: an output disturbance is not detectable), outputs weighted uniformly (output_weight:
+# uniform; Bryson's 1/var y_train weighs yaw, excited to 0.06 rad, so far above position that on
+# the descent-and-turn path two rotors saturate turning and y runs away: J 40-135 %).
+# The checks that need every loop mode to decay cannot pass: the cord's transverse modes have no
+# damping in the model (axial damping only) and no rotor command reaches two of them (15 Hz).
 control:
-  plugin: lqr
-  params: {integral: true, state_weight: output, integral_weight: 100.0}
+  plugin: nonlinear_mpc
+  params: {horizon: 20, disturbance: input, symbolic: SX, output_weight: uniform}
 
 evaluation:
   duration: 6.0

@@ -10,6 +10,13 @@ point, the finite horizon loses nothing against the infinite one). Q = diag(1/va
 R = ρ diag(1/u_max²) (Bryson). Real-time iteration by default (one Gauss–Newton SQP step per
 sample on a condensed QP, DAQP), IPOPT as the reference mode.
 
+``output_weight: uniform`` takes Q = I/mean(var y_train) instead: every output in its own
+unit, as J_track weighs the error. Bryson's rule weighs an output by how little the
+experiments moved it, so an output they barely moved (a vehicle's yaw, excited to a few
+hundredths of a radian) outweighs the others by orders of magnitude, and the MPC spends the
+actuators' range on it — saturating two rotors to turn while the position it was asked to
+reach drifts.
+
 ``disturbance: input`` estimates a constant input disturbance instead, r⁺ = F(r, u + d)
 (A_a = [[A_d, B_d], [0, I]], C_a = [C_r, 0], Qd from the input spans): a plant with an
 integrator in its outputs (a robot's base joint, a vehicle's position) makes a constant output
@@ -56,6 +63,9 @@ class NMPCParams(PluginParams):
     mode: str = Field(default="rti", pattern="^(rti|ipopt)$", description="real-time iteration or full NLP")
     sqp_iterations: int = Field(default=1, ge=1, le=50, description="Gauss–Newton steps per sample (rti)")
     rho: float = Field(default=1.0, gt=0.0, description="input weight scale (R = ρ diag(1/u_max²))")
+    output_weight: Literal["training", "uniform"] = Field(default="training", description=(
+        "Q: diag(1/var y_train) (Bryson on the experiments), or uniform: I/mean(var y_train), every output "
+        "in its own unit as J_track weighs it"))
     process_noise: float = Field(default=0.1, gt=0.0, description="Kalman: state noise, relative to snapshot spread")
     disturbance_noise: float = Field(default=0.2, gt=0.0, description="Kalman: output-disturbance drift, relative")
     measurement_noise: float = Field(default=0.01, gt=0.0, description="Kalman: sensor noise, relative to RMS(y)")
@@ -290,7 +300,7 @@ class NonlinearMPC(ControllerPlugin):
         decimation, substeps = control_decimation(rom, lin, params.control_period)
         Y = data.train.Y
         var_y = np.maximum(Y.var(axis=0), 1e-12 * max(float(Y.var(axis=0).max()), 1e-300))
-        Q = np.diag(1.0 / var_y)
+        Q = np.diag(1.0 / var_y) if params.output_weight == "training" else np.eye(var_y.size) / float(np.mean(var_y))
         span = (np.array([max(abs(lo), abs(hi)) for lo, hi in system.input_limits]) if system.input_limits
                 else np.ones(m))
         R = params.rho * np.diag(1.0 / span**2)

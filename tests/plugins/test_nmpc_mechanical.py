@@ -78,3 +78,15 @@ def test_the_preview_ramps_each_angle_by_its_rate_reference(arm):
     np.testing.assert_allclose(staged[:, 0], 0.1 + 2.0 * 0.002 * np.arange(4))
     np.testing.assert_allclose(staged[:, 7], 2.0)
     np.testing.assert_allclose(staged[:, 1:7], 0.0)
+
+
+def test_output_weights_bryson_or_uniform(arm):
+    """Q = diag(1/var y_train) by default; ``uniform`` weighs every output alike, I/mean(var y_train)."""
+    system, data, rom = arm
+    var_y = data.train.Y.var(axis=0)
+    common = {"horizon": 5, "rho": 3000.0, "disturbance": "input", "disturbance_noise": 1e-2, "control_period": 0.005,
+              "symbolic": "SX"}
+    bryson = NonlinearMPC().design(rom, data, system.metadata, NMPCParams(**common))
+    uniform = NonlinearMPC().design(rom, data, system.metadata, NMPCParams(**common, output_weight="uniform"))
+    np.testing.assert_allclose(np.diag(bryson.Q), 1.0 / var_y, rtol=1e-12)
+    np.testing.assert_allclose(uniform.Q, np.eye(var_y.size) / var_y.mean(), rtol=1e-12)

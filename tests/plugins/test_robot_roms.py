@@ -381,9 +381,9 @@ def test_robot_pipelines_validate(robot):
     assert pipeline.spec.data.validation_experiments == 15
 
 
-def _shipped_lqr_run(robot: str, tmp_path, j_max: float) -> dict:
-    """Run ``pipelines/<robot>.yaml``: lqr on the ROM's linearization, 8 scenarios, each stable,
-    inside its limits and below ``j_max``; returns the run record."""
+def _shipped_run(robot: str, tmp_path, j_max: float) -> dict:
+    """Run ``pipelines/<robot>.yaml``: 8 scenarios on the full model, each stable, inside its
+    limits and below ``j_max``; returns the run record."""
     from pathlib import Path
 
     from aurora_flow import api
@@ -392,7 +392,6 @@ def _shipped_lqr_run(robot: str, tmp_path, j_max: float) -> dict:
     outcome = api.run(path, out=tmp_path / "out", cache_dir=tmp_path / "cache")
     assert outcome.ok
     result = outcome.result
-    assert result["control"]["controller"] == "lqr" and result["control"]["linearized"]
     scenarios = result["evaluation"]["scenarios"]
     assert len(scenarios) == 8
     for scenario in scenarios:
@@ -405,16 +404,22 @@ def _full_order_check(result: dict) -> dict:
     return {c["name"]: c for c in result["control"]["verification"]}["full_order_spectral_radius"]
 
 
-@pytest.mark.slow  # about 70 s: 16 open-loop flights, the EDMDc fit and 8 closed-loop scenarios of 6 s
+@pytest.mark.slow  # about 90 s: 16 open-loop flights, the EDMDc fit and 8 closed-loop scenarios of 6 s
 def test_the_shipped_quadrotor_pipeline_tracks_every_flight_path(tmp_path):
-    result = _shipped_lqr_run("quadrotor", tmp_path, j_max=50.0)  # measured 5.9-31 %
+    """Real-time NMPC on the EDMDc predictor: every solve converges (no fallback to the shifted
+    plan), and every flight path is tracked."""
+    result = _shipped_run("quadrotor", tmp_path, j_max=10.0)  # measured 1.1-3.7 %
+    assert result["control"]["controller"] == "nonlinear_mpc"
+    for scenario in result["evaluation"]["scenarios"]:
+        assert scenario["controller_stats"]["solves"] == 1200 and scenario["controller_stats"]["fallbacks"] == 0
     full = _full_order_check(result)
-    assert full["value"] < 1.0001  # measured 1.0000025: the cord's undamped transverse modes, which no rotor reaches
+    assert full["value"] < 1.0001  # measured 1.0000166 (LQR: 1.0000025): the cord's undamped transverse modes, which no rotor reaches
     if not full["passed"]:
         assert any(r.startswith("bounded only over the simulated horizon") for r in result["verdict"]["reasons"])
 
 
 @pytest.mark.slow  # about 150 s: 16 stabilized experiments at 5 kHz, 9 training runs, 8 scenarios of 4 s
 def test_the_shipped_tiago_pipeline_tracks_every_arm_trajectory(tmp_path):
-    result = _shipped_lqr_run("tiago", tmp_path, j_max=10.0)  # measured 0.051-3.2 %
+    result = _shipped_run("tiago", tmp_path, j_max=10.0)  # measured 0.051-3.2 %
+    assert result["control"]["controller"] == "lqr" and result["control"]["linearized"]
     assert _full_order_check(result)["value"] < 1.0 + 1e-9  # the free base's position: an integrator nothing acts on
