@@ -13,7 +13,9 @@ fingerprints) plus the new nodes the response needs, and runs it with
   ``control@…`` (certainty equivalence);
 - C3 (controller): ``control@rho=<value>[…]`` on the current ROM node with ρ ← 0.7ρ
   (saturation) or ρ ← 1.3ρ (margins);
-- gain scheduling: ``rom@<param>=<s>`` (``reproject``) → ``control@…`` for every scheduled s;
+- gain scheduling: ``rom@<param>=<s>`` (``reproject``) → ``control@…`` for every scheduled s
+  (a linear ROM of a linear model), else ``system@…`` → ``data@…`` → ``rom@…`` → ``control@…``
+  (the ROM re-identified on the plant at θ);
 - RLS-A: the C2 pair, every window the estimate moved.
 
 Node ids carry a content hash, so the new data decides the fingerprint: a repeated identical
@@ -38,7 +40,7 @@ import networkx as nx
 import numpy as np
 
 from aurora_flow.cache import ResultCache
-from aurora_flow.contracts import Controller, LinearROM, NoParams
+from aurora_flow.contracts import Controller, LinearROM, LinearSystem, NoParams
 from aurora_flow.executors import SerialExecutor
 from aurora_flow.fingerprint import Fingerprint
 from aurora_flow.graph import Node, NodeResult, StageOutput, add_node, fingerprints, run_graph
@@ -266,15 +268,31 @@ class Redesigner:
         return self._design_from(results, base.rom_node, node.id, params, label), work
 
     def schedule(self, parameter: str, scales: list[float]) -> tuple[list[tuple[float, Design]], GraphWork]:
-        """Gain scheduling: a design at every θ = s·θ₀ (ROM re-projected on A(θ)), one graph run."""
+        """Gain scheduling: a design at every θ = s·θ₀, one graph run. A linear ROM of a linear
+        model is re-projected on A(θ) (its own bases, ``rom@<param>=<s>``); any other ROM is
+        re-identified: the pipeline's data, rom and control nodes on the system at θ
+        (``system@…``, ``data@…``, ``rom@…``), the design procedure applied to the plant at each
+        scheduled point, since a data-driven or nonlinear ROM has no operator to re-project."""
         base = self.initial(None)
+        reproject = isinstance(self._artifacts["system"], LinearSystem) and isinstance(base.rom, LinearROM)
         new, pairs = [], []
         for s in scales:
             label = f"{parameter}={s:g}"
-            rom_node = self._adaptation_node(label, {"operation": "reproject", "scales": {parameter: float(s)}}, "rom")
-            ctrl_node = self._control_node(rom_node.id, base.control_params, label)
-            new += [(rom_node, {"system": "system", "rom": "rom"}),
-                    (ctrl_node, {"system": "system", "data": "data", "rom": rom_node.id})]
+            if reproject:
+                rom_node = self._adaptation_node(label, {"operation": "reproject", "scales": {parameter: float(s)}}, "rom")
+                ctrl_node = self._control_node(rom_node.id, base.control_params, label)
+                new += [(rom_node, {"system": "system", "rom": "rom"}),
+                        (ctrl_node, {"system": "system", "data": "data", "rom": rom_node.id})]
+            elif s == 1.0 and not self._defs["system"][0].config.get("perturbation"):  # the pipeline's own ROM
+                rom_node = self._defs["rom"][0]
+                ctrl_node = self._control_node(rom_node.id, base.control_params, label)
+                new.append((ctrl_node, {"system": "system", "data": "data", "rom": rom_node.id}))
+            else:
+                system_node, data_node, rom_node = self._identification_nodes(label, parameter, float(s))
+                ctrl_node = self._control_node(rom_node.id, base.control_params, label)
+                new += [(system_node, {}), (data_node, {"system": system_node.id}),
+                        (rom_node, {"system": system_node.id, "data": data_node.id}),
+                        (ctrl_node, {"system": system_node.id, "data": data_node.id, "rom": rom_node.id})]
             pairs.append((s, rom_node.id, ctrl_node.id, label))
         results, work = self._run(new)
         designs = []
@@ -283,6 +301,23 @@ class Redesigner:
             if d is not None:
                 designs.append((float(s), d))
         return designs, work
+
+    def _identification_nodes(self, label: str, parameter: str, scale: float) -> tuple[Node, Node, Node]:
+        """Copies of the pipeline's system (perturbed: θ = scale·θ₀ of ``parameter``), data and
+        rom nodes; their configs otherwise unchanged, so they differ by their inputs only."""
+        system = self._defs["system"][0]
+        config = dict(system.config)
+        present = config.get("perturbation")
+        if present and present["parameter"] != parameter:
+            raise ValueError(f"gain scheduling of {parameter!r} on a pipeline whose system is already perturbed in "
+                             f"{present['parameter']!r}: the system stage perturbs one parameter")
+        config["perturbation"] = {"parameter": parameter, "scale": scale * (present["scale"] if present else 1.0)}
+        copies = []
+        for stage, cfg in (("system", config), ("data", self._defs["data"][0].config), ("rom", self._defs["rom"][0].config)):
+            node = self._defs[stage][0]
+            copies.append(Node(f"{stage}@{label}", stage, node.module, node.plugin, node.plugin_version,
+                               node.plugin_module, cfg, node.runtime))
+        return copies[0], copies[1], copies[2]
 
 
 @dataclass

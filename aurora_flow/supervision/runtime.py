@@ -23,7 +23,8 @@ Per step k, on the full-order plant (possibly time-varying, :class:`FaultPlan`):
    closed-loop data do not determine [A_d B_d] along the feedback law's graph;
    - ``gain_scheduled``: the design precomputed at the scale nearest the *measured* parameter
      (the plant's true θ(t)) is selected — measured, not estimated, so GS is the baseline with
-     perfect scheduling information;
+     perfect scheduling information; each design re-projects the ROM on A(θ), or re-identifies
+     a nonlinear or data-driven one on the plant at θ (:meth:`Redesigner.schedule`);
 4. a redesign becomes available ``redesign_latency`` steps after it was asked for (offline
    redesign; the old controller keeps running), then the
    :class:`~aurora_flow.supervision.switching.SwitchSupervisor` deploys, withholds (dwell τ_d
@@ -57,7 +58,7 @@ import numpy as np
 from pydantic import Field
 
 from aurora_flow.algorithms.closed_loop import ClosedLoopResult
-from aurora_flow.algorithms.metrics import closed_loop_time_constant, j_track
+from aurora_flow.algorithms.metrics import closed_loop_time_constant
 from aurora_flow.algorithms.rls import RLSOperatorEstimator
 from aurora_flow.contracts import LinearROM, ReducedModel, System, report_applied
 from aurora_flow.spec import SupervisionSpec
@@ -603,12 +604,5 @@ def recovery(run: SupervisedRun, after_step: int) -> tuple[bool, int | None]:
         if math.isfinite(m.e_bar) and m.e_bar <= run.tau:
             return True, n
     return False, None
-
-
-def score(loop: ClosedLoopResult, t_trans: float) -> float:
-    """J_track over t ≥ t_trans (inf for a diverged run)."""
-    if not loop.stable:
-        return math.inf
-    return j_track(loop.t, loop.Y, loop.Y_ref, t_trans=t_trans)
 
 

@@ -46,7 +46,7 @@ from aurora_flow.spec import SupervisionSpec
 from aurora_flow.stages import runner
 from aurora_flow.stages.changes import parameter_scales
 from aurora_flow.stages.control import verify  # the Control Agent's margin checks of the deployed design
-from aurora_flow.stages.evaluation import MAX_PLOT_SAMPLES, ScenarioResult, change_record, change_times
+from aurora_flow.stages.evaluation import MAX_PLOT_SAMPLES, ScenarioResult, change_record, change_times, scenario_score
 from aurora_flow.supervision import categories
 from aurora_flow.supervision import faults as fault_mod
 from aurora_flow.supervision.classifier import SupervisorThresholds
@@ -59,7 +59,6 @@ from aurora_flow.supervision.runtime import (
     monitor_start_step,
     monitor_stride,
     recovery,
-    score,
     window_series,
 )
 
@@ -93,10 +92,10 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     controller: Controller = inputs["control"]
     rom: ReducedModel = inputs["rom"]
     mode = config["supervision"]["mode"]
-    if mode != "aurora" and not (isinstance(system, LinearSystem) and isinstance(rom, LinearROM)):
-        raise StageFailure("evaluation", f"supervision.mode: {mode} (RLS or gain scheduling of [A_d B_d]) runs on a "
-                                         f"linear full-order model and a linear ROM; system {system.metadata.name!r} "
-                                         f"/ ROM {rom.method!r} is not (use mode aurora or none)")
+    if mode == "rls" and not (isinstance(system, LinearSystem) and isinstance(rom, LinearROM)):
+        raise StageFailure("evaluation", f"supervision.mode: rls (RLS of [A_d B_d]) runs on a linear full-order model "
+                                         f"and a linear ROM; system {system.metadata.name!r} / ROM {rom.method!r} is "
+                                         "not (use mode aurora, gain_scheduled or none)")
     if not has_linear_loop(controller):
         raise StageFailure("evaluation", f"online supervision needs the deployed design's closed loop on the ROM "
                                          f"(its time constants size the windows; Theorem 1's dwell compares loops): "
@@ -183,8 +182,8 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     if regulation and signals.disturbance is not None and res.stable and not fault:
         j = runner.regulation_score(signals, res, t_trans)
     else:
-        try:
-            j = score(res, t_trans)
+        try:  # the static evaluation's score: excursions from the trim output (a robot's pose)
+            j = scenario_score(signals, res, t_trans, regulation=False)
         except ValueError:  # zero reference and no disturbance: J_track is undefined
             j = math.nan
 

@@ -133,3 +133,11 @@ def test_the_shipped_panda_pipeline_tracks_every_scenario(tmp_path):
         assert scenario["stable"] and not scenario["input_constraint_violation"], scenario
         assert scenario["j_track"] < 20.0, scenario  # measured 0.0066-11.1 %
     assert result["verdict"]["passed"]
+    # a supervised run that cannot act (4 s: τ is never calibrated) scores as the static one, on
+    # excursions from the trim pose (it once scored y against y_ref whole: 0.040 against 0.107 %)
+    spec = api.validate(path).spec
+    supervised = spec.model_copy(update={
+        "supervision": spec.supervision.model_copy(update={"mode": "aurora"}),
+        "evaluation": spec.evaluation.model_copy(update={"scenarios": spec.evaluation.scenarios[:1], "plot": False})})
+    (again,) = api.run(supervised, cache_dir=tmp_path / "cache").result["evaluation"]["scenarios"]
+    assert again["j_track"] == pytest.approx(scenarios[0]["j_track"], rel=1e-9)

@@ -1,7 +1,8 @@
 """Online supervision on a nonlinear plant and ROM: a small Burgers flow (N = 100) with a
 POD-DEIM ROM and NMPC. The monitor predicts with the ROM's own step, the C2 drift (a viscosity
-ramp) is routed, the responses that project a linear model escalate with their reason, and the
-modes that need [A_d B_d] and the C1 forcing say why they cannot run."""
+ramp) is routed, the responses that project a linear model escalate with their reason, gain
+scheduling re-identifies the ROM on the plant at each scheduled θ, and the mode that needs
+[A_d B_d] (RLS-A) and the C1 forcing say why they cannot run."""
 
 from __future__ import annotations
 
@@ -67,4 +68,27 @@ def test_what_cannot_run_on_a_nonlinear_model_says_why(pipeline):
     assert not result["trials"] and "needs a linear full-order model" in result["failed"][0]["error"]
     out = api.run(write("rls"), cache_dir=cache)
     errors = [n.error for n in out.nodes.values() if n.error]
-    assert errors and "supervision.mode: rls" in errors[0] and "use mode aurora or none" in errors[0]
+    assert errors and "supervision.mode: rls" in errors[0] and "use mode aurora, gain_scheduled or none" in errors[0]
+
+
+def test_gain_scheduling_re_identifies_the_rom_on_the_plant_at_each_theta(tmp_path, pipeline):
+    """No operator to re-project: each scheduled design is the pipeline's data, rom and control
+    on the plant at θ. At θ₀ that is the pipeline's own design (same J_track as static); at
+    1.5 θ₀ the design fitted there tracks the changed plant better than the nominal one."""
+    _, cache = pipeline
+    text = PIPELINE.replace("scenarios: [{name: nominal}]",
+                            "scenarios: [{name: nominal}, {name: viscous, perturbation: {viscosity: 1.5}}]")
+    text = text.replace("supervision: {mode: MODE,", "supervision: {mode: MODE, gs_scales: [1.0, 1.5],")
+    j = {}
+    for mode in ("none", "gain_scheduled"):
+        out = api.run(text.replace("MODE", mode), cache_dir=cache)
+        assert out.result["status"] == "ok"
+        j[mode] = {s["name"]: s for s in out.result["evaluation"]["scenarios"]}
+    viscous = j["gain_scheduled"]["viscous"]["supervision"]
+    assert viscous["deployed"] == ["viscosity=1.5"]
+    (precompute,) = [e for e in viscous["events"] if e["response"] == "gain_schedule_precompute"]
+    built = set(precompute["nodes"]["executed"]) | set(precompute["nodes"]["cached"])
+    assert {"system@viscosity=1.5", "data@viscosity=1.5", "rom@viscosity=1.5"} <= built
+    assert "system@viscosity=1" not in built  # θ₀: the pipeline's own nodes
+    assert j["gain_scheduled"]["nominal"]["j_track"] == pytest.approx(j["none"]["nominal"]["j_track"], rel=1e-9)
+    assert j["gain_scheduled"]["viscous"]["j_track"] < 0.8 * j["none"]["viscous"]["j_track"]  # measured 0.245 vs 0.394
