@@ -31,7 +31,8 @@ Per step k, on the full-order plant (possibly time-varying, :class:`FaultPlan`):
    of Theorem 1) or rejects it (λ̄ ≥ 1: one retry, then revert and escalate).
 
 The swap is bumpless (:func:`_transfer`): the new policy's estimate starts at Ψ_newᵀ x_k, and
-its internal-model state is set so that its first input is the one applied last. After a deployment the monitor gets the new ROM and the classifier restarts its counters (τ is
+its internal-model state is set so that its first input is the one applied last. After a
+deployment the monitor gets the new ROM and the classifier restarts its counters (τ is
 kept: re-calibrating on a degraded loop would hide the degradation). The calibration windows also
 fix the monitor's healthy reference subspace for θ_prin and, for a regulation loop (y_ref ≡ 0),
 the output scale ē_w is measured against (its healthy RMS output).

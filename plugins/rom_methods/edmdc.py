@@ -34,8 +34,16 @@ import numpy as np
 from pydantic import Field
 
 from aurora_flow.algorithms.discretization import zoh_inverse
+from aurora_flow.algorithms.edmd import (
+    RIGID_BODY_OBSERVABLES,
+    cable_coordinates,
+    edmdc_fit,
+    quadratic_observables,
+    rigid_body_observables,
+)
 from aurora_flow.algorithms.integrators import step_jacobians
 from aurora_flow.algorithms.pod import pod
+from aurora_flow.algorithms.robots.symbolic import is_symbolic
 from aurora_flow.contracts import (
     Dataset,
     LinearROM,
@@ -70,8 +78,6 @@ class Dictionary:
     """ψ(s) = [s; g(s)] (picklable; module docstring)."""
 
     def __init__(self, names: tuple[str, ...], rigid_body: bool, quadratic_terms: int) -> None:
-        from aurora_flow.algorithms.edmd import RIGID_BODY_OBSERVABLES
-
         self.names, self.rigid_body, self.quadratic_terms = names, rigid_body, quadratic_terms
         self.rigid = tuple(n for n in names if n in RIGID_BODY_OBSERVABLES)
         unknown = [n for n in names if n not in RIGID_BODY_OBSERVABLES and n != "quadratic"]
@@ -82,12 +88,6 @@ class Dictionary:
 
     def __call__(self, s: Any) -> Any:
         """ψ(s) for a numpy vector, or a CasADi column (an NMPC's expression)."""
-        from aurora_flow.algorithms.edmd import (
-            quadratic_observables,
-            rigid_body_observables,
-        )
-        from aurora_flow.algorithms.robots.symbolic import is_symbolic
-
         parts = [s]
         if self.rigid:
             parts.append(rigid_body_observables(s, self.rigid))
@@ -135,8 +135,6 @@ class EDMDcROM:
     def step(self, r: Any, u: Any) -> Any:
         """The predictor on numpy vectors, or on CasADi columns (the graph ``nonlinear_mpc``
         differentiates: the dictionary is written for both)."""
-        from aurora_flow.algorithms.robots.symbolic import is_symbolic
-
         if not (is_symbolic(r) or is_symbolic(u)):
             r, u = np.asarray(r, dtype=float), np.asarray(u, dtype=float)
         if self.propagation == "koopman":
@@ -157,8 +155,6 @@ class EDMDcROM:
 
     def output(self, r: Any) -> Any:
         """y = C(x̄ + Φ s): on numpy vectors (one or a column per sample) or a CasADi column."""
-        from aurora_flow.algorithms.robots.symbolic import is_symbolic
-
         if is_symbolic(r):
             return (self.C @ self.x_bar).reshape(-1, 1) + (self.C @ self.coordinates) @ r[:self.n_coordinates]
         return self.C @ self.lift(r)
@@ -200,7 +196,6 @@ class EDMDc(ROMMethodPlugin):
         assert isinstance(params, EDMDcParams)
         from aurora_flow_plugins.rom_methods.nonlinear_pod import extra_training_runs
 
-        from aurora_flow.algorithms.edmd import cable_coordinates, edmdc_fit
 
         X, U = data.train.X, data.train.U
         if X.shape[1] != U.shape[0] + 1:

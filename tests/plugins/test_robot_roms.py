@@ -360,7 +360,7 @@ def test_edmdc_predictor_as_a_casadi_graph(quadrotor, quadrotor_data, propagatio
         value, jac = (np.asarray(v) for v in step(r0, u0))
         np.testing.assert_allclose(value.ravel(), rom.step(r0, u0), rtol=1e-12, atol=1e-12)
         h = 1e-6
-        numeric = np.column_stack([(np.concatenate([rom.step(r0 + h * e[:rom.order], u0 + h * e[rom.order:])])
+        numeric = np.column_stack([(rom.step(r0 + h * e[:rom.order], u0 + h * e[rom.order:])
                                     - rom.step(r0 - h * e[:rom.order], u0 - h * e[rom.order:])) / (2 * h)
                                    for e in np.eye(rom.order + 4)])
         np.testing.assert_allclose(jac, numeric, rtol=0, atol=1e-6 * max(1.0, np.abs(numeric).max()))
