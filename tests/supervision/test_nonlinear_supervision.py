@@ -71,7 +71,7 @@ def test_what_cannot_run_on_a_nonlinear_model_says_why(pipeline):
     assert errors and "supervision.mode: rls" in errors[0] and "use mode aurora, gain_scheduled or none" in errors[0]
 
 
-def test_gain_scheduling_re_identifies_the_rom_on_the_plant_at_each_theta(tmp_path, pipeline):
+def test_gain_scheduling_re_identifies_the_rom_on_the_plant_at_each_theta(pipeline):
     """No operator to re-project: each scheduled design is the pipeline's data, rom and control
     on the plant at θ. At θ₀ that is the pipeline's own design (same J_track as static); at
     1.5 θ₀ the design fitted there tracks the changed plant better than the nominal one."""
