@@ -493,6 +493,20 @@ class LinearROM:
         """A linear ROM is its own linearization."""
         return self
 
+    def regressor(self, r: np.ndarray) -> np.ndarray:
+        """φ(r) = r: the step is linear in (A_d, B_d) on (r, u) (:class:`LinearInOperators`)."""
+        return np.asarray(r, dtype=float)
+
+    @property
+    def operators(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.Ad, self.Bd
+
+    def with_operators(self, Ad: np.ndarray, Bd: np.ndarray, info: Mapping[str, Any]) -> LinearROM:
+        """The ROM with (A_d, B_d) replaced; the continuous operators no longer match them and are
+        dropped (``Ar`` empty, as for DMDc)."""
+        return replace(self, Ad=Ad, Bd=Bd, Ar=np.zeros((0, 0)), Br=np.zeros((0, self.Bd.shape[1])), Er=None,
+                       info={**self.info, **info})
+
     def to_statespace(self) -> Any:
         """Discrete-time ``control.StateSpace`` (Ad, Bd, Cr, Dr, Ts); imports python-control lazily."""
         import control
@@ -549,6 +563,40 @@ class ReducedModel(Protocol):
     def lift(self, r: np.ndarray) -> np.ndarray: ...
 
     def linearize(self, r0: np.ndarray, u0: np.ndarray) -> LinearROM: ...
+
+
+@runtime_checkable
+class LinearInOperators(Protocol):
+    """A capability of a ROM: its step is linear in its operators, r_{k+1} = A φ(r_k) + B u_k
+    with a known regressor φ (φ(r) = r for :class:`LinearROM`; the re-lifted dictionary ψ(r) of
+    EDMDc). RLS (Eq. (RLS)) estimates (A, B) from (φ(r_k), u_k) → r_{k+1} on projected states,
+    and ``with_operators`` is the ROM on an estimate: RLS-A and the C2 response need nothing
+    else of a ROM, linear or not."""
+
+    def regressor(self, r: np.ndarray) -> np.ndarray: ...
+
+    @property
+    def operators(self) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def with_operators(self, A: np.ndarray, B: np.ndarray, info: Mapping[str, Any]) -> ReducedModel: ...
+
+
+@runtime_checkable
+class LinearInParameters(Protocol):
+    """A capability of a ROM: a residual linear in a few named physical parameters,
+    Φ(r_k, u_k, r_{k+1}) θ = y(r_k, u_k, r_{k+1}) (a Lagrangian ROM's inverse dynamics is linear
+    in its mass and damping scales). RLS estimates θ on projected states, ``with_parameters``
+    is the ROM at an estimate: what RLS-A and the C2 response need of a ROM whose step is not
+    linear in its operators."""
+
+    parameter_names: tuple[str, ...]
+
+    @property
+    def parameters(self) -> np.ndarray: ...
+
+    def parameter_regression(self, r0: np.ndarray, u0: np.ndarray, r1: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def with_parameters(self, theta: np.ndarray, info: Mapping[str, Any]) -> ReducedModel: ...
 
 
 # --------------------------------------------------------------------------- controllers

@@ -247,6 +247,10 @@ class SupervisionSpec(_Model):
         "revert a deployed response whose first full window has ē_w above max((1 + margin)·ē_w before it, τ), "
         "and escalate that response's category from then on; null: keep every response"))
     monitor_start: float | None = Field(default=None, ge=0.0, description="seconds; default: after the reference transient")
+    dwell: Literal["auto", "paper", "lyapunov", "none"] = Field(default="auto", description=(
+        "Theorem 1's dwell between switches: paper = ln μ / ln(1/λ̄) enforced, lyapunov = the certified "
+        "bound enforced, none = both recorded, every verified redesign deployed at once; auto = paper for "
+        "aurora, none for the classical baselines gain_scheduled and rls (no supervisory switching)"))
     dwell_certificate: Literal["tight", "lyapunov"] = Field(default="tight", description=(
         "Theorem 1's Lyapunov matrices: tight = chosen by an SDP to minimize τ_d (falls back to lyapunov), "
         "lyapunov = those of AᵀPA − P = −I"))

@@ -2,11 +2,15 @@
 
 The paper writes the update for ``θ = vec(Ad)`` with regressor ``ψ = rᵀ ⊗ I_r`` and an
 r²×r² covariance. docs/readings.md §8 extends the regression to ``Θ = [Ad Bd]`` against
-``z = [r; u]`` (n = r + m). Because ``ψ = zᵀ ⊗ I_r`` and ``P₀ = p0 I = (p0 I_n) ⊗ I_r``, the
-covariance stays of the form ``P ⊗ I_r`` for ever, and the gain is ``g ⊗ I_r``: every row of
-Θ is an independent scalar RLS problem with the same regressor z, so one n×n covariance P
-serves all rows. Cost O(n²) + O(r n) per step instead of O((r n)³) (:func:`kronecker_rls_step`
-keeps the literal form as a reference; the tests show both agree).
+``z = [φ; u]`` (n = q + m), where φ = r for a linear ROM and φ = φ(r) (q ≥ r entries) for a
+ROM linear in its operators only, r_{k+1} = A φ(r_k) + B u_k (an EDMDc dictionary). Because
+``ψ = zᵀ ⊗ I_r`` and ``P₀ = p0 I = (p0 I_n) ⊗ I_r``, the covariance stays of the form
+``P ⊗ I_r`` for ever, and the gain is ``g ⊗ I_r``: every row of Θ is an independent scalar RLS
+problem with the same regressor z, so one n×n covariance P serves all rows. Cost O(n²) + O(r n)
+per step instead of O((r n)³) (:func:`kronecker_rls_step` keeps the literal form as a
+reference; the tests show both agree). A model linear in a few physical parameters instead,
+y = Φ θ with a matrix regressor per sample, gets the plain vector form
+(:class:`RLSParameterEstimator`).
 
 Hand-written: the shared-covariance form, the constant-trace bound and the PD safeguard are the
 point of this module, and no numpy/scipy routine provides them.
@@ -18,10 +22,10 @@ import numpy as np
 
 
 class RLSOperatorEstimator:
-    """Exponentially weighted RLS for ``r_{k+1} = Ad r_k + Bd u_k`` (Åström & Wittenmark,
-    *Adaptive Control*, 2nd ed., §2.2, with forgetting factor λ_f).
+    """Exponentially weighted RLS for ``r_{k+1} = Ad φ_k + Bd u_k`` (Åström & Wittenmark,
+    *Adaptive Control*, 2nd ed., §2.2, with forgetting factor λ_f); φ_k = r_k for a linear ROM.
 
-    Per step, with ``z = [r; u]`` and ``Θ = [Ad Bd]`` (r×n):
+    Per step, with ``z = [φ; u]`` and ``Θ = [Ad Bd]`` (r×n):
 
         e = r_{k+1} − Θ z                       (a-priori prediction error, r-vector)
         w = P z,  g = w / (λ_f + zᵀ w)           (gain, n-vector)
@@ -56,7 +60,7 @@ class RLSOperatorEstimator:
     in the estimator's own metric. O(n³) per call (one n×n symmetric eigendecomposition).
 
     Args:
-        Ad: (r, r) initial estimate.
+        Ad: (r, q) initial estimate (q = r for a linear ROM, the regressor's length otherwise).
         Bd: (r, m) initial estimate (m may be 0).
         forgetting: λ_f in (0, 1].
         p0: initial covariance scale, P₀ = p0·I_n, > 0.
@@ -76,19 +80,19 @@ class RLSOperatorEstimator:
         B = np.asarray(Bd, dtype=float)
         if B.ndim == 1:
             B = B[:, None]
-        r = A.shape[0]
-        if A.shape != (r, r) or B.ndim != 2 or B.shape[0] != r:
-            raise ValueError(f"Ad must be r×r and Bd r×m, got {A.shape} and {B.shape}")
+        r, q = A.shape
+        if q < r or B.ndim != 2 or B.shape[0] != r:
+            raise ValueError(f"Ad must be r×q with q ≥ r and Bd r×m, got {A.shape} and {B.shape}")
         if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
             raise ValueError("Ad and Bd must be finite")
         if not 0.0 < forgetting <= 1.0:
             raise ValueError(f"forgetting factor must lie in (0, 1], got {forgetting!r}")
-        n = r + B.shape[1]
+        n = q + B.shape[1]
         if not p0 > 0:
             raise ValueError(f"p0 must be positive, got {p0!r}")
         if not p_max >= n * p0:
             raise ValueError(f"p_max (trace bound) must be ≥ n·p0 = {n * p0:g}, got {p_max!r}")
-        self._r, self._m = r, B.shape[1]
+        self._r, self._q, self._m = r, q, B.shape[1]
         self._theta = np.hstack([A, B])
         self._theta0 = self._theta.copy()
         self._lambda = float(forgetting)
@@ -100,13 +104,13 @@ class RLSOperatorEstimator:
 
     @property
     def Ad(self) -> np.ndarray:
-        """(r, r) current estimate of Ad (a copy)."""
-        return self._theta[:, : self._r].copy()
+        """(r, q) current estimate of Ad (a copy)."""
+        return self._theta[:, : self._q].copy()
 
     @property
     def Bd(self) -> np.ndarray:
         """(r, m) current estimate of Bd (a copy)."""
-        return self._theta[:, self._r :].copy()
+        return self._theta[:, self._q :].copy()
 
     def excited_estimate(self, rcond: float) -> tuple[np.ndarray, np.ndarray]:
         """(Ad, Bd) changed from the prior Θ₀ only in the excited directions (class docstring):
@@ -119,30 +123,30 @@ class RLSOperatorEstimator:
         p = np.maximum(p, np.finfo(float).tiny)
         VE = V[:, p[0] / p >= rcond]
         theta = self._theta0 + ((self._theta - self._theta0) @ VE) @ VE.T
-        return theta[:, : self._r].copy(), theta[:, self._r :].copy()
+        return theta[:, : self._q].copy(), theta[:, self._q :].copy()
 
     @property
     def covariance(self) -> np.ndarray:
-        """(n, n) shared covariance P, n = r + m (the full one is ``P ⊗ I_r``; a copy)."""
+        """(n, n) shared covariance P, n = q + m (the full one is ``P ⊗ I_r``; a copy)."""
         return self._P.copy()
 
     def update(self, r: np.ndarray, u: np.ndarray, r_next: np.ndarray) -> None:
-        """One RLS step with the sample ``(r_k, u_k, r_{k+1})``.
+        """One RLS step with the sample ``(φ_k, u_k, r_{k+1})``.
 
         Args:
-            r: (r,) reduced state r_k.
+            r: (q,) regressor φ_k (the reduced state r_k of a linear ROM).
             u: (m,) input u_k (empty for m = 0).
             r_next: (r,) successor r_{k+1}.
 
-        Cost: O(n²) for P plus O(r n) for Θ, n = r + m.
+        Cost: O(n²) for P plus O(r n) for Θ, n = q + m.
         """
         rk = np.asarray(r, dtype=float).reshape(-1)
         uk = np.asarray(u, dtype=float).reshape(-1)
         rn = np.asarray(r_next, dtype=float).reshape(-1)
-        if rk.size != self._r or rn.size != self._r or uk.size != self._m:
+        if rk.size != self._q or rn.size != self._r or uk.size != self._m:
             raise ValueError(
-                f"expected r and r_next of length {self._r} and u of length {self._m}, "
-                f"got {rk.size}, {rn.size}, {uk.size}"
+                f"expected a regressor of length {self._q}, r_next of length {self._r} and u of length "
+                f"{self._m}, got {rk.size}, {rn.size}, {uk.size}"
             )
         z = np.concatenate([rk, uk])
         if not np.all(np.isfinite(z)) or not np.all(np.isfinite(rn)):
@@ -161,6 +165,80 @@ class RLSOperatorEstimator:
         M -= np.outer(M @ z - lam * g, g)  # … (I − g zᵀ)ᵀ + λ g gᵀ
         M += M.T  # symmetrize (numpy buffers the overlapping transpose)
         M *= 0.5 / lam
+        trace = np.trace(M)
+        if trace > self._p_max:
+            M *= self._p_max / trace
+        self._P = M
+        self.n_updates += 1
+
+
+class RLSParameterEstimator:
+    """Exponentially weighted RLS for a model linear in a few physical parameters,
+    ``y_k = Φ_k θ`` with a (k × p) regressor per sample (Åström & Wittenmark §2.2, vector
+    observations): ``S = λ_f I + Φ P Φᵀ``, ``K = P Φᵀ S⁻¹``, ``θ ← θ + K (y − Φ θ)``,
+    ``P ← (P − K Φ P) / λ_f``, symmetrized and held to trace ≤ ``p_max`` as
+    :class:`RLSOperatorEstimator` (why there). Here the rows do not share one regressor, so P is
+    the full p × p covariance: O(p² k + k³) per sample, small for a handful of parameters (a
+    Lagrangian ROM's mass and damping scales, whose inverse-dynamics residual is linear in them).
+
+    :meth:`excited_estimate` keeps the prior θ₀ in the directions the data did not excite, as
+    :meth:`RLSOperatorEstimator.excited_estimate` does (returned as a 1-tuple, so both
+    estimators answer the same call).
+
+    Args:
+        theta0: (p,) initial estimate.
+        forgetting, p0, p_max: as :class:`RLSOperatorEstimator` (p_max ≥ p·p0).
+    """
+
+    def __init__(self, theta0: np.ndarray, *, forgetting: float = 0.99, p0: float = 1e2, p_max: float = 1e6) -> None:
+        theta = np.asarray(theta0, dtype=float).reshape(-1)
+        if not np.all(np.isfinite(theta)) or theta.size == 0:
+            raise ValueError("theta0 must be a finite, non-empty vector")
+        if not 0.0 < forgetting <= 1.0:
+            raise ValueError(f"forgetting factor must lie in (0, 1], got {forgetting!r}")
+        if not p0 > 0:
+            raise ValueError(f"p0 must be positive, got {p0!r}")
+        if not p_max >= theta.size * p0:
+            raise ValueError(f"p_max (trace bound) must be ≥ p·p0 = {theta.size * p0:g}, got {p_max!r}")
+        self._theta, self._theta0 = theta.copy(), theta.copy()
+        self._lambda, self._p0, self._p_max = float(forgetting), float(p0), float(p_max)
+        self._P = self._p0 * np.eye(theta.size)
+        self.n_updates = 0
+
+    @property
+    def theta(self) -> np.ndarray:
+        """(p,) current estimate (a copy)."""
+        return self._theta.copy()
+
+    @property
+    def covariance(self) -> np.ndarray:
+        return self._P.copy()
+
+    def excited_estimate(self, rcond: float) -> tuple[np.ndarray]:
+        """(θ,) changed from θ₀ only in the excited directions (class docstring)."""
+        if not 0.0 <= rcond <= 1.0:
+            raise ValueError(f"rcond must lie in [0, 1], got {rcond!r}")
+        if rcond == 0.0:
+            return (self.theta,)
+        p, V = np.linalg.eigh(self._P)
+        p = np.maximum(p, np.finfo(float).tiny)
+        VE = V[:, p[0] / p >= rcond]
+        return (self._theta0 + VE @ (VE.T @ (self._theta - self._theta0)),)
+
+    def update(self, Phi: np.ndarray, y: np.ndarray) -> None:
+        """One RLS step with the sample ``y = Φ θ + e``: Φ (k, p), y (k,)."""
+        F = np.atleast_2d(np.asarray(Phi, dtype=float))
+        yk = np.asarray(y, dtype=float).reshape(-1)
+        if F.shape != (yk.size, self._theta.size):
+            raise ValueError(f"expected Φ of shape ({yk.size}, {self._theta.size}), got {F.shape}")
+        if not (np.all(np.isfinite(F)) and np.all(np.isfinite(yk))):
+            raise ValueError("RLS sample contains NaN or Inf")
+        lam, P = self._lambda, self._P
+        PFt = P @ F.T
+        K = np.linalg.solve(lam * np.eye(yk.size) + F @ PFt, PFt.T).T
+        self._theta += K @ (yk - F @ self._theta)
+        M = (P - K @ PFt.T) / lam
+        M = 0.5 * (M + M.T)
         trace = np.trace(M)
         if trace > self._p_max:
             M *= self._p_max / trace

@@ -1,14 +1,18 @@
 """Adaptation stage: the ROM variants the supervisor asks the graph for (paper Sec. 4.4
 responses; the gain-scheduling baseline of issue 5).
 
-One node derives a new :class:`~aurora_flow.contracts.LinearROM` from an upstream ROM
-(input ``rom``) and the full model (input ``system``); ``config["operation"]`` says how:
+One node derives a new ROM from an upstream ROM (input ``rom``) and the full model (input
+``system``); ``config["operation"]`` says how:
 
 - ``reproject``: the ROM's bases on the plant at θ = s·θ₀ (``config["scales"]``):
   A_r(θ) = Ψᵀ A(θ) Φ, B_r(θ) = Ψᵀ B(θ), E_r(θ) = Ψᵀ E(θ) Φ (:meth:`LinearSystem.at`), then ZOH.
   For a Galerkin ROM Ψ = Φ; for balanced truncation Ψᵀ Φ = I (Petrov–Galerkin).
-- ``rls_update`` (C2, RLS-A): (A_d, B_d) replaced by the RLS estimate carried in the config;
-  the continuous operators no longer match and are dropped (``Ar`` empty, as for DMDc).
+- ``rls_update`` (C2, RLS-A): the operators (A, B) of a ROM linear in them
+  (:class:`~aurora_flow.contracts.LinearInOperators`: (A_d, B_d) of a linear ROM, the
+  dictionary's [A B] of EDMDc) replaced by the RLS estimate carried in the config (``Ad``,
+  ``Bd``), or the physical parameters of a ROM linear in those
+  (:class:`~aurora_flow.contracts.LinearInParameters`: a Lagrangian ROM's mass and damping
+  scales) set to the estimate (``parameters``).
 - ``enrichment`` (C1): new directions Δ from the recent snapshots in the config, the part of
   them the ROM's projection discards, then the ROM of the nominal model on the extended bases,
   ZOH. A Galerkin ROM (Ψ = Φ orthonormal): Φ_new = Ψ_new = [Φ, orth((I − ΦΦᵀ) POD((I − ΦΦᵀ) X_new))]
@@ -40,7 +44,15 @@ from aurora_flow.algorithms.discretization import zoh
 from aurora_flow.algorithms.enrichment import enrich_basis
 from aurora_flow.algorithms.metrics import spectral_radius
 from aurora_flow.algorithms.projection import petrov_galerkin
-from aurora_flow.contracts import Check, LinearROM, LinearSystem, StageFailure
+from aurora_flow.contracts import (
+    Check,
+    LinearInOperators,
+    LinearInParameters,
+    LinearROM,
+    LinearSystem,
+    ReducedModel,
+    StageFailure,
+)
 from aurora_flow.graph import StageOutput
 
 OPERATIONS = ("reproject", "rls_update", "enrichment")
@@ -109,7 +121,7 @@ def _stable_enrichment(system: LinearSystem, Phi: np.ndarray, Psi: np.ndarray, b
 
 def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     system: LinearSystem = inputs["system"]
-    base: LinearROM = inputs["rom"]
+    base: ReducedModel = inputs["rom"]  # a LinearROM but for rls_update
     op = config["operation"]
     report: dict[str, Any] = {"operation": op, "base_order": base.order}
     if op == "reproject":
@@ -119,14 +131,27 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
         rom = _galerkin(system.at(scales), base.basis, base.left_basis, base)
         rom = replace(rom, info={**base.info, "scales": scales})
         report["scales"] = scales
+    elif op == "rls_update" and "parameters" in config:
+        if not isinstance(base, LinearInParameters):
+            raise StageFailure("adaptation", f"{base.method} ROM has no physical parameters RLS could update")
+        theta, theta0 = np.asarray(config["parameters"], dtype=float), np.asarray(base.parameters, dtype=float)
+        if theta.shape != theta0.shape:
+            raise StageFailure("adaptation", f"RLS estimate of {theta.size} parameters for a ROM with "
+                                             f"{theta0.size} ({', '.join(base.parameter_names)})")
+        rom = base.with_parameters(theta, {"rls_samples": int(config.get("samples", 0))})
+        report["parameters"] = dict(zip(base.parameter_names, theta.tolist()))
+        report["relative_change"] = float(np.linalg.norm(theta - theta0) / max(np.linalg.norm(theta0), 1e-300))
     elif op == "rls_update":
+        if not isinstance(base, LinearInOperators):
+            raise StageFailure("adaptation", f"{base.method} ROM is not linear in its operators; RLS cannot update it")
         Ad, Bd = decode_array(config["Ad"]), decode_array(config["Bd"])
-        if Ad.shape != base.Ad.shape or Bd.shape != base.Bd.shape:
-            raise StageFailure("adaptation", f"RLS estimate shapes {Ad.shape}, {Bd.shape} do not match the ROM")
-        rom = replace(base, Ad=Ad, Bd=Bd, Ar=np.zeros((0, 0)), Br=np.zeros((0, base.Bd.shape[1])), Er=None,
-                      info={**base.info, "rls_samples": int(config.get("samples", 0))})
-        report["relative_change"] = float(np.linalg.norm(np.hstack([Ad - base.Ad, Bd - base.Bd]))
-                                          / max(np.linalg.norm(np.hstack([base.Ad, base.Bd])), 1e-300))
+        A0, B0 = base.operators
+        if Ad.shape != A0.shape or Bd.shape != B0.shape:
+            raise StageFailure("adaptation", f"RLS estimate shapes {Ad.shape}, {Bd.shape} do not match the ROM's "
+                                             f"{A0.shape}, {B0.shape}")
+        rom = base.with_operators(Ad, Bd, {"rls_samples": int(config.get("samples", 0))})
+        report["relative_change"] = float(np.linalg.norm(np.hstack([Ad - A0, Bd - B0]))
+                                          / max(np.linalg.norm(np.hstack([A0, B0])), 1e-300))
     elif op == "enrichment":
         if base.basis is None:
             raise StageFailure("adaptation", f"{base.method} ROM has no basis to enrich")
@@ -146,7 +171,11 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
         report |= {"added_modes": kept, "proposed_modes": added}
     else:
         raise ValueError(f"unknown adaptation operation {op!r} (expected one of {OPERATIONS})")
-    rho = spectral_radius(rom.Ad)
-    checks = [Check.compare("spectral_radius", rho, 1.0, "<", "ρ(A_d) of the adapted ROM")]
+    if isinstance(rom, LinearROM):
+        checks = [Check.compare("spectral_radius", spectral_radius(rom.Ad), 1.0, "<", "ρ(A_d) of the adapted ROM")]
+    else:
+        lin = rom.linearize(np.zeros(rom.order), np.zeros(system.m))
+        checks = [Check.compare("spectral_radius", spectral_radius(lin.Ad), 1.0, "<",
+                                "ρ(A_d) of the adapted ROM linearized at r = 0, u = 0 (the trim)")]
     report |= {"method": rom.method, "order": rom.order, "checks": [c.to_dict() for c in checks]}
     return StageOutput(rom, report)

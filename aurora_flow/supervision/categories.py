@@ -49,8 +49,9 @@ class Evidence:
 class Response:
     """A category's response recipe: the Redesigner ``operation`` (module docstring), the event
     name per evidence ``cause`` (key None: any cause), the setting that bounds the responses asked
-    for in one run (None: unbounded), whether it needs the RLS estimator and whether it needs a
-    linear ROM (enrichment and the RLS update project a linear full-order model)."""
+    for in one run (None: unbounded), whether it needs the RLS estimator (a ROM linear in its
+    operators, :class:`~aurora_flow.contracts.LinearInOperators`) and whether it needs a linear
+    ROM (enrichment projects a linear full-order model)."""
 
     operation: Literal["enrich", "rls_update", "retune"]
     events: Mapping[str | None, str]
@@ -134,8 +135,7 @@ CATEGORIES: dict[str, DiagnosticCategory] = {c.name: c for c in (
         "C2", "parametric drift",
         "ρ̄_w > ρ_hi, rank ≤ r + 1 and θ_prin ≤ θ_thr, and ρ̄_w rose strictly over c2_windows windows",
         "rom_inadequate", _parametric_evidence, lambda n, h, t: _rising(h, t.c2_windows),
-        Response("rls_update", {None: "rls_update"}, needs_estimator=True,
-                 needs_linear_rom=True),
+        Response("rls_update", {None: "rls_update"}, needs_estimator=True),
         "aurora_flow.supervision.faults:inject_ramp", "aurora_flow.supervision.protocol:parametric_premise"),
     DiagnosticCategory(
         "C3", "control inadequacy",

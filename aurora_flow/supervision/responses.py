@@ -247,9 +247,10 @@ class Redesigner:
         """The deployed pipeline design."""
         return Design("initial", self._artifacts["rom"], self._artifacts["control"], "rom", self._control_params, margins)
 
-    def rls_update(self, base: Design, Ad: np.ndarray, Bd: np.ndarray, samples: int) -> tuple[Design | None, GraphWork]:
-        """C2 / RLS-A: ROM with the RLS estimate (A_d, B_d), controller recomputed."""
-        cfg = {"operation": "rls_update", "Ad": encode_array(Ad), "Bd": encode_array(Bd), "samples": int(samples)}
+    def rls_update(self, base: Design, estimate: Mapping[str, Any], samples: int) -> tuple[Design | None, GraphWork]:
+        """C2 / RLS-A: ROM at the RLS estimate (``estimate``: the adaptation config's encoded
+        ``Ad``, ``Bd`` or its ``parameters``), controller recomputed."""
+        cfg = {"operation": "rls_update", **estimate, "samples": int(samples)}
         return self._rom_and_control("rls", cfg, base)
 
     def enrich(self, base: Design, snapshots: np.ndarray, energy: float, max_new: int | None) -> tuple[Design | None, GraphWork]:

@@ -7,8 +7,10 @@ Per step k, on the full-order plant (possibly time-varying, :class:`FaultPlan`):
 2. the :class:`~aurora_flow.supervision.monitor.WindowMonitor` gets (x_k, y_k, u_k, y_ref,k,
    r̂_k) — x_k is the plant's full-state snapshot (docs/readings.md §4); it samples every ``stride``
    control steps (:func:`monitor_stride`: by default a window of W samples spans one closed-loop
-   time constant). An RLS estimator of [A_d B_d] gets (Ψᵀx_{k−1}, u_{k−1}, Ψᵀx_k) every control
-   step (mode ``rls``, the classical continuous RLS-A) or every monitoring sample (``aurora``).
+   time constant). An RLS estimator of the ROM's operators [A B] (a ROM linear in them,
+   :class:`~aurora_flow.contracts.LinearInOperators`: [A_d B_d] of a linear ROM, the dictionary's
+   [A B] of EDMDc) gets (φ(r_{k−1}), u_{k−1}, r_k), r = project(x), every control step (mode
+   ``rls``, the classical continuous RLS-A) or every monitoring sample (``aurora``).
    A scenario disturbance on the input channel counts as measured: the ROM prediction and the
    RLS regressor use u + w (a fault's forcing is never measured);
 3. at a window boundary the mode acts:
@@ -28,7 +30,9 @@ Per step k, on the full-order plant (possibly time-varying, :class:`FaultPlan`):
 4. a redesign becomes available ``redesign_latency`` steps after it was asked for (offline
    redesign; the old controller keeps running), then the
    :class:`~aurora_flow.supervision.switching.SwitchSupervisor` deploys, withholds (dwell τ_d
-   of Theorem 1) or rejects it (λ̄ ≥ 1: one retry, then revert and escalate).
+   of Theorem 1) or rejects it (λ̄ ≥ 1: one retry, then revert and escalate). The dwell is
+   AURORA's (``supervision.dwell: auto``): the classical baselines GS and RLS-A record τ_d but
+   deploy at once (docs/readings.md §7).
 
 The swap is bumpless (:func:`_transfer`): the new policy's estimate starts at Ψ_newᵀ x_k, and
 its internal-model state is set so that its first input is the one applied last. After a
@@ -60,14 +64,14 @@ from pydantic import Field
 
 from aurora_flow.algorithms.closed_loop import ClosedLoopResult
 from aurora_flow.algorithms.metrics import closed_loop_time_constant
-from aurora_flow.algorithms.rls import RLSOperatorEstimator
-from aurora_flow.contracts import LinearROM, ReducedModel, System, report_applied
+from aurora_flow.contracts import LinearROM, System, report_applied
 from aurora_flow.spec import SupervisionSpec
 from aurora_flow.stages import runner
 from aurora_flow.stages.changes import combine
 from aurora_flow.stages.runner import ScenarioSignals
 from aurora_flow.supervision.categories import CATEGORIES
 from aurora_flow.supervision.classifier import DegradationClassifier, Diagnosis, SupervisorThresholds
+from aurora_flow.supervision.estimation import OnlineEstimator, design_value, estimator_for
 from aurora_flow.supervision.monitor import WindowMetrics, WindowMonitor, windows_per_length
 from aurora_flow.supervision.plan import FaultPlan
 from aurora_flow.supervision.responses import Design, Event, GraphWork, Redesigner
@@ -97,11 +101,6 @@ class SupervisedRun:
     tau: float | None
     monitor_start: int
     designs_deployed: list[str] = field(default_factory=list)
-
-
-def _operators(rom: ReducedModel) -> np.ndarray | None:
-    """[A_d B_d] of a linear ROM (what RLS-A compares its estimate with); None otherwise."""
-    return np.hstack([rom.Ad, rom.Bd]) if isinstance(rom, LinearROM) else None
 
 
 #: A response asked of the Redesigner: (operation, the diagnosis' evidence).
@@ -228,7 +227,7 @@ class SupervisedLoop:
         self.rls = self._rls(initial)
         # samples older than a few forgetting memories 1/(1 − λ) carry no weight in the estimate
         self._rls_memory = self._rls_every * int(math.ceil(5.0 / max(1.0 - self._forgetting, 1e-6)))
-        self.theta_design = _operators(initial.rom)
+        self.theta_design = design_value(initial.rom)
         self.snapshots: deque[np.ndarray] = deque(maxlen=settings.c1_snapshots)
         self._healthy: list[np.ndarray] | None = []  # snapshots of the calibration windows
         self._healthy_X: np.ndarray | None = None
@@ -270,14 +269,15 @@ class SupervisedLoop:
                                      rank_rtol=self.s.rank_rtol)
 
     def _supervisor(self, d: Design) -> SwitchSupervisor:
-        return SwitchSupervisor(d, d.controller.closed_loop_matrix(), label=d.label, certificate=self.s.dwell_certificate,
-                                time_limit=self.s.dwell_time_limit, max_order=self.s.dwell_max_order)
+        rule = self.s.dwell if self.s.dwell != "auto" else ("paper" if self.mode == "aurora" else "none")
+        return SwitchSupervisor(d, d.controller.closed_loop_matrix(), label=d.label, rule=rule,
+                                certificate=self.s.dwell_certificate, time_limit=self.s.dwell_time_limit,
+                                max_order=self.s.dwell_max_order)
 
-    def _rls(self, d: Design) -> RLSOperatorEstimator | None:
-        if self.mode not in ("rls", "aurora") or not isinstance(d.rom, LinearROM) or d.rom.left_basis is None:
+    def _rls(self, d: Design) -> OnlineEstimator | None:
+        if self.mode not in ("rls", "aurora"):
             return None
-        return RLSOperatorEstimator(d.rom.Ad, d.rom.Bd, forgetting=self._forgetting,
-                                    p0=self.s.rls_p0)
+        return estimator_for(d.rom, forgetting=self._forgetting, p0=self.s.rls_p0)
 
     def _limits(self, k: int) -> tuple[np.ndarray | None, np.ndarray | None]:
         f = self.fault
@@ -319,9 +319,10 @@ class SupervisedLoop:
         sample = k % self._stride == 0  # a monitoring sample (every stride control steps)
         u_model = np.asarray(u, dtype=float) if self._w_measured is None else u + self._w_measured[k]
         if self.rls is not None and k + self._rls_memory >= self.monitor_start:
+            r = rom.project(x)
             if self._prev is not None and k % self._rls_every == 0:
-                self.rls.update(self._prev[0], self._prev[1], rom.left_basis.T @ x)
-            self._prev = (rom.left_basis.T @ x, u_model.copy()) if (k + 1) % self._rls_every == 0 else None
+                self.rls.observe(self._prev[0], self._prev[1], r)
+            self._prev = (r, u_model.copy()) if (k + 1) % self._rls_every == 0 else None
         if self.mode == "aurora" and sample:
             self.snapshots.append(np.asarray(x, dtype=float).copy())
         # pending redesign becomes available, or a withheld one may now deploy
@@ -415,8 +416,7 @@ class SupervisedLoop:
             X = np.array(self.snapshots).T
             return self.rd.enrich(self.design, X, self.s.c1_energy, self.s.c1_max_new)
         if operation == "rls_update":
-            Ad, Bd = self.rls.excited_estimate(self.s.rls_rcond)
-            return self.rd.rls_update(self.design, Ad, Bd, self.rls.n_updates)
+            return self.rd.rls_update(self.design, self.rls.payload(self.s.rls_rcond), self.rls.n_updates)
         if operation == "retune":
             factor = self.s.c3_decrease if evidence.get("cause") == "saturation" else self.s.c3_increase
             return self.rd.retune(self.design, factor)
@@ -486,7 +486,7 @@ class SupervisedLoop:
             if self.rls is None or not _same_basis(design.rom, old.rom):
                 self.rls = self._rls(design)
                 self._prev = None
-        self.theta_design = _operators(design.rom)
+        self.theta_design = design_value(design.rom)
         self.classifier.reset()
         self._probation = None
         if self.mode == "aurora" and ev.kind == "deployed" and self._asked is not None and self.metrics:
@@ -512,7 +512,9 @@ class SupervisedLoop:
                 "reason": f"{recipe.operation} needs a linear ROM ({self.design.rom.method} is not)"}))
             return
         if recipe.needs_estimator and self.rls is None:
-            self.events.append(Event(d.window, k, cat, "escalate", d.evidence | {"reason": "no projection basis for RLS"}))
+            self.events.append(Event(d.window, k, cat, "escalate", d.evidence | {
+                "reason": f"RLS needs a ROM linear in its operators with a projection basis "
+                          f"({self.design.rom.method} is not)"}))
             return
         if recipe.operation in self._reverted:
             self.events.append(Event(d.window, k, cat, "escalate", d.evidence | {
@@ -532,11 +534,12 @@ class SupervisedLoop:
     def _rls_window(self, k: int, m: WindowMetrics) -> None:
         if self.rls is None or self._inflight is not None or self.switch.has_pending:
             return
-        theta = np.hstack(self.rls.excited_estimate(self.s.rls_rcond))
+        theta = self.rls.estimate(self.s.rls_rcond)
         change = float(np.linalg.norm(theta - self.theta_design) / max(np.linalg.norm(self.theta_design), 1e-300))
         if change <= self.s.rls_redesign_tol:
             return
-        event = Event(m.index, k, "none", "rls_redesign", {"relative_change": change})
+        event = Event(m.index, k, "none", "rls_redesign",
+                      {"relative_change": change} | self.rls.summary(self.s.rls_rcond))
         self.events.append(event)
         self._ask(k, ("rls_update", {}), event)
 

@@ -34,8 +34,6 @@ from aurora_flow.algorithms.closed_loop import ClosedLoopResult
 from aurora_flow.algorithms.metrics import closed_loop_time_constant
 from aurora_flow.contracts import (
     Controller,
-    LinearROM,
-    LinearSystem,
     ReducedModel,
     StageFailure,
     System,
@@ -50,6 +48,7 @@ from aurora_flow.stages.evaluation import MAX_PLOT_SAMPLES, ScenarioResult, chan
 from aurora_flow.supervision import categories
 from aurora_flow.supervision import faults as fault_mod
 from aurora_flow.supervision.classifier import SupervisorThresholds
+from aurora_flow.supervision.estimation import design_value
 from aurora_flow.supervision.plan import FaultPlan
 from aurora_flow.supervision.responses import Redesigner, margins_ok
 from aurora_flow.supervision.runtime import (
@@ -92,10 +91,11 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     controller: Controller = inputs["control"]
     rom: ReducedModel = inputs["rom"]
     mode = config["supervision"]["mode"]
-    if mode == "rls" and not (isinstance(system, LinearSystem) and isinstance(rom, LinearROM)):
-        raise StageFailure("evaluation", f"supervision.mode: rls (RLS of [A_d B_d]) runs on a linear full-order model "
-                                         f"and a linear ROM; system {system.metadata.name!r} / ROM {rom.method!r} is "
-                                         "not (use mode aurora, gain_scheduled or none)")
+    if mode == "rls" and (design_value(rom) is None or rom.left_basis is None):
+        raise StageFailure("evaluation", f"supervision.mode: rls needs a ROM with a projection basis that is linear in "
+                                         f"its operators (a linear ROM, EDMDc with propagation relift) or in its "
+                                         f"physical parameters (second_order_galerkin); ROM {rom.method!r} of system "
+                                         f"{system.metadata.name!r} is not (use mode aurora, gain_scheduled or none)")
     if not has_linear_loop(controller):
         raise StageFailure("evaluation", f"online supervision needs the deployed design's closed loop on the ROM "
                                          f"(its time constants size the windows; Theorem 1's dwell compares loops): "

@@ -26,7 +26,8 @@ A_j that is not implied by ρ(A_j) ≤ λ̄. What P_j does certify is
 V_{k+1} = V_k − ‖r_k‖² ≤ γ_j V_k with γ_j = 1 − 1/λ_max(P_j), so the switched system is
 exponentially stable if μ γ^{τ} < 1, i.e. τ_d > ln μ / ln(1/γ), γ = max(γ_{j−1}, γ_j) (Morse
 1996; Hespanha & Morse 1999). Both bounds are computed; ``rule="paper"`` (default) enforces the
-paper's, ``rule="lyapunov"`` the certified one.
+paper's, ``rule="lyapunov"`` the certified one, ``rule="none"`` neither (both recorded, every
+verified redesign deployed at once: the classical baselines, which have no supervisory switching).
 
 μ is also well defined when the ROM order changes between switches (C1 enrichment keeps the
 old basis as the leading columns, so r_old embeds isometrically as [r_old; 0]); it compares the
@@ -174,7 +175,8 @@ class SwitchSupervisor:
         step: global step of the initial deployment.
         reject_at: a redesign with ρ(Acl) ≥ reject_at is rejected (Theorem 1 needs λ̄ < 1).
         max_retries: rejected redesigns tolerated before revert + escalate (paper: one retry).
-        rule: "paper" (ln μ/ln(1/λ̄)) or "lyapunov" (certified, see the module docstring).
+        rule: "paper" (ln μ/ln(1/λ̄)), "lyapunov" (certified) or "none" (recorded, not enforced;
+            see the module docstring).
         certificate, time_limit, max_order: how each switch's Lyapunov matrices are chosen
             (:func:`switch_dwell`).
     """
@@ -188,7 +190,7 @@ class SwitchSupervisor:
         label: str = "initial",
         reject_at: float = 1.0,
         max_retries: int = 1,
-        rule: Literal["paper", "lyapunov"] = "paper",
+        rule: Literal["paper", "lyapunov", "none"] = "paper",
         certificate: Certificate = "lyapunov",
         time_limit: float = 1.0,
         max_order: int = 30,
@@ -230,7 +232,7 @@ class SwitchSupervisor:
         return ev
 
     def _enforced(self, d: DwellTime) -> int:
-        return d.steps if self._rule == "paper" else d.steps_certified
+        return {"paper": d.steps, "lyapunov": d.steps_certified, "none": 0}[self._rule]
 
     # ------------------------------------------------------------------ decisions
     def propose(self, step: int, controller: Any, Acl: np.ndarray, *, label: str = "") -> SwitchEvent:

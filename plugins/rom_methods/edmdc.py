@@ -27,7 +27,7 @@ the predictor itself: the Koopman-type NMPC of the paper's quadrotor expert.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar, Literal
 
 import numpy as np
@@ -140,6 +140,24 @@ class EDMDcROM:
         if self.propagation == "koopman":
             return self.A @ r + self.B @ u
         return self.A[:self.n_coordinates] @ self.dictionary(r) + self.B[:self.n_coordinates] @ u
+
+    def regressor(self, r: np.ndarray) -> np.ndarray:
+        """φ(r) of r_{k+1} = A φ(r_k) + B u_k: the dictionary ψ(s) (relift), the lifted state
+        itself (koopman). With :attr:`operators` and :meth:`with_operators`, RLS runs on it
+        (:class:`~aurora_flow.contracts.LinearInOperators`)."""
+        r = np.asarray(r, dtype=float)
+        return self.dictionary(r) if self.propagation == "relift" else r
+
+    @property
+    def operators(self) -> tuple[np.ndarray, np.ndarray]:
+        """The rows of [A B] the step uses: those of the coordinates (relift), all (koopman)."""
+        return self.A[:self.order], self.B[:self.order]
+
+    def with_operators(self, A: np.ndarray, B: np.ndarray, info: Mapping[str, Any]) -> EDMDcROM:
+        """The predictor with those rows replaced (the others, never used by ``relift``, kept)."""
+        A_new, B_new = self.A.copy(), self.B.copy()
+        A_new[:self.order], B_new[:self.order] = A, B
+        return replace(self, A=A_new, B=B_new, info={**self.info, **info})
 
     def project(self, x: np.ndarray) -> np.ndarray:
         x = np.asarray(x, dtype=float)

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar, Literal
 
 import numpy as np
@@ -72,6 +72,9 @@ class SecondOrderGalerkinROM:
     substeps: int
     integrator: str = "rk4"
     info: Mapping[str, Any] = field(default_factory=dict)
+    #: (mass, damping) scales of this ROM's model relative to the one it was reduced from
+    scales: tuple[float, float] = (1.0, 1.0)
+    parameter_names: ClassVar[tuple[str, ...]] = ("mass", "damping")
 
     @property
     def order(self) -> int:
@@ -93,6 +96,27 @@ class SecondOrderGalerkinROM:
 
             return ca.DM(self.C @ self.x_bar) + ca.DM(self.C @ self.basis) @ r
         return self.C @ self.lift(r)
+
+    @property
+    def parameters(self) -> np.ndarray:
+        """θ = (mass, damping) scales (:class:`~aurora_flow.contracts.LinearInParameters`)."""
+        return np.array(self.scales, dtype=float)
+
+    def parameter_regression(self, r0: np.ndarray, u0: np.ndarray, r1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(Φ, y) with Φ θ = y for the step r0 → r1 under u0 (the reduced inverse dynamics,
+        :meth:`~aurora_flow.algorithms.robots.lagrangian.LagrangianGalerkin.parameter_regression`),
+        θ the scales relative to the model this ROM was reduced from."""
+        Phi, y = self.galerkin.parameter_regression(r0, u0, r1, self.sample_time)
+        return Phi / np.asarray(self.scales), y
+
+    def with_parameters(self, theta: np.ndarray, info: Mapping[str, Any]) -> SecondOrderGalerkinROM:
+        """The ROM of the model at θ = (mass, damping) scales (bases, trim and stepping kept)."""
+        mass, damping = (float(t) for t in theta)
+        if not (mass > 0 and damping > 0):
+            raise ValueError(f"mass and damping scales must be positive, got {mass!r}, {damping!r}")
+        galerkin = self.galerkin.scaled(mass / self.scales[0], damping / self.scales[1])
+        return replace(self, galerkin=galerkin, scales=(mass, damping),
+                       info={**self.info, **info, "scales": {"mass": mass, "damping": damping}})
 
     def project(self, x: np.ndarray) -> np.ndarray:
         return affine_project(self.left_basis, self.x_bar, x)

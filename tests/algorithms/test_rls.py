@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from aurora_flow.algorithms.rls import RLSOperatorEstimator, kronecker_rls_step
+from aurora_flow.algorithms.rls import RLSOperatorEstimator, RLSParameterEstimator, kronecker_rls_step
 
 
 def _stable_system(r: int, m: int, rho: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -183,3 +183,50 @@ def test_excited_estimate_keeps_the_prior_where_closed_loop_data_carry_no_inform
     assert np.array_equal(np.hstack(est.excited_estimate(0.0)), raw)
     with pytest.raises(ValueError, match="rcond"):
         est.excited_estimate(1.5)
+
+
+def test_a_model_linear_in_its_operators_on_a_dictionary_is_recovered() -> None:
+    """r_{k+1} = A φ(r_k) + B u_k with φ(r) = [r; r₀r₁; r₁²] (q = 5 > r = 3): regressing on
+    (φ(r_k), u_k) recovers [A B] from noise-free data, and the shapes are checked against q."""
+    rng = np.random.default_rng(7)
+    A = np.hstack([0.5 * np.eye(3), 0.1 * rng.standard_normal((3, 2))])
+    B = rng.standard_normal((3, 2))
+
+    def phi(r: np.ndarray) -> np.ndarray:
+        return np.concatenate([r, [r[0] * r[1], r[1] ** 2]])
+
+    est = RLSOperatorEstimator(np.zeros((3, 5)), np.zeros((3, 2)), forgetting=1.0, p0=1e6, p_max=np.inf)
+    r = np.zeros(3)
+    for _ in range(400):
+        u = rng.standard_normal(2)
+        r_next = A @ phi(r) + B @ u
+        est.update(phi(r), u, r_next)
+        r = r_next
+    np.testing.assert_allclose(est.Ad, A, atol=1e-6)
+    np.testing.assert_allclose(est.Bd, B, atol=1e-6)
+    assert est.Ad.shape == (3, 5) and est.covariance.shape == (7, 7)
+    with pytest.raises(ValueError, match="regressor of length 5"):
+        est.update(r, np.zeros(2), r)
+    with pytest.raises(ValueError, match="q ≥ r"):
+        RLSOperatorEstimator(np.zeros((3, 2)), np.zeros((3, 1)))
+
+
+def test_a_few_physical_parameters_are_recovered_from_vector_observations() -> None:
+    """y_k = Φ_k θ (k = 6 observations, p = 2 parameters per sample): θ from noisy samples, the
+    wrong prior forgotten, and a direction never excited keeps the prior in excited_estimate."""
+    rng = np.random.default_rng(11)
+    theta = np.array([1.2, 0.8])
+    est = RLSParameterEstimator(np.ones(2), forgetting=0.999)
+    for _ in range(500):
+        Phi = rng.standard_normal((6, 2))
+        est.update(Phi, Phi @ theta + 1e-3 * rng.standard_normal(6))
+    np.testing.assert_allclose(est.theta, theta, atol=2e-4)
+    assert est.n_updates == 500
+    only_first = RLSParameterEstimator(np.ones(2), forgetting=0.99)
+    for _ in range(300):
+        Phi = np.column_stack([rng.standard_normal(6), np.zeros(6)])
+        only_first.update(Phi, Phi @ theta)
+    (gated,) = only_first.excited_estimate(1e-2)
+    assert gated[0] == pytest.approx(1.2, abs=1e-6) and gated[1] == pytest.approx(1.0, abs=1e-9)
+    with pytest.raises(ValueError, match="shape"):
+        est.update(np.ones((6, 3)), np.ones(6))

@@ -42,7 +42,7 @@ from aurora_flow_plugins.rom_methods.second_order_galerkin import (
 )
 
 from aurora_flow.algorithms.training_runs import flipped_inputs
-from aurora_flow.contracts import Dataset, LinearROM, Trajectory
+from aurora_flow.contracts import Dataset, LinearROM, StageFailure, Trajectory
 from aurora_flow.stages.rom import prediction_nrmse
 from aurora_flow.testing import parametrize_with_checks, tiny_dataset, tiny_system
 
@@ -228,6 +228,44 @@ def test_second_order_galerkin_accuracy_needs_the_elastic_modes(panda, panda_dat
     assert coarse > 5 * good, (coarse, good)
 
 
+@needs_pin
+def test_second_order_galerkin_is_linear_in_its_mass_and_damping_scales(panda, panda_data):
+    """The reduced inverse dynamics is linear in (mass, damping): RLS on steps of the ROM at
+    θ = (1.2, 0.8) recovers θ from the nominal ROM's regression, and the ROM at θ carries its
+    scaled rigid robot to the controllers."""
+    from aurora_flow.algorithms.rls import RLSParameterEstimator
+    from aurora_flow.contracts import LinearInParameters
+
+    rom = SecondOrderGalerkin().reduce(panda, panda_data, SecondOrderGalerkinParams(elastic_modes=4, integrator="heun"),
+                                       panda_data.sample_time)
+    assert isinstance(rom, LinearInParameters) and rom.parameter_names == ("mass", "damping")
+    truth = rom.with_parameters(np.array([1.2, 0.8]), {})
+    np.testing.assert_array_equal(truth.parameters, [1.2, 0.8])
+    est = RLSParameterEstimator(rom.parameters, forgetting=1.0)
+    k, t = rom.galerkin.k, np.arange(2000) * rom.sample_time
+    r = np.zeros(rom.order)
+    for i in range(2000):  # a joint PD about the trim, driven by sines
+        u = np.sin(2 * np.pi * np.array([0.7, 1.1, 1.3, 1.7, 1.9, 2.3, 2.9]) * t[i]) - 20 * r[k:k + 7] - 100 * r[:7]
+        r_next = truth.step(r, u)
+        est.update(*rom.parameter_regression(r, u, r_next))
+        r = r_next
+    np.testing.assert_allclose(est.theta, [1.2, 0.8], rtol=1e-4)
+    nominal, scaled = rom.rigid_body(), truth.rigid_body()
+    masses = [(a.mass, b.mass) for a, b in zip(nominal.model.inertias, scaled.model.inertias) if a.mass > 0]
+    assert masses and all(b == pytest.approx(1.2 * a) for a, b in masses)
+    np.testing.assert_allclose(scaled.damping, 0.8 * nominal.damping)
+    back = truth.with_parameters(np.ones(2), {})
+    np.testing.assert_allclose(back.step(r, np.zeros(7)), rom.step(r, np.zeros(7)), rtol=1e-12, atol=1e-12)
+    from aurora_flow.stages import adaptation
+
+    out = adaptation.run({"operation": "rls_update", "parameters": [1.2, 0.8], "samples": 3},
+                         {"system": panda, "rom": rom})
+    assert out.report["parameters"] == {"mass": 1.2, "damping": 0.8}
+    np.testing.assert_allclose(out.artifact.step(r, np.zeros(7)), truth.step(r, np.zeros(7)), rtol=1e-12, atol=1e-12)
+    with pytest.raises(StageFailure, match="3 parameters"):
+        adaptation.run({"operation": "rls_update", "parameters": [1.2, 0.8, 1.0]}, {"system": panda, "rom": rom})
+
+
 def test_second_order_galerkin_refuses_a_model_without_lagrangian_structure():
     system = tiny_system()
     with pytest.raises(TypeError, match="flexible-arm"):
@@ -365,6 +403,35 @@ def test_edmdc_predictor_as_a_casadi_graph(quadrotor, quadrotor_data, propagatio
                                    for e in np.eye(rom.order + 4)])
         np.testing.assert_allclose(jac, numeric, rtol=0, atol=1e-6 * max(1.0, np.abs(numeric).max()))
         np.testing.assert_allclose(np.asarray(output(r0)).ravel(), rom.output(r0), rtol=1e-12, atol=1e-12)
+
+
+def test_edmdc_is_linear_in_its_operators_and_the_rls_update_replaces_them(quadrotor, quadrotor_data):
+    """The re-lifted step is A φ(s) + B u on the dictionary (what RLS regresses on), and the
+    adaptation stage's ``rls_update`` builds the predictor on new operators: its step follows
+    them, the rows relift never uses stay, the linearized check is reported."""
+    from aurora_flow.contracts import LinearInOperators
+    from aurora_flow.stages import adaptation
+
+    Ts = quadrotor_data.sample_time
+    rom = EDMDc().reduce(quadrotor, quadrotor_data, EDMDcParams(order=2), Ts)
+    assert isinstance(rom, LinearInOperators)
+    A, B = rom.operators
+    assert A.shape == (rom.order, rom.info["dictionary_size"]) and B.shape == (rom.order, 4)
+    rng = np.random.default_rng(5)
+    s, u = 0.01 * rng.standard_normal(rom.order), 0.01 * rng.standard_normal(4)
+    np.testing.assert_allclose(rom.step(s, u), A @ rom.regressor(s) + B @ u, rtol=1e-13, atol=1e-15)
+    A_new, B_new = 1.01 * A, 0.9 * B
+    out = adaptation.run({"operation": "rls_update", "Ad": adaptation.encode_array(A_new),
+                          "Bd": adaptation.encode_array(B_new), "samples": 7}, {"system": quadrotor, "rom": rom})
+    new = out.artifact
+    np.testing.assert_allclose(new.step(s, u), A_new @ rom.regressor(s) + B_new @ u, rtol=1e-13, atol=1e-15)
+    np.testing.assert_array_equal(new.A[rom.order:], rom.A[rom.order:])
+    assert new.info["rls_samples"] == 7 and out.report["relative_change"] > 0.01
+    assert [c["name"] for c in out.report["checks"]] == ["spectral_radius"]
+    wrong = adaptation.encode_array(A_new[:, :-1])
+    with pytest.raises(StageFailure, match="do not match"):
+        adaptation.run({"operation": "rls_update", "Ad": wrong, "Bd": adaptation.encode_array(B_new)},
+                       {"system": quadrotor, "rom": rom})
 
 
 # --------------------------------------------------------------------------- pipelines

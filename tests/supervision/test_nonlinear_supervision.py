@@ -1,8 +1,8 @@
 """Online supervision on a nonlinear plant and ROM: a small Burgers flow (N = 100) with a
 POD-DEIM ROM and NMPC. The monitor predicts with the ROM's own step, the C2 drift (a viscosity
 ramp) is routed, the responses that project a linear model escalate with their reason, gain
-scheduling re-identifies the ROM on the plant at each scheduled θ, and the mode that needs
-[A_d B_d] (RLS-A) and the C1 forcing say why they cannot run."""
+scheduling re-identifies the ROM on the plant at each scheduled θ, and the mode that needs a ROM
+linear in its operators (RLS-A) and the C1 forcing say why they cannot run."""
 
 from __future__ import annotations
 
@@ -59,7 +59,7 @@ def test_a_viscosity_drift_is_routed_to_c2_and_its_linear_response_escalates(pip
     (trial,) = result["trials"]
     assert trial["truth"] == "C2" and trial["predicted"] == "C2" and trial["degraded"]
     assert trial["ramp"]["parameter"] == "viscosity" and trial["ramp"]["in_span"]
-    assert trial["recovered"] is False  # no response: the RLS update projects a linear model
+    assert trial["recovered"] is False  # no response: POD-DEIM is not linear in its operators, RLS cannot update it
 
 
 def test_what_cannot_run_on_a_nonlinear_model_says_why(pipeline):

@@ -249,3 +249,13 @@ def test_a_shared_lyapunov_function_is_found_for_nearby_loops_and_not_where_none
 def test_an_order_above_max_order_keeps_the_lyapunov_certificate_and_says_why() -> None:
     d = switch_dwell(*NO_COMMON, certificate="tight", max_order=1)
     assert d.certificate == "lyapunov_fallback" and "max_order" in d.reason and d.steps == d.baseline_steps
+
+
+def test_rule_none_records_the_dwell_and_deploys_at_once() -> None:
+    """The classical baselines' switching: τ_d computed and recorded, no switch withheld."""
+    A0, A1 = 0.9 * np.eye(2), np.array([[0.95, 0.3], [0.0, 0.5]])
+    sup = SwitchSupervisor("K0", A0, step=100, rule="none")
+    ev = sup.propose(103, "K1", A1)
+    assert ev.kind == "deployed" and sup.active == "K1" and sup.last_switch_step == 103
+    assert ev.dwell is not None and ev.dwell.steps == switch_dwell(A0, A1).steps > 3
+    assert SwitchSupervisor("K0", A0, step=100).propose(103, "K1", A1).kind == "withheld"

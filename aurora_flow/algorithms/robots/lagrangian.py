@@ -206,6 +206,49 @@ class LagrangianGalerkin:
         F = ca.DM(self._c) + ca.DM(self._G) @ ca.vertcat(u, dxi, xi)
         return ca.vertcat(dxi, self._symbolic_aba(ca.DM(self._q_lock) + xi, dxi, F))
 
+    def parameter_regression(self, z0: np.ndarray, u: np.ndarray, z1: np.ndarray, dt: float
+                             ) -> tuple[np.ndarray, np.ndarray]:
+        """(Φ (k × 2), y (k,)) with Φ [s_m; s_d] = y for a sample z0 → z1 over dt under u.
+
+        The reduced equation is linear in a mass scale s_m (every inertia: M and h scale by it)
+        and a damping scale s_d (the actuated joints' viscous damping D_a):
+
+            s_m Tᵀ[M(q) T ξ̈ + h(q, Tξ̇)] + s_d Tᵀ D_a T ξ̇ = Tᵀ[S(τ̄ + u) − D_o T ξ̇ − K q],
+
+        D_o the other damping, evaluated at the midpoint z = (z0 + z1)/2 with ξ̈ = (ξ̇1 − ξ̇0)/dt
+        (second order in dt). Scales are relative to this model (s = 1: the model as it is).
+        Cost: one CRBA and one RNEA of the full model."""
+        import pinocchio as pin
+
+        k = self.k
+        z0, z1 = np.asarray(z0, dtype=float), np.asarray(z1, dtype=float)
+        z = 0.5 * (z0 + z1)
+        if self._data is None:
+            self._data = self.model.createData()
+        q, v, a = self.q_bar + self.T @ z[:k], self.T @ z[k:], self.T @ ((z1[k:] - z0[k:]) / dt)
+        M = pin.crba(self.model, self._data, q)  # the Python binding returns it symmetric
+        inertial = self.T.T @ (M @ a + pin.nonLinearEffects(self.model, self._data, q, v))
+        D_a = np.zeros_like(self.damping)
+        D_a[self.actuated] = self.damping[self.actuated]
+        Phi = np.column_stack([inertial, self.T.T @ (D_a * v)])
+        tau = np.zeros_like(self.damping)
+        tau[self.actuated] = self.trim + np.asarray(u, dtype=float)
+        y = self.T.T @ (tau - (self.damping - D_a) * v - self.stiffness * q)
+        return Phi, y
+
+    def scaled(self, mass: float, damping: float) -> LagrangianGalerkin:
+        """This model with every inertia × ``mass`` and the actuated joints' damping × ``damping``
+        (the parameters of :meth:`parameter_regression`); T, q̄, τ̄ and K unchanged."""
+        from aurora_flow.algorithms.robots.arm import scaled_inertias
+
+        d = self.damping.copy()
+        d[self.actuated] *= damping
+        model = scaled_inertias(self.model, mass)
+        locked = None if self.locked is None else model if self.locked is self.model else \
+            scaled_inertias(self.locked, mass)
+        return LagrangianGalerkin(model, self.T, self.q_bar, self.actuated, self.trim, self.stiffness, d, locked,
+                                  self.rigid_v)
+
     def jacobian(self, z: np.ndarray, u: np.ndarray, rel: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
         """(∂ż/∂z (2k × 2k), ∂ż/∂u (2k × m)) by central differences of :meth:`rhs` (error
         O(h²), h = rel·max(1, ‖z‖)); the kinematic block [0, I] is exact."""
