@@ -37,6 +37,39 @@ class InputDisturbed:
         return self.inner.step(x, uw[:m] + uw[m:])
 
 
+class NominalInterface:
+    """A perturbed plant driven through the nominal actuator interface: the controller's u is
+    relative to the nominal trim, the model at θ takes inputs relative to its own, so it
+    receives u − shift on the first ``shift.size`` channels (its ``trim_shift()``)."""
+
+    def __init__(self, inner: Any, shift: np.ndarray) -> None:
+        self.inner, self.shift = inner, np.asarray(shift, dtype=float)
+        self.n, self.m, self.Ts = inner.n, inner.m, inner.Ts
+
+    def reset(self) -> None:
+        self.inner.reset()
+
+    def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        v = np.array(u, dtype=float)
+        v[:self.shift.size] -= self.shift
+        return self.inner.step(x, v)
+
+
+def scenario_stepper(system: System, sample_time: float, method: str = "auto",
+                     disturbance: Matrix | str | None = None) -> Any:
+    """:func:`stepper` of a scenario's plant, possibly perturbed: a model whose input is relative
+    to its own trim (``trim_shift()``: arms, quadrotor) is driven through the nominal interface
+    (:class:`NominalInterface`), so a parameter change also moves the trim the controller must
+    supply. Experiments on the model at θ (identification) use :func:`stepper` and start from its
+    own trim."""
+    inner = stepper(system, sample_time, method, disturbance)
+    shift = getattr(system, "trim_shift", None)
+    if shift is None:
+        return inner
+    s = np.asarray(shift(), dtype=float)
+    return NominalInterface(inner, s) if np.any(s) else inner
+
+
 def stepper(system: System, sample_time: float, method: str = "auto", disturbance: Matrix | str | None = None) -> Any:
     """The one-step map of ``system`` (see module docstring). ``disturbance``: a linear model's
     channel G (N×q), or ``"input"`` for a nonlinear model's input channel."""

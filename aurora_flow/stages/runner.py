@@ -33,7 +33,7 @@ from aurora_flow.algorithms.metrics import j_track
 from aurora_flow.algorithms.simulation import stack_inputs
 from aurora_flow.contracts import LinearSystem, System
 from aurora_flow.stages.changes import ScheduledChange, combine, is_mid_run, parameter_scales
-from aurora_flow.stages.plant import initial_state, stepper as plant_stepper
+from aurora_flow.stages.plant import initial_state, scenario_stepper
 
 Observer = Callable[[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray], None]
 
@@ -216,7 +216,7 @@ class _Retargetable:
 
     def __init__(self, plant: System, Ts: float, simulation: str, G: Any) -> None:
         self.plant, self.Ts, self.simulation, self.G = plant, Ts, simulation, G
-        self.inner = plant_stepper(plant, Ts, simulation, G)
+        self.inner = scenario_stepper(plant, Ts, simulation, G)
         self.n, self.m = self.inner.n, self.inner.m
         self.scales: dict[str, float] = {}
 
@@ -226,7 +226,7 @@ class _Retargetable:
         if isinstance(p, LinearSystem):
             self.inner.update_operators(p.A, stack_inputs(p.B, self.G), p.E)
         else:
-            self.inner = plant_stepper(p, self.Ts, self.simulation, self.G)
+            self.inner = scenario_stepper(p, self.Ts, self.simulation, self.G)
 
     def reset(self) -> None:
         self.inner.reset()

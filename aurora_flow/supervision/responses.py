@@ -33,7 +33,7 @@ import json
 import math
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import networkx as nx
@@ -76,6 +76,9 @@ class Design:
     control_params: Mapping[str, Any]
     margins_ok: bool | None = None
     verification: tuple[dict[str, Any], ...] = ()
+    #: added to the policy's input: the trim of a design identified on the model at θ, in the
+    #: nominal input coordinates (its system's ``trim_shift()``); None for designs on the nominal trim
+    input_offset: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -279,6 +282,7 @@ class Redesigner:
         new, pairs = [], []
         for s in scales:
             label = f"{parameter}={s:g}"
+            system_id = None
             if reproject:
                 rom_node = self._adaptation_node(label, {"operation": "reproject", "scales": {parameter: float(s)}}, "rom")
                 ctrl_node = self._control_node(rom_node.id, base.control_params, label)
@@ -290,15 +294,18 @@ class Redesigner:
                 new.append((ctrl_node, {"system": "system", "data": "data", "rom": rom_node.id}))
             else:
                 system_node, data_node, rom_node = self._identification_nodes(label, parameter, float(s))
+                system_id = system_node.id
                 ctrl_node = self._control_node(rom_node.id, base.control_params, label)
                 new += [(system_node, {}), (data_node, {"system": system_node.id}),
                         (rom_node, {"system": system_node.id, "data": data_node.id}),
                         (ctrl_node, {"system": system_node.id, "data": data_node.id, "rom": rom_node.id})]
-            pairs.append((s, rom_node.id, ctrl_node.id, label))
+            pairs.append((s, rom_node.id, ctrl_node.id, label, system_id))
         results, work = self._run(new)
         designs = []
-        for s, rom_id, ctrl_id, label in pairs:
+        for s, rom_id, ctrl_id, label, system_id in pairs:
             d = self._design_from(results, rom_id, ctrl_id, base.control_params, label)
+            if d is not None and system_id is not None and system_id in results:
+                d = replace(d, input_offset=_trim_shift(results[system_id].output.artifact))
             if d is not None:
                 designs.append((float(s), d))
         return designs, work
@@ -319,6 +326,16 @@ class Redesigner:
             copies.append(Node(f"{stage}@{label}", stage, node.module, node.plugin, node.plugin_version,
                                node.plugin_module, cfg, node.runtime))
         return copies[0], copies[1], copies[2]
+
+
+def _trim_shift(system: Any) -> np.ndarray | None:
+    """The input that holds ``system``'s trim in the nominal input coordinates, when its input is
+    relative to its own trim and that differs (``trim_shift()``: arms, quadrotor at θ)."""
+    shift = getattr(system, "trim_shift", None)
+    if shift is None:
+        return None
+    s = np.asarray(shift(), dtype=float)
+    return s if np.any(s) else None
 
 
 @dataclass

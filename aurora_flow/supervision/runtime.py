@@ -163,15 +163,21 @@ class _SwitchedPolicy:
     def step(self, y: np.ndarray, y_ref: np.ndarray, x: np.ndarray | None = None, *, t: float = 0.0) -> np.ndarray:
         if self.pending is not None:
             new = self.pending.controller.policy()
-            _transfer(self.policy, new, y, x, u_last=self.u_last, y_ref=y_ref)
+            u_last = None if self.u_last is None else self.u_last - _offset(self.pending)
+            _transfer(self.policy, new, y, x, u_last=u_last, y_ref=y_ref)
             self.design, self.policy, self.pending = self.pending, new, None
-        u = np.asarray(self.policy.step(y, y_ref, x if self.design.controller.needs_full_state else None, t=t),
-                       dtype=float)
+        offset = _offset(self.design)  # the design's trim in the nominal input coordinates
+        u = offset + np.asarray(self.policy.step(y, y_ref, x if self.design.controller.needs_full_state else None, t=t),
+                                dtype=float)
         if self.u_min is not None or self.u_max is not None:
             u_policy, u = u, np.clip(u, self.u_min, self.u_max)
-            report_applied(self.policy, u_policy, u)
+            report_applied(self.policy, u_policy - offset, u - offset)
         self.u_last = u
         return u
+
+
+def _offset(design: Design) -> np.ndarray | float:
+    return 0.0 if design.input_offset is None else design.input_offset
 
 
 def monitor_start_step(controller: Any, ref_start: float, Ts: float, n_steps: int, explicit: float | None,
@@ -341,7 +347,7 @@ class SupervisedLoop:
         r_hat = self.policy.state_estimate
         if self.policy.pending is not None or np.size(r_hat) != self.monitor.r:
             r_hat = None  # the new policy takes over at the next step
-        m = self.monitor.update(k, x, y, u, y_ref, r_hat=r_hat, u_model=u_model)
+        m = self.monitor.update(k, x, y, u, y_ref, r_hat=r_hat, u_model=u_model - _offset(self.design))
         if self._trial is not None:
             shadow = self._trial[0].update(k, x, y, u, y_ref, u_model=u_model)
             if shadow is not None:

@@ -13,7 +13,10 @@ joined by axial spring-dampers; the cord (1 m, 20 g, EA = 500 N: an elastic cord
 values, hung 0.055 m below the mass centre (the bottom of the 0.11 m body).
 
 Inputs (m = 4): squared rotor speeds normalized by Ω_max², minus the hover trim ū(θ) of the
-model's own parameters (u = 0 hovers at every θ; the motor range is −ū ≤ u ≤ 1 − ū). Outputs
+model's own parameters (u = 0 hovers at every θ; the motor range is −ū ≤ u ≤ 1 − ū): what an
+experiment on the model at θ starts from. A scenario drives a perturbed vehicle through the
+nominal interface (rotor command ū(θ₀) + u: a heavier payload or weaker rotors need more command
+from the controller), i.e. the model at θ receives u − ``trim_shift()``. Outputs
 (p = 6): position and rotation vector. Parameters: ``rotor_thrust`` (k_F), ``rotor_drag``
 (k_M), ``payload_mass``. ``equilibrium(0)`` is hover at the origin with the cord hanging
 straight; other constant inputs have no equilibrium (they accelerate or spin the vehicle).
@@ -86,6 +89,11 @@ class QuadrotorSystem(NonlinearSystem):
 
     def input_jacobian(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         return self.model.input_jacobian(x, u)
+
+    def trim_shift(self) -> np.ndarray:
+        """ū(θ) − ū(θ₀): the rotor command, in the nominal input coordinates, that hovers this
+        model (0 at θ₀). A scenario's perturbed plant receives u − trim_shift() (module docstring)."""
+        return np.asarray(self.model.trim - self.nominal.trim, dtype=float)
 
     def equilibrium(self, u: np.ndarray) -> np.ndarray:
         """Hover (u = 0); any other constant input has no equilibrium (``ValueError``)."""

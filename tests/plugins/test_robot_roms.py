@@ -192,6 +192,25 @@ def test_second_order_galerkin_with_every_mode_is_the_full_model(panda, panda_da
 
 
 @needs_pin
+def test_the_full_galerkin_model_at_theta_is_the_perturbed_plant_driven_through_the_nominal_interface(panda, panda_data):
+    """with_parameters((1.2, 0.8)) of the every-mode ROM steps as the Panda at mass × 1.2,
+    damping × 0.8 does in a scenario (inputs about the nominal trim): the ROM's parameters
+    mean the plant's, and its trim stays the nominal one."""
+    from aurora_flow.stages.plant import scenario_stepper
+
+    Ts = panda_data.sample_time
+    rom = SecondOrderGalerkin().reduce(panda, panda_data, SecondOrderGalerkinParams(elastic_modes=14), Ts)
+    moved_rom = rom.with_parameters(np.array([1.2, 0.8]), {})
+    plant = panda.at({"mass": 1.2, "damping": 0.8})
+    stepper = scenario_stepper(plant, Ts)
+    x = plant.equilibrium(np.zeros(7))
+    r = moved_rom.project(x)
+    for u in panda_data.validation.U[:300]:
+        x, r = stepper.step(x, u), moved_rom.step(r, u)
+    np.testing.assert_allclose(moved_rom.lift(r), x, rtol=0, atol=1e-9)
+
+
+@needs_pin
 def test_second_order_galerkin_jacobian_is_the_projected_one_at_the_trim(panda, panda_data):
     rom = SecondOrderGalerkin().reduce(panda, panda_data, SecondOrderGalerkinParams(elastic_modes=4),
                                        panda_data.sample_time)

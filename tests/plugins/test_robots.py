@@ -281,6 +281,29 @@ def test_perturbed_arms_keep_their_trim(arm):
     assert heavy.bending_modes().max() < arm.bending_modes().max()  # K fixed, M × 1.2: frequencies / √1.2
 
 
+def test_a_perturbed_robot_is_driven_through_the_nominal_actuator_interface(arm, quad):
+    """The model at θ takes inputs about its own trim; the scenario plant receives them about
+    the nominal one: effort = τ̄(θ₀) + u. So u = trim_shift() holds the perturbed robot, u = 0
+    lets a heavier arm sag and a weaker quadrotor sink, and θ₀ has no shift."""
+    from aurora_flow.stages.plant import NominalInterface, scenario_stepper
+
+    assert not np.any(arm.trim_shift()) and not np.any(quad.trim_shift())
+    assert not isinstance(scenario_stepper(arm, 0.0002), NominalInterface)
+    for system, scales in ((arm, {"mass": 1.2}), (quad, {"rotor_thrust": 0.8}), (quad, {"payload_mass": 1.2})):
+        moved = system.at(scales)
+        shift = moved.trim_shift()
+        assert np.abs(shift).max() > 1e-6
+        x = moved.equilibrium(np.zeros(system.m))
+        held = scenario_stepper(moved, system.metadata.sample_time)
+        assert isinstance(held, NominalInterface)
+        np.testing.assert_allclose(held.step(x, shift), moved.stepper(system.metadata.sample_time).step(x, np.zeros(system.m)),
+                                   rtol=0, atol=1e-12)
+        assert np.abs(moved.rhs(x, -shift)).max() > 1e-3  # u = 0 through the nominal interface: not a rest point
+        assert not np.any(moved.at({k: 1.0 for k in scales}).trim_shift())
+    np.testing.assert_allclose(arm.at({"mass": 1.2}).trim_shift(), arm.at({"mass": 1.2}).dynamics.trim - arm.dynamics.trim)
+    assert not np.any(arm.at({"damping": 1.2}).trim_shift())  # damping does not load the trim
+
+
 def test_quadrotor_hovers_with_the_cord_hanging(quad):
     x = quad.equilibrium(np.zeros(4))
     f = quad.rhs(x, np.zeros(4))
