@@ -602,6 +602,15 @@ class LinearInParameters(Protocol):
 # --------------------------------------------------------------------------- controllers
 
 
+#: the state (or a policy's estimate) size beyond which a closed-loop run counts as diverged
+DIVERGENCE_LIMIT = 1e12
+
+
+class Diverged(ArithmeticError):
+    """Raised by a policy whose internal model or estimate is no longer finite (or beyond
+    :data:`DIVERGENCE_LIMIT`): the loop it closes is unstable, and the simulation says so."""
+
+
 class Policy(Protocol):
     """The runtime side of a controller: maps (measurement, reference) to an input, holding state."""
 

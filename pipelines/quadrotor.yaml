@@ -61,3 +61,8 @@ evaluation:
     - {name: payload-20pct, perturbation: {payload_mass: 0.8}}
     - {name: thrust+20pct, perturbation: {rotor_thrust: 1.2}}
     - {name: thrust-20pct, perturbation: {rotor_thrust: 0.8}}
+
+# Supervision (`aurora compare`, mode rls / aurora): windows of 50 samples of 4 control steps,
+# 1 s. The automatic stride makes a window span one closed-loop time constant, here the 15 s of
+# the payload's barely damped swing on the cord, and a 6 s scenario would close no window.
+supervision: {stride: 4}

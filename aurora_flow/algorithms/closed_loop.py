@@ -7,7 +7,9 @@ or an implicit scheme, :mod:`aurora_flow.algorithms.simulation`). The additive d
 channel E ẋ = A x + B u + G w is the stepper's trailing q input columns: build it on
 [B, G] and pass w (K×q) as ``disturbance``; without one the stepper's inputs are u alone. D = 0 is
 assumed for the measured output (no algebraic loop). A state whose norm exceeds
-``divergence_limit`` (or is not finite) stops the run and marks it unstable.
+``divergence_limit`` (or is not finite) stops the run and marks it unstable, and so does a
+policy that raises :class:`~aurora_flow.contracts.Diverged` (its internal model or estimate blew up: the loop it closes
+is unstable, whether or not the plant has left the limit yet).
 Cost: one stepper step plus the policy per sample.
 """
 
@@ -19,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from aurora_flow.algorithms.simulation import LinearStepper
+from aurora_flow.contracts import DIVERGENCE_LIMIT, Diverged
 
 Observer = Callable[[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray], None]
 
@@ -47,7 +50,7 @@ def run_closed_loop(
     noise: np.ndarray | None = None,
     disturbance: np.ndarray | None = None,
     oracle_state: bool = False,
-    divergence_limit: float = 1e12,
+    divergence_limit: float = DIVERGENCE_LIMIT,
     on_step: Observer | None = None,
 ) -> ClosedLoopResult:
     """Simulate K = len(Y_ref) steps; see the module docstring for the loop."""
@@ -66,7 +69,11 @@ def run_closed_loop(
     for k in range(K):
         y_true = np.asarray(C @ x).ravel()
         y_meas = y_true if noise is None else y_true + noise[k]
-        u = np.asarray(policy.step(y_meas, Y_ref[k], x if oracle_state else None, t=k * stepper.Ts), dtype=float)
+        try:
+            u = np.asarray(policy.step(y_meas, Y_ref[k], x if oracle_state else None, t=k * stepper.Ts), dtype=float)
+        except Diverged:
+            stable = False
+            break
         if u_min is not None or u_max is not None:
             u_policy, u = u, np.clip(u, u_min, u_max)
             applied = getattr(policy, "applied", None)

@@ -181,9 +181,13 @@ class RLSParameterEstimator:
     the full p × p covariance: O(p² k + k³) per sample, small for a handful of parameters (a
     Lagrangian ROM's mass and damping scales, whose inverse-dynamics residual is linear in them).
 
-    :meth:`excited_estimate` keeps the prior θ₀ in the directions the data did not excite, as
-    :meth:`RLSOperatorEstimator.excited_estimate` does (returned as a 1-tuple, so both
-    estimators answer the same call).
+    :meth:`excited_estimate` keeps the prior θ₀ in the directions the data cannot tell apart
+    (returned as a 1-tuple, so both estimators answer the same call). The parameters here have
+    different units of effect (an inertial torque, a damping torque ten times smaller), so the
+    test is scale-free: on the information J = P⁻¹ normalized to unit diagonal,
+    C = S⁻¹ J S⁻¹ with S = diag(J)^½, a direction is kept when its eigenvalue is at least
+    ``rcond`` of the largest. That flags collinear regressors (closed-loop data along the
+    feedback law), not a parameter whose effect is merely small.
 
     Args:
         theta0: (p,) initial estimate.
@@ -215,15 +219,16 @@ class RLSParameterEstimator:
         return self._P.copy()
 
     def excited_estimate(self, rcond: float) -> tuple[np.ndarray]:
-        """(θ,) changed from θ₀ only in the excited directions (class docstring)."""
+        """(θ,) changed from θ₀ only in the directions the data determine (class docstring)."""
         if not 0.0 <= rcond <= 1.0:
             raise ValueError(f"rcond must lie in [0, 1], got {rcond!r}")
         if rcond == 0.0:
             return (self.theta,)
-        p, V = np.linalg.eigh(self._P)
-        p = np.maximum(p, np.finfo(float).tiny)
-        VE = V[:, p[0] / p >= rcond]
-        return (self._theta0 + VE @ (VE.T @ (self._theta - self._theta0)),)
+        J = np.linalg.inv(self._P)
+        s = np.sqrt(np.maximum(np.diag(J), np.finfo(float).tiny))
+        c, V = np.linalg.eigh(J / np.outer(s, s))
+        VE = V[:, c >= rcond * c[-1]]
+        return (self._theta0 + (VE @ (VE.T @ (s * (self._theta - self._theta0)))) / s,)
 
     def update(self, Phi: np.ndarray, y: np.ndarray) -> None:
         """One RLS step with the sample ``y = Φ θ + e``: Φ (k, p), y (k,)."""

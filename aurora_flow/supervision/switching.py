@@ -277,8 +277,8 @@ class SwitchSupervisor:
         self._pending = None
         entry.deployed_at = step
         self._stack.append(entry)
-        return self._emit(SwitchEvent("deployed", step, entry.label, entry.rho, d,
-                                      step, reason="Theorem 1 dwell satisfied"))
+        reason = "Theorem 1 dwell satisfied" if self._rule != "none" else "dwell not enforced (τ_d recorded)"
+        return self._emit(SwitchEvent("deployed", step, entry.label, entry.rho, d, step, reason=reason))
 
     def revert(self, step: int, reason: str = "instability") -> SwitchEvent:
         """Emergency: drop the active controller and any pending one, re-deploy the most recent

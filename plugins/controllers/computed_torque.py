@@ -116,14 +116,20 @@ class ComputedTorqueController(Controller):
 
 
 class ComputedTorquePolicy:
-    """Runtime state: the integral z and the previous rate reference (for q̈_ref)."""
+    """Runtime state: the error integral and the previous rate reference (for q̈_ref).
+
+    The integral is not named ``z``, so a supervisor's hand-over does not carry it to a new
+    design (it carries an internal model's ``z``): it has integrated the error this design's
+    model leaves (a wrong mass under gravity), and a redesigned model, e.g. at an RLS estimate
+    of the mass, leaves a different one. Carried over, it adds the old correction to a model
+    that no longer needs it."""
 
     def __init__(self, ctrl: ComputedTorqueController) -> None:
         self.c = ctrl
         self.reset(ctrl.y_op)
 
     def reset(self, y0: np.ndarray, x0: np.ndarray | None = None) -> None:
-        self.z = np.zeros(self.c.n_integrators)
+        self.error_integral = np.zeros(self.c.n_integrators)
         self.v_ref_prev: np.ndarray | None = None
         self.y = np.asarray(y0, dtype=float)
 
@@ -140,10 +146,11 @@ class ComputedTorquePolicy:
         v_ref = y_ref[b.velocity_outputs]
         a_ref = np.zeros(b.n) if self.v_ref_prev is None else (v_ref - self.v_ref_prev) / c.sample_time
         self.v_ref_prev = v_ref
-        u = c.law(y, y_ref, self.z, a_ref)
+        u = c.law(y, y_ref, self.error_integral, a_ref)
         clipped = u if c.u_bounds is None else np.clip(u, *c.u_bounds)
         if c.params.integral and np.array_equal(clipped, u):
-            self.z = self.z + c.sample_time * (y_ref[b.position_outputs] - y[b.position_outputs])
+            self.error_integral = self.error_integral + c.sample_time * (y_ref[b.position_outputs]
+                                                                         - y[b.position_outputs])
         return clipped
 
 

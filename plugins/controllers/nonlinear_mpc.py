@@ -54,7 +54,16 @@ from aurora_flow.algorithms.estimation import kalman_noise, steady_state_kalman
 from aurora_flow.algorithms.integrators import rk4, rk4_substeps, step_jacobians
 from aurora_flow.algorithms.interconnection import closed_loop, loop_at_input
 from aurora_flow.algorithms.lqr import dlqr
-from aurora_flow.contracts import Controller, ControllerPlugin, Dataset, PluginParams, ReducedModel, SystemMetadata
+from aurora_flow.contracts import (
+    DIVERGENCE_LIMIT,
+    Controller,
+    ControllerPlugin,
+    Dataset,
+    Diverged,
+    PluginParams,
+    ReducedModel,
+    SystemMetadata,
+)
 from aurora_flow.hookspecs import hookimpl
 
 
@@ -236,6 +245,8 @@ class NMPCPolicy:
         innovation = np.asarray(y, dtype=float) - (c.rom.output(self.r_prior) + offset)
         correction = c.M @ innovation
         self.r_hat, self.d_hat = self.r_prior + correction[:n], self.d_prior + correction[n:]
+        if not (np.all(np.abs(self.r_hat) < DIVERGENCE_LIMIT) and np.all(np.abs(self.d_hat) < DIVERGENCE_LIMIT)):
+            raise Diverged(f"the {c.rom.method} estimate left ±{DIVERGENCE_LIMIT:g} (or is not finite)")
         if self.u_hold is None or self.k % c.decimation == 0:
             self.u_hold = self._solve(np.asarray(y_ref, dtype=float))
         self.k += 1

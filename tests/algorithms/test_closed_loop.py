@@ -49,3 +49,19 @@ def test_inputs_are_clipped_and_divergence_is_flagged():
     unstable = make_stepper(sp.identity(3, format="csc") * 50.0, np.ones((3, 1)), 0.1)
     diverged = run_closed_loop(unstable, np.ones((1, 3)), _ConstantPolicy([1.0]), np.zeros((500, 1)))
     assert not diverged.stable and diverged.steps < 500
+
+
+def test_a_policy_whose_estimate_diverges_ends_the_run_as_unstable():
+    """The plant is still bounded, but the policy's internal model blew up: unstable, stopped."""
+    from aurora_flow.contracts import Diverged
+
+    class _BlowsUp(_ConstantPolicy):
+        def step(self, y, y_ref, x=None, *, t=0.0):
+            if t > 0.5:
+                raise Diverged("estimate no longer finite")
+            return self.u
+
+    A, B, _, C = _heat_rod()
+    result = run_closed_loop(make_stepper(A, B, 0.05), C, _BlowsUp([0.1]), np.zeros((100, 1)))
+    assert not result.stable and result.steps == 12  # steps 0..10 ran, step 11 (t = 0.55 s) raised
+    assert np.all(np.isfinite(result.Y[:11])) and np.all(np.isnan(result.Y[11:]))

@@ -222,11 +222,19 @@ def test_a_few_physical_parameters_are_recovered_from_vector_observations() -> N
         est.update(Phi, Phi @ theta + 1e-3 * rng.standard_normal(6))
     np.testing.assert_allclose(est.theta, theta, atol=2e-4)
     assert est.n_updates == 500
-    only_first = RLSParameterEstimator(np.ones(2), forgetting=0.99)
+    # a parameter whose effect is 100 times smaller is still determined: kept (scale-free test)
+    small = RLSParameterEstimator(np.ones(2), forgetting=0.999, p0=1e6, p_max=np.inf)
     for _ in range(300):
-        Phi = np.column_stack([rng.standard_normal(6), np.zeros(6)])
-        only_first.update(Phi, Phi @ theta)
-    (gated,) = only_first.excited_estimate(1e-2)
-    assert gated[0] == pytest.approx(1.2, abs=1e-6) and gated[1] == pytest.approx(1.0, abs=1e-9)
+        Phi = rng.standard_normal((6, 2)) * [1.0, 0.01]
+        small.update(Phi, Phi @ theta)
+    np.testing.assert_allclose(small.excited_estimate(1e-2)[0], theta, rtol=1e-5)
+    # collinear regressors determine θ₀ + θ₁ only: the difference keeps the prior
+    collinear = RLSParameterEstimator(np.ones(2), forgetting=0.999)
+    for _ in range(300):
+        a = rng.standard_normal(6)
+        Phi = np.column_stack([a, a + 1e-6 * rng.standard_normal(6)])
+        collinear.update(Phi, Phi @ theta)
+    (gated,) = collinear.excited_estimate(1e-2)
+    assert gated.sum() == pytest.approx(2.0, abs=1e-4) and gated[0] == pytest.approx(gated[1], abs=1e-4)
     with pytest.raises(ValueError, match="shape"):
         est.update(np.ones((6, 3)), np.ones(6))

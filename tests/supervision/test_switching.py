@@ -257,5 +257,6 @@ def test_rule_none_records_the_dwell_and_deploys_at_once() -> None:
     sup = SwitchSupervisor("K0", A0, step=100, rule="none")
     ev = sup.propose(103, "K1", A1)
     assert ev.kind == "deployed" and sup.active == "K1" and sup.last_switch_step == 103
+    assert ev.reason == "dwell not enforced (τ_d recorded)"
     assert ev.dwell is not None and ev.dwell.steps == switch_dwell(A0, A1).steps > 3
     assert SwitchSupervisor("K0", A0, step=100).propose(103, "K1", A1).kind == "withheld"
