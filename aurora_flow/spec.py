@@ -207,7 +207,8 @@ class SupervisionSpec(_Model):
     ``mode``: ``none`` (static design), ``gain_scheduled`` (designs precomputed at
     ``gs_scales``·θ₀ of ``gs_parameter`` — the ROM re-projected, or for a nonlinear or
     data-driven ROM re-identified on the plant at θ — scheduled on the measured parameter),
-    ``rls`` (RLS-A: continuous RLS of [A_d B_d], controller recomputed each window when the
+    ``rls`` (RLS-A: continuous RLS of what the ROM is linear in — [A_d B_d], EDMDc's [A B], a
+    Lagrangian ROM's mass and damping scales —, controller recomputed each window when the
     estimate moved), ``aurora`` (Definition-1 routing of C1/C2/C3 to enrichment / RLS /
     retuning, Theorem-1 dwell). ``thresholds`` are :class:`SupervisorThresholds` fields
     (paper defaults; validated when the run starts). ``tau``: Algorithm 1 takes τ as an input,
