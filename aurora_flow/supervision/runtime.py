@@ -180,6 +180,15 @@ def _offset(design: Design) -> np.ndarray | float:
     return 0.0 if design.input_offset is None else design.input_offset
 
 
+def dwell_rule(settings: SupervisionSpec) -> str:
+    """The switching rule a mode runs under: ``supervision.dwell``, where ``auto`` is Theorem 1's
+    dwell (``paper``) for AURORA and none for the classical baselines GS and RLS-A, which have no
+    supervisory switching (docs/readings.md §7)."""
+    if settings.dwell != "auto":
+        return settings.dwell
+    return "paper" if settings.mode == "aurora" else "none"
+
+
 def monitor_start_step(controller: Any, ref_start: float, Ts: float, n_steps: int, explicit: float | None,
                        *, time_constants: float) -> int:
     """First monitored step: ``explicit`` seconds, else after the reference transient
@@ -275,8 +284,7 @@ class SupervisedLoop:
                                      rank_rtol=self.s.rank_rtol)
 
     def _supervisor(self, d: Design) -> SwitchSupervisor:
-        rule = self.s.dwell if self.s.dwell != "auto" else ("paper" if self.mode == "aurora" else "none")
-        return SwitchSupervisor(d, d.controller.closed_loop_matrix(), label=d.label, rule=rule,
+        return SwitchSupervisor(d, d.controller.closed_loop_matrix(), label=d.label, rule=dwell_rule(self.s),
                                 certificate=self.s.dwell_certificate, time_limit=self.s.dwell_time_limit,
                                 max_order=self.s.dwell_max_order)
 

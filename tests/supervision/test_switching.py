@@ -260,3 +260,13 @@ def test_rule_none_records_the_dwell_and_deploys_at_once() -> None:
     assert ev.reason == "dwell not enforced (τ_d recorded)"
     assert ev.dwell is not None and ev.dwell.steps == switch_dwell(A0, A1).steps > 3
     assert SwitchSupervisor("K0", A0, step=100).propose(103, "K1", A1).kind == "withheld"
+
+
+@pytest.mark.parametrize(("mode", "dwell", "rule"), [("aurora", "auto", "paper"), ("rls", "auto", "none"),
+                                                     ("gain_scheduled", "auto", "none"), ("rls", "paper", "paper"),
+                                                     ("aurora", "lyapunov", "lyapunov")])
+def test_theorem_1_dwell_is_auroras_and_the_baselines_deploy_at_once_unless_told(mode, dwell, rule):
+    from aurora_flow.spec import SupervisionSpec
+    from aurora_flow.supervision.runtime import dwell_rule
+
+    assert dwell_rule(SupervisionSpec(mode=mode, dwell=dwell)) == rule
