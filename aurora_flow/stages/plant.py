@@ -63,11 +63,19 @@ def scenario_stepper(system: System, sample_time: float, method: str = "auto",
     supply. Experiments on the model at θ (identification) use :func:`stepper` and start from its
     own trim."""
     inner = stepper(system, sample_time, method, disturbance)
+    shift = trim_shift(system)
+    return inner if shift is None else NominalInterface(inner, shift)
+
+
+def trim_shift(system: System) -> np.ndarray | None:
+    """The input that holds ``system``'s trim in the nominal input coordinates, when its input is
+    relative to its own trim and that differs from the nominal one (``trim_shift()`` of the arms
+    and the quadrotor at θ ≠ θ₀); None otherwise."""
     shift = getattr(system, "trim_shift", None)
     if shift is None:
-        return inner
+        return None
     s = np.asarray(shift(), dtype=float)
-    return NominalInterface(inner, s) if np.any(s) else inner
+    return s if np.any(s) else None
 
 
 def stepper(system: System, sample_time: float, method: str = "auto", disturbance: Matrix | str | None = None) -> Any:

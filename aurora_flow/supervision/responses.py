@@ -46,6 +46,7 @@ from aurora_flow.fingerprint import Fingerprint
 from aurora_flow.graph import Node, NodeResult, StageOutput, add_node, fingerprints, run_graph
 from aurora_flow.registry import default_registry
 from aurora_flow.stages.adaptation import encode_array
+from aurora_flow.stages.plant import trim_shift
 
 BASE_NODES = ("system", "data", "rom", "control")
 MARGIN_CHECKS = frozenset({"gain_margin_db", "phase_margin_deg", "sigma_min_return_difference"})
@@ -305,7 +306,7 @@ class Redesigner:
         for s, rom_id, ctrl_id, label, system_id in pairs:
             d = self._design_from(results, rom_id, ctrl_id, base.control_params, label)
             if d is not None and system_id is not None and system_id in results:
-                d = replace(d, input_offset=_trim_shift(results[system_id].output.artifact))
+                d = replace(d, input_offset=trim_shift(results[system_id].output.artifact))
             if d is not None:
                 designs.append((float(s), d))
         return designs, work
@@ -326,16 +327,6 @@ class Redesigner:
             copies.append(Node(f"{stage}@{label}", stage, node.module, node.plugin, node.plugin_version,
                                node.plugin_module, cfg, node.runtime))
         return copies[0], copies[1], copies[2]
-
-
-def _trim_shift(system: Any) -> np.ndarray | None:
-    """The input that holds ``system``'s trim in the nominal input coordinates, when its input is
-    relative to its own trim and that differs (``trim_shift()``: arms, quadrotor at θ)."""
-    shift = getattr(system, "trim_shift", None)
-    if shift is None:
-        return None
-    s = np.asarray(shift(), dtype=float)
-    return s if np.any(s) else None
 
 
 @dataclass
