@@ -8,8 +8,8 @@ channel E ẋ = A x + B u + G w is the stepper's trailing q input columns: build
 [B, G] and pass w (K×q) as ``disturbance``; without one the stepper's inputs are u alone. D = 0 is
 assumed for the measured output (no algebraic loop). A state whose norm exceeds
 ``divergence_limit`` (or is not finite) stops the run and marks it unstable, and so does a
-policy that raises :class:`~aurora_flow.contracts.Diverged` (its internal model or estimate blew up: the loop it closes
-is unstable, whether or not the plant has left the limit yet).
+policy that raises :class:`~aurora_flow.contracts.Diverged` (its internal model or estimate
+blew up: the loop it closes is unstable, whether or not the plant has left the limit yet).
 Cost: one stepper step plus the policy per sample.
 """
 

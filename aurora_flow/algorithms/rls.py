@@ -21,6 +21,28 @@ from __future__ import annotations
 import numpy as np
 
 
+def _check_settings(forgetting: float, p0: float, p_max: float, n: int) -> None:
+    """λ_f in (0, 1], p0 > 0 and a trace bound that P₀ = p0·I (n × n) satisfies."""
+    if not 0.0 < forgetting <= 1.0:
+        raise ValueError(f"forgetting factor must lie in (0, 1], got {forgetting!r}")
+    if not p0 > 0:
+        raise ValueError(f"p0 must be positive, got {p0!r}")
+    if not p_max >= n * p0:
+        raise ValueError(f"p_max (trace bound) must be ≥ n·p0 = {n * p0:g}, got {p_max!r}")
+
+
+def _check_rcond(rcond: float) -> None:
+    if not 0.0 <= rcond <= 1.0:
+        raise ValueError(f"rcond must lie in [0, 1], got {rcond!r}")
+
+
+def _bound_trace(P: np.ndarray, p_max: float) -> None:
+    """The constant-trace rescaling, in place: trace(P) ≤ p_max (:class:`RLSOperatorEstimator`)."""
+    trace = np.trace(P)
+    if trace > p_max:
+        P *= p_max / trace
+
+
 class RLSOperatorEstimator:
     """Exponentially weighted RLS for ``r_{k+1} = Ad φ_k + Bd u_k`` (Åström & Wittenmark,
     *Adaptive Control*, 2nd ed., §2.2, with forgetting factor λ_f); φ_k = r_k for a linear ROM.
@@ -85,13 +107,8 @@ class RLSOperatorEstimator:
             raise ValueError(f"Ad must be r×q with q ≥ r and Bd r×m, got {A.shape} and {B.shape}")
         if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
             raise ValueError("Ad and Bd must be finite")
-        if not 0.0 < forgetting <= 1.0:
-            raise ValueError(f"forgetting factor must lie in (0, 1], got {forgetting!r}")
         n = q + B.shape[1]
-        if not p0 > 0:
-            raise ValueError(f"p0 must be positive, got {p0!r}")
-        if not p_max >= n * p0:
-            raise ValueError(f"p_max (trace bound) must be ≥ n·p0 = {n * p0:g}, got {p_max!r}")
+        _check_settings(forgetting, p0, p_max, n)
         self._r, self._q, self._m = r, q, B.shape[1]
         self._theta = np.hstack([A, B])
         self._theta0 = self._theta.copy()
@@ -115,8 +132,7 @@ class RLSOperatorEstimator:
     def excited_estimate(self, rcond: float) -> tuple[np.ndarray, np.ndarray]:
         """(Ad, Bd) changed from the prior Θ₀ only in the excited directions (class docstring):
         rcond = 0 returns the raw estimate, rcond = 1 keeps only the best-excited direction."""
-        if not 0.0 <= rcond <= 1.0:
-            raise ValueError(f"rcond must lie in [0, 1], got {rcond!r}")
+        _check_rcond(rcond)
         if rcond == 0.0:
             return self.Ad, self.Bd
         p, V = np.linalg.eigh(self._P)
@@ -165,9 +181,7 @@ class RLSOperatorEstimator:
         M -= np.outer(M @ z - lam * g, g)  # … (I − g zᵀ)ᵀ + λ g gᵀ
         M += M.T  # symmetrize (numpy buffers the overlapping transpose)
         M *= 0.5 / lam
-        trace = np.trace(M)
-        if trace > self._p_max:
-            M *= self._p_max / trace
+        _bound_trace(M, self._p_max)
         self._P = M
         self.n_updates += 1
 
@@ -198,12 +212,7 @@ class RLSParameterEstimator:
         theta = np.asarray(theta0, dtype=float).reshape(-1)
         if not np.all(np.isfinite(theta)) or theta.size == 0:
             raise ValueError("theta0 must be a finite, non-empty vector")
-        if not 0.0 < forgetting <= 1.0:
-            raise ValueError(f"forgetting factor must lie in (0, 1], got {forgetting!r}")
-        if not p0 > 0:
-            raise ValueError(f"p0 must be positive, got {p0!r}")
-        if not p_max >= theta.size * p0:
-            raise ValueError(f"p_max (trace bound) must be ≥ p·p0 = {theta.size * p0:g}, got {p_max!r}")
+        _check_settings(forgetting, p0, p_max, theta.size)
         self._theta, self._theta0 = theta.copy(), theta.copy()
         self._lambda, self._p0, self._p_max = float(forgetting), float(p0), float(p_max)
         self._P = self._p0 * np.eye(theta.size)
@@ -220,8 +229,7 @@ class RLSParameterEstimator:
 
     def excited_estimate(self, rcond: float) -> tuple[np.ndarray]:
         """(θ,) changed from θ₀ only in the directions the data determine (class docstring)."""
-        if not 0.0 <= rcond <= 1.0:
-            raise ValueError(f"rcond must lie in [0, 1], got {rcond!r}")
+        _check_rcond(rcond)
         if rcond == 0.0:
             return (self.theta,)
         J = np.linalg.inv(self._P)
@@ -244,9 +252,7 @@ class RLSParameterEstimator:
         self._theta += K @ (yk - F @ self._theta)
         M = (P - K @ PFt.T) / lam
         M = 0.5 * (M + M.T)
-        trace = np.trace(M)
-        if trace > self._p_max:
-            M *= self._p_max / trace
+        _bound_trace(M, self._p_max)
         self._P = M
         self.n_updates += 1
 

@@ -93,15 +93,18 @@ class ParameterEstimator:
         return {name: float(t) for name, t in zip(self._rom.parameter_names, self.estimate(rcond))}
 
 
+def adaptable(rom: ReducedModel) -> bool:
+    """Whether RLS can adapt ``rom``: a projection basis and one of the two capabilities."""
+    return rom.left_basis is not None and design_value(rom) is not None
+
+
 def estimator_for(rom: ReducedModel, *, forgetting: float, p0: float) -> OnlineEstimator | None:
     """The estimator of ``rom``'s adaptable quantities, or None when it has none (module docstring)."""
-    if rom.left_basis is None:
+    if not adaptable(rom):
         return None
     if isinstance(rom, LinearInOperators):
         return OperatorEstimator(rom, forgetting, p0)
-    if isinstance(rom, LinearInParameters):
-        return ParameterEstimator(rom, forgetting, p0)
-    return None
+    return ParameterEstimator(rom, forgetting, p0)
 
 
 def design_value(rom: ReducedModel) -> np.ndarray | None:

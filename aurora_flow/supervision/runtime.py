@@ -7,10 +7,10 @@ Per step k, on the full-order plant (possibly time-varying, :class:`FaultPlan`):
 2. the :class:`~aurora_flow.supervision.monitor.WindowMonitor` gets (x_k, y_k, u_k, y_ref,k,
    r̂_k) — x_k is the plant's full-state snapshot (docs/readings.md §4); it samples every ``stride``
    control steps (:func:`monitor_stride`: by default a window of W samples spans one closed-loop
-   time constant). An RLS estimator of the ROM's operators [A B] (a ROM linear in them,
-   :class:`~aurora_flow.contracts.LinearInOperators`: [A_d B_d] of a linear ROM, the dictionary's
-   [A B] of EDMDc) gets (φ(r_{k−1}), u_{k−1}, r_k), r = project(x), every control step (mode
-   ``rls``, the classical continuous RLS-A) or every monitoring sample (``aurora``).
+   time constant). An RLS estimator of what the ROM is linear in (its operators [A B] or its
+   physical parameters, :mod:`~aurora_flow.supervision.estimation`) gets (r_{k−1}, u_{k−1}, r_k),
+   r = project(x), every control step (mode ``rls``, the classical continuous RLS-A) or every
+   monitoring sample (``aurora``).
    A scenario disturbance on the input channel counts as measured: the ROM prediction and the
    RLS regressor use u + w (a fault's forcing is never measured);
 3. at a window boundary the mode acts:
@@ -21,8 +21,8 @@ Per step k, on the full-order plant (possibly time-varying, :class:`FaultPlan`):
    - ``rls`` (RLS-A): when ‖Θ − Θ_design‖/‖Θ_design‖ > ``rls_redesign_tol`` the ROM with the
      estimate and a recomputed controller are asked for;
    Both RLS users (RLS-A and AURORA's C2) take the estimate only in the directions the data
-   excited (``rls_rcond``, :meth:`~aurora_flow.algorithms.rls.RLSOperatorEstimator.excited_estimate`):
-   closed-loop data do not determine [A_d B_d] along the feedback law's graph;
+   excited (``rls_rcond``, ``excited_estimate`` of :mod:`aurora_flow.algorithms.rls`):
+   closed-loop data do not determine the ROM along the feedback law's graph;
    - ``gain_scheduled``: the design precomputed at the scale nearest the *measured* parameter
      (the plant's true θ(t)) is selected — measured, not estimated, so GS is the baseline with
      perfect scheduling information; each design re-projects the ROM on A(θ), or re-identifies
@@ -527,8 +527,8 @@ class SupervisedLoop:
             return
         if recipe.needs_estimator and self.rls is None:
             self.events.append(Event(d.window, k, cat, "escalate", d.evidence | {
-                "reason": f"RLS needs a ROM linear in its operators with a projection basis "
-                          f"({self.design.rom.method} is not)"}))
+                "reason": f"RLS needs a ROM with a projection basis, linear in its operators or its physical "
+                          f"parameters ({self.design.rom.method} is not)"}))
             return
         if recipe.operation in self._reverted:
             self.events.append(Event(d.window, k, cat, "escalate", d.evidence | {

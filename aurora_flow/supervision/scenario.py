@@ -48,7 +48,7 @@ from aurora_flow.stages.evaluation import MAX_PLOT_SAMPLES, ScenarioResult, chan
 from aurora_flow.supervision import categories
 from aurora_flow.supervision import faults as fault_mod
 from aurora_flow.supervision.classifier import SupervisorThresholds
-from aurora_flow.supervision.estimation import design_value
+from aurora_flow.supervision.estimation import adaptable
 from aurora_flow.supervision.plan import FaultPlan
 from aurora_flow.supervision.responses import Redesigner, margins_ok
 from aurora_flow.supervision.runtime import (
@@ -91,7 +91,7 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     controller: Controller = inputs["control"]
     rom: ReducedModel = inputs["rom"]
     mode = config["supervision"]["mode"]
-    if mode == "rls" and (design_value(rom) is None or rom.left_basis is None):
+    if mode == "rls" and not adaptable(rom):
         raise StageFailure("evaluation", f"supervision.mode: rls needs a ROM with a projection basis that is linear in "
                                          f"its operators (a linear ROM, EDMDc with propagation relift) or in its "
                                          f"physical parameters (second_order_galerkin); ROM {rom.method!r} of system "

@@ -127,6 +127,8 @@ class LagrangianGalerkin:
         # Tᵀ[S(τ̄ + u) − D T ξ̇ − K(q̄ + Tξ)] = c + G [u; ξ̇; ξ]
         self._c = S_r @ self.trim - T.T @ (self.stiffness * self.q_bar)
         self._G = np.hstack([S_r, -T.T @ (self.damping[:, None] * T), -T.T @ (self.stiffness[:, None] * T)])
+        # the damping split of parameter_regression: actuated joints (scaled by s_d) and the rest
+        self._D_a = np.where(np.isin(np.arange(self.damping.size), self.actuated), self.damping, 0.0)
         if self.locked is not None:
             self._q_lock = self.q_bar[self.rigid_v]
 
@@ -228,12 +230,10 @@ class LagrangianGalerkin:
         q, v, a = self.q_bar + self.T @ z[:k], self.T @ z[k:], self.T @ ((z1[k:] - z0[k:]) / dt)
         M = pin.crba(self.model, self._data, q)  # the Python binding returns it symmetric
         inertial = self.T.T @ (M @ a + pin.nonLinearEffects(self.model, self._data, q, v))
-        D_a = np.zeros_like(self.damping)
-        D_a[self.actuated] = self.damping[self.actuated]
-        Phi = np.column_stack([inertial, self.T.T @ (D_a * v)])
-        tau = np.zeros_like(self.damping)
-        tau[self.actuated] = self.trim + np.asarray(u, dtype=float)
-        y = self.T.T @ (tau - (self.damping - D_a) * v - self.stiffness * q)
+        damping = self.T.T @ (self._D_a * v)
+        # Tᵀ[S(τ̄ + u) − D_o T ξ̇ − K q] = reduced_forces (which subtracts all of D) + Tᵀ D_a T ξ̇
+        y = self.reduced_forces(z[:k], z[k:], np.asarray(u, dtype=float)) + damping
+        Phi = np.column_stack([inertial, damping])
         return Phi, y
 
     def scaled(self, mass: float, damping: float) -> LagrangianGalerkin:
