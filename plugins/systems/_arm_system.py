@@ -16,7 +16,8 @@ static bending) for the model's own θ, so u = 0 is the trim at every parameter 
 θ (identification, gain scheduling) starts from. The actuators of a running robot know only the
 nominal trim, though: a heavier arm needs more effort from its controller. So a scenario drives
 the perturbed plant through the nominal interface, efforts = τ̄(θ₀) + u, i.e. the model at θ
-receives u − :meth:`FlexibleArmSystem.trim_shift` (:mod:`aurora_flow.stages.runner`). ``equilibrium(u)`` for u ≠ 0 solves the statics from
+receives u − :meth:`FlexibleArmSystem.trim_shift` (:func:`aurora_flow.stages.plant.scenario_stepper`).
+``equilibrium(u)`` for u ≠ 0 solves the statics from
 there (:meth:`aurora_flow.algorithms.robots.arm.ArmDynamics.static_pose`). Outputs: q and q̇ of the measured joints
 (default the actuated ones). Stepping: RK4 while Ts/substeps ≤ ½ of the RK4 step limit
 measured from the Jacobian's spectrum at the trim, SDIRK2 beyond (:mod:`aurora_flow.algorithms.robots.integrators`);
@@ -107,11 +108,15 @@ class FlexibleArmSystem(NonlinearSystem):
     def n(self) -> int:
         return self.dynamics.n
 
+    @property
+    def _nominal_trim(self) -> np.ndarray:
+        return self.dynamics.trim if self.nominal_trim is None else self.nominal_trim
+
     def trim_shift(self) -> np.ndarray:
         """τ̄(θ) − τ̄(θ₀): the input, in the nominal input coordinates, that holds this model's
         trim (0 at θ₀). The actuators know the nominal trim only: a perturbed plant in a scenario
         receives u − trim_shift() (module docstring)."""
-        return self.dynamics.trim - (self.dynamics.trim if self.nominal_trim is None else self.nominal_trim)
+        return self.dynamics.trim - self._nominal_trim
 
     @property
     def m(self) -> int:
@@ -217,9 +222,8 @@ class FlexibleArmSystem(NonlinearSystem):
                 raise ValueError(f"parameter scale for {name!r} must be > 0, got {scale}")
             current[name] = float(scale)
         dyn, q_bar, limit = _evaluate(self.bench, current.get("mass", 1.0), current.get("damping", 1.0))
-        nominal = self.dynamics.trim if self.nominal_trim is None else self.nominal_trim
         return replace(self, dynamics=dyn, q_bar=q_bar, rk4_limit=limit, scales=tuple(sorted(current.items())),
-                       nominal_trim=nominal)
+                       nominal_trim=self._nominal_trim)
 
 
 def _evaluate(bench: ArmBenchmark, mass: float, damping: float) -> tuple[ArmDynamics, np.ndarray, float]:
