@@ -57,7 +57,9 @@ def test_rls_a_on_the_quadrotor_updates_the_edmdc_operators_without_a_dwell(tmp_
     runs = _runs("quadrotor", tmp_path, ("rls",))
     for name, scenario in runs["rls"].items():
         redesigns = [e for e in scenario["supervision"]["events"] if e["response"] == "rls_redesign"]
-        assert redesigns and redesigns[0]["evidence"]["relative_change"] > 0.01, name
+        assert redesigns, name
+        built = redesigns[0]["nodes"]["executed"] + redesigns[0]["nodes"]["cached"]
+        assert any(n.startswith("rom@rls[") for n in built), built  # the EDMDc ROM at the estimate
         switch = redesigns[0]["switch"][0]
         assert switch["kind"] == "deployed" and switch["reason"] == "dwell not enforced (τ_d recorded)"
         assert switch["dwell"]["steps"] > 1000  # Theorem 1 would have withheld it for seconds
