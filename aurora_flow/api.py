@@ -871,39 +871,29 @@ def compare(
 ROBUSTNESS_JSON, ROBUSTNESS_PNG = "robustness.json", "robustness.png"
 
 
-def robustness_curve(
+def sweep_pipeline(
     source: PipelineSource,
     *,
     sizes: Iterable[float] | None = None,
-    modes: Iterable[str] = SUPERVISION_MODES,
-    out: str | Path | None = None,
     cache_dir: str | Path | None = None,
     no_cache: bool = False,
     executor: str | None = None,
     progress: ProgressHook | None = None,
     registry: Registry | None = None,
-) -> dict[str, Any]:
-    """The robustness curve (:mod:`aurora_flow.robustness`): J_track after a mid-run change of
-    each declared parameter by each size (default 1.2, 1.5, 2, 3, 5 and their inverses) and a
-    40 % actuator-gain loss, per supervision mode, in one :func:`compare` run.
-
-    The pipeline's design is evaluated as written (a ``design_loop`` section is not iterated
-    here, nor is a full-order reference design computed). Returns ``{pipeline, change_at,
-    duration, monitor_start, tau, tau_source, rows[], crossing{parameter: {up, down}}, goals,
-    failed, warnings, seconds}``; ``out``: ``robustness.json`` and ``robustness.png``.
-    """
+) -> tuple[PipelineSpec, dict[str, Any]]:
+    """The robustness curve's pipeline (:mod:`aurora_flow.robustness`): the probe run that says
+    when τ is set, then one mid-run change scenario per parameter and size, arriving one window
+    later. Returns (the sweep's spec, ``{spec, supervision, change_at}`` of the probe)."""
     from aurora_flow import robustness
     from aurora_flow.spec import ScenarioSpec
 
     registry = registry or default_registry()
-    modes = list(modes)
     pipeline = validate(source, registry, download=True)
     spec = pipeline.spec.model_copy(update={"design_loop": None})
     nominal = next((sc for sc in spec.evaluation.scenarios if not sc.perturbation), None)
     if nominal is None:
         raise SpecError([SpecIssue(pipeline.source.filename, 0, 0, "evaluation.scenarios",
                                    "the robustness curve starts from a nominal scenario (one without perturbation)")])
-    start = time.perf_counter()
     probe_spec = spec.model_copy(update={
         "supervision": spec.supervision.model_copy(update={"mode": "aurora"}),
         "evaluation": spec.evaluation.model_copy(update={"scenarios": [nominal], "reference_design": "none"})})
@@ -927,7 +917,6 @@ def robustness_curve(
         raise RuntimeError(f"the nominal AURORA run of {spec.name!r} never set τ, so no change could be watched: "
                            f"{sup.get('warning', 'lengthen evaluation.duration')}")
     at = float(sup["tau_set_at"]) + float(sup["window_seconds"])
-    duration = at + horizon
     parameters = [p["name"] for p in probe.result["system"].get("parameters") or []]
     if not parameters:
         raise RuntimeError(f"system {probe.result['system']['name']!r} declares no physical parameter to change")
@@ -937,13 +926,45 @@ def robustness_curve(
         "name": f"{spec.name}-robustness",
         "supervision": spec.supervision.model_copy(update={"monitor_start": float(sup["monitor_start"])}),
         "evaluation": spec.evaluation.model_copy(update={
-            "duration": duration, "reference_design": "none",
+            "duration": at + horizon, "reference_design": "none",
             "scenarios": [ScenarioSpec.model_validate(sc) for sc in scenarios]})})
+    return sweep_spec, {"spec": spec, "supervision": sup, "change_at": at}
+
+
+def robustness_curve(
+    source: PipelineSource,
+    *,
+    sizes: Iterable[float] | None = None,
+    modes: Iterable[str] = SUPERVISION_MODES,
+    out: str | Path | None = None,
+    cache_dir: str | Path | None = None,
+    no_cache: bool = False,
+    executor: str | None = None,
+    progress: ProgressHook | None = None,
+    registry: Registry | None = None,
+) -> dict[str, Any]:
+    """The robustness curve (:mod:`aurora_flow.robustness`): J_track after a mid-run change of
+    each declared parameter by each size (default 1.2, 1.5, 2, 3, 5 and their inverses) and a
+    40 % actuator-gain loss, per supervision mode, in one :func:`compare` run.
+
+    The pipeline's design is evaluated as written (a ``design_loop`` section is not iterated
+    here, nor is a full-order reference design computed). Returns ``{pipeline, change_at,
+    duration, monitor_start, tau, tau_source, rows[], crossing{parameter: {up, down}}, goals,
+    failed, warnings, seconds}``; ``out``: ``robustness.json`` and ``robustness.png``.
+    """
+    from aurora_flow import robustness
+
+    registry = registry or default_registry()
+    modes = list(modes)
+    start = time.perf_counter()
+    sweep_spec, probe = sweep_pipeline(source, sizes=sizes, cache_dir=cache_dir, no_cache=no_cache,
+                                       executor=executor, progress=progress, registry=registry)
+    spec, sup, at = probe["spec"], probe["supervision"], probe["change_at"]
     compared = compare(sweep_spec, modes=modes, cache_dir=cache_dir, no_cache=no_cache, executor=executor,
                        progress=progress, registry=registry)
     rows = robustness.table(compared, modes)
     result = _finite({
-        "pipeline": spec.name, "modes": modes, "change_at": at, "duration": duration,
+        "pipeline": spec.name, "modes": modes, "change_at": at, "duration": sweep_spec.evaluation.duration,
         "monitor_start": sup["monitor_start"], "tau": sup["tau"], "tau_source": sup.get("tau_source"),
         "rows": rows, "crossing": robustness.crossing_points(rows), "goals": robustness.goals(rows),
         "failed": compared["failed"], "warnings": compared["warnings"],
@@ -956,4 +977,152 @@ def robustness_curve(
 
         plot_robustness(rows, modes, out / ROBUSTNESS_PNG, result["crossing"],
                         title=f"{spec.name}: J_track after a mid-run change at {at:.4g} s")
+    return result
+
+
+EFFICIENCY_JSON, EFFICIENCY_PNG = "efficiency.json", "efficiency.png"
+
+
+def _scheduled_at(record: Mapping[str, Any] | None) -> float | None:
+    """When a gain-scheduled run deployed its first scheduled design (seconds; None: never)."""
+    sup = (record or {}).get("supervision") or {}
+    steps = [e["step"] for e in sup.get("events", []) if e.get("response") == "gain_schedule"
+             and any(s.get("kind") == "deployed" for s in e.get("switch", []))]
+    return steps[0] * sup["window_seconds"] / sup["window_steps"] if steps else None
+
+
+def adaptation_efficiency(
+    source: PipelineSource,
+    *,
+    cycles: int | None = None,
+    sweep_sizes: Iterable[float] | None = None,
+    out: str | Path | None = None,
+    cache_dir: str | Path | None = None,
+    no_cache: bool = False,
+    executor: str | None = None,
+    progress: ProgressHook | None = None,
+    registry: Registry | None = None,
+) -> dict[str, Any]:
+    """Online adaptation efficiency (:mod:`aurora_flow.online_efficiency`): for each scenario
+    of the pipeline with a mid-run change, J⁽⁰⁾ (static), J⁽ᵏ⁾ (AURORA with at most k responses,
+    k = 1 … ``cycles``, default 10), J* (the full-order design switched to the changed plant's
+    when the change arrives), η(k) and k90; beside them the changed plant from the start under
+    the full-order design (``j_star_settled``) and under the pipeline's own procedure
+    (``j_redesigned``).
+
+    Returns ``{pipeline, cycles, scenarios: [{name, perturbation, parameter, scale, j0, j, eta,
+    eta_final, k90, j_star, j_star_switched_at, j_star_settled, j_redesigned, responses, budget_runs,
+    peak_e_bar_over_tau}], summary, failed, seconds}``; ``out``: ``efficiency.json`` and
+    ``efficiency.png``. With ``sweep_sizes`` the scenarios are the robustness curve's
+    (:func:`sweep_pipeline`) instead of the pipeline's.
+    """
+    from aurora_flow import online_efficiency as eff
+    from aurora_flow.spec import Perturbation
+
+    registry = registry or default_registry()
+    cycles = eff.DEFAULT_CYCLES if cycles is None else int(cycles)
+    if cycles < 1:
+        raise ValueError(f"cycles must be ≥ 1, got {cycles}")
+    if sweep_sizes is not None:
+        source, _ = sweep_pipeline(source, sizes=sweep_sizes, cache_dir=cache_dir, no_cache=no_cache,
+                                   executor=executor, progress=progress, registry=registry)
+    pipeline = validate(source, registry, download=True)
+    spec = pipeline.spec.model_copy(update={"design_loop": None})
+    where = pipeline.source.filename
+
+    def spec_error(field: str, message: str) -> SpecError:
+        return SpecError([SpecIssue(where, 0, 0, field, message)])
+
+    if spec.system.perturbation is not None:
+        raise spec_error("system.perturbation", "adaptation efficiency changes the plant mid-run from the nominal "
+                                                "system; remove system.perturbation")
+    changes = [sc for sc in spec.evaluation.scenarios if sc.perturbation.get("at") is not None]
+    if not changes:
+        raise spec_error("evaluation.scenarios", "adaptation efficiency needs a scenario with a mid-run change "
+                                                 "(perturbation: {<parameter>: <scale>, at: <seconds>})")
+    try:
+        changed = {sc.name: eff.changed_parameter(sc.name, sc.perturbation) for sc in changes}
+    except ValueError as exc:
+        raise spec_error("evaluation.scenarios", str(exc)) from None
+    start = time.perf_counter()
+    failed: list[dict[str, str]] = []
+    evaluation = spec.evaluation.model_copy(update={"reference_design": "none"})
+
+    def execute(run_spec: PipelineSpec, label: str) -> RunOutcome:
+        outcome = run(run_spec, cache_dir=cache_dir, no_cache=no_cache, executor=executor, progress=progress,
+                      registry=registry)
+        errors = [n.error.splitlines()[0] for n in outcome.nodes.values() if n.error]
+        if errors:
+            failed.append({"run": label, "error": errors[0]})
+        return outcome
+
+    def supervised(mode: str, scenarios: list[Any], budget: int | None = None) -> dict[str, dict[str, Any]]:
+        sup = spec.supervision.model_copy(update={"mode": mode, "max_responses": budget})
+        run_spec = spec.model_copy(update={"supervision": sup,
+                                           "evaluation": evaluation.model_copy(update={"scenarios": scenarios})})
+        outcome = execute(run_spec, mode if budget is None else f"{mode} (max_responses {budget})")
+        return {sc["name"]: sc for sc in outcome.result["evaluation"]["scenarios"]}
+
+    def after(record: dict[str, Any] | None) -> float:
+        value = ((record or {}).get("change") or {}).get("j_track_after")
+        return value if isinstance(value, float) else math.inf if value == "inf" else math.nan
+
+    static, aurora = supervised("none", changes), supervised("aurora", changes)
+    responses = {name: int(((aurora.get(name) or {}).get("supervision") or {}).get("responses", 0)) for name in changed}
+    budgeted: dict[str, dict[int, float]] = {name: {} for name in changed}
+    for k in range(1, cycles + 1):
+        need = [sc for sc in changes if k in eff.budgets(responses[sc.name], cycles)]
+        if need:
+            for name, record in supervised("aurora", need, budget=k).items():
+                budgeted[name][k] = after(record)
+    stars: dict[str, tuple[float, float, float, float | None]] = {}
+    for parameter, scale in dict.fromkeys(changed.values()):
+        group = [sc for sc in changes if changed[sc.name] == (parameter, scale)]
+        label = f"{parameter} x{scale:g}"
+        # J*: the full-order design at θ₀ switched to the one at s·θ₀ when the plant changes (gain
+        # scheduling on the measured parameter, with the full model as its ROM; stride 1: a window
+        # boundary, where GS selects, every W·(1 − overlap) control steps)
+        oracle = spec.model_copy(update={
+            "rom": spec.rom.model_copy(update={"plugin": "full_order", "params": {}}),
+            "control": spec.control.model_copy(update={"verification": spec.control.verification.model_copy(
+                update={"full_order": False, "robustness": False})}),
+            "supervision": spec.supervision.model_copy(update={
+                "mode": "gain_scheduled", "gs_parameter": parameter, "gs_scales": [1.0, scale], "dwell": "none",
+                "stride": 1}),
+            "evaluation": evaluation.model_copy(update={"scenarios": group})})
+        switched = execute(oracle, f"J* (switched) at {label}").result["evaluation"]["scenarios"]
+        # the changed plant from the start: the full-order design and the pipeline's own procedure there
+        settled = spec.model_copy(update={
+            "system": spec.system.model_copy(update={"perturbation": Perturbation(parameter=parameter, scale=scale)}),
+            "supervision": spec.supervision.model_copy(update={"mode": "none"}),
+            "evaluation": evaluation.model_copy(update={"scenarios": group, "reference_design": "full_order"})})
+        nodes = execute(settled, f"J* (settled) at {label}").nodes
+        for sc in group:
+            ref, own = (nodes.get(f"{prefix}evaluation[{sc.name}]") for prefix in (REFERENCE, ""))
+            settled_j, redesigned = (after(n.output.report if n is not None and n.output is not None else None)
+                                     for n in (ref, own))
+            record = next((r for r in switched if r["name"] == sc.name), None)
+            stars[sc.name] = (after(record), settled_j, redesigned, _scheduled_at(record))
+    rows = []
+    for sc in changes:
+        name = sc.name
+        j = eff.j_series(after(static.get(name)), after(aurora.get(name)), responses[name], budgeted[name], cycles)
+        j_star, j_star_settled, j_redesigned, switched_at = stars.get(name, (math.nan, math.nan, math.nan, None))
+        etas, k90 = eff.capture(j, j_star if math.isfinite(j_star) else None)
+        rows.append({"name": name, "perturbation": dict(sc.perturbation), "parameter": changed[name][0],
+                     "scale": changed[name][1], "j0": j[0], "j": j, "eta": etas,
+                     "eta_final": None if etas is None else etas[-1], "k90": k90, "j_star": j_star,
+                     "j_star_switched_at": switched_at, "j_star_settled": j_star_settled,
+                     "j_redesigned": j_redesigned, "responses": responses[name],
+                     "budget_runs": sorted(budgeted[name]),
+                     "peak_e_bar_over_tau": ((aurora.get(name) or {}).get("change") or {}).get("peak_e_bar_over_tau")})
+    result = _finite({"pipeline": spec.name, "cycles": cycles, "scenarios": rows, "summary": eff.summary(rows),
+                      "failed": failed, "seconds": round(time.perf_counter() - start, 3)})
+    if out is not None:
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / EFFICIENCY_JSON).write_text(json.dumps(result, indent=2, allow_nan=False, default=_json_default) + "\n")
+        from aurora_flow.plots import plot_efficiency
+
+        plot_efficiency(rows, out / EFFICIENCY_PNG, title=f"{spec.name}: adaptation after a mid-run change")
     return result

@@ -114,7 +114,13 @@ def _parser() -> argparse.ArgumentParser:
                    help="the robustness curve: J_track after a mid-run change of each declared parameter by each "
                         "--sizes factor and its inverse, and a 40 %% actuator-gain loss")
     p.add_argument("--sizes", default="1.2,1.5,2,3,5", help="--sweep: comma-separated change sizes s (and 1/s)")
-    p.add_argument("--out", help="--sweep: directory for robustness.json and robustness.png")
+    p.add_argument("--efficiency", action="store_true",
+                   help="online adaptation efficiency of the mid-run change scenarios (with --sweep: of the "
+                        "robustness curve's): J after k = 0 … --cycles supervisory cycles against J* of the "
+                        "full-order designs switched at the change, η(k), k90")
+    p.add_argument("--cycles", type=int, default=10, help="--efficiency: supervisory cycles k (η(k) up to this)")
+    p.add_argument("--out", help="--sweep: robustness.json and robustness.png; --efficiency: efficiency.json and "
+                                 "efficiency.png")
     p.add_argument("--json", action="store_true")
     p.add_argument("--cache-dir")
     p.add_argument("--no-cache", action="store_true")
@@ -619,10 +625,12 @@ def _compare(args: argparse.Namespace) -> int:
     from aurora_flow import api
 
     modes = [m.strip() for m in args.modes.split(",") if m.strip()]
+    if args.efficiency:
+        return _efficiency(args)
     if args.sweep:
         return _robustness(args, modes)
     if args.out:
-        raise UsageError("--out belongs to --sweep (a plain comparison prints its table)")
+        raise UsageError("--out belongs to --sweep or --efficiency (a plain comparison prints its table)")
     with _progress(quiet=args.quiet) as hook:
         result = api.compare(args.file, modes=modes, cache_dir=args.cache_dir, no_cache=args.no_cache,
                              executor=args.executor, progress=hook)
@@ -654,16 +662,21 @@ def _compare(args: argparse.Namespace) -> int:
     return EXIT_OK if not result["failed"] else EXIT_FAILED
 
 
+def _sizes(text: str) -> list[float]:
+    try:
+        sizes = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise UsageError(f"--sizes {text!r}: expected comma-separated numbers, e.g. 1.2,1.5,2") from None
+    if not sizes or any(not v > 0 for v in sizes):
+        raise UsageError(f"--sizes {text!r}: every size must be > 0")
+    return sizes
+
+
 def _robustness(args: argparse.Namespace, modes: list[str]) -> int:
     from aurora_flow import api
     from aurora_flow.plots import MODE_LABELS
 
-    try:
-        sizes = [float(v) for v in args.sizes.split(",") if v.strip()]
-    except ValueError:
-        raise UsageError(f"--sizes {args.sizes!r}: expected comma-separated numbers, e.g. 1.2,1.5,2") from None
-    if not sizes or any(not v > 0 for v in sizes):
-        raise UsageError(f"--sizes {args.sizes!r}: every size must be > 0")
+    sizes = _sizes(args.sizes)
     with _progress(quiet=args.quiet) as hook:
         result = api.robustness_curve(args.file, sizes=sizes, modes=modes, out=args.out, cache_dir=args.cache_dir,
                                       no_cache=args.no_cache, executor=args.executor, progress=hook)
@@ -693,6 +706,43 @@ def _robustness(args: argparse.Namespace, modes: list[str]) -> int:
         print(f"FAILED {f['mode']}: {f['error']}")
     if args.out:
         print(f"wrote {os.path.join(args.out, api.ROBUSTNESS_JSON)} and {api.ROBUSTNESS_PNG}")
+    return EXIT_OK if not result["failed"] else EXIT_FAILED
+
+
+def _efficiency(args: argparse.Namespace) -> int:
+    from aurora_flow import api
+
+    if args.cycles < 1:
+        raise UsageError(f"--cycles {args.cycles}: must be ≥ 1")
+    sizes = _sizes(args.sizes) if args.sweep else None
+    with _progress(quiet=args.quiet) as hook:
+        result = api.adaptation_efficiency(args.file, cycles=args.cycles, sweep_sizes=sizes, out=args.out,
+                                           cache_dir=args.cache_dir, no_cache=args.no_cache, executor=args.executor,
+                                           progress=hook)
+    if args.json:
+        _print_json(result)
+        return EXIT_OK if not result["failed"] else EXIT_FAILED
+
+    def cell(v: Any) -> str:
+        return "—" if v is None else (f"{v:.3g}" if isinstance(v, float) else str(v))
+
+    n = result["cycles"]
+    print(f"{result['pipeline']}: J_track [%] from the change on; J⁽ᵏ⁾ after at most k supervisory cycles")
+    print(f"{'scenario':<20} {'J(0)':>9} {f'J({n})':>9} {'J*':>9} {'cycles':>6} {f'η({n})':>9} {'k90':>4} "
+          f"{'J* settled':>10} {'own, settled':>12}")
+    for r in result["scenarios"]:
+        print(f"{r['name']:<20} {cell(r['j0']):>9} {cell(r['j'][-1]):>9} {cell(r['j_star']):>9} "
+              f"{r['responses']:>6} {cell(r['eta_final']):>9} {cell(r['k90']):>4} {cell(r['j_star_settled']):>10} "
+              f"{cell(r['j_redesigned']):>12}")
+    print("J*: the full-order designs at θ₀ and θ, switched at the change; settled: the changed plant from the "
+          "start under the full-order design and under the pipeline's own procedure")
+    s = result["summary"]
+    print(f"η defined on {s['eta_defined']} of {s['scenarios']} scenarios (J* < J(0)); mean η({n}) "
+          f"{cell(s['eta_final_mean'])}; k90 reached on {s['reached_90']}")
+    for f in result["failed"]:
+        print(f"FAILED {f['run']}: {f['error']}")
+    if args.out:
+        print(f"wrote {os.path.join(args.out, api.EFFICIENCY_JSON)} and {api.EFFICIENCY_PNG}")
     return EXIT_OK if not result["failed"] else EXIT_FAILED
 
 

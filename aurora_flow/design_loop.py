@@ -21,7 +21,7 @@ among the :func:`candidates` is the LLM backend's (``choose("redesign", …)``; 
 applies the zones above); the loop keeps a redesign when it fails fewer named checks, or as
 many and lowers the mean J_track by ``min_improvement`` (1 %); a rejected one is not offered
 again. η(k) = (J⁽⁰⁾ − J⁽ᵏ⁾) / (J⁽⁰⁾ − J*) with J* the reference
-design's at iteration 0, k90 the first k with η ≥ 0.9 (:func:`efficiency`).
+design's at iteration 0, k90 the first k with η > 0.9 (:func:`efficiency`; Criterion 3).
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from aurora_flow.online_efficiency import CAPTURE_TARGET
 from aurora_flow.pipeline import Pipeline, from_spec
 from aurora_flow.registry import Registry
 from aurora_flow.spec import PipelineSpec
@@ -134,5 +135,5 @@ def efficiency(j_values: Sequence[float], j_star: float | None) -> tuple[list[fl
     for j in j_values:
         best = min(best, j) if math.isfinite(j) else best
         etas.append((j0 - best) / (j0 - j_star))
-    k90 = next((k for k, eta in enumerate(etas) if eta >= 0.9), None)
+    k90 = next((k for k, eta in enumerate(etas) if eta > CAPTURE_TARGET), None)
     return etas, k90

@@ -369,3 +369,52 @@ def plot_robustness(rows: Sequence[Mapping[str, Any]], modes: Sequence[str], pat
         fig.suptitle(title, fontsize=10)
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def plot_efficiency(rows: Sequence[Mapping[str, Any]], path: Path, title: str = "") -> None:
+    """Online adaptation efficiency (:mod:`aurora_flow.online_efficiency`): left, J⁽ᵏ⁾ after k
+    supervisory cycles per mid-run scenario (k = 0 is the static design) and its J* dashed;
+    right, η(k) with the 0.9 of k90. An unstable run is a cross on the upper edge."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (left, right) = plt.subplots(1, 2, figsize=(10.0, 4.0), layout="constrained")
+    finite = [v for r in rows for v in (*r["j"], r["j_star"]) if isinstance(v, float) and math.isfinite(v)]
+    top = max(finite) * 2.0 if finite else 1.0
+    for i, r in enumerate(rows):
+        color = f"C{i % 10}"
+        k = list(range(len(r["j"])))
+        j = [v if math.isfinite(v) else math.nan for v in r["j"]]
+        left.step(k, j, where="post", color=color, marker="o", ms=3, label=r["name"])
+        blown = [(ki, top) for ki, v in zip(k, r["j"]) if math.isinf(v)]
+        if blown:
+            left.plot(*zip(*blown), ls="none", marker="x", ms=7, color=color)
+        if isinstance(r["j_star"], float) and math.isfinite(r["j_star"]):
+            left.axhline(r["j_star"], color=color, ls="--", lw=0.9)
+        if r["eta"] is not None:
+            eta = [v if math.isfinite(v) else math.nan for v in r["eta"]]
+            right.step(k, eta, where="post", color=color, marker="o", ms=3, label=r["name"])
+    if finite and max(finite) > 3.0 * min(finite) > 0:
+        left.set_yscale("log")
+    left.set_xlabel("supervisory cycles k", fontsize=8)
+    left.set_ylabel("J_track after the change [%]", fontsize=8)
+    left.plot([], [], color="0.4", ls="--", lw=0.9, label="J* (full-order designs, switched at the change)")
+    left.legend(fontsize=7)
+    right.axhline(0.9, color="0.5", ls=":", lw=0.9)
+    right.axhline(0.0, color="0.8", lw=0.8)
+    right.set_xlabel("supervisory cycles k", fontsize=8)
+    right.set_ylabel("η(k) = (J⁽⁰⁾ − J⁽ᵏ⁾) / (J⁽⁰⁾ − J*)", fontsize=8)
+    if not any(r["eta"] is not None for r in rows):
+        right.text(0.5, 0.5, "η undefined: J* ≥ J⁽⁰⁾ on every scenario", ha="center", va="center",
+                   transform=right.transAxes, fontsize=8)
+    else:
+        right.legend(fontsize=7)
+    for ax in (left, right):
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3, which="both")
+    if title:
+        fig.suptitle(title, fontsize=9)
+    fig.savefig(path, dpi=130)
+    plt.close(fig)

@@ -241,6 +241,10 @@ class SupervisionSpec(_Model):
     c3_decrease: float = Field(default=0.7, gt=0.0, lt=1.0, description="ρ ← c3_decrease·ρ when saturation limits")
     c3_increase: float = Field(default=1.3, gt=1.0, description="ρ ← c3_increase·ρ when margins do")
     c3_max_attempts: int = Field(default=2, ge=1, description="escalate after this many retunings")
+    max_responses: int | None = Field(default=None, ge=0, description=(
+        "AURORA: answer at most this many diagnoses with a response (supervisory cycles) per run; later ones are "
+        "recorded, not answered (reverts still act). null: no budget. `aurora compare --efficiency` caps it at k "
+        "to measure J_track after k cycles"))
     validate_rom: bool = Field(default=True, description=(
         "before a response with a new ROM deploys, a shadow monitor runs that ROM for one window on the live "
         "loop; it deploys only if its ROM residual ρ̄_w beats the current ROM's"))

@@ -42,7 +42,8 @@ fix the monitor's healthy reference subspace for θ_prin and, for a regulation l
 the output scale ē_w is measured against (its healthy RMS output).
 
 C3 attempts: ρ ← 0.7ρ (saturation) or 1.3ρ (margins); after ``c3_max_attempts`` retunings a
-further C3 escalates. The classifier sees ``margins_ok`` of the deployed design (control-stage
+further C3 escalates. ``max_responses`` bounds the responses of a run (supervisory cycles, each
+a diagnosis answered through the Redesigner): J_track after k cycles is the run with budget k. The classifier sees ``margins_ok`` of the deployed design (control-stage
 verification). Two guards the paper does not state (docs/readings.md §15): a response with a
 new ROM is first validated on the live loop (``validate_rom``: a shadow monitor's ρ̄_w of that
 ROM over one window must beat the current ROM's), and revert-on-degradation
@@ -101,6 +102,8 @@ class SupervisedRun:
     tau: float | None
     monitor_start: int
     designs_deployed: list[str] = field(default_factory=list)
+    #: diagnoses answered with a response (supervisory cycles; ``supervision.max_responses``)
+    responses: int = 0
 
 
 #: A response asked of the Redesigner: (operation, the diagnosis' evidence).
@@ -319,7 +322,8 @@ class SupervisedLoop:
         self._modifier = combine(signals.change, f)  # what moves the plant: GS measures it
         loop = runner.run(signals, self.policy, observers=(self._on_step,), modifier=f, clip=False, oracle_state=True)
         return SupervisedRun(loop, self.metrics, self.diagnoses, self.events, [e.to_dict() for e in self.switch.events],
-                             self.deployments, self.classifier.tau, self.monitor_start, self.deployed_labels)
+                             self.deployments, self.classifier.tau, self.monitor_start, self.deployed_labels,
+                             sum(self._attempts.values()))
 
     def _on_step(self, k: int, x: np.ndarray, y: np.ndarray, u: np.ndarray, y_ref: np.ndarray) -> None:
         moved = self._modifier.parameters_at(k, self.Ts) if self._modifier is not None else None
@@ -540,6 +544,11 @@ class SupervisedLoop:
                                          d.evidence | {"reason": f"{cat} persists after {self._attempts[cat]} "
                                                                  f"{recipe.operation} response(s)"}))
                 return
+        budget = self.s.max_responses
+        if budget is not None and sum(self._attempts.values()) >= budget:
+            self.events.append(Event(d.window, k, cat, "budget", d.evidence | {
+                "reason": f"the response budget is spent (supervision.max_responses = {budget})"}))
+            return
         self._attempts[cat] += 1
         event = Event(d.window, k, cat, recipe.event(d.evidence), d.evidence)
         self.events.append(event)

@@ -215,6 +215,7 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
             "windows": len(outcome.metrics),
             "events": [e.to_dict() for e in outcome.events],
             "switches": outcome.switches,
+            "responses": outcome.responses,
             "deployed": outcome.designs_deployed,
             "metrics": _summary(series),
         },
