@@ -821,7 +821,9 @@ def compare(
     evaluation shared through the cache.
 
     Returns ``{pipeline, modes, tau, scenarios: [{name, perturbation, <mode>: {j_track, stable}}],
-    mean: {<mode>: {all, nominal, perturbed}}, failed: [...], warnings: [{mode, scenario, warning}]}``,
+    mean: {<mode>: {all, nominal, perturbed, unstable, stable_mean}}, failed: [...], warnings:
+    [{mode, scenario, warning}]}`` (a mean is None when a scenario in it is unstable; ``unstable``
+    counts those, ``stable_mean`` averages the others),
     with a column ``j_star`` (the full-order design's J*) beside the modes under
     ``evaluation.reference_design: full_order``;
     a mode whose run fails is reported in ``failed`` with its first error line, the others still
@@ -854,18 +856,25 @@ def compare(
                 row["j_star"] = {"j_track": sc["j_star"], "stable": isinstance(sc["j_star"], float)}
             if (sc.get("supervision") or {}).get("warning"):  # e.g. a horizon too short to calibrate τ
                 warnings.append({"mode": mode, "scenario": sc["name"], "warning": sc["supervision"]["warning"]})
-    mean: dict[str, dict[str, float | None]] = {}
     columns = [*modes, "j_star"] if pipeline.spec.evaluation.reference_design != "none" else modes
-    for mode in columns:
-        def avg(sel: list[dict[str, Any]]) -> float | None:
-            vals = [r[mode]["j_track"] for r in sel if mode in r]
-            return sum(vals) / len(vals) if vals and all(isinstance(v, float) for v in vals) else None
-        all_rows = list(rows.values())
-        mean[mode] = {"all": avg(all_rows), "nominal": avg([r for r in all_rows if not r["perturbation"]]),
-                      "perturbed": avg([r for r in all_rows if r["perturbation"]])}
+    mean = {mode: mode_means(list(rows.values()), mode) for mode in columns}
     return _finite({"pipeline": pipeline.spec.name, "modes": modes, "seconds": round(time.perf_counter() - start, 3),
                     "tau": pipeline.spec.supervision.threshold_overrides().get("tau") or "calibrated",
                     "scenarios": list(rows.values()), "mean": mean, "failed": failed, "warnings": warnings})
+
+
+def mode_means(rows: list[dict[str, Any]], mode: str) -> dict[str, Any]:
+    """One mode's means of J_track over :func:`compare`'s rows: all, nominal and perturbed
+    scenarios (None when one of them is unstable: the paper marks the method ✗), how many are
+    unstable, and the mean over the stable ones (how far the method got)."""
+    def avg(sel: list[dict[str, Any]]) -> float | None:
+        vals = [r[mode]["j_track"] for r in sel if mode in r]
+        return sum(vals) / len(vals) if vals and all(isinstance(v, float) for v in vals) else None
+    scored = [r[mode] for r in rows if mode in r]
+    stable = [e["j_track"] for e in scored if e["stable"] and isinstance(e["j_track"], float)]
+    return {"all": avg(rows), "nominal": avg([r for r in rows if not r["perturbation"]]),
+            "perturbed": avg([r for r in rows if r["perturbation"]]), "unstable": sum(not e["stable"] for e in scored),
+            "stable_mean": sum(stable) / len(stable) if stable else None}
 
 
 ROBUSTNESS_JSON, ROBUSTNESS_PNG = "robustness.json", "robustness.png"

@@ -653,6 +653,11 @@ def _compare(args: argparse.Namespace) -> int:
     for key in ("nominal", "perturbed", "all"):
         vals = [result["mean"][m][key] for m in modes]
         print(f"{'mean ' + key:<18}" + "".join(f"{('—' if v is None else f'{v:.3g} %'):>16}" for v in vals))
+    if any(result["mean"][m]["unstable"] for m in modes):  # the paper's ✗, and how far the method got
+        def marked(mean: dict[str, Any]) -> str:
+            rest = mean["stable_mean"]
+            return "" if not mean["unstable"] else f"✗ {mean['unstable']}" + ("" if rest is None else f"; {rest:.3g} %")
+        print(f"{'unstable; others':<18}" + "".join(f"{marked(result['mean'][m]):>16}" for m in modes))
     if "aurora" in modes:
         print(f"τ: {result['tau']}")
     for f in result["failed"]:

@@ -152,6 +152,16 @@ def test_compare_cli_runs_every_mode_on_the_same_scenarios(cache_dir, tmp_path, 
         api.compare(PipelineSpec.model_validate(PIPELINE), modes=["fast"], cache_dir=cache_dir)
 
 
+def test_a_mode_with_an_unstable_scenario_has_no_mean_but_says_how_far_it_got():
+    rows = [{"name": "a", "perturbation": {}, "m": {"j_track": 2.0, "stable": True}},
+            {"name": "b", "perturbation": {"mass": 1.2}, "m": {"j_track": "inf", "stable": False}},
+            {"name": "c", "perturbation": {"mass": 0.8}, "m": {"j_track": 4.0, "stable": True}},
+            {"name": "d", "perturbation": {}}]  # a mode that did not run the scenario
+    means = api.mode_means(rows, "m")
+    assert means == {"all": None, "nominal": 2.0, "perturbed": None, "unstable": 1, "stable_mean": 3.0}
+    assert api.mode_means(rows[:1] + rows[2:], "m")["all"] == 3.0
+
+
 def test_regulation_scenario_is_scored_against_the_open_loop(cache_dir):
     """y_ref ≡ 0 with a disturbance: the supervised run scores J relative to the open loop, as the
     static evaluation does (not NaN)."""
