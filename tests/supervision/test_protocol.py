@@ -41,6 +41,22 @@ def test_c2_needs_degradation_with_every_window_inside_span():
     assert "left span" in _unmet("C2", [WindowMetrics(0, 0, 6, 0.3, 0.3, 0.0, 0.9, None, None)])  # no snapshots
 
 
+def test_c2_reason_names_the_window_furthest_out_of_span():
+    """The invalid trial's reason, as `aurora faults` prints it: the window with the largest
+    principal angle, and a window without snapshots counts as furthest (nothing says it is in)."""
+    windows = [_w(0), _w(1, theta=20.0), _w(2, theta=35.0), _w(3, theta=25.0, rank=9)]
+    assert _unmet("C2", windows) == "the trajectory left span Φ (window 2: θ_prin = 35°, rank 6, r = 6)"
+    blind = WindowMetrics(4, 40, 6, 0.3, 0.3, 0.0, 0.9, None, None)
+    assert _unmet("C2", [*windows, blind]) == "the trajectory left span Φ (window 4: θ_prin = n/a, rank None, r = 6)"
+
+
+def test_the_never_degraded_reasons_name_the_injection():
+    healthy = [_w(0, e=0.01)]
+    assert _unmet("C1", healthy) == "the forcing never degraded the loop (ē_w ≤ τ in every window)"
+    assert _unmet("C2", healthy) == "the drift never degraded the loop (ē_w ≤ τ in every window)"
+    assert _unmet("C3", healthy) == "the cut never degraded the loop (ē_w ≤ τ in every window)"
+
+
 def test_c3_needs_the_rom_accurate_on_every_degraded_window():
     assert _unmet("C3", [_w(0, rho=0.01), _w(1, e=0.01, rho=0.5)]) is None  # a healthy window may be anything
     assert "never degraded" in _unmet("C3", [_w(0, e=0.01, rho=0.01)])
