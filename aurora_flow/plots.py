@@ -372,49 +372,61 @@ def plot_robustness(rows: Sequence[Mapping[str, Any]], modes: Sequence[str], pat
 
 
 def plot_efficiency(rows: Sequence[Mapping[str, Any]], path: Path, title: str = "") -> None:
-    """Online adaptation efficiency (:mod:`aurora_flow.online_efficiency`): left, J⁽ᵏ⁾ after k
-    supervisory cycles per mid-run scenario (k = 0 is the static design) and its J* dashed;
-    right, η(k) with the 0.9 of k90. An unstable run is a cross on the upper edge."""
+    """Online adaptation efficiency (:mod:`aurora_flow.online_efficiency`): left, per mid-run
+    scenario, J_track after the change of the static design (J⁽⁰⁾), of AURORA after the last
+    cycle and the yardstick J* (log axis; an unstable run is a cross on the upper edge); right,
+    η(k) against the supervisory cycles k where it is defined, with the 0.9 of k90."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (left, right) = plt.subplots(1, 2, figsize=(10.0, 4.0), layout="constrained")
-    finite = [v for r in rows for v in (*r["j"], r["j_star"]) if isinstance(v, float) and math.isfinite(v)]
+    n = len(rows)
+    fig, (left, right) = plt.subplots(1, 2, figsize=(max(10.0, 4.5 + 0.32 * n), 4.2), layout="constrained",
+                                      gridspec_kw={"width_ratios": [max(1.0, n / 8.0), 1.0]})
+    finite = [v for r in rows for v in (r["j0"], r["j"][-1], r["j_star"]) if isinstance(v, float) and math.isfinite(v)]
     top = max(finite) * 2.0 if finite else 1.0
-    for i, r in enumerate(rows):
-        color = f"C{i % 10}"
-        k = list(range(len(r["j"])))
-        j = [v if math.isfinite(v) else math.nan for v in r["j"]]
-        left.step(k, j, where="post", color=color, marker="o", ms=3, label=r["name"])
-        blown = [(ki, top) for ki, v in zip(k, r["j"]) if math.isinf(v)]
+    x = list(range(n))
+    cycles = len(rows[0]["j"]) - 1 if rows else 0
+    for key, label, style in (("j0", "static, J⁽⁰⁾", {"color": "black", "marker": "s"}),
+                              ("last", f"AURORA after {cycles} cycles", {"color": "tab:red", "marker": "o"}),
+                              ("j_star", "J* (full-order designs switched at the change)",
+                               {"color": "0.45", "marker": "v"})):
+        values = [r["j"][-1] if key == "last" else r[key] for r in rows]
+        y = [v if isinstance(v, float) and math.isfinite(v) else math.nan for v in values]
+        left.plot(x, y, ls="none", ms=5, label=label, **style)
+        blown = [(xi, top) for xi, v in zip(x, values) if isinstance(v, float) and math.isinf(v)]
         if blown:
-            left.plot(*zip(*blown), ls="none", marker="x", ms=7, color=color)
-        if isinstance(r["j_star"], float) and math.isfinite(r["j_star"]):
-            left.axhline(r["j_star"], color=color, ls="--", lw=0.9)
-        if r["eta"] is not None:
-            eta = [v if math.isfinite(v) else math.nan for v in r["eta"]]
-            right.step(k, eta, where="post", color=color, marker="o", ms=3, label=r["name"])
+            left.plot(*zip(*blown), ls="none", marker="x", ms=7, color=style["color"])
+    for xi, r in zip(x, rows):  # what the cycles moved
+        a, b = r["j0"], r["j"][-1]
+        if all(isinstance(v, float) and math.isfinite(v) for v in (a, b)) and a != b:
+            left.annotate("", (xi, b), (xi, a), arrowprops={"arrowstyle": "->", "color": "tab:red", "lw": 0.8})
     if finite and max(finite) > 3.0 * min(finite) > 0:
         left.set_yscale("log")
-    left.set_xlabel("supervisory cycles k", fontsize=8)
+    left.set_xticks(x, [r["name"] for r in rows], rotation=60, ha="right", fontsize=7)
     left.set_ylabel("J_track after the change [%]", fontsize=8)
-    left.plot([], [], color="0.4", ls="--", lw=0.9, label="J* (full-order designs, switched at the change)")
     left.legend(fontsize=7)
+    defined = [r for r in rows if r["eta"] is not None]
+    for i, r in enumerate(defined):
+        eta = [v if math.isfinite(v) else math.nan for v in r["eta"]]
+        right.step(range(len(eta)), eta, where="post", color=f"C{i % 10}", marker="o", ms=3, label=r["name"])
     right.axhline(0.9, color="0.5", ls=":", lw=0.9)
     right.axhline(0.0, color="0.8", lw=0.8)
     right.set_xlabel("supervisory cycles k", fontsize=8)
     right.set_ylabel("η(k) = (J⁽⁰⁾ − J⁽ᵏ⁾) / (J⁽⁰⁾ − J*)", fontsize=8)
-    if not any(r["eta"] is not None for r in rows):
+    if not defined:
         right.text(0.5, 0.5, "η undefined: J* ≥ J⁽⁰⁾ on every scenario", ha="center", va="center",
                    transform=right.transAxes, fontsize=8)
-    else:
+    elif len(defined) <= 10:
         right.legend(fontsize=7)
+    else:
+        right.set_title(f"{len(defined)} scenarios with J* < J⁽⁰⁾", fontsize=8)
     for ax in (left, right):
-        ax.tick_params(labelsize=7)
+        ax.tick_params(axis="y", labelsize=7)
         ax.grid(alpha=0.3, which="both")
+    right.tick_params(axis="x", labelsize=7)
     if title:
         fig.suptitle(title, fontsize=9)
-    fig.savefig(path, dpi=130)
+    fig.savefig(path, dpi=110)
     plt.close(fig)
