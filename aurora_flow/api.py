@@ -992,6 +992,22 @@ def robustness_curve(
 EFFICIENCY_JSON, EFFICIENCY_PNG = "efficiency.json", "efficiency.png"
 
 
+def _switched_full_order(spec: PipelineSpec, evaluation: Any, parameter: str, scale: float,
+                         scenarios: list[Any]) -> PipelineSpec:
+    """J*'s pipeline for a change of ``parameter`` to ``scale``: the full-order design at θ₀,
+    switched to the one at scale·θ₀ by gain scheduling on the measured parameter with the full
+    model as its ROM. GS selects at window boundaries; stride 1 puts one every W·(1 − overlap)
+    control steps, and the full-order loop's checks skip the robustness sweep as J*'s do."""
+    verification = spec.control.verification.model_copy(update={"full_order": False, "robustness": False})
+    return spec.model_copy(update={
+        "rom": spec.rom.model_copy(update={"plugin": "full_order", "params": {}}),
+        "control": spec.control.model_copy(update={"verification": verification}),
+        "supervision": spec.supervision.model_copy(update={
+            "mode": "gain_scheduled", "gs_parameter": parameter, "gs_scales": [1.0, scale], "dwell": "none",
+            "stride": 1}),
+        "evaluation": evaluation.model_copy(update={"scenarios": scenarios})})
+
+
 def _scheduled_at(record: Mapping[str, Any] | None) -> float | None:
     """When a gain-scheduled run deployed its first scheduled design (seconds; None: never)."""
     sup = (record or {}).get("supervision") or {}
@@ -1027,6 +1043,7 @@ def adaptation_efficiency(
     """
     from aurora_flow import online_efficiency as eff
     from aurora_flow.spec import Perturbation
+    from aurora_flow.stages.changes import is_mid_run
 
     registry = registry or default_registry()
     cycles = eff.DEFAULT_CYCLES if cycles is None else int(cycles)
@@ -1045,7 +1062,7 @@ def adaptation_efficiency(
     if spec.system.perturbation is not None:
         raise spec_error("system.perturbation", "adaptation efficiency changes the plant mid-run from the nominal "
                                                 "system; remove system.perturbation")
-    changes = [sc for sc in spec.evaluation.scenarios if sc.perturbation.get("at") is not None]
+    changes = [sc for sc in spec.evaluation.scenarios if is_mid_run(sc.perturbation)]
     if not changes:
         raise spec_error("evaluation.scenarios", "adaptation efficiency needs a scenario with a mid-run change "
                                                  "(perturbation: {<parameter>: <scale>, at: <seconds>})")
@@ -1088,18 +1105,8 @@ def adaptation_efficiency(
     for parameter, scale in dict.fromkeys(changed.values()):
         group = [sc for sc in changes if changed[sc.name] == (parameter, scale)]
         label = f"{parameter} x{scale:g}"
-        # J*: the full-order design at θ₀ switched to the one at s·θ₀ when the plant changes (gain
-        # scheduling on the measured parameter, with the full model as its ROM; stride 1: a window
-        # boundary, where GS selects, every W·(1 − overlap) control steps)
-        oracle = spec.model_copy(update={
-            "rom": spec.rom.model_copy(update={"plugin": "full_order", "params": {}}),
-            "control": spec.control.model_copy(update={"verification": spec.control.verification.model_copy(
-                update={"full_order": False, "robustness": False})}),
-            "supervision": spec.supervision.model_copy(update={
-                "mode": "gain_scheduled", "gs_parameter": parameter, "gs_scales": [1.0, scale], "dwell": "none",
-                "stride": 1}),
-            "evaluation": evaluation.model_copy(update={"scenarios": group})})
-        switched = execute(oracle, f"J* (switched) at {label}").result["evaluation"]["scenarios"]
+        switched = execute(_switched_full_order(spec, evaluation, parameter, scale, group),
+                           f"J* (switched) at {label}").result["evaluation"]["scenarios"]
         # the changed plant from the start: the full-order design and the pipeline's own procedure there
         settled = spec.model_copy(update={
             "system": spec.system.model_copy(update={"perturbation": Perturbation(parameter=parameter, scale=scale)}),
