@@ -59,10 +59,10 @@ def test_budgets_and_the_series_reuse_the_unbudgeted_run_beyond_its_responses():
 
 def test_summary_counts_defined_and_reached():
     rows = [{"eta": [0.0, 0.95], "eta_final": 0.95, "k90": 1}, {"eta": [0.0, 0.5], "eta_final": 0.5, "k90": None},
-            {"eta": None, "eta_final": None, "k90": None}]
+            {"eta": [0.0, 0.92], "eta_final": 0.92, "k90": 1}, {"eta": None, "eta_final": None, "k90": None}]
     s = summary(rows)
-    assert s == {"scenarios": 3, "eta_defined": 2, "eta_final_mean": pytest.approx(0.725), "k90": [1, None],
-                 "reached_90": 1}
+    assert s == {"scenarios": 4, "eta_defined": 3, "eta_final_mean": pytest.approx(0.79), "k90": [1, None, 1],
+                 "reached_90": 2}
     assert summary([{"eta": [0.0, -math.inf], "eta_final": -math.inf, "k90": None}])["eta_final_mean"] is None
 
 
@@ -70,8 +70,12 @@ def test_changed_parameter_needs_one_mid_run_change():
     assert changed_parameter("s", {"mass": 1.2, "at": 3.0, "ramp": 1.0}) == ("mass", 1.2)
     with pytest.raises(ValueError, match="mid-run change"):
         changed_parameter("s", {"mass": 1.2})
-    with pytest.raises(ValueError, match="2 parameters"):
+    with pytest.raises(ValueError) as two:
         changed_parameter("s", {"mass": 1.2, "damping": 0.8, "at": 3.0})
+    assert str(two.value) == ("scenario 's' changes 2 parameters (mass, damping); J* on the changed plant is "
+                              "designed for one changed parameter")
+    with pytest.raises(ValueError, match=r"changes 0 parameters \(none\)"):
+        changed_parameter("s", {"at": 3.0})
 
 
 def test_a_zero_budget_is_the_static_design_and_a_budget_of_one_answers_once(cache_dir):

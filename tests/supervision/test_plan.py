@@ -11,14 +11,15 @@ from aurora_flow.supervision.plan import FaultPlan
 
 
 def test_a_ramp_holds_at_its_last_operator_update_before_ramp_steps():
-    # updates every 10 steps from the onset (105, not a multiple of 10); ramp_steps = 25 is not a
-    # multiple of 10 either: the last update is at onset + 20, so θ/θ₀ holds at 1 + rate·20·Ts
-    plan = FaultPlan("C2", onset=105, ramp_parameter="mass", ramp_rate=0.5, ramp_every=10, ramp_steps=25)
+    # updates every 10 steps from the onset (103: neither it nor twice it a multiple of 10);
+    # ramp_steps = 25 is not a multiple of 10: the last update is at onset + 20, so θ/θ₀ holds at
+    # 1 + rate·20·Ts
+    plan = FaultPlan("C2", onset=103, ramp_parameter="mass", ramp_rate=0.5, ramp_every=10, ramp_steps=25)
     Ts = 0.01
-    assert plan.ramp_scale(104, Ts) == 1.0 == plan.ramp_scale(105, Ts)
-    assert plan.ramp_scale(124, Ts) == pytest.approx(1.0 + 0.5 * 10 * Ts)
-    assert plan.ramp_scale(130, Ts) == pytest.approx(1.0 + 0.5 * 20 * Ts) == plan.ramp_scale(10_000, Ts)
-    assert [k for k in range(90, 200) if plan.parameters_at(k, Ts)] == [105, 115, 125]
+    assert plan.ramp_scale(102, Ts) == 1.0 == plan.ramp_scale(103, Ts)
+    assert plan.ramp_scale(122, Ts) == pytest.approx(1.0 + 0.5 * 10 * Ts)
+    assert plan.ramp_scale(128, Ts) == pytest.approx(1.0 + 0.5 * 20 * Ts) == plan.ramp_scale(10_000, Ts)
+    assert [k for k in range(90, 200) if plan.parameters_at(k, Ts)] == [103, 113, 123]
 
 
 @pytest.mark.parametrize("factor", [0.5, 2.0])
