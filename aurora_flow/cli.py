@@ -667,6 +667,11 @@ def _compare(args: argparse.Namespace) -> int:
     return EXIT_OK if not result["failed"] else EXIT_FAILED
 
 
+def _number_cell(v: Any) -> str:
+    """A table cell: 3 significant digits, "—" for a missing value."""
+    return "—" if v is None else (f"{v:.3g}" if isinstance(v, float) else str(v))
+
+
 def _sizes(text: str) -> list[float]:
     try:
         sizes = [float(v) for v in text.split(",") if v.strip()]
@@ -692,16 +697,13 @@ def _robustness(args: argparse.Namespace, modes: list[str]) -> int:
           f"{result['tau_source']}), J_track [%] from the change on")
     print(f"{'parameter':<16}{'θ/θ₀':>8}" + "".join(f"{MODE_LABELS.get(m, m):>10}" for m in modes) + "   crossed τ")
 
-    def cell(v: Any) -> str:
-        return "—" if v is None else (f"{v:.3g}" if isinstance(v, float) else str(v))
-
     for row in result["rows"]:
         mark = {True: "yes", False: "no", None: "—"}[row["crossed"]]
-        print(f"{row['parameter']:<16}{row['scale']:>8.3g}" + "".join(f"{cell(row.get(m)):>10}" for m in modes)
+        print(f"{row['parameter']:<16}{row['scale']:>8.3g}" + "".join(f"{_number_cell(row.get(m)):>10}" for m in modes)
               + f"   {mark}")
     for parameter, points in result["crossing"].items():
         up, down = points["up"], points["down"]
-        print(f"crossing point {parameter}: up {cell(up)}, down {cell(down)}")
+        print(f"crossing point {parameter}: up {_number_cell(up)}, down {_number_cell(down)}")
     g = result["goals"]
     print(f"AURORA worse than static by > 1 %: {len(g['aurora_worse_than_static'])} of {g['points']} "
           f"{g['aurora_worse_than_static'] or ''}".rstrip())
@@ -728,22 +730,19 @@ def _efficiency(args: argparse.Namespace) -> int:
         _print_json(result)
         return EXIT_OK if not result["failed"] else EXIT_FAILED
 
-    def cell(v: Any) -> str:
-        return "—" if v is None else (f"{v:.3g}" if isinstance(v, float) else str(v))
-
     n = result["cycles"]
     print(f"{result['pipeline']}: J_track [%] from the change on; J⁽ᵏ⁾ after at most k supervisory cycles")
     print(f"{'scenario':<20} {'J(0)':>9} {f'J({n})':>9} {'J*':>9} {'cycles':>6} {f'η({n})':>9} {'k90':>4} "
           f"{'J* settled':>10} {'own, settled':>12}")
     for r in result["scenarios"]:
-        print(f"{r['name']:<20} {cell(r['j0']):>9} {cell(r['j'][-1]):>9} {cell(r['j_star']):>9} "
-              f"{r['responses']:>6} {cell(r['eta_final']):>9} {cell(r['k90']):>4} {cell(r['j_star_settled']):>10} "
-              f"{cell(r['j_redesigned']):>12}")
+        print(f"{r['name']:<20} {_number_cell(r['j0']):>9} {_number_cell(r['j'][-1]):>9} {_number_cell(r['j_star']):>9} "
+              f"{r['responses']:>6} {_number_cell(r['eta_final']):>9} {_number_cell(r['k90']):>4} {_number_cell(r['j_star_settled']):>10} "
+              f"{_number_cell(r['j_redesigned']):>12}")
     print("J*: the full-order designs at θ₀ and θ, switched at the change; settled: the changed plant from the "
           "start under the full-order design and under the pipeline's own procedure")
     s = result["summary"]
     print(f"η defined on {s['eta_defined']} of {s['scenarios']} scenarios (J* < J(0)); mean η({n}) "
-          f"{cell(s['eta_final_mean'])}; k90 reached on {s['reached_90']}")
+          f"{_number_cell(s['eta_final_mean'])}; k90 reached on {s['reached_90']}")
     for f in result["failed"]:
         print(f"FAILED {f['run']}: {f['error']}")
     if args.out:
