@@ -248,6 +248,10 @@ class SupervisionSpec(_Model):
     validate_rom: bool = Field(default=True, description=(
         "before a response with a new ROM deploys, a shadow monitor runs that ROM for one window on the live "
         "loop; it deploys only if its ROM residual ρ̄_w beats the current ROM's"))
+    robust_to_current: bool = Field(default=True, description=(
+        "AURORA: a response's controller deploys only if it also stabilizes the loop closed on the current ROM "
+        "(the design's compensator on the ROM in force: spectral radius < 1); one that does not is rejected and "
+        "asked for again at the next diagnosis"))
     degradation_margin: float | None = Field(default=1.0, ge=0.0, description=(
         "revert a deployed response whose first full window has ē_w above max((1 + margin)·ē_w before it, τ), "
         "and escalate that response's category from then on; null: keep every response"))

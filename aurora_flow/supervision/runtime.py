@@ -44,9 +44,10 @@ the output scale ē_w is measured against (its healthy RMS output).
 C3 attempts: ρ ← 0.7ρ (saturation) or 1.3ρ (margins); after ``c3_max_attempts`` retunings a
 further C3 escalates. ``max_responses`` bounds the responses of a run (supervisory cycles, each
 a diagnosis answered through the Redesigner): J_track after k cycles is the run with budget k. The classifier sees ``margins_ok`` of the deployed design (control-stage
-verification). Two guards the paper does not state (docs/readings.md §15): a response with a
+verification). Guards the paper does not state (docs/readings.md §15): a response with a
 new ROM is first validated on the live loop (``validate_rom``: a shadow monitor's ρ̄_w of that
-ROM over one window must beat the current ROM's), and revert-on-degradation
+ROM over one window must beat the current ROM's), its controller must stabilize the loop on the
+current ROM too (``robust_to_current``, :func:`cross_loop_radius` < 1), and revert-on-degradation
 (``degradation_margin``; the paper reverts on instability only): a response whose windows up to
 the first full one after it track worse than the window before it is reverted, and its
 operation is not asked for again.
@@ -64,7 +65,8 @@ import numpy as np
 from pydantic import Field
 
 from aurora_flow.algorithms.closed_loop import ClosedLoopResult
-from aurora_flow.algorithms.metrics import closed_loop_time_constant
+from aurora_flow.algorithms.interconnection import closed_loop
+from aurora_flow.algorithms.metrics import closed_loop_time_constant, spectral_radius
 from aurora_flow.contracts import LinearROM, System, report_applied
 from aurora_flow.spec import SupervisionSpec
 from aurora_flow.stages import runner
@@ -181,6 +183,16 @@ class _SwitchedPolicy:
 
 def _offset(design: Design) -> np.ndarray | float:
     return 0.0 if design.input_offset is None else design.input_offset
+
+
+def cross_loop_radius(controller: Any, rom: Any) -> float | None:
+    """Spectral radius of ``controller``'s output-feedback compensator closed on ``rom``
+    (x⁺ = A_d x + B_d u, y = C_r x; :func:`~aurora_flow.algorithms.interconnection.closed_loop`),
+    or None when either is not linear (no compensator, the oracle estimator, a nonlinear ROM)."""
+    compensator = getattr(controller, "compensator_state_space", None)
+    if not isinstance(rom, LinearROM) or not callable(compensator) or controller.needs_full_state:
+        return None
+    return spectral_radius(closed_loop(rom.Ad, rom.Bd, rom.Cr, compensator()))
 
 
 def dwell_rule(settings: SupervisionSpec) -> str:
@@ -477,6 +489,12 @@ class SupervisedLoop:
         self._propose(k, design, event, request, tries)
 
     def _propose(self, k: int, design: Design, event: Event, request: Request, tries: int) -> None:
+        if self.mode == "aurora" and self.s.robust_to_current:
+            rho = cross_loop_radius(design.controller, self.design.rom)
+            if rho is not None and not rho < 1.0:
+                event.switch.append({"kind": "rejected", "step": k, "label": design.label, "cross_radius": rho,
+                                     "reason": "the new controller destabilizes the loop on the current ROM"})
+                return
         ev = self.switch.propose(k, design, design.controller.closed_loop_matrix(), label=design.label)
         event.switch.append(ev.to_dict())
         if ev.kind == "deployed":

@@ -214,9 +214,11 @@ def test_a_response_that_makes_the_loop_worse_is_reverted_and_not_asked_again(ma
     the RLS estimate of B from that (constant-input) data is wrong, so its redesign drives the
     heaters to the other limit. The first full window after it tracks > 2× worse than the one
     before: the design is reverted (revert-on-degradation) and C2 escalates from then on;
-    ``degradation_margin: null`` keeps it."""
+    ``degradation_margin: null`` keeps it. (The guard that would have rejected the design before
+    it deployed is off here; the next test has it on.)"""
     out = api.run(_pipeline([{"name": "step", "perturbation": {"conductivity": 5.0, "at": 45.0}}],
-                            supervision={"mode": "aurora", "degradation_margin": margin}), cache_dir=cache_dir)
+                            supervision={"mode": "aurora", "degradation_margin": margin,
+                                         "robust_to_current": False}), cache_dir=cache_dir)
     (sc,) = out.result["evaluation"]["scenarios"]
     events = sc["supervision"]["events"]
     first = next(i for i, e in enumerate(events) if e["response"] == "rls_update")
@@ -233,6 +235,22 @@ def test_a_response_that_makes_the_loop_worse_is_reverted_and_not_asked_again(ma
     later = after[1:]
     assert later and all(e["response"] == "escalate" for e in later if e["diagnosis"] == "C2")
     assert sc["supervision"]["deployed"][-1] != "rls"  # the loop ended on the design before the response
+
+
+def test_a_response_whose_controller_destabilizes_the_current_rom_is_rejected_before_it_deploys(cache_dir):
+    """The same conductivity ×5 step under ``robust_to_current`` (the default): the RLS redesign
+    that drove the heaters to the other limit closes an unstable loop on the ROM in force, so it
+    is rejected when it is proposed (no deployment, no revert), and J after the change is no
+    worse than the static design's."""
+    scenario = [{"name": "step", "perturbation": {"conductivity": 5.0, "at": 45.0}}]
+    out = api.run(_pipeline(scenario, supervision={"mode": "aurora"}), cache_dir=cache_dir)
+    (sc,) = out.result["evaluation"]["scenarios"]
+    first = next(e for e in sc["supervision"]["events"] if e["response"] == "rls_update")
+    assert [s["kind"] for s in first["switch"]] == ["validating", "validated", "rejected"]
+    assert first["switch"][-1]["cross_radius"] > 1.0
+    assert not [e for e in sc["supervision"]["events"] if e["diagnosis"] == "degradation"]
+    (static,) = api.run(_pipeline(scenario), cache_dir=cache_dir).result["evaluation"]["scenarios"]
+    assert sc["change"]["j_track_after"] <= 1.01 * static["change"]["j_track_after"]
 
 
 def test_bumpless_alignment_continues_the_applied_input():
@@ -303,3 +321,30 @@ def test_a_rerun_from_the_cache_reproduces_the_supervised_run(tmp_path):
     assert len(rls) >= 2 and any(e["nodes"]["executed"] == [] for e in rls)  # the rerun read redesigns back
     assert b["j_track"] == a["j_track"]
     assert [e["step"] for e in b["supervision"]["events"]] == [e["step"] for e in a["supervision"]["events"]]
+
+
+def test_the_cross_loop_radius_closes_the_new_compensator_on_the_current_rom():
+    """The robust_to_current guard's number: x⁺ = a x + u, y = x under u = −k y has radius |a − k|;
+    a compensator with a state (an integrator ξ⁺ = ξ + y, u = −k y − c ξ) is closed as
+    [[a − k, −c], [1, 1]]; the oracle estimator and a nonlinear ROM have no output-feedback loop."""
+    from types import SimpleNamespace
+
+    from aurora_flow.contracts import LinearROM
+    from aurora_flow.supervision.runtime import cross_loop_radius
+
+    def rom(a):
+        one = np.ones((1, 1))
+        return LinearROM("test", one, one, np.zeros((1, 1)), one, one, np.zeros((1, 1)), a * one, one, 0.1)
+
+    static = SimpleNamespace(needs_full_state=False, compensator_state_space=lambda: (
+        np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.array([[-0.5]])))
+    assert cross_loop_radius(static, rom(1.1)) == pytest.approx(0.6)
+    assert cross_loop_radius(static, rom(1.8)) == pytest.approx(1.3)
+    k, c = 0.5, 0.1
+    integral = SimpleNamespace(needs_full_state=False, compensator_state_space=lambda: (
+        np.ones((1, 1)), np.ones((1, 1)), np.array([[-c]]), np.array([[-k]])))
+    expected = max(abs(np.linalg.eigvals(np.array([[1.1 - k, -c], [1.0, 1.0]]))))
+    assert cross_loop_radius(integral, rom(1.1)) == pytest.approx(expected)
+    assert cross_loop_radius(SimpleNamespace(needs_full_state=True, compensator_state_space=static.compensator_state_space),
+                             rom(1.1)) is None
+    assert cross_loop_radius(static, object()) is None
