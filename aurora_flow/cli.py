@@ -699,8 +699,8 @@ def _robustness(args: argparse.Namespace, modes: list[str]) -> int:
 
     for row in result["rows"]:
         mark = {True: "yes", False: "no", None: "—"}[row["crossed"]]
-        print(f"{row['parameter']:<16}{row['scale']:>8.3g}" + "".join(f"{_number_cell(row.get(m)):>10}" for m in modes)
-              + f"   {mark}")
+        cells = "".join(f"{_number_cell(row.get(m)):>10}" for m in modes)
+        print(f"{row['parameter']:<16}{row['scale']:>8.3g}{cells}   {mark}")
     for parameter, points in result["crossing"].items():
         up, down = points["up"], points["down"]
         print(f"crossing point {parameter}: up {_number_cell(up)}, down {_number_cell(down)}")
@@ -734,15 +734,15 @@ def _efficiency(args: argparse.Namespace) -> int:
     print(f"{result['pipeline']}: J_track [%] from the change on; J⁽ᵏ⁾ after at most k supervisory cycles")
     print(f"{'scenario':<20} {'J(0)':>9} {f'J({n})':>9} {'J*':>9} {'cycles':>6} {f'η({n})':>9} {'k90':>4} "
           f"{'J* settled':>10} {'own, settled':>12}")
+    c = _number_cell
     for r in result["scenarios"]:
-        print(f"{r['name']:<20} {_number_cell(r['j0']):>9} {_number_cell(r['j'][-1]):>9} {_number_cell(r['j_star']):>9} "
-              f"{r['responses']:>6} {_number_cell(r['eta_final']):>9} {_number_cell(r['k90']):>4} {_number_cell(r['j_star_settled']):>10} "
-              f"{_number_cell(r['j_redesigned']):>12}")
+        print(f"{r['name']:<20} {c(r['j0']):>9} {c(r['j'][-1]):>9} {c(r['j_star']):>9} {r['responses']:>6} "
+              f"{c(r['eta_final']):>9} {c(r['k90']):>4} {c(r['j_star_settled']):>10} {c(r['j_redesigned']):>12}")
     print("J*: the full-order designs at θ₀ and θ, switched at the change; settled: the changed plant from the "
           "start under the full-order design and under the pipeline's own procedure")
     s = result["summary"]
     print(f"η defined on {s['eta_defined']} of {s['scenarios']} scenarios (J* < J(0)); mean η({n}) "
-          f"{_number_cell(s['eta_final_mean'])}; k90 reached on {s['reached_90']}")
+          f"{c(s['eta_final_mean'])}; k90 reached on {s['reached_90']}")
     for f in result["failed"]:
         print(f"FAILED {f['run']}: {f['error']}")
     if args.out:

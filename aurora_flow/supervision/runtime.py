@@ -43,8 +43,8 @@ the output scale ē_w is measured against (its healthy RMS output).
 
 C3 attempts: ρ ← 0.7ρ (saturation) or 1.3ρ (margins); after ``c3_max_attempts`` retunings a
 further C3 escalates. ``max_responses`` bounds the responses of a run (supervisory cycles, each
-a diagnosis answered through the Redesigner): J_track after k cycles is the run with budget k. The classifier sees ``margins_ok`` of the deployed design (control-stage
-verification). Guards the paper does not state (docs/readings.md §15): a response with a
+a diagnosis answered through the Redesigner): J_track after k cycles is the run with budget k.
+The classifier sees ``margins_ok`` of the deployed design (control-stage verification). Guards the paper does not state (docs/readings.md §15): a response with a
 new ROM is first validated on the live loop (``validate_rom``: a shadow monitor's ρ̄_w of that
 ROM over one window must beat the current ROM's), its controller must stabilize the loop on the
 current ROM too (``robust_to_current``, :func:`cross_loop_radius` < 1), and revert-on-degradation

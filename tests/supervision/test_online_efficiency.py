@@ -9,11 +9,17 @@ import json
 import math
 
 import pytest
+from test_runtime import PIPELINE  # the suite's supervised heat plate
 
 from aurora_flow import api, cli
-from aurora_flow.online_efficiency import budgets, capture, changed_parameter, j_series, summary
+from aurora_flow.online_efficiency import (
+    budgets,
+    capture,
+    changed_parameter,
+    j_series,
+    summary,
+)
 from aurora_flow.spec import SpecError
-from test_runtime import PIPELINE  # the suite's supervised heat plate
 
 #: conductivity ×3 at 45 s crosses τ; the monitor has set τ by then (80 s horizon)
 STEP = {"name": "k3", "perturbation": {"conductivity": 3.0, "at": 45.0}}
