@@ -108,8 +108,8 @@ def _parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("compare", help="J_track per scenario: static expert, GS, RLS-A and AURORA side by side")
     p.add_argument("file")
-    p.add_argument("--modes", default="none,gain_scheduled,rls,aurora",
-                   help="comma-separated supervision modes (none = the static expert design)")
+    p.add_argument("--modes", default=ALL_MODES, help="comma-separated supervision modes (none = the static expert "
+                                                      "design; --efficiency compares the static design with AURORA)")
     p.add_argument("--sweep", action="store_true",
                    help="the robustness curve: J_track after a mid-run change of each declared parameter by each "
                         "--sizes factor and its inverse, and a 40 %% actuator-gain loss")
@@ -131,6 +131,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--cache-dir")
     p.add_argument("--json", action="store_true")
     return parser
+
+
+#: ``aurora compare``'s default --modes
+ALL_MODES = "none,gain_scheduled,rls,aurora"
 
 
 def _subparser(common: argparse.ArgumentParser) -> type[argparse.ArgumentParser]:
@@ -626,6 +630,8 @@ def _compare(args: argparse.Namespace) -> int:
 
     modes = [m.strip() for m in args.modes.split(",") if m.strip()]
     if args.efficiency:
+        if args.modes != ALL_MODES:
+            raise UsageError("--modes does not apply to --efficiency: it measures AURORA against the static design")
         return _efficiency(args)
     if args.sweep:
         return _robustness(args, modes)

@@ -128,9 +128,14 @@ def test_efficiency_end_to_end(cache_dir, tmp_path, capsys):
     assert "η(4)" in text and "k3" in text and "η defined on 1 of 1" in text
 
 
-def test_efficiency_refuses_a_pipeline_without_a_mid_run_change(cache_dir):
+def test_efficiency_refuses_a_pipeline_without_a_mid_run_change_and_modes_it_does_not_run(cache_dir, tmp_path,
+                                                                                          capsys):
     with pytest.raises(SpecError, match="mid-run change"):
         api.adaptation_efficiency(_pipeline([{"name": "nominal"}], {"mode": "aurora"}), cache_dir=cache_dir)
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps(_pipeline([STEP], {"mode": "aurora"})))
+    assert cli.main(["compare", str(path), "--efficiency", "--modes", "none,rls"]) == 2
+    assert "--modes does not apply to --efficiency" in capsys.readouterr().err
 
 
 def test_efficiency_on_the_robustness_curve_scenarios(cache_dir, tmp_path, capsys):
