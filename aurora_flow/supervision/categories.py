@@ -114,9 +114,12 @@ def _parametric_evidence(m: WindowMetrics, t: SupervisorThresholds, margins_ok: 
 def _control_evidence(m: WindowMetrics, t: SupervisorThresholds, margins_ok: bool | None) -> Evidence | None:
     if m.e_bar <= t.e_hi:
         return Evidence({"reason": "below_e_hi"}, counts=False)
-    saturated = m.s_bar > t.saturation_hi
-    if saturated or margins_ok is False:
-        return Evidence({"cause": "saturation" if saturated else "margins"})
+    if m.s_bar > t.saturation_hi:
+        return Evidence({"cause": "saturation"})
+    if margins_ok is False:
+        return Evidence({"cause": "margins"})
+    if t.c3_gain_cause:  # an accurate ROM rules out C1/C2 (Proposition 1, Case 1): the gain falls short
+        return Evidence({"cause": "gain"})
     return None
 
 
@@ -139,9 +142,10 @@ CATEGORIES: dict[str, DiagnosticCategory] = {c.name: c for c in (
         "aurora_flow.supervision.faults:inject_ramp", "aurora_flow.supervision.protocol:parametric_premise"),
     DiagnosticCategory(
         "C3", "control inadequacy",
-        "ρ̄_w < ρ_lo, ē_w > e_hi and (s̄_w > 0.3 or a margin deficit), for c3_windows consecutive windows",
+        "ρ̄_w < ρ_lo, ē_w > e_hi and (s̄_w > 0.3 or a margin deficit, or with c3_gain_cause neither), "
+        "for c3_windows consecutive windows",
         "rom_accurate", _control_evidence, lambda n, h, t: n >= t.c3_windows,
-        Response("retune", {"saturation": "retune_rho_down", "margins": "retune_rho_up"},
+        Response("retune", {"saturation": "retune_rho_down", "margins": "retune_rho_up", "gain": "retune_rho_down"},
                  max_attempts_setting="c3_max_attempts"),
         "aurora_flow.supervision.faults:inject_limit_cut", "aurora_flow.supervision.protocol:control_premise"),
 )}

@@ -26,7 +26,9 @@ Rules, in the order they are checked for each window (r = ROM order of the windo
 5. ρ̄_w < ρ_lo (ROM accurate): ``C3`` when ē_w > e_hi and (s̄_w > 0.3 or the caller reports a
    robustness-margin deficit) for 2 consecutive windows; ē_w ≤ e_hi → ``pending`` (mild
    degradation below the C3 level); ē_w > e_hi without either cause → ``indeterminate``
-   (the definition names no response; persistent, it escalates).
+   (the definition names no response; persistent, it escalates), or ``C3`` with cause "gain"
+   under ``c3_gain_cause`` (Proposition 1's Case 1: an accurate ROM leaves the controller;
+   docs/readings.md §19).
 6. ρ_lo ≤ ρ̄_w ≤ ρ_hi (or ρ̄ NaN) → ``indeterminate``.
 7. More than 5 consecutive ``indeterminate`` windows → ``escalate`` (Central Agent redesign).
 

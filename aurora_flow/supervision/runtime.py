@@ -41,7 +41,7 @@ kept: re-calibrating on a degraded loop would hide the degradation). The calibra
 fix the monitor's healthy reference subspace for θ_prin and, for a regulation loop (y_ref ≡ 0),
 the output scale ē_w is measured against (its healthy RMS output).
 
-C3 attempts: ρ ← 0.7ρ (saturation) or 1.3ρ (margins); after ``c3_max_attempts`` retunings a
+C3 attempts: ρ ← 0.7ρ (saturation, insufficient gain) or 1.3ρ (margins); after ``c3_max_attempts`` retunings a
 further C3 escalates. ``max_responses`` bounds the responses of a run (supervisory cycles, each
 a diagnosis answered through the Redesigner): J_track after k cycles is the run with budget k.
 The classifier sees ``margins_ok`` of the deployed design (control-stage verification). Guards the paper does not state (docs/readings.md §15): a response with a
@@ -441,14 +441,14 @@ class SupervisedLoop:
     def _respond(self, operation: str, evidence: Mapping[str, Any]) -> tuple[Design | None, GraphWork]:
         """Run a response operation (:class:`~aurora_flow.supervision.categories.Response`)
         through the Redesigner: enrichment with the recent snapshots, the RLS estimate's ROM, or
-        ρ ← c3_decrease·ρ (saturation) / c3_increase·ρ (margins)."""
+        ρ ← c3_decrease·ρ (saturation, insufficient gain) / c3_increase·ρ (margins)."""
         if operation == "enrich":
             X = np.array(self.snapshots).T
             return self.rd.enrich(self.design, X, self.s.c1_energy, self.s.c1_max_new)
         if operation == "rls_update":
             return self.rd.rls_update(self.design, self.rls.payload(self.s.rls_rcond), self.rls.n_updates)
         if operation == "retune":
-            factor = self.s.c3_decrease if evidence.get("cause") == "saturation" else self.s.c3_increase
+            factor = self.s.c3_increase if evidence.get("cause") == "margins" else self.s.c3_decrease
             return self.rd.retune(self.design, factor)
         raise ValueError(f"unknown response operation {operation!r}")
 

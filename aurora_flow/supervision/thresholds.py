@@ -27,6 +27,10 @@ class SupervisorThresholds(BaseModel):
     rank_margin_frac: float = Field(0.2, ge=0)
     c2_rank_slack: int = Field(1, ge=0, description="C2 needs rank ≤ r + slack")
     saturation_hi: float = Field(0.3, ge=0, le=1)
+    c3_gain_cause: bool = Field(False, description=(
+        "C3 also on an accurate ROM with ē_w > e_hi and neither saturation nor a margin deficit (the "
+        "controller's gain is insufficient: ρ ← c3_decrease·ρ); False: Definition 1's two causes only, "
+        "such a window is indeterminate"))
     c1_windows: int = Field(3, ge=1)
     c2_windows: int = Field(3, ge=2, description="strict increase of ρ̄ over this many windows")
     c3_windows: int = Field(2, ge=1)

@@ -205,6 +205,24 @@ def test_c3_by_margin_deficit_and_e_hi_gate() -> None:
     assert clf.update(_m(1, e=0.3, rho=0.01)).category == "indeterminate"  # no cause known
 
 
+def test_c3_by_insufficient_gain_only_when_configured() -> None:
+    """``c3_gain_cause``: an accurate ROM, ē > e_hi, no saturation and no margin deficit is C3
+    (cause "gain") after c3_windows; a named cause still comes first, and ē ≤ e_hi stays
+    below the C3 level. Off (the default, Definition 1 as written) the window is indeterminate."""
+    t = SupervisorThresholds(tau=0.05, c3_gain_cause=True)
+    clf = DegradationClassifier(t)
+    d = [clf.update(_m(i, e=0.3, rho=0.01)) for i in range(2)]
+    assert [x.category for x in d] == ["pending", "C3"] and d[1].evidence["cause"] == "gain"
+    clf = DegradationClassifier(t)
+    d = [clf.update(_m(i, e=0.3, rho=0.01, s=0.9), margins_ok=False) for i in range(2)]
+    assert d[1].evidence["cause"] == "saturation"
+    assert DegradationClassifier(t).update(_m(0, e=0.3, rho=0.01), margins_ok=False).evidence["cause"] == "margins"
+    assert DegradationClassifier(t).update(_m(0, e=0.08, rho=0.01)).evidence.get("reason") == "below_e_hi"
+    assert DegradationClassifier(t).update(_m(0, e=0.3, rho=0.1)).category == "indeterminate"  # ρ_lo ≤ ρ̄
+    assert not SupervisorThresholds().c3_gain_cause
+    assert DegradationClassifier(SupervisorThresholds(tau=0.05)).update(_m(0, e=0.3, rho=0.01)).category == "indeterminate"
+
+
 def test_calibration_sets_tau_from_nominal_windows() -> None:
     """τ = tau_factor · q_0.9(ē) of the calibration windows: a swing to 0.05 among 0.02s sets it."""
     calib = [0.02, 0.03, 0.025, 0.02, 0.05, 0.02, 0.03, 0.02, 0.025, 0.02]

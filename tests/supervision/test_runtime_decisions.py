@@ -48,15 +48,16 @@ def test_saturation_retunes_toward_cheaper_control_effort(c3_trial):
 
 def test_a_margin_deficit_retunes_toward_more_robust_control():
     """C3 from a margin deficit: ρ ← 1.3ρ (higher input weight, a gentler loop); saturation
-    ρ ← 0.7ρ. The direction is read from the diagnosis' cause."""
+    ρ ← 0.7ρ, and so does insufficient gain (``c3_gain_cause``: more gain). The direction is
+    read from the diagnosis' cause."""
     factors = []
     loop = SimpleNamespace(s=LoopSettings(), design="design",
                            rd=SimpleNamespace(retune=lambda design, factor: factors.append(factor)))
-    for cause in ("margins", "saturation"):
+    for cause in ("margins", "saturation", "gain"):
         SupervisedLoop._respond(loop, "retune", {"cause": cause})
-    assert factors == [1.3, 0.7]
+    assert factors == [1.3, 0.7, 0.7]
     events = CATEGORIES["C3"].response.events
-    assert events["margins"] == "retune_rho_up" and events["saturation"] == "retune_rho_down"
+    assert events["margins"] == "retune_rho_up" and events["saturation"] == events["gain"] == "retune_rho_down"
 
 
 def test_a_redesign_inside_the_dwell_time_is_withheld_until_it_elapses(c3_trial):
