@@ -680,7 +680,10 @@ def fault_summary(name: str, nodes: dict[str, NodeResult], seconds: float, thres
                        "window_steps": rep["supervision"].get("window_steps"),
                        "ramp": None if not f.get("ramp") else {k: f["ramp"].get(k) for k in
                                                                ("parameter", "end_scale", "degrades", "in_span",
-                                                                "theta_deg")}})
+                                                                "theta_deg")},
+                       "c3_injection": f.get("c3_injection"),
+                       "reference_shift": None if not f.get("reference_shift") else {
+                           k: f["reference_shift"].get(k) for k in ("omega", "omega0", "target", "degrades")}})
     accuracy = _accuracy(trials)
     # the same over the trials whose injection pushed ē_w above τ at least once: a trial that never
     # degraded the loop has nothing to route (Definition 1 starts at ē_w > τ), whatever was injected

@@ -147,7 +147,7 @@ CATEGORIES: dict[str, DiagnosticCategory] = {c.name: c for c in (
         "rom_accurate", _control_evidence, lambda n, h, t: n >= t.c3_windows,
         Response("retune", {"saturation": "retune_rho_down", "margins": "retune_rho_up", "gain": "retune_rho_down"},
                  max_attempts_setting="c3_max_attempts"),
-        "aurora_flow.supervision.faults:inject_limit_cut", "aurora_flow.supervision.protocol:control_premise"),
+        "aurora_flow.supervision.faults:inject_control_fault", "aurora_flow.supervision.protocol:control_premise"),
 )}
 
 #: The fault trials of the routing experiment: the categories each injects (truth: the first).

@@ -13,8 +13,11 @@ an injection that left ē_w inside τ would be no degradation Definition 1 can r
 - **C2** (:func:`inject_ramp`): the paper's ramp θ(t) = θ₀(1 + α(t − t_onset)) of a declared
   parameter, sized by an unsupervised probe of the trial that also checks the protocol's
   "trajectory stays in span Φ".
-- **C3** (:func:`inject_limit_cut`): actuator limits × 0.6, with a demand shift where the cut
-  alone leaves the healthy loop inside the new limits.
+- **C3** (:func:`inject_control_fault`), the protocol's two injections: actuator limits × 0.6,
+  with a demand shift where the cut alone leaves the healthy loop inside the new limits
+  (:func:`inject_limit_cut`); or, on a system without limits, the reference shifted in
+  frequency to where the deployed loop's gain is insufficient, the plant unchanged
+  (:func:`inject_reference_shift`).
 - **mixed**: C1 and C2 together (truth C1, the primary source).
 
 Ground truth is the injected category; the prediction is the classifier's first decisive
@@ -33,10 +36,17 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from aurora_flow.algorithms.subspace import directions_outside, numerical_rank, principal_angles
-from aurora_flow.contracts import Controller, LinearROM, LinearSystem
+from aurora_flow.contracts import Controller, LinearROM, LinearSystem, System
 from aurora_flow.stages import runner
 
 RAMP_PROBE_END = {1.0: 8.0, -1.0: 0.125}  # the probe ramp's end scale, by the ramp's sign
+#: Amplitude of C3's reference shift, a fraction of each reference channel's level: y_ref stays
+#: within [0.5, 1.5] of a step's level, so ē_w's normalizer ‖y_ref‖ never approaches zero.
+REFERENCE_SHIFT = 0.5
+#: Ratio of consecutive frequencies C3's reference shift tries, from the loop's 1/τ_cl up.
+SHIFT_FREQUENCY_RATIO = math.sqrt(2.0)
+#: The highest frequency tried: this many control steps per half period.
+SHIFT_MIN_STEPS_PER_HALF_PERIOD = 10
 
 
 def _avoided_basis(rom: LinearROM, healthy: np.ndarray | None = None) -> np.ndarray | None:
@@ -124,10 +134,22 @@ def closed_loop_response(system: LinearSystem, controller: Controller, G: np.nda
     """Outputs y_k (K, p) of the deployed loop on the full model driven only by w_k = profile_k
     through G (N×q): from rest, y_ref = 0, no noise, no limits beyond the controller's own;
     None when the loop diverges. profile: (K, q). Cost: K closed-loop steps (one stepper on [B G])."""
-    K = profile.shape[0]
-    t = np.arange(K) * Ts
-    signals = runner.ScenarioSignals("forced response", system, Ts, t, np.zeros((K, system.p)), None, None, None,
-                                     (G, profile), {"start": 0.0}, K * Ts, method)
+    return _response_from_rest(system, controller, np.zeros((profile.shape[0], system.p)), (G, profile), Ts, method)
+
+
+def reference_response(system: System, controller: Controller, Y_ref: np.ndarray, Ts: float,
+                       method: str = "auto") -> np.ndarray | None:
+    """Outputs y_k (K, p) of the deployed loop on the full model following ``Y_ref`` (K, p)
+    alone: from rest, no noise, no disturbance, no limits beyond the controller's own; None
+    when the loop diverges. Cost: K closed-loop steps."""
+    return _response_from_rest(system, controller, Y_ref, None, Ts, method)
+
+
+def _response_from_rest(system: System, controller: Controller, Y_ref: np.ndarray,
+                        forcing: tuple[np.ndarray, np.ndarray] | None, Ts: float, method: str) -> np.ndarray | None:
+    K = Y_ref.shape[0]
+    signals = runner.ScenarioSignals("response from rest", system, Ts, np.arange(K) * Ts, Y_ref, None, None, None,
+                                     forcing, {"start": 0.0}, K * Ts, method)
     res = runner.run(signals, controller.policy(), clip=False, oracle_state=controller.needs_full_state)
     return res.Y[: res.steps] if res.stable else None
 
@@ -207,7 +229,8 @@ class InjectionContext:
     ``tau_estimate``: τ̂, the classifier's calibration rule on the healthy windows, and
     ``healthy_e_bar``: their median ē_w (C1's and a regulation C3's sizing; None: ignored);
     ``healthy_outside``: H of :func:`healthy_directions`, which C1's direction avoids (None: span
-    Φ alone)."""
+    Φ alone); ``reference_shift``: (ω rad/s, relative amplitude) of C3's sized reference shift,
+    required for that injection."""
 
     system: LinearSystem
     rom: LinearROM
@@ -226,6 +249,7 @@ class InjectionContext:
     tau_estimate: float | None = None
     healthy_e_bar: float | None = None
     healthy_outside: np.ndarray | None = None
+    reference_shift: tuple[float, float] | None = None
 
     @property
     def output_amplitude(self) -> float:
@@ -288,6 +312,74 @@ def inject_ramp(fault: Mapping[str, Any], ctx: InjectionContext) -> dict[str, An
     return {"ramp_parameter": param, "ramp_rate": rate, "ramp_every": every, "ramp_steps": steps}
 
 
+def c3_injection(fault: Mapping[str, Any], u_max: np.ndarray | None) -> str:
+    """Which of the protocol's C3 injections a trial uses: the fault's ``c3_injection``
+    ("limit_cut" or "reference_shift"), else the limit cut where the system declares actuator
+    limits and the reference shift where it declares none."""
+    chosen = fault.get("c3_injection") or ("limit_cut" if u_max is not None else "reference_shift")
+    if chosen not in ("limit_cut", "reference_shift"):
+        raise ValueError(f"c3_injection: {chosen!r} is not 'limit_cut' or 'reference_shift'")
+    return str(chosen)
+
+
+def inject_control_fault(fault: Mapping[str, Any], ctx: InjectionContext) -> dict[str, Any]:
+    """C3's injection (:func:`c3_injection`): :func:`inject_limit_cut` or :func:`inject_reference_shift`."""
+    if c3_injection(fault, ctx.u_max) == "reference_shift":
+        return inject_reference_shift(fault, ctx)
+    return inject_limit_cut(fault, ctx)
+
+
+def shift_amplitudes(Y_ref: np.ndarray, onset: int, seed: int) -> np.ndarray:
+    """Per reference channel, the signed level C3's reference shift is scaled to (p,): the
+    channel's level before the onset, max_k |y_ref,k,i| (0 on a channel regulated to zero), with
+    the sign of bit i − 1 of the seed for channel i ≥ 1, so the seeds shift a multi-output
+    reference in different directions (in phase, in opposition)."""
+    levels = np.max(np.abs(Y_ref[:onset]), axis=0) if onset > 0 else np.zeros(Y_ref.shape[1])
+    signs = np.array([1.0] + [-1.0 if (seed >> (i - 1)) & 1 else 1.0 for i in range(1, levels.size)])
+    return signs * levels
+
+
+def shift_frequencies(omega0: float, Ts: float) -> np.ndarray:
+    """The frequencies C3's reference shift tries, in order: ω₀ times powers of √2, up to
+    π / (10 Ts) (ten control steps per half period)."""
+    top = math.pi / (SHIFT_MIN_STEPS_PER_HALF_PERIOD * Ts)
+    if not (math.isfinite(omega0) and 0 < omega0 < top):
+        return np.array([top])
+    n = math.floor(math.log(top / omega0) / math.log(SHIFT_FREQUENCY_RATIO) + 1e-9)
+    return omega0 * SHIFT_FREQUENCY_RATIO ** np.arange(n + 1)
+
+
+def shift_profile(n_steps: int, onset: int, window: int, omega: float, Ts: float, levels: np.ndarray,
+                  relative: float) -> np.ndarray:
+    """The reference offset (n_steps, p) of C3's reference shift: relative·level_i·h(t)·sin(ω(t − t_onset))
+    on every channel, h the half-cosine fade-in over one window (as C1's forcing), 0 before the onset."""
+    k = np.arange(n_steps) - onset
+    s = k / float(window)
+    h = np.where(s < 0, 0.0, np.where(s < 1, 0.5 * (1.0 - np.cos(math.pi * np.clip(s, 0, 1))), 1.0))
+    wave = h * np.sin(omega * Ts * np.maximum(k, 0))
+    return relative * wave[:, None] * np.asarray(levels, dtype=float)[None, :]
+
+
+def inject_reference_shift(fault: Mapping[str, Any], ctx: InjectionContext) -> dict[str, Any]:
+    """C3's second injection, "the reference is shifted to a region where the current controller
+    has insufficient gain without altering the plant": the FaultPlan's ``reference_offset``.
+
+    A step reference has no region but its frequency: from the onset, y_ref gains a sinusoid of
+    REFERENCE_SHIFT times each channel's signed level (:func:`shift_amplitudes`,
+    :func:`shift_profile`) at the frequency the
+    scenario sized (``ctx.reference_shift``): the lowest of :func:`shift_frequencies` from
+    max(1/τ_cl, 2π/T_w) (the deployed loop's bandwidth scale; a full period per window, so ē_w
+    does not swing with the phase) at which
+    ē_w of the deployed loop (median of three windows) reaches (1 + 0.5·mag)·max(τ̂, e_hi), the
+    level Definition 1's C3 needs, and the least amplitude there that reaches it. The lowest
+    frequency, because the ROM stays accurate longest there."""
+    if ctx.reference_shift is None:
+        raise ValueError("C3 reference shift: a sized shift (frequency, amplitude) is required")
+    omega, relative = ctx.reference_shift
+    levels = shift_amplitudes(ctx.Y_ref, ctx.onset, int(fault.get("seed", 0)))
+    return {"reference_offset": shift_profile(ctx.n_steps, ctx.onset, ctx.window, omega, ctx.Ts, levels, relative)}
+
+
 def inject_limit_cut(fault: Mapping[str, Any], ctx: InjectionContext) -> dict[str, Any]:
     """C3's actuator-limit cut and demand shift: the FaultPlan's factors.
 
@@ -297,7 +389,7 @@ def inject_limit_cut(fault: Mapping[str, Any], ctx: InjectionContext) -> dict[st
     since its ē_w grows with the disturbance it rejects (ē_h: the healthy windows' median)."""
     mag = float(fault.get("magnitude", 1))
     if ctx.u_max is None:
-        raise ValueError("C3 injection needs actuator limits (the system declares none)")
+        raise ValueError("C3 limit cut: the system declares no actuator limits (use c3_injection: reference_shift)")
     factor = 0.6
     demand = 1.0
     if ctx.healthy_input_peak is not None:

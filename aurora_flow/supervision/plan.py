@@ -16,8 +16,8 @@ class FaultPlan:
 
     From step ``onset``: forcing W (K×q) through G (N×q) on the disturbance channel;
     a ramp θ(t) = θ₀(1 + rate·(t − t_onset)) of ``ramp_parameter`` (operators updated every
-    ``ramp_every`` steps, held after ``ramp_steps``); actuator limits × ``limit_factor``; reference × ``reference_factor``;
-    the scenario's disturbance × ``disturbance_factor``.
+    ``ramp_every`` steps, held after ``ramp_steps``); actuator limits × ``limit_factor``; reference × ``reference_factor``,
+    plus ``reference_offset`` (K×p, zero before the onset); the scenario's disturbance × ``disturbance_factor``.
     """
 
     category: str
@@ -30,6 +30,7 @@ class FaultPlan:
     ramp_steps: int | None = None
     limit_factor: float = 1.0
     reference_factor: float = 1.0
+    reference_offset: np.ndarray | None = None
     disturbance_factor: float = 1.0
 
     def ramp_scale(self, k: int, Ts: float) -> float:
@@ -53,11 +54,13 @@ class FaultPlan:
         return None if self.G is None else (self.G, self.W)
 
     def reference(self, Y_ref: np.ndarray) -> np.ndarray:
-        """y_ref × ``reference_factor`` from the onset."""
-        if self.reference_factor == 1.0:
+        """y_ref × ``reference_factor`` from the onset, plus ``reference_offset``."""
+        if self.reference_factor == 1.0 and self.reference_offset is None:
             return Y_ref
         Y = Y_ref.copy()
         Y[self.onset:] *= self.reference_factor
+        if self.reference_offset is not None:
+            Y += self.reference_offset[: Y.shape[0]]
         return Y
 
     def disturbance(self, W: np.ndarray) -> np.ndarray:

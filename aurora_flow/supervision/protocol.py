@@ -10,8 +10,9 @@ response acts, the loop is no longer the injected one.
   window (ē_w > τ) shows it: θ_prin > θ_thr or rank ≥ r + max(2, ⌈0.2r⌉).
 - **C2**: "a ramp … while the system trajectory remains within span(Φ)" — some window is degraded
   and every window keeps θ_prin ≤ θ_thr and rank ≤ r + 1.
-- **C3**: actuator limits cut or the demand shifted "without altering the plant" — some window is
-  degraded and every degraded window keeps the ROM accurate, ρ̄_w < ρ_lo.
+- **C3**: actuator limits cut (with a demand shift) or the reference shifted "without altering
+  the plant" — some window is degraded and every degraded window keeps the ROM accurate,
+  ρ̄_w < ρ_lo.
 
 A premise returns None when met, else the reason. Hand-written: the protocol is the paper's.
 """
@@ -68,7 +69,7 @@ def control_premise(windows: Sequence[WindowMetrics], t: SupervisorThresholds, t
     """C3: the loop degraded while the ROM stayed accurate on every degraded window (module docstring)."""
     degraded = _degraded(windows, tau)
     if not degraded:
-        return "the cut never degraded the loop (ē_w ≤ τ in every window)"
+        return "the injection never degraded the loop (ē_w ≤ τ in every window)"
     inaccurate = [m for m in degraded if not m.rho_bar < t.rho_lo]
     if inaccurate:
         return (f"the ROM did not stay accurate: ρ̄_w = {max(m.rho_bar for m in inaccurate):.3g} ≥ ρ_lo on "

@@ -136,6 +136,7 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
                                    time_constants=settle)
     plan = None
     ramp: dict[str, Any] | None = None
+    shift: dict[str, Any] | None = None
     if fault:
         healthy_X: list[np.ndarray] = []
         healthy = _simulate(signals, controller, start, onset, snapshots=(stride, healthy_X))
@@ -144,17 +145,22 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
                                                          regulation)
         tolerances = {"noise_level": sup.snapshot_noise, "rtol": sup.rank_rtol}
         H = fault_mod.healthy_directions(rom, np.array(healthy_X).T if healthy_X else None, **tolerances)
-        sized = None
+        sized = shift = None
         if "C2" in categories.FAULT_TRIALS.get(fault["category"], ()) and fault.get("ramp_per_window") is None:
             theta_thr = math.radians(sup.thresholds.theta_thr_deg)
             in_span = (fault_mod.angle_reference(rom, H), stride, theta_thr, tolerances)
             ramp = _size_ramp(fault, signals, controller, start, onset, W, hop, tau_hat, e_scale, in_span)
             sized = (ramp["parameter"], ramp["rate"], ramp["end_scale"] if ramp["degrades"] else None)
+        if ("C3" in categories.FAULT_TRIALS.get(fault["category"], ())
+                and fault_mod.c3_injection(fault, u_max) == "reference_shift"):
+            shift = _size_reference_shift(fault, signals, controller, start, onset, W, hop,
+                                          (tau_hat, sup.thresholds.e_hi), e_scale)
         plan = categories.build_plan(fault, system=plant, rom=rom, controller=controller, Ts=Ts, n_steps=n_steps,
                                     onset=onset, window=W, Y_ref=Y_ref, u_max=u_max,
                                     output_scale=level if regulation else None, simulation=signals.simulation,
                                     healthy_input_peak=peak, healthy_gain=gain, ramp=sized,
-                                    tau_estimate=tau_hat, healthy_e_bar=e_healthy, healthy_outside=H)
+                                    tau_estimate=tau_hat, healthy_e_bar=e_healthy, healthy_outside=H,
+                                    reference_shift=None if shift is None else (shift["omega"], shift["relative"]))
         if plan.W is not None:
             plan = _size_forcing(fault, plan, signals, controller, start, W, hop, tau_hat, e_scale)
 
@@ -267,6 +273,9 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
             "reference_factor": plan.reference_factor,
             "disturbance_factor": plan.disturbance_factor,
             "ramp": ramp,
+            # C3: which injection, and the sized reference shift (None: the limit cut)
+            "c3_injection": fault_mod.c3_injection(fault, u_max) if truth == "C3" else None,
+            "reference_shift": shift,
             "ramp_steps": plan.ramp_steps,  # C2: the ramp holds after this many steps (None: to the end)
             # how many directions the healthy loop occupies outside span Φ (H; C1's forcing avoids them)
             "healthy_outside": None if H is None else int(H.shape[1]),
@@ -425,6 +434,62 @@ def _size_forcing(fault: Mapping[str, Any], plan: FaultPlan, signals: runner.Sce
         mid = 0.5 * (lo + hi)
         lo, hi = (lo, mid) if degrades(mid) else (mid, hi)
     return replace(plan, W=hi * plan.W)
+
+
+def _size_reference_shift(fault: Mapping[str, Any], signals: runner.ScenarioSignals, controller: Controller,
+                          start: int, onset: int, window: int, hop: int, levels: tuple[float, float],
+                          scale: float) -> dict[str, Any]:
+    """C3's reference shift (:func:`~aurora_flow.supervision.faults.inject_reference_shift`):
+    the lowest frequency of :func:`~aurora_flow.supervision.faults.shift_frequencies` (from
+    max(1/τ_cl, 2π/T_w)) at which ē_w (median of three windows) reaches
+    (1 + 0.5·magnitude)·max(τ̂, e_hi) (``levels`` = (τ̂, e_hi)) at the full amplitude, then the
+    least amplitude c·REFERENCE_SHIFT, c ≤ 1, that still reaches it (a bisection), so the
+    magnitudes differ. The loop is linear, so its outputs are y_healthy + c·y_shift: one healthy
+    simulation over the whole trial and, per frequency, one of the loop following the shift
+    alone from rest. Where no frequency reaches the target, the one of the largest peak ē_w is
+    taken at full amplitude and the trial reports that it did not degrade. Returns the sizing
+    record for the report."""
+    target = (1.0 + 0.5 * float(fault.get("magnitude", 1))) * max(levels)
+    Ts, n_steps, Y_ref = controller.sample_time, signals.n_steps, signals.Y_ref
+    amplitude = fault_mod.shift_amplitudes(Y_ref, onset, int(fault.get("seed", 0)))
+    if not np.any(amplitude):
+        raise ValueError("C3 reference shift: the reference is zero before the onset (a regulation loop has no "
+                         "reference to shift); declare actuator limits for the limit cut")
+    healthy, _ = _simulate(signals, controller, start, n_steps)
+    if not healthy.stable:
+        raise ValueError("C3 reference shift: the healthy loop diverges over the trial")
+    Y_h = _measured(healthy, signals.noise)
+    ends = start + window + hop * np.arange(_window_errors(Y_h, Y_ref, start, window, hop, scale).size)
+    after = ends > onset
+    omega0 = max(1.0 / closed_loop_time_constant(controller.closed_loop_matrix(), Ts), 2.0 * math.pi / (window * Ts))
+    tried: list[dict[str, float]] = []
+
+    def errors(c: float, offset: np.ndarray, Y_s: np.ndarray) -> np.ndarray:
+        Y = Y_h.copy()
+        Y[onset:] += c * Y_s
+        return _window_errors(Y, Y_ref + c * offset, start, window, hop, scale)[after]
+
+    for omega in fault_mod.shift_frequencies(omega0, Ts):
+        offset = fault_mod.shift_profile(n_steps, onset, window, float(omega), Ts, amplitude, fault_mod.REFERENCE_SHIFT)
+        Y_s = fault_mod.reference_response(signals.plant, controller, offset[onset:], Ts, signals.simulation)
+        if Y_s is None:
+            tried.append({"omega": float(omega), "peak_e_bar": math.inf})
+            continue
+        e = errors(1.0, offset, Y_s)
+        tried.append({"omega": float(omega), "peak_e_bar": float(np.nanmax(e)) if e.size else math.nan})
+        if fault_mod.first_degraded(e, target) is not None:
+            break
+    else:
+        finite = [t for t in tried if math.isfinite(t["peak_e_bar"])]
+        best = max(finite, key=lambda t: t["peak_e_bar"]) if finite else tried[0]
+        return {"omega": best["omega"], "relative": fault_mod.REFERENCE_SHIFT, "target": target, "degrades": False,
+                "omega0": omega0, "tried": tried}
+    lo, hi = 0.0, 1.0  # the least amplitude (a fraction of REFERENCE_SHIFT) that still reaches the target
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if fault_mod.first_degraded(errors(mid, offset, Y_s), target) is not None else (mid, hi)
+    return {"omega": float(omega), "relative": hi * fault_mod.REFERENCE_SHIFT, "target": target, "degrades": True,
+            "omega0": omega0, "tried": tried}
 
 
 def _size_ramp(fault: Mapping[str, Any], signals: runner.ScenarioSignals, controller: Controller, start: int,

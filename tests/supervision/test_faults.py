@@ -1,4 +1,5 @@
-"""Fault-injection protocol pieces: the C1 forcing direction and its closed-loop sizing, the C2 ramp's sizing."""
+"""Fault-injection protocol pieces: the C1 forcing direction and its closed-loop sizing, the C2 ramp's sizing,
+C3's choice of injection and the reference shift's sizing."""
 
 from __future__ import annotations
 
@@ -10,10 +11,15 @@ import pytest
 from aurora_flow.contracts import LinearSystem
 from aurora_flow.supervision.categories import build_plan
 from aurora_flow.supervision.faults import (
+    REFERENCE_SHIFT,
+    SHIFT_FREQUENCY_RATIO,
+    c3_injection,
     closed_loop_peak,
     first_degraded,
     orthogonal_forcing,
     out_of_subspace_direction,
+    shift_amplitudes,
+    shift_frequencies,
     window_angles,
 )
 from aurora_flow.testing import tiny_dataset, tiny_rom, tiny_system
@@ -226,3 +232,91 @@ def test_offline_window_errors_equal_the_monitors_e_bar(stride, error_scale):
     offline = sc._window_errors(Y, Y_ref, 0, W * stride, mon.hop * stride, error_scale)
     assert len(online) == offline.size > 10
     np.testing.assert_allclose(online, offline, rtol=1e-12)
+
+
+def test_c3_uses_the_limit_cut_where_limits_exist_and_the_reference_shift_where_none_do():
+    limits = np.array([1.0])
+    assert c3_injection({}, limits) == "limit_cut" and c3_injection({}, None) == "reference_shift"
+    assert c3_injection({"c3_injection": "reference_shift"}, limits) == "reference_shift"
+    with pytest.raises(ValueError, match="'limit_cut' or 'reference_shift'"):
+        c3_injection({"c3_injection": "reference"}, limits)
+
+
+def test_shift_frequencies_climb_by_root_two_to_ten_steps_per_half_period():
+    Ts = 0.01
+    w = shift_frequencies(0.5, Ts)
+    top = np.pi / (10 * Ts)
+    assert w[0] == 0.5 and np.allclose(w[1:] / w[:-1], SHIFT_FREQUENCY_RATIO)
+    assert w[-1] <= top < w[-1] * SHIFT_FREQUENCY_RATIO
+    assert list(shift_frequencies(2 * top, Ts)) == [top]  # a loop faster than the grid: the top alone
+
+
+def test_shift_amplitudes_take_each_channels_level_and_the_seeds_bits_as_signs():
+    Y = np.zeros((10, 3))
+    Y[2:, 0], Y[2:, 1], Y[2:, 2] = -2.0, 0.5, 1.0
+    np.testing.assert_array_equal(shift_amplitudes(Y, 6, 0), [2.0, 0.5, 1.0])
+    np.testing.assert_array_equal(shift_amplitudes(Y, 6, 1), [2.0, -0.5, 1.0])
+    np.testing.assert_array_equal(shift_amplitudes(Y, 6, 3), [2.0, -0.5, -1.0])
+    np.testing.assert_array_equal(shift_amplitudes(np.zeros((10, 2)), 6, 5), [0.0, 0.0])  # nothing to shift
+
+
+def test_c3_reference_shift_changes_the_reference_only(loop):
+    """The plan of a system without limits: a sinusoid of the sized frequency and amplitude on
+    the reference from the onset, faded in over one window; limits, reference scale and plant
+    untouched. It needs the scenario's sizing."""
+    system, rom, controller = loop
+    Ts = controller.sample_time
+    n, onset, window = 1000, 600, 50
+    Y_ref = np.ones((n, system.p))
+    kw = {"system": system, "rom": rom, "controller": controller, "Ts": Ts, "n_steps": n, "onset": onset,
+          "window": window, "Y_ref": Y_ref, "u_max": None}
+    with pytest.raises(ValueError, match="sized shift"):
+        build_plan({"category": "C3", "seed": 0, "magnitude": 1}, **kw)
+    omega = 2 * np.pi / (window * Ts)
+    plan = build_plan({"category": "C3", "seed": 0, "magnitude": 1}, reference_shift=(omega, 0.2), **kw)
+    assert plan.limit_factor == plan.reference_factor == plan.disturbance_factor == 1.0
+    assert plan.G is None and plan.ramp_parameter is None
+    shifted = plan.reference(Y_ref)
+    np.testing.assert_array_equal(shifted[:onset + 1], Y_ref[:onset + 1])
+    k = np.arange(onset + window, n)
+    np.testing.assert_allclose(shifted[onset + window:, 0] - 1.0, 0.2 * np.sin(omega * Ts * (k - onset)), atol=1e-12)
+    assert np.max(np.abs(shifted[onset:onset + window // 2, 0] - 1.0)) < 0.2 * 0.5  # faded in
+
+
+def test_reference_shift_is_sized_at_the_lowest_frequency_then_the_least_amplitude(loop):
+    """The shift's frequency is the lowest of the grid whose full-amplitude shift lifts ē_w
+    (median of three) to (1 + 0.5·mag)·max(τ̂, e_hi), and its amplitude the least that still
+    does — by superposition, checked here against direct simulations of the shifted loop."""
+    from aurora_flow.stages.runner import ScenarioSignals
+    from aurora_flow.supervision import scenario as sc
+    from aurora_flow.supervision.faults import shift_profile
+    from aurora_flow.supervision.plan import FaultPlan
+
+    system, _, controller = loop
+    n, onset, window, hop = 2000, 400, 50, 10
+    Y_ref = np.ones((n, system.p))
+    Ts = controller.sample_time
+    signals = ScenarioSignals("c3", system, Ts, np.arange(n) * Ts, Y_ref, None, None, None, None, {"start": 0.0}, n * Ts)
+    fault, levels = {"category": "C3", "seed": 0, "magnitude": 1}, (0.04, 0.05)
+    shift = sc._size_reference_shift(fault, signals, controller, 0, onset, window, hop, levels, 0.0)
+    target = 1.5 * 0.05
+    assert shift["degrades"] and shift["target"] == pytest.approx(target) and 0 < shift["relative"] <= REFERENCE_SHIFT
+    amplitude = shift_amplitudes(Y_ref, onset, 0)
+
+    def windows(omega, relative):
+        plan = FaultPlan("C3", onset, reference_offset=shift_profile(n, onset, window, omega, Ts, amplitude, relative))
+        res, _ = sc._simulate(signals, controller, 0, n, modifier=plan)
+        e = sc._window_errors(res.Y[: res.steps], plan.reference(Y_ref), 0, window, hop)
+        return e[window + hop * np.arange(e.size) > onset]
+
+    assert first_degraded(windows(shift["omega"], shift["relative"]), target) is not None
+    assert first_degraded(windows(shift["omega"], 0.99 * shift["relative"]), target) is None
+    tried = [t["omega"] for t in shift["tried"]]
+    assert tried[0] == shift["omega0"] and tried[-1] == shift["omega"] and len(tried) > 1
+    for lower in tried[:-1]:  # every lower frequency falls short even at the full amplitude
+        assert first_degraded(windows(lower, REFERENCE_SHIFT), target) is None
+    # a target no frequency reaches: the largest peak's frequency at full amplitude, reported as such
+    missed = sc._size_reference_shift({**fault, "magnitude": 2}, signals, controller, 0, onset, window, hop, (1.0, 0.1), 0.0)
+    peaks = {t["omega"]: t["peak_e_bar"] for t in missed["tried"]}
+    assert not missed["degrades"] and missed["relative"] == REFERENCE_SHIFT and len(peaks) == len(shift_frequencies(
+        missed["omega0"], Ts)) and peaks[missed["omega"]] == max(peaks.values())

@@ -54,7 +54,7 @@ def test_the_never_degraded_reasons_name_the_injection():
     healthy = [_w(0, e=0.01)]
     assert _unmet("C1", healthy) == "the forcing never degraded the loop (ē_w ≤ τ in every window)"
     assert _unmet("C2", healthy) == "the drift never degraded the loop (ē_w ≤ τ in every window)"
-    assert _unmet("C3", healthy) == "the cut never degraded the loop (ē_w ≤ τ in every window)"
+    assert _unmet("C3", healthy) == "the injection never degraded the loop (ē_w ≤ τ in every window)"
 
 
 def test_c3_needs_the_rom_accurate_on_every_degraded_window():
