@@ -585,8 +585,10 @@ def _faults(args: argparse.Namespace) -> int:
         ramp = t.get("ramp") or {}
         left = (f" (the drift left span Φ: θ {ramp['theta_deg']:.0f}°)"
                 if ramp.get("in_span") is False and ramp.get("theta_deg") is not None else "")
+        shift = t.get("reference_shift")
+        shifted = f" (reference shifted at {shift['omega']:.3g} rad/s)" if shift else ""
         invalid = "" if t["valid"] else f" [invalid: {t['invalid_reason']}]"
-        print(f"{mark} {t['id']:<28} truth {t['truth']:<4} predicted {t['predicted']:<13} {rec}{left}{invalid}")
+        print(f"{mark} {t['id']:<28} truth {t['truth']:<4} predicted {t['predicted']:<13} {rec}{left}{shifted}{invalid}")
     for f in result["failed"]:
         print(f"FAILED {f['id']}: {f['error']}")
     val = result["valid"]

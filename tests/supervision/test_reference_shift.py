@@ -6,6 +6,7 @@ deficit); with ``c3_gain_cause`` they are C3 and answered by ρ ← 0.7ρ."""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -63,3 +64,14 @@ def test_the_gain_cause_retunes_toward_more_gain(tmp_path):
     retunes = [e for e in report["supervision"]["events"] if e["response"].startswith("retune")]
     assert retunes and {e["evidence"]["cause"] for e in retunes} == {"gain"}
     assert {e["response"] for e in retunes} == {"retune_rho_down"}
+
+
+def test_the_faults_command_names_the_shift(tmp_path, capsys):
+    from aurora_flow.cli import main
+
+    pipe = tmp_path / "chain.yaml"
+    pipe.write_text(yaml.safe_dump(_spec(True).model_dump(mode="json", exclude_none=True)))
+    assert main(["faults", str(pipe), "--category", "C3", "--seeds", "1", "--magnitudes", "1",
+                 "--cache-dir", str(tmp_path / "c")]) == 0
+    out = capsys.readouterr().out
+    assert "predicted C3" in out and re.search(r"reference shifted at [0-9.]+ rad/s", out)
