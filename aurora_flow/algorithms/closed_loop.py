@@ -64,6 +64,13 @@ def run_closed_loop(
     stepper.reset()
     y0 = np.asarray(C @ x).ravel()
     policy.reset(y0, x if oracle_state else None)
+    clipped = u_min is not None or u_max is not None
+    if clipped:  # ufuncs on preset bounds: np.clip's dispatch costs more than the 2-vector it clips
+        m = stepper.m - q
+        lo = np.full(m, -np.inf) if u_min is None else np.asarray(u_min, dtype=float)
+        hi = np.full(m, np.inf) if u_max is None else np.asarray(u_max, dtype=float)
+    applied = getattr(policy, "applied", None)
+    limit_sq = float(divergence_limit) ** 2
     stable = True
     k = 0
     for k in range(K):
@@ -74,16 +81,15 @@ def run_closed_loop(
         except Diverged:
             stable = False
             break
-        if u_min is not None or u_max is not None:
-            u_policy, u = u, np.clip(u, u_min, u_max)
-            applied = getattr(policy, "applied", None)
-            if applied is not None and not np.array_equal(u, u_policy):
+        if clipped:
+            u_policy, u = u, np.minimum(np.maximum(u, lo), hi)
+            if applied is not None and (u != u_policy).any():
                 applied(u)
         Y[k], U[k] = y_true, u
         if on_step is not None:
             on_step(k, x, y_meas, u, Y_ref[k])
         x = stepper.step(x, u if disturbance is None else np.concatenate([u, disturbance[k]]))
-        if not np.all(np.isfinite(x)) or np.linalg.norm(x) > divergence_limit:
+        if not float(x @ x) <= limit_sq:  # also a NaN or infinite state
             stable = False
             break
     return ClosedLoopResult(np.arange(K) * stepper.Ts, Y, Y_ref, U, stable, k + 1)

@@ -287,8 +287,8 @@ class LQRPolicy:
         saturated = False
         if d.u_limits is not None:
             lo, hi = d.u_limits
-            clipped = np.clip(u, lo, hi)
-            saturated = bool(np.any(clipped != u))
+            clipped = np.minimum(np.maximum(u, lo), hi)
+            saturated = bool((clipped != u).any())
             u = clipped
         self._z_before = self.z
         if d.nz and not saturated:
