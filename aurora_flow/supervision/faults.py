@@ -43,7 +43,7 @@ RAMP_PROBE_END = {1.0: 8.0, -1.0: 0.125}  # the probe ramp's end scale, by the r
 #: Amplitude of C3's reference shift, a fraction of each reference channel's level: y_ref stays
 #: within [0.5, 1.5] of a step's level, so ē_w's normalizer ‖y_ref‖ never approaches zero.
 REFERENCE_SHIFT = 0.5
-#: Ratio of consecutive frequencies C3's reference shift tries, from the loop's 1/τ_cl up.
+#: Ratio of consecutive frequencies C3's reference shift tries (:func:`shift_frequencies`).
 SHIFT_FREQUENCY_RATIO = math.sqrt(2.0)
 #: The highest frequency tried: this many control steps per half period.
 SHIFT_MIN_STEPS_PER_HALF_PERIOD = 10
@@ -364,14 +364,13 @@ def inject_reference_shift(fault: Mapping[str, Any], ctx: InjectionContext) -> d
     """C3's second injection, "the reference is shifted to a region where the current controller
     has insufficient gain without altering the plant": the FaultPlan's ``reference_offset``.
 
-    A step reference has no region but its frequency: from the onset, y_ref gains a sinusoid of
-    REFERENCE_SHIFT times each channel's signed level (:func:`shift_amplitudes`,
-    :func:`shift_profile`) at the frequency the
-    scenario sized (``ctx.reference_shift``): the lowest of :func:`shift_frequencies` from
-    max(1/τ_cl, 2π/T_w) (the deployed loop's bandwidth scale; a full period per window, so ē_w
-    does not swing with the phase) at which
-    ē_w of the deployed loop (median of three windows) reaches (1 + 0.5·mag)·max(τ̂, e_hi), the
-    level Definition 1's C3 needs, and the least amplitude there that reaches it. The lowest
+    A linear loop's gain does not depend on the level, so the region is a frequency: from the
+    onset, y_ref gains a sinusoid of up to REFERENCE_SHIFT times each channel's signed level
+    (:func:`shift_amplitudes`, :func:`shift_profile`). The scenario sizes it
+    (``ctx.reference_shift``): the lowest of :func:`shift_frequencies` from max(1/τ_cl, 2π/T_w)
+    (the loop's bandwidth scale; at least a period per window, so ē_w does not swing with the
+    phase) at which ē_w (median of three windows) reaches (1 + 0.5·mag)·max(τ̂, e_hi), the level
+    Definition 1's C3 acts on, and there the least amplitude that reaches it. The lowest
     frequency, because the ROM stays accurate longest there."""
     if ctx.reference_shift is None:
         raise ValueError("C3 reference shift: a sized shift (frequency, amplitude) is required")
