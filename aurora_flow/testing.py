@@ -19,29 +19,10 @@ given by :func:`with_params` (``with_params(plugin, {"path": ...})``, or a zero-
 callable returning them) or by a ``contract_params`` attribute or method of the plugin class;
 otherwise its behavioural checks skip.
 
-Checks, by kind (:func:`checks_for` lists them):
-
-- every plugin: class attributes ``name`` (lower-case identifier), ``version``, ``description``
-  and ``Params`` (a pydantic model with ``extra="forbid"``, default-constructible or with every
-  required field described, JSON round-trip), instance of its kind's base class;
-- ``system``: the default build has consistent shapes and metadata (one name and unit per
-  channel where declared), finite matrices, positive time constants, a parameter model whose
-  terms fit their matrices, ``at({p: 1})`` is the identity and ``at({p: 1.2})`` changes the
-  model; it pickles; ``outline`` agrees with the build (validation relies on it) and what
-  ``params_for`` proposes builds the stated N, m, p;
-- ``excitation``: ``generate`` gives a finite (K, m) signal within the amplitude, deterministic
-  for a seed and different across seeds (a seed-free signal declares ``randomized = False``);
-- ``rom_method``: ``reduce`` on :func:`tiny_system`/:func:`tiny_dataset` (on
-  :func:`tiny_semilinear_system` for a method with ``requires = "semilinear"``) gives a
-  consistent, finite, picklable :class:`~aurora_flow.contracts.LinearROM`, or another
-  :class:`~aurora_flow.contracts.ReducedModel` with consistent step, output and linearization;
-- ``controller``: ``design`` on :func:`tiny_rom` (on :func:`tiny_lagrangian` for a controller
-  with ``requires = "lagrangian"``) gives a picklable
-  :class:`~aurora_flow.contracts.Controller` whose policy returns (m,) inputs, fresh policies
-  are independent, ``closed_loop_matrix`` is square and ``loop_state_space`` is consistent;
-- ``llm_backend``: ``choose`` returns a :class:`~aurora_flow.contracts.Decision` among the options;
-- ``executor``: ``run_tasks`` yields every index exactly once with the right result;
-- ``stage``: ``module`` imports and has a callable ``run(config, inputs)``.
+Checks, by kind, are the ``check_*`` functions of this module (:func:`checks_for` lists a kind's;
+each docstring states what it asserts): class attributes and ``Params`` for every plugin, then
+per kind a default build or a run on the tiny fixtures (:func:`tiny_system`, :func:`tiny_rom`, …)
+checked for consistent shapes, finite values, determinism and pickling.
 
 Only two errors raised inside plugin code become skips, with the reason: benchmark data that is
 absent (:class:`aurora_flow.datasets.DataNotFoundError`) and a missing optional package (a

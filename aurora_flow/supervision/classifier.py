@@ -13,9 +13,8 @@ Rules, in the order they are checked for each window (r = ROM order of the windo
 2. Calibration (docs/readings.md §5): if τ is not configured, it is set from the first
    ``calibration_windows`` windows after deployment,
    τ = max(tau_factor · q_{tau_quantile}(ē_w), tau_floor) — a high quantile, not the median:
-   a healthy loop's ē_w breathes with noise-driven lightly damped modes (CD player: 0.02–0.11
-   over 25 windows), and a threshold at a multiple of the median fires on those swings. Those
-   windows report ``none``.
+   a healthy loop's ē_w swings with noise-driven lightly damped modes, and a multiple of the
+   median fires on them. Those windows report ``none``.
 3. No degradation (ē_w ≤ τ or NaN) → ``none``; all persistence counters restart.
 4. ρ̄_w > ρ_hi (ROM-related):
    - C1 evidence: rank ≥ r + max(2, ⌈0.2 r⌉) or θ_prin > θ_thr; ``C1`` once it holds for
@@ -24,11 +23,9 @@ Rules, in the order they are checked for each window (r = ROM order of the windo
      the last 3 consecutive windows (``pending`` otherwise);
    - neither (r + 1 < rank < r + margin with a small angle, or no snapshots) → ``indeterminate``.
 5. ρ̄_w < ρ_lo (ROM accurate): ``C3`` when ē_w > e_hi and (s̄_w > 0.3 or the caller reports a
-   robustness-margin deficit) for 2 consecutive windows; ē_w ≤ e_hi → ``pending`` (mild
-   degradation below the C3 level); ē_w > e_hi without either cause → ``indeterminate``
-   (the definition names no response; persistent, it escalates), or ``C3`` with cause "gain"
-   under ``c3_gain_cause`` (Proposition 1's Case 1: an accurate ROM leaves the controller;
-   docs/readings.md §19).
+   robustness-margin deficit) for 2 consecutive windows; ē_w ≤ e_hi → ``pending``; ē_w > e_hi
+   without either cause → ``indeterminate`` (no response named; persistent, it escalates), or
+   ``C3`` with cause "gain" under ``c3_gain_cause`` (Proposition 1's Case 1, docs/readings.md §19).
 6. ρ_lo ≤ ρ̄_w ≤ ρ_hi (or ρ̄ NaN) → ``indeterminate``.
 7. More than 5 consecutive ``indeterminate`` windows → ``escalate`` (Central Agent redesign).
 

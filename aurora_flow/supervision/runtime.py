@@ -1,32 +1,27 @@
-"""The supervised closed loop (paper Algorithm 1, Phase 2) and the supervised evaluation scenario.
+"""The supervised closed loop (paper Algorithm 1, Phase 2); the scenario around it is
+:mod:`aurora_flow.supervision.scenario`.
 
 Per step k, on the full-order plant (possibly time-varying, :class:`FaultPlan`):
 
-1. the active policy computes u_k, clipped to the actuator limits in force (a clip the policy did
-   not make is reported back to it, ``applied(u)``, so its estimator predicts with what the plant got);
-2. the :class:`~aurora_flow.supervision.monitor.WindowMonitor` gets (x_k, y_k, u_k, y_ref,k,
-   r̂_k) — x_k is the plant's full-state snapshot (docs/readings.md §4); it samples every ``stride``
-   control steps (:func:`monitor_stride`: by default a window of W samples spans one closed-loop
-   time constant). An RLS estimator of what the ROM is linear in (its operators [A B] or its
-   physical parameters, :mod:`~aurora_flow.supervision.estimation`) gets (r_{k−1}, u_{k−1}, r_k),
-   r = project(x), every control step (mode ``rls``, the classical continuous RLS-A) or every
-   monitoring sample (``aurora``).
-   A scenario disturbance on the input channel counts as measured: the ROM prediction and the
-   RLS regressor use u + w (a fault's forcing is never measured);
+1. the active policy computes u_k, clipped to the limits in force (a clip it did not make is
+   reported back, ``applied(u)``, so its estimator predicts with what the plant got);
+2. the :class:`~aurora_flow.supervision.monitor.WindowMonitor` gets (x_k, y_k, u_k, y_ref,k, r̂_k),
+   x_k the full-state snapshot (docs/readings.md §4), sampled every ``stride`` control steps
+   (:func:`monitor_stride`: a window of W samples spans one closed-loop time constant). An RLS
+   estimator of what the ROM is linear in (:mod:`~aurora_flow.supervision.estimation`) gets
+   (r_{k−1}, u_{k−1}, r_k), r = project(x), every control step (``rls``) or every monitoring
+   sample (``aurora``). An input-channel scenario disturbance counts as measured (u + w in the
+   prediction and the regressor); a fault's forcing never does;
 3. at a window boundary the mode acts:
-   - ``aurora``: the Definition-1 :class:`DegradationClassifier` diagnoses; C1/C2/C3 go to
-     :class:`~aurora_flow.supervision.responses.Redesigner` (graph work), ``instability``
-     reverts at once (emergency), ``escalate`` is recorded (the Central Agent's redesign is
-     offline and not modelled);
+   - ``aurora``: the Definition-1 :class:`DegradationClassifier` diagnoses; C1/C2/C3 go to the
+     :class:`~aurora_flow.supervision.responses.Redesigner`, ``instability`` reverts at once,
+     ``escalate`` is recorded (the Central Agent's redesign is offline, not modelled);
    - ``rls`` (RLS-A): when ‖Θ − Θ_design‖/‖Θ_design‖ > ``rls_redesign_tol`` the ROM with the
-     estimate and a recomputed controller are asked for;
-   Both RLS users (RLS-A and AURORA's C2) take the estimate only in the directions the data
-   excited (``rls_rcond``, ``excited_estimate`` of :mod:`aurora_flow.algorithms.rls`):
-   closed-loop data do not determine the ROM along the feedback law's graph;
-   - ``gain_scheduled``: the design precomputed at the scale nearest the *measured* parameter
-     (the plant's true θ(t)) is selected — measured, not estimated, so GS is the baseline with
-     perfect scheduling information; each design re-projects the ROM on A(θ), or re-identifies
-     a nonlinear or data-driven one on the plant at θ (:meth:`Redesigner.schedule`);
+     estimate and a recomputed controller are asked for; both RLS users take the estimate only
+     in the directions the data excited (``rls_rcond``): closed-loop data do not determine the
+     ROM along the feedback law's graph;
+   - ``gain_scheduled``: the design precomputed at the scale nearest the *measured* θ(t) (perfect
+     scheduling information), re-projected or re-identified at θ (:meth:`Redesigner.schedule`);
 4. a redesign becomes available ``redesign_latency`` steps after it was asked for (offline
    redesign; the old controller keeps running), then the
    :class:`~aurora_flow.supervision.switching.SwitchSupervisor` deploys, withholds (dwell τ_d
@@ -41,16 +36,17 @@ kept: re-calibrating on a degraded loop would hide the degradation). The calibra
 fix the monitor's healthy reference subspace for θ_prin and, for a regulation loop (y_ref ≡ 0),
 the output scale ē_w is measured against (its healthy RMS output).
 
-C3 attempts: ρ ← 0.7ρ (saturation, insufficient gain) or 1.3ρ (margins); after ``c3_max_attempts`` retunings a
-further C3 escalates. ``max_responses`` bounds the responses of a run (supervisory cycles, each
-a diagnosis answered through the Redesigner): J_track after k cycles is the run with budget k.
-The classifier sees ``margins_ok`` of the deployed design (control-stage verification). Guards the paper does not state (docs/readings.md §15): a response with a
-new ROM is first validated on the live loop (``validate_rom``: a shadow monitor's ρ̄_w of that
-ROM over one window must beat the current ROM's), its controller must stabilize the loop on the
-current ROM too (``robust_to_current``, :func:`cross_loop_radius` < 1), and revert-on-degradation
-(``degradation_margin``; the paper reverts on instability only): a response whose windows up to
-the first full one after it track worse than the window before it is reverted, and its
-operation is not asked for again.
+C3 attempts: ρ ← 0.7ρ (saturation, insufficient gain) or 1.3ρ (margins); after
+``c3_max_attempts`` retunings a further C3 escalates. ``max_responses`` bounds the responses of a
+run (supervisory cycles): J_track after k cycles is the run with budget k. The classifier sees
+``margins_ok`` of the deployed design (control-stage verification).
+
+Guards the paper does not state (docs/readings.md §15): a new ROM is validated on the live loop
+first (``validate_rom``: its shadow monitor's ρ̄_w over one window must beat the current ROM's);
+the new controller must also stabilize the loop on the current ROM (``robust_to_current``,
+:func:`cross_loop_radius` < 1); and a response whose first full window tracks worse than the
+window before it is reverted and not asked for again (``degradation_margin``; the paper reverts
+on instability only).
 """
 
 from __future__ import annotations
