@@ -257,6 +257,14 @@ class InjectionContext:
         return self.output_scale if self.output_scale is not None else (float(np.max(np.abs(self.Y_ref))) or 1.0)
 
 
+def fade_in(n_steps: int, onset: int, window: int) -> np.ndarray:
+    """h_k (n_steps,): 0 before the onset, ½(1 − cos(π s)) over the window after it (s the
+    fraction of the window elapsed), then 1 — an injection switched on without ringing the
+    lightly damped modes."""
+    s = (np.arange(n_steps) - onset) / float(window)
+    return np.where(s < 0, 0.0, np.where(s < 1, 0.5 * (1.0 - np.cos(math.pi * np.clip(s, 0, 1))), 1.0))
+
+
 def inject_forcing(fault: Mapping[str, Any], ctx: InjectionContext) -> dict[str, Any]:
     """C1's persistent forcing: the FaultPlan fields G, W.
 
@@ -276,8 +284,7 @@ def inject_forcing(fault: Mapping[str, Any], ctx: InjectionContext) -> dict[str,
                          f"({system.metadata.name!r} / {ctx.rom.method!r}); a nonlinear plant's stepper takes "
                          "no state forcing")
     G = orthogonal_forcing(system, ctx.rom, seed, ctx.healthy_gain, ctx.healthy_outside)
-    s = (np.arange(ctx.n_steps) - onset) / float(ctx.window)
-    h = np.where(s < 0, 0.0, np.where(s < 1, 0.5 * (1.0 - np.cos(math.pi * np.clip(s, 0, 1))), 1.0))
+    h = fade_in(ctx.n_steps, onset, ctx.window)
     # a small probe keeps the controller's own input clipping out of the (linear) response
     probe = 1e-6 * ref_amp / max(forced_gain(system, G, 0.0), 1e-300)
     peak = closed_loop_peak(system, ctx.controller, G, probe * h[onset:, None], ctx.Ts, ctx.simulation) / probe
@@ -354,9 +361,7 @@ def shift_profile(n_steps: int, onset: int, window: int, omega: float, Ts: float
     """The reference offset (n_steps, p) of C3's reference shift: relative·level_i·h(t)·sin(ω(t − t_onset))
     on every channel, h the half-cosine fade-in over one window (as C1's forcing), 0 before the onset."""
     k = np.arange(n_steps) - onset
-    s = k / float(window)
-    h = np.where(s < 0, 0.0, np.where(s < 1, 0.5 * (1.0 - np.cos(math.pi * np.clip(s, 0, 1))), 1.0))
-    wave = h * np.sin(omega * Ts * np.maximum(k, 0))
+    wave = fade_in(n_steps, onset, window) * np.sin(omega * Ts * np.maximum(k, 0))
     return relative * wave[:, None] * np.asarray(levels, dtype=float)[None, :]
 
 
