@@ -149,3 +149,92 @@ def modal_split(A: Matrix) -> tuple[sp.csr_matrix, sp.csr_matrix]:
     if off.nnz and (np.diff(off.indptr).max() > 1 or abs(off + off.T).max() > 1e-12 * abs(off).max()):
         raise ValueError("A is not a real modal form of 2×2 blocks")
     return diag, off
+
+
+# --------------------------------------------------------------------------- dominant modes
+
+DOMINANT_FRACTION = 0.5
+
+
+def _mode_hsv(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> float:
+    """The largest Hankel singular value of one mode's own two-state realization."""
+    import scipy.linalg as sla
+
+    P = sla.solve_continuous_lyapunov(A, -B @ B.T)
+    Q = sla.solve_continuous_lyapunov(A.T, -C.T @ C)
+    return float(np.sqrt(np.abs(np.linalg.eigvals(P @ Q)).max()))
+
+
+def dominant(hsv: np.ndarray, fraction: float = DOMINANT_FRACTION) -> np.ndarray:
+    """Indices of the modes whose own Hankel singular value is ≥ ``fraction`` of the largest."""
+    return np.flatnonzero(hsv >= fraction * hsv.max())
+
+
+def first_order_modal_terms(A: Matrix, B: Matrix, C: Matrix,
+                            fraction: float = DOMINANT_FRACTION) -> dict[str, tuple[AffineTerm, ...]]:
+    """Exact affine terms of the dominant modes' stiffness k_i → s·k_i and damping d_i → s·d_i
+    for A = [[0, I], [L, R]] with modal damping: L = V Λ V⁻¹ (Λ = −diag ω_i²), R = V Δ V⁻¹, and
+    L → L + (s − 1) V_S Λ_S (V⁻¹)_S, R → R + (s − 1) V_S Δ_S (V⁻¹)_S over the dominant set S
+    (:func:`dominant` on each mode's realization on (q_i, q̇_i)). Mode shapes, masses and every
+    other mode are unchanged, so a trajectory's change stays in the dominant modes' invariant
+    subspace. Raises unless −M⁻¹K has a real negative spectrum and R is diagonal in its modes."""
+    import scipy.sparse as sp
+
+    L, R, Bl = (dense(M) for M in first_order_blocks(A, B))
+    n = L.shape[0] // 2
+    lam, V = np.linalg.eig(L[n:, :n])
+    if np.abs(lam.imag).max() > 1e-9 * np.abs(lam).max() or lam.real.max() >= 0.0:
+        raise ValueError("−M⁻¹K has no real negative spectrum: not a structural stiffness")
+    lam, V = lam.real, V.real
+    W = np.linalg.inv(V)
+    R_modal = W @ R[n:, n:] @ V
+    delta = np.diag(R_modal)
+    if np.abs(R_modal - np.diag(delta)).max() > 1e-6 * np.abs(delta).max():
+        raise ValueError("the damping is not modal (V⁻¹ M⁻¹D V not diagonal)")
+    Cd, b_modal = dense(C), W @ Bl[n:]
+    hsv = np.array([_mode_hsv(np.array([[0.0, 1.0], [lam[i], delta[i]]]), np.vstack([np.zeros_like(b_modal[i]), b_modal[i]]),
+                              np.column_stack([Cd[:, :n] @ V[:, i], Cd[:, n:] @ V[:, i]])) for i in range(n)])
+    S = dominant(hsv, fraction)
+
+    def lower_block(rows: slice, cols: slice, modal: np.ndarray) -> sp.csr_matrix:
+        op = sp.lil_matrix(L.shape)
+        op[rows, cols] = (V[:, S] * modal[S]) @ W[S]
+        return op.tocsr()
+
+    return {"modal_stiffness": (AffineTerm("A", "linear", lower_block(slice(n, None), slice(None, n), lam)),),
+            "modal_damping": (AffineTerm("A", "linear", lower_block(slice(n, None), slice(n, None), delta)),)}
+
+
+def modal_form_terms(A: Matrix, B: Matrix, C: Matrix, form: str,
+                     fraction: float = DOMINANT_FRACTION) -> dict[str, tuple[AffineTerm, ...]]:
+    """Affine terms of the dominant modes' stiffness k_i → s·k_i and damping d_i → s·d_i for a
+    real modal form of 2×2 blocks (:func:`modal_split`). ``modal_scaled`` [[0, ω], [−ω, −c]] on
+    (ω₀q, q̇): the entry −ω² q = −ω x₁ scales by s under stiffness, −c = −d/m under damping
+    (both exact). ``modal_complex`` [[σ, −ω_d], [ω_d, σ]]: stiffness takes ω_d → √s ω_d and the
+    mode's B rows by 1/√s (residue ∝ 1/(m ω_d)), damping σ → s σ; exact in Re λ, O(ζ²) in ω_d,
+    as the mass and damping terms of that form."""
+    import scipy.sparse as sp
+
+    Ad, Bd, Cd = dense(A), dense(B), dense(C)
+    _, off = modal_split(A)
+    rows, cols = off.nonzero()
+    pairs = sorted({(min(i, j), max(i, j)) for i, j in zip(rows, cols)})
+    hsv = np.array([_mode_hsv(Ad[np.ix_(p, p)], Bd[list(p)], Cd[:, list(p)]) for p in pairs])
+    S = [pairs[k] for k in dominant(hsv, fraction)]
+    stiff, damp, b_op = sp.lil_matrix(Ad.shape), sp.lil_matrix(Ad.shape), np.zeros_like(Bd)
+    for i, j in S:
+        if form == "modal_scaled":
+            lower, upper = (i, j) if Ad[i, j] < 0.0 else (j, i)  # the q̇ row holds −ω
+            stiff[lower, upper] = Ad[lower, upper]
+            damp[lower, lower] = Ad[lower, lower]
+        elif form == "modal_complex":
+            stiff[i, j], stiff[j, i] = Ad[i, j], Ad[j, i]
+            damp[i, i], damp[j, j] = Ad[i, i], Ad[j, j]
+            b_op[[i, j]] = Bd[[i, j]]
+        else:
+            raise ValueError(f"unknown modal form {form!r}")
+    if form == "modal_scaled":
+        stiffness: tuple[AffineTerm, ...] = (AffineTerm("A", "linear", stiff.tocsr()),)
+    else:
+        stiffness = (AffineTerm("A", "sqrt", stiff.tocsr()), AffineTerm("B", "inv_sqrt", b_op))
+    return {"modal_stiffness": stiffness, "modal_damping": (AffineTerm("A", "linear", damp.tocsr()),)}

@@ -40,7 +40,8 @@ from aurora_flow import datasets
 from aurora_flow.contracts import (AffineTerm, LinearSystem, PhysicalParameter, PluginParams, SystemMetadata,
                                    SystemOutline, SystemPlugin)
 from aurora_flow.hookspecs import hookimpl
-from aurora_flow_plugins.systems._structure import default_sample_time, dense, first_order_terms, input_limit, modal_split
+from aurora_flow_plugins.systems._structure import (DOMINANT_FRACTION, default_sample_time, dense, first_order_modal_terms,
+                                                    first_order_terms, input_limit, modal_form_terms, modal_split)
 
 if TYPE_CHECKING:
     import scipy.sparse as sp
@@ -78,7 +79,7 @@ class SlicotSystem(DataBackedSystem):
     n_states: ClassVar[int]
 
     def outline(self, params: PluginParams, data_dir: str | None = None) -> SystemOutline:
-        return SystemOutline(n_states=self.n_states, parameters=("mass", "damping", "actuator_gain"))
+        return SystemOutline(n_states=self.n_states, parameters=("mass", "damping", "actuator_gain", "modal_stiffness", "modal_damping"))
 
     def build(self, params: PluginParams, data_dir: str | None = None) -> LinearSystem:
         assert isinstance(params, BenchmarkParams)
@@ -95,22 +96,29 @@ class SlicotSystem(DataBackedSystem):
             input_names=tuple(f"u{j}" for j in range(m)), output_names=tuple(f"y{i}" for i in range(p)),
         )
         D = dense(mats["D"]) if "D" in mats else None  # all zeros in the published files; kept if present
-        return LinearSystem(A=A, B=B, C=C, metadata=meta, D=D, parameters=self.parameters(A, B))
+        return LinearSystem(A=A, B=B, C=C, metadata=meta, D=D, parameters=self.parameters(A, B, C))
 
-    def parameters(self, A: sp.spmatrix, B: object) -> tuple[PhysicalParameter, ...]:
+    def parameters(self, A: sp.spmatrix, B: object, C: object) -> tuple[PhysicalParameter, ...]:
         if self.form == "first_order":
             terms = first_order_terms(A, B)
             mass, damping = terms["mass"], terms["damping"]
+            modal = first_order_modal_terms(A, B, C)
         else:
+            modal = modal_form_terms(A, B, C, self.form)
             diag, off = modal_split(A)
             b_function = "inv_sqrt" if self.form == "modal_complex" else "inverse"
             mass = (AffineTerm("A", "inverse", diag), AffineTerm("A", "inv_sqrt", off), AffineTerm("B", b_function, B))
             damping = (AffineTerm("A", "linear", diag),)
+        dominant_modes = f"modes whose own Hankel singular value is ≥ {DOMINANT_FRACTION:g} of the largest"
         return (
             PhysicalParameter("mass", 1.0, "relative", "uniform mass scaling M → s·M (K, D fixed)", mass),
             PhysicalParameter("damping", 1.0, "relative", "uniform damping scaling D → s·D", damping),
             PhysicalParameter("actuator_gain", 1.0, "relative", "actuator effectiveness F → s·F (B → s·B)",
                               (AffineTerm("B", "linear", B),)),
+            PhysicalParameter("modal_stiffness", 1.0, "relative",
+                              f"stiffness of the dominant structural modes k_i → s·k_i ({dominant_modes})", modal["modal_stiffness"]),
+            PhysicalParameter("modal_damping", 1.0, "relative",
+                              f"damping of the dominant structural modes d_i → s·d_i ({dominant_modes})", modal["modal_damping"]),
         )
 
 

@@ -52,7 +52,7 @@ def test_benchmark_loads_with_shapes_metadata_and_sparse_A(benchmark_dir, name):
     ratio = (1.0 / meta.sample_time) * 2.0 * math.pi * meta.fastest_time_constant
     assert 20.0 <= ratio < 20.0 * 2.5 + 1e-9
     assert {p.name for p in system.parameters} == ({"conductivity"} if name == "steel_profile"
-                                                   else {"mass", "damping", "actuator_gain"})
+                                                   else {"mass", "damping", "actuator_gain", "modal_stiffness", "modal_damping"})
 
 
 def test_steel_profile_descriptor_is_spd_pencil(benchmark_dir):
@@ -136,6 +136,37 @@ def test_mass_and_damping_move_poles_as_physics_predicts(benchmark_dir, name):
     weak = system.at({"actuator_gain": 0.7})
     assert abs(weak.A - system.A).max() == 0
     np.testing.assert_allclose(dense(weak.B), 0.7 * dense(system.B), rtol=1e-12)
+
+
+@pytest.mark.parametrize("name", SLICOT)
+def test_modal_stiffness_and_damping_change_the_dominant_modes_and_leave_the_rest(benchmark_dir, name):
+    """k_i → 2k_i on the dominant modes doubles ω_n² there (|λ|² for the exact forms; ω_d → √2 ω_d
+    for the CD player's) and keeps Re λ = −d/(2m); d_i → 2d_i doubles Re λ of the same modes. The
+    mode of the largest peak gain is among them, fewer than half the modes move, and either change
+    annihilates every other mode's eigenvector: a trajectory's change stays in the changed modes'
+    invariant subspace."""
+    system = build(name, benchmark_dir)
+    A = dense(system.A)
+    lam, V = np.linalg.eig(A)
+    pair = lam.imag > 0
+    re, im = lam.real[pair], lam.imag[pair]
+    changed = {"modal_stiffness": re + 1j * (math.sqrt(2.0) * im if name == "cdplayer"
+                                              else np.sqrt(2.0 * np.abs(lam[pair]) ** 2 - re**2)),
+               "modal_damping": 2.0 * re + 1j * (im if name == "cdplayer" else np.sqrt(np.abs(lam[pair]) ** 2 - 4.0 * re**2))}
+    W_B = np.linalg.solve(V, dense(system.B))
+    peak = np.array([np.linalg.norm(np.outer(dense(system.C) @ V[:, i], W_B[i]), 2) for i in range(lam.size)]) / np.abs(lam.real)
+    moved_modes = []
+    for param, expected in changed.items():
+        varied = system.at({param: 2.0})
+        lam_s = np.linalg.eigvals(dense(varied.A))
+        kept = np.array([np.abs(lam_s - z).min() <= 1e-7 * np.abs(z) for z in lam[pair]])
+        moved = np.array([np.abs(lam_s - z).min() <= 1e-7 * np.abs(z) for z in expected])
+        assert np.all(kept ^ moved) and 1 <= moved.sum() < pair.sum() // 2, param
+        assert moved[np.argmax(peak[pair])], param
+        others = np.flatnonzero(pair)[kept]
+        assert np.abs((dense(varied.A) - A) @ V[:, others]).max() <= 1e-9 * np.abs(A).max(), param
+        moved_modes.append(moved)
+    np.testing.assert_array_equal(*moved_modes)  # one dominant set for both
 
 
 @pytest.mark.parametrize("name", ["building", "iss1r"])
