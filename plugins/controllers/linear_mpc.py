@@ -263,6 +263,14 @@ class LinearMPCPolicy:
         Aa, Ba, _ = self.d.augmented_model()
         self.prior = Aa @ self.s_hat + Ba @ np.asarray(u, dtype=float)
 
+    def stats(self) -> dict[str, Any]:
+        """Solve time per step (median, p95, ms) and the solver's fallbacks, for the run report."""
+        if not self.solve_seconds:
+            return {}
+        ms = np.sort(1e3 * np.asarray(self.solve_seconds))
+        return {"solves": int(ms.size), "solve_ms_median": float(np.median(ms)),
+                "solve_ms_p95": float(ms[int(0.95 * (ms.size - 1))]), "fallbacks": len(self.events)}
+
 
 class LinearMPCPlugin(ControllerPlugin):
     name: ClassVar[str] = "linear_mpc"

@@ -189,6 +189,8 @@ def test_demo_pipeline_with_linear_mpc(tmp_path):
     for s in scenarios:
         assert s["stable"]
         assert isinstance(s["j_track"], float) and math.isfinite(s["j_track"])
+        stats = s["controller_stats"]  # run.json carries the MPC's solve times
+        assert stats["solves"] > 0 and 0.0 < stats["solve_ms_median"] <= stats["solve_ms_p95"]
 
 
 def test_constraint_horizon_param_validates_and_reaches_the_qp(tiny):
@@ -236,3 +238,81 @@ def test_mapped_state_bound_keeps_a_full_state_component_down(tiny):
         _design(tiny, state_indices=[j, j + 1], x_max=[1.0, 2.0, 3.0])
     with pytest.raises(ValueError, match="state_indices must lie in"):
         _design(tiny, state_indices=[10_000], x_max=1.0)
+
+
+def test_the_filter_predicts_with_the_input_an_outer_limit_let_through(tiny):
+    """Actuators cut below the design's box: the loop reports the applied input, and the next
+    prior is the augmented model's prediction with it, Aa ŝ + Ba u_applied."""
+    system, _, _ = tiny
+    c = _design(tiny)
+    Aa, Ba, _ = c.augmented_model()
+    seen = []
+
+    class Spy:
+        def __init__(self, policy):
+            self.policy = policy
+
+        def __getattr__(self, name):
+            return getattr(self.policy, name)
+
+        def applied(self, u):
+            self.policy.applied(u)
+            seen.append((u.copy(), self.policy.s_hat.copy(), self.policy.prior.copy()))
+
+    stepper = make_stepper(system.A, system.B, system.metadata.sample_time)
+    cut = 0.3 * LIMIT
+    res = run_closed_loop(stepper, system.C, Spy(c.policy()), np.full((150, system.p), 3.0),
+                          u_min=np.full(system.m, -cut), u_max=np.full(system.m, cut))
+    assert res.stable and len(seen) > 10
+    assert np.all(np.abs(res.U) <= cut + 1e-12)
+    for u, s_hat, prior in seen:
+        np.testing.assert_allclose(prior, Aa @ s_hat + Ba @ u, atol=1e-12)
+        assert np.any(np.abs(u) >= cut - 1e-12)  # only a clipped input is reported
+
+
+@pytest.mark.parametrize("disturbance", ["output", "none"])
+def test_the_projection_estimate_is_the_oracle_state_and_the_output_residual(tiny, disturbance):
+    """``estimator: projection``: ŝ = [Ψᵀx; y − C_r Ψᵀx] with the output disturbance model, and
+    d̂ = 0 without it; the targets r_ss, u_ss are the steady-state maps of y_ref − d̂."""
+    system, _, _ = tiny
+    c = _design(tiny, estimator="projection", disturbance=disturbance)
+    policy = c.policy()
+    rng = np.random.default_rng(3)
+    x, y, y_ref = rng.normal(size=system.n), rng.normal(size=system.p), np.full(system.p, 0.7)
+    u = policy.step(y, y_ref, x)
+    r_hat = c.left_basis.T @ x
+    d_hat = y - c.Cr @ r_hat if disturbance == "output" else np.zeros(system.p)
+    np.testing.assert_allclose(policy.s_hat, np.concatenate([r_hat, d_hat]), atol=1e-12)
+    Aa, Ba, _ = c.augmented_model()
+    np.testing.assert_allclose(policy.prior, Aa @ policy.s_hat + Ba @ u, atol=1e-12)
+    # the same state and targets through the solver by hand give the same input
+    target = y_ref - d_hat
+    fresh = c.solver()
+    np.testing.assert_allclose(u, fresh.solve(policy.s_hat, np.concatenate([c.Nx @ target, d_hat]), c.Nu @ target),
+                               atol=1e-9)
+
+
+def test_solve_times_reach_the_run_report(tiny):
+    """One solve time per control step, summarized as the NMPC's are (median ≤ p95, ms)."""
+    system, _, _ = tiny
+    policy = _design(tiny).policy()
+    assert policy.stats() == {}
+    _loop(system, policy, amplitude=1.0, steps=40)
+    stats = policy.stats()
+    assert stats["solves"] == 40 and stats["fallbacks"] == 0
+    assert 0.0 < stats["solve_ms_median"] <= stats["solve_ms_p95"] < 1e3
+
+
+def test_reset_on_a_known_state_starts_the_estimate_there(tiny):
+    """``reset(y0, x0)``: the prior and the estimate the monitor reads are [Ψᵀx0; 0] before the
+    first step; without x0 they are zero."""
+    system, _, _ = tiny
+    c = _design(tiny)
+    policy = c.policy()
+    x0 = np.random.default_rng(5).normal(size=system.n)
+    policy.reset(np.zeros(system.p), x0)
+    expected = np.concatenate([c.left_basis.T @ x0, np.zeros(system.p)])
+    np.testing.assert_allclose(policy.prior, expected, atol=1e-12)
+    np.testing.assert_allclose(policy.state_estimate, c.left_basis.T @ x0, atol=1e-12)
+    policy.reset(np.zeros(system.p))
+    assert not policy.prior.any() and not policy.state_estimate.any()

@@ -348,3 +348,28 @@ def test_the_cross_loop_radius_closes_the_new_compensator_on_the_current_rom():
     assert cross_loop_radius(SimpleNamespace(needs_full_state=True, compensator_state_space=static.compensator_state_space),
                              rom(1.1)) is None
     assert cross_loop_radius(static, object()) is None
+
+
+def test_a_change_inside_the_transient_is_scored_over_the_whole_scoring_window_of_a_regulation_loop(cache_dir):
+    """A regulation scenario (y_ref ≡ 0, a disturbance) whose change arrives before T_trans: the
+    score after the change starts at T_trans too, so it is the scenario's own J, relative to the
+    open loop (a tracking score would divide by ‖y_ref‖ = 0)."""
+    regulation = {"reference": {"kind": "step", "amplitude": 0.0}, "duration": 30.0,
+                  "disturbance": {"kind": "noise", "amplitude": 0.3, "period": 0.5, "channel": "input"}}
+    d = _pipeline([{"name": "early", "perturbation": {"conductivity": 1.5, "at": 0.5}}])
+    d["evaluation"] = d["evaluation"] | regulation
+    (sc,) = api.run(d, cache_dir=cache_dir).result["evaluation"]["scenarios"]
+    assert sc["j_track_kind"] == "relative_to_open_loop"
+    assert sc["change"]["scored_from"] == sc["t_trans"] > sc["change"]["at"]
+    assert math.isfinite(sc["j_track"]) and sc["change"]["j_track_after"] == sc["j_track"]
+
+
+def test_an_unstable_run_scores_inf_after_its_change():
+    """The change record of a diverged run says "inf" (JSON has no ∞), with its times."""
+    from types import SimpleNamespace
+
+    from aurora_flow.stages.evaluation import change_record
+
+    signals = SimpleNamespace(change=SimpleNamespace(onset=30, end=50), Ts=0.1, offset=0.0)
+    record = change_record(signals, SimpleNamespace(stable=False), 1.0, regulation=False)
+    assert record == {"at": 3.0, "complete_at": 5.0, "j_track_after": "inf", "scored_from": 3.0}
