@@ -299,3 +299,31 @@ def test_on_a_nonlinear_rom_the_projection_estimator_is_refused():
     rom = NonlinearPOD().reduce(system, data, NonlinearPODParams(order=8), data.sample_time)
     with pytest.raises(ValueError, match="needs estimator: kalman"):
         LQR().design(rom, data, system.metadata, LQRParams(estimator="projection"))
+
+
+def test_alignment_leaves_the_harmonic_feedforward_memory_and_reads_the_oracle_state():
+    """``align`` evaluates the law once without advancing it: the sine feedforward's memory of
+    the last reference sample stays as it was (the next step's phasor is the same as without the
+    alignment), and a projection-estimator design reads r̂ = Ψᵀx from the state it is given."""
+    system, data, rom, _ = _setup()
+    period = 4.0
+    for estimator in ("kalman", "projection"):
+        design = LQR().design(rom, data, system.metadata,
+                              LQRParams(rho=1.0, integral=True, estimator=estimator, reference_period=period))
+        x = np.linspace(-0.01, 0.01, system.n) if estimator == "projection" else None
+        y = np.full(system.p, 0.01)
+        aligned, plain = design.policy(), design.policy()
+        Ts = design.sample_time
+        for k in range(3):  # a few samples of the sine, so the memory holds a nonzero sample
+            y_ref = np.full(system.p, 0.3 * math.sin(2 * math.pi * k * Ts / period))
+            aligned.step(y, y_ref, x)
+            plain.step(y, y_ref, x)
+        memory = aligned.ref_prev.copy()
+        y_next = np.full(system.p, 0.3 * math.sin(2 * math.pi * 3 * Ts / period))
+        u_before = aligned._law(y, y_next, x, remember=False)[3]
+        aligned.align(u_before + 0.05, y, y_next, x)
+        np.testing.assert_array_equal(aligned.ref_prev, memory)
+        # the alignment moved only z, by exactly what makes the next input the target
+        np.testing.assert_allclose(aligned.step(y, y_next, x), u_before + 0.05, atol=1e-10)
+        plain.step(y, y_next, x)
+        np.testing.assert_array_equal(aligned.ref_prev, plain.ref_prev)

@@ -90,3 +90,26 @@ def test_j_track_is_scored_after_two_closed_loop_time_constants():
     assert out.report["j_track"] == pytest.approx(_j_track_after(a.t, a.Y, a.Y_ref, t_trans), rel=1e-3)
     with_transient = _j_track_after(a.t, a.Y, a.Y_ref, 1.0)
     assert with_transient > 1.5 * out.report["j_track"]
+
+
+def test_the_recording_wrapper_passes_state_and_time_through():
+    """The evaluation's input recorder wraps the policy: a reset on a known state and each step's
+    state and time reach the policy unchanged (an oracle-state design starts from Ψᵀx₀, a
+    time-scheduled one reads t), and the commanded input comes back as floats."""
+    seen = []
+
+    class Policy:
+        def reset(self, y0, x0=None):
+            seen.append(("reset", y0, x0))
+
+        def step(self, y, y_ref, x=None, *, t=0.0):
+            seen.append(("step", x, t))
+            return [1]
+
+    x0, y0 = np.arange(3.0), np.ones(1)
+    recorder = evaluation._Recording(Policy(), None, None)
+    recorder.reset(y0, x0)
+    u = recorder.step(y0, y0, x0, t=2.5)
+    assert seen[0][0] == "reset" and seen[0][1] is y0 and seen[0][2] is x0
+    assert seen[1][0] == "step" and seen[1][1] is x0 and seen[1][2] == 2.5
+    assert u.dtype == float and u.tolist() == [1.0]
