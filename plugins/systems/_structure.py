@@ -14,6 +14,11 @@ Rules (documented once here, used by every benchmark plugin):
 - Input limits: ``LIMIT_MARGIN`` × the largest input a least-squares steady state needs to
   hold unit outputs at the benchmark's reference frequency ω_ref (``G(jω_ref) u = 1``),
   rounded up to a 1-2-5 value.
+- *Dominant modes*: those whose own two-state realization has a Hankel singular value ≥
+  ``DOMINANT_FRACTION`` = ½ of the largest. For lightly damped, well separated modes these
+  are close to the full system's leading Hankel singular values (each mode a near-equal pair;
+  Gawronski), so a balanced ROM
+  keeps them; their stiffness and damping are the parameters whose drift stays in its span.
 
 Computing poles of N = 1412 densely takes ~10 s, so the benchmark plugins store the time
 constants (computed with :func:`time_scales` from the published files; the tests recompute
