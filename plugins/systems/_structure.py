@@ -17,8 +17,8 @@ Rules (documented once here, used by every benchmark plugin):
 - *Dominant modes*: those whose own two-state realization has a Hankel singular value ≥
   ``DOMINANT_FRACTION`` = ½ of the largest. For lightly damped, well separated modes these
   are close to the full system's leading Hankel singular values (each mode a near-equal pair;
-  Gawronski), so a balanced ROM
-  keeps them; their stiffness and damping are the parameters whose drift stays in its span.
+  Gawronski), so a balanced ROM keeps them; their stiffness and damping are the parameters
+  whose drift stays in its span.
 
 Computing poles of N = 1412 densely takes ~10 s, so the benchmark plugins store the time
 constants (computed with :func:`time_scales` from the published files; the tests recompute
