@@ -424,6 +424,9 @@ def main() -> int:
     parser.add_argument("--estimate", action="store_true",
                         help="only generate the mutants and run mutmut's stats run: per module the mutant count "
                              "and the test seconds if every mutant survived (plans a run; no mutant is tested)")
+    parser.add_argument("--report", action="store_true",
+                        help="run nothing: the scores of the mutants an earlier or running run in --work-dir has "
+                             "checked so far (the others count as not_checked and are left out of the score)")
     args = parser.parse_args()
 
     cfg = mutmut_config()
@@ -434,6 +437,17 @@ def main() -> int:
     work = args.work_dir.resolve()
     if work == REPO or REPO.is_relative_to(work):
         raise SystemExit("--work-dir must not be the repository or above it")
+    if args.report:
+        if not (work / "mutants").is_dir():
+            raise SystemExit(f"{work} holds no mutmut run (no mutants/ folder)")
+        modules = collect(work, files)
+        totals = {k: sum(m[k] for m in modules.values()) for k in ("total", *COUNTED)}
+        text = json.dumps({"report_of": str(work), "at": started.isoformat(timespec="seconds"), "modules": modules,
+                           "total": {**totals, "score": _score(totals, totals["total"])}}, indent=1, ensure_ascii=False)
+        if args.json_out:
+            args.json_out.write_text(text + "\n")
+        print(text)
+        return 0
     if work.exists():
         shutil.rmtree(work)
     work.mkdir(parents=True)

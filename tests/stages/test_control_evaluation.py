@@ -113,3 +113,26 @@ def test_the_recording_wrapper_passes_state_and_time_through():
     assert seen[0][0] == "reset" and seen[0][1] is y0 and seen[0][2] is x0
     assert seen[1][0] == "step" and seen[1][1] is x0 and seen[1][2] == 2.5
     assert u.dtype == float and u.tolist() == [1.0]
+
+
+def test_the_recorder_measures_how_far_a_command_left_the_box():
+    """The flag's measure: the largest excursion of a commanded input beyond [u_min, u_max], as
+    a fraction of the box's width, over the run (what the policy asked for, not what the
+    clipped loop applied)."""
+    class Policy:
+        def __init__(self, commands):
+            self.commands = iter(commands)
+
+        def step(self, y, y_ref, x=None, *, t=0.0):
+            return next(self.commands)
+
+    lo, hi = np.array([-1.0, 0.0]), np.array([1.0, 4.0])
+    recorder = evaluation._Recording(Policy([[0.5, 2.0], [1.5, 2.0], [0.0, -1.0], [0.0, 4.0]]), lo, hi)
+    excess = []
+    for _ in range(4):
+        recorder.step(np.zeros(1), np.zeros(1))
+        excess.append(recorder.excess)
+    assert excess == [0.0, pytest.approx(0.25), pytest.approx(0.25), pytest.approx(0.25)]
+    inside = evaluation._Recording(Policy([[1.0, 0.0]]), lo, hi)
+    inside.step(np.zeros(1), np.zeros(1))
+    assert inside.excess <= 0.0
