@@ -316,3 +316,13 @@ def test_reset_on_a_known_state_starts_the_estimate_there(tiny):
     np.testing.assert_allclose(policy.state_estimate, c.left_basis.T @ x0, atol=1e-12)
     policy.reset(np.zeros(system.p))
     assert not policy.prior.any() and not policy.state_estimate.any()
+
+
+def test_solve_time_statistics_are_the_median_and_the_nearest_rank_p95_in_ms(tiny):
+    """On 21 known solve times (1 … 21 ms): median 11 ms, p95 the sample at index ⌊0.95·20⌋ = 19,
+    i.e. 20 ms — the NMPC's rule."""
+    policy = _design(tiny).policy()
+    policy.solve_seconds = [k / 1e3 for k in range(21, 0, -1)]
+    stats = policy.stats()
+    assert stats["solves"] == 21
+    assert stats["solve_ms_median"] == pytest.approx(11.0) and stats["solve_ms_p95"] == pytest.approx(20.0)

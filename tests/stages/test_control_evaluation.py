@@ -46,6 +46,7 @@ def test_regulation_scored_against_open_loop():
     inputs = _inputs(LQR(), LQRParams(rho=1e-3, integral=False))
     out = evaluation.run(_config(disturbance=dist), inputs).report
     assert out["j_track_kind"] == "relative_to_open_loop"
+    assert out["disturbance"]["kind"] == "noise" and out["disturbance"]["amplitude"] == 0.5  # the report says which
     assert out["stable"] and 0.0 < out["j_track"] < 100.0  # feedback beats no control
     weak = evaluation.run(_config(disturbance=dist), _inputs(LQR(), LQRParams(rho=1e6, integral=False))).report
     assert out["j_track"] < weak["j_track"] <= 100.5  # barely any control ≈ open loop
