@@ -247,21 +247,17 @@ def test_the_filter_predicts_with_the_input_an_outer_limit_let_through(tiny):
     c = _design(tiny)
     Aa, Ba, _ = c.augmented_model()
     seen = []
+    policy = c.policy()
+    predict = policy.applied
 
-    class Spy:
-        def __init__(self, policy):
-            self.policy = policy
+    def applied(u):  # the policy's own, then a record of what it left
+        predict(u)
+        seen.append((u.copy(), policy.s_hat.copy(), policy.prior.copy()))
 
-        def __getattr__(self, name):
-            return getattr(self.policy, name)
-
-        def applied(self, u):
-            self.policy.applied(u)
-            seen.append((u.copy(), self.policy.s_hat.copy(), self.policy.prior.copy()))
-
+    policy.applied = applied
     stepper = make_stepper(system.A, system.B, system.metadata.sample_time)
     cut = 0.3 * LIMIT
-    res = run_closed_loop(stepper, system.C, Spy(c.policy()), np.full((150, system.p), 3.0),
+    res = run_closed_loop(stepper, system.C, policy, np.full((150, system.p), 3.0),
                           u_min=np.full(system.m, -cut), u_max=np.full(system.m, cut))
     assert res.stable and len(seen) > 10
     assert np.all(np.abs(res.U) <= cut + 1e-12)
