@@ -887,6 +887,7 @@ def sweep_pipeline(
     source: PipelineSource,
     *,
     sizes: Iterable[float] | None = None,
+    parameters: Iterable[str] | None = None,
     cache_dir: str | Path | None = None,
     no_cache: bool = False,
     executor: str | None = None,
@@ -895,7 +896,8 @@ def sweep_pipeline(
 ) -> tuple[PipelineSpec, dict[str, Any]]:
     """The robustness curve's pipeline (:mod:`aurora_flow.robustness`): the probe run that says
     when τ is set, then one mid-run change scenario per parameter and size, arriving one window
-    later. Returns (the sweep's spec, ``{spec, supervision, change_at}`` of the probe)."""
+    later; ``parameters`` restricts the sweep to some of the declared ones (default: all).
+    Returns (the sweep's spec, ``{spec, supervision, change_at}`` of the probe)."""
     from aurora_flow import robustness
     from aurora_flow.spec import ScenarioSpec
 
@@ -929,9 +931,14 @@ def sweep_pipeline(
         raise RuntimeError(f"the nominal AURORA run of {spec.name!r} never set τ, so no change could be watched: "
                            f"{sup.get('warning', 'lengthen evaluation.duration')}")
     at = float(sup["tau_set_at"]) + float(sup["window_seconds"])
-    parameters = [p["name"] for p in probe.result["system"].get("parameters") or []]
-    if not parameters:
+    declared = [p["name"] for p in probe.result["system"].get("parameters") or []]
+    if not declared:
         raise RuntimeError(f"system {probe.result['system']['name']!r} declares no physical parameter to change")
+    parameters = declared if parameters is None else list(parameters)
+    unknown = [p for p in parameters if p not in declared]
+    if unknown or not parameters:
+        raise ValueError(f"system {probe.result['system']['name']!r}: cannot sweep {unknown or 'no parameter'} "
+                         f"(declared: {', '.join(declared)})")
     reference = None if nominal.reference is None else nominal.reference.model_dump()
     scenarios = robustness.sweep_scenarios(parameters, sizes or robustness.DEFAULT_SIZES, at, reference)
     sweep_spec = spec.model_copy(update={
@@ -947,6 +954,7 @@ def robustness_curve(
     source: PipelineSource,
     *,
     sizes: Iterable[float] | None = None,
+    parameters: Iterable[str] | None = None,
     modes: Iterable[str] = SUPERVISION_MODES,
     out: str | Path | None = None,
     cache_dir: str | Path | None = None,
@@ -956,8 +964,8 @@ def robustness_curve(
     registry: Registry | None = None,
 ) -> dict[str, Any]:
     """The robustness curve (:mod:`aurora_flow.robustness`): J_track after a mid-run change of
-    each declared parameter by each size (default 1.2, 1.5, 2, 3, 5 and their inverses) and a
-    40 % actuator-gain loss, per supervision mode, in one :func:`compare` run.
+    each declared parameter (or of ``parameters``) by each size (default 1.2, 1.5, 2, 3, 5 and
+    their inverses) and a 40 % actuator-gain loss, per supervision mode, in one :func:`compare` run.
 
     The pipeline's design is evaluated as written (a ``design_loop`` section is not iterated
     here, nor is a full-order reference design computed). Returns ``{pipeline, change_at,
@@ -969,7 +977,7 @@ def robustness_curve(
     registry = registry or default_registry()
     modes = list(modes)
     start = time.perf_counter()
-    sweep_spec, probe = sweep_pipeline(source, sizes=sizes, cache_dir=cache_dir, no_cache=no_cache,
+    sweep_spec, probe = sweep_pipeline(source, sizes=sizes, parameters=parameters, cache_dir=cache_dir, no_cache=no_cache,
                                        executor=executor, progress=progress, registry=registry)
     spec, sup, at = probe["spec"], probe["supervision"], probe["change_at"]
     compared = compare(sweep_spec, modes=modes, cache_dir=cache_dir, no_cache=no_cache, executor=executor,

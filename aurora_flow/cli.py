@@ -114,6 +114,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="the robustness curve: J_track after a mid-run change of each declared parameter by each "
                         "--sizes factor and its inverse, and a 40 %% actuator-gain loss")
     p.add_argument("--sizes", default="1.2,1.5,2,3,5", help="--sweep: comma-separated change sizes s (and 1/s)")
+    p.add_argument("--parameters", help="--sweep: comma-separated declared parameters to change (default: all)")
     p.add_argument("--efficiency", action="store_true",
                    help="online adaptation efficiency of the mid-run change scenarios (with --sweep: of the "
                         "robustness curve's): J after k = 0 … --cycles supervisory cycles against J* of the "
@@ -680,6 +681,16 @@ def _number_cell(v: Any) -> str:
     return "—" if v is None else (f"{v:.3g}" if isinstance(v, float) else str(v))
 
 
+def _names(text: str | None) -> list[str] | None:
+    """A comma-separated list of names, or None when the option was not given."""
+    if text is None:
+        return None
+    names = [v.strip() for v in text.split(",") if v.strip()]
+    if not names:
+        raise UsageError(f"--parameters {text!r}: expected comma-separated parameter names, e.g. mass,damping")
+    return names
+
+
 def _sizes(text: str) -> list[float]:
     try:
         sizes = [float(v) for v in text.split(",") if v.strip()]
@@ -696,7 +707,8 @@ def _robustness(args: argparse.Namespace, modes: list[str]) -> int:
 
     sizes = _sizes(args.sizes)
     with _progress(quiet=args.quiet) as hook:
-        result = api.robustness_curve(args.file, sizes=sizes, modes=modes, out=args.out, cache_dir=args.cache_dir,
+        result = api.robustness_curve(args.file, sizes=sizes, parameters=_names(args.parameters), modes=modes,
+                                      out=args.out, cache_dir=args.cache_dir,
                                       no_cache=args.no_cache, executor=args.executor, progress=hook)
     if args.json:
         _print_json(result)

@@ -151,3 +151,17 @@ def test_efficiency_on_the_robustness_curve_scenarios(cache_dir, tmp_path, capsy
                                                                            ("conductivity", 3.0)]
     assert len({r["perturbation"]["at"] for r in result["scenarios"]}) == 1
     assert all(len(r["j"]) == 3 for r in result["scenarios"])
+
+
+def test_the_robustness_curve_sweeps_the_parameters_asked_for_and_names_the_declared_ones(cache_dir, tmp_path,
+                                                                                          capsys):
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps(_pipeline([{"name": "nominal"}], {"mode": "aurora"})))
+    with pytest.raises(ValueError, match=r"cannot sweep \['mass'\] \(declared: conductivity\)"):
+        api.robustness_curve(path, sizes=[3.0], parameters=["mass"], modes=["none"], cache_dir=cache_dir)
+    code = cli.main(["compare", str(path), "--sweep", "--sizes", "3", "--parameters", "conductivity",
+                     "--modes", "none", "--cache-dir", str(cache_dir), "--json", "--quiet"])
+    rows = json.loads(capsys.readouterr().out)["rows"]
+    assert code == 0 and [(r["parameter"], r["scale"]) for r in rows] == [("conductivity", pytest.approx(1 / 3)),
+                                                                          ("conductivity", 3.0)]
+    assert cli.main(["compare", str(path), "--sweep", "--parameters", " , ", "--quiet"]) == 2
