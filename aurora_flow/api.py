@@ -1032,6 +1032,7 @@ def adaptation_efficiency(
     *,
     cycles: int | None = None,
     sweep_sizes: Iterable[float] | None = None,
+    sweep_parameters: Iterable[str] | None = None,
     out: str | Path | None = None,
     cache_dir: str | Path | None = None,
     no_cache: bool = False,
@@ -1050,7 +1051,8 @@ def adaptation_efficiency(
     eta_final, k90, j_star, j_star_switched_at, j_star_settled, j_redesigned, responses, budget_runs,
     peak_e_bar_over_tau}], summary, failed, seconds}``; ``out``: ``efficiency.json`` and
     ``efficiency.png``. With ``sweep_sizes`` the scenarios are the robustness curve's
-    (:func:`sweep_pipeline`) instead of the pipeline's.
+    (:func:`sweep_pipeline`, over ``sweep_parameters`` or every declared one) instead of the
+    pipeline's.
     """
     from aurora_flow import online_efficiency as eff
     from aurora_flow.spec import Perturbation
@@ -1061,8 +1063,8 @@ def adaptation_efficiency(
     if cycles < 1:
         raise ValueError(f"cycles must be ≥ 1, got {cycles}")
     if sweep_sizes is not None:
-        source, _ = sweep_pipeline(source, sizes=sweep_sizes, cache_dir=cache_dir, no_cache=no_cache,
-                                   executor=executor, progress=progress, registry=registry)
+        source, _ = sweep_pipeline(source, sizes=sweep_sizes, parameters=sweep_parameters, cache_dir=cache_dir,
+                                   no_cache=no_cache, executor=executor, progress=progress, registry=registry)
     pipeline = validate(source, registry, download=True)
     spec = pipeline.spec.model_copy(update={"design_loop": None})
     where = pipeline.source.filename

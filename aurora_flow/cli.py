@@ -632,6 +632,8 @@ def _compare(args: argparse.Namespace) -> int:
     from aurora_flow import api
 
     modes = [m.strip() for m in args.modes.split(",") if m.strip()]
+    if args.parameters is not None and not args.sweep:
+        raise UsageError("--parameters belongs to --sweep (it chooses the robustness curve's parameters)")
     if args.efficiency:
         if args.modes != ALL_MODES:
             raise UsageError("--modes does not apply to --efficiency: it measures AURORA against the static design")
@@ -743,7 +745,8 @@ def _efficiency(args: argparse.Namespace) -> int:
         raise UsageError(f"--cycles {args.cycles}: must be ≥ 1")
     sizes = _sizes(args.sizes) if args.sweep else None
     with _progress(quiet=args.quiet) as hook:
-        result = api.adaptation_efficiency(args.file, cycles=args.cycles, sweep_sizes=sizes, out=args.out,
+        result = api.adaptation_efficiency(args.file, cycles=args.cycles, sweep_sizes=sizes,
+                                           sweep_parameters=_names(args.parameters), out=args.out,
                                            cache_dir=args.cache_dir, no_cache=args.no_cache, executor=args.executor,
                                            progress=hook)
     if args.json:

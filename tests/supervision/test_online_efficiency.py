@@ -165,3 +165,5 @@ def test_the_robustness_curve_sweeps_the_parameters_asked_for_and_names_the_decl
     assert code == 0 and [(r["parameter"], r["scale"]) for r in rows] == [("conductivity", pytest.approx(1 / 3)),
                                                                           ("conductivity", 3.0)]
     assert cli.main(["compare", str(path), "--sweep", "--parameters", " , ", "--quiet"]) == 2
+    assert cli.main(["compare", str(path), "--parameters", "conductivity", "--quiet"]) == 2
+    assert "--parameters belongs to --sweep" in capsys.readouterr().err
