@@ -127,13 +127,14 @@ def test_the_recorder_measures_how_far_a_command_left_the_box():
         def step(self, y, y_ref, x=None, *, t=0.0):
             return next(self.commands)
 
-    lo, hi = np.array([-1.0, 0.0]), np.array([1.0, 4.0])
-    recorder = evaluation._Recording(Policy([[0.5, 2.0], [1.5, 2.0], [0.0, -1.0], [0.0, 4.0]]), lo, hi)
+    lo, hi = np.array([-0.25, 0.0]), np.array([0.25, 4.0])  # widths 0.5 and 4
+    recorder = evaluation._Recording(Policy([[0.1, 2.0], [0.375, 2.0], [0.0, -2.0], [0.0, 4.0]]), lo, hi)
     excess = []
     for _ in range(4):
         recorder.step(np.zeros(1), np.zeros(1))
         excess.append(recorder.excess)
-    assert excess == [0.0, pytest.approx(0.25), pytest.approx(0.25), pytest.approx(0.25)]
-    inside = evaluation._Recording(Policy([[1.0, 0.0]]), lo, hi)
+    # 0.125 above a width of 0.5, then 2 below a width of 4; the maximum is kept
+    assert excess == [0.0, pytest.approx(0.25), pytest.approx(0.5), pytest.approx(0.5)]
+    inside = evaluation._Recording(Policy([[0.25, 0.0]]), lo, hi)
     inside.step(np.zeros(1), np.zeros(1))
     assert inside.excess <= 0.0
