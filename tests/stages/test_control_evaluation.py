@@ -3,6 +3,7 @@ the open-loop-relative regulation score, the input-constraint flag and MPC event
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -138,3 +139,34 @@ def test_the_recorder_measures_how_far_a_command_left_the_box():
     inside = evaluation._Recording(Policy([[0.25, 0.0]]), lo, hi)
     inside.step(np.zeros(1), np.zeros(1))
     assert inside.excess <= 0.0
+
+
+def test_an_lqr_designed_without_the_plants_limits_is_flagged_for_commanding_beyond_them():
+    """A controller designed on metadata without input limits does not clip; on the plant, whose
+    actuators have them, its strong step response asks for more than the box, and the flag says so."""
+    system = tiny_system()
+    data = tiny_dataset(system)
+    rom = tiny_rom(system, data)
+    unlimited = dataclasses.replace(system.metadata, input_limits=None)
+    control = LQR().design(rom, data, unlimited, LQRParams(rho=1e-4, integral=False))
+    cfg = _config() | {"reference": EvaluationSpec(reference={"kind": "step", "amplitude": 1.0}).reference.model_dump(mode="json")}
+    out = evaluation.run(cfg, {"system": system, "control": control}).report
+    assert out["input_constraint_violation"]
+    clipped = LQR().design(rom, data, system.metadata, LQRParams(rho=1e-4, integral=False))
+    assert not evaluation.run(cfg, {"system": system, "control": clipped}).report["input_constraint_violation"]
+
+
+def test_the_evaluation_default_disturbance_applies_and_a_tracking_scenario_with_it_stays_tracking():
+    """``evaluation.disturbance`` is every scenario's default (reported with the scenario), and a
+    disturbance alone does not make a scenario a regulation one: with a nonzero reference the
+    score is the paper's J_track."""
+    dist = {"kind": "noise", "amplitude": 0.5, "period": 0.1}
+    inputs = _inputs(LQR(), LQRParams(rho=1e-3, integral=False))
+    spec = EvaluationSpec(duration=6.0, reference={"kind": "step", "amplitude": 0.0}, disturbance=dist,
+                          scenarios=[ScenarioSpec(name="s")])
+    cfg = spec.model_dump(mode="json", exclude={"scenarios", "plot"}) | {"scenario": spec.scenarios[0].model_dump(mode="json")}
+    out = evaluation.run(cfg, inputs).report
+    assert out["disturbance"]["kind"] == "noise" and out["j_track_kind"] == "relative_to_open_loop"
+    step = EvaluationSpec(reference={"kind": "step", "amplitude": 1.0}).reference.model_dump(mode="json")
+    tracking = evaluation.run(cfg | {"reference": step}, inputs).report
+    assert tracking["disturbance"]["kind"] == "noise" and tracking["j_track_kind"] == "paper"
