@@ -152,14 +152,21 @@ def test_an_lqr_designed_without_the_plants_limits_is_flagged_for_commanding_bey
     cfg = _config() | {"reference": EvaluationSpec(reference={"kind": "step", "amplitude": 1.0}).reference.model_dump(mode="json")}
     out = evaluation.run(cfg, {"system": system, "control": control}).report
     assert out["input_constraint_violation"]
-    clipped = LQR().design(rom, data, system.metadata, LQRParams(rho=1e-4, integral=False))
+    # an asymmetric box (|u_min| ≠ u_max), so each side's test is checked on its own
+    lopsided = dataclasses.replace(system, metadata=dataclasses.replace(
+        system.metadata, input_limits=tuple((0.5 * lo, hi) for lo, hi in system.metadata.input_limits)))
+    clipped = LQR().design(rom, data, lopsided.metadata, LQRParams(rho=1e-4, integral=False))
+    system = lopsided
     stage = evaluation.run(cfg, {"system": system, "control": clipped})
     assert not stage.report["input_constraint_violation"]
     # saturation_fraction: the share of samples with an input at a limit, from the applied inputs
-    U, (lo, hi) = stage.artifact.U, system.metadata.input_bounds()
-    assert stage.artifact.t.size == round(cfg["duration"] / system.metadata.sample_time) + 1  # not subsampled
-    at_limit = np.mean(np.any((np.abs(U - hi) < 1e-12) | (np.abs(U - lo) < 1e-12), axis=1))
-    assert 0.0 < at_limit < 1.0 and stage.report["saturation_fraction"] == pytest.approx(at_limit)
+    lo, hi = system.metadata.input_bounds()
+    down = cfg | {"reference": EvaluationSpec(reference={"kind": "step", "amplitude": -1.0}).reference.model_dump(mode="json")}
+    for stage, bound in ((stage, hi), (evaluation.run(down, {"system": system, "control": clipped}), lo)):
+        U = stage.artifact.U
+        assert stage.artifact.t.size == round(cfg["duration"] / system.metadata.sample_time) + 1  # not subsampled
+        at_limit = np.mean(np.any(np.abs(U - bound) < 1e-12, axis=1))  # up: the upper limit; down: the lower
+        assert 0.0 < at_limit < 1.0 and stage.report["saturation_fraction"] == pytest.approx(at_limit)
 
 
 def test_the_evaluation_default_disturbance_applies_and_a_tracking_scenario_with_it_stays_tracking():
