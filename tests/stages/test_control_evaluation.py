@@ -163,8 +163,9 @@ def test_an_lqr_designed_without_the_plants_limits_is_flagged_for_commanding_bey
     lo, hi = system.metadata.input_bounds()
     down = cfg | {"reference": EvaluationSpec(reference={"kind": "step", "amplitude": -1.0}).reference.model_dump(mode="json")}
     for stage, bound in ((stage, hi), (evaluation.run(down, {"system": system, "control": clipped}), lo)):
-        U = stage.artifact.U
-        assert stage.artifact.t.size == round(cfg["duration"] / system.metadata.sample_time) + 1  # not subsampled
+        a, U = stage.artifact, stage.artifact.U
+        assert a.t.size == round(cfg["duration"] / system.metadata.sample_time) + 1  # not subsampled
+        assert (a.name, a.j_track, a.stable, U.shape) == ("s", stage.report["j_track"], True, (a.t.size, system.m))
         at_limit = np.mean(np.any(np.abs(U - bound) < 1e-12, axis=1))  # up: the upper limit; down: the lower
         assert 0.0 < at_limit < 1.0 and stage.report["saturation_fraction"] == pytest.approx(at_limit)
 
