@@ -32,6 +32,7 @@ import numpy as np
 from pydantic import Field, create_model, model_validator
 
 from aurora_flow import contracts
+from aurora_flow.algorithms.metrics import median_and_p95
 from aurora_flow.sandbox import Limits, SandboxedProcess, SandboxError, SandboxResult
 from aurora_flow.sandbox.process import python_argv
 
@@ -337,9 +338,9 @@ class SandboxedPolicy:
         """The cost of stepping in the worker: calls and round-trip microseconds (median, p95)."""
         if not self._seconds:
             return {}
-        us = sorted(1e6 * t for t in self._seconds)
-        return {"sandboxed_steps": len(us), "step_round_trip_us_median": us[len(us) // 2],
-                "step_round_trip_us_p95": us[int(0.95 * (len(us) - 1))], "isolation": self.worker.isolation.get("mode")}
+        median, p95 = median_and_p95(1e6 * np.asarray(self._seconds))
+        return {"sandboxed_steps": len(self._seconds), "step_round_trip_us_median": median,
+                "step_round_trip_us_p95": p95, "isolation": self.worker.isolation.get("mode")}
 
 
 def _matrix(value: Any, what: str, ndim: int = 2) -> np.ndarray:

@@ -1,4 +1,5 @@
-"""Scoring numerics: the paper's tracking error J_track, dominant time constant, spectral radius.
+"""Scoring numerics: the paper's tracking error J_track, dominant time constant, spectral radius,
+and the median / p95 of per-step timings.
 
 Hand-written because J_track's window handling (T_trans falling between samples, weights,
 zero-energy references) is specific to the paper's Criterion 2 (Eq. (jtrack)).
@@ -6,6 +7,7 @@ zero-energy references) is specific to the paper's Criterion 2 (Eq. (jtrack)).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -158,3 +160,12 @@ def closed_loop_time_constant(Acl: np.ndarray, Ts: float) -> float:
     Shapes: Acl (n, n) → float (s). Cost O(n³)."""
     eig = continuous_eigenvalues(np.linalg.eigvals(Acl), Ts)
     return dominant_time_constant(eig[np.isfinite(eig)])
+
+
+def median_and_p95(values: Sequence[float]) -> tuple[float, float]:
+    """(median, p95) of a non-empty sample, p95 by nearest rank: the sorted sample at index
+    ⌊0.95 (n − 1)⌋, a value that occurred. The per-step timings of the run report use it."""
+    ordered = np.sort(np.asarray(values, dtype=float))
+    if ordered.size == 0:
+        raise ValueError("median_and_p95 of an empty sample")
+    return float(np.median(ordered)), float(ordered[int(0.95 * (ordered.size - 1))])

@@ -10,6 +10,7 @@ from aurora_flow.algorithms.metrics import (
     continuous_eigenvalues,
     dominant_time_constant,
     j_track,
+    median_and_p95,
     spectral_radius,
 )
 
@@ -101,3 +102,13 @@ def test_closed_loop_time_constant_of_a_sampled_loop():
     Ts = 0.1
     Acl = np.diag([np.exp(-Ts / 5.0), np.exp(-Ts / 0.5), 0.0])  # τ = 5 s, 0.5 s, and a deadbeat mode
     assert closed_loop_time_constant(Acl, Ts) == pytest.approx(5.0, rel=1e-12)
+
+
+def test_median_and_nearest_rank_p95():
+    """1 … 21 in any order: median 11, p95 the sorted sample at ⌊0.95·20⌋ = 19, i.e. 20; an even
+    sample's median is the mean of the middle two; an empty one is refused."""
+    assert median_and_p95(list(range(21, 0, -1))) == (11.0, 20.0)
+    assert median_and_p95([4.0, 1.0, 3.0, 2.0]) == (2.5, 3.0)
+    with pytest.raises(ValueError, match="empty"):
+        median_and_p95([])
+
