@@ -220,21 +220,23 @@ def modal_form_terms(A: Matrix, B: Matrix, C: Matrix, form: str,
     as the mass and damping terms of that form."""
     import scipy.sparse as sp
 
-    Ad, Bd, Cd = dense(A), dense(B), dense(C)
-    _, off = modal_split(A)
-    rows, cols = off.nonzero()
-    pairs = sorted({(min(i, j), max(i, j)) for i, j in zip(rows, cols)})
-    hsv = np.array([_mode_hsv(Ad[np.ix_(p, p)], Bd[list(p)], Cd[:, list(p)]) for p in pairs])
+    Bd, Cd = dense(B), dense(C)
+    diag, off = modal_split(A)
+    coo = off.tocoo()  # A's entries from its diagonal and its pairs: no dense copy of A
+    a = {(i, j): v for i, j, v in zip(coo.row, coo.col, coo.data)} | {(i, i): v for i, v in enumerate(diag.diagonal())}
+    pairs = sorted({(min(i, j), max(i, j)) for i, j in zip(coo.row, coo.col)})
+    hsv = np.array([_mode_hsv(np.array([[a[i, i], a[i, j]], [a[j, i], a[j, j]]]), Bd[[i, j]], Cd[:, [i, j]])
+                    for i, j in pairs])
     S = [pairs[k] for k in dominant(hsv, fraction)]
-    stiff, damp, b_op = sp.lil_matrix(Ad.shape), sp.lil_matrix(Ad.shape), np.zeros_like(Bd)
+    stiff, damp, b_op = sp.lil_matrix(A.shape), sp.lil_matrix(A.shape), np.zeros_like(Bd)
     for i, j in S:
         if form == "modal_scaled":
-            lower, upper = (i, j) if Ad[i, j] < 0.0 else (j, i)  # the q̇ row holds −ω
-            stiff[lower, upper] = Ad[lower, upper]
-            damp[lower, lower] = Ad[lower, lower]
+            lower, upper = (i, j) if a[i, j] < 0.0 else (j, i)  # the q̇ row holds −ω
+            stiff[lower, upper] = a[lower, upper]
+            damp[lower, lower] = a[lower, lower]
         elif form == "modal_complex":
-            stiff[i, j], stiff[j, i] = Ad[i, j], Ad[j, i]
-            damp[i, i], damp[j, j] = Ad[i, i], Ad[j, j]
+            stiff[i, j], stiff[j, i] = a[i, j], a[j, i]
+            damp[i, i], damp[j, j] = a[i, i], a[j, j]
             b_op[[i, j]] = Bd[[i, j]]
         else:
             raise ValueError(f"unknown modal form {form!r}")
