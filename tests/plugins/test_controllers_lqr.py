@@ -327,3 +327,30 @@ def test_alignment_leaves_the_harmonic_feedforward_memory_and_reads_the_oracle_s
         np.testing.assert_allclose(aligned.step(y, y_next, x), u_before + 0.05, atol=1e-10)
         plain.step(y, y_next, x)
         np.testing.assert_array_equal(aligned.ref_prev, plain.ref_prev)
+
+
+def test_reset_from_a_known_state_starts_the_estimate_in_deviations_from_the_operating_point():
+    """On a linearized design the estimate lives in deviations from the operating point: a reset
+    from the known initial state x₀ starts the prior at Ψᵀ(x₀ − x_op), so x₀ = x_op starts it at 0;
+    without x₀ it starts at 0 whatever the design."""
+    import copy
+
+    from aurora_flow.testing import _tiny_semilinear
+    from aurora_flow_plugins.rom_methods.nonlinear_pod import NonlinearPOD, NonlinearPODParams
+
+    system, data = _tiny_semilinear()
+    rom = NonlinearPOD().reduce(system, data, NonlinearPODParams(order=8), data.sample_time)
+    c = copy.copy(LQR().design(rom, data, system.metadata, LQRParams(integral=True)))
+    x_op = np.linspace(0.1, 0.4, system.n)  # an operating point away from the origin
+    c.operating_point = (x_op, system.C @ x_op)
+    delta = np.linspace(-0.02, 0.03, system.n)
+    policy = c.policy()
+    y0 = system.C @ x_op
+    policy.reset(y0, x_op)
+    np.testing.assert_allclose(policy.prior, 0.0, atol=1e-14)
+    policy.reset(y0, x_op + delta)
+    np.testing.assert_allclose(policy.prior, c.left_basis.T @ delta, rtol=1e-12, atol=1e-15)
+    assert np.linalg.norm(policy.prior) > 1e-3
+    np.testing.assert_array_equal(policy.r_hat, policy.prior)
+    policy.reset(y0)
+    np.testing.assert_array_equal(policy.prior, np.zeros(c.Ad.shape[0]))
