@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+from aurora_flow.algorithms.metrics import j_track
 from aurora_flow.spec import EvaluationSpec, ScenarioSpec
 from aurora_flow.stages import evaluation, runner
 from aurora_flow.testing import tiny_dataset, tiny_rom, tiny_system
@@ -184,3 +185,50 @@ def test_the_evaluation_default_disturbance_applies_and_a_tracking_scenario_with
     step = EvaluationSpec(reference={"kind": "step", "amplitude": 1.0}).reference.model_dump(mode="json")
     tracking = evaluation.run(cfg | {"reference": step}, inputs).report
     assert tracking["disturbance"]["kind"] == "noise" and tracking["j_track_kind"] == "paper"
+
+
+def test_the_saturation_fraction_counts_only_samples_at_a_limit_and_is_zero_without_limits():
+    """saturation_fraction is the share of samples with some input *at* a limit: on a box narrower
+    than 1, inputs inside it but near a limit do not count; a plant without input limits reports 0."""
+    system = tiny_system()
+    data = tiny_dataset(system)
+    rom = tiny_rom(system, data)
+    narrow = dataclasses.replace(system, metadata=dataclasses.replace(
+        system.metadata, input_limits=((-0.3, 0.3), (-0.3, 0.3))))
+    control = LQR().design(rom, data, narrow.metadata, LQRParams(rho=1e-3, integral=True))
+    step = EvaluationSpec(reference={"kind": "step", "amplitude": 0.2}).reference.model_dump(mode="json")
+    stage = evaluation.run(_config() | {"reference": step}, {"system": narrow, "control": control})
+    U = stage.artifact.U
+    at_limit = np.mean(np.any(np.abs(np.abs(U) - 0.3) < 1e-12, axis=1))
+    inside = np.mean(np.all(np.abs(U) < 0.3 - 1e-6, axis=1))
+    assert 0.0 < at_limit < 1.0 and inside > 0.0  # some samples clipped, others well inside the box
+    assert stage.report["saturation_fraction"] == pytest.approx(at_limit)
+
+    free = dataclasses.replace(system, metadata=dataclasses.replace(system.metadata, input_limits=None))
+    unlimited = LQR().design(rom, data, free.metadata, LQRParams(rho=1e-3, integral=True))
+    report = evaluation.run(_config() | {"reference": step}, {"system": free, "control": unlimited}).report
+    assert report["saturation_fraction"] == 0.0 and report["max_abs_input"] > 0.0
+
+
+def test_a_long_scenario_is_subsampled_for_the_artifact_and_scored_on_every_sample():
+    """The artifact keeps every ⌊n/MAX_PLOT_SAMPLES⌋-th sample for the plots (so at most about
+    2·MAX_PLOT_SAMPLES of them); J_track is scored on the full run, as the recomputation shows."""
+    inputs = _inputs(LQR(), LQRParams(rho=1e-3, integral=True))
+    system = inputs["system"]
+    Ts = inputs["control"].sample_time
+    duration = 2.5 * evaluation.MAX_PLOT_SAMPLES * Ts  # 2.5 × MAX_PLOT_SAMPLES samples
+    step = EvaluationSpec(reference={"kind": "step", "amplitude": 0.2}).reference.model_dump(mode="json")
+    cfg = _config() | {"reference": step, "duration": duration}
+    stage = evaluation.run(cfg, inputs)
+    signals = runner.scenario_signals(cfg, system, Ts)
+    every = signals.n_steps // evaluation.MAX_PLOT_SAMPLES
+    assert every == 2
+    a = stage.artifact
+    assert a.t.size == -(-signals.n_steps // every)
+    np.testing.assert_allclose(np.diff(a.t), every * Ts)
+    full = runner.run(signals, inputs["control"].policy())
+    np.testing.assert_allclose(a.Y, full.Y[::every])
+    t0 = stage.report["t_trans"]
+    assert stage.report["j_track"] == j_track(full.t, full.Y, full.Y_ref, t_trans=t0)
+    assert stage.report["j_track"] == pytest.approx(_j_track_after(full.t, full.Y, full.Y_ref, t0), rel=1e-4)
+    assert stage.report["j_track"] != j_track(a.t, a.Y, a.Y_ref, t_trans=t0)  # not the plotted samples'
