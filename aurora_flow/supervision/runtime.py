@@ -150,8 +150,19 @@ class _SwitchedPolicy:
         self.design = design
         self.policy = design.controller.policy()
         self.pending: Design | None = None
-        self.u_min, self.u_max = u_min, u_max
+        self.set_limits(u_min, u_max)
         self.u_last: np.ndarray | None = None  # the input applied at the previous step
+
+    def set_limits(self, u_min: np.ndarray | None, u_max: np.ndarray | None) -> None:
+        """The actuator limits in force, kept as ufunc bounds (±∞ on an open side): np.clip's
+        dispatch costs more than the few inputs it clips, at every control step."""
+        self.u_min, self.u_max = u_min, u_max
+        if u_min is None and u_max is None:
+            self._bounds = None
+        else:
+            some = np.asarray(u_max if u_min is None else u_min, dtype=float)
+            self._bounds = (np.full_like(some, -np.inf) if u_min is None else np.asarray(u_min, dtype=float),
+                            np.full_like(some, np.inf) if u_max is None else np.asarray(u_max, dtype=float))
 
     def reset(self, y0: np.ndarray, x0: np.ndarray | None = None) -> None:
         self.policy.reset(y0, x0 if self.design.controller.needs_full_state else None)
@@ -170,9 +181,10 @@ class _SwitchedPolicy:
         offset = _offset(self.design)  # the design's trim in the nominal input coordinates
         u = offset + np.asarray(self.policy.step(y, y_ref, x if self.design.controller.needs_full_state else None, t=t),
                                 dtype=float)
-        if self.u_min is not None or self.u_max is not None:
-            u_policy, u = u, np.clip(u, self.u_min, self.u_max)
-            report_applied(self.policy, u_policy - offset, u - offset)
+        if self._bounds is not None:
+            u_policy, u = u, np.minimum(np.maximum(u, self._bounds[0]), self._bounds[1])
+            if (u != u_policy).any():
+                report_applied(self.policy, u_policy - offset, u - offset)
         self.u_last = u
         return u
 
@@ -339,16 +351,18 @@ class SupervisedLoop:
             self._scales.update(moved)
         limits = self._limits(k + 1)
         if limits[1] is not self.policy.u_max:
-            self.policy.u_min, self.policy.u_max = limits
+            self.policy.set_limits(*limits)
             self.monitor.set_input_limits(*limits)
         rom = self.design.rom
         sample = k % self._stride == 0  # a monitoring sample (every stride control steps)
         u_model = np.asarray(u, dtype=float) if self._w_measured is None else u + self._w_measured[k]
         if self.rls is not None and k + self._rls_memory >= self.monitor_start:
-            r = rom.project(x)
-            if self._prev is not None and k % self._rls_every == 0:
+            closes = self._prev is not None and k % self._rls_every == 0
+            opens = (k + 1) % self._rls_every == 0
+            r = rom.project(x) if closes or opens else None  # Ψᵀx only at the pairs' ends
+            if closes:
                 self.rls.observe(self._prev[0], self._prev[1], r)
-            self._prev = (r, u_model.copy()) if (k + 1) % self._rls_every == 0 else None
+            self._prev = (r, u_model.copy()) if opens else None
         if self.mode == "aurora" and sample:
             self.snapshots.append(np.asarray(x, dtype=float).copy())
         # pending redesign becomes available, or a withheld one may now deploy
