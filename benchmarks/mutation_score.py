@@ -23,6 +23,10 @@ Usage::
 
     python benchmarks/mutation_score.py [--modules PATH ...] [--max-children 1] [--json-out FILE]
 
+``--sample N`` runs a seeded random sample of N mutants per module instead of all of them (a
+module of a thousand mutants takes a day; a sample of 40 gives its score within about ±10 %, the
+Wilson interval in the JSON says how close).
+
 ``--modules`` takes repository paths (files or folders), e.g. ``aurora_flow/supervision/classifier.py
 plugins/controllers/lqr.py``; the default is every file of ``only_mutate``. Progress goes to stderr;
 stdout gets one JSON document: per module the mutant counts (total, killed, survived, timeout,
@@ -41,7 +45,9 @@ import argparse
 import fnmatch
 import io
 import json
+import math
 import os
+import random
 import re
 import shutil
 import subprocess
@@ -341,6 +347,39 @@ def diff_lines(work: Path, name: str, staged: str) -> list[str]:
     return [ln for ln in text.splitlines() if ln[:1] in "+-" and not ln.startswith(("+++", "---"))]
 
 
+def mutant_meta(work: Path, repo_file: str) -> dict:
+    """mutmut's record of a file's mutants (exit codes, spans, durations); empty before generation."""
+    meta_path = work / "mutants" / (staged_path(repo_file) + ".meta")
+    return json.loads(meta_path.read_text()) if meta_path.exists() else {"exit_code_by_key": {}}
+
+
+def mutant_keys(meta: dict, repo_file: str) -> list[str]:
+    """The scored mutants of a file (its policy class only, for a controller), in source order."""
+    globs = mutant_globs(repo_file)
+    return sorted((k for k in meta["exit_code_by_key"] if any(fnmatch.fnmatch(k, g) for g in globs)),
+                  key=_mutant_sort_key)
+
+
+def sampled_names(work: Path, files: list[str], per_module: int, seed: int) -> list[str]:
+    """A seeded random sample of ``per_module`` mutants of each file (all of them when it has fewer)."""
+    rng = random.Random(seed)
+    names: list[str] = []
+    for repo_file in files:
+        keys = mutant_keys(mutant_meta(work, repo_file), repo_file)
+        names += keys if len(keys) <= per_module else sorted(rng.sample(keys, per_module), key=_mutant_sort_key)
+    return names
+
+
+def wilson_interval(detected: int, n: int, z: float = 1.96) -> list[float] | None:
+    """95 % Wilson score interval of a proportion detected/n (a sampled score's uncertainty)."""
+    if n == 0:
+        return None
+    p = detected / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return [round(max(0.0, centre - half), 4), round(min(1.0, centre + half), 4)]
+
+
 def collect(work: Path, files: list[str]) -> dict:
     cwd = os.getcwd()
     os.chdir(work)  # mutmut reads its configuration from the working directory
@@ -352,11 +391,8 @@ def collect(work: Path, files: list[str]) -> dict:
         modules = {}
         for repo_file in files:
             staged = staged_path(repo_file)
-            meta_path = work / "mutants" / (staged + ".meta")
-            meta = json.loads(meta_path.read_text()) if meta_path.exists() else {"exit_code_by_key": {}}
-            globs = mutant_globs(repo_file)
-            keys = sorted((k for k in meta["exit_code_by_key"] if any(fnmatch.fnmatch(k, g) for g in globs)),
-                          key=_mutant_sort_key)
+            meta = mutant_meta(work, repo_file)
+            keys = mutant_keys(meta, repo_file)
             counts = dict.fromkeys(COUNTED, 0)
             survivors = []
             spans = meta.get("source_span_by_key", {})
@@ -371,7 +407,10 @@ def collect(work: Path, files: list[str]) -> dict:
                                       "line": spans[key][0] if key in spans else None,
                                       "diff": diff_lines(work, key, staged)})
             name = repo_file + (f"::{POLICY_CLASSES[repo_file]}" if repo_file in POLICY_CLASSES else "")
+            checked = len(keys) - counts["skipped"] - counts["not_checked"]
+            detected = counts["killed"] + counts["timeout"] + counts["segfault"]
             modules[name] = {"total": len(keys), **counts, "score": _score(counts, len(keys)),
+                             "score_interval_95": wilson_interval(detected, checked),
                              "mutant_seconds": round(sum(durations.get(k, 0.0) for k in keys), 1),
                              "survivors": survivors}
         return modules
@@ -386,9 +425,7 @@ def estimate(work: Path, files: list[str]) -> dict:
     tests_by_function, duration = stats["tests_by_mangled_function_name"], stats["duration_by_test"]
     modules = {}
     for repo_file in files:
-        meta_path = work / "mutants" / (staged_path(repo_file) + ".meta")
-        meta = json.loads(meta_path.read_text()) if meta_path.exists() else {"exit_code_by_key": {}}
-        keys = [k for k in meta["exit_code_by_key"] if any(fnmatch.fnmatch(k, g) for g in mutant_globs(repo_file))]
+        keys = mutant_keys(mutant_meta(work, repo_file), repo_file)
         per_mutant = [sum(duration.get(t, 0.0) for t in tests_by_function.get(k.partition("__mutmut_")[0], ()))
                       for k in keys]
         name = repo_file + (f"::{POLICY_CLASSES[repo_file]}" if repo_file in POLICY_CLASSES else "")
@@ -427,7 +464,12 @@ def main() -> int:
     parser.add_argument("--report", action="store_true",
                         help="run nothing: the scores of the mutants an earlier or running run in --work-dir has "
                              "checked so far (the others count as not_checked and are left out of the score)")
+    parser.add_argument("--sample", type=int, metavar="N",
+                        help="run a seeded random sample of N mutants per module, not all of them")
+    parser.add_argument("--seed", type=int, default=0, help="seed of --sample (default 0)")
     args = parser.parse_args()
+    if args.sample is not None and (args.sample < 1 or args.estimate or args.report):
+        parser.error("--sample takes N >= 1 and does not go with --estimate or --report")
 
     cfg = mutmut_config()
     files = select_files(cfg, args.modules)
@@ -511,6 +553,15 @@ def main() -> int:
             args.json_out.write_text(text + "\n")
         print(text)
         return 0
+    sample = None
+    if args.sample is not None:
+        # generate the mutants and the stats (a name that matches none), then run the sample only
+        _, generation_seconds = mutmut(["__estimate_only__"])
+        names = sampled_names(work, files, args.sample, args.seed)
+        sample = {"per_module": args.sample, "seed": args.seed, "names": names,
+                  "generation_seconds": round(generation_seconds, 1)}
+        log(f"sample: {len(names)} mutant(s), seed {args.seed}")
+        globs = names
     code, mutmut_seconds = mutmut(globs)
     modules = collect(work, files)
     totals = dict.fromkeys(("total", *COUNTED), 0)
@@ -532,6 +583,7 @@ def main() -> int:
                   "deselected_failing_on_unmutated_code": base["failed"] if base else None,
                   "deselected_failing_under_mutmut": instrumented,
                   "ignored_not_collecting": base["collect_errors"] if base else None},
+        "sample": sample,
         "modules": modules,
         "total": {**totals, "score": _score(totals, totals["total"])},
         "seconds": {"wall": round(time.monotonic() - t0, 1),
