@@ -232,3 +232,41 @@ def test_a_long_scenario_is_subsampled_for_the_artifact_and_scored_on_every_samp
     assert stage.report["j_track"] == j_track(full.t, full.Y, full.Y_ref, t_trans=t0)
     assert stage.report["j_track"] == pytest.approx(_j_track_after(full.t, full.Y, full.Y_ref, t0), rel=1e-4)
     assert stage.report["j_track"] != j_track(a.t, a.Y, a.Y_ref, t_trans=t0)  # not the plotted samples'
+
+
+def test_commands_slightly_beyond_the_box_are_flagged_and_commands_inside_are_not():
+    """input_constraint_violation flags any command outside the actuator box, however little: a
+    controller that does not know the limits, on a box 2 % narrower than its peak command, is
+    flagged; on one 2 % wider (nothing clipped, the same loop) it is not."""
+    system = tiny_system()
+    data = tiny_dataset(system)
+    rom = tiny_rom(system, data)
+    free = dataclasses.replace(system.metadata, input_limits=None)
+    control = LQR().design(rom, data, free, LQRParams(rho=1e-3, integral=False))
+    step = EvaluationSpec(reference={"kind": "step", "amplitude": 0.2}).reference.model_dump(mode="json")
+    cfg = _config() | {"reference": step}
+    peak = evaluation.run(cfg, {"system": dataclasses.replace(system, metadata=free), "control": control}
+                          ).report["max_abs_input"]
+    for factor, flagged in ((0.98, True), (1.02, False)):
+        box = tuple((-factor * peak, factor * peak) for _ in range(system.m))
+        plant = dataclasses.replace(system, metadata=dataclasses.replace(system.metadata, input_limits=box))
+        assert evaluation.run(cfg, {"system": plant, "control": control}).report["input_constraint_violation"] is flagged
+
+
+def test_a_diverging_scenario_scores_inf_and_reports_unstable():
+    """A loop that diverges on the full model (though stable on the ROM, as under a model error)
+    is scored J_track = "inf" (JSON has no infinity) and flagged unstable."""
+    import copy
+
+    inputs = _inputs(LQR(), LQRParams(rho=1e-3, integral=False))
+    control = inputs["control"]
+    positive = copy.copy(control)
+    positive.Kx, positive.K = -20.0 * control.Kx, -20.0 * control.K  # positive feedback,
+    positive.u_limits = None  # unclipped, so the inputs grow without bound
+    control.policy = positive.policy  # the ROM loop (closed_loop_matrix) stays the stable design's
+    step = EvaluationSpec(reference={"kind": "step", "amplitude": 0.2}).reference.model_dump(mode="json")
+    free = dataclasses.replace(inputs["system"].metadata, input_limits=None)
+    plant = dataclasses.replace(inputs["system"], metadata=free)
+    stage = evaluation.run(_config() | {"reference": step}, {"system": plant, "control": control})
+    assert stage.report["stable"] is False and stage.report["j_track"] == "inf"
+    assert stage.artifact.stable is False and math.isinf(stage.artifact.j_track)
