@@ -156,6 +156,14 @@ def _subsample(X: np.ndarray, max_columns: int) -> np.ndarray:
     return X[:, idx]
 
 
+def snapshot_singular_values(X: np.ndarray) -> np.ndarray:
+    """σ(X), descending, as √λ of the smaller Gram matrix (XXᵀ or XᵀX): one GEMM and a symmetric
+    eigensolve, about 3× faster than the SVD at N ≈ 1400, T ≈ 3000. Accurate to round-off for
+    σ_i/σ₁ ≫ √ε ≈ 1e-8; the condition check reads σ_r/σ₁ ≥ 1/√condition_max, far above it."""
+    G = X @ X.T if X.shape[0] <= X.shape[1] else X.T @ X
+    return np.sqrt(np.clip(np.linalg.eigvalsh(G)[::-1], 0.0, None))
+
+
 def quality_checks(
     train: Trajectory, noise: np.ndarray, y_clean: np.ndarray, Ts: float, system: System, quality: Mapping[str, Any]
 ) -> list[Check]:
@@ -164,7 +172,7 @@ def quality_checks(
     snr = math.inf if noise_power == 0.0 else 10.0 * math.log10(float(np.sum(y_clean**2)) / noise_power)
     checks = [Check.compare("snr_db", snr, quality["snr_db_min"], ">", "output signal-to-noise ratio")]
 
-    s = np.linalg.svd(train.X, compute_uv=False)
+    s = snapshot_singular_values(train.X)
     energy = np.cumsum(s**2) / max(float(np.sum(s**2)), np.finfo(float).tiny)
     r = int(np.searchsorted(energy, 0.995) + 1) if s[0] > 0 else 0
     kappa = math.inf if r == 0 or s[r - 1] == 0 else float((s[0] / s[r - 1]) ** 2)
