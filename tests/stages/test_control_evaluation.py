@@ -270,3 +270,35 @@ def test_a_diverging_scenario_scores_inf_and_reports_unstable():
     stage = evaluation.run(_config() | {"reference": step}, {"system": plant, "control": control})
     assert stage.report["stable"] is False and stage.report["j_track"] == "inf"
     assert stage.artifact.stable is False and math.isinf(stage.artifact.j_track)
+
+
+def test_controller_events_are_counted_by_kind_and_the_horizon_is_reported():
+    """controller_events counts the policy's events by their ``kind`` ("event" when an event
+    names none); the report carries the scenario's horizon."""
+    inputs = _inputs(LQR(), LQRParams(rho=1e-3, integral=False))
+    control = inputs["control"]
+    design_policy = control.policy
+
+    class Eventful:
+        """The design's policy, logging an event of each kind at the first steps."""
+
+        def __init__(self) -> None:
+            self.inner, self.events = design_policy(), []
+
+        def reset(self, y0, x0=None):
+            self.inner.reset(y0, x0)
+
+        @property
+        def state_estimate(self):
+            return self.inner.state_estimate
+
+        def step(self, y, y_ref, x=None, *, t=0.0):
+            if len(self.events) < 4:
+                self.events.append([{"kind": "fallback"}, {"kind": "fallback"}, {"kind": "slow"}, {}][len(self.events)])
+            return self.inner.step(y, y_ref, x, t=t)
+
+    control.policy = Eventful
+    step = EvaluationSpec(reference={"kind": "step", "amplitude": 0.2}).reference.model_dump(mode="json")
+    report = evaluation.run(_config() | {"reference": step}, inputs).report
+    assert report["controller_events"] == {"fallback": 2, "slow": 1, "event": 1}
+    assert report["duration"] == pytest.approx(6.0)
