@@ -109,6 +109,9 @@ def test_plan_reports_params_and_upstream_causes(pipe: Path, tmp_path: Path):
     # the unchanged pipeline is fully cached; a fresh cache knows nothing
     _, entries = api.plan(pipe, cache_dir=cache)
     assert {e.status for e in entries} == {"cached"}
+    record = entries[0].to_dict()  # what `plan --json` prints per node
+    assert set(record) == {"id", "stage", "plugin", "fingerprint", "cache_key", "status", "cause", "upstream"}
+    assert (record["cache_key"], record["fingerprint"]) == (entries[0].fingerprint.key, entries[0].fingerprint.digest)
     _, entries = api.plan(changed, cache_dir=tmp_path / "fresh")
     assert {e.status for e in entries} == {"new"}
 
@@ -220,3 +223,16 @@ def test_progress_names_each_node_when_it_starts_and_when_it_ends(pipe: Path, tm
     api.run(pipe, cache_dir=tmp_path / "cache", progress=True)  # the Python API's own printer
     err = capsys.readouterr().err
     assert "[1/7] system: cached" in err and "evaluation[nominal]: cached" in err and "planned" not in err
+
+
+def test_an_unknown_rerun_target_is_named_with_the_closest_stage_or_node():
+    """``--rerun`` of a name that is no stage and no node fails before any work, and the message
+    suggests the closest name, saying for which target when several are unknown."""
+    from aurora_flow.graph import UnknownNodeError
+
+    stages, nodes = ["control", "data", "rom"], ["control", "data", "evaluation[a]", "rom"]
+    assert str(UnknownNodeError(["contrl"], stages, nodes)) == (
+        "no stage or node named 'contrl'; did you mean 'control'? (stages: control, data, rom)")
+    assert str(UnknownNodeError(["contrl", "rmo", "zzz"], stages, nodes)) == (
+        "no stage or node named 'contrl', 'rmo', 'zzz'; did you mean 'control' for 'contrl', 'rom' for 'rmo'? "
+        "(stages: control, data, rom)")
