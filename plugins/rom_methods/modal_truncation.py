@@ -13,8 +13,9 @@ inequality the truncation error obeys ‖G − G_r‖∞ ≤ Σ_{dropped} ‖R�
 Order: ``order`` (rounded up to finish a pair), or the fewest dominant modes whose dropped sum
 is ≤ ``rel_tol``·Σ_all (default 0.01). Bases: V = [Re v, Im v] per pair, W its dual so that
 Wᵀ E V = I; A_r = Wᵀ A V, B_r = Wᵀ B, C_r = C V, E_r = I; ``left_basis`` = Eᵀ W (as BT).
-Modes with Re λ ≥ 0 are refused (the bound needs stable modes). Cost: O(N³) dense QZ/eig;
-BT (``balanced_truncation``) is the method for large sparse models.
+Modes with Re λ ≥ 0 are refused (the bound needs stable modes). Cost: O(N³) dense QZ/eig
+(Σ O(bᵢ³) on a model that decouples into blocks bᵢ); BT (``balanced_truncation``) is the
+method for large sparse models.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from typing import ClassVar
 import numpy as np
 from pydantic import Field, model_validator
 
-from aurora_flow.algorithms.discretization import zoh
+from aurora_flow.algorithms.discretization import decoupled_blocks, zoh
 from aurora_flow.algorithms.projection import as_dense, petrov_galerkin
 from aurora_flow.contracts import Dataset, LinearROM, LinearSystem, PluginParams, ROMMethodPlugin
 from aurora_flow.hookspecs import hookimpl
@@ -45,14 +46,30 @@ class ModalParams(PluginParams):
         return self
 
 
-def modal_weights(A: np.ndarray, B: np.ndarray, C: np.ndarray, E: np.ndarray | None
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(λ, V, Wᴴ with Wᴴ E V = I, weights ‖C vᵢ wᵢᴴ B‖₂ / |Re λᵢ|) of the pencil (A, E)."""
+def _eig_and_dual(A: np.ndarray, E: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(λ, V, Wᴴ = (E V)⁻¹) of the pencil (A, E), dense."""
     import scipy.linalg as sla
 
     lam, V = (np.linalg.eig(A) if E is None else sla.eig(A, E))
     EV = V if E is None else E @ V
-    WH = np.linalg.solve(EV, np.eye(A.shape[0], dtype=complex))  # rows wᵢᴴ, Wᴴ E V = I
+    return lam, V, np.linalg.solve(EV, np.eye(A.shape[0], dtype=complex))
+
+
+def modal_weights(A: np.ndarray, B: np.ndarray, C: np.ndarray, E: np.ndarray | None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(λ, V, Wᴴ with Wᴴ E V = I, weights ‖C vᵢ wᵢᴴ B‖₂ / |Re λᵢ|) of the pencil (A, E).
+    A model already in modal form (A, E decouple into small blocks, :func:`decoupled_blocks`:
+    the ISS models' 2×2 oscillators) is decomposed block by block, so V and Wᴴ are block
+    diagonal: Σ O(bᵢ³) instead of O(N³) (ISS 12A, N = 1412: 706 blocks)."""
+    blocks = decoupled_blocks(A, E)
+    if blocks is None:
+        lam, V, WH = _eig_and_dual(A, E)
+    else:
+        n = A.shape[0]
+        lam, V, WH = np.empty(n, dtype=complex), np.zeros((n, n), dtype=complex), np.zeros((n, n), dtype=complex)
+        for idx in blocks:
+            cell = np.ix_(idx, idx)
+            lam[idx], V[cell], WH[cell] = _eig_and_dual(A[cell], None if E is None else E[cell])
     CV, WB = C @ V, WH @ B
     norms = np.array([np.linalg.norm(CV[:, i]) * np.linalg.norm(WB[i]) for i in range(lam.size)])  # rank one: ‖ab*‖ = ‖a‖‖b‖
     return lam, V, WH, norms / np.abs(lam.real)
