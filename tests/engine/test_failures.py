@@ -53,8 +53,14 @@ def _cached(cache_dir: Path) -> set[str]:
 def test_raising_plugin_fails_its_node_and_skips_descendants(exploding_registry, tmp_path: Path):
     pipe = tmp_path / "p.yaml"
     pipe.write_text(small_pipeline_yaml("exploding", n=8, controller="exploding_test_controller"))
-    outcome = api.run(pipe, cache_dir=tmp_path / "cache", out=tmp_path / "out")
+    events: list[tuple[str, str, int, int]] = []
+    outcome = api.run(pipe, cache_dir=tmp_path / "cache", out=tmp_path / "out",
+                      progress=lambda *event: events.append(event))
     assert not outcome.ok
+    total = len(outcome.nodes)
+    ends = [e for e in events if e[0] not in ("planned", "running")]  # one per node, counted as it ends
+    assert [e[2:] for e in ends] == [(k, total) for k in range(1, total + 1)]
+    assert {e[1] for e in ends if e[0] == "skipped"} == set(EVALUATIONS)
     record = json.loads((tmp_path / "out" / "run.json").read_text())
     assert record["status"] == "failed"
     nodes = {n["id"]: n for n in record["nodes"]}

@@ -215,11 +215,23 @@ def test_full_demo_cold_then_cached(tmp_path: Path):
 
 def test_progress_names_each_node_when_it_starts_and_when_it_ends(pipe: Path, tmp_path: Path, capsys):
     events: list[tuple[str, str]] = []
-    api.run(pipe, cache_dir=tmp_path / "cache", progress=lambda event, node, done, total: events.append((event, node)))
+    counts: list[tuple[str, int, int]] = []
+
+    def hook(event: str, node: str, done: int, total: int) -> None:
+        events.append((event, node))
+        counts.append((event, done, total))
+
+    start = time.perf_counter()
+    outcome = api.run(pipe, cache_dir=tmp_path / "cache", progress=hook)
+    wall = time.perf_counter() - start
     planned = [node for event, node in events if event == "planned"]
     assert sorted(planned) == sorted(ALL_NODES) and events[:len(planned)] == [("planned", n) for n in planned]
     for node in ALL_NODES:
         assert events.index(("running", node)) < events.index(("executed", node))
+    # "planned" counts nothing done yet; each node's end counts one more, out of all of them
+    assert all(c[1:] == (0, len(ALL_NODES)) for c in counts if c[0] == "planned")
+    assert [c[1:] for c in counts if c[0] == "executed"] == [(k, len(ALL_NODES)) for k in range(1, len(ALL_NODES) + 1)]
+    assert all(0.0 < n.seconds < wall for n in outcome.nodes.values())  # each node's own time
     api.run(pipe, cache_dir=tmp_path / "cache", progress=True)  # the Python API's own printer
     err = capsys.readouterr().err
     assert "[1/7] system: cached" in err and "evaluation[nominal]: cached" in err and "planned" not in err
