@@ -138,8 +138,14 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     ramp: dict[str, Any] | None = None
     shift: dict[str, Any] | None = None
     if fault:
+        trials = categories.FAULT_TRIALS.get(fault["category"], ())
+        shifted = "C3" in trials and fault_mod.c3_injection(fault, u_max) == "reference_shift"
+        # C1's forcing and C3's reference shift are sized on the healthy loop over the whole
+        # trial: one simulation, whose first `onset` steps are the healthy loop read here
         healthy_X: list[np.ndarray] = []
-        healthy = _simulate(signals, controller, start, onset, snapshots=(stride, healthy_X))
+        whole = _simulate(signals, controller, start, n_steps if "C1" in trials or shifted else onset,
+                          snapshots=(stride, healthy_X), until=onset)
+        healthy = (_prefix(whole[0], onset), whole[1])
         level, peak, gain = _healthy_levels(healthy, start)
         tau_hat, e_healthy, e_scale = _healthy_errors(sup.thresholds, healthy, Y_ref, signals.noise, start, W, hop,
                                                          regulation)
@@ -151,10 +157,10 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
             in_span = (fault_mod.angle_reference(rom, H), stride, theta_thr, tolerances)
             ramp = _size_ramp(fault, signals, controller, start, onset, W, hop, tau_hat, e_scale, in_span)
             sized = (ramp["parameter"], ramp["rate"], ramp["end_scale"] if ramp["degrades"] else None)
-        if ("C3" in categories.FAULT_TRIALS.get(fault["category"], ())
-                and fault_mod.c3_injection(fault, u_max) == "reference_shift"):
+        full_run = whole[0] if len(whole[0].Y) == n_steps else None
+        if shifted:
             shift = _size_reference_shift(fault, signals, controller, start, onset, W, hop,
-                                          (tau_hat, sup.thresholds.e_hi), e_scale)
+                                          (tau_hat, sup.thresholds.e_hi), e_scale, healthy=full_run)
         plan = categories.build_plan(fault, system=plant, rom=rom, controller=controller, Ts=Ts, n_steps=n_steps,
                                     onset=onset, window=W, Y_ref=Y_ref, u_max=u_max,
                                     output_scale=level if regulation else None, simulation=signals.simulation,
@@ -162,7 +168,7 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
                                     tau_estimate=tau_hat, healthy_e_bar=e_healthy, healthy_outside=H,
                                     reference_shift=None if shift is None else (shift["omega"], shift["relative"]))
         if plan.W is not None:
-            plan = _size_forcing(fault, plan, signals, controller, start, W, hop, tau_hat, e_scale)
+            plan = _size_forcing(fault, plan, signals, controller, start, W, hop, tau_hat, e_scale, healthy=full_run)
 
     redesigner = Redesigner(upstream, inputs, cache_dir=config.get("supervision_cache_dir"),
                             pipeline_name=config["supervision"].get("pipeline", "pipeline"))
@@ -318,16 +324,18 @@ def _summary(series: Mapping[str, list[Any]]) -> dict[str, Any]:
 
 def _simulate(signals: runner.ScenarioSignals, controller: Controller, start: int, steps: int,
               modifier: FaultPlan | None = None, snapshots: tuple[int, list[np.ndarray]] | None = None,
-              ) -> tuple[ClosedLoopResult, float]:
+              until: int | None = None) -> tuple[ClosedLoopResult, float]:
     """The deployed controller on the scenario over [0, steps), without supervision (the
-    runner, limits clipped); also RMS ‖x‖ over [start, steps). ``modifier``: a fault plan the
-    runner applies as in the supervised run (a C2 probe's ramp). ``snapshots`` = (stride, list): the states x_k
-    at k ≥ start, k ≡ 0 mod stride (the monitor's samples) are appended to the list. One
-    closed-loop simulation of ``steps`` steps (plus one operator update per ramp step)."""
+    runner, limits clipped); also RMS ‖x‖ over [start, until) (``until`` defaults to ``steps``).
+    ``modifier``: a fault plan the runner applies as in the supervised run (a C2 probe's ramp).
+    ``snapshots`` = (stride, list): the states x_k at start ≤ k < until, k ≡ 0 mod stride (the
+    monitor's samples) are appended to the list. One closed-loop simulation of ``steps`` steps
+    (plus one operator update per ramp step)."""
     x_sq = [0.0, 0]
+    end = steps if until is None else until
 
     def watch(k: int, x: np.ndarray, *_: Any) -> None:
-        if k >= start:
+        if start <= k < end:
             x_sq[0] += float(x @ x)
             x_sq[1] += 1
             if snapshots is not None and k % snapshots[0] == 0:
@@ -336,6 +344,13 @@ def _simulate(signals: runner.ScenarioSignals, controller: Controller, start: in
     res = runner.run(signals, controller.policy(), steps=steps, observers=(watch,), modifier=modifier,
                      oracle_state=controller.needs_full_state)
     return res, (math.sqrt(x_sq[0] / x_sq[1]) if x_sq[1] else 0.0)
+
+
+def _prefix(res: ClosedLoopResult, steps: int) -> ClosedLoopResult:
+    """The first ``steps`` steps of a run: the run that would have stopped there (the loop is
+    causal), stable unless it diverged before."""
+    return ClosedLoopResult(res.t[:steps], res.Y[:steps], res.Y_ref[:steps], res.U[:steps],
+                            res.stable or res.steps > steps, min(res.steps, steps))
 
 
 def _healthy_levels(healthy: tuple[ClosedLoopResult, float], start: int) -> tuple[float, np.ndarray, float]:
@@ -396,7 +411,8 @@ def _healthy_errors(thr: SupervisorThresholds, healthy: tuple[ClosedLoopResult, 
 
 
 def _size_forcing(fault: Mapping[str, Any], plan: FaultPlan, signals: runner.ScenarioSignals, controller: Controller,
-                  start: int, window: int, hop: int, tau_hat: float, scale: float) -> FaultPlan:
+                  start: int, window: int, hop: int, tau_hat: float, scale: float, *,
+                  healthy: ClosedLoopResult | None = None) -> FaultPlan:
     """The C1 forcing scaled by the least c ≥ 1 at which it degrades the loop as a C2 ramp does:
     ē_w (median of three windows, :func:`~aurora_flow.supervision.faults.first_degraded`)
     reaches (1 + 0.5·magnitude)·τ̂ after the onset. The peak-sized forcing of
@@ -404,10 +420,12 @@ def _size_forcing(fault: Mapping[str, Any], plan: FaultPlan, signals: runner.Sce
     (Building, a regulation loop: peak ē_w 0.82–0.96·τ in half the C1 trials). The loop is linear,
     so the outputs are y_healthy + c·y_forced: one healthy simulation over the whole trial and one
     of the forcing alone, then a bisection on c (ē_w is evaluated from the two, no simulation).
-    Input clipping breaks the superposition; the trial reports what it did."""
+    Input clipping breaks the superposition; the trial reports what it did. ``healthy``: that
+    healthy simulation when the caller has it."""
     target = (1.0 + 0.5 * float(fault.get("magnitude", 1))) * tau_hat
     Y_ref, noise, onset = signals.Y_ref, signals.noise, plan.onset
-    healthy, _ = _simulate(signals, controller, start, signals.n_steps)
+    if healthy is None:
+        healthy, _ = _simulate(signals, controller, start, signals.n_steps)
     forced = fault_mod.closed_loop_response(signals.plant, controller, plan.G, plan.W[onset:], controller.sample_time,
                                             signals.simulation)
     if not healthy.stable or forced is None:
@@ -438,7 +456,7 @@ def _size_forcing(fault: Mapping[str, Any], plan: FaultPlan, signals: runner.Sce
 
 def _size_reference_shift(fault: Mapping[str, Any], signals: runner.ScenarioSignals, controller: Controller,
                           start: int, onset: int, window: int, hop: int, levels: tuple[float, float],
-                          scale: float) -> dict[str, Any]:
+                          scale: float, *, healthy: ClosedLoopResult | None = None) -> dict[str, Any]:
     """C3's reference shift (:func:`~aurora_flow.supervision.faults.inject_reference_shift`):
     the lowest frequency of :func:`~aurora_flow.supervision.faults.shift_frequencies` (from
     max(1/τ_cl, 2π/T_w)) at which ē_w (median of three windows) reaches
@@ -448,14 +466,15 @@ def _size_reference_shift(fault: Mapping[str, Any], signals: runner.ScenarioSign
     simulation over the whole trial and, per frequency, one of the loop following the shift
     alone from rest. Where no frequency reaches the target, the one of the largest peak ē_w is
     taken at full amplitude and the trial reports that it did not degrade. Returns the sizing
-    record for the report."""
+    record for the report. ``healthy``: the healthy simulation when the caller has it."""
     target = (1.0 + 0.5 * float(fault.get("magnitude", 1))) * max(levels)
     Ts, n_steps, Y_ref = controller.sample_time, signals.n_steps, signals.Y_ref
     amplitude = fault_mod.shift_amplitudes(Y_ref, onset, int(fault.get("seed", 0)))
     if not np.any(amplitude):
         raise ValueError("C3 reference shift: the reference is zero before the onset (a regulation loop has no "
                          "reference to shift); declare actuator limits for the limit cut")
-    healthy, _ = _simulate(signals, controller, start, n_steps)
+    if healthy is None:
+        healthy, _ = _simulate(signals, controller, start, n_steps)
     if not healthy.stable:
         raise ValueError("C3 reference shift: the healthy loop diverges over the trial")
     Y_h = _measured(healthy, signals.noise)

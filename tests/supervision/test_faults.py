@@ -166,6 +166,35 @@ def test_c1_forcing_is_scaled_until_the_window_mean_error_reaches_the_target(loo
     assert sc._size_forcing(fault, sized, signals, controller, 0, window, hop, tau_hat, 0.0) is sized
 
 
+def test_the_healthy_loop_read_to_the_onset_is_the_prefix_of_the_whole_trials(loop):
+    """The trial simulates its healthy loop once over the whole horizon when C1 or a reference
+    shift needs it; its first ``onset`` steps, the RMS state and the snapshots up to the onset
+    are those of the healthy loop simulated to the onset alone (the loop is causal)."""
+    from aurora_flow.stages.runner import ScenarioSignals
+    from aurora_flow.supervision import scenario as sc
+
+    system, rom, controller = loop
+    n, onset, start, stride = 900, 400, 100, 7
+    Ts = controller.sample_time
+    noise = 1e-3 * np.random.default_rng(1).standard_normal((n, system.p))
+    Y_ref = np.ones((n, system.p))
+    signals = ScenarioSignals("h", system, Ts, np.arange(n) * Ts, Y_ref, noise, None, None, None, {"start": 0.0}, n * Ts)
+    short_X, whole_X = [], []
+    short, rms_short = sc._simulate(signals, controller, start, onset, snapshots=(stride, short_X))
+    whole, rms_whole = sc._simulate(signals, controller, start, n, snapshots=(stride, whole_X), until=onset)
+    prefix = sc._prefix(whole, onset)
+    assert whole.steps == n and prefix.steps == short.steps == onset and prefix.stable
+    for a, b in ((prefix.t, short.t), (prefix.Y, short.Y), (prefix.U, short.U), (prefix.Y_ref, short.Y_ref)):
+        np.testing.assert_array_equal(a, b)
+    assert rms_whole == rms_short and len(whole_X) == len(short_X) > 0
+    np.testing.assert_array_equal(np.array(whole_X), np.array(short_X))
+    # a run that diverged before the cut is unstable in its prefix too; after it, not
+    diverged = dataclasses.replace(whole, stable=False, steps=300)
+    assert not sc._prefix(diverged, onset).stable and sc._prefix(diverged, onset).steps == 300
+    late = dataclasses.replace(whole, stable=False, steps=onset + 5)
+    assert sc._prefix(late, onset).stable and sc._prefix(late, onset).steps == onset
+
+
 def test_window_angles_read_each_window_as_the_monitor_would():
     """θ_prin per window of samples: 0 inside the reference, 90° once a window holds a direction
     outside it with more than ``rtol`` of the energy, NaN for a window without samples."""
