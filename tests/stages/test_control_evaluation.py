@@ -274,7 +274,8 @@ def test_a_diverging_scenario_scores_inf_and_reports_unstable():
 
 def test_controller_events_are_counted_by_kind_and_the_horizon_is_reported():
     """controller_events counts the policy's events by their ``kind`` ("event" when an event
-    names none); the report carries the scenario's horizon."""
+    names none), controller_stats is the policy's ``stats()``, and the report carries the
+    scenario's horizon."""
     inputs = _inputs(LQR(), LQRParams(rho=1e-3, integral=False))
     control = inputs["control"]
     design_policy = control.policy
@@ -295,10 +296,15 @@ def test_controller_events_are_counted_by_kind_and_the_horizon_is_reported():
         def step(self, y, y_ref, x=None, *, t=0.0):
             if len(self.events) < 4:
                 self.events.append([{"kind": "fallback"}, {"kind": "fallback"}, {"kind": "slow"}, {}][len(self.events)])
+            self.steps = getattr(self, "steps", 0) + 1
             return self.inner.step(y, y_ref, x, t=t)
+
+        def stats(self):
+            return {"solves": self.steps}
 
     control.policy = Eventful
     step = EvaluationSpec(reference={"kind": "step", "amplitude": 0.2}).reference.model_dump(mode="json")
     report = evaluation.run(_config() | {"reference": step}, inputs).report
     assert report["controller_events"] == {"fallback": 2, "slow": 1, "event": 1}
+    assert report["controller_stats"] == {"solves": round(6.0 / control.sample_time) + 1}  # the policy's stats()
     assert report["duration"] == pytest.approx(6.0)
