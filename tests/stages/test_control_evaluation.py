@@ -294,8 +294,9 @@ def test_controller_events_are_counted_by_kind_and_the_horizon_is_reported():
             return self.inner.state_estimate
 
         def step(self, y, y_ref, x=None, *, t=0.0):
-            if len(self.events) < 4:
-                self.events.append([{"kind": "fallback"}, {"kind": "fallback"}, {"kind": "slow"}, {}][len(self.events)])
+            kinds = [{"kind": "fallback"}, {"kind": "fallback"}, {"kind": "slow"}, {}, {}]
+            if len(self.events) < len(kinds):
+                self.events.append(kinds[len(self.events)])
             self.steps = getattr(self, "steps", 0) + 1
             return self.inner.step(y, y_ref, x, t=t)
 
@@ -305,6 +306,6 @@ def test_controller_events_are_counted_by_kind_and_the_horizon_is_reported():
     control.policy = Eventful
     step = EvaluationSpec(reference={"kind": "step", "amplitude": 0.2}).reference.model_dump(mode="json")
     report = evaluation.run(_config() | {"reference": step}, inputs).report
-    assert report["controller_events"] == {"fallback": 2, "slow": 1, "event": 1}
+    assert report["controller_events"] == {"fallback": 2, "slow": 1, "event": 2}
     assert report["controller_stats"] == {"solves": round(6.0 / control.sample_time) + 1}  # the policy's stats()
     assert report["duration"] == pytest.approx(6.0)
