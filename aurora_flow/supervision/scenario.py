@@ -142,10 +142,11 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
         shifted = "C3" in trials and fault_mod.c3_injection(fault, u_max) == "reference_shift"
         # C1's forcing and C3's reference shift are sized on the healthy loop over the whole
         # trial: one simulation, whose first `onset` steps are the healthy loop read here
+        needs_whole = "C1" in trials or shifted
         healthy_X: list[np.ndarray] = []
-        whole = _simulate(signals, controller, start, n_steps if "C1" in trials or shifted else onset,
-                          snapshots=(stride, healthy_X), until=onset)
-        healthy = (_prefix(whole[0], onset), whole[1])
+        run_h, x_rms = _simulate(signals, controller, start, n_steps if needs_whole else onset,
+                                 snapshots=(stride, healthy_X), until=onset)
+        healthy = (_prefix(run_h, onset), x_rms)
         level, peak, gain = _healthy_levels(healthy, start)
         tau_hat, e_healthy, e_scale = _healthy_errors(sup.thresholds, healthy, Y_ref, signals.noise, start, W, hop,
                                                          regulation)
@@ -157,7 +158,7 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
             in_span = (fault_mod.angle_reference(rom, H), stride, theta_thr, tolerances)
             ramp = _size_ramp(fault, signals, controller, start, onset, W, hop, tau_hat, e_scale, in_span)
             sized = (ramp["parameter"], ramp["rate"], ramp["end_scale"] if ramp["degrades"] else None)
-        full_run = whole[0] if len(whole[0].Y) == n_steps else None
+        full_run = run_h if needs_whole else None
         if shifted:
             shift = _size_reference_shift(fault, signals, controller, start, onset, W, hop,
                                           (tau_hat, sup.thresholds.e_hi), e_scale, healthy=full_run)
