@@ -10,7 +10,7 @@ design, not in it. BLAS runs single-threaded, as in the executor's workers on th
 Usage: AURORA_DATA_DIR=../shared/benchmarks python benchmarks/bench_design.py
        [--systems cdplayer,building,iss1r,iss12a,steel_profile] [--steel-refinement 5177]
 Prints one JSON list, a record per system: N, each node's seconds and status, the design sum,
-its target and whether it is met, and the control node's named checks that failed.
+its target and whether it is met, and the named checks of the design nodes that failed.
 """
 
 from __future__ import annotations

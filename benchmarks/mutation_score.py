@@ -407,10 +407,8 @@ def collect(work: Path, files: list[str]) -> dict:
                                       "line": spans[key][0] if key in spans else None,
                                       "diff": diff_lines(work, key, staged)})
             name = repo_file + (f"::{POLICY_CLASSES[repo_file]}" if repo_file in POLICY_CLASSES else "")
-            checked = len(keys) - counts["skipped"] - counts["not_checked"]
-            detected = counts["killed"] + counts["timeout"] + counts["segfault"]
             modules[name] = {"total": len(keys), **counts, "score": _score(counts, len(keys)),
-                             "score_interval_95": wilson_interval(detected, checked),
+                             "score_interval_95": wilson_interval(*_tally(counts, len(keys))),
                              "mutant_seconds": round(sum(durations.get(k, 0.0) for k in keys), 1),
                              "survivors": survivors}
         return modules
@@ -441,9 +439,14 @@ def _mutant_sort_key(key: str) -> tuple[str, int]:
     return base, int(n) if n.isdigit() else 0
 
 
+def _tally(counts: dict, total: int) -> tuple[int, int]:
+    """(detected, scored): killed + timeout + segfault, and total − skipped − not_checked."""
+    return (counts["killed"] + counts["timeout"] + counts["segfault"],
+            total - counts["skipped"] - counts["not_checked"])
+
+
 def _score(counts: dict, total: int) -> float | None:
-    scored = total - counts["skipped"] - counts["not_checked"]
-    detected = counts["killed"] + counts["timeout"] + counts["segfault"]
+    detected, scored = _tally(counts, total)
     return round(detected / scored, 4) if scored else None
 
 
