@@ -221,3 +221,16 @@ def zoh_decoupled(A: np.ndarray | sp.sparray | sp.spmatrix, B: np.ndarray | sp.s
     Ad = sp.csr_array((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
     Ad.eliminate_zeros()
     return Ad, Bd
+
+
+def held_over(A: np.ndarray, B: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """(Aᴰ, Σ_{k<D} Aᵏ B): D steps of the discrete x⁺ = A x + B v with v held, the model of a
+    loop that acts every D samples (a multi-rate cascade's outer loop). Shapes: A (n, n),
+    B (n, m) → (n, n), (n, m). Cost: O(D n² (n + m))."""
+    A = np.atleast_2d(np.asarray(A, dtype=float))
+    B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
+    A_D, B_D = np.eye(A.shape[0]), np.zeros_like(B)
+    for _ in range(int(steps)):
+        B_D = A @ B_D + B
+        A_D = A @ A_D
+    return A_D, B_D

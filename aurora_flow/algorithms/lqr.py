@@ -11,6 +11,7 @@ Conventions: x_{k+1} = Ad x_k + Bd u_k, y_k = Cd x_k + Dd u_k, control u_k = -K 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -172,6 +173,64 @@ def tracking_feedforward(
     rhs = np.vstack([np.zeros((n, p)), np.eye(p)])
     sol, *_ = np.linalg.lstsq(M, rhs, rcond=None)
     return sol[:n], sol[n:]
+
+
+def equilibrium_targets(
+    Ad: np.ndarray,
+    Bd: np.ndarray,
+    Cd: np.ndarray,
+    output_weight: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Steady-state maps x_ss = Nx y_ref, u_ss = Nu y_ref that are exact equilibria and fit the
+    outputs in the weighted least-squares sense, for a system with fewer inputs than outputs.
+
+    Every equilibrium of x⁺ = Ad x + Bd u is x = X u, X = (I − Ad)⁻¹ Bd; u minimises
+    ‖W^{1/2}(Cd X u − y_ref)‖, so Nu = (W^{1/2} Cd X)⁺ W^{1/2} and Nx = X Nu. Unlike
+    :func:`tracking_feedforward`'s least squares over [x; u], the residual falls on the outputs
+    only: (Nx, Nu) stays an equilibrium, which is what makes a finite-horizon MPC with the LQR
+    terminal cost equal the LQR law about it.
+
+    Shapes: Ad (n, n) with no eigenvalue 1, Bd (n, m), Cd (p, n), output_weight W (p,) of
+    positive weights → Nx (n, p), Nu (m, p). Cost: O(n³ + n² m).
+    """
+    A = _as_2d(Ad, "Ad")
+    B = _as_2d(Bd, "Bd")
+    C = _as_2d(Cd, "Cd")
+    w = np.sqrt(np.asarray(output_weight, dtype=float).ravel())
+    X = np.linalg.solve(np.eye(A.shape[0]) - A, B)
+    Nu = np.linalg.pinv(w[:, None] * (C @ X)) * w[None, :]
+    return X @ Nu, Nu
+
+
+def without_frozen_modes(
+    Ad: np.ndarray,
+    Ts: float,
+    rate: float,
+) -> np.ndarray:
+    """Orthonormal coordinates Z (n, k) of the quotient of x⁺ = Ad x by its frozen modes, those
+    with continuous eigenvalue |Re ln λ|/Ts and |Im ln λ|/Ts below ``rate`` (1/s): stable or
+    unstable, they neither decay nor grow nor turn within 1/``rate`` seconds.
+
+    The ordered real Schur form Zᵀ Ad Z = [[T_ff, T_fk], [0, T_kk]] with the frozen eigenvalues
+    first makes span(Z_f) invariant, so z = Z_kᵀ x obeys z⁺ = T_kk z + Z_kᵀ B u exactly; the
+    frozen part only adds C Z_f x_f to the outputs, a constant over any run shorter than
+    1/``rate``. Why: a mode on or next to the unit circle that the inputs and outputs barely
+    reach (a free mobile base's position in a ROM, seen at 10⁻⁴ through its basis) makes the
+    Riccati equations singular and a constant disturbance indistinguishable from it, while it
+    changes nothing a controller can do within a run. Returns Z_k (all of I when none is frozen).
+
+    Shapes: Ad (n, n) → Z (n, k), k = n − #frozen. Cost: O(n³).
+    """
+    import scipy.linalg as sla
+
+    A = _as_2d(Ad, "Ad")
+    threshold = math.exp(-rate * Ts)
+
+    def frozen(re: float, im: float) -> bool:
+        return threshold <= abs(complex(re, im)) <= 1.0 / threshold and abs(math.atan2(im, re)) < rate * Ts
+
+    _, Z, k = sla.schur(A, output="real", sort=frozen)
+    return Z[:, k:]
 
 
 def integral_augment(

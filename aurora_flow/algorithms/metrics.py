@@ -169,3 +169,12 @@ def median_and_p95(values: Sequence[float]) -> tuple[float, float]:
     if ordered.size == 0:
         raise ValueError("median_and_p95 of an empty sample")
     return float(np.median(ordered)), float(ordered[int(0.95 * (ordered.size - 1))])
+
+
+def solve_stats(seconds: Sequence[float], fallbacks: int) -> dict[str, float | int]:
+    """The run report's record of an MPC's per-step solves: their number, the median and p95
+    solve time in ms (:func:`median_and_p95`) and the fallbacks; empty before the first solve."""
+    if len(seconds) == 0:
+        return {}
+    median, p95 = median_and_p95(1e3 * np.asarray(seconds, dtype=float))
+    return {"solves": len(seconds), "solve_ms_median": median, "solve_ms_p95": p95, "fallbacks": int(fallbacks)}

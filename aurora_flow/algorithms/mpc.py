@@ -166,6 +166,10 @@ class CondensedQP:
     n_slack: int
     n_fixed_rows: int
     output_steps: np.ndarray
+    #: per-step maps of a previewed target: g ∋ G_rss_steps r̄ + G_uss_blocks ū for the stacked
+    #: state targets r̄ (Np·n: steps 1..Np) and input targets ū (Nc·m: one per move block)
+    G_rss_steps: np.ndarray | None = None
+    G_uss_blocks: np.ndarray | None = None
 
     @property
     def n_output_rows(self) -> int:
@@ -175,8 +179,11 @@ class CondensedQP:
     def linear_term(
         self, r0: np.ndarray, r_ss: np.ndarray, u_ss: np.ndarray, u_prev: np.ndarray | None
     ) -> np.ndarray:
-        """g for the given parameters, shape (n_z,). Cost: O(n_z (n + m))."""
-        g = self.G_r0 @ r0 + self.G_rss @ r_ss + self.G_uss @ u_ss + self.g_const
+        """g for the given parameters, shape (n_z,); r_ss (n,) or stacked per step (Np·n,), u_ss
+        (m,) or stacked per move block (Nc·m,). Cost: O(n_z (n + m)), O(n_z (Np n + Nc m)) stacked."""
+        G_r = self.G_rss if r_ss.size == self.G_rss.shape[1] else self.G_rss_steps
+        G_u = self.G_uss if u_ss.size == self.G_uss.shape[1] else self.G_uss_blocks
+        g = self.G_r0 @ r0 + G_r @ r_ss + G_u @ u_ss + self.g_const
         if self.G_up is not None and u_prev is not None:
             g = g + self.G_up @ u_prev
         return g
@@ -245,12 +252,14 @@ def build_condensed_qp(
     QG = QG.reshape(Np * n, nu)
     H_u = Gamma.T @ QG
     G_r0 = 2.0 * QG.T @ Sx
-    G_rss = -2.0 * QG.T @ np.tile(np.eye(n), (Np, 1))
+    G_rss_steps = -2.0 * QG.T
+    G_rss = G_rss_steps @ np.tile(np.eye(n), (Np, 1))
     # Input cost: TᵀR̄T = blkdiag(R, …, R, (Np − Nc + 1) R); TᵀR̄(1⊗I) = [R; …; R; (Np−Nc+1) R].
     counts = np.ones(Nc)
     counts[-1] = Np - Nc + 1
     H_u = H_u + np.kron(np.diag(counts), R)
-    G_uss = -2.0 * np.kron(counts[:, None], R)
+    G_uss_blocks = -2.0 * np.kron(np.diag(counts), R)
+    G_uss = G_uss_blocks @ np.tile(np.eye(m), (Nc, 1))
     G_up = None
     if R_delta is not None:
         Rd = np.atleast_2d(np.asarray(R_delta, dtype=float))
@@ -349,6 +358,8 @@ def build_condensed_qp(
         n_slack=n_slack,
         n_fixed_rows=n_fixed_rows,
         output_steps=steps,
+        G_rss_steps=pad(G_rss_steps),
+        G_uss_blocks=pad(G_uss_blocks),
     )
 
 
@@ -601,6 +612,8 @@ class LinearMPC:
     ) -> np.ndarray:
         """First optimal input u_0 (m,) for state r0 (n,), targets r_ss (n,), u_ss (m,).
 
+        A previewed target (direct backend): r_ss (Np, n), the state target of each prediction
+        step 1..Np (the terminal cost about the last), and u_ss (Nc, m), one per move block.
         ``u_prev`` (m,) enters only the rate penalty; default: the input returned by the
         previous call (u_ss on the first call). Each call advances the step counter.
         Without active constraints, Nc = Np and P∞ terminal cost, u_0 = u_ss − K∞ (r0 − r_ss)
@@ -609,10 +622,16 @@ class LinearMPC:
         t0 = time.perf_counter()
         n, m = self.n, self.m
         r0 = np.asarray(r0, dtype=float).reshape(n)
-        r_ss = np.zeros(n) if r_ss is None else np.asarray(r_ss, dtype=float).reshape(n)
-        u_ss = np.zeros(m) if u_ss is None else np.asarray(u_ss, dtype=float).reshape(m)
+        r_ss = np.zeros(n) if r_ss is None else np.asarray(r_ss, dtype=float)
+        u_ss = np.zeros(m) if u_ss is None else np.asarray(u_ss, dtype=float)
+        previewed = r_ss.ndim == 2 or u_ss.ndim == 2
+        if previewed and self.backend != "direct":
+            raise ValueError("a previewed target (r_ss (Np, n), u_ss (Nc, m)) needs the direct backend")
+        r_ss = r_ss.reshape(self.Np * n if r_ss.ndim == 2 else n)
+        u_ss = u_ss.reshape(self.Nc * m if u_ss.ndim == 2 else m)
+        r_now, u_now = r_ss[:n], u_ss[:m]  # the targets of the first step (fallback, rate penalty)
         if u_prev is None:
-            u_prev = u_ss if self._u_last is None else self._u_last
+            u_prev = u_now if self._u_last is None else self._u_last
         u_prev = np.asarray(u_prev, dtype=float).reshape(m)
         z, status, reason = None, "", ""
         try:
@@ -628,7 +647,7 @@ class LinearMPC:
         except Exception as exc:  # noqa: BLE001 - any solver failure must fall back
             z, status, reason = None, "error", f"{type(exc).__name__}: {exc}"
         if z is None:
-            u = u_ss - self.K_fallback @ (r0 - r_ss)
+            u = u_now - self.K_fallback @ (r0 - r_now)
             if self.u_min is not None:
                 u = np.maximum(u, self.u_min)
             if self.u_max is not None:

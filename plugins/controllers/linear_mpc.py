@@ -52,7 +52,7 @@ from pydantic import Field
 from aurora_flow.algorithms.estimation import kalman_noise, steady_state_kalman
 from aurora_flow.algorithms.lqr import dlqr, state_weight_from_snapshots, tracking_feedforward
 from aurora_flow.algorithms.margins import filter_loop_state_space
-from aurora_flow.algorithms.metrics import median_and_p95
+from aurora_flow.algorithms.metrics import solve_stats
 from aurora_flow.algorithms.mpc import LinearMPC, horizons
 from aurora_flow.contracts import Controller, ControllerPlugin, Dataset, LinearROM, PluginParams, SystemMetadata
 from aurora_flow.hookspecs import hookimpl
@@ -266,11 +266,7 @@ class LinearMPCPolicy:
 
     def stats(self) -> dict[str, Any]:
         """Solve time per step (median, p95, ms) and the solver's fallbacks, for the run report."""
-        if not self.solve_seconds:
-            return {}
-        median, p95 = median_and_p95(1e3 * np.asarray(self.solve_seconds))
-        return {"solves": len(self.solve_seconds), "solve_ms_median": median, "solve_ms_p95": p95,
-                "fallbacks": len(self.events)}
+        return solve_stats(self.solve_seconds, len(self.events))
 
 
 class LinearMPCPlugin(ControllerPlugin):

@@ -53,7 +53,7 @@ from aurora_flow.algorithms.estimation import kalman_noise, steady_state_kalman
 from aurora_flow.algorithms.integrators import rk4, rk4_substeps, step_jacobians
 from aurora_flow.algorithms.interconnection import closed_loop, loop_at_input
 from aurora_flow.algorithms.lqr import dlqr
-from aurora_flow.algorithms.metrics import median_and_p95
+from aurora_flow.algorithms.metrics import solve_stats
 from aurora_flow.contracts import (
     DIVERGENCE_LIMIT,
     Controller,
@@ -288,10 +288,8 @@ class NMPCPolicy:
         """Solve time per step (median, p95, ms) and iterations, for the run report."""
         if not self.solve_seconds:
             return {}
-        median, p95 = median_and_p95(1e3 * np.asarray(self.solve_seconds))
-        return {"solves": len(self.solve_seconds), "solve_ms_median": median, "solve_ms_p95": p95,
-                "iterations_mean": float(np.mean(self.iterations)), "fallbacks": len(self.events),
-                "control_period": self.c.control_period}
+        return {**solve_stats(self.solve_seconds, len(self.events)),
+                "iterations_mean": float(np.mean(self.iterations)), "control_period": self.c.control_period}
 
 
 class NonlinearMPC(ControllerPlugin):

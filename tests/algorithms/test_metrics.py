@@ -112,3 +112,12 @@ def test_median_and_nearest_rank_p95():
     with pytest.raises(ValueError, match="empty"):
         median_and_p95([])
 
+
+
+def test_solve_stats_reports_milliseconds_and_fallbacks():
+    from aurora_flow.algorithms.metrics import solve_stats
+
+    assert solve_stats([], 0) == {}
+    stats = solve_stats([0.001, 0.003, 0.002], 1)
+    assert stats == {"solves": 3, "solve_ms_median": pytest.approx(2.0), "solve_ms_p95": pytest.approx(2.0),
+                     "fallbacks": 1}

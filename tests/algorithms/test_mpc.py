@@ -416,3 +416,36 @@ def test_constraint_horizon_matches_sparse_reference_and_holds_on_its_steps(back
     full.solve(r0, r_ss, u_ss, u_prev=u_prev)
     assert np.abs(full.last_inputs - mpc.last_inputs).max() > 1e-3
     assert not mpc.events
+
+
+def test_previewed_targets_equal_constant_ones_when_they_do_not_move():
+    A, B, _, rng = _system(4, n=5, m=2)
+    Q, R = np.eye(5), 0.1 * np.eye(2)
+    mpc = LinearMPC(A, B, Q, R, Np=8, Nc=3, u_min=-np.ones(2), u_max=np.ones(2))
+    r0, r_ss, u_ss = rng.standard_normal(5), rng.standard_normal(5), rng.standard_normal(2)
+    u_const = mpc.solve(r0, r_ss, u_ss)
+    u_stacked = mpc.solve(r0, np.tile(r_ss, (8, 1)), np.tile(u_ss, (3, 1)))
+    assert np.allclose(u_const, u_stacked, atol=1e-7)
+
+
+def test_previewed_target_is_the_optimum_of_the_per_step_cost():
+    """Unconstrained: u_0 of the condensed QP with per-step targets equals the least-squares
+    plan min Σ‖Q^½(r_i − r̄_i)‖² + ‖R^½(u_j − ū_j)‖² (counts of the last block) solved by hand."""
+    A, B, _, rng = _system(5, n=4, m=1, rho=0.9)
+    Np, Nc = 6, 6
+    Q, R = np.diag([1.0, 2.0, 0.5, 1.0]), 0.3 * np.eye(1)
+    mpc = LinearMPC(A, B, Q, R, Np=Np, Nc=Nc, P_terminal=Q, K_fallback=np.zeros((1, 4)))
+    r0, r_bar, u_bar = rng.standard_normal(4), rng.standard_normal((Np, 4)), rng.standard_normal((Nc, 1))
+    Sx, Gamma = condense_prediction(A, B, Np, Nc)
+    Qh, Rh = np.kron(np.eye(Np), np.sqrt(Q)), np.sqrt(0.3) * np.eye(Nc)
+    lhs = np.vstack([Qh @ Gamma, Rh])
+    rhs = np.concatenate([Qh @ (r_bar.ravel() - Sx @ r0), Rh @ u_bar.ravel()])
+    U, *_ = np.linalg.lstsq(lhs, rhs, rcond=None)
+    assert np.allclose(mpc.solve(r0, r_bar, u_bar), U[:1], atol=1e-8)
+
+
+def test_previewed_target_needs_the_direct_backend():
+    A, B, _, _ = _system(6, n=3, m=1)
+    mpc = LinearMPC(A, B, np.eye(3), np.eye(1), Np=4, Nc=2, backend="cvxpy")
+    with pytest.raises(ValueError, match="direct backend"):
+        mpc.solve(np.zeros(3), np.zeros((4, 3)), np.zeros(1))
