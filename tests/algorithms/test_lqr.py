@@ -228,3 +228,33 @@ def test_resonator_tracks_sine_under_model_error():
         err.append(e)
     assert np.max(np.abs(np.array(err[-500:]))) < 1e-6
     assert np.max(np.abs(np.array(err0[-500:]))) > 0.1
+
+
+def test_equilibrium_targets_are_equilibria_that_meet_the_weighted_outputs():
+    from aurora_flow.algorithms.lqr import equilibrium_targets
+
+    rng = np.random.default_rng(7)
+    A = 0.5 * rng.standard_normal((5, 5)) / np.sqrt(5)
+    B, C = rng.standard_normal((5, 2)), rng.standard_normal((4, 5))
+    weight = np.array([1.0, 1.0, 0.0, 0.0])  # two outputs to meet, two free
+    Nx, Nu = equilibrium_targets(A, B, C, weight)
+    y = rng.standard_normal(4)
+    x, u = Nx @ y, Nu @ y
+    assert np.allclose(A @ x + B @ u, x)  # an equilibrium
+    assert np.allclose((C @ x)[:2], y[:2])  # two inputs meet the two weighted outputs exactly
+    assert not np.allclose((C @ x)[2:], y[2:])
+
+
+def test_without_frozen_modes_is_the_exact_quotient_by_the_slow_modes():
+    from aurora_flow.algorithms.lqr import without_frozen_modes
+
+    Ts = 1e-3
+    rng = np.random.default_rng(8)
+    rates = np.array([0.0, -1e-6, -2.0, -5.0, 3.0])  # an integrator, a frozen decay, two decays, a growth
+    T = np.linalg.qr(rng.standard_normal((5, 5)))[0]
+    A = T @ np.diag(np.exp(rates * Ts)) @ T.T
+    Z = without_frozen_modes(A, Ts, rate=1e-3)
+    assert Z.shape == (5, 3) and np.allclose(Z.T @ Z, np.eye(3))
+    A_z = Z.T @ A @ Z
+    assert np.allclose(sorted(np.log(np.linalg.eigvals(A_z).real) / Ts), [-5.0, -2.0, 3.0])
+    assert np.allclose(Z.T @ A, A_z @ Z.T)  # z = Zᵀx obeys z⁺ = A_z z exactly
