@@ -645,6 +645,9 @@ class Controller(ABC):
     name: str
     sample_time: float
     needs_full_state: bool = False  # True for the oracle r = Ψᵀx estimator
+    #: samples per step of the loop matrices: a multi-rate cascade, whose outer loop acts every D
+    #: samples, offers them over D·sample_time (lifted), its inner law in ``inner_loop()``
+    loop_period: int = 1
 
     @abstractmethod
     def policy(self) -> Policy:
@@ -659,9 +662,15 @@ class Controller(ABC):
         raise NotImplementedError(f"controller {self.name!r} has no linear closed loop")
 
     def loop_state_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(A_L, B_L, C_L, D_L): the loop transfer on the ROM broken at the plant input (m×m),
-        negative-feedback convention, for gain/phase margins and σ_min(I + L); a capability."""
+        """(A_L, B_L, C_L, D_L): the loop transfer on the ROM broken at the plant input (m×m) —
+        for a cascade, at the command of its inner loop — negative-feedback convention, for
+        gain/phase margins and σ_min(I + L); a capability."""
         raise NotImplementedError(f"controller {self.name!r} has no linear loop transfer")
+
+
+def loop_sample_time(controller: Controller) -> float:
+    """The time step of a controller's loop matrices: ``sample_time · loop_period``."""
+    return float(controller.sample_time) * int(getattr(controller, "loop_period", 1))
 
 
 def has_linear_loop(controller: Controller) -> bool:

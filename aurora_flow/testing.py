@@ -832,7 +832,8 @@ def check_controller_loop(plugin: Plugin) -> None:
              f"{_label(plugin)}: closed_loop_matrix must be square, got {Acl.shape}")
     _require(bool(np.all(np.isfinite(Acl))), f"{_label(plugin)}: closed_loop_matrix has non-finite entries")
     AL, BL, CL, DL = (np.atleast_2d(np.asarray(M, dtype=float)) for M in controller.loop_state_space())
-    q, m = AL.shape[0], system.m
+    # broken at the plant input, or a cascade's at the command of its inner loop u = F_ref v − F_y y
+    q, m = AL.shape[0], system.m if controller.loop_period == 1 else controller.inner_loop()[0].shape[1]
     shapes = {"A_L": (AL.shape, (q, q)), "B_L": (BL.shape, (q, m)), "C_L": (CL.shape, (m, q)), "D_L": (DL.shape, (m, m))}
     for name, (got, want) in shapes.items():
         _require(got == want, f"{_label(plugin)}: loop_state_space {name} has shape {got}, expected {want}")

@@ -26,6 +26,10 @@ The expensive checks (margins / σ_min sweep, full-order loop) run under
 a killed child process); a run-away call is a failed check named after it with the
 detail "time limit exceeded", never a hang.
 
+A multi-rate cascade (``loop_period`` D > 1) offers its loop over D samples: the radius bound
+is the one consistent with D·Ts, its margins are at its inner loop's command, and the full-order
+check closes its inner law around the plant and holds the command over D samples.
+
 Checks are picked by capability: the loop checks need a controller with a linear loop on its
 ROM (:func:`~aurora_flow.contracts.has_linear_loop`; a nonlinear design offers its loop
 linearized at the operating point, the paper's proxy for nonlinear ROMs); for a nonlinear
@@ -45,6 +49,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from aurora_flow.algorithms.discretization import held_over
 from aurora_flow.algorithms.frequency import discrete_frequency_response
 from aurora_flow.algorithms.margins import frequency_grid, mimo_min_singular_value, siso_margins
 from aurora_flow.algorithms.metrics import continuous_eigenvalues, spectral_radius
@@ -61,6 +66,7 @@ from aurora_flow.contracts import (
     StageFailure,
     System,
     has_linear_loop,
+    loop_sample_time,
 )
 from aurora_flow.graph import StageOutput
 from aurora_flow.stages._common import plugin_and_params
@@ -84,7 +90,7 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
 
 def verify(controller: Controller, rom: ReducedModel, system: System, limits: Mapping[str, Any]) -> list[Check]:
     """The Control Agent's checks (see module docstring), by the controller's capabilities."""
-    Ts = rom.sample_time
+    Ts = loop_sample_time(controller)  # the step of the loop matrices (a cascade's: its outer period)
     bound, reason = consistent_radius_bound(limits["spectral_radius_max"], Ts, 1.0 / system.metadata.dominant_time_constant)
     if not has_linear_loop(controller):
         return [Check("closed_loop_spectral_radius", math.nan, bound, False, "<",
@@ -108,7 +114,9 @@ def verify(controller: Controller, rom: ReducedModel, system: System, limits: Ma
                                 "skipped: the controller has no output-feedback compensator (oracle state)"))
         else:
             try:
-                rho, how = call_with_time_limit(full_order_spectral_radius, system, compensator(), Ts, seconds=seconds)
+                inner = controller.inner_loop() if controller.loop_period != 1 else None
+                rho, how = call_with_time_limit(full_order_spectral_radius, system, compensator(), rom.sample_time,
+                                                inner=inner, period=controller.loop_period, seconds=seconds)
                 meets = "meets" if rho < bound else "does not meet"
                 checks.append(Check.compare("full_order_spectral_radius", rho, 1.0, "<",
                                             f"{how}; {meets} the ROM-loop bound {bound:.8g} (modes the "
@@ -125,7 +133,7 @@ def robustness_checks(controller: Controller, system: System, limits: Mapping[st
     siso = BL.shape[1] == 1 and CL.shape[0] == 1 and system.p == 1
     names = ["gain_margin_db", "phase_margin_deg"] if siso else ["sigma_min_return_difference"]
     try:
-        values, detail = call_with_time_limit(robustness_measures, AL, BL, CL, DL, controller.sample_time, siso,
+        values, detail = call_with_time_limit(robustness_measures, AL, BL, CL, DL, loop_sample_time(controller), siso,
                                               seconds=seconds)
     except TimeLimitExceeded:
         values, detail = [math.nan] * len(names), f"time limit exceeded ({seconds:g} s)"
@@ -149,11 +157,15 @@ def robustness_measures(AL: np.ndarray, BL: np.ndarray, CL: np.ndarray, DL: np.n
 
 
 def full_order_spectral_radius(system: LinearSystem, compensator: tuple[np.ndarray, ...], Ts: float,
-                               dense_limit: int = DENSE_LIMIT) -> tuple[float, str]:
+                               dense_limit: int = DENSE_LIMIT, *, inner: tuple[np.ndarray, np.ndarray] | None = None,
+                               period: int = 1) -> tuple[float, str]:
     """Spectral radius of the full-order sampled closed loop (module docstring) and how it was computed.
 
-    Cost: dense O((N + n_ξ)³) for N ≤ ``dense_limit``; else one sparse LU plus ARPACK iterations
-    of one Crank–Nicolson step and the compensator each."""
+    A cascade (``inner`` = (F_ref, F_y), ``period`` D): its inner law u = F_ref v − F_y y runs
+    every sample Ts and the compensator, from y to the held command v, every D samples; the loop
+    is then the plant closed by the inner law and held over D samples (its radius per D·Ts).
+    Cost: dense O((N + n_ξ)³ + D N³) for N ≤ ``dense_limit``; else one sparse LU plus ARPACK
+    iterations of D Crank–Nicolson steps and the compensator each."""
     AK, BK, CK, DK = (np.atleast_2d(np.asarray(M, dtype=float)) for M in compensator)
     stepper = make_stepper(system.A, system.B, Ts, E=system.E, method="zoh" if system.n <= dense_limit else "crank_nicolson")
     C = system.C
@@ -161,15 +173,24 @@ def full_order_spectral_radius(system: LinearSystem, compensator: tuple[np.ndarr
     if isinstance(stepper, DenseZOHStepper):
         Cd = C.toarray() if sp.issparse(C) else np.asarray(C, dtype=float)
         Phi, Gam = stepper.Ad, stepper.Bd
+        if inner is not None:
+            F_ref, F_y = inner
+            Phi, Gam = held_over(Phi - Gam @ F_y @ Cd, Gam @ F_ref, period)
         Acl = np.block([[Phi + Gam @ DK @ Cd, Gam @ CK], [BK @ Cd, AK]])
-        return float(np.max(np.abs(np.linalg.eigvals(Acl)))), f"dense eigenvalues of the N+{nk} ZOH closed loop"
+        held = f", inner law closed and held over {period} samples" if inner is not None else ""
+        return float(np.max(np.abs(np.linalg.eigvals(Acl)))), f"dense eigenvalues of the N+{nk} ZOH closed loop{held}"
 
     def matvec(v: np.ndarray) -> np.ndarray:
         v = np.asarray(v).ravel()
         x, xi = v[:n], v[n:]
         y = np.asarray(C @ x).ravel()
         u = CK @ xi + DK @ y
-        return np.concatenate([stepper.step(x, u), AK @ xi + BK @ y])
+        if inner is None:
+            return np.concatenate([stepper.step(x, u), AK @ xi + BK @ y])
+        F_ref, F_y = inner
+        for _ in range(period):
+            x = stepper.step(x, F_ref @ u - F_y @ np.asarray(C @ x).ravel())
+        return np.concatenate([x, AK @ xi + BK @ y])
 
     op = spla.LinearOperator((n + nk, n + nk), matvec=matvec, dtype=float)
     vals = spla.eigs(op, k=6, which="LM", ncv=40, tol=1e-10, maxiter=5000, return_eigenvectors=False)

@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from aurora_flow.algorithms.metrics import closed_loop_time_constant, j_track
-from aurora_flow.contracts import Controller, System, has_linear_loop
+from aurora_flow.contracts import Controller, System, has_linear_loop, loop_sample_time
 from aurora_flow.graph import StageOutput
 from aurora_flow.stages import runner
 
@@ -117,7 +117,8 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     policy = _Recording(controller.policy(), u_min, u_max)
     result = runner.run(signals, policy, oracle_state=controller.needs_full_state)
 
-    tau = (closed_loop_time_constant(controller.closed_loop_matrix(), Ts) if has_linear_loop(controller)
+    tau = (closed_loop_time_constant(controller.closed_loop_matrix(), loop_sample_time(controller))
+           if has_linear_loop(controller)
            else system.metadata.dominant_time_constant)
     duration = signals.duration
     t_trans = min(signals.reference["start"] + 2.0 * tau, 0.5 * duration)

@@ -63,7 +63,7 @@ from pydantic import Field
 from aurora_flow.algorithms.closed_loop import ClosedLoopResult
 from aurora_flow.algorithms.interconnection import closed_loop
 from aurora_flow.algorithms.metrics import closed_loop_time_constant, spectral_radius
-from aurora_flow.contracts import LinearROM, System, report_applied
+from aurora_flow.contracts import LinearROM, System, loop_sample_time, report_applied
 from aurora_flow.spec import SupervisionSpec
 from aurora_flow.stages import runner
 from aurora_flow.stages.changes import combine
@@ -219,7 +219,7 @@ def monitor_start_step(controller: Any, ref_start: float, Ts: float, n_steps: in
     at most a quarter of the run."""
     if explicit is not None:
         return min(int(round(explicit / Ts)), n_steps - 1)
-    tau = closed_loop_time_constant(controller.closed_loop_matrix(), Ts)
+    tau = closed_loop_time_constant(controller.closed_loop_matrix(), loop_sample_time(controller))
     return min(int(math.ceil((ref_start + time_constants * tau) / Ts)), n_steps // 4)
 
 
@@ -231,7 +231,7 @@ def monitor_stride(controller: Any, Ts: float, window: int, explicit: int | None
     a window that short cannot show a drift in the ROM residual."""
     if explicit is not None:
         return int(explicit)
-    tau = closed_loop_time_constant(controller.closed_loop_matrix(), Ts)
+    tau = closed_loop_time_constant(controller.closed_loop_matrix(), loop_sample_time(controller))
     return max(1, int(round(time_constants * tau / (window * Ts))))
 
 

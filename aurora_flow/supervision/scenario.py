@@ -38,6 +38,7 @@ from aurora_flow.contracts import (
     StageFailure,
     System,
     has_linear_loop,
+    loop_sample_time,
 )
 from aurora_flow.graph import StageOutput
 from aurora_flow.spec import SupervisionSpec
@@ -100,6 +101,10 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
         raise StageFailure("evaluation", f"online supervision needs the deployed design's closed loop on the ROM "
                                          f"(its time constants size the windows; Theorem 1's dwell compares loops): "
                                          f"controller {controller.name!r} has none")
+    if getattr(controller, "loop_period", 1) != 1:
+        raise StageFailure("evaluation", f"online supervision compares loops sample by sample (Theorem 1's dwell, "
+                                         f"the window residuals); controller {controller.name!r} is a multi-rate "
+                                         f"cascade whose loop is over {controller.loop_period} samples: not supported")
     upstream = config["supervision"]["upstream"]
     spec = SupervisionSpec.model_validate({k: v for k, v in config["supervision"].items()
                                            if k not in ("upstream", "pipeline")})
@@ -190,7 +195,8 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     if fault:
         t_trans = onset * Ts
     else:  # as the static evaluation: 2 τ_dom of the initial ROM closed loop after the reference starts
-        t_trans = min(ref_spec["start"] + 2.0 * closed_loop_time_constant(controller.closed_loop_matrix(), Ts),
+        t_trans = min(ref_spec["start"] + 2.0 * closed_loop_time_constant(controller.closed_loop_matrix(),
+                                                                           loop_sample_time(controller)),
                       0.5 * duration)
     if regulation and signals.disturbance is not None and res.stable and not fault:
         j = runner.regulation_score(signals, res, t_trans)
@@ -481,7 +487,8 @@ def _size_reference_shift(fault: Mapping[str, Any], signals: runner.ScenarioSign
     Y_h = _measured(healthy, signals.noise)
     ends = start + window + hop * np.arange(_window_errors(Y_h, Y_ref, start, window, hop, scale).size)
     after = ends > onset
-    omega0 = max(1.0 / closed_loop_time_constant(controller.closed_loop_matrix(), Ts), 2.0 * math.pi / (window * Ts))
+    omega0 = max(1.0 / closed_loop_time_constant(controller.closed_loop_matrix(), loop_sample_time(controller)),
+                 2.0 * math.pi / (window * Ts))
     tried: list[dict[str, float]] = []
 
     def errors(c: float, offset: np.ndarray, Y_s: np.ndarray) -> np.ndarray:

@@ -6,11 +6,17 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from aurora_flow_plugins.controllers.lqr import LQR, LQRParams
 
+from aurora_flow.algorithms.discretization import zoh
 from aurora_flow.spec import ControlVerificationSpec
 from aurora_flow.stages import control
 from aurora_flow.testing import tiny_dataset, tiny_rom, tiny_system
-from aurora_flow_plugins.controllers.lqr import LQR, LQRParams
+
+
+def system_zoh(system, Ts):
+    """(Φ, Γ) of the tiny system's exact ZOH at Ts."""
+    return zoh(system.A, system.B, Ts, E=system.E)
 
 
 def _design(**params):
@@ -29,6 +35,40 @@ def test_full_order_radius_dense_matches_matrix_free():
     assert dense < 1.0
     # Crank–Nicolson vs exact ZOH of the slow dominant modes: O((λ Ts)³) per step
     assert abs(dense - sparse) < 1e-3
+
+
+def test_full_order_radius_of_a_cascade_is_its_loop_held_over_the_period():
+    """An inner law u = F_ref v − F_y y with period 1 is the same loop as the compensator composed
+    with it; over D samples the radius is that of the plant closed by the inner law, held over D
+    samples, with the compensator acting once (an independent product of the D one-sample maps)."""
+    system, rom, c = _design(integral=False)
+    AK, BK, CK, DK = c.compensator_state_space()
+    m, p = system.m, system.p
+    rng = np.random.default_rng(0)
+    F_ref, F_y = np.eye(m) + 0.1 * rng.standard_normal((m, m)), 0.05 * rng.standard_normal((m, p))
+    composed = (AK, BK, F_ref @ CK, F_ref @ DK - F_y)
+    plain, _ = control.full_order_spectral_radius(system, composed, rom.sample_time)
+    once, how = control.full_order_spectral_radius(system, (AK, BK, CK, DK), rom.sample_time,
+                                                   inner=(F_ref, F_y), period=1)
+    assert abs(once - plain) < 1e-12 and "held over 1 samples" in how
+    D = 3
+    held, _ = control.full_order_spectral_radius(system, (AK, BK, CK, DK), rom.sample_time,
+                                                 inner=(F_ref, F_y), period=D)
+    Phi, Gam = system_zoh(system, rom.sample_time)
+    C = np.asarray(system.C.toarray() if hasattr(system.C, "toarray") else system.C, dtype=float)
+    n, nk = Phi.shape[0], AK.shape[0]
+    monodromy = np.zeros((n + nk, n + nk))
+    for j in range(n + nk):  # the map over D samples, column by column: v computed once, then held
+        x, xi = np.eye(n + nk)[j, :n], np.eye(n + nk)[j, n:]
+        v = CK @ xi + DK @ (C @ x)
+        xi_next = AK @ xi + BK @ (C @ x)
+        for _ in range(D):
+            x = Phi @ x + Gam @ (F_ref @ v - F_y @ (C @ x))
+        monodromy[:, j] = np.concatenate([x, xi_next])
+    assert abs(held - max(abs(np.linalg.eigvals(monodromy)))) < 1e-10
+    free, how = control.full_order_spectral_radius(system, (AK, BK, CK, DK), rom.sample_time, dense_limit=1,
+                                                   inner=(F_ref, F_y), period=D)
+    assert "ARPACK" in how and abs(free - held) < 1e-3  # Crank–Nicolson against the exact ZOH
 
 
 def test_full_order_check_flags_an_unstable_loop():

@@ -232,3 +232,22 @@ def test_monitoring_starts_after_the_settle_time_so_tau_is_calibrated_on_settled
     assert e_early[0] > 1.5 * np.nanmedian(e_early[20:])  # the transient's tail in the first window
     assert e_settled[0] < 1.2 * np.nanmedian(e_settled[20:])
     assert settled["tau"] < 0.8 * early["tau"]
+
+
+def test_a_multi_rate_cascade_is_refused_by_online_supervision():
+    """Theorem 1's dwell and the window residuals compare loops sample by sample; a controller
+    whose loop matrices are over several samples is refused with a named reason."""
+    import pytest
+    from aurora_flow_plugins.controllers.lqr import LQR, LQRParams
+
+    from aurora_flow.contracts import StageFailure
+    from aurora_flow.supervision import scenario
+    from aurora_flow.testing import tiny_dataset, tiny_rom, tiny_system
+
+    system = tiny_system()
+    data = tiny_dataset(system)
+    rom = tiny_rom(system, data)
+    controller = LQR().design(rom, data, system.metadata, LQRParams())
+    controller.loop_period = 5
+    with pytest.raises(StageFailure, match="multi-rate"):
+        scenario.run({"supervision": {"mode": "aurora"}}, {"system": system, "control": controller, "rom": rom})
