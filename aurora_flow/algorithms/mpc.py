@@ -38,6 +38,7 @@ benchmarks/bench_mpc.py (figures in docs/notes.md).
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from dataclasses import dataclass
@@ -55,6 +56,7 @@ __all__ = [
     "SOLVER_CACHE_SIZE",
     "CondensedQP",
     "LinearMPC",
+    "SharedSolver",
     "build_condensed_qp",
     "condense_prediction",
     "horizons",
@@ -668,3 +670,27 @@ class LinearMPC:
         self._step += 1
         self.last_solve_seconds = time.perf_counter() - t0
         return u
+
+
+class SharedSolver:
+    """Mixin of a controller design that owns a :class:`LinearMPC`: built once per process by
+    :meth:`make_solver` and handed to each policy as a shallow copy with its own event log and
+    step counter, sharing the QP data and the solver workspace (the condensing, cvxpy problem and
+    Clarabel set-up cost tens of ms), so policies must not step concurrently within one process.
+    Not pickled: a copy of the design (cache, executor worker) rebuilds it on first use."""
+
+    def make_solver(self) -> LinearMPC:
+        raise NotImplementedError
+
+    def solver(self) -> LinearMPC:
+        cached = self.__dict__.get("_solver")
+        if cached is None:
+            cached = self._solver = self.make_solver()
+        fresh = copy.copy(cached)
+        fresh.reset()
+        return fresh
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state.pop("_solver", None)
+        return state

@@ -64,7 +64,6 @@ MPC at T_s could not (N = 1500); the inner PD needs no solver and no model beyon
 
 from __future__ import annotations
 
-import copy
 import math
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -82,7 +81,7 @@ from aurora_flow.algorithms.lqr import (
 )
 from aurora_flow.algorithms.margins import filter_loop_state_space
 from aurora_flow.algorithms.metrics import solve_stats
-from aurora_flow.algorithms.mpc import LinearMPC
+from aurora_flow.algorithms.mpc import LinearMPC, SharedSolver
 from aurora_flow.contracts import (
     Controller,
     ControllerPlugin,
@@ -184,8 +183,9 @@ def planner_model(A_cl: np.ndarray, B_cl: np.ndarray, B_dist: np.ndarray, Cr: np
         B_lifted=np.vstack([B_both[:, :n_q], np.zeros((n_d, n_q))]), T_z=Nx, S_z=X @ S_q + X_d, T_q=Nu, S_q=S_q)
 
 
-class CascadedMPCController(Controller):
-    """The designed cascade (picklable); :meth:`policy` gives the runtime state."""
+class CascadedMPCController(SharedSolver, Controller):
+    """The designed cascade (picklable); :meth:`policy` gives the runtime state, each with the
+    planner's QP (:class:`SharedSolver`)."""
 
     name = "cascaded_mpc"
 
@@ -220,21 +220,6 @@ class CascadedMPCController(Controller):
             P_terminal=block_diag(self.P_outer, np.zeros((n_d, n_d))),
             K_fallback=np.hstack([self.K_outer, np.zeros((n_q, n_d))]),
         )
-
-    def solver(self) -> LinearMPC:
-        """The planner's solver, built once per controller and shallow-copied per policy (as
-        ``linear_mpc``: policies of one process must not step concurrently)."""
-        cached = getattr(self, "_solver", None)
-        if cached is None:
-            cached = self._solver = self.make_solver()
-        fresh = copy.copy(cached)
-        fresh.reset()
-        return fresh
-
-    def __getstate__(self) -> dict[str, Any]:
-        state = self.__dict__.copy()
-        state.pop("_solver", None)
-        return state
 
     def policy(self) -> CascadedMPCPolicy:
         return CascadedMPCPolicy(self)

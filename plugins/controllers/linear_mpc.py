@@ -43,7 +43,6 @@ the LQR approximation of it.
 
 from __future__ import annotations
 
-import copy
 from typing import Any, ClassVar, Literal
 
 import numpy as np
@@ -53,7 +52,7 @@ from aurora_flow.algorithms.estimation import kalman_noise, steady_state_kalman
 from aurora_flow.algorithms.lqr import dlqr, state_weight_from_snapshots, tracking_feedforward
 from aurora_flow.algorithms.margins import filter_loop_state_space
 from aurora_flow.algorithms.metrics import solve_stats
-from aurora_flow.algorithms.mpc import LinearMPC, horizons
+from aurora_flow.algorithms.mpc import LinearMPC, SharedSolver, horizons
 from aurora_flow.contracts import Controller, ControllerPlugin, Dataset, LinearROM, PluginParams, SystemMetadata
 from aurora_flow.hookspecs import hookimpl
 
@@ -94,8 +93,8 @@ def _bound(value: Bound, p: int, what: str = "output bound") -> np.ndarray | Non
     return np.broadcast_to(b, (p,)).copy()
 
 
-class LinearMPCController(Controller):
-    """The designed MPC (picklable data only); :meth:`policy` builds the QP solver."""
+class LinearMPCController(SharedSolver, Controller):
+    """The designed MPC (picklable data only); each policy gets the QP solver (:class:`SharedSolver`)."""
 
     name = "linear_mpc"
 
@@ -162,24 +161,6 @@ class LinearMPCController(Controller):
             slack_weight=self.params.slack_weight, backend=self.params.backend,
             constraint_horizon=self.params.constraint_horizon,
         )  # fmt: skip
-
-    def solver(self) -> LinearMPC:
-        """The QP solver, built once per controller instance and reused by every policy (the
-        condensing, cvxpy problem and Clarabel set-up cost tens of ms). Not pickled: a copy of
-        the controller (cache, executor worker) rebuilds it on first use. Each policy gets a
-        shallow copy with its own event log and step counter, sharing the QP data and solver
-        workspace — policies must not step concurrently within one process."""
-        cached = getattr(self, "_solver", None)
-        if cached is None:
-            cached = self._solver = self.make_solver()
-        fresh = copy.copy(cached)
-        fresh.reset()
-        return fresh
-
-    def __getstate__(self) -> dict[str, Any]:
-        state = self.__dict__.copy()
-        state.pop("_solver", None)
-        return state
 
     def policy(self) -> LinearMPCPolicy:
         return LinearMPCPolicy(self)
