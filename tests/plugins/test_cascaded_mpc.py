@@ -224,3 +224,29 @@ def test_preview_of_the_reference_rate_removes_most_of_the_ramp_lag(fixture):
         return float(np.mean(errors[2000:]))
 
     assert lag(True) < 0.5 * lag(False)
+
+
+@pytest.mark.slow  # about 3 min: TIAGo's 16 stabilized experiments at 5 kHz, the POD ROM, 8 scenarios of 4 s
+def test_the_tiago_expert_tracks_every_scenario_and_is_verified_over_its_period(tmp_path):
+    """pipelines/expert/tiago.yaml end to end: every scenario stable without saturating, the
+    sine followed thanks to the preview (38-96 % without it), one plan per 10 ms, and the
+    full-order check done on the PD-closed plant held over the 50 samples of a plan."""
+    from pathlib import Path
+
+    import yaml
+
+    from aurora_flow import api
+
+    spec = yaml.safe_load((Path(__file__).resolve().parents[2] / "pipelines" / "expert" / "tiago.yaml").read_text())
+    spec["evaluation"]["plot"] = False
+    outcome = api.run(yaml.safe_dump(spec), cache_dir=tmp_path / "cache")
+    assert outcome.ok, [n.error for n in outcome.nodes.values() if n.error]
+    scenarios = {s["name"]: s for s in outcome.result["evaluation"]["scenarios"]}
+    assert all(s["stable"] and s["saturation_fraction"] == 0.0 for s in scenarios.values())
+    assert np.mean([s["j_track"] for s in scenarios.values()]) < 3.0  # measured 1.05 %
+    assert scenarios["nominal-sine"]["j_track"] < 15.0  # measured 6.4 %
+    assert all(s["controller_stats"]["solves"] == 400 and s["controller_stats"]["fallbacks"] == 0
+               for s in scenarios.values())
+    checks = {c["name"]: c for c in outcome.result["control"]["verification"]}
+    full = checks["full_order_spectral_radius"]
+    assert full["value"] <= 1.0 + 1e-9 and "held over 50 samples" in full["detail"]  # the free base: exactly 1
