@@ -118,6 +118,10 @@ class ControlVerificationSpec(_Model):
     full_order: bool = Field(default=True, description="also check the loop closed on the full-order model")
     robustness: bool = Field(default=True, description="compute the margins (SISO) or min σ_min(I + L) (MIMO)")
     time_limit: float = Field(default=120.0, gt=0.0, description="seconds per expensive check (named failure on excess)")
+    rom_loop: bool = Field(default=True, description=(
+        "nonlinear ROM: simulate the design on its own ROM tracking the training run's outputs"))
+    rom_loop_excursion_max: float = Field(default=10.0, gt=1.0, description=(
+        "bound on that loop's largest output excursion over the reference's (a bounded loop)"))
     enforce: bool = False
 
 

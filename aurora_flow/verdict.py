@@ -41,6 +41,7 @@ MEANINGS: dict[str, str] = {
     "phase_margin_deg": "too little phase margin",
     "sigma_min_return_difference": "the loop is close to instability at some frequency (σ_min(I + L) small)",
     "full_order_spectral_radius": "the controller destabilizes the full-order plant",
+    "rom_closed_loop_excursion": "the design run on its own ROM leaves the range of the outputs it tracks (or diverges)",
 }
 STAGES = (("data", "checks", ("data", "quality")), ("rom", "validation", ("rom", "validation")),
           ("control", "verification", ("control", "verification")))

@@ -35,6 +35,9 @@ ROM (:func:`~aurora_flow.contracts.has_linear_loop`; a nonlinear design offers i
 linearized at the operating point, the paper's proxy for nonlinear ROMs); for a nonlinear
 full-order model the full-order check runs on its linearization at the trim for u = 0.
 
+- ``rom_closed_loop_excursion`` (a nonlinear ROM): the design run on its own ROM, tracking the
+  training run's outputs, stays bounded (:func:`rom_loop_check`).
+
 With ``verification.enforce`` a failed check is a :class:`StageFailure`.
 """
 
@@ -52,7 +55,7 @@ import scipy.sparse.linalg as spla
 from aurora_flow.algorithms.discretization import held_over
 from aurora_flow.algorithms.frequency import discrete_frequency_response
 from aurora_flow.algorithms.margins import frequency_grid, mimo_min_singular_value, siso_margins
-from aurora_flow.algorithms.metrics import continuous_eigenvalues, spectral_radius
+from aurora_flow.algorithms.metrics import continuous_eigenvalues, j_track, spectral_radius
 from aurora_flow.algorithms.simulation import DenseZOHStepper, make_stepper
 from aurora_flow.algorithms.stability import consistent_radius_bound
 from aurora_flow.algorithms.timelimit import TimeLimitExceeded, call_with_time_limit
@@ -60,6 +63,8 @@ from aurora_flow.contracts import (
     Check,
     Controller,
     Dataset,
+    Diverged,
+    LinearROM,
     LinearSystem,
     NonlinearSystem,
     ReducedModel,
@@ -82,6 +87,9 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     plugin, params = plugin_and_params("controller", config, inputs)
     controller = plugin.design(rom, data, system.metadata, params)
     checks = verify(controller, rom, system, config["verification"])
+    if not isinstance(rom, LinearROM) and config["verification"].get("rom_loop", True):
+        checks.append(rom_loop_check(controller, rom, data, system.metadata,
+                                     float(config["verification"].get("rom_loop_excursion_max", 10.0))))
     if config["verification"].get("enforce") and not all(c.passed for c in checks):
         raise StageFailure("control", f"{controller.name} failed verification", checks)
     report = {"controller": controller.name, **controller.summary(), "verification": [c.to_dict() for c in checks]}
@@ -125,6 +133,47 @@ def verify(controller: Controller, rom: ReducedModel, system: System, limits: Ma
                 checks.append(Check("full_order_spectral_radius", math.nan, 1.0, False, "<",
                                     f"time limit exceeded ({seconds:g} s)"))
     return checks
+
+
+def rom_loop_check(controller: Controller, rom: ReducedModel, data: Dataset, metadata: Any,
+                   bound: float) -> Check:
+    """``rom_closed_loop_excursion`` (a nonlinear ROM): the design closed around its own ROM,
+    r⁺ = rom.step(r, u), y = rom.output(r), from the training run's initial state, tracks that
+    run's outputs (a trajectory the plant was seen to follow), inputs clipped to the limits. Value:
+    max_k ‖y_k − y_0‖∞ / max_k ‖y_ref,k − y_0‖∞ (∞ when the loop leaves the finite numbers), below
+    ``bound``; the detail gives its J_track. Why: the loop checks linearize at one operating point,
+    and a nonlinear ROM's loop can diverge away from it; this one runs the law itself."""
+    name = "rom_closed_loop_excursion"
+    if controller.needs_full_state:
+        return Check(name, math.nan, bound, True, "<", "skipped: the controller reads the full state (oracle)")
+    run = data.train
+    K, Ts = run.U.shape[0], rom.sample_time
+    Y_ref = np.asarray(run.Y[:K], dtype=float)
+    x0 = np.asarray(run.X[:, 0], dtype=float)
+    r = np.asarray(rom.project(x0), dtype=float)
+    policy = controller.policy()
+    policy.reset(np.asarray(rom.output(r), dtype=float), x0)
+    bounds = metadata.input_bounds()
+    Y = np.full_like(Y_ref, np.inf)
+    with np.errstate(all="ignore"):
+        for k in range(K):
+            y = np.asarray(rom.output(r), dtype=float)
+            if not np.all(np.isfinite(y)):
+                break
+            Y[k] = y
+            try:
+                u = np.asarray(policy.step(y, Y_ref[k], t=k * Ts), dtype=float)
+            except Diverged:
+                break
+            if bounds is not None:
+                u = np.minimum(np.maximum(u, bounds[0]), bounds[1])
+            r = np.asarray(rom.step(r, u), dtype=float)
+    excursion = float(np.abs(Y_ref - Y_ref[0]).max())
+    value = float(np.abs(Y - Y_ref[0]).max()) / max(excursion, 1e-300)
+    finite = bool(np.isfinite(Y).all())
+    j = j_track(Ts * np.arange(K), Y - Y_ref[0], Y_ref - Y_ref[0], t_trans=0.0) if finite else math.inf
+    return Check.compare(name, value if finite else math.inf, bound, "<",
+                         f"{K} samples of the training run's outputs tracked on the ROM; J_track {j:.3g} %")
 
 
 def robustness_checks(controller: Controller, system: System, limits: Mapping[str, Any], seconds: float) -> list[Check]:

@@ -102,3 +102,42 @@ def test_forced_hang_is_a_named_failed_check(monkeypatch):
         assert "time limit exceeded" in checks[name].detail
         assert np.isnan(checks[name].value)
     assert checks["closed_loop_spectral_radius"].passed
+
+
+def test_rom_loop_check_runs_the_design_on_its_nonlinear_rom():
+    """A computed-torque design on the rigid Panda ROM tracks the training run on that ROM; the
+    same law with its sign flipped leaves the outputs' range, and the check fails."""
+    import pytest
+
+    pytest.importorskip("pinocchio")
+    from aurora_flow.testing import tiny_lagrangian
+    from aurora_flow_plugins.controllers.computed_torque import ComputedTorque, ComputedTorqueParams
+
+    system, data, rom = tiny_lagrangian()
+    design = ComputedTorque().design(rom, data, system.metadata, ComputedTorqueParams())
+    rng = np.random.default_rng(1)
+    moved = data.train.Y + 0.02 * np.sin(np.linspace(0, 3, data.train.Y.shape[0]))[:, None] * rng.standard_normal(
+        data.train.Y.shape[1])
+    run = type(data.train)(t=data.train.t, U=data.train.U, X=data.train.X, Y=moved)
+    data = type(data)(train=run, validation=run, sample_time=data.sample_time, excitation="moved")
+    good = control.rom_loop_check(design, rom, data, system.metadata, 10.0)
+    assert good.passed and good.value < 10.0 and "J_track" in good.detail
+
+    class Flipped:
+        def __init__(self, policy):
+            self.inner = policy
+
+        def reset(self, y0, x0=None):
+            self.inner.reset(y0, x0)
+
+        def step(self, y, y_ref, x=None, *, t=0.0):
+            return -50.0 * self.inner.step(y, y_ref, x, t=t)
+
+    class Destabilized:
+        needs_full_state = False
+
+        def policy(self):
+            return Flipped(design.policy())
+
+    bad = control.rom_loop_check(Destabilized(), rom, data, system.metadata, 10.0)
+    assert not bad.passed
