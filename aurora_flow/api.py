@@ -1009,7 +1009,8 @@ def _switched_full_order(spec: PipelineSpec, evaluation: Any, parameter: str, sc
     switched to the one at scale·θ₀ by gain scheduling on the measured parameter with the full
     model as its ROM. GS selects at window boundaries; stride 1 puts one every W·(1 − overlap)
     control steps, and the full-order loop's checks skip the robustness sweep as J*'s do."""
-    verification = spec.control.verification.model_copy(update={"full_order": False, "robustness": False})
+    verification = spec.control.verification.model_copy(update={"full_order": False, "robustness": False,
+                                                                 "rom_loop": False})
     return spec.model_copy(update={
         "rom": spec.rom.model_copy(update={"plugin": "full_order", "params": {}}),
         "control": spec.control.model_copy(update={"verification": verification}),

@@ -163,7 +163,7 @@ def _reference_design(graph: nx.DiGraph, pipeline: Pipeline, registry: Registry,
     rom_cfg = {"plugin": "full_order", "params": {}, "validation": rom_validation}
     add_node(graph, _node(registry, f"{REFERENCE}rom", "rom", "rom_method", "full_order", rom_cfg),
              {"system": "system", "data": "data"})
-    verification = control_cfg["verification"] | {"full_order": False, "robustness": False}
+    verification = control_cfg["verification"] | {"full_order": False, "robustness": False, "rom_loop": False}
     code = _code_inputs(spec, "controller", spec.control.plugin)
     add_node(graph, _node(registry, f"{REFERENCE}control", "control", "controller", spec.control.plugin,
                           control_cfg | {"verification": verification}),

@@ -167,8 +167,8 @@ class Redesigner:
         self._control_plugin = ctrl_cfg["plugin"]
         self._control_params = dict(ctrl_cfg.get("params", {}))
         verification = dict(ctrl_cfg.get("verification", {}))
-        if "full_order" in verification:
-            verification["full_order"] = False
+        # a redesign in the loop skips the checks that simulate (the full-order loop, the ROM loop)
+        verification.update({key: False for key in ("full_order", "rom_loop") if key in verification})
         self._verification = verification
 
     def close(self) -> None:
