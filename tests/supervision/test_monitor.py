@@ -598,3 +598,46 @@ def test_for_rom_validation_and_divergence() -> None:
     with np.errstate(all="raise"):
         mets = [m for k in range(10) if (m := mon.update(k, None, np.ones(2), np.zeros(2), np.ones(2), 10 * np.ones(4)))]
     assert mets[-1].rho_bar == math.inf
+
+
+def test_a_prediction_that_blows_up_leaves_the_others_in_flight_untouched() -> None:
+    """Overlapping windows: predictions started from r = 10 on r + r³ escape to ∞ (their windows
+    score +∞), and the ones started later from the fixed point r = 0 keep being stepped and
+    scored every sample: with y ≡ (1, 1) and ŷ ≡ 0 each of their windows scores exactly 1."""
+    A, B, C = _rom(4, 2, 2)
+    mon = WindowMonitor.for_rom(_MapROM(A, B, C, gamma=-1.0), window=10, overlap=0.8)
+    rho = []
+    with np.errstate(all="raise"):
+        for k in range(40):
+            r = 10 * np.ones(4) if k < 3 else np.zeros(4)
+            if (m := mon.update(k, None, np.ones(2), np.zeros(2), np.ones(2), r)) is not None:
+                rho.append(m.rho_bar)
+    assert rho[0] == math.inf and all(v == pytest.approx(1.0, abs=1e-15) for v in rho[2:])
+
+
+def test_rom_bases_a_non_orthonormal_galerkin_basis_is_its_own_projector() -> None:
+    from aurora_flow.supervision.monitor import _rom_bases
+
+    class Rom:
+        order = 2
+
+        def __init__(self, basis, left):
+            self.basis, self.left_basis = basis, left
+
+    Q = np.linalg.qr(np.random.default_rng(0).standard_normal((6, 2)))[0]
+    skew = Q @ np.array([[2.0, 0.3], [0.0, 0.5]])
+    assert _rom_bases(Rom(Q, Q))[1] is None  # orthonormal Galerkin: Ψ = Φ implied
+    assert _rom_bases(Rom(skew, skew))[1] is skew  # Ψ must be given: Φ itself
+    assert _rom_bases(Rom(Q, skew))[1] is skew  # Petrov–Galerkin: its own Ψ
+
+
+def test_excitation_tol_decides_which_windows_estimate_a_radius() -> None:
+    """A window whose centred motion is 10 % of ‖r‖ estimates ρ̂_w at the default 3 % and not at 50 %."""
+    A, B, C = _rom()
+    rho = {}
+    for tol in (3e-2, 0.5):
+        mon = WindowMonitor(A, B, C, window=10, overlap=0.0, excitation_tol=tol)
+        for k in range(10):
+            m = mon.update(k, None, np.ones(2), np.zeros(2), np.ones(2), np.ones(4) * (1 + 0.1 * math.sin(k)))
+        rho[tol] = m.rho_hat
+    assert math.isfinite(rho[3e-2]) and math.isnan(rho[0.5])
