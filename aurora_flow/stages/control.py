@@ -20,6 +20,8 @@ Named checks, thresholds from ``control.verification`` (paper Sec. 3.1; docs/rea
   open-loop mode slower than τ_dom that the controller cannot reach (CD player: Re λ = −0.024,
   modal weight 1e-7) legitimately misses. Skipped (reported, passed) for a
   controller without an output-feedback compensator (e.g. the oracle projection estimator).
+- ``rom_closed_loop_excursion`` (a nonlinear ROM): the design run on its own ROM, tracking the
+  training run's outputs, stays bounded (:func:`rom_loop_check`).
 
 The expensive checks (margins / σ_min sweep, full-order loop) run under
 ``verification.time_limit`` seconds each (:func:`~aurora_flow.algorithms.timelimit.call_with_time_limit`,
@@ -34,9 +36,6 @@ Checks are picked by capability: the loop checks need a controller with a linear
 ROM (:func:`~aurora_flow.contracts.has_linear_loop`; a nonlinear design offers its loop
 linearized at the operating point, the paper's proxy for nonlinear ROMs); for a nonlinear
 full-order model the full-order check runs on its linearization at the trim for u = 0.
-
-- ``rom_closed_loop_excursion`` (a nonlinear ROM): the design run on its own ROM, tracking the
-  training run's outputs, stays bounded (:func:`rom_loop_check`).
 
 With ``verification.enforce`` a failed check is a :class:`StageFailure`.
 """
