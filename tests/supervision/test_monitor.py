@@ -641,3 +641,27 @@ def test_excitation_tol_decides_which_windows_estimate_a_radius() -> None:
             m = mon.update(k, None, np.ones(2), np.zeros(2), np.ones(2), np.ones(4) * (1 + 0.1 * math.sin(k)))
         rho[tol] = m.rho_hat
     assert math.isfinite(rho[3e-2]) and math.isnan(rho[0.5])
+
+
+def test_negative_floors_are_refused_by_name() -> None:
+    A, B, C = _rom()
+    for bad in ({"snapshot_noise": -1e-3}, {"rel_floor": -0.1}, {"abs_floor": -1.0}):
+        with pytest.raises(ValueError, match="snapshot_noise, rel_floor and abs_floor must be non-negative"):
+            WindowMonitor(A, B, C, **bad)
+
+
+def test_reset_gives_back_a_fresh_strided_monitor() -> None:
+    """After reset() the same data give the same windows, bit for bit, as a new monitor's (the
+    stride's block accumulators start from zero again)."""
+    A, B, C = _rom()
+    rng = np.random.default_rng(11)
+    Y, U, R = rng.standard_normal((120, 2)), 0.1 * rng.standard_normal((120, 2)), rng.standard_normal((120, 4))
+
+    def windows(mon):
+        return [m.to_dict() for k in range(120) if (m := mon.update(k, None, Y[k], U[k], np.ones(2), R[k]))]
+
+    fresh = windows(WindowMonitor(A, B, C, window=10, overlap=0.5, stride=3))
+    used = WindowMonitor(A, B, C, window=10, overlap=0.5, stride=3)
+    windows(used)
+    used.reset()
+    _same(windows(used), fresh)
