@@ -190,14 +190,14 @@ class CascadedMPCController(SharedSolver, Controller):
     name = "cascaded_mpc"
 
     def __init__(self, *, sample_time: float, decimation: int, y_op: np.ndarray, positions: np.ndarray,
-                 rates: np.ndarray, F_ref: np.ndarray, F_y: np.ndarray, Ad: np.ndarray, Bd: np.ndarray,
-                 Cr: np.ndarray, A_cl: np.ndarray, B_cl: np.ndarray, model: PlannerModel, output_fit: np.ndarray,
+                 rates: np.ndarray, F_ref: np.ndarray, F_y: np.ndarray, Cr: np.ndarray, A_cl: np.ndarray,
+                 B_cl: np.ndarray, model: PlannerModel, output_fit: np.ndarray,
                  Q: np.ndarray, R: np.ndarray, M: np.ndarray,
                  u_limits: tuple[np.ndarray, np.ndarray] | None, params: CascadedMPCParams) -> None:
         self.sample_time, self.decimation = sample_time, decimation
         self.positions, self.rates, self.output_fit = positions, rates, output_fit
         self.y_op, self.F_ref, self.F_y = y_op, F_ref, F_y
-        self.Ad, self.Bd, self.Cr = Ad, Bd, Cr
+        self.Cr = Cr
         self.A_cl, self.B_cl, self.model = A_cl, B_cl, model
         self.Q, self.R, self.M = Q, R, M
         self.u_limits, self.command_limit = u_limits, params.command_limit
@@ -312,6 +312,7 @@ class CascadedMPCPolicy:
         self.prior = np.zeros(self.d.model.A_lifted.shape[0])
         self.s_hat = self.prior.copy()
         self.q_c = np.zeros(self.d.B_cl.shape[1])
+        self.u_command = np.zeros(self.d.F_ref.shape[0])
         self.k = 0
 
     @property
@@ -327,10 +328,11 @@ class CascadedMPCPolicy:
             self.s_hat = self.prior + d.M @ (dy - g.C @ self.prior)
             s_ss, q_ss = d.targets(np.asarray(y_ref, dtype=float) - d.y_op, self.s_hat[g.order:])
             self.q_c = self.mpc.solve(self.s_hat, s_ss, q_ss)
+            self.u_command = d.F_ref @ self.q_c  # held until the next plan
             self.solve_seconds.append(self.mpc.last_solve_seconds)
             self.prior = g.A_lifted @ self.s_hat + g.B_lifted @ self.q_c
         self.k += 1
-        u = d.F_ref @ self.q_c - d.F_y @ dy
+        u = self.u_command - d.F_y @ dy
         if d.u_limits is not None:
             u = np.minimum(np.maximum(u, d.u_limits[0]), d.u_limits[1])
         return u
@@ -397,7 +399,8 @@ class CascadedMPC(ControllerPlugin):
         w = np.sqrt(1.0 / var_y)
         output_fit = np.linalg.pinv(w[:, None] * (Cr @ Z)) * w[None, :]  # z ↦ nearest C_z z in diag(1/Var y)
         return CascadedMPCController(
-            sample_time=Ts, decimation=D, y_op=y_op, positions=positions, rates=rates, output_fit=output_fit, F_ref=F_ref, F_y=F_y, Ad=Ad, Bd=Bd, Cr=Cr, A_cl=A_cl,
+            sample_time=Ts, decimation=D, y_op=y_op, positions=positions, rates=rates, output_fit=output_fit,
+            F_ref=F_ref, F_y=F_y, Cr=Cr, A_cl=A_cl,
             B_cl=B_cl, model=model, Q=Q, R=R, M=M, u_limits=system.input_bounds(), params=params)
 
 

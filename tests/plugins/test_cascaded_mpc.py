@@ -36,11 +36,17 @@ def _design(fixture, **params):
     return CascadedMPC().design(rom, data, system.metadata, CascadedMPCParams(**params))
 
 
-def _run(ctrl, y_ref_dev, steps, input_offset=None, limits=True):
-    """The policy on the design's own linearized ROM (y = C_r r + y_op); returns Y (steps, p), U, Q_c."""
+def _plant(fixture):
+    """The ROM linearized where the designs are (the trim the fixture's data start from)."""
+    system, data, rom = fixture
+    return rom.linearize(rom.project(data.train.X[:, 0]), np.zeros(system.m))
+
+
+def _run(ctrl, plant, y_ref_dev, steps, input_offset=None):
+    """The policy on the linearized ROM (y = C_r r + y_op); returns Y (steps, p), U, Q_c."""
     policy = ctrl.policy()
     policy.reset(ctrl.y_op)
-    r = np.zeros(ctrl.Ad.shape[0])
+    r = np.zeros(plant.Ad.shape[0])
     Y, U, Q_c = [], [], []
     for _ in range(steps):
         y = ctrl.Cr @ r + ctrl.y_op
@@ -48,7 +54,7 @@ def _run(ctrl, y_ref_dev, steps, input_offset=None, limits=True):
         Y.append(y - ctrl.y_op)
         U.append(u)
         Q_c.append(policy.q_c.copy())
-        r = ctrl.Ad @ r + ctrl.Bd @ (u if input_offset is None else u + input_offset)
+        r = plant.Ad @ r + plant.Bd @ (u if input_offset is None else u + input_offset)
     return np.array(Y), np.array(U), np.array(Q_c)
 
 
@@ -63,7 +69,7 @@ def test_inner_pd_is_decoupled_by_the_rom_inertia(fixture):
     positions, rates = joint_pairs(system.metadata)
     omega = 2 * math.pi * 2.0
     F = ctrl.F_ref / omega**2
-    G = ctrl.Cr[rates] @ ctrl.Bd / ctrl.sample_time
+    G = ctrl.Cr[rates] @ _plant(fixture).Bd / ctrl.sample_time
     assert np.allclose(G @ F, np.eye(rates.size), atol=1e-9)
     S_q, S_v = np.eye(ctrl.Cr.shape[0])[positions], np.eye(ctrl.Cr.shape[0])[rates]
     assert np.allclose(ctrl.F_y, F @ (omega**2 * S_q + 2 * omega * S_v))
@@ -85,9 +91,10 @@ def test_planner_model_is_the_inner_loop_lifted_over_the_outer_period(fixture):
     assert ctrl.decimation == 5
     g = ctrl.model  # s = [z; d], z = Zᵀ r, d on the joint accelerations, held over the period
     Z, k, n_q = g.Z, g.order, ctrl.F_ref.shape[1]
-    A_cl = ctrl.Ad - ctrl.Bd @ ctrl.F_y @ ctrl.Cr
+    plant = _plant(fixture)
+    A_cl = plant.Ad - plant.Bd @ ctrl.F_y @ ctrl.Cr
     F = ctrl.F_ref / (2 * math.pi * 2.0) ** 2
-    A_D, B_D = held_over(Z.T @ A_cl @ Z, Z.T @ np.hstack([ctrl.Bd @ ctrl.F_ref, ctrl.Bd @ F]), 5)
+    A_D, B_D = held_over(Z.T @ A_cl @ Z, Z.T @ np.hstack([plant.Bd @ ctrl.F_ref, plant.Bd @ F]), 5)
     assert np.allclose(g.A_lifted[:k, :k], A_D) and np.allclose(g.B_lifted[:k], B_D[:, :n_q])
     assert np.allclose(g.A_lifted[:k, k:], B_D[:, n_q:]) and np.allclose(g.A_lifted[k:, k:], np.eye(n_q))
 
@@ -146,11 +153,11 @@ def test_tracks_a_joint_step_offset_free_on_its_rom_under_an_input_offset(fixtur
     positions, _ = joint_pairs(system.metadata)
     ref = np.zeros(ctrl.Cr.shape[0])
     ref[positions] = 0.05
-    offset = 0.1 * np.ones(ctrl.Bd.shape[1])  # N·m on every joint (the light wrist joint feels it most)
-    Y, _, _ = _run(ctrl, ref, 12000, input_offset=offset)
+    offset = 0.1 * np.ones(ctrl.F_ref.shape[0])  # N·m on every joint (the light wrist joint feels it most)
+    Y, _, _ = _run(ctrl, _plant(fixture), ref, 12000, input_offset=offset)
     assert np.max(np.abs(Y[-200:, positions] - 0.05)) < 1e-3
     assert np.max(np.abs(Y[2000, positions] - 0.05)) > 1e-3  # the offset did displace the joints first
-    free, _, _ = _run(ctrl, ref, 12000, input_offset=None)
+    free, _, _ = _run(ctrl, _plant(fixture), ref, 12000)
     assert np.max(np.abs(free[-200:, positions] - 0.05)) < 1e-4
 
 
@@ -160,7 +167,7 @@ def test_command_box_holds_on_every_plan(fixture):
     positions, _ = joint_pairs(system.metadata)
     ref = np.zeros(ctrl.Cr.shape[0])
     ref[positions] = 0.05
-    Y, _, Q_c = _run(ctrl, ref, 1500)
+    Y, _, Q_c = _run(ctrl, _plant(fixture), ref, 1500)
     assert np.max(np.abs(Q_c)) <= 0.02 + 1e-6
     assert np.max(np.abs(Q_c)) > 0.019  # the box is active: the reference lies beyond it
     assert np.all(np.isfinite(Y))
@@ -205,13 +212,14 @@ def test_preview_of_the_reference_rate_removes_most_of_the_ramp_lag(fixture):
     """On its own ROM, a ramp of every joint is followed with less lag when the planner sees
     the reference's rates than when the same ramp comes without them."""
     ctrl = _design(fixture, outer_period=0.01, horizon=30, rho=1e-3)
+    plant = _plant(fixture)
     system, _, _ = fixture
     positions, rates = joint_pairs(system.metadata)
 
     def lag(with_rates: bool) -> float:
         policy = ctrl.policy()
         policy.reset(ctrl.y_op)
-        r = np.zeros(ctrl.Ad.shape[0])
+        r = np.zeros(plant.Ad.shape[0])
         errors = []
         for k in range(3000):
             ref = np.zeros(ctrl.Cr.shape[0])
@@ -220,7 +228,7 @@ def test_preview_of_the_reference_rate_removes_most_of_the_ramp_lag(fixture):
             y = ctrl.Cr @ r + ctrl.y_op
             u = policy.step(y, ctrl.y_op + ref)
             errors.append(np.abs(ref[positions] - (y - ctrl.y_op)[positions]).max())
-            r = ctrl.Ad @ r + ctrl.Bd @ u
+            r = plant.Ad @ r + plant.Bd @ u
         return float(np.mean(errors[2000:]))
 
     assert lag(True) < 0.5 * lag(False)
