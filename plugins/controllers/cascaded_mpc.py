@@ -16,9 +16,9 @@ happens between two plans, and damps.
 **Outer planner** (every D samples, T_o = D·T_s = ``outer_period``): the ROM closed with the inner
 loop, r⁺ = A_cl r + B_cl q_c (A_cl = A_d − B_d F (ω² C_q + 2ζω C_v), B_cl = ω² B_d F), in the
 coordinates z = Zᵀ r of its quotient by the frozen modes (continuous rates below
-``frozen_rate``: :func:`~aurora_flow.algorithms.lqr.without_frozen_modes`; TIAGo's free base
-position, an integrator the arm joints see at 3·10⁻⁴ through the POD basis, would otherwise make
-every Riccati equation singular), lifted to T_o with q_c held (A_o = A_zᴰ, B_o = Σ_{k<D} A_zᵏ B_z),
+``frozen_rate``: :func:`~aurora_flow.algorithms.lqr.without_frozen_modes`; a free base's
+position, an integrator the joints barely see through a POD basis, would otherwise make every
+Riccati equation singular), lifted to T_o with q_c held (A_o = A_zᴰ, B_o = Σ_{k<D} A_zᵏ B_z),
 plans q_c with the condensed QP of :class:`~aurora_flow.algorithms.mpc.LinearMPC` over
 ``horizon`` outer steps: outputs weighted as ``lqr``'s ``state_weight: output``
 (C_rᵀ diag(1/Var y) C_r plus a floor of the snapshot-variance weight), commands by
