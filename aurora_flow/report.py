@@ -6,21 +6,21 @@ check of every stage, the Central Agent's decisions with their rationale, the no
 status, time and cache state, and the pipeline itself. It is a pure function of the run
 directory, so ``aurora report DIR`` rebuilds it at any time.
 
-Written with the standard library's :func:`html.escape` rather than a template engine: the
-page is a handful of tables, and every value that reaches it is escaped at one place
-(:func:`_cell`).
+The page's pieces (style, sorter, tables, inline figures) are :mod:`aurora_flow.htmlpage`'s.
 """
 
 from __future__ import annotations
 
-import base64
-import html
 import json
-import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from aurora_flow.htmlpage import cell as _cell
+from aurora_flow.htmlpage import figure, page
+from aurora_flow.htmlpage import mark as _mark
+from aurora_flow.htmlpage import number as _number
+from aurora_flow.htmlpage import table as _table
 from aurora_flow.verdict import STAGES
 
 REPORT_HTML = "report.html"
@@ -28,24 +28,6 @@ RUN_JSON = "run.json"
 
 #: figures in the order a reader wants them, then any other PNG of the run directory
 FIGURE_ORDER = ("tracking.png", "supervision.png")
-
-_STYLE = """
-body{font:14px/1.45 system-ui,sans-serif;margin:2em auto;max-width:1200px;padding:0 1em;color:#222}
-h1{font-size:1.6em;margin-bottom:.2em}h2{border-bottom:1px solid #ddd;padding-bottom:.2em;margin-top:1.8em}
-table{border-collapse:collapse;margin:.6em 0;font-size:13px}th,td{border:1px solid #ddd;padding:3px 8px;text-align:left;
-vertical-align:top}th{background:#f4f4f4;cursor:pointer}td.num{text-align:right;font-variant-numeric:tabular-nums}
-.pass{color:#176b2c;font-weight:600}.fail{color:#b00020;font-weight:600}.muted{color:#777}
-img{max-width:100%;border:1px solid #eee}pre{background:#f7f7f7;padding:.8em;overflow:auto;font-size:12px}
-nav a{margin-right:1em}
-"""
-
-_SORTER = """
-document.querySelectorAll('table').forEach(t=>t.querySelectorAll('th').forEach((h,i)=>h.addEventListener('click',()=>{
-const b=t.tBodies[0],rows=[...b.rows],dir=h.dataset.dir=h.dataset.dir==='asc'?'desc':'asc';
-const key=r=>{const v=r.cells[i].dataset.sort??r.cells[i].textContent;const n=parseFloat(v);return isNaN(n)?v:n};
-rows.sort((x,y)=>{const a=key(x),c=key(y);return (a>c?1:a<c?-1:0)*(dir==='asc'?1:-1)});
-rows.forEach(r=>b.appendChild(r))})));
-"""
 
 
 def write_report(directory: str | Path) -> Path:
@@ -80,16 +62,11 @@ def render(record: Mapping[str, Any], figure_paths: Sequence[Path] = ()) -> str:
     if record.get("design_loop"):
         sections.append(("design-loop", "Design loop", _design_loop(record["design_loop"])))
     sections.append(("pipeline", "Pipeline", _pipeline(record["pipeline"])))
-    nav = " ".join(f'<a href="#{anchor}">{title}</a>' for anchor, title, _ in sections)
-    body = "\n".join(f'<h2 id="{anchor}">{title}</h2>\n{content}' for anchor, title, content in sections)
     system = record.get("system") or {}
     subtitle = (f"system {_cell(system.get('name', '?'))} · N = {_cell(system.get('n_states', '?'))} · "
                 f"run status {_cell(record.get('status'))} in {_number(record.get('seconds'))} s · "
                 f"aurora-flow {_cell(record.get('aurora_flow_version'))}")
-    return (f"<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
-            f"<title>aurora run: {_cell(name)}</title><style>{_STYLE}</style></head><body>\n"
-            f"<h1>{_cell(name)}</h1><p class=\"muted\">{subtitle}</p><nav>{nav}</nav>\n{body}\n"
-            f"<script>{_SORTER}</script></body></html>\n")
+    return page(f"aurora run: {name}", name, subtitle, sections)
 
 
 # --------------------------------------------------------------------------- sections
@@ -143,12 +120,7 @@ def _scenarios(evaluation: Mapping[str, Any]) -> str:
 def _figures(paths: Sequence[Path]) -> str:
     if not paths:
         return "<p class=\"muted\">no figures (evaluation.plot is off, or nothing was evaluated)</p>"
-    items = []
-    for path in paths:
-        data = base64.b64encode(path.read_bytes()).decode("ascii")
-        items.append(f'<figure><img alt="{_cell(path.stem)}" src="data:image/png;base64,{data}">'
-                     f"<figcaption class=\"muted\">{_cell(path.name)}</figcaption></figure>")
-    return "\n".join(items)
+    return "\n".join(figure(path) for path in paths)
 
 
 def _checks(record: Mapping[str, Any]) -> str:
@@ -198,54 +170,6 @@ def _pipeline(pipeline: Mapping[str, Any]) -> str:
     return (f"<p>file: <code>{_cell(pipeline.get('file') or '(in memory)')}</code></p>"
             f"<details><summary>the validated pipeline (every default filled in)</summary><pre>{_cell(spec)}</pre>"
             "</details>")
-
-
-# --------------------------------------------------------------------------- cells
-
-
-def _table(columns: Sequence[str], rows: Iterable[Sequence[Any]], raw: Sequence[int] = ()) -> str:
-    """An HTML table; cells are escaped except the columns in ``raw`` (already HTML)."""
-    head = "".join(f"<th>{_cell(c)}</th>" for c in columns)
-    body = []
-    for row in rows:
-        cells = []
-        for i, value in enumerate(row):
-            text = str(value) if i in raw else _cell(value)
-            numeric = isinstance(value, str) and _is_number(value)
-            cells.append(f'<td class="num">{text}</td>' if numeric else f"<td>{text}</td>")
-        body.append("<tr>" + "".join(cells) + "</tr>")
-    return f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table>"
-
-
-def _cell(value: Any) -> str:
-    if isinstance(value, (list, tuple)):
-        value = ", ".join(map(str, value))
-    return html.escape("" if value is None else str(value))
-
-
-def _number(value: Any) -> str:
-    """4 significant digits, as the CLI prints; "—" when absent."""
-    if value is None:
-        return "—"
-    if isinstance(value, bool):
-        return str(value)
-    if isinstance(value, (int, float)):
-        return f"{value:.4g}" if math.isfinite(value) else str(value)
-    return str(value)
-
-
-def _is_number(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
-
-
-def _mark(value: Any) -> str:
-    if value is None:
-        return '<span class="muted">—</span>'
-    return '<span class="pass">yes</span>' if value else '<span class="fail">no</span>'
 
 
 def perturbation_text(perturbation: Mapping[str, Any]) -> str:
