@@ -116,11 +116,18 @@ class ResultCache:
 
     def content(self, fp: Fingerprint) -> str | None:
         """The content digest stored with ``fp``'s output (None when absent, unknown or unreadable)."""
+        return self._field(fp, "content")
+
+    def seconds(self, fp: Fingerprint) -> float | None:
+        """The execution time stored with ``fp``'s output (None when absent or unreadable)."""
+        return self._field(fp, "seconds")
+
+    def _field(self, fp: Fingerprint, name: str) -> Any:
         try:
             entry = self._store.get(fp.key, default=None, retry=True)
-        except Exception:  # noqa: BLE001 - an unreadable row has no digest
+        except Exception:  # noqa: BLE001 - an unreadable row has no fields
             return None
-        return None if entry is None else entry.get("content")
+        return None if entry is None else entry.get(name)
 
     def contains(self, fp: Fingerprint) -> bool:
         return fp.key in self._store

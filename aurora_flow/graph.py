@@ -73,6 +73,8 @@ class NodeResult:
     error: str | None = None
     checks: list[dict[str, Any]] = field(default_factory=list)
     early_cutoff: bool = False  # cached although a --rerun reached it: its inputs came out unchanged
+    #: a cached node's execution time when it was computed (``seconds`` is then the lookup's)
+    computed_seconds: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -84,6 +86,8 @@ class NodeResult:
             "fingerprint": self.fingerprint.digest,
             "cache_key": self.fingerprint.key,
         }
+        if self.computed_seconds is not None:
+            out["computed_seconds"] = round(self.computed_seconds, 6)
         if self.early_cutoff:
             out["early_cutoff"] = True
         if self.error:
@@ -287,7 +291,8 @@ def run_graph(
                 cached = cache.get(fp)
                 if cached is not None:
                     results[node_id] = NodeResult(node_id, node.stage, node.plugin, "cached",
-                                                  time.perf_counter() - start, fp, cached, early_cutoff=cut_off)
+                                                  time.perf_counter() - start, fp, cached, early_cutoff=cut_off,
+                                                  computed_seconds=cache.seconds(fp))
                     done += 1
                     if progress:
                         progress("cached", node_id, done, total)

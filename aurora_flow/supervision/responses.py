@@ -103,6 +103,7 @@ class _LayeredCache:
     def __init__(self, disk: ResultCache | None) -> None:
         self.memory: dict[str, StageOutput] = {}
         self.contents: dict[str, str | None] = {}
+        self.times: dict[str, float] = {}
         self.disk = disk
 
     def get(self, fp: Fingerprint) -> Any | None:
@@ -116,6 +117,7 @@ class _LayeredCache:
     def put(self, fp: Fingerprint, output: Any, seconds: float, content: str | None = None) -> None:
         self.memory[fp.key] = output
         self.contents[fp.key] = content
+        self.times[fp.key] = seconds
         if self.disk is not None:
             self.disk.put(fp, output, seconds, content)
 
@@ -123,6 +125,11 @@ class _LayeredCache:
         if fp.key in self.contents:
             return self.contents[fp.key]
         return self.disk.content(fp) if self.disk is not None else None
+
+    def seconds(self, fp: Fingerprint) -> float | None:
+        if fp.key in self.times:
+            return self.times[fp.key]
+        return self.disk.seconds(fp) if self.disk is not None else None
 
     def contains(self, fp: Fingerprint) -> bool:
         return fp.key in self.memory or (self.disk is not None and self.disk.contains(fp))
