@@ -464,6 +464,17 @@ def _write_model(model: Any, path: Path) -> Path:
     return path
 
 
+def system_report(source: PipelineSource, registry: Registry | None = None) -> dict[str, Any]:
+    """The system stage's report of a pipeline's system (N, m, p, origin, objective, declared
+    parameters, …), built alone: nothing else of the pipeline runs and nothing is cached."""
+    from aurora_flow.stages.system import describe
+
+    registry = registry or default_registry()
+    pipeline = validate(source, registry, download=True)
+    plugin = registry.get("system", pipeline.spec.system.plugin)
+    return describe(plugin.build(pipeline.params[("system",)], data_dir=pipeline.data_dir()))
+
+
 def plugin_table(registry: Registry | None = None) -> list[dict[str, str]]:
     """Kind, name, version, distribution and module of every registered plugin."""
     registry = registry or default_registry()
@@ -678,6 +689,9 @@ def fault_summary(name: str, nodes: dict[str, NodeResult], seconds: float, thres
                        "withheld": sum(s.get("kind") == "withheld" for e in rep["supervision"]["events"]
                                        for s in e["switch"]),
                        "window_steps": rep["supervision"].get("window_steps"),
+                       # the graph work of each response (redesign through the DAG), seconds
+                       "response_seconds": [e["nodes"]["seconds"] for e in rep["supervision"]["events"]
+                                            if (e.get("nodes") or {}).get("seconds") is not None],
                        "ramp": None if not f.get("ramp") else {k: f["ramp"].get(k) for k in
                                                                ("parameter", "end_scale", "degrades", "in_span",
                                                                 "theta_deg")},
@@ -696,6 +710,7 @@ def fault_summary(name: str, nodes: dict[str, NodeResult], seconds: float, thres
     return {
         "pipeline": name,
         "seconds": round(seconds, 3),
+        "nodes": node_tally(nodes.values()),
         "thresholds": thresholds,
         "tau": thresholds.get("tau") or "calibrated",  # which τ the table used (a specification or calibrated)
         "trials": trials,
@@ -825,7 +840,8 @@ def compare(
 
     Returns ``{pipeline, modes, tau, scenarios: [{name, perturbation, <mode>: {j_track, stable}}],
     mean: {<mode>: {all, nominal, perturbed, unstable, stable_mean}}, failed: [...], warnings:
-    [{mode, scenario, warning}]}`` (a mean is None when a scenario in it is unstable; ``unstable``
+    [{mode, scenario, warning}], system: <the system node's report>, runs: {<mode>: {verdict,
+    nodes: {executed, cached, …}, design_seconds}}}`` (a mean is None when a scenario in it is unstable; ``unstable``
     counts those, ``stable_mean`` averages the others),
     with a column ``j_star`` (the full-order design's J*) beside the modes under
     ``evaluation.reference_design: full_order``;
@@ -840,6 +856,8 @@ def compare(
         if mode not in SUPERVISION_MODES:
             raise KeyError(f"unknown supervision mode {mode!r} (expected one of {', '.join(SUPERVISION_MODES)})")
     rows: dict[str, dict[str, Any]] = {}
+    runs: dict[str, dict[str, Any]] = {}
+    system: dict[str, Any] | None = None
     failed: list[dict[str, str]] = []
     warnings: list[dict[str, str]] = []
     start = time.perf_counter()
@@ -850,6 +868,9 @@ def compare(
         errors = [n.error.splitlines()[0] for n in outcome.nodes.values() if n.error]
         if errors:
             failed.append({"mode": mode, "error": errors[0]})
+        system = system or outcome.result.get("system")
+        runs[mode] = {"verdict": (outcome.result.get("verdict") or {}).get("passed"),
+                      "nodes": node_tally(outcome.nodes.values()), "design_seconds": design_seconds(outcome.nodes)}
         for sc in outcome.result["evaluation"]["scenarios"]:
             row = rows.setdefault(sc["name"], {"name": sc["name"], "perturbation": sc["perturbation"]})
             row[mode] = {"j_track": sc["j_track"], "stable": sc["stable"]}
@@ -863,7 +884,24 @@ def compare(
     mean = {mode: mode_means(list(rows.values()), mode) for mode in columns}
     return _finite({"pipeline": pipeline.spec.name, "modes": modes, "seconds": round(time.perf_counter() - start, 3),
                     "tau": pipeline.spec.supervision.threshold_overrides().get("tau") or "calibrated",
-                    "scenarios": list(rows.values()), "mean": mean, "failed": failed, "warnings": warnings})
+                    "scenarios": list(rows.values()), "mean": mean, "failed": failed, "warnings": warnings,
+                    "system": system, "runs": runs})
+
+
+def node_tally(nodes: Iterable[NodeResult]) -> dict[str, int]:
+    """How many of a run's nodes were executed, served from the cache, failed or skipped."""
+    tally = dict.fromkeys(("executed", "cached", "failed", "skipped"), 0)
+    for node in nodes:
+        tally[node.status] = tally.get(node.status, 0) + 1
+    return tally
+
+
+def design_seconds(nodes: Mapping[str, NodeResult]) -> float | None:
+    """Phase 1's cost: the data, ROM and control nodes' execution seconds (for a node served from
+    the cache, the seconds it took when it was computed); None when one of them has no time."""
+    times = [n.seconds if n.status == "executed" else n.computed_seconds
+             for stage in ("data", "rom", "control") if (n := nodes.get(stage)) is not None]
+    return None if not times or any(t is None for t in times) else round(sum(times), 3)
 
 
 def mode_means(rows: list[dict[str, Any]], mode: str) -> dict[str, Any]:
