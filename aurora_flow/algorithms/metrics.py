@@ -1,5 +1,5 @@
 """Scoring numerics: the paper's tracking error J_track, dominant time constant, spectral radius,
-and the median / p95 of per-step timings.
+the median / p95 of per-step timings, and the bootstrap interval of a mean.
 
 Hand-written because J_track's window handling (T_trans falling between samples, weights,
 zero-energy references) is specific to the paper's Criterion 2 (Eq. (jtrack)).
@@ -16,6 +16,7 @@ if TYPE_CHECKING:
     import scipy.sparse as sps
 
 __all__ = [
+    "bootstrap_ci",
     "continuous_eigenvalues",
     "dominant_time_constant",
     "j_track",
@@ -178,3 +179,20 @@ def solve_stats(seconds: Sequence[float], fallbacks: int) -> dict[str, float | i
         return {}
     median, p95 = median_and_p95(1e3 * np.asarray(seconds, dtype=float))
     return {"solves": len(seconds), "solve_ms_median": median, "solve_ms_p95": p95, "fallbacks": int(fallbacks)}
+
+
+def bootstrap_ci(values: Sequence[float], *, resamples: int = 1000, level: float = 0.95,
+                 seed: int = 0) -> tuple[float, float]:
+    """Percentile bootstrap confidence interval of the mean of ``values`` (the paper's protocol:
+    95 %, B = 1000 resamples): the (1 − level)/2 and (1 + level)/2 quantiles of the means of
+    ``resamples`` samples drawn with replacement. Seeded, so a table is reproducible.
+    Cost O(B n). A single value gives the degenerate interval (v, v)."""
+    sample = np.asarray(values, dtype=float)
+    if sample.size == 0 or not np.all(np.isfinite(sample)):
+        raise ValueError("bootstrap_ci needs a non-empty sample of finite values")
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"level must lie in (0, 1), got {level}")
+    rng = np.random.default_rng(seed)
+    means = sample[rng.integers(0, sample.size, size=(resamples, sample.size))].mean(axis=1)
+    lo, hi = np.quantile(means, [(1.0 - level) / 2.0, (1.0 + level) / 2.0])
+    return float(lo), float(hi)
