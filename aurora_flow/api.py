@@ -872,7 +872,8 @@ def compare(
         runs[mode] = {"verdict": (outcome.result.get("verdict") or {}).get("passed"),
                       "nodes": node_tally(outcome.nodes.values()), "design_seconds": design_seconds(outcome.nodes)}
         for sc in outcome.result["evaluation"]["scenarios"]:
-            row = rows.setdefault(sc["name"], {"name": sc["name"], "perturbation": sc["perturbation"]})
+            row = rows.setdefault(sc["name"], {"name": sc["name"], "perturbation": sc["perturbation"],
+                                               "j_track_kind": sc.get("j_track_kind", "paper")})
             row[mode] = {"j_track": sc["j_track"], "stable": sc["stable"]}
             if sc.get("change"):  # a mid-run change: J_track from its arrival on, and whether it crossed τ
                 row[mode] |= {k: sc["change"][k] for k in ("j_track_after", "peak_e_bar_over_tau") if k in sc["change"]}

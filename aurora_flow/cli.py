@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
 import sys
 from collections.abc import Sequence
 from typing import Any
@@ -126,6 +127,21 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--cache-dir")
     p.add_argument("--no-cache", action="store_true")
     p.add_argument("--executor", help="serial | process | dask (or any executor plugin)")
+
+    p = sub.add_parser("bench", help="the paper's tables and figures regenerated beside its numbers: "
+                                     "DIR/report.html, DIR/results.json")
+    p.add_argument("--out", required=True, help="directory for report.html, results.json and the figures")
+    p.add_argument("--systems", help="comma-separated benchmarks (cdplayer, building, iss1r, iss12a, steel_profile, "
+                                     "panda, tiago, quadrotor; default: all eight, or the small ones with --quick)")
+    p.add_argument("--tables", help="comma-separated tables (systems, performance, j_track, adaptation, dwell, "
+                                    "routing, ablation, cost; default: all)")
+    p.add_argument("--seeds", type=int, help="fault-trial seeds (default 5, --quick 1)")
+    p.add_argument("--quick", action="store_true", help="one seed and magnitude, one swept parameter, the small "
+                                                        "systems: minutes instead of hours")
+    p.add_argument("--pipelines", default="pipelines", help="the directory of the benchmarks' pipeline files "
+                                                            "(with expert/)")
+    p.add_argument("--cache-dir")
+    p.add_argument("--executor", help="serial | process | dask (fault trials default to process)")
 
     p = sub.add_parser("cache", help="inspect or clear the result cache")
     p.add_argument("action", choices=["info", "clear"])
@@ -683,13 +699,13 @@ def _number_cell(v: Any) -> str:
     return "—" if v is None else (f"{v:.3g}" if isinstance(v, float) else str(v))
 
 
-def _names(text: str | None) -> list[str] | None:
+def _names(text: str | None, option: str = "--parameters", example: str = "mass,damping") -> list[str] | None:
     """A comma-separated list of names, or None when the option was not given."""
     if text is None:
         return None
     names = [v.strip() for v in text.split(",") if v.strip()]
     if not names:
-        raise UsageError(f"--parameters {text!r}: expected comma-separated parameter names, e.g. mass,damping")
+        raise UsageError(f"{option} {text!r}: expected comma-separated names, e.g. {example}")
     return names
 
 
@@ -773,6 +789,22 @@ def _efficiency(args: argparse.Namespace) -> int:
     return EXIT_OK if not result["failed"] else EXIT_FAILED
 
 
+def _bench(args: argparse.Namespace) -> int:
+    from aurora_flow.bench.run import bench
+
+    if args.seeds is not None and args.seeds < 1:
+        raise UsageError(f"--seeds {args.seeds}: must be ≥ 1")
+    command = "aurora " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:2] == ["bench"] else None
+    results = bench(args.out, systems=args.systems, table_names=_names(args.tables, "--tables", "j_track,routing"), seeds=args.seeds,
+                    quick=args.quick, pipelines=args.pipelines, cache_dir=args.cache_dir, executor=args.executor,
+                    command=command, say=None if not args.quiet else (lambda text: None))
+    failed = [m for m in results["measurements"] if m["error"]]
+    for m in failed:
+        print(f"FAILED {m['name']}: {m['error']}", file=sys.stderr)
+    print(f"wrote {os.path.join(args.out, 'report.html')} and results.json")
+    return EXIT_OK if not failed else EXIT_FAILED
+
+
 _COMMANDS = {
     "validate": _validate,
     "schema": _schema,
@@ -783,6 +815,7 @@ _COMMANDS = {
     "report": _report,
     "faults": _faults,
     "compare": _compare,
+    "bench": _bench,
     "design": _design,
     "codegen": _codegen,
 }

@@ -1,0 +1,184 @@
+"""The measurements behind ``aurora bench``'s tables: each one a public command (``aurora
+compare``, ``faults``, ``compare --sweep --efficiency``, a design's loop speedup) run through
+the result cache, so a second bench reuses every node whose fingerprint did not change and an
+interrupted one resumes where it stopped.
+
+Each measurement is stored as it completes in ``DIR/measurements/<name>.json`` with the command a
+user would type for it, its seconds and its nodes executed / served from the cache; a failing
+one is recorded with its error and the bench goes on (its cells then say so).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+import traceback
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from aurora_flow.bench.catalog import DWELL_SYSTEMS, ROUTING_SYSTEMS, Benchmark
+from aurora_flow.robustness import DEFAULT_SIZES
+
+#: static expert, GS, RLS-A, AURORA: the columns of Table "Closed-loop tracking error"
+MODES = ("none", "gain_scheduled", "rls", "aurora")
+
+
+@dataclass(frozen=True)
+class Settings:
+    """How much of each experiment a bench runs (``--quick`` or the paper's protocol)."""
+
+    quick: bool
+    seeds: int
+    magnitudes: int
+    sweep_sizes: tuple[float, ...] | None
+    sweep_parameters: int | None  # the first k declared parameters; None: all
+    cycles: int
+    speedup_steps: int
+    speedup_repeat: int
+
+    @classmethod
+    def for_run(cls, quick: bool, seeds: int | None) -> Settings:
+        if quick:
+            return cls(True, seeds or 1, 1, (2.0,), 1, 10, 1000, 2)
+        return cls(False, seeds or 5, 2, None, None, 10, 4000, 3)
+
+
+@dataclass
+class Measurement:
+    name: str
+    command: str
+    seconds: float
+    result: dict[str, Any] | None = None
+    error: str | None = None
+    nodes: dict[str, int] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "command": self.command, "seconds": round(self.seconds, 3),
+                "nodes": self.nodes, "error": self.error, "result": self.result}
+
+
+class NodeCounter:
+    """A progress hook that counts node events (executed / cached / failed) across commands."""
+
+    def __init__(self) -> None:
+        self.counts: dict[str, int] = {}
+
+    def __call__(self, event: str, node_id: str, done: int, total: int) -> None:
+        if event not in ("planned", "running"):
+            self.counts[event] = self.counts.get(event, 0) + 1
+
+    def since(self, before: dict[str, int]) -> dict[str, int]:
+        return {k: v - before.get(k, 0) for k, v in self.counts.items() if v - before.get(k, 0)}
+
+
+@dataclass
+class Plan:
+    """The measurements one bench makes, in order, with what each is for."""
+
+    steps: list[tuple[str, str, Callable[[], dict[str, Any]]]]
+
+    def names(self) -> list[str]:
+        return [name for name, _, _ in self.steps]
+
+
+def plan(benchmarks: Iterable[Benchmark], tables: set[str], settings: Settings, root: Path, out: Path,
+         cache_dir: str | None, executor: str | None, counter: NodeCounter) -> Plan:
+    """Which commands the selected ``tables`` need on the selected ``benchmarks``; figures go to
+    ``out/runs/<measurement>/``."""
+    from aurora_flow import api
+
+    opts = {"cache_dir": cache_dir, "progress": counter}
+    cache = f" --cache-dir {cache_dir}" if cache_dir else ""
+    ex = f" --executor {executor}" if executor else ""
+    steps: list[tuple[str, str, Callable[[], dict[str, Any]]]] = []
+    needs_compare = tables & {"j_track", "performance", "ablation", "cost", "systems"}
+    for b in benchmarks:
+        pipeline, expert = b.pipeline(root), b.expert(root)
+        if needs_compare:
+            steps.append((f"compare-{b.key}", f"aurora compare {pipeline}{cache}{ex} --json",
+                          lambda p=pipeline: api.compare(p, modes=MODES, executor=executor, **opts)))
+            if tables & {"j_track", "performance"}:
+                steps.append((f"expert-{b.key}", f"aurora compare {expert} --modes none{cache}{ex} --json",
+                              lambda p=expert: api.compare(p, modes=("none",), executor=executor, **opts)))
+        if tables & {"routing", "dwell"} and b.key in set(ROUTING_SYSTEMS) | set(DWELL_SYSTEMS):
+            steps.append((f"faults-{b.key}",
+                          (f"aurora faults {pipeline} --category all --seeds {settings.seeds} "
+                          f"--magnitudes {settings.magnitudes}{cache} --executor {executor or 'process'} --json"),
+                          lambda p=pipeline, k=b.key: api.faults(
+                              p, seeds=settings.seeds, magnitudes=settings.magnitudes, executor=executor or "process",
+                              out=out / "runs" / f"faults-{k}", **opts)))
+        if "adaptation" in tables:
+            parameters = _sweep_parameters(pipeline, settings.sweep_parameters)
+            sizes = settings.sweep_sizes
+            command = (f"aurora compare {pipeline} --sweep --efficiency --cycles {settings.cycles}"
+                       + (f" --sizes {','.join(f'{s:g}' for s in sizes)}" if sizes else "")
+                       + (f" --parameters {','.join(parameters)}" if parameters else "") + f"{cache}{ex} --json")
+            steps.append((f"efficiency-{b.key}", command,
+                          lambda p=pipeline, ps=parameters, sz=sizes, k=b.key: api.adaptation_efficiency(
+                              p, cycles=settings.cycles, sweep_sizes=sz or DEFAULT_SIZES, sweep_parameters=ps,
+                              executor=executor, out=out / "runs" / f"efficiency-{k}", **opts)))
+        if "j_track" in tables:
+            steps.append((f"tracking-{b.key}", f"aurora run {pipeline} (supervision.mode: aurora) --out DIR{cache}",
+                          lambda p=pipeline, k=b.key: _tracking(p, out / "runs" / f"tracking-{k}", cache_dir,
+                                                                counter)))
+        if "cost" in tables:
+            steps.append((f"speedup-{b.key}", f"(Python) aurora_flow.bench.speedup.loop_speedup(api.run({pipeline}))",
+                          lambda p=pipeline: _speedup(p, settings, cache_dir, counter)))
+    return Plan(steps)
+
+
+def _sweep_parameters(pipeline: Path, first: int | None) -> list[str] | None:
+    """The first ``first`` declared parameters of the pipeline's system (None: all of them)."""
+    if first is None:
+        return None
+    from aurora_flow import api
+
+    return [p["name"] for p in api.system_report(pipeline)["parameters"][:first]]
+
+
+def _tracking(pipeline: Path, out: Path, cache_dir: str | None, counter: NodeCounter) -> dict[str, Any]:
+    """AURORA's run of ``pipeline`` with its figures in ``out`` (served from the compare's cache)."""
+    from aurora_flow import api
+
+    spec = api.validate(pipeline).spec
+    spec = spec.model_copy(update={"supervision": spec.supervision.model_copy(update={"mode": "aurora"})})
+    outcome = api.run(spec, out=out, cache_dir=cache_dir, progress=counter)
+    return {"j_track_mean": outcome.result["evaluation"]["j_track_mean"], "figures": sorted(
+        p.name for p in out.glob("*.png"))}
+
+
+def _speedup(pipeline: Path, settings: Settings, cache_dir: str | None, counter: NodeCounter) -> dict[str, Any]:
+    from aurora_flow import api
+    from aurora_flow.bench.speedup import loop_speedup
+
+    outcome = api.run(pipeline, cache_dir=cache_dir, progress=counter)
+    return loop_speedup(outcome, settings.speedup_steps, settings.speedup_repeat)
+
+
+def measure(steps: Plan, out: Path, counter: NodeCounter, say: Callable[[str], None] | None = None
+            ) -> dict[str, Measurement]:
+    """Run every step of ``steps``, storing each measurement in ``out/measurements`` as it ends."""
+    say = say or (lambda text: print(text, file=sys.stderr, flush=True))
+    store = out / "measurements"
+    store.mkdir(parents=True, exist_ok=True)
+    done: dict[str, Measurement] = {}
+    for i, (name, command, call) in enumerate(steps.steps, 1):
+        say(f"[bench {i}/{len(steps.steps)}] {name}: {command}")
+        before = dict(counter.counts)
+        start = time.perf_counter()
+        try:
+            m = Measurement(name, command, 0.0, result=call())
+        except Exception as exc:  # noqa: BLE001 - one failing experiment is reported, the others still run
+            m = Measurement(name, command, 0.0, error=f"{type(exc).__name__}: {exc}".splitlines()[0])
+            say(f"[bench {i}/{len(steps.steps)}] {name} FAILED: {m.error}")
+            (store / f"{name}.traceback.txt").write_text(traceback.format_exc(), encoding="utf-8")
+        m.seconds = time.perf_counter() - start
+        m.nodes = counter.since(before)
+        (store / f"{name}.json").write_text(json.dumps(m.to_dict(), indent=1, default=str) + "\n", encoding="utf-8")
+        nodes = ", ".join(f"{v} {k}" for k, v in sorted(m.nodes.items())) or "no graph nodes"
+        say(f"[bench {i}/{len(steps.steps)}] {name}: {m.seconds:.1f} s ({nodes})")
+        done[name] = m
+    return done
