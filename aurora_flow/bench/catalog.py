@@ -46,6 +46,9 @@ BY_KEY = {b.key: b for b in BENCHMARKS}
 ROUTING_SYSTEMS = ("cdplayer", "building", "iss1r", "iss12a", "panda")
 #: the paper's Table "Dwell-time verification": the linear systems it lists
 DWELL_SYSTEMS = ("cdplayer", "building", "iss1r", "iss12a")
+#: the paper's Figure "Tracking responses": one representative system per category (linear,
+#: nonlinear robot, distributed parameter); the first selected system when none of them is
+RESPONSE_SYSTEMS = ("iss1r", "panda", "steel_profile")
 #: the paper's ablation systems
 ABLATION_SYSTEMS = ("building", "panda", "steel_profile")
 

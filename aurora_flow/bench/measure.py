@@ -19,7 +19,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from aurora_flow.bench.catalog import DWELL_SYSTEMS, ROUTING_SYSTEMS, Benchmark
+from aurora_flow.bench.catalog import (
+    DWELL_SYSTEMS,
+    RESPONSE_SYSTEMS,
+    ROUTING_SYSTEMS,
+    Benchmark,
+)
 from aurora_flow.robustness import DEFAULT_SIZES
 
 #: static expert, GS, RLS-A, AURORA: the columns of Table "Closed-loop tracking error"
@@ -94,6 +99,8 @@ def plan(benchmarks: Iterable[Benchmark], tables: set[str], settings: Settings, 
     cache = f" --cache-dir {cache_dir}" if cache_dir else ""
     ex = f" --executor {executor}" if executor else ""
     steps: list[tuple[str, str, Callable[[], dict[str, Any]]]] = []
+    benchmarks = list(benchmarks)
+    response_systems = {b.key for b in benchmarks if b.key in RESPONSE_SYSTEMS} or {benchmarks[0].key}
     needs_compare = tables & {"j_track", "performance", "ablation", "cost", "systems"}
     for b in benchmarks:
         pipeline, expert = b.pipeline(root), b.expert(root)
@@ -120,10 +127,19 @@ def plan(benchmarks: Iterable[Benchmark], tables: set[str], settings: Settings, 
                           lambda p=pipeline, ps=parameters, sz=sizes, k=b.key: api.adaptation_efficiency(
                               p, cycles=settings.cycles, sweep_sizes=sz or DEFAULT_SIZES, sweep_parameters=ps,
                               executor=executor, out=out / "runs" / f"efficiency-{k}", **opts)))
-        if "j_track" in tables:
-            steps.append((f"tracking-{b.key}", f"aurora run {pipeline} (supervision.mode: aurora) --out DIR{cache}",
-                          lambda p=pipeline, k=b.key: _tracking(p, out / "runs" / f"tracking-{k}", cache_dir,
-                                                                counter)))
+        if "j_track" in tables and b.key in response_systems:
+            steps.append((f"responses-{b.key}", (f"aurora run {expert}, and {pipeline} under supervision.mode rls "
+                                                f"and aurora, --out DIR{cache}"),
+                          lambda p=pipeline, e=expert, k=b.key: _responses(p, e, out / "runs" / f"responses-{k}",
+                                                                           cache_dir, counter)))
+            steps.append((f"robustness-{b.key}", command.replace(" --efficiency --cycles " + str(settings.cycles), ""),
+                          lambda p=pipeline, ps=parameters, sz=sizes, k=b.key: api.robustness_curve(
+                              p, sizes=sz, parameters=ps, executor=executor,
+                              out=out / "runs" / f"robustness-{k}", **opts)))
+            if b.key == "iss1r":  # the paper's Figure "Online monitoring during a C2 event on ISS 1R"
+                event = root / "iss1r_mass_event.yaml"
+                steps.append(("monitoring-iss1r", f"aurora run {event} --out DIR{cache}",
+                              lambda e=event: _figures_of(e, out / "runs" / "monitoring-iss1r", cache_dir, counter)))
         if "cost" in tables:
             steps.append((f"speedup-{b.key}", f"(Python) aurora_flow.bench.speedup.loop_speedup(api.run({pipeline}))",
                           lambda p=pipeline: _speedup(p, settings, cache_dir, counter)))
@@ -139,15 +155,36 @@ def _sweep_parameters(pipeline: Path, first: int | None) -> list[str] | None:
     return [p["name"] for p in api.system_report(pipeline)["parameters"][:first]]
 
 
-def _tracking(pipeline: Path, out: Path, cache_dir: str | None, counter: NodeCounter) -> dict[str, Any]:
-    """AURORA's run of ``pipeline`` with its figures in ``out`` (served from the compare's cache)."""
+def _responses(pipeline: Path, expert: Path, out: Path, cache_dir: str | None, counter: NodeCounter
+               ) -> dict[str, Any]:
+    """The paper's Figure "Tracking responses under ±20 % perturbation" for one system: its first
+    perturbed scenario under the expert design, RLS-A and AURORA (runs served from the compare's
+    cache), drawn in ``out/responses.png``, with AURORA's own tracking and supervision figures."""
+    from aurora_flow import api
+    from aurora_flow.bench.figures import plot_responses
+
+    def run(source: Path, mode: str, directory: Path | None = None) -> Any:
+        spec = api.validate(source).spec
+        spec = spec.model_copy(update={"supervision": spec.supervision.model_copy(update={"mode": mode})})
+        return api.run(spec, out=directory, cache_dir=cache_dir, progress=counter)
+
+    outcomes = {"expert": run(expert, "none"), "rls": run(pipeline, "rls"), "aurora": run(pipeline, "aurora", out)}
+    scenarios = outcomes["aurora"].result["evaluation"]["scenarios"]
+    chosen = next((s for s in scenarios if s["perturbation"]), scenarios[0])["name"]
+    runs = {m: o.nodes[f"evaluation[{chosen}]"].output.artifact for m, o in outcomes.items()
+            if f"evaluation[{chosen}]" in o.nodes and o.nodes[f"evaluation[{chosen}]"].output is not None}
+    plot_responses(runs, out / "responses.png", f"{outcomes['aurora'].result['system']['name']}: {chosen}")
+    return {"scenario": chosen, "j_track": {m: sc.j_track for m, sc in runs.items()},
+            "figures": sorted(p.name for p in out.glob("*.png"))}
+
+
+def _figures_of(pipeline: Path, out: Path, cache_dir: str | None, counter: NodeCounter) -> dict[str, Any]:
+    """``aurora run pipeline --out out``: its J_track and the figures it wrote."""
     from aurora_flow import api
 
-    spec = api.validate(pipeline).spec
-    spec = spec.model_copy(update={"supervision": spec.supervision.model_copy(update={"mode": "aurora"})})
-    outcome = api.run(spec, out=out, cache_dir=cache_dir, progress=counter)
-    return {"j_track_mean": outcome.result["evaluation"]["j_track_mean"], "figures": sorted(
-        p.name for p in out.glob("*.png"))}
+    outcome = api.run(pipeline, out=out, cache_dir=cache_dir, progress=counter)
+    return {"j_track_mean": outcome.result["evaluation"]["j_track_mean"],
+            "figures": sorted(p.name for p in out.glob("*.png"))}
 
 
 def _speedup(pipeline: Path, settings: Settings, cache_dir: str | None, counter: NodeCounter) -> dict[str, Any]:

@@ -26,8 +26,12 @@ from aurora_flow.bench.figures import plot_ours_vs_paper
 RESULTS_JSON = "results.json"
 #: rough wall times (s) of each measurement under the full protocol on a 2-core machine, from the
 #: runs recorded in docs/notes.md; only for the estimate printed before a bench starts
-ROUGH_SECONDS = {"compare": 300, "expert": 60, "faults": 2400, "efficiency": 1800, "tracking": 30, "speedup": 60}
+ROUGH_SECONDS = {"compare": 300, "expert": 60, "faults": 2400, "efficiency": 1800, "robustness": 1800,
+                 "responses": 30, "monitoring": 150, "speedup": 60}
 QUICK_FRACTION = {"faults": 0.1, "efficiency": 0.1}
+#: the figures of a measurement's run directory the report shows (default: all): the monitored
+#: metrics of one C2 trial per system, the responses figure and AURORA's tracking
+RUN_FIGURES = {"faults": ("supervision-C2.png",), "responses": ("responses.png", "tracking.png")}
 
 
 def bench(out: str | Path, *, systems: str | None = None, table_names: Iterable[str] | None = None,
@@ -114,6 +118,8 @@ def _figures(built: dict[str, dict[str, Any]], out: Path, measurements: dict[str
             if plot_ours_vs_paper(built[table_id], keys, path, ylabel):
                 figures.append((path, f"{built[table_id]['title']}: ours beside the paper's"))
     for name in measurements:
+        shown = RUN_FIGURES.get(name.split("-", 1)[0])
         for png in sorted((out / "runs" / name).glob("*.png")):
-            figures.append((png, f"{name}: {png.name}"))
+            if shown is None or png.name in shown:
+                figures.append((png, f"{name}: {png.name}"))
     return figures
