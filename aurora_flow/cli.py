@@ -140,6 +140,13 @@ def _parser() -> argparse.ArgumentParser:
                                                         "systems: minutes instead of hours")
     p.add_argument("--pipelines", default="pipelines", help="the directory of the benchmarks' pipeline files "
                                                             "(with expert/)")
+    p.add_argument("--backends", default="rule_based",
+                   help="comma-separated llm_backend plugins whose Central Agent designs each benchmark from its "
+                        "description (one column each; e.g. rule_based,litellm)")
+    p.add_argument("--model", help="model of the litellm backend (e.g. openai/gpt-4o)")
+    p.add_argument("--api-base", help="server URL of the litellm backend (local Ollama / vLLM)")
+    p.add_argument("--llm-param", action="append", default=[], metavar="KEY=JSON",
+                   help="another param of the LLM backends (e.g. transcript=\"run.jsonl\" for replay)")
     p.add_argument("--cache-dir")
     p.add_argument("--executor", help="serial | process | dask (fault trials default to process)")
 
@@ -175,14 +182,20 @@ def _llm_arguments(p: argparse.ArgumentParser, default_backend: str) -> None:
     p.add_argument("--json", action="store_true", help="print the result record as JSON")
 
 
-def _llm_params(args: argparse.Namespace) -> dict[str, Any]:
+def _key_values(items: Sequence[str]) -> dict[str, Any]:
+    """KEY=JSON options as a dict (a value that is not JSON is taken as a string)."""
     params: dict[str, Any] = {}
-    for item in args.llm_param:
+    for item in items:
         key, _, raw = item.partition("=")
         try:
             params[key] = json.loads(raw)
         except json.JSONDecodeError:
             params[key] = raw
+    return params
+
+
+def _llm_params(args: argparse.Namespace) -> dict[str, Any]:
+    params = _key_values(args.llm_param)
     if args.model:
         params["model"] = args.model
     if args.api_base:
@@ -795,9 +808,13 @@ def _bench(args: argparse.Namespace) -> int:
     if args.seeds is not None and args.seeds < 1:
         raise UsageError(f"--seeds {args.seeds}: must be ≥ 1")
     command = "aurora " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:2] == ["bench"] else None
-    results = bench(args.out, systems=args.systems, table_names=_names(args.tables, "--tables", "j_track,routing"), seeds=args.seeds,
-                    quick=args.quick, pipelines=args.pipelines, cache_dir=args.cache_dir, executor=args.executor,
-                    command=command, say=None if not args.quiet else (lambda text: None))
+    llm = {**_key_values(args.llm_param), **({"model": args.model} if args.model else {}),
+           **({"api_base": args.api_base} if args.api_base else {})}
+    agents = {b: ({} if b == "rule_based" else llm) for b in _names(args.backends, "--backends", "rule_based,litellm") or []}
+    results = bench(args.out, systems=args.systems, table_names=_names(args.tables, "--tables", "j_track,routing"),
+                    seeds=args.seeds, quick=args.quick, pipelines=args.pipelines, cache_dir=args.cache_dir,
+                    executor=args.executor, command=command, agents=agents,
+                    say=None if not args.quiet else (lambda text: None))
     failed = [m for m in results["measurements"] if m["error"]]
     for m in failed:
         print(f"FAILED {m['name']}: {m['error']}", file=sys.stderr)

@@ -20,6 +20,8 @@ class Benchmark:
     label: str
     linear: bool
     has_expert_file: bool
+    #: what a user would tell the Central Agent (``aurora design``) about this benchmark
+    description: str
     quick: bool = False
 
     def pipeline(self, root: Path) -> Path:
@@ -30,14 +32,30 @@ class Benchmark:
 
 
 BENCHMARKS: tuple[Benchmark, ...] = (
-    Benchmark("cdplayer", "CD player", True, True),
-    Benchmark("building", "Building", True, True, quick=True),
-    Benchmark("iss1r", "ISS 1R", True, True),
-    Benchmark("iss12a", "ISS 12A", True, True),
-    Benchmark("steel_profile", "Steel profile", True, True),
-    Benchmark("panda", "7-DOF manipulator (Panda)", False, True),
-    Benchmark("tiago", "Mobile manipulator (TIAGo)", False, True),
-    Benchmark("quadrotor", "Quadrotor", False, False),
+    Benchmark("cdplayer", "CD player", True, True,
+              "Radial tracking of a CD player's optical pickup arm, two inputs and two outputs, "
+              "robust to ±20 % changes of mass and damping."),
+    Benchmark("building", "Building", True, True,
+              "Vibration suppression of a building under a ground disturbance, one actuator and one "
+              "sensor, robust to ±20 % changes of mass and damping.", quick=True),
+    Benchmark("iss1r", "ISS 1R", True, True,
+              "Attitude tracking of the ISS component 1R, a lightly damped flexible structure with three "
+              "inputs and three outputs, robust to ±20 % changes of mass and damping."),
+    Benchmark("iss12a", "ISS 12A", True, True,
+              "Robust attitude tracking of the ISS component 12A, closely spaced flexible modes, three "
+              "inputs and three outputs, robust to ±20 % changes of mass and damping."),
+    Benchmark("steel_profile", "Steel profile", True, True,
+              "Thermal regulation of a steel profile cooled by seven nozzles, six temperature sensors, "
+              "robust to ±20 % changes of the thermal conductivity."),
+    Benchmark("panda", "7-DOF manipulator (Panda)", False, True,
+              "Joint trajectory tracking of a 7-DOF flexible-joint manipulator with torque limits, "
+              "robust to ±20 % payload mass and link damping."),
+    Benchmark("tiago", "Mobile manipulator (TIAGo)", False, True,
+              "Whole-body control of a mobile manipulator, seven arm joints and the base, robust to "
+              "±20 % payload mass and link damping."),
+    Benchmark("quadrotor", "Quadrotor", False, False,
+              "Aggressive trajectory tracking of a quadrotor with four rotors, robust to ±20 % changes of "
+              "the rotor constants."),
 )
 
 BY_KEY = {b.key: b for b in BENCHMARKS}

@@ -29,6 +29,9 @@ from aurora_flow.robustness import DEFAULT_SIZES
 
 #: static expert, GS, RLS-A, AURORA: the columns of Table "Closed-loop tracking error"
 MODES = ("none", "gain_scheduled", "rls", "aurora")
+#: what every method of a benchmark shares (its protocol): the plant model, how it is simulated,
+#: the scenarios and the supervision settings; a design chooses the rest
+PROTOCOL_FIELDS = ("system", "simulation", "data_dir", "evaluation", "supervision")
 
 
 @dataclass(frozen=True)
@@ -43,12 +46,16 @@ class Settings:
     cycles: int
     speedup_steps: int
     speedup_repeat: int
+    #: Central Agent backends designing each benchmark from its description: {name: llm params}
+    agents: dict[str, dict[str, Any]] = field(default_factory=lambda: {"rule_based": {}})
 
     @classmethod
-    def for_run(cls, quick: bool, seeds: int | None) -> Settings:
+    def for_run(cls, quick: bool, seeds: int | None,
+                agents: dict[str, dict[str, Any]] | None = None) -> Settings:
+        agents = agents if agents is not None else {"rule_based": {}}
         if quick:
-            return cls(True, seeds or 1, 1, (2.0,), 1, 10, 1000, 2)
-        return cls(False, seeds or 5, 2, None, None, 10, 4000, 3)
+            return cls(True, seeds or 1, 1, (2.0,), 1, 10, 1000, 2, agents)
+        return cls(False, seeds or 5, 2, None, None, 10, 4000, 3, agents)
 
 
 @dataclass
@@ -110,6 +117,15 @@ def plan(benchmarks: Iterable[Benchmark], tables: set[str], settings: Settings, 
             if tables & {"j_track", "performance"}:
                 steps.append((f"expert-{b.key}", f"aurora compare {expert} --modes none{cache}{ex} --json",
                               lambda p=expert: api.compare(p, modes=("none",), executor=executor, **opts)))
+        if tables & {"j_track", "performance", "cost"}:
+            for backend, llm_params in settings.agents.items():
+                steps.append((f"agent-{b.key}-{backend}",
+                              (f"aurora design {json.dumps(b.description)} --system {b.key} --backend {backend} "
+                               f"--out pipeline.yaml, with {pipeline}'s {', '.join(PROTOCOL_FIELDS)}; "
+                               f"aurora compare pipeline.yaml --modes none,aurora{cache}{ex} --json"),
+                              lambda bb=b, p=pipeline, be=backend, lp=llm_params: _agent(
+                                  bb, p, be, lp, out / "runs" / f"agent-{bb.key}-{be}", cache_dir, executor,
+                                  counter)))
         if tables & {"routing", "dwell"} and b.key in set(ROUTING_SYSTEMS) | set(DWELL_SYSTEMS):
             steps.append((f"faults-{b.key}",
                           (f"aurora faults {pipeline} --category all --seeds {settings.seeds} "
@@ -176,6 +192,40 @@ def _responses(pipeline: Path, expert: Path, out: Path, cache_dir: str | None, c
     plot_responses(runs, out / "responses.png", f"{outcomes['aurora'].result['system']['name']}: {chosen}")
     return {"scenario": chosen, "j_track": {m: sc.j_track for m, sc in runs.items()},
             "figures": sorted(p.name for p in out.glob("*.png"))}
+
+
+def _agent(b: Benchmark, pipeline: Path, backend: str, llm_params: dict[str, Any], out: Path,
+           cache_dir: str | None, executor: str | None, counter: NodeCounter) -> dict[str, Any]:
+    """The Central Agent's design of benchmark ``b`` from its description alone (no pipeline file
+    written by people: the paper's full autonomy) — its data, ROM and control sections —, on the
+    benchmark pipeline's plant, scenarios and supervision settings (:data:`PROTOCOL_FIELDS`), so
+    its J_track compares with the other columns'. The
+    pipeline it ran is written to ``out/pipeline.yaml``; ``aurora run`` of it reproduces the run."""
+    import yaml
+
+    from aurora_flow import api
+
+    start = time.perf_counter()
+    designed = api.design(b.description, system=b.key, backend=backend, llm_params=llm_params,
+                          cache_dir=cache_dir)
+    design_seconds = time.perf_counter() - start
+    protocol = api.validate(pipeline).spec
+    spec = designed.pipeline.spec.model_copy(update={"name": f"{b.key}-agent-{backend}", **{
+        field: getattr(protocol, field) for field in PROTOCOL_FIELDS}})
+    out.mkdir(parents=True, exist_ok=True)
+    header = "".join(f"# {line}\n" for text in (
+        f"The Central Agent's design ({backend}) of: {b.description}",
+        f"with the {', '.join(PROTOCOL_FIELDS)} sections of {pipeline} (the benchmark's protocol).",
+        *designed.notes) for line in text.splitlines())
+    (out / "pipeline.yaml").write_text(header + yaml.safe_dump(
+        spec.model_dump(mode="json", exclude={"design_loop"}, exclude_unset=True), sort_keys=False,
+        allow_unicode=True, width=100), encoding="utf-8")
+    result = api.compare(spec, modes=("none", "aurora"), executor=executor, cache_dir=cache_dir, progress=counter)
+    info = designed.to_dict()
+    result["agent"] = {"backend": backend, "model": info["model"], "fallback": info["fallback"],
+                       "choice": info["choice"], "totals": info["totals"], "notes": info["notes"],
+                       "seconds": round(design_seconds, 3)}
+    return result
 
 
 def _figures_of(pipeline: Path, out: Path, cache_dir: str | None, counter: NodeCounter) -> dict[str, Any]:

@@ -26,7 +26,7 @@ from aurora_flow.bench.figures import plot_ours_vs_paper
 RESULTS_JSON = "results.json"
 #: rough wall times (s) of each measurement under the full protocol on a 2-core machine, from the
 #: runs recorded in docs/notes.md; only for the estimate printed before a bench starts
-ROUGH_SECONDS = {"compare": 300, "expert": 60, "faults": 2400, "efficiency": 1800, "robustness": 1800,
+ROUGH_SECONDS = {"compare": 300, "expert": 60, "agent": 150, "faults": 2400, "efficiency": 1800, "robustness": 1800,
                  "responses": 30, "monitoring": 150, "speedup": 60}
 QUICK_FRACTION = {"faults": 0.1, "efficiency": 0.1}
 #: the figures of a measurement's run directory the report shows (default: all): the monitored
@@ -37,8 +37,11 @@ RUN_FIGURES = {"faults": ("supervision-C2.png",), "responses": ("responses.png",
 def bench(out: str | Path, *, systems: str | None = None, table_names: Iterable[str] | None = None,
           seeds: int | None = None, quick: bool = False, pipelines: str | Path = "pipelines",
           cache_dir: str | None = None, executor: str | None = None, command: str | None = None,
+          agents: dict[str, dict[str, Any]] | None = None,
           say: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """Run the bench and write its report; returns the results.json document."""
+    """Run the bench and write its report; returns the results.json document. ``agents``: the
+    Central Agent backends that design each benchmark from its description, with their LLM
+    params (default: the rule-based backend alone)."""
     say = say or (lambda text: print(text, file=sys.stderr, flush=True))
     out, root = Path(out), Path(pipelines)
     if not root.is_dir() or not (root / "expert").is_dir():
@@ -49,7 +52,7 @@ def bench(out: str | Path, *, systems: str | None = None, table_names: Iterable[
     if unknown:
         raise KeyError(f"unknown table {', '.join(map(repr, unknown))} (expected some of {', '.join(tables.TABLES)})")
     selected = catalog.select(systems, quick)
-    settings = measure.Settings.for_run(quick, seeds)
+    settings = measure.Settings.for_run(quick, seeds, agents)
     counter = measure.NodeCounter()
     steps = measure.plan(selected, set(names), settings, root, out, cache_dir, executor, counter)
     say(f"aurora bench: {len(steps.steps)} measurements on {', '.join(b.key for b in selected)}; "

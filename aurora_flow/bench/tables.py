@@ -38,7 +38,7 @@ TITLES = {
     "cost": "Computational cost per system",
 }
 METHODS = (("expert", "Expert"), ("gain_scheduled", "GS"), ("rls", "RLS-A"),
-           ("aurora", "AURORA (rule-based)"))
+           ("aurora", "AURORA, pipeline file"))
 NOT_RUN = "not run (select it with --systems)"
 OFFLINE = "needs an LLM backend: the offline rule-based backend generates no plugin code"
 
@@ -110,6 +110,7 @@ def systems(selected: Sequence[Benchmark], measurements: Mapping[str, Measuremen
 
 def j_track(selected: Sequence[Benchmark], measurements: Mapping[str, Measurement]) -> dict[str, Any]:
     rows = []
+    backends = agent_backends(measurements)
     for b in selected:
         paper = claims.J_TRACK[b.key]
         row: dict[str, Any] = {"system": b.label}
@@ -118,11 +119,21 @@ def j_track(selected: Sequence[Benchmark], measurements: Mapping[str, Measuremen
         compare, why = _result(measurements, f"compare-{b.key}")
         for mode, _ in METHODS[1:]:
             row[mode] = _mean_cell(compare, mode, paper[mode]) if compare else cell(None, paper[mode], note=why)
+        for backend in backends:
+            agent, why_a = _result(measurements, f"agent-{b.key}-{backend}")
+            p_agent = None if backend == "rule_based" else paper["aurora"]
+            row[f"agent:{backend}"] = _mean_cell(agent, "aurora", p_agent) if agent else cell(None, p_agent,
+                                                                                            note=why_a)
+            if agent:
+                choice = agent["agent"]["choice"]
+                row[f"design:{backend}"] = f"{choice.get('rom_method')} + {choice.get('controller')}"
         row["kind"] = _kind(compare)
         rows.append(row)
+    agent_columns = [c for backend in backends for c in ((f"agent:{backend}", _agent_label(backend), True),
+                                                         (f"design:{backend}", "its design", False))]
     return {"id": "j_track", "title": TITLES["j_track"],
             "columns": _columns([("system", "System", False), *((k, v, True) for k, v in METHODS),
-                                 ("kind", "J_track reading", False)]),
+                                 *agent_columns, ("kind", "J_track reading", False)]),
             "rows": rows,
             "notes": [("Mean over the pipeline's 8 scenarios (4 nominal, 4 at ±20 % on the declared parameters), "
                       "with the 95 % bootstrap interval over the scenarios; ✗ when a scenario is unstable."),
@@ -146,30 +157,63 @@ def _kind(compare: Mapping[str, Any] | None) -> str | None:
                             else "the paper's, by ‖y_ref‖" for k in kinds))
 
 
+def agent_backends(measurements: Mapping[str, Measurement]) -> list[str]:
+    """The Central Agent backends the bench ran (measurements ``agent-<system>-<backend>``)."""
+    return sorted({name.split("-", 2)[2] for name in measurements if name.startswith("agent-")})
+
+
+def _agent_label(backend: str) -> str:
+    return f"AURORA, Central Agent ({backend.replace('_', '-')})"
+
+
+def _methods(measurements: Mapping[str, Measurement]) -> list[tuple[str, str, str, str, str | None]]:
+    """(key, label, measurement prefix, supervision mode, the paper's row) of every method: the
+    expert file static, GS, RLS-A and AURORA on the pipeline file, and AURORA on each Central
+    Agent backend's design (the paper's Scripted Pipeline for the rule-based one, GPT-5's for an LLM)."""
+    methods = [("expert", "Expert (static)", "expert", "none", "expert"),
+               ("gain_scheduled", "GS", "compare", "gain_scheduled", "gain_scheduled"),
+               ("rls", "RLS-A", "compare", "rls", "rls"),
+               ("aurora", "AURORA, pipeline file (rule-based)", "compare", "aurora", None)]
+    for backend in agent_backends(measurements):
+        methods.append((f"agent:{backend}", _agent_label(backend), f"agent-{{key}}-{backend}", "aurora",
+                        "aurora" if backend == "rule_based" else "gpt-5"))
+    return methods
+
+
+def _source(measurements: Mapping[str, Measurement], prefix: str, key: str) -> tuple[dict[str, Any] | None, str | None]:
+    name = prefix.format(key=key) if "{key}" in prefix else f"{prefix}-{key}"
+    return _result(measurements, name)
+
+
 def performance(selected: Sequence[Benchmark], measurements: Mapping[str, Measurement]) -> dict[str, Any]:
     rows = []
-    measured = [(b, _result(measurements, f"expert-{b.key}")[0], _result(measurements, f"compare-{b.key}")[0])
-                for b in selected]
-    measured = [(b, e, c) for b, e, c in measured if e and c]
-    for method, label in METHODS:
-        paper = claims.PERFORMANCE[method]
-        successes, gains = 0, []
-        for _, expert, compare in measured:
-            source, mode = (expert, "none") if method == "expert" else (compare, method)
+    experts = {b.key: _result(measurements, f"expert-{b.key}")[0] for b in selected}
+    for key, label, prefix, mode, paper_row in _methods(measurements):
+        paper = claims.PERFORMANCE.get(paper_row or "", {})
+        successes, autonomous, gains, n = 0, 0, [], 0
+        for b in selected:
+            source, _ = _source(measurements, prefix, b.key)
+            expert = experts[b.key]
+            if source is None or expert is None:
+                continue
+            n += 1
             stable = source["mean"][mode]["unstable"] == 0 and not any(f["mode"] == mode for f in source["failed"])
-            successes += bool(stable and source["runs"][mode]["verdict"])
+            success = bool(stable and source["runs"][mode]["verdict"])
+            successes += success
+            # designed from the description with no file written by people and no fallback
+            autonomous += success and key.startswith("agent:") and not source["agent"]["fallback"]
             j_e, j_m = expert["mean"]["none"]["perturbed"], source["mean"][mode]["perturbed"]
-            if method != "expert" and isinstance(j_e, float) and isinstance(j_m, float) and j_e > 0:
+            if key != "expert" and isinstance(j_e, float) and isinstance(j_m, float) and j_e > 0:
                 gains.append(100.0 * (j_e - j_m) / j_e)
-        n = len(measured)
         gain = sum(gains) / len(gains) if gains else None
-        p_gain = paper["improvement"][0] if paper["improvement"] else None
-        rows.append({"method": "Expert (static)" if method == "expert" else label,
-                     "success": cell(f"{successes}/{n}" if n else None, f"{paper['success']}/8",
-                                     note=None if n else "no system measured"),
+        p_gain = paper["improvement"][0] if paper.get("improvement") else None
+        rows.append({"method": label,
+                     "success": cell(f"{successes}/{n}" if n else None,
+                                     f"{paper['success']}/8" if paper else None, note=None if n else "not run"),
                      "improvement": cell(gain, p_gain, values=gains,
-                                         note="the reference itself" if method == "expert" else None),
-                     "full_autonomy": cell(None, f"{paper['full_autonomy']}/8", note="not measured (notes)")})
+                                         note="the reference itself" if key == "expert" else None),
+                     "full_autonomy": cell(f"{autonomous}/{n}" if n else None,
+                                           f"{paper['full_autonomy']}/8" if paper else None)})
     return {"id": "performance", "title": TITLES["performance"],
             "columns": _columns([("method", "Method", False), ("success", "Success", True),
                                  ("improvement", "Improvement over the static expert (%)", True),
@@ -179,10 +223,13 @@ def performance(selected: Sequence[Benchmark], measurements: Mapping[str, Measur
                       "ε_L2 < 0.05, no constraint violated: the paper's Table 'Evaluation protocol')."),
                       ("Improvement: 100 (J_expert − J_method) / J_expert on the perturbed scenarios, averaged "
                       "over the systems measured, with the bootstrap interval over the systems."),
-                      "The paper's row for this method is its Scripted Pipeline (SP) for AURORA (rule-based).",
-                      ("Full autonomy is not measured: every pipeline run here is a YAML file written by people, "
-                       "not the Central Agent's design from a description (`aurora design`).")],
-            "commands": _commands(measurements, ("compare", "expert"))}
+                      ("Full autonomy: a success designed from the benchmark's description by the Central Agent "
+                       "(`aurora design`), with no pipeline file written by people and no fallback; the "
+                       "methods on the pipeline files are 0 by construction."),
+                      ("The paper's row beside the rule-based Central Agent is its Scripted Pipeline (SP), "
+                       "the hard-coded decision tree; beside an LLM backend, GPT-5's; the pipeline files have "
+                       "no counterpart in the paper.")],
+            "commands": _commands(measurements, ("compare", "expert", "agent"))}
 
 
 def adaptation(selected: Sequence[Benchmark], measurements: Mapping[str, Measurement]) -> dict[str, Any]:
@@ -328,14 +375,27 @@ def cost(selected: Sequence[Benchmark], measurements: Mapping[str, Measurement])
     rows = []
     for b in selected:
         paper = claims.COST[b.key]
-        compare, why = _result(measurements, f"compare-{b.key}")
+        compare, _ = _result(measurements, f"compare-{b.key}")
         speed, why_s = _result(measurements, f"speedup-{b.key}")
         faults, _ = _result(measurements, f"faults-{b.key}")
         design = compare["runs"]["none"]["design_seconds"] if compare else None
         adapt = [s for t in (faults or {}).get("trials", []) for s in t.get("response_seconds", [])]
+        agent, backend = _cost_agent(measurements, b.key)
+        calls = tokens = agent_design = None
+        calls_note = "no Central Agent run" if agent is None else None
+        if agent is not None:
+            totals = agent["agent"]["totals"]
+            llm = backend != "rule_based"
+            calls, tokens = (totals["calls"], totals["total_tokens"] / 1e3) if llm else (0, 0.0)
+            calls_note = None if llm else f"rule-based: {totals['calls']} decisions, no LLM call"
+            seconds = agent["runs"]["none"]["design_seconds"]
+            agent_design = None if seconds is None else agent["agent"]["seconds"] + seconds
         rows.append({"system": b.label,
-                     "calls": cell(0, paper["calls"], note="rule-based backend: no LLM call"),
-                     "design": cell(design, 60.0 * paper["design_min"], note=why if compare else None),
+                     "calls": cell(calls, paper["calls"], note=calls_note),
+                     "tokens": cell(tokens, paper["ktokens"]),
+                     "agent_design": cell(agent_design, 60.0 * paper["design_min"],
+                                          note=None if agent_design is not None else calls_note),
+                     "design": design,
                      "adapt": cell(sorted(adapt)[len(adapt) // 2] if adapt else None, 60.0 * paper["adapt_min"],
                                    note=None if adapt else "no response measured (routing trials not run here)"),
                      "speedup": cell(speed["speedup"] if speed else None, paper["speedup"], note=why_s),
@@ -343,17 +403,31 @@ def cost(selected: Sequence[Benchmark], measurements: Mapping[str, Measurement])
                      "rom": f"{speed['rom']} r = {speed['rom_order']}, {speed['controller']}" if speed else None})
     return {"id": "cost", "title": TITLES["cost"],
             "columns": _columns([("system", "System", False), ("calls", "LLM calls", True),
-                                 ("design", "Design (s)", True), ("adapt", "Adapt (s per response)", True),
+                                 ("tokens", "Tokens (k)", True), ("agent_design", "Design (s)", True),
+                                 ("design", "Design, pipeline file (s)", False),
+                                 ("adapt", "Adapt (s per response)", True),
                                  ("speedup", "ROM speedup (closed loop)", True),
                                  ("plant_speedup", "Plant-step speedup", False), ("rom", "Design", False)]),
             "rows": rows,
-            "notes": [("Design: the data, ROM and control nodes' execution seconds (a cached node counts the "
-                      "seconds it took when computed); the paper's minutes include LLM time, shown in seconds."),
+            "notes": [("Design: the Central Agent's description → pipeline, then the data, ROM and control "
+                       "nodes' execution seconds (a cached node counts the seconds it took when computed); "
+                       "the paper's minutes, GPT-5's with its LLM time, shown in seconds. LLM calls and tokens "
+                       "are the Central Agent's (an LLM backend's when one is configured)."),
                       "Adapt: median graph work of one supervisory response in the routing trials.",
                       ("ROM speedup: the designed loop on the full model against the same loop on the ROM as "
                       "its own plant, first scenario (aurora_flow.bench.speedup); plant-step speedup leaves "
                       "the controller's step out.")],
             "commands": _commands(measurements, ("compare", "speedup", "faults"))}
+
+
+def _cost_agent(measurements: Mapping[str, Measurement], key: str) -> tuple[dict[str, Any] | None, str | None]:
+    """The Central Agent run whose cost the table shows: an LLM backend's when there is one."""
+    backends = sorted(agent_backends(measurements), key=lambda b: b == "rule_based")
+    for backend in backends:
+        result, _ = _result(measurements, f"agent-{key}-{backend}")
+        if result is not None:
+            return result, backend
+    return None, None
 
 
 def build(table: str, selected: Sequence[Benchmark], measurements: Mapping[str, Measurement],
