@@ -148,7 +148,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--llm-param", action="append", default=[], metavar="KEY=JSON",
                    help="another param of the LLM backends (e.g. transcript=\"run.jsonl\" for replay)")
     p.add_argument("--cache-dir")
-    p.add_argument("--executor", help="serial | process | dask (fault trials default to process)")
+    p.add_argument("--executor", help="serial | process (default) | dask")
 
     p = sub.add_parser("cache", help="inspect or clear the result cache")
     p.add_argument("action", choices=["info", "clear"])

@@ -129,9 +129,9 @@ def plan(benchmarks: Iterable[Benchmark], tables: set[str], settings: Settings, 
         if tables & {"routing", "dwell"} and b.key in set(ROUTING_SYSTEMS) | set(DWELL_SYSTEMS):
             steps.append((f"faults-{b.key}",
                           (f"aurora faults {pipeline} --category all --seeds {settings.seeds} "
-                          f"--magnitudes {settings.magnitudes}{cache} --executor {executor or 'process'} --json"),
+                          f"--magnitudes {settings.magnitudes}{cache}{ex} --json"),
                           lambda p=pipeline, k=b.key: api.faults(
-                              p, seeds=settings.seeds, magnitudes=settings.magnitudes, executor=executor or "process",
+                              p, seeds=settings.seeds, magnitudes=settings.magnitudes, executor=executor,
                               out=out / "runs" / f"faults-{k}", **opts)))
         if "adaptation" in tables:
             parameters = _sweep_parameters(pipeline, settings.sweep_parameters)

@@ -51,6 +51,7 @@ def bench(out: str | Path, *, systems: str | None = None, table_names: Iterable[
     unknown = [t for t in names if t not in tables.TABLES]
     if unknown:
         raise KeyError(f"unknown table {', '.join(map(repr, unknown))} (expected some of {', '.join(tables.TABLES)})")
+    executor = executor or "process"  # scenarios and trials in parallel worker processes
     selected = catalog.select(systems, quick)
     settings = measure.Settings.for_run(quick, seeds, agents)
     counter = measure.NodeCounter()

@@ -67,9 +67,10 @@ def _pipelines(root: Path) -> Path:
 def benched(tmp_path_factory):
     base = tmp_path_factory.mktemp("bench")
     pipelines = _pipelines(base / "pipelines")
-    first = bench(base / "first", systems="building", quick=True, pipelines=pipelines, cache_dir=str(base / "cache"))
-    second = bench(base / "second", systems="building", quick=True, pipelines=pipelines,
-                   cache_dir=str(base / "cache"))
+    options = {"systems": "building", "quick": True, "pipelines": pipelines, "cache_dir": str(base / "cache"),
+               "executor": "serial"}  # the small plant's runs cost less than starting worker processes
+    first = bench(base / "first", **options)
+    second = bench(base / "second", **options)
     return base, first, second
 
 
