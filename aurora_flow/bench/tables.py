@@ -67,13 +67,12 @@ def _commands(measurements: Mapping[str, Measurement], prefixes: Sequence[str]) 
     return [m.command for name, m in measurements.items() if name.split("-", 1)[0] in prefixes]
 
 
-def _mean_cell(compare: Mapping[str, Any], mode: str, paper: Any, subset: str = "all") -> dict[str, Any]:
-    """A mode's mean J_track over the scenarios in ``subset`` with its CI; ✗ when one is unstable."""
-    rows = [r for r in compare["scenarios"] if mode in r
-            and (subset == "all" or bool(r["perturbation"]) == (subset == "perturbed"))]
+def _mean_cell(compare: Mapping[str, Any], mode: str, paper: Any) -> dict[str, Any]:
+    """A mode's mean J_track over the scenarios with its CI; ✗ when one is unstable."""
+    rows = [r for r in compare["scenarios"] if mode in r]
     values = [r[mode]["j_track"] for r in rows]
     stable = all(r[mode]["stable"] for r in rows)
-    mean = compare["mean"][mode][subset]
+    mean = compare["mean"][mode]["all"]
     failed = next((f["error"] for f in compare.get("failed", []) if f["mode"] == mode), None)
     note = f"failed: {failed}" if failed else (None if stable else
                                               f"unstable on {sum(not r[mode]['stable'] for r in rows)} scenarios")
@@ -140,11 +139,14 @@ def j_track(selected: Sequence[Benchmark], measurements: Mapping[str, Measuremen
                       ("Expert: pipelines/expert/<system>.yaml run static (the quadrotor's expert design is "
                       "AURORA's own: pipelines/quadrotor.yaml). GS, RLS-A and AURORA: the supervision modes "
                       "of pipelines/<system>.yaml (`aurora compare`)."),
-                      ("AURORA here is the offline rule-based backend. The paper's AURORA column is GPT-5's; "
-                      "an LLM column needs a configured backend and is not produced offline."),
+                      ("AURORA, pipeline file: the supervisor on pipelines/<system>.yaml (written by people), "
+                       "beside the paper's AURORA column, GPT-5's. AURORA, Central Agent (backend): the "
+                       "supervisor on the design the Central Agent made from the benchmark's description "
+                       "(`aurora design`), on the same plant, scenarios and supervision settings; an LLM "
+                       "backend's column is there when one is configured (--backends), beside GPT-5's."),
                       ("The trajectories, references and disturbances are this project's; the paper's are not "
                       "published, so its numbers are beside ours for reading, not as a target.")],
-            "commands": _commands(measurements, ("compare", "expert"))}
+            "commands": _commands(measurements, ("compare", "expert", "agent"))}
 
 
 def _kind(compare: Mapping[str, Any] | None) -> str | None:
