@@ -55,6 +55,15 @@ def test_cold_then_cached_run(pipe: Path, tmp_path: Path):
     two = json.loads((tmp_path / "out2" / "run.json").read_text())
     assert one["evaluation"]["scenarios"] == two["evaluation"]["scenarios"]
     assert [n["fingerprint"] for n in one["nodes"]] == [n["fingerprint"] for n in two["nodes"]]
+    # a cached node keeps the seconds it took when it was computed: a design's cost survives the cache
+    for node_id in ALL_NODES:
+        assert warm.nodes[node_id].computed_seconds == pytest.approx(cold.nodes[node_id].seconds)
+        assert cold.nodes[node_id].computed_seconds is None
+    assert [n.get("computed_seconds") for n in two["nodes"]] == pytest.approx([n["seconds"] for n in one["nodes"]],
+                                                                             abs=1e-6)
+    assert api.design_seconds(warm.nodes) == pytest.approx(api.design_seconds(cold.nodes), abs=1e-3)
+    assert api.node_tally(warm.nodes.values()) == {"executed": 0, "cached": len(ALL_NODES), "failed": 0,
+                                                   "skipped": 0}
 
 
 def test_rerun_control_with_an_unchanged_artifact_cuts_off_the_evaluations(pipe: Path, tmp_path: Path):

@@ -88,3 +88,11 @@ def test_compare_puts_j_star_beside_the_modes(tmp_path):
     run = api.run(_pipeline(tmp_path, "modal_truncation", "{order: 4}"), cache_dir=tmp_path / "cache")
     for row, sc in zip(result["scenarios"], run.result["evaluation"]["scenarios"]):
         assert row["j_star"]["j_track"] == sc["j_star"] and row["none"]["j_track"] == sc["j_track"]
+    # the run's verdict, node tally, design cost and system, per mode, for aurora bench
+    assert result["runs"]["none"]["verdict"] == run.result["verdict"]["passed"]
+    assert result["runs"]["none"]["design_seconds"] == api.design_seconds(run.nodes)
+    assert sum(result["runs"]["none"]["nodes"].values()) == len(run.nodes)
+    assert result["system"] == run.result["system"] == api.system_report(_pipeline(tmp_path, "modal_truncation",
+                                                                                   "{order: 4}"))
+    assert {row["j_track_kind"] for row in result["scenarios"]} == {sc.get("j_track_kind", "paper") for sc in
+                                                                     run.result["evaluation"]["scenarios"]}

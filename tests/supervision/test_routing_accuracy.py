@@ -57,3 +57,12 @@ def test_no_trial_is_routed_to_a_response_of_the_other_residual_zone(routing):
         assert t["predicted"] not in ("C1", "C2")
     for category in ("C1", "C2"):
         assert all(t["predicted"] != "C3" for t in _trials(routing, category))
+
+
+def test_the_summary_counts_its_nodes_and_times_each_response(routing):
+    """30 trial nodes on 4 shared upstream nodes; a trial that recovered was answered by a response,
+    whose graph work (the redesign through the DAG) is timed."""
+    assert sum(routing["nodes"].values()) == 4 + 30 and routing["nodes"]["failed"] == 0
+    recovered = [t for t in routing["trials"] if t["correct"] and t["recovered"]]
+    assert recovered and all(len(t["response_seconds"]) >= 1 for t in recovered)
+    assert all(isinstance(s, float) for t in routing["trials"] for s in t["response_seconds"])
