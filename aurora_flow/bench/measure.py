@@ -143,11 +143,6 @@ def plan(benchmarks: Iterable[Benchmark], tables: set[str], settings: Settings, 
                           lambda p=pipeline, ps=parameters, sz=sizes, k=b.key: api.adaptation_efficiency(
                               p, cycles=settings.cycles, sweep_sizes=sz or DEFAULT_SIZES, sweep_parameters=ps,
                               executor=executor, out=out / "runs" / f"efficiency-{k}", **opts)))
-        if "j_track" in tables and b.key in response_systems:
-            steps.append((f"responses-{b.key}", (f"aurora run {expert}, and {pipeline} under supervision.mode rls "
-                                                f"and aurora, --out DIR{cache}"),
-                          lambda p=pipeline, e=expert, k=b.key: _responses(p, e, out / "runs" / f"responses-{k}",
-                                                                           cache_dir, counter)))
             steps.append((f"robustness-{b.key}", command.replace(" --efficiency --cycles " + str(settings.cycles), ""),
                           lambda p=pipeline, ps=parameters, sz=sizes, k=b.key: api.robustness_curve(
                               p, sizes=sz, parameters=ps, executor=executor,
@@ -156,6 +151,11 @@ def plan(benchmarks: Iterable[Benchmark], tables: set[str], settings: Settings, 
                 event = root / "iss1r_mass_event.yaml"
                 steps.append(("monitoring-iss1r", f"aurora run {event} --out DIR{cache}",
                               lambda e=event: _figures_of(e, out / "runs" / "monitoring-iss1r", cache_dir, counter)))
+        if "j_track" in tables and b.key in response_systems:
+            steps.append((f"responses-{b.key}", (f"aurora run {expert}, and {pipeline} under supervision.mode rls "
+                                                f"and aurora, --out DIR{cache}"),
+                          lambda p=pipeline, e=expert, k=b.key: _responses(p, e, out / "runs" / f"responses-{k}",
+                                                                           cache_dir, counter)))
         if "cost" in tables:
             steps.append((f"speedup-{b.key}", f"(Python) aurora_flow.bench.speedup.loop_speedup(api.run({pipeline}))",
                           lambda p=pipeline: _speedup(p, settings, cache_dir, counter)))

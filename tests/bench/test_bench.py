@@ -164,3 +164,22 @@ def test_quick_bench_on_the_building(benchmark_dir, tmp_path):
     routing = results["tables"]["routing"]["rows"][0]
     assert routing["C1"]["note"].endswith("valid of 1") and routing["all_trials"] is not None
     assert results["tables"]["cost"]["rows"][0]["speedup"]["ours"] > 0
+
+
+def test_each_table_plans_only_the_commands_it_needs(tmp_path):
+    from aurora_flow.bench import measure
+
+    pipelines = _pipelines(tmp_path / "p")
+    settings = measure.Settings.for_run(True, None)
+
+    def names(*wanted):
+        return measure.plan(catalog.select("building", True), set(wanted), settings, pipelines, tmp_path, None,
+                            None, measure.NodeCounter()).names()
+
+    assert names("j_track") == ["compare-building", "expert-building", "agent-building-rule_based",
+                                "responses-building"]
+    assert names("adaptation") == ["efficiency-building", "robustness-building"]
+    assert names("routing") == names("dwell") == ["faults-building"]
+    assert names("ablation") == ["compare-building"]
+    assert names("cost") == ["compare-building", "agent-building-rule_based", "speedup-building"]
+    assert set(names(*tables.TABLES)) == {n for t in tables.TABLES for n in names(t)}
