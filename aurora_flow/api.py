@@ -841,7 +841,7 @@ def compare(
     Returns ``{pipeline, modes, tau, scenarios: [{name, perturbation, <mode>: {j_track, stable}}],
     mean: {<mode>: {all, nominal, perturbed, unstable, stable_mean}}, failed: [...], warnings:
     [{mode, scenario, warning}], system: <the system node's report>, runs: {<mode>: {verdict,
-    nodes: {executed, cached, …}, design_seconds}}}`` (a mean is None when a scenario in it is unstable; ``unstable``
+    nodes: {executed, cached, …}, design_seconds, code_iterations}}}`` (a mean is None when a scenario in it is unstable; ``unstable``
     counts those, ``stable_mean`` averages the others),
     with a column ``j_star`` (the full-order design's J*) beside the modes under
     ``evaluation.reference_design: full_order``;
@@ -870,7 +870,8 @@ def compare(
             failed.append({"mode": mode, "error": errors[0]})
         system = system or outcome.result.get("system")
         runs[mode] = {"verdict": (outcome.result.get("verdict") or {}).get("passed"),
-                      "nodes": node_tally(outcome.nodes.values()), "design_seconds": design_seconds(outcome.nodes)}
+                      "nodes": node_tally(outcome.nodes.values()), "design_seconds": design_seconds(outcome.nodes),
+                      "code_iterations": (outcome.result.get("code") or {}).get("totals", {}).get("iterations", 0)}
         for sc in outcome.result["evaluation"]["scenarios"]:
             row = rows.setdefault(sc["name"], {"name": sc["name"], "perturbation": sc["perturbation"],
                                                "j_track_kind": sc.get("j_track_kind", "paper")})

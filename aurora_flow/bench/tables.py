@@ -192,7 +192,7 @@ def performance(selected: Sequence[Benchmark], measurements: Mapping[str, Measur
     experts = {b.key: _result(measurements, f"expert-{b.key}")[0] for b in selected}
     for key, label, prefix, mode, paper_row in _methods(measurements):
         paper = claims.PERFORMANCE.get(paper_row or "", {})
-        successes, autonomous, gains, n = 0, 0, [], 0
+        successes, autonomous, gains, iterations, n = 0, 0, [], [], 0
         for b in selected:
             source, _ = _source(measurements, prefix, b.key)
             expert = experts[b.key]
@@ -202,6 +202,7 @@ def performance(selected: Sequence[Benchmark], measurements: Mapping[str, Measur
             stable = source["mean"][mode]["unstable"] == 0 and not any(f["mode"] == mode for f in source["failed"])
             success = bool(stable and source["runs"][mode]["verdict"])
             successes += success
+            iterations.append(source["runs"][mode].get("code_iterations", 0))
             # designed from the description with no file written by people and no fallback
             autonomous += success and key.startswith("agent:") and not source["agent"]["fallback"]
             j_e, j_m = expert["mean"]["none"]["perturbed"], source["mean"][mode]["perturbed"]
@@ -215,11 +216,13 @@ def performance(selected: Sequence[Benchmark], measurements: Mapping[str, Measur
                      "improvement": cell(gain, p_gain, values=gains,
                                          note="the reference itself" if key == "expert" else None),
                      "full_autonomy": cell(f"{autonomous}/{n}" if n else None,
-                                           f"{paper['full_autonomy']}/8" if paper else None)})
+                                           f"{paper['full_autonomy']}/8" if paper else None),
+                     "code_iterations": sum(iterations) / len(iterations) if iterations else None})
     return {"id": "performance", "title": TITLES["performance"],
             "columns": _columns([("method", "Method", False), ("success", "Success", True),
                                  ("improvement", "Improvement over the static expert (%)", True),
-                                 ("full_autonomy", "Full autonomy", True)]),
+                                 ("full_autonomy", "Full autonomy", True),
+                                 ("code_iterations", "Code Agent iterations (mean)", False)]),
             "rows": rows,
             "notes": [("Success: every scenario stable and the run's verdict passed (stable closed loop, "
                       "ε_L2 < 0.05, no constraint violated: the paper's Table 'Evaluation protocol')."),
@@ -228,6 +231,8 @@ def performance(selected: Sequence[Benchmark], measurements: Mapping[str, Measur
                       ("Full autonomy: a success designed from the benchmark's description by the Central Agent "
                        "(`aurora design`), with no pipeline file written by people and no fallback; the "
                        "methods on the pipeline files are 0 by construction."),
+                      ("Code Agent iterations: generate → judge → revise rounds of the runs' code tasks, mean "
+                       "per system; 0 where every plugin a design uses is registered (no code is generated)."),
                       ("The paper's row beside the rule-based Central Agent is its Scripted Pipeline (SP), "
                        "the hard-coded decision tree; beside an LLM backend, GPT-5's; the pipeline files have "
                        "no counterpart in the paper.")],
