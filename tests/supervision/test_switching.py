@@ -133,6 +133,10 @@ def test_too_fast_switch_is_withheld_until_dwell_elapses() -> None:
     # a proposal after the dwell deploys immediately
     later = ev.earliest_step + switch_dwell(A1, A0).steps
     assert sup.propose(later, "K2", A0).kind == "deployed"
+    # run.json's record of a switch carries its certificate (the dwell table reads it from there)
+    record = dep.to_dict()
+    assert record["dwell"] == d.to_dict() and record["dwell"]["steps"] == d.steps
+    assert record["kind"] == "deployed" and record["step"] == ev.earliest_step
 
 
 def test_dwell_enforced_switching_is_stable_where_fast_switching_diverges() -> None:
