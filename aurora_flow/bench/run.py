@@ -24,11 +24,13 @@ from aurora_flow.bench import catalog, measure, render, tables
 from aurora_flow.bench.figures import plot_ours_vs_paper
 
 RESULTS_JSON = "results.json"
-#: rough wall times (s) of each measurement under the full protocol on a 2-core machine, from the
-#: runs recorded in docs/notes.md; only for the estimate printed before a bench starts
-ROUGH_SECONDS = {"compare": 300, "expert": 60, "agent": 150, "faults": 2400, "efficiency": 1800, "robustness": 1800,
-                 "responses": 30, "monitoring": 150, "speedup": 60}
-QUICK_FRACTION = {"faults": 0.1, "efficiency": 0.1}
+#: rough wall times (s) of each measurement on a 2-core machine, only for the estimate printed
+#: before a bench starts: under the full protocol, a system's average over the cold runs recorded
+#: in docs/notes.md; under --quick, the Building's cold run
+ROUGH_SECONDS = {"compare": 400, "expert": 25, "agent": 500, "faults": 2400, "efficiency": 1800,
+                 "robustness": 1800, "responses": 60, "monitoring": 150, "speedup": 10}
+QUICK_SECONDS = {"compare": 90, "expert": 20, "agent": 150, "faults": 60, "efficiency": 45, "robustness": 60,
+                 "responses": 30, "speedup": 5}
 #: the figures of a measurement's run directory the report shows (default: all): the monitored
 #: metrics of one C2 trial per system, the responses figure and AURORA's tracking
 RUN_FIGURES = {"faults": ("supervision-C2.png",), "responses": ("responses.png", "tracking.png")}
@@ -87,7 +89,7 @@ def _expected(names: list[str], out: Path, quick: bool) -> float:
             total += json.loads(previous.read_text(encoding="utf-8"))["seconds"]
             continue
         kind = name.split("-", 1)[0]
-        total += ROUGH_SECONDS[kind] * (QUICK_FRACTION.get(kind, 0.3) if quick else 1.0)
+        total += (QUICK_SECONDS if quick else ROUGH_SECONDS).get(kind, ROUGH_SECONDS[kind])
     return total
 
 
