@@ -14,7 +14,8 @@ The same policy tracks the first scenario's reference over ``steps`` samples twi
 Each figure is the minimum over the repeats of wall time / steps (the machine's noise removed
 as ``timeit`` does); ``speedup`` = full / ROM, both including the controller's step (what a
 simulation of the loop costs), and ``plant_speedup`` = (full − controller) / (ROM −
-controller), the plant steps alone. ``output_gap`` = max |y_full − y_rom| / max |y_full − ȳ|:
+controller), the plant steps alone (None when the ROM's step is too cheap to time beside the
+controller's). ``output_gap`` = max |y_full − y_rom| / max |y_full − ȳ|:
 the ROM loop tracks the same way, so the two loops do comparable work.
 """
 
@@ -78,5 +79,12 @@ def loop_speedup(outcome: Any, steps: int = 4000, repeat: int = 3) -> dict[str, 
     return {"scenario": signals.name, "steps": result.steps, "n_states": system.n,
             "rom_order": rom.order, "rom": getattr(rom, "method", type(rom).__name__),
             "controller": controller.name, "full_us": full_us, "rom_us": rom_us, "controller_us": ctrl_us,
-            "speedup": full_us / rom_us, "plant_speedup": (full_us - ctrl_us) / max(rom_us - ctrl_us, 1e-9),
+            "speedup": full_us / rom_us, "plant_speedup": _plant_speedup(full_us, rom_us, ctrl_us),
             "output_gap": float(np.abs(Y_full - Y_rom).max()) / excursion}
+
+
+def _plant_speedup(full_us: float, rom_us: float, ctrl_us: float) -> float | None:
+    """(full − controller) / (ROM − controller); None when the ROM's own step is under 5 % of its
+    loop's time, where the difference of two timings is noise, not a cost."""
+    rom_plant = rom_us - ctrl_us
+    return (full_us - ctrl_us) / rom_plant if rom_plant > 0.05 * rom_us else None

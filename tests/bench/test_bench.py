@@ -183,3 +183,11 @@ def test_each_table_plans_only_the_commands_it_needs(tmp_path):
     assert names("ablation") == ["compare-building"]
     assert names("cost") == ["compare-building", "agent-building-rule_based", "speedup-building"]
     assert set(names(*tables.TABLES)) == {n for t in tables.TABLES for n in names(t)}
+
+
+def test_the_plant_step_speedup_is_left_out_where_the_rom_step_is_below_the_timing_noise():
+    from aurora_flow.bench.speedup import _plant_speedup
+
+    assert _plant_speedup(100.0, 50.0, 10.0) == pytest.approx(90.0 / 40.0)
+    assert _plant_speedup(100.0, 10.2, 10.0) is None  # 0.2 µs of 10.2: a difference of two timings
+    assert _plant_speedup(100.0, 9.8, 10.0) is None
