@@ -142,7 +142,7 @@ def _parser() -> argparse.ArgumentParser:
                                                             "(with expert/)")
     p.add_argument("--backends", default="rule_based",
                    help="comma-separated llm_backend plugins whose Central Agent designs each benchmark from its "
-                        "description (one column each; e.g. rule_based,litellm)")
+                        "description (one column each; e.g. rule_based,litellm; none: no Central Agent column)")
     p.add_argument("--model", help="model of the litellm backend (e.g. openai/gpt-4o)")
     p.add_argument("--api-base", help="server URL of the litellm backend (local Ollama / vLLM)")
     p.add_argument("--llm-param", action="append", default=[], metavar="KEY=JSON",
@@ -810,7 +810,8 @@ def _bench(args: argparse.Namespace) -> int:
     command = "aurora " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:2] == ["bench"] else None
     llm = {**_key_values(args.llm_param), **({"model": args.model} if args.model else {}),
            **({"api_base": args.api_base} if args.api_base else {})}
-    agents = {b: ({} if b == "rule_based" else llm) for b in _names(args.backends, "--backends", "rule_based,litellm") or []}
+    backends = _names(args.backends, "--backends", "rule_based,litellm") or []
+    agents = {} if backends == ["none"] else {b: ({} if b == "rule_based" else llm) for b in backends}
     results = bench(args.out, systems=args.systems, table_names=_names(args.tables, "--tables", "j_track,routing"),
                     seeds=args.seeds, quick=args.quick, pipelines=args.pipelines, cache_dir=args.cache_dir,
                     executor=args.executor, command=command, agents=agents,

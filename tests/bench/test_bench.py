@@ -182,6 +182,8 @@ def test_each_table_plans_only_the_commands_it_needs(tmp_path):
     assert names("routing") == names("dwell") == ["faults-building"]
     assert names("ablation") == ["compare-building"]
     assert names("cost") == ["compare-building", "agent-building-rule_based", "speedup-building"]
+    settings = measure.Settings.for_run(True, None, agents={})  # --backends none
+    assert names("cost") == ["compare-building", "speedup-building"]
     assert set(names(*tables.TABLES)) == {n for t in tables.TABLES for n in names(t)}
 
 
