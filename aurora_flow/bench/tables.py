@@ -187,12 +187,13 @@ def _source(measurements: Mapping[str, Measurement], prefix: str, key: str) -> t
     return _result(measurements, name)
 
 
-def _worse_than_open_loop(compare: Mapping[str, Any], mode: str) -> bool:
-    """A regulation loop (J_track relative to the open loop) at or above 100 %: no better than no
-    control, so Criterion 2 (closed-loop performance) is not met whatever the verdict says."""
-    relative = any(r.get("j_track_kind") == "relative_to_open_loop" for r in compare["scenarios"])
+def _no_better_than_nothing(compare: Mapping[str, Any], mode: str) -> bool:
+    """Mean J_track at or above 100 %: a tracking loop no closer to its reference than a zero
+    output (the paper's J_track of y ≡ 0 is 100 %), a regulation loop (scored relative to its open
+    loop) no better than no control. Criterion 2 (closed-loop performance) is then not met,
+    whatever the verdict's stability and constraint checks say."""
     mean = compare["mean"][mode]["all"]
-    return relative and isinstance(mean, float) and mean >= 100.0
+    return not isinstance(mean, float) or mean >= 100.0
 
 
 def performance(selected: Sequence[Benchmark], measurements: Mapping[str, Measurement]) -> dict[str, Any]:
@@ -208,7 +209,7 @@ def performance(selected: Sequence[Benchmark], measurements: Mapping[str, Measur
                 continue
             n += 1
             stable = source["mean"][mode]["unstable"] == 0 and not any(f["mode"] == mode for f in source["failed"])
-            success = bool(stable and source["runs"][mode]["verdict"]) and not _worse_than_open_loop(source, mode)
+            success = bool(stable and source["runs"][mode]["verdict"]) and not _no_better_than_nothing(source, mode)
             successes += success
             iterations.append(source["runs"][mode].get("code_iterations", 0))
             # designed from the description with no file written by people and no fallback
@@ -234,8 +235,8 @@ def performance(selected: Sequence[Benchmark], measurements: Mapping[str, Measur
             "rows": rows,
             "notes": [("Success: every scenario stable and the run's verdict passed (stable closed loop, "
                       "ε_L2 < 0.05, no constraint violated: the paper's Table 'Evaluation protocol'), and "
-                       "Criterion 2 met: a regulation loop, scored relative to the open loop, below 100 % "
-                       "(better than no control; docs/readings.md §20)."),
+                       "Criterion 2 met: mean J_track below 100 %, better than a zero output (tracking) or "
+                       "than no control (regulation; docs/readings.md §20)."),
                       ("Improvement: 100 (J_expert − J_method) / J_expert on the perturbed scenarios, averaged "
                       "over the systems measured, with the bootstrap interval over the systems."),
                       ("Full autonomy: a success designed from the benchmark's description by the Central Agent "

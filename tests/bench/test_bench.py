@@ -193,3 +193,14 @@ def test_the_plant_step_speedup_is_left_out_where_the_rom_step_is_below_the_timi
     assert _plant_speedup(100.0, 50.0, 10.0) == pytest.approx(90.0 / 40.0)
     assert _plant_speedup(100.0, 10.2, 10.0) is None  # 0.2 µs of 10.2: a difference of two timings
     assert _plant_speedup(100.0, 9.8, 10.0) is None
+
+
+def test_a_loop_no_better_than_a_zero_output_is_no_success():
+    """Criterion 2: J_track ≥ 100 % is what y ≡ 0 (tracking) or no control (regulation) scores."""
+    def compare(j):
+        return {"mean": {"aurora": {"all": j}}}
+
+    assert tables._no_better_than_nothing(compare(100.0), "aurora")
+    assert tables._no_better_than_nothing(compare(746822.2), "aurora")
+    assert not tables._no_better_than_nothing(compare(99.9), "aurora")
+    assert tables._no_better_than_nothing(compare(None), "aurora")  # unstable: no mean
