@@ -82,6 +82,12 @@ class ResultCache:
     # ----------------------------------------------------------------- results
     def get(self, fp: Fingerprint) -> Any | None:
         """The stored output for ``fp``, or ``None`` (miss, or a corrupt entry now removed)."""
+        found = self.hit(fp)
+        return None if found is None else found[0]
+
+    def hit(self, fp: Fingerprint) -> tuple[Any, float | None] | None:
+        """(the stored output, the seconds it took when computed) for ``fp`` in one read of the
+        entry, or ``None`` (miss, or a corrupt entry now removed)."""
         try:
             entry = self._store.get(fp.key, default=None, retry=True)
         except Exception as exc:  # noqa: BLE001 - an unreadable store row is a miss
@@ -94,7 +100,7 @@ class ResultCache:
             payload = entry["payload"]
             if hashlib.sha256(payload).hexdigest() != entry["sha256"]:
                 raise ValueError("checksum mismatch")
-            return pickle.loads(payload)
+            return pickle.loads(payload), entry.get("seconds")
         except Exception as exc:  # noqa: BLE001 - corruption of any kind is a miss
             log.warning("cache entry %s corrupt (%s); recomputing", fp.key, exc)
             self._discard(fp.key)
@@ -116,18 +122,11 @@ class ResultCache:
 
     def content(self, fp: Fingerprint) -> str | None:
         """The content digest stored with ``fp``'s output (None when absent, unknown or unreadable)."""
-        return self._field(fp, "content")
-
-    def seconds(self, fp: Fingerprint) -> float | None:
-        """The execution time stored with ``fp``'s output (None when absent or unreadable)."""
-        return self._field(fp, "seconds")
-
-    def _field(self, fp: Fingerprint, name: str) -> Any:
         try:
             entry = self._store.get(fp.key, default=None, retry=True)
-        except Exception:  # noqa: BLE001 - an unreadable row has no fields
+        except Exception:  # noqa: BLE001 - an unreadable row has no digest
             return None
-        return None if entry is None else entry.get(name)
+        return None if entry is None else entry.get("content")
 
     def contains(self, fp: Fingerprint) -> bool:
         return fp.key in self._store

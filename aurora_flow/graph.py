@@ -288,11 +288,12 @@ def run_graph(
             cut_off = node_id in forced and node_id not in targets and not changed.intersection(upstream_ids)
             if cache is not None and (node_id not in forced or cut_off):
                 start = time.perf_counter()
-                cached = cache.get(fp)
-                if cached is not None:
+                found = cache.hit(fp)
+                if found is not None:
+                    cached, computed = found
                     results[node_id] = NodeResult(node_id, node.stage, node.plugin, "cached",
                                                   time.perf_counter() - start, fp, cached, early_cutoff=cut_off,
-                                                  computed_seconds=cache.seconds(fp))
+                                                  computed_seconds=computed)
                     done += 1
                     if progress:
                         progress("cached", node_id, done, total)

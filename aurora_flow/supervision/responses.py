@@ -98,21 +98,22 @@ class GraphWork:
 
 
 class _LayeredCache:
-    """In-memory outputs of this run above the (optional) disk cache; the ResultCache interface."""
+    """In-memory outputs of this run above the (optional) disk cache; the part of the ResultCache
+    interface that :func:`~aurora_flow.graph.run_graph` uses."""
 
     def __init__(self, disk: ResultCache | None) -> None:
         self.memory: dict[str, StageOutput] = {}
         self.contents: dict[str, str | None] = {}
-        self.times: dict[str, float] = {}
+        self.times: dict[str, float | None] = {}
         self.disk = disk
 
-    def get(self, fp: Fingerprint) -> Any | None:
+    def hit(self, fp: Fingerprint) -> tuple[Any, float | None] | None:
         if fp.key in self.memory:
-            return self.memory[fp.key]
-        out = self.disk.get(fp) if self.disk is not None else None
-        if out is not None:
-            self.memory[fp.key] = out
-        return out
+            return self.memory[fp.key], self.times.get(fp.key)
+        found = self.disk.hit(fp) if self.disk is not None else None
+        if found is not None:
+            self.memory[fp.key], self.times[fp.key] = found
+        return found
 
     def put(self, fp: Fingerprint, output: Any, seconds: float, content: str | None = None) -> None:
         self.memory[fp.key] = output
@@ -125,11 +126,6 @@ class _LayeredCache:
         if fp.key in self.contents:
             return self.contents[fp.key]
         return self.disk.content(fp) if self.disk is not None else None
-
-    def seconds(self, fp: Fingerprint) -> float | None:
-        if fp.key in self.times:
-            return self.times[fp.key]
-        return self.disk.seconds(fp) if self.disk is not None else None
 
     def contains(self, fp: Fingerprint) -> bool:
         return fp.key in self.memory or (self.disk is not None and self.disk.contains(fp))
