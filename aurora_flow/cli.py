@@ -215,6 +215,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return EXIT_USAGE
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # the command line, as results record it
     if args.allow_weak_sandbox:  # an environment variable, so the pipeline's worker processes see it too
         os.environ["AURORA_ALLOW_WEAK_SANDBOX"] = "1"
     try:
@@ -807,14 +808,13 @@ def _bench(args: argparse.Namespace) -> int:
 
     if args.seeds is not None and args.seeds < 1:
         raise UsageError(f"--seeds {args.seeds}: must be ≥ 1")
-    command = "aurora " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:2] == ["bench"] else None
     llm = {**_key_values(args.llm_param), **({"model": args.model} if args.model else {}),
            **({"api_base": args.api_base} if args.api_base else {})}
     backends = _names(args.backends, "--backends", "rule_based,litellm") or []
     agents = {} if backends == ["none"] else {b: ({} if b == "rule_based" else llm) for b in backends}
     results = bench(args.out, systems=args.systems, table_names=_names(args.tables, "--tables", "j_track,routing"),
                     seeds=args.seeds, quick=args.quick, pipelines=args.pipelines, cache_dir=args.cache_dir,
-                    executor=args.executor, command=command, agents=agents,
+                    executor=args.executor, command="aurora " + shlex.join(args.argv), agents=agents,
                     say=None if not args.quiet else (lambda text: None))
     failed = [m for m in results["measurements"] if m["error"]]
     for m in failed:

@@ -38,7 +38,6 @@ PROTOCOL_FIELDS = ("system", "simulation", "data_dir", "evaluation", "supervisio
 class Settings:
     """How much of each experiment a bench runs (``--quick`` or the paper's protocol)."""
 
-    quick: bool
     seeds: int
     magnitudes: int
     sweep_sizes: tuple[float, ...] | None
@@ -47,15 +46,15 @@ class Settings:
     speedup_steps: int
     speedup_repeat: int
     #: Central Agent backends designing each benchmark from its description: {name: llm params}
-    agents: dict[str, dict[str, Any]] = field(default_factory=lambda: {"rule_based": {}})
+    agents: dict[str, dict[str, Any]]
 
     @classmethod
     def for_run(cls, quick: bool, seeds: int | None,
                 agents: dict[str, dict[str, Any]] | None = None) -> Settings:
         agents = agents if agents is not None else {"rule_based": {}}
         if quick:
-            return cls(True, seeds or 1, 1, (2.0,), 1, 10, 1000, 2, agents)
-        return cls(False, seeds or 5, 2, None, None, 10, 4000, 3, agents)
+            return cls(seeds or 1, 1, (2.0,), 1, 10, 1000, 2, agents)
+        return cls(seeds or 5, 2, None, None, 10, 4000, 3, agents)
 
 
 @dataclass
@@ -108,7 +107,7 @@ def plan(benchmarks: Iterable[Benchmark], tables: set[str], settings: Settings, 
     steps: list[tuple[str, str, Callable[[], dict[str, Any]]]] = []
     benchmarks = list(benchmarks)
     response_systems = {b.key for b in benchmarks if b.key in RESPONSE_SYSTEMS} or {benchmarks[0].key}
-    needs_compare = tables & {"j_track", "performance", "ablation", "cost", "systems"}
+    needs_compare = tables & {"j_track", "performance", "ablation", "cost"}
     for b in benchmarks:
         pipeline, expert = b.pipeline(root), b.expert(root)
         if needs_compare:

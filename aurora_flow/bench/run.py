@@ -15,6 +15,7 @@ import json
 import sys
 import time
 from collections.abc import Callable, Iterable
+from dataclasses import asdict
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -63,12 +64,12 @@ def bench(out: str | Path, *, systems: str | None = None, table_names: Iterable[
     started = datetime.now(UTC).isoformat(timespec="seconds")
     start = time.perf_counter()
     measurements = measure.measure(steps, out, counter, say)
-    reports = _system_reports(root, measurements)
+    reports = _system_reports(root, measurements) if "systems" in names else {}
     built = {t: tables.build(t, selected, measurements, reports) for t in names}
     figures = _figures(built, out, measurements)
     results = {"aurora_flow_version": __version__, "command": command or "aurora_flow.bench.bench(...)",
                "started": started, "seconds": round(time.perf_counter() - start, 1), "quick": quick,
-               "systems": [b.key for b in selected], "settings": settings.__dict__ | {"sweep_sizes": settings.sweep_sizes},
+               "systems": [b.key for b in selected], "settings": asdict(settings),
                "cache": dict(counter.counts), "tables": built,
                "figures": [str(p.relative_to(out)) for p, _ in figures],
                "measurements": [m.to_dict() | {"result": None} for m in measurements.values()]}

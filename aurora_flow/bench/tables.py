@@ -152,8 +152,8 @@ def j_track(selected: Sequence[Benchmark], measurements: Mapping[str, Measuremen
 def _kind(compare: Mapping[str, Any] | None) -> str | None:
     """How the system's J_track is normalized: the paper's Eq. (jtrack) by ‖y_ref‖, or, for a
     regulation problem with a zero reference, by the same scenario's open loop."""
-    kinds = {r.get("j_track_kind") for r in (compare or {}).get("scenarios", [])}
-    if not kinds or None in kinds:
+    kinds = {r["j_track_kind"] for r in (compare or {}).get("scenarios", [])}
+    if not kinds:
         return None
     return ", ".join(sorted("relative to the open loop (100 % = no control)" if k == "relative_to_open_loop"
                             else "the paper's, by ‖y_ref‖" for k in kinds))

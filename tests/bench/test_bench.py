@@ -181,6 +181,7 @@ def test_each_table_plans_only_the_commands_it_needs(tmp_path):
     assert names("adaptation") == ["efficiency-building", "robustness-building"]
     assert names("routing") == names("dwell") == ["faults-building"]
     assert names("ablation") == ["compare-building"]
+    assert names("systems") == []  # built alone, or read from a compare another table asked for
     assert names("cost") == ["compare-building", "agent-building-rule_based", "speedup-building"]
     settings = measure.Settings.for_run(True, None, agents={})  # --backends none
     assert names("cost") == ["compare-building", "speedup-building"]
@@ -204,3 +205,16 @@ def test_a_loop_no_better_than_a_zero_output_is_no_success():
     assert tables._no_better_than_nothing(compare(746822.2), "aurora")
     assert not tables._no_better_than_nothing(compare(99.9), "aurora")
     assert tables._no_better_than_nothing(compare(None), "aurora")  # unstable: no mean
+
+
+def test_the_systems_table_alone_builds_the_systems_and_records_its_command_line(tmp_path):
+    out = tmp_path / "o"
+    argv = ["bench", "--tables", "systems", "--out", str(out), "--pipelines", str(_pipelines(tmp_path / "p"))]
+    assert main(argv) == 0
+    results = json.loads((out / "results.json").read_text(encoding="utf-8"))
+    assert results["command"] == "aurora " + " ".join(argv) and results["measurements"] == []
+    rows = results["tables"]["systems"]["rows"]
+    assert [r["system"] for r in rows] == [b.label for b in catalog.BENCHMARKS]
+    # the 'building' key's pipeline here is the heat plate: its plugin is what the row reports
+    assert rows[1]["N"]["ours"] == 100 and rows[1]["N"]["paper"] == claims.SYSTEMS["building"]["N"]
+    assert rows[0]["note"].startswith("not built: SpecError") and "cdplayer.yaml" in rows[0]["note"]
