@@ -169,22 +169,18 @@ def _agent_label(backend: str) -> str:
 
 
 def _methods(measurements: Mapping[str, Measurement]) -> list[tuple[str, str, str, str, str | None]]:
-    """(key, label, measurement prefix, supervision mode, the paper's row) of every method: the
-    expert file static, GS, RLS-A and AURORA on the pipeline file, and AURORA on each Central
-    Agent backend's design (the paper's Scripted Pipeline for the rule-based one, GPT-5's for an LLM)."""
-    methods = [("expert", "Expert (static)", "expert", "none", "expert"),
-               ("gain_scheduled", "GS", "compare", "gain_scheduled", "gain_scheduled"),
-               ("rls", "RLS-A", "compare", "rls", "rls"),
-               ("aurora", "AURORA, pipeline file (rule-based)", "compare", "aurora", None)]
+    """(key, label, measurement name with the system as ``{key}``, supervision mode, the paper's
+    row) of every method: the expert file static, GS, RLS-A and AURORA on the pipeline file, and
+    AURORA on each Central Agent backend's design (the paper's Scripted Pipeline for the
+    rule-based one, GPT-5's for an LLM)."""
+    methods = [("expert", "Expert (static)", "expert-{key}", "none", "expert"),
+               ("gain_scheduled", "GS", "compare-{key}", "gain_scheduled", "gain_scheduled"),
+               ("rls", "RLS-A", "compare-{key}", "rls", "rls"),
+               ("aurora", "AURORA, pipeline file (rule-based)", "compare-{key}", "aurora", None)]
     for backend in agent_backends(measurements):
         methods.append((f"agent:{backend}", _agent_label(backend), f"agent-{{key}}-{backend}", "aurora",
                         "aurora" if backend == "rule_based" else "gpt-5"))
     return methods
-
-
-def _source(measurements: Mapping[str, Measurement], prefix: str, key: str) -> tuple[dict[str, Any] | None, str | None]:
-    name = prefix.format(key=key) if "{key}" in prefix else f"{prefix}-{key}"
-    return _result(measurements, name)
 
 
 def _no_better_than_nothing(compare: Mapping[str, Any], mode: str) -> bool:
@@ -199,11 +195,11 @@ def _no_better_than_nothing(compare: Mapping[str, Any], mode: str) -> bool:
 def performance(selected: Sequence[Benchmark], measurements: Mapping[str, Measurement]) -> dict[str, Any]:
     rows = []
     experts = {b.key: _result(measurements, f"expert-{b.key}")[0] for b in selected}
-    for key, label, prefix, mode, paper_row in _methods(measurements):
+    for key, label, name, mode, paper_row in _methods(measurements):
         paper = claims.PERFORMANCE.get(paper_row or "", {})
         successes, autonomous, gains, iterations, n = 0, 0, [], [], 0
         for b in selected:
-            source, _ = _source(measurements, prefix, b.key)
+            source, _ = _result(measurements, name.format(key=b.key))
             expert = experts[b.key]
             if source is None or expert is None:
                 continue
