@@ -352,8 +352,9 @@ def _run(args: argparse.Namespace) -> int:
 
 def failing(judged: dict[str, Any], scenarios: list[dict[str, Any]]) -> bool:
     """Exit 3: a failed check the pipeline did not accept (``enforce: false``), an unstable
-    scenario or a violated input constraint."""
-    return bool(judged["failed_checks"]) or not judged["criteria"]["constraints"] or \
+    scenario, a violated input constraint or a loop that does not perform (Criterion 2)."""
+    criteria = judged["criteria"]
+    return bool(judged["failed_checks"]) or not criteria["constraints"] or not criteria["performs"] or \
         not all(s.get("stable", False) for s in scenarios)
 
 
@@ -400,6 +401,8 @@ def _print_summary(result: dict[str, Any], out: str) -> None:
 
 def _print_verdict(judged: dict[str, Any] | None) -> None:
     """The failed checks (name, value, threshold, meaning) and the success criterion's verdict."""
+    from aurora_flow.verdict import passed_summary
+
     if judged is None:
         return
     for title, entries in (("failed checks", judged["failed_checks"]),
@@ -411,7 +414,7 @@ def _print_verdict(judged: dict[str, Any] | None) -> None:
             print(f"    {c['stage']}: {c['name']} = {value} (required {c['comparison']} {_number(c['threshold'])}): "
                   f"{c['meaning']}")
     if judged["passed"]:
-        print("  verdict: passed (stable closed loop, ε_L2 < 0.05, no constraint violated)")
+        print(f"  verdict: passed ({passed_summary(judged)})")
     else:
         print(f"  verdict: FAILED — {'; '.join(judged['reasons'])}")
 

@@ -21,7 +21,7 @@ from aurora_flow.htmlpage import figure, page
 from aurora_flow.htmlpage import mark as _mark
 from aurora_flow.htmlpage import number as _number
 from aurora_flow.htmlpage import table as _table
-from aurora_flow.verdict import STAGES
+from aurora_flow.verdict import STAGES, passed_summary
 
 REPORT_HTML = "report.html"
 RUN_JSON = "run.json"
@@ -75,8 +75,7 @@ def render(record: Mapping[str, Any], figure_paths: Sequence[Path] = ()) -> str:
 def _verdict(judged: Mapping[str, Any] | None, record: Mapping[str, Any]) -> str:
     if judged is None:
         return "<p class=\"muted\">no verdict (the run did not evaluate)</p>"
-    head = ('<p class="pass">passed: stable closed loop, ε<sub>L2</sub> &lt; 0.05, no constraint violated</p>'
-            if judged["passed"] else
+    head = (f'<p class="pass">passed: {_cell(passed_summary(judged))}</p>' if judged["passed"] else
             f'<p class="fail">FAILED: {_cell("; ".join(judged["reasons"]))}</p>')
     criteria = _table(("criterion", "met"), [(k, _mark(v)) for k, v in judged["criteria"].items()], raw=(1,))
     parts = [head, criteria]

@@ -202,6 +202,9 @@ class EvaluationSpec(_Model):
     reference_design: Literal["none", "full_order"] = Field(default="none", description=(
         "full_order: also design the same controller (plugin and params) on the full-order model and "
         "evaluate it on the same scenarios: J* (Criterion 3), reported beside J_track as j_star and j_ratio"))
+    performance_limit: float = Field(default=100.0, gt=0.0, description=(
+        "Criterion 2 in the verdict: the mean J_track (%) a design must stay below; 100 % is a zero "
+        "output (tracking) or no control (regulation, scored relative to the open loop)"))
     plot: bool = True
 
 

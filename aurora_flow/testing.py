@@ -985,8 +985,10 @@ def small_pipeline_yaml(
 ) -> str:
     """A fast variant of ``pipelines/demo.yaml`` (heat2d n×n, short experiments, three scenarios,
     no plot) as YAML text, for trying a plugin in a whole pipeline; swap in your plugin's name.
-    Its coarse grid fails the ROM and control checks, so it sets ``enforce: false`` on purpose:
-    they are reported, and the run exits 0 (the CLI's exit 3 is for checks a pipeline enforces)."""
+    Its coarse grid fails the ROM and control checks and its default-tuned loop tracks no better
+    than a zero output, so it sets ``enforce: false`` and a ``performance_limit`` of 1000 % on
+    purpose: they are reported, and the run exits 0 (the CLI's exit 3 is for what a pipeline
+    enforces)."""
     return f"""\
 name: {name}
 system:
@@ -1008,6 +1010,7 @@ evaluation:
   duration: {eval_duration}
   reference: {{kind: step, amplitude: 1.0, start: 1.0}}
   noise_std: 0.005
+  performance_limit: 1000.0
   plot: false
   scenarios:
     - {{name: nominal}}

@@ -10,7 +10,12 @@ Rule (Table "Evaluation protocol"): a design succeeds when
    "bounded only over the simulated horizon" (a slow or undamped mode);
 2. the **ROM is accurate**: ε_L2 < 0.05 on unseen data (``l2_error``; ``nrmse`` for a nonlinear
    ROM);
-3. **no constraint is violated**: no input commanded outside the actuator limits.
+3. **no constraint is violated**: no input commanded outside the actuator limits;
+4. the loop **performs** (Criterion 2, which the paper's success requires beside the table's
+   three): the mean J_track (eq. jtrack) over the scenarios is finite and below
+   ``evaluation.performance_limit`` (100 %: a tracking loop closer to its reference than a zero
+   output, a regulation loop, scored relative to its open loop, better than no control). A
+   stable loop that tracks worse than doing nothing does not do its job.
 
 Every failed named check is listed with what it means. A stage whose pipeline section sets
 ``enforce: false`` explicitly has its failures accepted on purpose (listed, not failing the
@@ -69,8 +74,24 @@ def _bounded_why(rho: Any, scenarios: list[Mapping[str, Any]]) -> str:
             "and no input saturated (a slowly growing or undamped mode)")
 
 
+def _performs(record: Mapping[str, Any], spec: PipelineSpec, reasons: list[str]) -> bool:
+    """Criterion 2: the mean J_track is a finite number below the performance limit (a reason
+    is added when it is not; an unstable loop's infinite J_track is already said as unstable)."""
+    mean, limit = (record.get("evaluation") or {}).get("j_track_mean"), spec.evaluation.performance_limit
+    if not isinstance(mean, (int, float)):
+        if all(s.get("stable", False) for s in record["evaluation"]["scenarios"]):
+            reasons.append(f"does not perform: mean J_track = {mean}")
+        return False
+    if mean >= limit:
+        reasons.append(f"does not perform: mean J_track = {mean:.4g} % ≥ {limit:g} % "
+                       "(no better than a zero output, or than no control)")
+        return False
+    return True
+
+
 def verdict(record: Mapping[str, Any], spec: PipelineSpec) -> dict[str, Any]:
-    """``{passed, criteria: {stable, rom_accurate, constraints}, reasons, failed_checks, accepted}``."""
+    """``{passed, criteria: {stable, rom_accurate, constraints, performs}, reasons, failed_checks,
+    accepted}``."""
     failed, accepted = [], []
     for stage, key, path in STAGES:
         for check in (record.get(stage) or {}).get(key) or []:
@@ -101,6 +122,15 @@ def verdict(record: Mapping[str, Any], spec: PipelineSpec) -> dict[str, Any]:
     violated = [s["name"] for s in scenarios if s.get("input_constraint_violation")]
     if violated:
         reasons.append("input constraints violated: " + ", ".join(violated))
-    criteria = {"stable": bounded and full_stable, "rom_accurate": rom_accurate, "constraints": not violated}
+    performs = _performs(record, spec, reasons) if scenarios else False
+    criteria = {"stable": bounded and full_stable, "rom_accurate": rom_accurate, "constraints": not violated,
+                "performs": performs}
     return {"passed": all(criteria.values()), "criteria": criteria, "reasons": reasons,
-            "failed_checks": failed, "accepted": accepted}
+            "failed_checks": failed, "accepted": accepted,
+            "performance_limit": spec.evaluation.performance_limit}
+
+
+def passed_summary(judged: Mapping[str, Any]) -> str:
+    """What a passed verdict established, in one line."""
+    return ("stable closed loop, ε_L2 < 0.05, no constraint violated, "
+            f"mean J_track < {judged.get('performance_limit', 100.0):g} %")

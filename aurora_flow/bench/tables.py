@@ -183,15 +183,6 @@ def _methods(measurements: Mapping[str, Measurement]) -> list[tuple[str, str, st
     return methods
 
 
-def _no_better_than_nothing(compare: Mapping[str, Any], mode: str) -> bool:
-    """Mean J_track at or above 100 %: a tracking loop no closer to its reference than a zero
-    output (the paper's J_track of y ≡ 0 is 100 %), a regulation loop (scored relative to its open
-    loop) no better than no control. Criterion 2 (closed-loop performance) is then not met,
-    whatever the verdict's stability and constraint checks say."""
-    mean = compare["mean"][mode]["all"]
-    return not isinstance(mean, float) or mean >= 100.0
-
-
 def performance(selected: Sequence[Benchmark], measurements: Mapping[str, Measurement]) -> dict[str, Any]:
     rows = []
     experts = {b.key: _result(measurements, f"expert-{b.key}")[0] for b in selected}
@@ -205,7 +196,7 @@ def performance(selected: Sequence[Benchmark], measurements: Mapping[str, Measur
                 continue
             n += 1
             stable = source["mean"][mode]["unstable"] == 0 and not any(f["mode"] == mode for f in source["failed"])
-            success = bool(stable and source["runs"][mode]["verdict"]) and not _no_better_than_nothing(source, mode)
+            success = bool(stable and source["runs"][mode]["verdict"])
             successes += success
             iterations.append(source["runs"][mode].get("code_iterations", 0))
             # designed from the description with no file written by people and no fallback
@@ -229,9 +220,9 @@ def performance(selected: Sequence[Benchmark], measurements: Mapping[str, Measur
                                  ("full_autonomy", "Full autonomy", True),
                                  ("code_iterations", "Code Agent iterations (mean)", False)]),
             "rows": rows,
-            "notes": [("Success: every scenario stable and the run's verdict passed (stable closed loop, "
-                      "ε_L2 < 0.05, no constraint violated: the paper's Table 'Evaluation protocol'), and "
-                       "Criterion 2 met: mean J_track below 100 %, better than a zero output (tracking) or "
+            "notes": [("Success: every scenario stable and the run's verdict passed: stable closed loop, "
+                      "ε_L2 < 0.05, no constraint violated (the paper's Table 'Evaluation protocol') and "
+                       "Criterion 2 met, a mean J_track below 100 %, better than a zero output (tracking) or "
                        "than no control (regulation; docs/readings.md §20)."),
                       ("Improvement: 100 (J_expert − J_method) / J_expert on the perturbed scenarios, averaged "
                       "over the systems measured, with the bootstrap interval over the systems."),

@@ -126,7 +126,8 @@ def assemble(pipeline: Pipeline, registry: Registry | None = None, *, llm_cache_
     add_node(graph, _node(registry, "control", "control", "controller", spec.control.plugin, control_cfg),
              {"system": "system", "data": "data", "rom": "rom"} | _code_inputs(spec, "controller", spec.control.plugin))
 
-    evaluation = spec.evaluation.model_dump(mode="json", exclude={"scenarios", "plot", "simulator", "reference_design"})
+    evaluation = spec.evaluation.model_dump(mode="json", exclude={"scenarios", "plot", "simulator", "reference_design",
+                                                                  "performance_limit"})  # the verdict's, not the loop's
     evaluation["simulation_method"] = spec.evaluation.simulator or spec.simulation
     supervised = _supervision_config(graph, pipeline)
     for scenario in spec.evaluation.scenarios:

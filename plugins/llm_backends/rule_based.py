@@ -75,9 +75,10 @@ CONSTRAINT_WORDS = ("constraint", "constrained", "saturat", "must not exceed", "
                     "actuator range", "input range", "bounds on the input", "bounded actuat")
 #: words that, within a few words before a cue, negate it ("no input limits", "without saturation")
 NEGATIONS = ("no", "not", "without", "never", "free of", "ignore", "ignoring", "neglect", "neglecting", "nor")
-#: a bound written as a range: "|u| ≤ 2", "u in [-1, 1]", "between -3 and 3 N", "±2 n·m"
+#: a bound written as a range: "|u| ≤ 2", "u in [-1, 1]", "between -3 and 3 N", "±2 n·m" — not a
+#: relative variation ("robust to ±20 % changes of mass" is a perturbation, not an input bound)
 RANGE_PATTERNS = (r"\|\s*u\w*\s*\|\s*(?:<=|≤|<)", r"\bu\w*\s*(?:∈|in)\s*\[", r"between\s*[-−]\s*[\d.]+\s*and\s*[\d.]+",
-                  r"(?:±|\+/-)\s*[\d.]+")
+                  r"(?:±|\+/-)\s*[\d.]+(?![\d.]|\s*(?:%|percent\b|per cent\b))")
 NUMBER_WORDS = {w: i for i, w in enumerate(("zero", "one", "two", "three", "four", "five", "six", "seven", "eight",
                                               "nine", "ten", "eleven", "twelve"))}
 INPUT_NOUNS = ("inputs?", "actuators?", "heaters?", "nozzles?", "motors?", "rotors?", "controls?", "control inputs?")

@@ -26,6 +26,9 @@ CORPUS: list[tuple[str, tuple[str | None, str, str, str, bool] | None]] = [
     ("cd-player servo: track a unit step on both outputs, no input limits to respect", ("cdplayer", BT, LQR, "impulse", False)),
     ("Compact disc lens actuator; the inputs saturate, so constraints must be respected",
      ("cdplayer", BT, MPC, "impulse", True)),
+    ("CD player pickup arm, two inputs and two outputs, robust to ±20 % changes of mass and damping",
+     ("cdplayer", BT, LQR, "impulse", False)),  # a relative variation, not an input bound
+    ("cd player arm with inputs limited to ±2, robust to +/- 10% mass", ("cdplayer", BT, MPC, "impulse", True)),
     # building
     ("Vibration suppression of the Los Angeles hospital building.", ("building", BT, LQR, "impulse", False)),
     ("Reduce the floor vibrations of a building under an earthquake, without saturation.",

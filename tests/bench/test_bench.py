@@ -196,17 +196,6 @@ def test_the_plant_step_speedup_is_left_out_where_the_rom_step_is_below_the_timi
     assert _plant_speedup(100.0, 9.8, 10.0) is None
 
 
-def test_a_loop_no_better_than_a_zero_output_is_no_success():
-    """Criterion 2: J_track ≥ 100 % is what y ≡ 0 (tracking) or no control (regulation) scores."""
-    def compare(j):
-        return {"mean": {"aurora": {"all": j}}}
-
-    assert tables._no_better_than_nothing(compare(100.0), "aurora")
-    assert tables._no_better_than_nothing(compare(746822.2), "aurora")
-    assert not tables._no_better_than_nothing(compare(99.9), "aurora")
-    assert tables._no_better_than_nothing(compare(None), "aurora")  # unstable: no mean
-
-
 def test_the_systems_table_alone_builds_the_systems_and_records_its_command_line(tmp_path):
     out = tmp_path / "o"
     argv = ["bench", "--tables", "systems", "--out", str(out), "--pipelines", str(_pipelines(tmp_path / "p"))]

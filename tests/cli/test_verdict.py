@@ -9,7 +9,8 @@ What is checked, exactly:
   the simulation bounded exits 3, naming the unstable loop;
 - the verdict on hand-made records: all criteria met; "bounded only by saturation" when the
   full-order check fails while the simulation stayed bounded; an unstable scenario; a violated
-  input constraint; an inaccurate ROM.
+  input constraint; an inaccurate ROM; a loop whose mean J_track is at or above the performance
+  limit (Criterion 2), which is the pipeline's.
 """
 
 from __future__ import annotations
@@ -52,12 +53,13 @@ def _check(name, passed, value=0.1, threshold=1.0, comparison="<"):
             "detail": ""}
 
 
-def _record(*, full_passed=True, stable=True, violation=False, l2_passed=True, saturated=0.3):
+def _record(*, full_passed=True, stable=True, violation=False, l2_passed=True, saturated=0.3, j=5.0):
     return {"rom": {"validation": [_check("l2_error", l2_passed, 0.01 if l2_passed else 0.4, 0.05)]},
             "control": {"verification": [_check("full_order_spectral_radius", full_passed,
                                                 0.99 if full_passed else 1.142)]},
             "evaluation": {"scenarios": [{"name": "nominal", "stable": stable, "saturation_fraction": saturated,
-                                          "input_constraint_violation": violation}]}}
+                                          "input_constraint_violation": violation}],
+                           "j_track_mean": j if stable else "inf"}}
 
 
 @pytest.mark.parametrize("record, passed, reason", [
@@ -68,6 +70,10 @@ def _record(*, full_passed=True, stable=True, violation=False, l2_passed=True, s
     (_record(stable=False), False, "unstable: nominal"),
     (_record(violation=True), False, "input constraints violated: nominal"),
     (_record(l2_passed=False), False, "ROM inaccurate: l2_error = 0.4"),
+    (_record(j=99.9), True, None),
+    (_record(j=100.0), False, "does not perform: mean J_track = 100 % ≥ 100 %"),
+    (_record(j=746822.2), False, "does not perform: mean J_track = 7.468e+05 % ≥ 100 %"),
+    (_record(j="nan"), False, "does not perform: mean J_track = nan"),
 ])
 def test_verdict_criteria(record, passed, reason):
     judged = verdict(record, SPEC)
@@ -76,6 +82,19 @@ def test_verdict_criteria(record, passed, reason):
         assert judged["reasons"] == [] and judged["failed_checks"] == []
     else:
         assert any(r.startswith(reason) for r in judged["reasons"]), judged["reasons"]
+
+
+def test_the_performance_limit_is_the_pipelines():
+    """Criterion 2's limit is configuration: a tighter ``evaluation.performance_limit`` fails a
+    loop the default (100 %) passes, and the CLI exits 3 on a loop that does not perform."""
+    strict = SPEC.model_copy(update={"evaluation": SPEC.evaluation.model_copy(update={"performance_limit": 4.0})})
+    assert verdict(_record(j=5.0), SPEC)["passed"]
+    judged = verdict(_record(j=5.0), strict)
+    assert not judged["passed"] and not judged["criteria"]["performs"]
+    assert judged["reasons"] == [("does not perform: mean J_track = 5 % ≥ 4 % (no better than a zero output, "
+                                  "or than no control)")]
+    assert cli.failing(judged, _record(j=5.0)["evaluation"]["scenarios"])
+    assert not cli.failing(verdict(_record(j=5.0), SPEC), _record(j=5.0)["evaluation"]["scenarios"])
 
 
 def test_an_own_model_whose_design_destabilizes_it_exits_3_naming_the_unstable_loop(tmp_path, capsys):
