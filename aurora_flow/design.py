@@ -254,11 +254,14 @@ def design(description: str, *, system: str | None = None, backend: str = "rule_
            llm_params: Mapping[str, Any] | None = None, single_agent: bool = False,
            cache_dir: str | Path | None = None, transcript: str | Path | None = None,
            data_dir: str | None = None, name: str | None = None, registry: Registry | None = None,
-           model: str | Path | None = None) -> DesignResult:
+           model: str | Path | None = None, evaluation: Mapping[str, Any] | None = None) -> DesignResult:
     """Design a pipeline for ``description`` (see module docstring). ``model``: the user's own
     linear model (a ``.mat``, ``.npz`` or MatrixMarket directory) as the system, through
     ``matrix_file`` with its path; the facts read from it (N, m, p, time scales, stability)
-    are the profile's and are stated in the YAML header."""
+    are the profile's and are stated in the YAML header. ``evaluation``: the evaluation section
+    the design must pass (reference, scenarios, horizon), when the problem states it; the design
+    follows its reference (:func:`_reference_rule`). Default: a step on every output at nominal
+    and ±20 % of the system's first physical parameter, over 12 τ_dom."""
     registry = registry or default_registry()
     own: dict[str, Any] = {}
     if system == "matrix_file" and model is None:
@@ -317,9 +320,12 @@ def design(description: str, *, system: str | None = None, backend: str = "rule_
                          f"{', constrained' if profile.constrained else ''}); name one with --system (registered: "
                          f"{', '.join(systems)}), give your own model with --own-model FILE, or write a system plugin")
     spec, more_notes = _pipeline_dict(description, profile, choice, param_names, registry, name)
+    if evaluation is not None:
+        spec["evaluation"] = dict(evaluation)
     said = horizons(spec, metadata)
     more_notes += _dc_gain_rule(spec, (metadata or {}).get("dc_gain_sigma_min"),
                                 (metadata or {}).get("dc_gain_sigma_max"), registry)
+    more_notes += _reference_rule(spec, registry)
     notes += more_notes
     yaml_text = render_yaml(spec, profile, choice, plugin.name, str(getattr(params, "model", "") or plugin.name),
                             fallback, notes, said)
@@ -365,6 +371,27 @@ def _dc_gain_rule(spec: dict[str, Any], sigma_min: float | None, sigma_max: floa
             "gain nonsingular, which the LQR's integral action needs"]
 
 
+def _reference_rule(spec: dict[str, Any], registry: Registry) -> list[str]:
+    """A sinusoidal reference is followed with a feedforward at its frequency: the DC maps
+    [N_x; N_u] are wrong at ω (zero for velocity outputs, whose DC gain vanishes), the harmonic
+    regulator equations are right (internal-model principle, Francis 1977). Applied when every
+    scenario follows a sine of one period T and the controller takes ``reference_period``
+    (unset): it becomes T."""
+    evaluation, ctrl = spec["evaluation"], spec["control"]
+    fields = registry.get("controller", ctrl["plugin"]).Params.model_fields
+    if "reference_period" not in fields or ctrl["params"].get("reference_period") is not None:
+        return []
+    default = evaluation.get("reference") or {}
+    references = [s.get("reference") or default for s in evaluation.get("scenarios") or [{}]]
+    periods = {r.get("period") for r in references if r.get("kind") == "sine"}
+    if len(periods) != 1 or None in periods or any(r.get("kind") != "sine" for r in references):
+        return []
+    (period,) = periods
+    ctrl["params"] = {**ctrl["params"], "reference_period": period}
+    return [f"reference_period = {period:g} s: every scenario follows a sine of that period, so the "
+            "feedforward solves the harmonic regulator equations at its frequency instead of the DC maps"]
+
+
 def _pipeline_dict(description: str, profile: SystemProfile, choice: DesignChoice, parameters: list[str],
                    registry: Registry, name: str | None) -> tuple[dict[str, Any], list[str]]:
     notes: list[str] = []
@@ -394,12 +421,15 @@ def _pipeline_dict(description: str, profile: SystemProfile, choice: DesignChoic
 def horizons(spec: dict[str, Any], metadata: Mapping[str, Any] | None) -> dict[str, str]:
     """Write ``data.duration`` and ``evaluation.duration`` from the system's time scales: the
     stages' defaults (10 and 12 τ_dom), capped at :data:`STEP_BUDGET` samples of the system's
-    sample time. Returns the comment that states each choice, by section."""
+    sample time; a duration the section already has is kept. Returns the comment that states
+    each choice, by section."""
     if not metadata or not metadata.get("dominant_time_constant") or not metadata.get("sample_time"):
         return {}
     tau, Ts = float(metadata["dominant_time_constant"]), float(metadata["sample_time"])
     said = {}
     for section, multiple in (("data", 10.0), ("evaluation", 12.0)):
+        if spec[section].get("duration") is not None:
+            continue
         wanted = multiple * tau
         steps = wanted / Ts
         if steps > STEP_BUDGET:

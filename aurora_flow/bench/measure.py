@@ -195,20 +195,21 @@ def _responses(pipeline: Path, expert: Path, out: Path, cache_dir: str | None, c
 
 def _agent(b: Benchmark, pipeline: Path, backend: str, llm_params: dict[str, Any], out: Path,
            cache_dir: str | None, executor: str | None, counter: NodeCounter) -> dict[str, Any]:
-    """The Central Agent's design of benchmark ``b`` from its description alone (no pipeline file
-    written by people: the paper's full autonomy) — its data, ROM and control sections —, on the
-    benchmark pipeline's plant, scenarios and supervision settings (:data:`PROTOCOL_FIELDS`), so
-    its J_track compares with the other columns'. The
+    """The Central Agent's design of benchmark ``b`` from its description and the evaluation it
+    must pass (reference and scenarios; no pipeline file written by people: the paper's full
+    autonomy) — its data, ROM and control sections —, on the benchmark pipeline's plant,
+    scenarios and supervision settings (:data:`PROTOCOL_FIELDS`), so its J_track compares with
+    the other columns'. The
     pipeline it ran is written to ``out/pipeline.yaml``; ``aurora run`` of it reproduces the run."""
     import yaml
 
     from aurora_flow import api
 
-    start = time.perf_counter()
-    designed = api.design(b.description, system=b.key, backend=backend, llm_params=llm_params,
-                          cache_dir=cache_dir)
-    design_seconds = time.perf_counter() - start
     protocol = api.validate(pipeline).spec
+    start = time.perf_counter()
+    designed = api.design(b.description, system=b.key, backend=backend, llm_params=llm_params, cache_dir=cache_dir,
+                          evaluation=protocol.evaluation.model_dump(mode="json", exclude_unset=True))
+    design_seconds = time.perf_counter() - start
     spec = designed.pipeline.spec.model_copy(update={"name": f"{b.key}-agent-{backend}", **{
         field: getattr(protocol, field) for field in PROTOCOL_FIELDS}})
     out.mkdir(parents=True, exist_ok=True)

@@ -136,6 +136,25 @@ def test_designed_horizons_follow_the_time_scales_within_the_step_budget():
     assert horizons({"data": {}, "evaluation": {}}, None) == {}
 
 
+def test_a_stated_evaluation_is_kept_and_a_sine_reference_gets_its_harmonic_feedforward(tmp_path):
+    """The evaluation the problem states is the designed pipeline's (duration kept), and when
+    every scenario follows a sine of one period the LQR's reference_period is that period; a
+    step, or sines of two periods, leave it unset."""
+    sine = {"kind": "sine", "amplitude": 1.0, "period": 8.0}
+    stated = {"duration": 30.0, "reference": sine,
+              "scenarios": [{"name": "nominal"}, {"name": "half", "reference": {**sine, "amplitude": 0.5}}]}
+    text = "Thermal regulation of a 2-D heat plate with four heaters."
+    result = design(text, evaluation=stated, cache_dir=tmp_path)
+    spec = result.pipeline.spec
+    assert spec.evaluation.duration == 30.0 and [s.name for s in spec.evaluation.scenarios] == ["nominal", "half"]
+    assert result.pipeline.params[("control",)].reference_period == 8.0
+    assert any(n.startswith("reference_period = 8 s") for n in result.notes)
+    two = {**stated, "scenarios": [{"name": "a"}, {"name": "b", "reference": {**sine, "period": 4.0}}]}
+    for evaluation in (two, {"scenarios": [{"name": "nominal"}]}):
+        other = design(text, evaluation=evaluation, cache_dir=tmp_path)
+        assert other.pipeline.params[("control",)].reference_period is None
+
+
 def test_the_api_designs_for_a_python_control_statespace_as_for_its_file(tmp_path):
     import control
     import numpy as np
