@@ -45,23 +45,47 @@ def frequency_response(A, B, C, D=None, E=None, omegas: np.ndarray = np.array([1
     return out
 
 
+#: from this order on, a sweep of several frequencies reduces A_d to Schur form once
+SCHUR_ORDER = 128
+
+
 def discrete_frequency_response(Ad, Bd, Cd, Dd, sample_time: float, omegas: np.ndarray, chunk: int = 256) -> np.ndarray:
     """G_d(e^{jωTs}) = C_d (e^{jωTs} I − A_d)⁻¹ B_d + D_d for each ω: shape (len(omegas), p, m).
 
-    Batched LU solves, ``chunk`` frequencies at a time (memory chunk·n² complex numbers).
-    Cost: O(F n³).
+    Small n: batched LU solves, ``chunk`` frequencies at a time (memory chunk·n² complex
+    numbers), O(F n³). n ≥ :data:`SCHUR_ORDER` with F > 1: the complex Schur form A_d = U T Uᴴ
+    once (unitary, so backward stable like the LU), then G = (C U)(zI − T)⁻¹(Uᴴ B) + D by one
+    triangular solve per frequency: O(n³ + F n² m) (Laub 1981's one-reduction sweep).
     """
     w = np.asarray(omegas, dtype=float).ravel()
     A = np.atleast_2d(np.asarray(Ad, dtype=float))
     B = np.asarray(Bd, dtype=float).reshape(A.shape[0], -1)
     C = np.atleast_2d(np.asarray(Cd, dtype=float))
     D = np.asarray(Dd, dtype=float).reshape(C.shape[0], B.shape[1])
+    if A.shape[0] >= SCHUR_ORDER and w.size > 1:
+        return _schur_sweep(A, B, C, D, np.exp(1j * w * sample_time))
     out = np.empty((w.size, C.shape[0], B.shape[1]), dtype=complex)
     eye = np.eye(A.shape[0])
     for start in range(0, w.size, chunk):
         z = np.exp(1j * w[start : start + chunk] * sample_time)
         X = np.linalg.solve(z[:, None, None] * eye - A, np.broadcast_to(B, (z.size,) + B.shape))
         out[start : start + chunk] = C @ X + D
+    return out
+
+
+def _schur_sweep(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """C (zᵢ I − A)⁻¹ B + D for every zᵢ, through A = U T Uᴴ (complex Schur)."""
+    from scipy.linalg import schur, solve_triangular
+
+    T, U = schur(A, output="complex")
+    UB, CU = U.conj().T @ B, C @ U
+    out = np.empty((z.size, C.shape[0], B.shape[1]), dtype=complex)
+    shifted = np.empty_like(T)
+    diagonal = np.diag_indices_from(T)
+    for i, zi in enumerate(z):
+        np.negative(T, out=shifted)
+        shifted[diagonal] += zi
+        out[i] = CU @ solve_triangular(shifted, UB, check_finite=False) + D
     return out
 
 
