@@ -13,8 +13,10 @@ With ``single_agent=True`` (paper Ablation A) both are asked in one monolithic c
 ``rule_based`` backend answers from the facts (the Scripted Pipeline); LLM backends answer
 free text. If an LLM backend is unreachable after its retries and its ``fallback`` is
 ``rule_based``, the decision tree answers instead and the result says so. Plugin params the
-chosen plugin rejects are dropped (its defaults apply) with a note. The YAML is validated
-with :func:`aurora_flow.pipeline.parse_pipeline` before it is returned.
+chosen plugin rejects are dropped (its defaults apply) with a note. The pipeline carries a
+``design_loop`` section (Algorithm 1's Phase 1: :data:`DESIGN_ITERATIONS` diagnosed redesigns on
+the full model), so ``aurora run`` of it iterates the design as the paper's agent does. The YAML
+is validated with :func:`aurora_flow.pipeline.parse_pipeline` before it is returned.
 """
 
 from __future__ import annotations
@@ -41,6 +43,8 @@ from aurora_flow.pipeline import Pipeline, parse_pipeline
 from aurora_flow.registry import Registry, default_registry
 
 PERTURBATION_SCALES = (0.8, 1.2)  # paper Sec. 4: ±20 % on the dominant physical parameter
+#: Phase-1 redesigns of a designed pipeline (Algorithm 1; Criterion 3 reads η after 10)
+DESIGN_ITERATIONS = 10
 #: samples per data experiment and per evaluation scenario a designed pipeline may ask for; the
 #: shipped ISS pipelines use 20,000–30,000 (10–12 τ_dom of ISS 1R would be 770,000 at 5 ms)
 STEP_BUDGET = 30_000
@@ -328,7 +332,7 @@ def design(description: str, *, system: str | None = None, backend: str = "rule_
     more_notes += _reference_rule(spec, registry)
     notes += more_notes
     yaml_text = render_yaml(spec, profile, choice, plugin.name, str(getattr(params, "model", "") or plugin.name),
-                            fallback, notes, said)
+                            fallback, notes, said, stated_evaluation=evaluation is not None)
     pipeline = parse_pipeline(yaml_text, f"<design:{spec['name']}>", registry)
     return DesignResult(yaml_text, pipeline, profile, choice, plugin.name,
                         str(getattr(params, "model", "") or plugin.name), notes, list(client.records), fallback)
@@ -414,6 +418,7 @@ def _pipeline_dict(description: str, profile: SystemProfile, choice: DesignChoic
                     "params": _valid_params(registry, "controller", choice.controller, choice.controller_params, notes)},
         "evaluation": {"scenarios": scenarios},
         "llm": {"plugin": "rule_based"},
+        "design_loop": {"iterations": DESIGN_ITERATIONS},
     }
     return spec, notes
 
@@ -455,9 +460,11 @@ def _block(key: str, value: Any) -> str:
 
 
 def render_yaml(spec: Mapping[str, Any], profile: SystemProfile, choice: DesignChoice, backend: str, model: str,
-                fallback: str | None, notes: list[str], horizons: Mapping[str, str] | None = None) -> str:
+                fallback: str | None, notes: list[str], horizons: Mapping[str, str] | None = None,
+                stated_evaluation: bool = False) -> str:
     """The pipeline as YAML with a comment giving the rationale above each section
-    (``horizons``: what :func:`horizons` said about each section's duration)."""
+    (``horizons``: what :func:`horizons` said about each section's duration; ``stated_evaluation``:
+    the evaluation section is the problem's, not the default one)."""
     horizons = horizons or {}
     tau = profile.dominant_time_constant
     facts = (f"{profile.origin}, {'linear' if profile.linear else 'nonlinear'}, N = {profile.n_states}, "
@@ -478,9 +485,14 @@ def render_yaml(spec: Mapping[str, Any], profile: SystemProfile, choice: DesignC
     out += (_comment(f"Data {horizons['data']}") if "data" in horizons else "") + _block("data", spec["data"]) + "\n"
     out += _comment(f"ROM: {choice.rom_rationale}") + _block("rom", spec["rom"]) + "\n"
     out += _comment(f"Controller: {choice.controller_rationale}") + _block("control", spec["control"]) + "\n"
-    out += _comment("Evaluation: nominal plant and ±20 % on the dominant physical parameter (paper Sec. 4)")
+    out += _comment("Evaluation: the one the problem states" if stated_evaluation else
+                    "Evaluation: nominal plant and ±20 % on the dominant physical parameter (paper Sec. 4)")
     out += _comment(f"Evaluation {horizons['evaluation']}") if "evaluation" in horizons else ""
     out += _block("evaluation", spec["evaluation"]) + "\n"
     out += _comment("Open choices at run time (plugin: auto) use the offline decision tree")
-    out += _block("llm", spec["llm"])
+    out += _block("llm", spec["llm"]) + "\n"
+    out += _comment("Design loop (Algorithm 1, Phase 1): design, evaluate on the full model, diagnose (Definition 1)\n"
+                    "and redesign only the responsible node, at most this many times; `aurora run` writes the\n"
+                    "final design to design.yaml. Remove the section to design once.")
+    out += _block("design_loop", spec["design_loop"])
     return out

@@ -199,11 +199,13 @@ def _agent(b: Benchmark, pipeline: Path, backend: str, llm_params: dict[str, Any
     must pass (reference and scenarios; no pipeline file written by people: the paper's full
     autonomy) — its data, ROM and control sections —, on the benchmark pipeline's plant,
     scenarios and supervision settings (:data:`PROTOCOL_FIELDS`), so its J_track compares with
-    the other columns'. The
-    pipeline it ran is written to ``out/pipeline.yaml``; ``aurora run`` of it reproduces the run."""
+    the other columns'. The design goes through its design loop (Algorithm 1, Phase 1; its run
+    in ``out/design-loop``), and the final design is compared; it is written to
+    ``out/pipeline.yaml``, and ``aurora run`` of it reproduces the comparison's static run."""
     import yaml
 
     from aurora_flow import api
+    from aurora_flow.spec import PipelineSpec
 
     protocol = api.validate(pipeline).spec
     start = time.perf_counter()
@@ -212,11 +214,23 @@ def _agent(b: Benchmark, pipeline: Path, backend: str, llm_params: dict[str, Any
     design_seconds = time.perf_counter() - start
     spec = designed.pipeline.spec.model_copy(update={"name": f"{b.key}-agent-{backend}", **{
         field: getattr(protocol, field) for field in PROTOCOL_FIELDS}})
+    loop = None
+    if spec.design_loop is not None:
+        record = api.run(spec, out=out / "design-loop", cache_dir=cache_dir, executor=executor,
+                         progress=counter).result.get("design_loop")
+        if record is not None:
+            spec = PipelineSpec.model_validate(yaml.safe_load(record["final_design_yaml"]))
+            loop = {k: record[k] for k in ("j0", "j_final", "eta_final", "k90")} | {
+                "iterations": len(record["iterations"]) - 1,
+                "changes": [i["change"] for i in record["iterations"] if i.get("accepted") and i.get("change")]}
+    said = [] if loop is None else [
+        f"the final design of its design loop (J_track {_percent(loop['j0'])} → {_percent(loop['j_final'])}, "
+        f"{len(loop['changes'])} of {loop['iterations']} redesigns kept)"]
     out.mkdir(parents=True, exist_ok=True)
     header = "".join(f"# {line}\n" for text in (
         f"The Central Agent's design ({backend}) of: {b.description}",
-        f"with the {', '.join(PROTOCOL_FIELDS)} sections of {pipeline} (the benchmark's protocol).",
-        *designed.notes) for line in text.splitlines())
+        f"with the {', '.join(PROTOCOL_FIELDS)} sections of {pipeline} (the benchmark's protocol),",
+        *said, *designed.notes) for line in text.splitlines())
     (out / "pipeline.yaml").write_text(header + yaml.safe_dump(
         spec.model_dump(mode="json", exclude={"design_loop"}, exclude_unset=True), sort_keys=False,
         allow_unicode=True, width=100), encoding="utf-8")
@@ -224,8 +238,12 @@ def _agent(b: Benchmark, pipeline: Path, backend: str, llm_params: dict[str, Any
     info = designed.to_dict()
     result["agent"] = {"backend": backend, "model": info["model"], "fallback": info["fallback"],
                        "choice": info["choice"], "totals": info["totals"], "notes": info["notes"],
-                       "seconds": round(design_seconds, 3)}
+                       "seconds": round(design_seconds, 3), "design_loop": loop}
     return result
+
+
+def _percent(value: Any) -> str:
+    return f"{value:.4g} %" if isinstance(value, (int, float)) else str(value)
 
 
 def _figures_of(pipeline: Path, out: Path, cache_dir: str | None, counter: NodeCounter) -> dict[str, Any]:

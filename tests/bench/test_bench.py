@@ -112,6 +112,14 @@ def test_every_number_names_the_command_that_produced_it(benched):
     assert cell["ci"] == pytest.approx(list(bootstrap_ci(values)))
     assert cell["diff"] == pytest.approx((cell["ours"] - cell["paper"]) / cell["paper"])
     assert (base / "first" / "figures" / "j_track.png").stat().st_size > 1000
+    # the agent's design went through its design loop, and its final design is what was compared
+    agent = json.loads((base / "first" / "measurements" / "agent-building-rule_based.json").read_text())["result"]
+    loop = agent["agent"]["design_loop"]
+    assert loop["iterations"] >= 1 and loop["j0"] >= loop["j_final"]
+    run_dir = base / "first" / "runs" / "agent-building-rule_based"
+    assert (run_dir / "design-loop" / "design.yaml").exists()
+    assert "final design of its design loop" in (run_dir / "pipeline.yaml").read_text(encoding="utf-8")
+    assert agent["mean"]["none"]["all"] == pytest.approx(loop["j_final"])
 
 
 def test_a_second_bench_is_served_from_the_cache(benched):
