@@ -392,8 +392,8 @@ def _reference_rule(spec: dict[str, Any], registry: Registry) -> list[str]:
         return []
     (period,) = periods
     ctrl["params"] = {**ctrl["params"], "reference_period": period}
-    return [f"reference_period = {period:g} s: every scenario follows a sine of that period, so the "
-            "feedforward solves the harmonic regulator equations at its frequency instead of the DC maps"]
+    return [(f"reference_period = {period:g} s: every scenario follows a sine of that period, so the "
+             "feedforward solves the harmonic regulator equations at its frequency instead of the DC maps")]
 
 
 def _pipeline_dict(description: str, profile: SystemProfile, choice: DesignChoice, parameters: list[str],

@@ -224,8 +224,8 @@ def _agent(b: Benchmark, pipeline: Path, backend: str, llm_params: dict[str, Any
                 "iterations": len(record["iterations"]) - 1,
                 "changes": [i["change"] for i in record["iterations"] if i.get("accepted") and i.get("change")]}
     said = [] if loop is None else [
-        f"the final design of its design loop (J_track {_percent(loop['j0'])} → {_percent(loop['j_final'])}, "
-        f"{len(loop['changes'])} of {loop['iterations']} redesigns kept)"]
+        (f"the final design of its design loop (J_track {_percent(loop['j0'])} → {_percent(loop['j_final'])}, "
+         f"{len(loop['changes'])} of {loop['iterations']} redesigns kept)")]
     out.mkdir(parents=True, exist_ok=True)
     header = "".join(f"# {line}\n" for text in (
         f"The Central Agent's design ({backend}) of: {b.description}",
