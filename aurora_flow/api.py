@@ -821,6 +821,9 @@ def _window_metrics(series: dict[str, Any]) -> list[Any]:
 
 
 SUPERVISION_MODES = ("none", "gain_scheduled", "rls", "aurora")
+#: compare columns that are a supervision setting rather than a mode: ``retrain`` is AURORA
+#: without diagnostic routing (the paper's Ablation B)
+ABLATION_MODES: dict[str, dict[str, str]] = {"retrain": {"mode": "aurora", "routing": "retrain"}}
 
 
 def compare(
@@ -835,8 +838,8 @@ def compare(
 ) -> dict[str, Any]:
     """The baselines side by side (issue 5/6): the pipeline's scenarios run once per
     ``supervision.mode`` — ``none`` is the static expert design, ``gain_scheduled`` GS,
-    ``rls`` RLS-A, ``aurora`` the diagnostic supervisor —, everything upstream of the
-    evaluation shared through the cache.
+    ``rls`` RLS-A, ``aurora`` the diagnostic supervisor — or ``retrain`` (:data:`ABLATION_MODES`),
+    everything upstream of the evaluation shared through the cache.
 
     Returns ``{pipeline, modes, tau, scenarios: [{name, perturbation, <mode>: {j_track, stable}}],
     mean: {<mode>: {all, nominal, perturbed, unstable, stable_mean}}, failed: [...], warnings:
@@ -853,8 +856,9 @@ def compare(
     pipeline = validate(source, registry, download=True)
     modes = list(modes)
     for mode in modes:
-        if mode not in SUPERVISION_MODES:
-            raise KeyError(f"unknown supervision mode {mode!r} (expected one of {', '.join(SUPERVISION_MODES)})")
+        if mode not in SUPERVISION_MODES and mode not in ABLATION_MODES:
+            raise KeyError(f"unknown supervision mode {mode!r} (expected one of "
+                           f"{', '.join((*SUPERVISION_MODES, *ABLATION_MODES))})")
     rows: dict[str, dict[str, Any]] = {}
     runs: dict[str, dict[str, Any]] = {}
     system: dict[str, Any] | None = None
@@ -862,7 +866,8 @@ def compare(
     warnings: list[dict[str, str]] = []
     start = time.perf_counter()
     for mode in modes:
-        spec = pipeline.spec.model_copy(update={"supervision": pipeline.spec.supervision.model_copy(update={"mode": mode})})
+        setting = ABLATION_MODES.get(mode, {"mode": mode})
+        spec = pipeline.spec.model_copy(update={"supervision": pipeline.spec.supervision.model_copy(update=setting)})
         outcome = run(spec, cache_dir=cache_dir, no_cache=no_cache, executor=executor, progress=progress,
                       registry=registry)
         errors = [n.error.splitlines()[0] for n in outcome.nodes.values() if n.error]

@@ -110,7 +110,9 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("compare", help="J_track per scenario: static expert, GS, RLS-A and AURORA side by side")
     p.add_argument("file")
     p.add_argument("--modes", default=ALL_MODES, help="comma-separated supervision modes (none = the static expert "
-                                                      "design; --efficiency compares the static design with AURORA)")
+                                                      "design; retrain = AURORA without diagnostic routing, the "
+                                                      "paper's Ablation B; --efficiency compares the static design "
+                                                      "with AURORA)")
     p.add_argument("--sweep", action="store_true",
                    help="the robustness curve: J_track after a mid-run change of each declared parameter by each "
                         "--sizes factor and its inverse, and a 40 %% actuator-gain loss")
@@ -681,7 +683,8 @@ def _compare(args: argparse.Namespace) -> int:
     if args.json:
         _print_json(result)
         return EXIT_OK if not result["failed"] else EXIT_FAILED
-    names = {"none": "expert", "gain_scheduled": "GS", "rls": "RLS-A", "aurora": "AURORA", "j_star": "J*"}
+    names = {"none": "expert", "gain_scheduled": "GS", "rls": "RLS-A", "aurora": "AURORA", "retrain": "B: retrain",
+             "j_star": "J*"}
     modes = [*modes, "j_star"] if "j_star" in result["mean"] else modes
 
     def cell(entry: dict[str, Any] | None) -> str:

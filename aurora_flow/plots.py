@@ -302,7 +302,7 @@ def plot_supervision(scenarios: Sequence[Any], path: Path, title: str = "") -> N
 
 
 #: the comparison tables' names of the supervision modes
-MODE_LABELS = {"none": "static", "gain_scheduled": "GS", "rls": "RLS-A", "aurora": "AURORA"}
+MODE_LABELS = {"none": "static", "gain_scheduled": "GS", "rls": "RLS-A", "aurora": "AURORA", "retrain": "B: retrain"}
 #: line styles of the modes on the robustness curve (drawn in this order, AURORA on top)
 MODE_STYLES = {"none": {"color": "black", "ls": "-", "marker": "s"},
                "gain_scheduled": {"color": "tab:blue", "ls": "--", "marker": "^"},

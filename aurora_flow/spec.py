@@ -223,6 +223,10 @@ class SupervisionSpec(_Model):
     """
 
     mode: Literal["none", "gain_scheduled", "rls", "aurora"] = "none"
+    routing: Literal["targeted", "retrain"] = Field(default="targeted", description=(
+        "AURORA: `targeted` answers each category with its own response (C1 enrichment, C2 RLS, C3 "
+        "retuning); `retrain` (the paper's Ablation B, no diagnostic routing) answers every detected "
+        "degradation by the whole design procedure again — data, ROM and controller on the plant as it is"))
     window: int = Field(default=50, ge=3, description="W samples per window")
     overlap: float = Field(default=0.8, ge=0.0, lt=1.0)
     stride: int | None = Field(default=None, ge=1, description="control steps per monitoring sample; default: "

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from aurora_flow.bench.catalog import (
+    ABLATION_SYSTEMS,
     DWELL_SYSTEMS,
     RESPONSE_SYSTEMS,
     ROUTING_SYSTEMS,
@@ -116,12 +117,16 @@ def plan(benchmarks: Iterable[Benchmark], tables: set[str], settings: Settings, 
             if tables & {"j_track", "performance"}:
                 steps.append((f"expert-{b.key}", f"aurora compare {expert} --modes none{cache}{ex} --json",
                               lambda p=expert: api.compare(p, modes=("none",), executor=executor, **opts)))
+        if "ablation" in tables and b.key in ABLATION_SYSTEMS:
+            steps.append((f"ablation-{b.key}", f"aurora compare {pipeline} --modes retrain{cache}{ex} --json",
+                          lambda p=pipeline: api.compare(p, modes=("retrain",), executor=executor, **opts)))
         if tables & {"j_track", "performance", "cost"}:
             for backend, llm_params in settings.agents.items():
                 steps.append((f"agent-{b.key}-{backend}",
                               (f"aurora design {json.dumps(b.description)} --system {b.key} --backend {backend} "
-                               f"--out pipeline.yaml, with {pipeline}'s {', '.join(PROTOCOL_FIELDS)}; "
-                               f"aurora compare pipeline.yaml --modes none,aurora{cache}{ex} --json"),
+                               f"--out designed.yaml, with {pipeline}'s {', '.join(PROTOCOL_FIELDS)}; "
+                               f"aurora run designed.yaml --out design-loop{cache}{ex}; "
+                               f"aurora compare design-loop/design.yaml --modes none,aurora{cache}{ex} --json"),
                               lambda bb=b, p=pipeline, be=backend, lp=llm_params: _agent(
                                   bb, p, be, lp, out / "runs" / f"agent-{bb.key}-{be}", cache_dir, executor,
                                   counter)))

@@ -28,10 +28,10 @@ RESULTS_JSON = "results.json"
 #: rough wall times (s) of each measurement on a 2-core machine, only for the estimate printed
 #: before a bench starts: under the full protocol, a system's average over the cold runs recorded
 #: in docs/notes.md; under --quick, the Building's cold run
-ROUGH_SECONDS = {"compare": 400, "expert": 25, "agent": 500, "faults": 2400, "efficiency": 1800,
+ROUGH_SECONDS = {"compare": 400, "expert": 25, "agent": 500, "ablation": 150, "faults": 2400, "efficiency": 1800,
                  "robustness": 1800, "responses": 60, "monitoring": 150, "speedup": 10}
-QUICK_SECONDS = {"compare": 90, "expert": 20, "agent": 150, "faults": 60, "efficiency": 45, "robustness": 60,
-                 "responses": 30, "speedup": 5}
+QUICK_SECONDS = {"compare": 90, "expert": 20, "agent": 150, "ablation": 30, "faults": 60, "efficiency": 45,
+                 "robustness": 60, "responses": 30, "speedup": 5}
 #: the figures of a measurement's run directory the report shows (default: all): the monitored
 #: metrics of one C2 trial per system, the responses figure and AURORA's tracking
 RUN_FIGURES = {"faults": ("supervision-C2.png",), "responses": ("responses.png", "tracking.png")}

@@ -350,17 +350,16 @@ def routing(selected: Sequence[Benchmark], measurements: Mapping[str, Measuremen
 def ablation(selected: Sequence[Benchmark], measurements: Mapping[str, Measurement]) -> dict[str, Any]:
     keys = [k for k in ABLATION_SYSTEMS if any(b.key == k for b in selected)]
     variants = (("full", "Full AURORA", "aurora"), ("single_agent", "A: single agent", None),
-                ("no_routing", "B: no diagnostic routing", None),
+                ("no_routing", "B: no diagnostic routing", "retrain"),
                 ("no_revision", "C: no judge revision", None), ("no_adaptation", "D: no online adaptation", "none"))
     rows = []
     for variant, label, mode in variants:
         row: dict[str, Any] = {"variant": label}
         for key in keys:
             paper = claims.ABLATION[variant][key]
-            compare, why = _result(measurements, f"compare-{key}")
+            compare, why = _result(measurements, f"{'ablation' if mode == 'retrain' else 'compare'}-{key}")
             if mode is None:
-                row[key] = cell(None, paper, note=OFFLINE if variant != "no_routing" else
-                                "not built: the supervisor has no full-pipeline retraining mode")
+                row[key] = cell(None, paper, note=OFFLINE)
             else:
                 row[key] = _mean_cell(compare, mode, paper) if compare else cell(None, paper, note=why)
         rows.append(row)
@@ -369,11 +368,14 @@ def ablation(selected: Sequence[Benchmark], measurements: Mapping[str, Measureme
             "columns": _columns([("variant", "Variant", False), *((k, labels[k], True) for k in keys)]),
             "rows": rows,
             "notes": [("On the paper's three ablation systems among those selected (Building, 7-DOF, steel "
-                      "profile); mean J_track over the 8 scenarios. D is the static design (supervision "
-                      "mode none) of the same pipeline; A and C are the Code Agent's ablations "
-                      "(`aurora design --single-agent`, `aurora codegen --no-revision`), which need an LLM.")]
+                      "profile); mean J_track over the 8 scenarios. B is AURORA with every detected "
+                      "degradation answered by the whole design procedure on the plant as it is "
+                      "(`supervision.routing: retrain`, `aurora compare --modes retrain`); D is the static "
+                      "design (supervision mode none) of the same pipeline; A and C are the Code Agent's "
+                      "ablations (`aurora design --single-agent`, `aurora codegen --no-revision`), which need "
+                      "an LLM.")]
             + ([] if keys else ["None of the ablation systems was selected."]),
-            "commands": _commands(measurements, ("compare",))}
+            "commands": _commands(measurements, ("compare", "ablation"))}
 
 
 def cost(selected: Sequence[Benchmark], measurements: Mapping[str, Measurement]) -> dict[str, Any]:

@@ -53,7 +53,7 @@ class Response:
     operators, :class:`~aurora_flow.contracts.LinearInOperators`) and whether it needs a linear
     ROM (enrichment projects a linear full-order model)."""
 
-    operation: Literal["enrich", "rls_update", "retune"]
+    operation: Literal["enrich", "rls_update", "retune", "retrain"]
     events: Mapping[str | None, str]
     max_attempts_setting: str | None = None
     needs_estimator: bool = False
@@ -149,6 +149,10 @@ CATEGORIES: dict[str, DiagnosticCategory] = {c.name: c for c in (
                  max_attempts_setting="c3_max_attempts"),
         "aurora_flow.supervision.faults:inject_control_fault", "aurora_flow.supervision.protocol:control_premise"),
 )}
+
+#: Ablation B's one answer to every detected degradation (``supervision.routing: retrain``): the
+#: design procedure again on the plant as it is, whatever the category
+RETRAIN = Response("retrain", {None: "retrain"})
 
 #: The fault trials of the routing experiment: the categories each injects (truth: the first).
 FAULT_TRIALS: dict[str, tuple[str, ...]] = {"C1": ("C1",), "C2": ("C2",), "C3": ("C3",), "mixed": ("C1", "C2")}

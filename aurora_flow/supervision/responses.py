@@ -16,7 +16,10 @@ fingerprints) plus the new nodes the response needs, and runs it with
 - gain scheduling: ``rom@<param>=<s>`` (``reproject``) → ``control@…`` for every scheduled s
   (a linear ROM of a linear model), else ``system@…`` → ``data@…`` → ``rom@…`` → ``control@…``
   (the ROM re-identified on the plant at θ);
-- RLS-A: the C2 pair, every window the estimate moved.
+- RLS-A: the C2 pair, every window the estimate moved;
+- Ablation B (``routing: retrain``): ``system@retrain@<param>=<s>`` → ``data@…`` → ``rom@…`` →
+  ``control@…``, the design procedure repeated on the plant at its current θ, whatever the
+  diagnosis.
 
 Node ids carry a content hash, so the new data decides the fingerprint: a repeated identical
 redesign is served from the cache. Nodes already known in this run (the pipeline's artifacts,
@@ -313,6 +316,36 @@ class Redesigner:
             if d is not None:
                 designs.append((float(s), d))
         return designs, work
+
+    def retrain(self, scales: Mapping[str, float]) -> tuple[Design | None, GraphWork]:
+        """Ablation B (no diagnostic routing): the pipeline's data, rom and control nodes again on
+        the system at the plant's current parameters (``scales``: θ/θ₀ per physical parameter) —
+        the whole design procedure repeated, whatever was diagnosed. With no parameter moved it
+        is the pipeline's own data and ROM (cached) and its controller recomputed: retraining
+        cannot see a change the system's parameters do not describe."""
+        base = self.initial(None)
+        moved = {p: float(v) for p, v in scales.items() if not math.isclose(float(v), 1.0)}
+        if len(moved) > 1:
+            return None, GraphWork((), (), (), 0.0, f"retraining at {len(moved)} moved parameters "
+                                                    f"({', '.join(sorted(moved))}): the system stage perturbs one")
+        if not moved:
+            node = self._control_node("rom", base.control_params, "retrain")
+            results, work = self._run([(node, {"system": "system", "data": "data", "rom": "rom"})])
+            return self._design_from(results, "rom", node.id, base.control_params, "retrain"), work
+        ((parameter, scale),) = moved.items()
+        label = f"retrain@{parameter}={scale:.6g}"
+        try:
+            system_node, data_node, rom_node = self._identification_nodes(label, parameter, scale)
+        except ValueError as exc:
+            return None, GraphWork((), (), (), 0.0, str(exc))
+        ctrl_node = self._control_node(rom_node.id, base.control_params, label)
+        results, work = self._run([(system_node, {}), (data_node, {"system": system_node.id}),
+                                   (rom_node, {"system": system_node.id, "data": data_node.id}),
+                                   (ctrl_node, {"system": system_node.id, "data": data_node.id, "rom": rom_node.id})])
+        design = self._design_from(results, rom_node.id, ctrl_node.id, base.control_params, label)
+        if design is not None and system_node.id in results and results[system_node.id].output is not None:
+            design = replace(design, input_offset=trim_shift(results[system_node.id].output.artifact))
+        return design, work
 
     def _identification_nodes(self, label: str, parameter: str, scale: float) -> tuple[Node, Node, Node]:
         """Copies of the pipeline's system (perturbed: θ = scale·θ₀ of ``parameter``), data and

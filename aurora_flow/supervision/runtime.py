@@ -15,7 +15,9 @@ Per step k, on the full-order plant (possibly time-varying, :class:`FaultPlan`):
 3. at a window boundary the mode acts:
    - ``aurora``: the Definition-1 :class:`DegradationClassifier` diagnoses; C1/C2/C3 go to the
      :class:`~aurora_flow.supervision.responses.Redesigner`, ``instability`` reverts at once,
-     ``escalate`` is recorded (the Central Agent's redesign is offline, not modelled);
+     ``escalate`` is recorded (the Central Agent's redesign is offline, not modelled). With
+     ``routing: retrain`` (Ablation B) every C1/C2/C3 or escalated diagnosis is answered alike,
+     by the whole design procedure on the plant as it is (:meth:`Redesigner.retrain`);
    - ``rls`` (RLS-A): when ‖Θ − Θ_design‖/‖Θ_design‖ > ``rls_redesign_tol`` the ROM with the
      estimate and a recomputed controller are asked for; both RLS users take the estimate only
      in the directions the data excited (``rls_rcond``): closed-loop data do not determine the
@@ -68,7 +70,7 @@ from aurora_flow.spec import SupervisionSpec
 from aurora_flow.stages import runner
 from aurora_flow.stages.changes import combine
 from aurora_flow.stages.runner import ScenarioSignals
-from aurora_flow.supervision.categories import CATEGORIES
+from aurora_flow.supervision.categories import CATEGORIES, RETRAIN
 from aurora_flow.supervision.classifier import DegradationClassifier, Diagnosis, SupervisorThresholds
 from aurora_flow.supervision.estimation import OnlineEstimator, design_value, estimator_for
 from aurora_flow.supervision.monitor import WindowMetrics, WindowMonitor, windows_per_length
@@ -460,6 +462,8 @@ class SupervisedLoop:
         if operation == "retune":
             factor = self.s.c3_increase if evidence.get("cause") == "margins" else self.s.c3_decrease
             return self.rd.retune(self.design, factor)
+        if operation == "retrain":
+            return self.rd.retrain(self._scales)
         raise ValueError(f"unknown response operation {operation!r}")
 
     def _offer(self, k: int) -> None:
@@ -549,10 +553,12 @@ class SupervisedLoop:
             return
         if cat != "escalate" and cat not in CATEGORIES:
             return
-        if cat == "escalate" or self._inflight is not None or self._trial is not None or self.switch.has_pending:
+        retrain = self.s.routing == "retrain"
+        if (cat == "escalate" and not retrain) or self._inflight is not None or self._trial is not None \
+                or self.switch.has_pending:
             self.events.append(Event(d.window, k, cat, "escalate" if cat == "escalate" else "busy", d.evidence))
             return
-        recipe = CATEGORIES[cat].response
+        recipe = RETRAIN if retrain else CATEGORIES[cat].response
         if recipe.needs_linear_rom and not isinstance(self.design.rom, LinearROM):
             self.events.append(Event(d.window, k, cat, "escalate", d.evidence | {
                 "reason": f"{recipe.operation} needs a linear ROM ({self.design.rom.method} is not)"}))
@@ -577,7 +583,7 @@ class SupervisedLoop:
             self.events.append(Event(d.window, k, cat, "budget", d.evidence | {
                 "reason": f"the response budget is spent (supervision.max_responses = {budget})"}))
             return
-        self._attempts[cat] += 1
+        self._attempts[cat] = self._attempts.get(cat, 0) + 1
         event = Event(d.window, k, cat, recipe.event(d.evidence), d.evidence)
         self.events.append(event)
         self._ask(k, (recipe.operation, d.evidence), event)

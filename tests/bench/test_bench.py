@@ -53,6 +53,10 @@ class _Tables(HTMLParser):
             self._text.append(data)
 
 
+def results_of(base: Path) -> dict:
+    return json.loads((base / "first" / "results.json").read_text(encoding="utf-8"))
+
+
 def _pipelines(root: Path) -> Path:
     """A pipelines directory whose 'building' is the small heat plate, expert and design alike."""
     spec = PIPELINE | {"evaluation": PIPELINE["evaluation"] | {"scenarios": [
@@ -89,6 +93,9 @@ def test_report_has_every_table_with_the_papers_column(benched):
     routing = parser.tables["routing"]
     assert routing["cells"][routing["head"].index("Overall (paper)")].startswith(
         str(claims.ROUTING["building"]["overall"]))
+    ablation = results_of(base)["tables"]["ablation"]["rows"]
+    no_routing = next(r for r in ablation if r["variant"].startswith("B:"))["building"]
+    assert isinstance(no_routing["ours"], float) and no_routing["paper"] == claims.ABLATION["no_routing"]["building"]
     systems = parser.tables["systems"]
     assert sum(c in {b.label for b in catalog.BENCHMARKS} for c in systems["cells"]) == len(claims.SYSTEMS)
     assert not [m for m in first["measurements"] if m["error"]], first["measurements"]
@@ -188,7 +195,7 @@ def test_each_table_plans_only_the_commands_it_needs(tmp_path):
                                 "responses-building"]
     assert names("adaptation") == ["efficiency-building", "robustness-building"]
     assert names("routing") == names("dwell") == ["faults-building"]
-    assert names("ablation") == ["compare-building"]
+    assert names("ablation") == ["compare-building", "ablation-building"]
     assert names("systems") == []  # built alone, or read from a compare another table asked for
     assert names("cost") == ["compare-building", "agent-building-rule_based", "speedup-building"]
     settings = measure.Settings.for_run(True, None, agents={})  # --backends none
