@@ -753,6 +753,9 @@ class ROMMethodPlugin(Plugin):
     #: the model structure the method reduces: "linear" (a LinearSystem's matrices or only its
     #: data) or "semilinear" (a NonlinearSystem with the Semilinear capability)
     requires: ClassVar[str] = "linear"
+    #: True when the method fits one-step pairs or derivatives of the training states, so the data
+    #: stage must keep every sample (``data.max_snapshots`` ≥ the experiment's samples)
+    consecutive_snapshots: ClassVar[bool] = False
 
     @abstractmethod
     def reduce(self, system: System, data: Dataset, params: PluginParams, sample_time: float) -> ReducedModel:

@@ -55,6 +55,7 @@ class DMDc(ROMMethodPlugin):
     Params: ClassVar[type[PluginParams]] = DMDcParams
     description: ClassVar[str] = "DMD with control (exact DMDc, energy truncation), discrete-time ROM"
     preferred_excitation: ClassVar[str] = "multisine"
+    consecutive_snapshots: ClassVar[bool] = True
 
     def reduce(self, system: LinearSystem, data: Dataset, params: PluginParams, sample_time: float) -> LinearROM:
         assert isinstance(params, DMDcParams)

@@ -207,6 +207,7 @@ class EDMDc(ROMMethodPlugin):
     description: ClassVar[str] = "extended DMD with control on a dictionary of reduced coordinates and observables"
     preferred_excitation: ClassVar[str] = "smooth_multisine"
     requires: ClassVar[str] = "data"
+    consecutive_snapshots: ClassVar[bool] = True
 
     def reduce(self, system: System, data: Dataset, params: PluginParams, sample_time: float) -> EDMDcROM:
         import scipy.sparse as sp

@@ -231,6 +231,7 @@ class SINDy(ROMMethodPlugin):
     Params: ClassVar[type[PluginParams]] = SINDyParams
     description: ClassVar[str] = "SINDy (STLSQ with inputs) of the dynamics of POD coordinates, linear or nonlinear ROM"
     preferred_excitation: ClassVar[str] = "prbs"
+    consecutive_snapshots: ClassVar[bool] = True
 
     def reduce(self, system: System, data: Dataset, params: PluginParams, sample_time: float) -> LinearROM | SINDyROM:
         assert isinstance(params, SINDyParams)

@@ -155,6 +155,21 @@ def test_a_stated_evaluation_is_kept_and_a_sine_reference_gets_its_harmonic_feed
         assert other.pipeline.params[("control",)].reference_period is None
 
 
+def test_a_rom_that_fits_consecutive_samples_gets_every_sample_of_its_experiment():
+    """SINDy, DMDc and EDMDc fit one-step pairs or derivatives: data.max_snapshots becomes the
+    experiment's T/T_s + 1 when the default would subsample it; other methods, and experiments
+    the default already keeps whole, are left alone."""
+    from aurora_flow.design import _snapshot_rule
+
+    registry = default_registry()
+    assert all(registry.get("rom_method", m).consecutive_snapshots for m in ("sindy", "dmdc", "edmdc"))
+    for method, duration, expected in (("sindy", 10.0, 10_001), ("dmdc", 10.0, 10_001), ("pod_galerkin", 10.0, None),
+                                       ("sindy", 1.0, None)):
+        spec = {"rom": {"plugin": method}, "data": {"duration": duration}}
+        notes = _snapshot_rule(spec, {"sample_time": 0.001}, registry)
+        assert spec["data"].get("max_snapshots") == expected and bool(notes) == (expected is not None)
+
+
 def test_the_api_designs_for_a_python_control_statespace_as_for_its_file(tmp_path):
     import control
     import numpy as np
