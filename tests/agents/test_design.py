@@ -51,6 +51,9 @@ def test_designed_heat_pipeline_runs(tmp_path):
     path.write_text(text)
     outcome = api.run(path, out=tmp_path / "out", no_cache=True)
     assert outcome.ok, [n for n in outcome.result["nodes"] if n["status"] != "executed"]
+    # the designed pipeline iterates Algorithm 1's Phase 1 and writes its final design
+    assert outcome.result["design_loop"]["iterations"][0]["diagnosis"] == "initial design"
+    assert (tmp_path / "out" / "design.yaml").exists()
 
 
 def test_cli_design_writes_a_valid_pipeline(tmp_path):

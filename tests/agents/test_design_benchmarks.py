@@ -1,6 +1,7 @@
 """`aurora design` (rule-based backend) on a description of each linear benchmark: the pipeline it
-writes is valid (system preflighted) and runs end to end. Durations are shortened and only the
-nominal scenario is kept so the runs stay small; the full runs are marked slow."""
+writes is valid (system preflighted) and runs end to end. Durations are shortened, only the
+nominal scenario is kept and the design loop is dropped so the runs stay small; the full runs are
+marked slow."""
 
 import pytest
 import yaml
@@ -28,6 +29,7 @@ def _designed(tmp_path, benchmark_dir, system, text, data_s, eval_s):
     doc["evaluation"]["duration"] = eval_s
     doc["evaluation"]["scenarios"] = doc["evaluation"]["scenarios"][:1]
     doc["evaluation"]["plot"] = False
+    assert doc.pop("design_loop") == {"iterations": 10}  # designed once here: the loop has its own tests
     path = tmp_path / f"{system}.yaml"
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
     return result, path
