@@ -554,9 +554,9 @@ class SupervisedLoop:
         if cat != "escalate" and cat not in CATEGORIES:
             return
         retrain = self.s.routing == "retrain"
-        if (cat == "escalate" and not retrain) or self._inflight is not None or self._trial is not None \
-                or self.switch.has_pending:
-            self.events.append(Event(d.window, k, cat, "escalate" if cat == "escalate" else "busy", d.evidence))
+        recorded_only = cat == "escalate" and not retrain  # the Central Agent's redesign is not modelled
+        if recorded_only or self._inflight is not None or self._trial is not None or self.switch.has_pending:
+            self.events.append(Event(d.window, k, cat, "escalate" if recorded_only else "busy", d.evidence))
             return
         recipe = RETRAIN if retrain else CATEGORIES[cat].response
         if recipe.needs_linear_rom and not isinstance(self.design.rom, LinearROM):
