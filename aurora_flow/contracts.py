@@ -754,7 +754,7 @@ class ROMMethodPlugin(Plugin):
     #: data) or "semilinear" (a NonlinearSystem with the Semilinear capability)
     requires: ClassVar[str] = "linear"
     #: True when the method fits one-step pairs or derivatives of the training states, so the data
-    #: stage must keep every sample (``data.max_snapshots`` ≥ the experiment's samples)
+    #: stage must keep every sample (``data.max_snapshots: all``, or at least the experiment's samples)
     consecutive_snapshots: ClassVar[bool] = False
 
     @abstractmethod

@@ -22,7 +22,6 @@ is validated with :func:`aurora_flow.pipeline.parse_pipeline` before it is retur
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,7 +41,6 @@ from aurora_flow.llm import (CallRecord, LLMCache, LLMClient, LLMInvalidReply, L
                              totals)
 from aurora_flow.pipeline import Pipeline, parse_pipeline
 from aurora_flow.registry import Registry, default_registry
-from aurora_flow.spec import DataSpec
 
 PERTURBATION_SCALES = (0.8, 1.2)  # paper Sec. 4: ±20 % on the dominant physical parameter
 #: Phase-1 redesigns of a designed pipeline (Algorithm 1; Criterion 3 reads η after 10)
@@ -332,7 +330,7 @@ def design(description: str, *, system: str | None = None, backend: str = "rule_
     more_notes += _dc_gain_rule(spec, (metadata or {}).get("dc_gain_sigma_min"),
                                 (metadata or {}).get("dc_gain_sigma_max"), registry)
     more_notes += _reference_rule(spec, registry)
-    more_notes += _snapshot_rule(spec, metadata, registry)
+    more_notes += _snapshot_rule(spec, registry)
     notes += more_notes
     yaml_text = render_yaml(spec, profile, choice, plugin.name, str(getattr(params, "model", "") or plugin.name),
                             fallback, notes, said, stated_evaluation=evaluation is not None)
@@ -399,20 +397,16 @@ def _reference_rule(spec: dict[str, Any], registry: Registry) -> list[str]:
              "feedforward solves the harmonic regulator equations at its frequency instead of the DC maps")]
 
 
-def _snapshot_rule(spec: dict[str, Any], metadata: Mapping[str, Any] | None, registry: Registry) -> list[str]:
+def _snapshot_rule(spec: dict[str, Any], registry: Registry) -> list[str]:
     """A ROM method that fits one-step pairs or derivatives (``consecutive_snapshots``) needs
-    every sample of the training experiment: ``data.max_snapshots`` becomes its sample count
-    T/T_s + 1 when the data stage's default would subsample it."""
+    every sample of the training experiment: ``data.max_snapshots: all`` (whatever the sample
+    time the system is finally run at)."""
     plugin = registry.get("rom_method", spec["rom"]["plugin"])
-    duration, Ts = spec["data"].get("duration"), (metadata or {}).get("sample_time")
-    if not getattr(plugin, "consecutive_snapshots", False) or duration is None or not Ts:
+    if not getattr(plugin, "consecutive_snapshots", False):
         return []
-    samples = math.ceil(float(duration) / float(Ts) - 1e-9) + 1
-    if samples <= DataSpec.model_fields["max_snapshots"].default:
-        return []
-    spec["data"]["max_snapshots"] = samples
-    return [(f"data.max_snapshots = {samples:,}: {plugin.name} fits consecutive samples, so the training "
-             "experiment keeps every one")]
+    spec["data"]["max_snapshots"] = "all"
+    return [(f"data.max_snapshots = all: {plugin.name} fits consecutive samples, so the training experiment "
+             "keeps every one")]
 
 
 def _pipeline_dict(description: str, profile: SystemProfile, choice: DesignChoice, parameters: list[str],

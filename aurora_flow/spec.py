@@ -19,7 +19,7 @@ from __future__ import annotations
 import difflib
 from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ByteSize, ConfigDict, Field, ValidationError, field_validator, model_validator
 
@@ -86,7 +86,9 @@ class DataSpec(_Model):
         "validation experiments (seeds validation_seed, validation_seed + 1, ...); a nonlinear ROM is "
         "validated on all of them"))
     noise_std: float = Field(default=0.0, ge=0.0, description="output noise, relative to output RMS")
-    max_snapshots: int = Field(default=2000, ge=10)
+    max_snapshots: Annotated[int, Field(ge=10)] | Literal["all"] = Field(default=2000, description=(
+        "state snapshots kept per experiment (evenly subsampled beyond); `all` keeps every sample, "
+        "as the methods that fit one-step pairs or derivatives need"))
     quality: DataQualitySpec = Field(default_factory=DataQualitySpec)
 
 

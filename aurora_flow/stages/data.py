@@ -80,7 +80,7 @@ def run(config: Mapping[str, Any], inputs: Mapping[str, Any]) -> StageOutput:
     feedback = experiment_feedback(system, config.get("stabilizer"), Ts)
     amplitude = (input_amplitude(system, config["amplitude"]) if feedback is None
                  else np.full(system.m, float(config["stabilizer"]["reference_amplitude"])))
-    max_snapshots = int(config["max_snapshots"])
+    max_snapshots = None if config["max_snapshots"] == "all" else int(config["max_snapshots"])
 
     experiments = []
     n_validation = int(config.get("validation_experiments", 1))
@@ -149,8 +149,8 @@ def stabilizer_check(system: NonlinearSystem, feedback: ExperimentFeedback, x0: 
                          "data.stabilizer.bandwidth_hz or the sample time")
 
 
-def _subsample(X: np.ndarray, max_columns: int) -> np.ndarray:
-    if X.shape[1] <= max_columns:
+def _subsample(X: np.ndarray, max_columns: int | None) -> np.ndarray:
+    if max_columns is None or X.shape[1] <= max_columns:
         return X
     idx = np.unique(np.linspace(0, X.shape[1] - 1, max_columns).round().astype(int))
     return X[:, idx]

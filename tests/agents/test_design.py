@@ -1,5 +1,6 @@
 """Offline Central Agent: the rule-based backend designs valid pipelines that run."""
 
+import numpy as np
 import pytest
 
 from aurora_flow import api
@@ -158,19 +159,23 @@ def test_a_stated_evaluation_is_kept_and_a_sine_reference_gets_its_harmonic_feed
         assert other.pipeline.params[("control",)].reference_period is None
 
 
-def test_a_rom_that_fits_consecutive_samples_gets_every_sample_of_its_experiment():
-    """SINDy, DMDc and EDMDc fit one-step pairs or derivatives: data.max_snapshots becomes the
-    experiment's T/T_s + 1 when the default would subsample it; other methods, and experiments
-    the default already keeps whole, are left alone."""
+def test_a_rom_that_fits_consecutive_samples_gets_every_sample_of_its_experiment(tmp_path):
+    """SINDy, DMDc and EDMDc fit one-step pairs or derivatives: their designed pipelines keep
+    every sample (data.max_snapshots: all), which the data stage then does; other methods keep
+    the default subsampling."""
     from aurora_flow.design import _snapshot_rule
+    from aurora_flow.stages.data import _subsample
 
     registry = default_registry()
     assert all(registry.get("rom_method", m).consecutive_snapshots for m in ("sindy", "dmdc", "edmdc"))
-    for method, duration, expected in (("sindy", 10.0, 10_001), ("dmdc", 10.0, 10_001), ("pod_galerkin", 10.0, None),
-                                       ("sindy", 1.0, None)):
-        spec = {"rom": {"plugin": method}, "data": {"duration": duration}}
-        notes = _snapshot_rule(spec, {"sample_time": 0.001}, registry)
+    for method, expected in (("sindy", "all"), ("dmdc", "all"), ("pod_galerkin", None)):
+        spec = {"rom": {"plugin": method}, "data": {}}
+        notes = _snapshot_rule(spec, registry)
         assert spec["data"].get("max_snapshots") == expected and bool(notes) == (expected is not None)
+    designed = design("DMD of the heat plate", cache_dir=tmp_path)
+    assert designed.pipeline.spec.rom.plugin == "dmdc" and designed.pipeline.spec.data.max_snapshots == "all"
+    X = np.arange(30.0).reshape(2, 15)
+    assert _subsample(X, None) is X and _subsample(X, 10).shape == (2, 10)
 
 
 def test_the_api_designs_for_a_python_control_statespace_as_for_its_file(tmp_path):
