@@ -388,8 +388,8 @@ def _reference_rule(spec: dict[str, Any], registry: Registry) -> list[str]:
         return []
     default = evaluation.get("reference") or {}
     references = [s.get("reference") or default for s in evaluation.get("scenarios") or [{}]]
-    periods = {r.get("period") for r in references if r.get("kind") == "sine"}
-    if len(periods) != 1 or None in periods or any(r.get("kind") != "sine" for r in references):
+    periods = {r.get("period") for r in references}
+    if any(r.get("kind") != "sine" for r in references) or len(periods) != 1 or None in periods:
         return []
     (period,) = periods
     ctrl["params"] = {**ctrl["params"], "reference_period": period}
@@ -402,7 +402,7 @@ def _snapshot_rule(spec: dict[str, Any], registry: Registry) -> list[str]:
     every sample of the training experiment: ``data.max_snapshots: all`` (whatever the sample
     time the system is finally run at)."""
     plugin = registry.get("rom_method", spec["rom"]["plugin"])
-    if not getattr(plugin, "consecutive_snapshots", False):
+    if not plugin.consecutive_snapshots:
         return []
     spec["data"]["max_snapshots"] = "all"
     return [(f"data.max_snapshots = all: {plugin.name} fits consecutive samples, so the training experiment "

@@ -74,12 +74,11 @@ def _bounded_why(rho: Any, scenarios: list[Mapping[str, Any]]) -> str:
             "and no input saturated (a slowly growing or undamped mode)")
 
 
-def _performs(record: Mapping[str, Any], spec: PipelineSpec, reasons: list[str]) -> bool:
+def _performs(mean: Any, limit: float, bounded: bool, reasons: list[str]) -> bool:
     """Criterion 2: the mean J_track is a finite number below the performance limit (a reason
     is added when it is not; an unstable loop's infinite J_track is already said as unstable)."""
-    mean, limit = (record.get("evaluation") or {}).get("j_track_mean"), spec.evaluation.performance_limit
     if not isinstance(mean, (int, float)):
-        if all(s.get("stable", False) for s in record["evaluation"]["scenarios"]):
+        if bounded:
             reasons.append(f"does not perform: mean J_track = {mean}")
         return False
     if mean >= limit:
@@ -122,7 +121,8 @@ def verdict(record: Mapping[str, Any], spec: PipelineSpec) -> dict[str, Any]:
     violated = [s["name"] for s in scenarios if s.get("input_constraint_violation")]
     if violated:
         reasons.append("input constraints violated: " + ", ".join(violated))
-    performs = _performs(record, spec, reasons) if scenarios else False
+    performs = _performs((record.get("evaluation") or {}).get("j_track_mean"), spec.evaluation.performance_limit,
+                         bounded, reasons)
     criteria = {"stable": bounded and full_stable, "rom_accurate": rom_accurate, "constraints": not violated,
                 "performs": performs}
     return {"passed": all(criteria.values()), "criteria": criteria, "reasons": reasons,

@@ -21,10 +21,8 @@ data:
   amplitude: 0.5
   duration: 40.0
 
-# The ROM order is the design loop's (design_loop: {iterations: 10} from r = 60, 12 min): C1 steps
-# r = 60 → 90 → 135 → 204 (J_track 46.5 → 19.0 → 8.5 → 4.4 %, the ROM checks passing from 204), two
-# bolder ρ rejected, then r = 306 (1.41 %); r = 459 and 689 track closer (0.82, 0.64 %) but fail
-# σ_min(I + L) ≥ 0.5, and were rejected. The full-order design with the same weights: J* = 0.62 %.
+# The ROM order is the final design of the design loop (design_loop: {iterations: 10}) started at
+# r = 60; larger orders track closer but fail σ_min(I + L) ≥ 0.5 (docs/notes.md).
 rom:                               # the 306 modal states (153 oscillators) of largest H∞ contribution
   plugin: modal_truncation
   params: {order: 306}

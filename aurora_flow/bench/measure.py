@@ -219,23 +219,18 @@ def _agent(b: Benchmark, pipeline: Path, backend: str, llm_params: dict[str, Any
     design_seconds = time.perf_counter() - start
     spec = designed.pipeline.spec.model_copy(update={"name": f"{b.key}-agent-{backend}", **{
         field: getattr(protocol, field) for field in PROTOCOL_FIELDS}})
-    loop = None
-    if spec.design_loop is not None:
-        record = api.run(spec, out=out / "design-loop", cache_dir=cache_dir, executor=executor,
-                         progress=counter).result.get("design_loop")
-        if record is not None:
-            spec = PipelineSpec.model_validate(yaml.safe_load(record["final_design_yaml"]))
-            loop = {k: record[k] for k in ("j0", "j_final", "eta_final", "k90")} | {
-                "iterations": len(record["iterations"]) - 1,
-                "changes": [i["change"] for i in record["iterations"] if i.get("accepted") and i.get("change")]}
-    said = [] if loop is None else [
-        (f"the final design of its design loop (J_track {_percent(loop['j0'])} → {_percent(loop['j_final'])}, "
-         f"{len(loop['changes'])} of {loop['iterations']} redesigns kept)")]
-    out.mkdir(parents=True, exist_ok=True)
+    record = api.run(spec, out=out / "design-loop", cache_dir=cache_dir, executor=executor,
+                     progress=counter).result["design_loop"]  # designed pipelines carry the loop
+    spec = PipelineSpec.model_validate(yaml.safe_load(record["final_design_yaml"]))
+    loop = {k: record[k] for k in ("j0", "j_final", "eta_final", "k90")} | {
+        "iterations": len(record["iterations"]) - 1,
+        "changes": [i["change"] for i in record["iterations"] if i.get("accepted") and i.get("change")]}
     header = "".join(f"# {line}\n" for text in (
         f"The Central Agent's design ({backend}) of: {b.description}",
         f"with the {', '.join(PROTOCOL_FIELDS)} sections of {pipeline} (the benchmark's protocol),",
-        *said, *designed.notes) for line in text.splitlines())
+        f"the final design of its design loop (J_track {_percent(loop['j0'])} → {_percent(loop['j_final'])}, "
+        f"{len(loop['changes'])} of {loop['iterations']} redesigns kept)",
+        *designed.notes) for line in text.splitlines())
     (out / "pipeline.yaml").write_text(header + yaml.safe_dump(
         spec.model_dump(mode="json", exclude={"design_loop"}, exclude_unset=True), sort_keys=False,
         allow_unicode=True, width=100), encoding="utf-8")
