@@ -228,8 +228,8 @@ def _agent(b: Benchmark, pipeline: Path, backend: str, llm_params: dict[str, Any
     header = "".join(f"# {line}\n" for text in (
         f"The Central Agent's design ({backend}) of: {b.description}",
         f"with the {', '.join(PROTOCOL_FIELDS)} sections of {pipeline} (the benchmark's protocol),",
-        f"the final design of its design loop (J_track {_percent(loop['j0'])} → {_percent(loop['j_final'])}, "
-        f"{len(loop['changes'])} of {loop['iterations']} redesigns kept)",
+        (f"the final design of its design loop (J_track {_percent(loop['j0'])} → {_percent(loop['j_final'])}, "
+         f"{len(loop['changes'])} of {loop['iterations']} redesigns kept)"),
         *designed.notes) for line in text.splitlines())
     (out / "pipeline.yaml").write_text(header + yaml.safe_dump(
         spec.model_dump(mode="json", exclude={"design_loop"}, exclude_unset=True), sort_keys=False,
