@@ -1,4 +1,5 @@
-"""Linear MPC solve time per closed-loop step: direct Clarabel vs cvxpy (compiled once / rebuilt).
+"""Linear MPC solve time per closed-loop step: DAQP (the default), Clarabel on a working set, and
+cvxpy (compiled once / rebuilt).
 
 Usage: ``python benchmarks/bench_mpc.py [--system random|rail] [--steps 250] [--sparse-steps 50]
 [--seed 0] [--constraint-horizon 10]``. Constraint sets: input box only (``box_only``), and for
@@ -12,7 +13,7 @@ Output bands (the same rule for both systems; neither is tuned to the timing tar
   references, the same for every output. On rail the saturating transients overshoot it
   nearly all the time (violated in ≈ 98 % of the closed-loop steps): the L∞ slack is then
   always positive and many rows sit at it — an honest worst case, but a degenerate one.
-- ``band_clip_0.8x_box_only_peak``: y_lim_j = 0.8 × max_k |y_j,k| of the box-only direct
+- ``band_clip_0.8x_box_only_peak``: y_lim_j = 0.8 × max_k |y_j,k| of the box-only daqp
   closed loop of the same scenario (same references, noise and input box), per output j
   (:func:`clipping_band`). By construction the band binds exactly where output constraints
   usually matter — at the transient peaks, cut by 20 % — and is inactive in between, so it
@@ -34,7 +35,9 @@ Systems:
 Each mode runs the same closed loop (piecewise-constant output references through the
 tracking feed-forward, input box ±u_lim active in the transients, soft output bounds,
 small process noise) and times every MPC call:
-- ``direct``: :class:`LinearMPC` production path (Clarabel on the input box plus a working
+- ``daqp``: :class:`LinearMPC` production path (DAQP's dual active-set method on the full QP,
+  set up once and warm-started from the previous step's active set);
+- ``direct``: :class:`LinearMPC` interior-point path (Clarabel on the input box plus a working
   set of soft output rows, constraint generation; q/b updated per step, set up anew only when
   the working set changes);
 - ``direct_all_rows``: the same with every output row in every solve (the full QP, Clarabel
@@ -45,17 +48,18 @@ small process noise) and times every MPC call:
 - ``cvxpy_sparse_param``: the textbook non-condensed form (states as variables, dynamics as
   equality constraints, same move blocking), Parameters, compiled once.
 All Clarabel solves use :data:`CLARABEL_SETTINGS`. Prints one JSON object with median / p95 /
-max milliseconds per step, the largest input difference of each mode against ``direct`` over
-the run and, for the direct modes, the median Clarabel iterations per step, mean solves per
-step and median / max output rows in the final QP (the working set). For the soft-output sets,
-``band_violation`` (direct mode) gives: ``plan_bound_active_fraction``, the fraction of steps
+max milliseconds per step, the largest input difference of each mode against ``daqp`` over
+the run and, for LinearMPC's modes, the median iterations per step (DAQP active-set or
+Clarabel interior-point iterations), mean solves per step and median / max output rows in
+the final QP (direct: the working set; daqp: the active rows). For the soft-output sets,
+``band_violation`` (daqp mode) gives: ``plan_bound_active_fraction``, the fraction of steps
 whose plan has some output row at its bound (|y_j,i| ≥ y_lim_j + ε_j − 1e-5·(1 + y_lim_j) at a
 constrained step i); ``plan_slack_positive_fraction``, the fraction with ε > 1e-5·(1 + y_lim)
 (band out of reach in the plan); the closed-loop violation dist(y_k, [−y_lim, y_lim]) of the
 true (model) outputs, max over outputs, then max / mean over the run, the number and fraction
 of steps with a violation; and, for N_y < Np, the violation of the plans at the unconstrained
 prediction steps N_y+1..Np−1 beyond the slack ε (max / mean over plans). ``summary_median_ms``
-collects the medians of every mode and the direct path's diagnostics per set.
+collects the medians of every mode and the daqp and direct paths' diagnostics per set.
 """
 
 from __future__ import annotations
@@ -148,7 +152,7 @@ def scenario(sys: dict, steps: int, rng: np.random.Generator) -> dict:
 def clipping_band(box_only_outputs: np.ndarray) -> np.ndarray:
     """Band b: y_lim_j = CLIP_FACTOR · max_k |y_j,k| of the box-only closed loop, per output j.
 
-    ``box_only_outputs`` (steps, p): model outputs of the direct box-only run of the same
+    ``box_only_outputs`` (steps, p): model outputs of the daqp box-only run of the same
     scenario (same references, noise, input box). Shape → (p,).
     """
     return CLIP_FACTOR * np.abs(box_only_outputs).max(axis=0)
@@ -187,10 +191,10 @@ def run(sys: dict, sc: dict, mode: str, steps: int) -> dict:
     """Closed loop of ``steps`` MPC calls in ``mode``; per-step wall times and inputs."""
     Ad, Bd, Cd, Q = sys["Ad"], sys["Bd"], sys["Cd"], sys["Q"]
     R, rho = 0.1 * np.eye(M_IN), 1e4
-    direct = mode in ("direct", "direct_all_rows")
+    direct = mode in ("daqp", "direct", "direct_all_rows")  # LinearMPC's own solve paths
     soft = {"output_matrix": Cd, "y_min": -sc["y_lim"], "y_max": sc["y_lim"]} if sc["with_outputs"] else {}
     mpc = LinearMPC(Ad, Bd, Q, R, Np=NP, Nc=NC, u_min=-sc["u_lim"], u_max=sc["u_lim"],
-                    slack_weight=rho, backend="direct" if direct else "cvxpy",
+                    slack_weight=rho, backend=mode if mode == "daqp" else "direct" if direct else "cvxpy",
                     working_set=mode != "direct_all_rows", constraint_horizon=sc["N_y"],
                     **soft)  # fmt: skip
     sparse = None
@@ -206,7 +210,7 @@ def run(sys: dict, sc: dict, mode: str, steps: int) -> dict:
         y_ref = sc["refs"][k // 50]
         r_ss, u_ss = sc["Nx"] @ y_ref, sc["Nu"] @ y_ref
         t0 = time.perf_counter()
-        if mode in ("direct", "direct_all_rows", "cvxpy_param"):
+        if mode in ("daqp", "direct", "direct_all_rows", "cvxpy_param"):
             u = mpc.solve(r, r_ss, u_ss)
         elif mode == "cvxpy_rebuilt":
             z = cp.Variable(qp.H.shape[0])
@@ -255,7 +259,7 @@ def run(sys: dict, sc: dict, mode: str, steps: int) -> dict:
         "_inputs": np.array(inputs),
         "_outputs": np.array(outputs),
     }
-    if sc["with_outputs"] and mode == "direct":  # the other modes follow it to solver tolerance
+    if sc["with_outputs"] and mode == "daqp":  # the other modes follow it to solver tolerance
         yv = np.array(y_viol)
         out["band_violation"] = {"closed_loop_max": round(float(yv.max()), 4),
                                  "closed_loop_mean": round(float(yv.mean()), 4),
@@ -268,7 +272,7 @@ def run(sys: dict, sc: dict, mode: str, steps: int) -> dict:
                                           "plan_unconstrained_steps_mean": round(float(np.mean(plan_viol)), 4)})  # fmt: skip
     if direct:
         it, rounds, ws = np.array(diag).T
-        out.update({"clarabel_iterations_median": float(np.median(it)),
+        out.update({"iterations_median": float(np.median(it)),
                     "solves_per_step_mean": round(float(rounds.mean()), 3),
                     "output_rows_in_qp_median": float(np.median(ws)),
                     "output_rows_in_qp_max": int(ws.max()),
@@ -297,7 +301,7 @@ def main() -> None:
         sys["rom_build_seconds"] = round(time.perf_counter() - t0, 2)
     sc = scenario(sys, args.steps, rng)
     sc["prediction"] = condense_prediction(sys["Ad"], sys["Bd"], NP, NC)
-    modes = ("direct", "direct_all_rows", "cvxpy_param", "cvxpy_rebuilt", "cvxpy_sparse_param")
+    modes = ("daqp", "direct", "direct_all_rows", "cvxpy_param", "cvxpy_rebuilt", "cvxpy_sparse_param")
 
     def run_set(with_outputs: bool, N_y: int | None, y_lim: np.ndarray | None) -> tuple[dict, np.ndarray]:
         sc["with_outputs"], sc["N_y"], sc["y_lim"] = with_outputs, N_y, y_lim
@@ -305,12 +309,12 @@ def main() -> None:
         for mode in modes:
             steps = args.sparse_steps if mode == "cvxpy_sparse_param" else args.steps
             res[mode] = run(sys, sc, mode, steps)
-        ref = res["direct"].pop("_inputs")
-        outputs = res["direct"].pop("_outputs")
+        ref = res["daqp"].pop("_inputs")
+        outputs = res["daqp"].pop("_outputs")
         for name in modes[1:]:
             u = res[name].pop("_inputs")
             res[name].pop("_outputs")
-            res[name]["max_input_diff_vs_direct"] = float(np.abs(u - ref[: len(u)]).max())
+            res[name]["max_input_diff_vs_daqp"] = float(np.abs(u - ref[: len(u)]).max())
         if with_outputs:
             steps = output_constraint_steps(NP, N_y)
             res["constrained_steps"] = f"{steps.size} of {NP}: " + (
@@ -334,12 +338,15 @@ def main() -> None:
             res, _ = run_set(True, N_y, y_lim)
             results[band][label] = res
             summary[f"{band}/{label}"] = {m: res[m]["median_ms"] for m in modes} | {
+                "daqp_p95_ms": res["daqp"]["p95_ms"],
+                "daqp_iterations_median": res["daqp"]["iterations_median"],
+                "daqp_active_rows_median": res["daqp"]["output_rows_in_qp_median"],
                 "direct_p95_ms": res["direct"]["p95_ms"],
-                "direct_iterations_median": res["direct"]["clarabel_iterations_median"],
+                "direct_iterations_median": res["direct"]["iterations_median"],
                 "direct_solves_per_step": res["direct"]["solves_per_step_mean"],
                 "direct_rows_median": res["direct"]["output_rows_in_qp_median"],
-                "plan_bound_active_fraction": res["direct"]["band_violation"]["plan_bound_active_fraction"],
-                "closed_loop_fraction_violated": res["direct"]["band_violation"]["closed_loop_fraction_violated"],
+                "plan_bound_active_fraction": res["daqp"]["band_violation"]["plan_bound_active_fraction"],
+                "closed_loop_fraction_violated": res["daqp"]["band_violation"]["closed_loop_fraction_violated"],
             }  # fmt: skip
     out = {
         "benchmark": "linear MPC solve time per closed-loop step",

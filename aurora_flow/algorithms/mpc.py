@@ -21,19 +21,27 @@ constraints G Φ r ≤ h (Φr ∈ X) are passed as ``output_matrix = G Φ``, ``y
 Condensed (r = Sx r0 + Γ U), this is the QP of :class:`CondensedQP` in z = [U; ε] with a
 constant Hessian H; per step only its linear term g and the right-hand side b change.
 
-Why hand-written: a modelling layer (cvxpy) re-sets the solver up on every solve and always
-passes all constraint rows, while in the condensed QP every soft output row couples all Nc·m
-inputs, so the interior-point KKT factorization costs ≈ Σ_rows nnz(row)² per iteration. Only the
-few *active* output rows determine the optimum, so the direct path (``backend="direct"``)
-solves the QP by constraint generation on a working set (:meth:`LinearMPC._solve_direct`):
+Solvers. The default (``backend="daqp"``) is DAQP, a dual active-set solver for small dense
+QPs (Arnström, Bemporad & Axehill, IEEE TAC 67 (2022)): the full condensed QP is set up once
+(H factorized, A H⁻¹ formed) and each step only updates g and b and re-solves from the previous
+step's active set, which for a receding horizon is nearly the new one (2–3 active-set
+iterations per step here). It returns the exact optimum of the QP (a vertex of its KKT system,
+not an interior-point approximation). The RTI nonlinear MPC solves its condensed QPs with the
+same solver through CasADi (:mod:`aurora_flow.algorithms.nmpc`); here the ``daqp`` package is
+called directly, so that linear MPC needs no CasADi.
+
+``backend="direct"`` is an interior-point alternative written here: in the condensed QP every
+soft output row couples all Nc·m inputs, so Clarabel's KKT factorization costs
+≈ Σ_rows nnz(row)² per iteration, and only the few *active* output rows determine the optimum.
+It solves the QP by constraint generation on a working set (:meth:`LinearMPC._solve_direct`):
 Clarabel on the input box, ε ≥ 0 and the output rows of the working set; rows the solution
 violates are added and the QP re-solved. Once nothing is violated the relaxed optimum is
 feasible, hence the unique optimum of the full QP (exact, not an approximation). The next
 step's working set is the rows with a positive multiplier; while it does not change, the
 Clarabel solver set up once is only updated (``solver.update(q=g, b=b)``), and the solvers of
 the last :data:`SOLVER_CACHE_SIZE` working sets are kept. ``backend="cvxpy"`` is the reference:
-the full QP as a DPP ``cvxpy.Problem`` compiled on the first solve. Cost per step:
-benchmarks/bench_mpc.py (figures in docs/notes.md).
+the full QP as a DPP ``cvxpy.Problem`` compiled on the first solve (any cvxpy solver). Cost per
+step of each: benchmarks/bench_mpc.py (figures in docs/notes.md).
 """
 
 from __future__ import annotations
@@ -53,6 +61,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "CLARABEL_SETTINGS",
+    "DAQP_SETTINGS",
     "SOLVER_CACHE_SIZE",
     "CondensedQP",
     "LinearMPC",
@@ -67,6 +76,14 @@ __all__ = [
 #: statically regularised (1e-8) matrix, but termination is still tested on the true residuals,
 #: so the tolerances (1e-8) are unchanged; it saves ≈ 30 % per step here.
 CLARABEL_SETTINGS: dict = {"verbose": False, "iterative_refinement_enable": False}
+
+#: DAQP settings: primal feasibility to 1e-9 (its default 1e-6 is absolute, coarse for output
+#: bands of small magnitude); the rest are DAQP's defaults.
+DAQP_SETTINGS: dict = {"primal_tol": 1e-9}
+
+#: DAQP exit flags that carry an optimal solution (1: optimal; 2: optimal with soft constraints
+#: relaxed, which this QP does not use).
+_DAQP_OPTIMAL = (1, 2)
 
 #: Clarabel solvers kept per working set (least recently used dropped): a set-up costs ≈ 10
 #: interior-point iterations, and working sets recur (the empty one after every transient).
@@ -369,15 +386,19 @@ class LinearMPC:
     """Condensed linear MPC (module docstring) with an LQR fallback.
 
     Built once: condensing, the QP data, the cvxpy Problem with Parameters r0, r_ss, u_ss
-    (and u_prev when ``R_delta`` is given; ``problem.is_dpp()`` holds), and — on the direct
-    path — a Clarabel solver whose q and b are updated each step (set up anew only when the
+    (and u_prev when ``R_delta`` is given; ``problem.is_dpp()`` holds). ``backend``: ``daqp``
+    (the default of ``auto``; ``auto`` with a cvxpy ``solver`` other than Clarabel means
+    ``cvxpy``), ``direct`` or ``cvxpy`` (module docstring). On the daqp path the DAQP
+    workspace is set up on the first solve after :meth:`reset` and then warm-started. On the
+    direct path a Clarabel solver's q and b are updated each step (set up anew only when the
     working set of soft output rows changes to one not among the last
-    :data:`SOLVER_CACHE_SIZE`; ``working_set=False`` keeps all rows, the full QP). ``feas_tol``: relative violation 1 + |b_k| above which an output row left out of the
-    working set is added. Diagnostics of the last step: ``last_iterations`` (Clarabel
-    iterations, all rounds), ``last_rounds`` (solves), ``last_working_set`` (output rows).
-    ``constraint_horizon`` N_y: soft output bounds only at the steps {1..N_y} ∪ {Np}
-    (:func:`output_constraint_steps`; None: every step) — for both backends, so that the
-    cvxpy reference solves the same QP; the chosen steps are ``qp.output_steps``.
+    :data:`SOLVER_CACHE_SIZE`; ``working_set=False`` keeps all rows, the full QP); ``feas_tol``:
+    relative violation 1 + |b_k| above which an output row left out of the working set is
+    added. Diagnostics of the last step: ``last_iterations`` (DAQP active-set or Clarabel
+    iterations, all rounds), ``last_rounds`` (solves), ``last_working_set`` (output rows
+    active, or in the final Clarabel QP). ``constraint_horizon`` N_y: soft output bounds only
+    at the steps {1..N_y} ∪ {Np} (:func:`output_constraint_steps`; None: every step) — for
+    every backend, so that they solve the same QP; the chosen steps are ``qp.output_steps``.
 
     ``solve(r0, r_ss, u_ss)`` returns the first input u_0. If the solver raises or does not
     report an optimal solution, the input is u = clip(u_ss − K (r0 − r_ss), u_min, u_max)
@@ -386,8 +407,9 @@ class LinearMPC:
     usable solution is used and logged with ``kind = "inaccurate"``.
 
     ``warm_start`` is passed to cvxpy (Clarabel, an interior-point method, starts cold).
-    Cost per step: QPs with Nc·m + n_slack variables; per interior-point iteration
-    O((Nc m)³ + Σ nnz(row)²) over the rows in the solve.
+    Cost per step: QPs with Nc·m + n_slack variables; per DAQP iteration a rank-one update of
+    the factorization of the active rows; per interior-point iteration O((Nc m)³ + Σ nnz(row)²)
+    over the rows in the solve.
     """
 
     def __init__(
@@ -439,9 +461,9 @@ class LinearMPC:
             output_steps=output_constraint_steps(self.Np, constraint_horizon),
         )  # fmt: skip
         if backend == "auto":
-            backend = "direct" if solver.upper() == "CLARABEL" else "cvxpy"
-        if backend not in ("direct", "cvxpy"):
-            raise ValueError(f"backend must be 'auto', 'direct' or 'cvxpy', got {backend!r}")
+            backend = "daqp" if solver.upper() == "CLARABEL" else "cvxpy"
+        if backend not in ("daqp", "direct", "cvxpy"):
+            raise ValueError(f"backend must be 'auto', 'daqp', 'direct' or 'cvxpy', got {backend!r}")
         if backend == "direct" and solver.upper() != "CLARABEL":
             raise ValueError("the direct backend uses Clarabel; pass solver='CLARABEL'")
         self.backend = backend
@@ -486,19 +508,22 @@ class LinearMPC:
         self.last_iterations = 0  # Clarabel iterations of the last step (all rounds)
         self.last_rounds = 0  # Clarabel solves of the last step
         self.last_working_set = 0  # output rows in the final QP of the last step
-        if backend == "direct":
-            if qp.A_ineq.shape[0]:
-                self._build_clarabel(self._initial_rows(), np.zeros(nz), qp.b0)
-            else:  # unconstrained: the QP is a linear solve
-                self._H_chol = sla.cho_factor(qp.H)
+        self._daqp = None  # DAQP workspace: set up on the first solve after a reset
+        self._A_dense = np.ascontiguousarray(qp.A_ineq.toarray()) if backend == "daqp" else None
+        if backend != "cvxpy" and not qp.A_ineq.shape[0]:  # unconstrained: the QP is a linear solve
+            self._H_chol = sla.cho_factor(qp.H)
+        elif backend == "direct":
+            self._build_clarabel(self._initial_rows(), np.zeros(nz), qp.b0)
 
     def reset(self) -> None:
         """Forget the run: empty ``events``, step counter 0, no previous input, empty working set
-        (QP data and solver kept)."""
+        and DAQP's active set (QP data and Clarabel solvers kept), so that a run does not depend
+        on the runs before it."""
         self.events = []
         self._step = 0
         self._u_last = None
         self._W = np.zeros(0, dtype=int)
+        self._daqp = None
         self.last_inputs, self.last_slack = None, None
 
     def is_dpp(self) -> bool:
@@ -590,6 +615,33 @@ class LinearMPC:
             return x, "optimal"
         return x, "optimal_inaccurate"
 
+    def _solve_daqp(self, g: np.ndarray, b: np.ndarray) -> tuple[np.ndarray | None, str]:
+        """DAQP on the full QP, from the active set of the previous solve (set up on the first
+        solve after :meth:`reset`, which factorizes H once)."""
+        import daqp
+        import scipy.linalg as sla
+
+        if self._H_chol is not None:
+            return -sla.cho_solve(self._H_chol, g), "optimal"
+        if self._daqp is None:
+            model = daqp.Model()
+            for key, value in DAQP_SETTINGS.items():
+                model.settings[key] = value
+            lower = np.full(b.size, -1e30)  # DAQP's "no lower bound"
+            flag, _ = model.setup(self.qp.H, g, self._A_dense, b, lower, np.zeros(b.size, dtype=np.int32))
+            if flag < 0:
+                return None, f"DAQP setup failed (exit flag {flag})"
+            self._daqp = model
+        elif (flag := self._daqp.update(f=g, bupper=b)) < 0:
+            return None, f"DAQP update failed (exit flag {flag})"
+        x, _, exitflag, info = self._daqp.solve()
+        self.last_iterations, self.last_rounds = int(info["iterations"]), 1
+        lam = np.asarray(info["lam"])
+        self.last_working_set = int(np.count_nonzero(lam[self.qp.n_fixed_rows :]))
+        if exitflag not in _DAQP_OPTIMAL:
+            return None, f"DAQP exit flag {exitflag}"
+        return np.asarray(x, dtype=float), "optimal"
+
     def _solve_cvxpy(self, r0, r_ss, u_ss, u_prev) -> tuple[np.ndarray | None, str]:
         import cvxpy as cp
 
@@ -627,8 +679,8 @@ class LinearMPC:
         r_ss = np.zeros(n) if r_ss is None else np.asarray(r_ss, dtype=float)
         u_ss = np.zeros(m) if u_ss is None else np.asarray(u_ss, dtype=float)
         previewed = r_ss.ndim == 2 or u_ss.ndim == 2
-        if previewed and self.backend != "direct":
-            raise ValueError("a previewed target (r_ss (Np, n), u_ss (Nc, m)) needs the direct backend")
+        if previewed and self.backend == "cvxpy":
+            raise ValueError("a previewed target (r_ss (Np, n), u_ss (Nc, m)) needs the daqp or direct backend")
         r_ss = r_ss.reshape(self.Np * n if r_ss.ndim == 2 else n)
         u_ss = u_ss.reshape(self.Nc * m if u_ss.ndim == 2 else m)
         r_now, u_now = r_ss[:n], u_ss[:m]  # the targets of the first step (fallback, rate penalty)
@@ -637,9 +689,10 @@ class LinearMPC:
         u_prev = np.asarray(u_prev, dtype=float).reshape(m)
         z, status, reason = None, "", ""
         try:
-            if self.backend == "direct":
+            if self.backend != "cvxpy":
                 g = self.qp.linear_term(r0, r_ss, u_ss, u_prev)
-                z, status = self._solve_direct(g, self.qp.rhs(r0))
+                solve = self._solve_daqp if self.backend == "daqp" else self._solve_direct
+                z, status = solve(g, self.qp.rhs(r0))
             else:
                 z, status = self._solve_cvxpy(r0, r_ss, u_ss, u_prev)
             if z is not None and not np.all(np.isfinite(z)):

@@ -248,6 +248,7 @@ class WindowMonitor:
         self._abs_floor = float(abs_floor)
         self._error_scale = 0.0
         self._rcond = float(rcond)
+        self._lsq_key, self._lsq_lwork = (0, 0, 0), (0, 0)  # ρ̂ fit's LAPACK workspace, per shape
         self._excitation_tol = float(excitation_tol)
         self._W_y = None if W_y is None else (np.diag(W_y) if np.ndim(W_y) == 1 else _mat(W_y, "W_y"))
         self.set_input_limits(u_min, u_max)
@@ -668,25 +669,25 @@ class WindowMonitor:
             return np.nan
         W, r, p = R.shape[0], self.r, Yr.shape[1]
         L = max(1, min(self.hop, W // 5))
-        # pair i is steady iff no set-point change between samples i and i+L (flags i..i+L−1)
-        n_change = np.zeros(W, dtype=np.intp)
-        np.cumsum(chg[:-1], out=n_change[1:])
-        steady = n_change[L:] == n_change[:-L]
-        n_pairs = int(np.count_nonzero(steady))
+        if not chg[:-1].any():  # the common case: every pair steady
+            n_pairs = W - L
+            R0, R1, Yc = R[:-L], R[L:], Yr[:-L]
+        else:  # pair i is steady iff no set-point change between samples i and i+L (flags i..i+L−1)
+            n_change = np.zeros(W, dtype=np.intp)
+            np.cumsum(chg[:-1], out=n_change[1:])
+            steady = n_change[L:] == n_change[:-L]
+            n_pairs = int(np.count_nonzero(steady))
+            R0, R1, Yc = R[:-L][steady], R[L:][steady], Yr[:-L][steady]
         if n_pairs < r + p + 2:
             return np.nan
-        if n_pairs == W - L:
-            R0, R1, Yc = R[:-L], R[L:], Yr[:-L]
-        else:
-            R0, R1, Yc = R[:-L][steady], R[L:][steady], Yr[:-L][steady]
         R0 = R0 - _mean0(R0)
         R1 = R1 - _mean0(R1)
-        motion = np.linalg.norm(R0) / math.sqrt(n_pairs)
+        motion = math.sqrt(float(np.vdot(R0, R0)) / n_pairs)
         if not motion > self._excitation_tol * self._r_scale:
             return np.nan
         # dominant directions of the window's motion, few enough for a 3× overdetermined fit
         if self._rcond >= _GRAM_RCOND_MIN:  # σ², V from the r×r Gram matrix: 2-3× cheaper
-            lam, V, info = lapack.dsyevd(R0.T @ R0, compute_v=1, lower=1)
+            lam, V, info = lapack.dsyev(R0.T @ R0, compute_v=1, lower=1)
             sv, V = np.sqrt(np.clip(lam[::-1], 0.0, None)), V[:, ::-1]
         else:
             _, sv, Vt, info = lapack.dgesdd(R0, compute_uv=1, full_matrices=0)
@@ -695,9 +696,12 @@ class WindowMonitor:
         k = min(int(np.count_nonzero(sv > self._rcond * sv[0])), max(1, (n_pairs - p - 1) // 3))
         V = V[:, :k]
         X0 = np.concatenate((R0 @ V, Yc - _mean0(Yc)), axis=1)
-        lwork, liwork, info = lapack.dgelsd_lwork(n_pairs, k + p, k, cond=self._rcond)
-        _lapack_ok(info, "least-squares workspace query")
-        Mt, _, _, info = lapack.dgelsd(X0, R1 @ V, int(lwork), int(liwork), cond=self._rcond)
+        key = (n_pairs, k + p, k)
+        if key != self._lsq_key:
+            lwork, liwork, info = lapack.dgelsd_lwork(n_pairs, k + p, k, cond=self._rcond)
+            _lapack_ok(info, "least-squares workspace query")
+            self._lsq_key, self._lsq_lwork = key, (int(lwork), int(liwork))
+        Mt, _, _, info = lapack.dgelsd(X0, R1 @ V, *self._lsq_lwork, cond=self._rcond)
         _lapack_ok(info, "least-squares fit of the closed-loop map")
         wr, wi, _, _, info = lapack.dgeev(Mt[:k], compute_vl=0, compute_vr=0)
         _lapack_ok(info, "eigenvalues of the closed-loop map")

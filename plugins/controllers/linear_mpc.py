@@ -26,10 +26,10 @@ at every prediction step i = 1..Np or, with ``constraint_horizon`` N_y, at i ∈
 Mapped state bounds ``x_min`` ≤ x_j ≈ (Φ r_i)_j ≤ ``x_max`` for the full-state components
 j ∈ ``state_indices`` (paper: "mapped state constraints Φr ∈ X") are soft rows of the same kind:
 the rows Φ[j, :] of the ROM's lifting basis stacked under C_r (the output disturbance d̂ does not
-enter them). Input limits from ``SystemMetadata.input_limits`` are hard. The QP is solved on the direct
-Clarabel path with a working set of soft output rows (constraint generation, exact: see
-:mod:`aurora_flow.algorithms.mpc`), so that output bounds cost little while they are inactive;
-``backend: cvxpy`` solves the full QP through cvxpy instead. A solver error or non-optimal
+enter them). Input limits from ``SystemMetadata.input_limits`` are hard. The QP is solved by DAQP's dual
+active-set method, warm-started from the previous step's active set (``backend: auto`` or
+``daqp``); ``backend: direct`` solves it with Clarabel on a working set of soft output rows,
+``backend: cvxpy`` as the full QP through cvxpy (:mod:`aurora_flow.algorithms.mpc`). A solver error or non-optimal
 status gives u = clip(u_ss − K (r̂ − r_ss)) and an event in ``LinearMPC.events``
 (exposed as ``policy.events``).
 
@@ -81,7 +81,7 @@ class LinearMPCParams(PluginParams):
         description="N_y ≤ Np: soft output bounds only at prediction steps 1..N_y and Np (constraint "
         "horizon, e.g. N_y = Nc: where the input still moves); default: every step 1..Np. Speeds up the "
         "full-QP cvxpy backend (rows 2·q·Np → 2·q·(N_y+1)); the direct path's cost follows the active rows")
-    backend: Literal["auto", "direct", "cvxpy"] = "auto"
+    backend: Literal["auto", "daqp", "direct", "cvxpy"] = "auto"
 
 
 def _bound(value: Bound, p: int, what: str = "output bound") -> np.ndarray | None:

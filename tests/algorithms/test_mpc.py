@@ -83,7 +83,7 @@ def _reference_sparse_mpc(A, B, Q, R, P, r0, r_ss, u_ss, Np, Nc, u_lim, C, y_lim
     return U.value, eps.value
 
 
-@pytest.mark.parametrize("backend", ["direct", "cvxpy"])
+@pytest.mark.parametrize("backend", ["daqp", "direct", "cvxpy"])
 def test_condensed_qp_matches_sparse_reference(backend):
     A, B, C, rng = _system(2)
     Q, R, Rd = np.eye(6), 0.5 * np.eye(2), 0.2 * np.eye(2)
@@ -119,7 +119,7 @@ def test_direct_and_cvxpy_paths_agree_over_closed_loop():
     assert not direct.events and not ref.events
 
 
-@pytest.mark.parametrize("backend", ["direct", "cvxpy"])
+@pytest.mark.parametrize("backend", ["daqp", "direct", "cvxpy"])
 def test_input_limits_hold_where_lqr_saturates(backend):
     A, B, _, rng = _system(4)
     Q, R = np.eye(6), 0.01 * np.eye(2)
@@ -139,7 +139,7 @@ def test_input_limits_hold_where_lqr_saturates(backend):
     assert not mpc.events
 
 
-@pytest.mark.parametrize("backend", ["direct", "cvxpy"])
+@pytest.mark.parametrize("backend", ["daqp", "direct", "cvxpy"])
 def test_infeasible_output_constraints_stay_feasible_with_slack(backend):
     A, B, C, rng = _system(5, rho=0.9)
     mpc = LinearMPC(
@@ -210,7 +210,7 @@ def test_fallback_on_invalid_solver_records_event():
 
 def test_fallback_on_direct_solver_exception_and_bad_status(monkeypatch):
     A, B, _, rng = _system(9)
-    mpc = LinearMPC(A, B, np.eye(6), np.eye(2), Np=10, Nc=3, u_min=-0.2, u_max=0.2)
+    mpc = LinearMPC(A, B, np.eye(6), np.eye(2), Np=10, Nc=3, u_min=-0.2, u_max=0.2, backend="direct")
     r = rng.standard_normal(6)
     mpc.solve(r)
     assert not mpc.events
@@ -247,6 +247,31 @@ def test_fallback_on_direct_solver_exception_and_bad_status(monkeypatch):
     assert 0.0 < mpc.last_solve_seconds <= elapsed
 
 
+def test_fallback_on_daqp_failure_and_reset_restarts_the_active_set(monkeypatch):
+    A, B, C, rng = _system(9)
+    mpc = LinearMPC(A, B, np.eye(6), np.eye(2), Np=10, Nc=3, u_min=-0.2, u_max=0.2, output_matrix=C,
+                    y_min=-0.5, y_max=0.5)  # fmt: skip
+    assert mpc.backend == "daqp"
+    states = [3 * rng.standard_normal(6) for _ in range(6)]
+    first = [mpc.solve(r) for r in states]
+    mpc.reset()
+    again = [mpc.solve(r) for r in states]
+    np.testing.assert_array_equal(first, again)  # a run does not depend on the one before it
+    assert not mpc.events
+
+    class _FailingModel:  # DAQP's iteration limit (exit flag -4)
+        def update(self, **_):
+            return 0
+
+        def solve(self):
+            return np.zeros(mpc.qp.H.shape[0]), 0.0, -4, {"iterations": 10000, "lam": np.zeros(mpc.qp.b0.size)}
+
+    monkeypatch.setattr(mpc, "_daqp", _FailingModel())
+    u = mpc.solve(states[0])
+    np.testing.assert_allclose(u, np.clip(-mpc.K_fallback @ states[0], -0.2, 0.2))
+    assert mpc.events == [{"step": 6, "kind": "fallback", "reason": "solver status DAQP exit flag -4"}]
+
+
 def _tracking_case(seed=10, p=3):
     """Stable system, two-sided output band that is active in the transient."""
     rng = np.random.default_rng(seed)
@@ -263,9 +288,10 @@ def test_working_set_equals_full_qp_and_cvxpy_over_closed_loop(with_rate):
     A, B, C, rng = _tracking_case()
     kw = dict(Np=18, Nc=6, u_min=-0.6, u_max=0.6, output_matrix=C, y_min=-0.8, y_max=0.8,
               slack_weight=1e3, R_delta=0.05 * np.eye(3) if with_rate else None)  # fmt: skip
-    ws = LinearMPC(A, B, np.eye(8), 0.1 * np.eye(3), **kw)
-    full = LinearMPC(A, B, np.eye(8), 0.1 * np.eye(3), working_set=False, **kw)
+    ws = LinearMPC(A, B, np.eye(8), 0.1 * np.eye(3), backend="direct", **kw)
+    full = LinearMPC(A, B, np.eye(8), 0.1 * np.eye(3), backend="direct", working_set=False, **kw)
     ref = LinearMPC(A, B, np.eye(8), 0.1 * np.eye(3), backend="cvxpy", **kw)
+    active_set = LinearMPC(A, B, np.eye(8), 0.1 * np.eye(3), backend="daqp", **kw)
     assert ws.working_set and not full.working_set
     H = ws.qp.H
 
@@ -278,7 +304,7 @@ def test_working_set_equals_full_qp_and_cvxpy_over_closed_loop(with_rate):
         u = ws.solve(r, u_prev=u_prev)
         sizes.append(ws.last_working_set)
         rounds.append(ws.last_rounds)
-        for other in (full, ref):
+        for other in (full, ref, active_set):
             np.testing.assert_allclose(other.solve(r, u_prev=u_prev), u, atol=1e-5)
             # same optimal value; the tail of the plan is weakly determined (flat objective)
             J, J_ws = objective(other, r, u_prev), objective(ws, r, u_prev)
@@ -290,7 +316,7 @@ def test_working_set_equals_full_qp_and_cvxpy_over_closed_loop(with_rate):
     assert max(sizes) > 0  # output rows were active ...
     assert max(rounds) > 1  # ... and had to be generated
     assert np.median(sizes) < 0.2 * ws.qp.n_output_rows  # but only a few of them
-    assert not ws.events and not full.events and not ref.events
+    assert not ws.events and not full.events and not ref.events and not active_set.events
 
 
 def test_recurring_working_sets_reuse_cached_solvers(monkeypatch):
@@ -302,7 +328,7 @@ def test_recurring_working_sets_reuse_cached_solvers(monkeypatch):
     A, B, C, rng = _tracking_case(13)
     kw = dict(Np=18, Nc=6, u_min=-0.6, u_max=0.6, output_matrix=C, y_min=-0.8, y_max=0.8,
               slack_weight=1e3)  # fmt: skip
-    ws = LinearMPC(A, B, np.eye(8), 0.1 * np.eye(3), **kw)
+    ws = LinearMPC(A, B, np.eye(8), 0.1 * np.eye(3), backend="direct", **kw)
     ref = LinearMPC(A, B, np.eye(8), 0.1 * np.eye(3), backend="cvxpy", **kw)
     builds = []
     original = LinearMPC._build_clarabel
@@ -385,7 +411,7 @@ def test_constraint_horizon_np_is_the_full_horizon_qp():
         r = A @ r + B @ u
 
 
-@pytest.mark.parametrize("backend", ["direct", "cvxpy"])
+@pytest.mark.parametrize("backend", ["daqp", "direct", "cvxpy"])
 def test_constraint_horizon_matches_sparse_reference_and_holds_on_its_steps(backend):
     """Bounds at {1..N_y} ∪ {Np} only: equals an independent sparse QP with the same constrained
     steps, the constrained steps hold within the slack, and the band binds (the result differs

@@ -123,7 +123,7 @@ def test_solver_failure_falls_back_within_limits(tiny, monkeypatch):
     def boom(self, *args, **kwargs):
         raise RuntimeError("forced solver failure")
 
-    monkeypatch.setattr(LinearMPC, "_solve_direct", boom)
+    monkeypatch.setattr(LinearMPC, "_solve_daqp", boom)
     policy = _design(tiny).policy()
     res = _loop(system, policy, amplitude=3.0, steps=30)
     assert len(policy.events) == 30
