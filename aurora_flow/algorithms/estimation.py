@@ -1,6 +1,6 @@
 """Steady-state Kalman gain and a fixed-gain linear observer for discrete models.
 
-The Riccati solve is ``scipy.linalg.solve_discrete_are`` on the dual pair (Adᵀ, Cdᵀ); the
+The Riccati solve is :func:`~aurora_flow.algorithms.riccati.solve_dare` on the dual pair (Adᵀ, Cdᵀ); the
 module exists to fix the estimator *form* unambiguously (predictor vs. current), which
 libraries differ on, and to add a detectability check with a readable error.
 
@@ -74,8 +74,8 @@ def steady_state_kalman(
 ) -> KalmanGain:
     """Steady-state Kalman gain from the filter DARE (dual of LQR).
 
-    P = Ad P Adᵀ − Ad P Cdᵀ (Cd P Cdᵀ + Rv)⁻¹ Cd P Adᵀ + Qw, i.e. ``solve_discrete_are``
-    applied to (Adᵀ, Cdᵀ, Qw, Rv); gains as in :class:`KalmanGain` (same L as
+    P = Ad P Adᵀ − Ad P Cdᵀ (Cd P Cdᵀ + Rv)⁻¹ Cd P Adᵀ + Qw, i.e.
+    :func:`~aurora_flow.algorithms.riccati.solve_dare` applied to (Adᵀ, Cdᵀ, Qw, Rv); gains as in :class:`KalmanGain` (same L as
     python-control's ``dlqe`` with G = I).
 
     Shapes: Ad (n, n), Cd (p, n), Qw (n, n) PSD (pass G Qw Gᵀ for noise entering through
@@ -84,7 +84,7 @@ def steady_state_kalman(
     Raises:
         ValueError: if (Ad, Cd) is not detectable or the DARE has no stabilizing solution.
     """
-    import scipy.linalg as sla
+    from aurora_flow.algorithms.riccati import solve_dare
 
     A = np.atleast_2d(np.asarray(Ad, dtype=float))
     C = np.atleast_2d(np.asarray(Cd, dtype=float))
@@ -102,7 +102,7 @@ def steady_state_kalman(
             "(PBH test); no stabilizing observer gain exists"
         )
     try:
-        P = sla.solve_discrete_are(A.T, C.T, Qw, Rv)
+        P = solve_dare(A.T, C.T, Qw, Rv)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise ValueError(
             "the filter DARE has no stabilizing solution (check Rv ≻ 0 and that every "

@@ -1,6 +1,7 @@
 """Discrete-time LQR design helpers on (reduced) linear models.
 
-``scipy.linalg.solve_discrete_are`` does the Riccati solve; this module adds what a library
+:func:`~aurora_flow.algorithms.riccati.solve_dare` does the Riccati solve (doubling, checked,
+with scipy's QZ solver as the fallback); this module adds what a library
 does not: a stabilizability check with a readable error before the solver fails obscurely,
 the steady-state tracking feed-forward with the non-square case handled and documented,
 integral augmentation, the paper's snapshot-variance state weight computed without ever
@@ -97,13 +98,13 @@ def dlqr(
     K = (R + BᵀPB)⁻¹(BᵀPA + Nᵀ)  (Anderson & Moore, *Optimal Control*, ch. 2).
 
     Shapes: Ad (n, n), Bd (n, m), Q (n, n) symmetric PSD, R (m, m) symmetric PD,
-    N (n, m) or None. Cost: O(n³) (QZ-based DARE solver).
+    N (n, m) or None. Cost: O(n³) (:func:`~aurora_flow.algorithms.riccati.solve_dare`).
 
     Raises:
         ValueError: if (Ad, Bd) is not stabilizable (PBH test) or the DARE has no
             stabilizing solution (e.g. a unit-circle mode of Ad invisible to Q).
     """
-    import scipy.linalg as sla
+    from aurora_flow.algorithms.riccati import solve_dare
 
     A = _as_2d(Ad, "Ad")
     B = _as_2d(Bd, "Bd")
@@ -122,7 +123,7 @@ def dlqr(
         )
     S = None if N is None else _as_2d(N, "N")
     try:
-        P = sla.solve_discrete_are(A, B, Q, R, s=S)
+        P = solve_dare(A, B, Q, R, S)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise ValueError(
             "the DARE has no stabilizing solution (check that R is positive definite and that "
