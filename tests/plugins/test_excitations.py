@@ -34,6 +34,26 @@ def test_prbs_is_binary_at_amplitude_and_band_limited():
     assert band_fraction(generate("prbs", band=1.0)[:, 0], 0.1) < 0.2  # white-ish without hold
 
 
+@pytest.mark.parametrize("nbits", [3, 4, 8, 12, 13, 16, 19, 24])
+def test_prbs_sequence_is_scipys_maximum_length_sequence(nbits):
+    from aurora_flow_plugins.excitations.prbs import max_length_sequence
+    from scipy.signal import max_len_seq
+
+    rng = np.random.default_rng(nbits)
+    state = rng.integers(0, 2, size=nbits)
+    state[0] = 1
+    length = min(3 * (2**nbits - 1), 20000)
+    expected, _ = max_len_seq(nbits, state=state.copy(), length=length)
+    np.testing.assert_array_equal(max_length_sequence(nbits, state, length), expected)
+    if nbits <= 12:  # period exactly 2^nbits − 1: one period holds 2^(nbits−1) ones
+        period = 2**nbits - 1
+        seq = max_length_sequence(nbits, state, 2 * period)
+        assert seq[:period].sum() == 2 ** (nbits - 1)
+        np.testing.assert_array_equal(seq[:period], seq[period:])
+        shorter = [d for d in range(1, period) if period % d == 0 and np.array_equal(seq[d:period], seq[:period - d])]
+        assert shorter == []  # no shorter period
+
+
 def test_multisine_power_only_in_band_with_peak_amplitude():
     U = generate("multisine", band=0.2, band_low=0.05)
     np.testing.assert_allclose(np.abs(U).max(axis=0), [1.0, 2.0])
