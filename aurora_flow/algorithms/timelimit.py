@@ -12,10 +12,12 @@ import multiprocessing as mp
 import pickle
 import subprocess
 import sys
+import threading
+import time
 import traceback
 from typing import Any, Callable
 
-__all__ = ["TimeLimitExceeded", "call_with_time_limit"]
+__all__ = ["PendingCall", "TimeLimitExceeded", "call_with_time_limit", "start_with_time_limit"]
 
 
 class TimeLimitExceeded(RuntimeError):
@@ -54,38 +56,86 @@ def call_with_time_limit(
     Cost: process start-up (~ms with fork, ~0.1–1 s with spawn or a fresh interpreter) plus
     pickling of the result.
     """
-    if not seconds > 0:
-        raise ValueError(f"seconds must be positive, got {seconds}")
-    if mp.current_process().daemon:
-        return _decode(_call_in_interpreter(fn, args, kwargs, seconds))
-    if context is None:
-        context = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
-    ctx = mp.get_context(context)
-    recv_end, send_end = ctx.Pipe(duplex=False)
-    proc = ctx.Process(target=_child, args=(send_end, fn, args, kwargs), daemon=True)
-    proc.start()
-    send_end.close()
-    try:
-        if not recv_end.poll(seconds):
-            name = getattr(fn, "__qualname__", repr(fn))
-            raise TimeLimitExceeded(f"{name} exceeded its time limit of {seconds:g} s")
+    return start_with_time_limit(fn, *args, seconds=seconds, context=context, **kwargs).result()
+
+
+class PendingCall:
+    """A call running in a child process under its time limit (:func:`start_with_time_limit`);
+    :meth:`result` waits for it until ``seconds`` after its start."""
+
+    def __init__(self, fn: Callable[..., Any], args: tuple, kwargs: dict, seconds: float,
+                 context: str | None) -> None:
+        if not seconds > 0:
+            raise ValueError(f"seconds must be positive, got {seconds}")
+        self._name = getattr(fn, "__qualname__", repr(fn))
+        self._seconds = seconds
+        self._deadline = time.monotonic() + seconds
+        self._interpreter: tuple[subprocess.Popen, threading.Thread] | None = None
+        if mp.current_process().daemon:
+            self._interpreter = _start_interpreter(fn, args, kwargs)
+            return
+        if context is None:
+            context = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
+        ctx = mp.get_context(context)
+        self._recv, send_end = ctx.Pipe(duplex=False)
+        self._proc = ctx.Process(target=_child, args=(send_end, fn, args, kwargs), daemon=True)
+        self._proc.start()
+        send_end.close()
+
+    def cancel(self) -> None:
+        """Stop the child now (its result is never read)."""
+        if self._interpreter is not None:
+            proc = self._interpreter[0]
+            proc.kill()
+            proc.communicate()
+            return
+        self._recv.close()
+        if self._proc.is_alive():
+            self._proc.kill()
+        self._proc.join()
+
+    def _exceeded(self) -> TimeLimitExceeded:
+        return TimeLimitExceeded(f"{self._name} exceeded its time limit of {self._seconds:g} s")
+
+    def result(self) -> Any:
+        """``fn``'s result, or its exception re-raised (see :func:`call_with_time_limit`)."""
+        remaining = max(self._deadline - time.monotonic(), 0.0)
+        if self._interpreter is not None:
+            return _decode(_finish_interpreter(self._interpreter, remaining, self._exceeded))
+        proc, recv_end = self._proc, self._recv
         try:
-            payload = recv_end.recv()
-            proc.join(1.0)  # the child exits right after sending
-        except EOFError:
-            proc.join(5.0)
-            raise RuntimeError(
-                f"child process died without a result (exit code {proc.exitcode})"
-            ) from None
-    finally:
-        recv_end.close()
-        if proc.is_alive():
-            proc.terminate()
-            proc.join(1.0)
+            if not recv_end.poll(remaining):
+                raise self._exceeded()
+            try:
+                payload = recv_end.recv()
+                proc.join(1.0)  # the child exits right after sending
+            except EOFError:
+                proc.join(5.0)
+                raise RuntimeError(
+                    f"child process died without a result (exit code {proc.exitcode})"
+                ) from None
+        finally:
+            recv_end.close()
             if proc.is_alive():
-                proc.kill()
-        proc.join()
-    return _decode(payload)
+                proc.terminate()
+                proc.join(1.0)
+                if proc.is_alive():
+                    proc.kill()
+            proc.join()
+        return _decode(payload)
+
+
+def start_with_time_limit(
+    fn: Callable[..., Any],
+    *args: Any,
+    seconds: float,
+    context: str | None = None,
+    **kwargs: Any,
+) -> PendingCall:
+    """Start ``fn(*args, **kwargs)`` in a child process now and return at once; the call's
+    :meth:`PendingCall.result` is :func:`call_with_time_limit`'s. Calls started one after
+    another run concurrently, each under its own limit counted from its start."""
+    return PendingCall(fn, args, kwargs, seconds, context)
 
 
 _INTERPRETER_CHILD = (
@@ -110,17 +160,42 @@ def _child_payload(fn: Callable[..., Any], args: tuple, kwargs: dict) -> tuple:
         return ("err", blob, type(exc).__name__, str(exc), traceback.format_exc())
 
 
-def _call_in_interpreter(fn: Callable[..., Any], args: tuple, kwargs: dict, seconds: float) -> tuple:
-    """The call in a fresh ``python`` process fed through stdin, killed at the deadline."""
+def _start_interpreter(fn: Callable[..., Any], args: tuple, kwargs: dict) -> tuple[subprocess.Popen, threading.Thread]:
+    """The call in a fresh ``python`` process, its pickled call written to the child's stdin by
+    a thread (a call larger than the pipe's buffer must not block the start)."""
     proc = subprocess.Popen([sys.executable, "-c", _INTERPRETER_CHILD], stdin=subprocess.PIPE,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    blob = pickle.dumps((fn, args, kwargs))
+    stdin = proc.stdin
+    proc.stdin = None  # the feeder owns it; communicate() must not touch it
+
+    def feed() -> None:
+        try:
+            stdin.write(blob)
+        except OSError:  # the child died early; reported when its result is read
+            pass
+        finally:
+            try:
+                stdin.close()
+            except OSError:
+                pass
+
+    feeder = threading.Thread(target=feed, daemon=True)
+    feeder.start()
+    return proc, feeder
+
+
+def _finish_interpreter(started: tuple[subprocess.Popen, threading.Thread], seconds: float,
+                        exceeded: Callable[[], TimeLimitExceeded]) -> tuple:
+    """The child's payload, or kill it at the deadline."""
+    proc, feeder = started
     try:
-        out, err = proc.communicate(pickle.dumps((fn, args, kwargs)), timeout=seconds)
+        out, err = proc.communicate(timeout=seconds)
+        feeder.join()
     except subprocess.TimeoutExpired:
         proc.kill()
         proc.communicate()
-        name = getattr(fn, "__qualname__", repr(fn))
-        raise TimeLimitExceeded(f"{name} exceeded its time limit of {seconds:g} s") from None
+        raise exceeded() from None
     if proc.returncode != 0 or not out:
         raise RuntimeError(f"child process died without a result (exit code {proc.returncode}): "
                            f"{err.decode(errors='replace')[-2000:]}")

@@ -23,10 +23,10 @@ Named checks, thresholds from ``control.verification`` (paper Sec. 3.1; docs/rea
 - ``rom_closed_loop_excursion`` (a nonlinear ROM): the design run on its own ROM, tracking the
   training run's outputs, stays bounded (:func:`rom_loop_check`).
 
-The expensive checks (margins / σ_min sweep, full-order loop) run under
-``verification.time_limit`` seconds each (:func:`~aurora_flow.algorithms.timelimit.call_with_time_limit`,
-a killed child process); a run-away call is a failed check named after it with the
-detail "time limit exceeded", never a hang.
+The expensive checks (margins / σ_min sweep, full-order loop) run side by side, each in a child
+process under ``verification.time_limit`` seconds (:func:`~aurora_flow.algorithms.timelimit.start_with_time_limit`,
+killed at the deadline); a run-away call is a failed check named after it with the detail
+"time limit exceeded", never a hang.
 
 A multi-rate cascade (``loop_period`` D > 1) offers its loop over D samples: the radius bound
 is the one consistent with D·Ts, its margins are at its inner loop's command, and the full-order
@@ -42,7 +42,8 @@ With ``verification.enforce`` a failed check is a :class:`StageFailure`.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import math
@@ -57,7 +58,7 @@ from aurora_flow.algorithms.margins import frequency_grid, mimo_min_singular_val
 from aurora_flow.algorithms.metrics import continuous_eigenvalues, j_track, spectral_radius
 from aurora_flow.algorithms.simulation import DenseZOHStepper, make_stepper
 from aurora_flow.algorithms.stability import consistent_radius_bound
-from aurora_flow.algorithms.timelimit import TimeLimitExceeded, call_with_time_limit
+from aurora_flow.algorithms.timelimit import PendingCall, TimeLimitExceeded, start_with_time_limit
 from aurora_flow.contracts import (
     Check,
     Controller,
@@ -107,31 +108,71 @@ def verify(controller: Controller, rom: ReducedModel, system: System, limits: Ma
         x_bar = initial_state(system)
         system = system.linearize(x_bar, np.zeros(system.m))
         reason += "; full-order model linearized at its trim for u = 0"
-    Acl = controller.closed_loop_matrix()
-    checks = [Check.compare("closed_loop_spectral_radius", spectral_radius(Acl), bound, "<", reason)]
     seconds = float(limits.get("time_limit", 120.0))
-
+    calls = []  # the expensive checks: prepared here (plugin code), then run side by side
     if limits.get("robustness", True):
-        checks.extend(robustness_checks(controller, system, limits, seconds))
-
+        calls.append(robustness_call(controller, system, limits))
     if limits.get("full_order", True):
-        compensator = getattr(controller, "compensator_state_space", None)
-        if compensator is None or controller.needs_full_state:
-            checks.append(Check("full_order_spectral_radius", math.nan, bound, True, "<",
-                                "skipped: the controller has no output-feedback compensator (oracle state)"))
-        else:
-            try:
-                inner = controller.inner_loop() if controller.loop_period != 1 else None
-                rho, how = call_with_time_limit(full_order_spectral_radius, system, compensator(), rom.sample_time,
-                                                inner=inner, period=controller.loop_period, seconds=seconds)
-                meets = "meets" if rho < bound else "does not meet"
-                checks.append(Check.compare("full_order_spectral_radius", rho, 1.0, "<",
-                                            f"{how}; {meets} the ROM-loop bound {bound:.8g} (modes the "
-                                            "controller cannot reach keep their open-loop rate)"))
-            except TimeLimitExceeded:
-                checks.append(Check("full_order_spectral_radius", math.nan, 1.0, False, "<",
-                                    f"time limit exceeded ({seconds:g} s)"))
+        calls.append(full_order_call(controller, rom, system, bound))
+    started: list[PendingCall | None] = []
+    try:
+        for call in calls:
+            started.append(None if call.fn is None
+                           else start_with_time_limit(call.fn, *call.args, seconds=seconds, **call.kwargs))
+    except BaseException:
+        for pending in started:
+            if pending is not None:
+                pending.cancel()
+        raise
+    Acl = controller.closed_loop_matrix()  # computed here while the children run
+    checks = [Check.compare("closed_loop_spectral_radius", spectral_radius(Acl), bound, "<", reason)]
+    for call, pending in zip(calls, started):
+        if pending is None:
+            checks.extend(call.checks(None))
+            continue
+        try:
+            checks.extend(call.checks(pending.result()))
+        except TimeLimitExceeded:
+            checks.extend(call.timed_out(seconds))
     return checks
+
+
+@dataclass(frozen=True)
+class VerificationCall:
+    """An expensive check run in a child process: ``fn(*args, **kwargs)``, its result turned into
+    checks by ``checks`` (``fn`` None: nothing to run, ``checks(None)`` says why), and the checks
+    of a call stopped at its time limit by ``timed_out``."""
+
+    fn: Callable[..., Any] | None
+    args: tuple
+    kwargs: dict
+    checks: Callable[[Any], list[Check]]
+    timed_out: Callable[[float], list[Check]]
+
+
+def full_order_call(controller: Controller, rom: ReducedModel, system: LinearSystem, bound: float) -> VerificationCall:
+    """``full_order_spectral_radius`` of the controller's compensator around the full-order plant."""
+    name = "full_order_spectral_radius"
+
+    def timed_out(seconds: float) -> list[Check]:
+        return [Check(name, math.nan, 1.0, False, "<", f"time limit exceeded ({seconds:g} s)")]
+
+    compensator = getattr(controller, "compensator_state_space", None)
+    if compensator is None or controller.needs_full_state:
+        skipped = Check(name, math.nan, bound, True, "<",
+                        "skipped: the controller has no output-feedback compensator (oracle state)")
+        return VerificationCall(None, (), {}, lambda _: [skipped], timed_out)
+    inner = controller.inner_loop() if controller.loop_period != 1 else None
+
+    def checks(result: tuple[float, str]) -> list[Check]:
+        rho, how = result
+        meets = "meets" if rho < bound else "does not meet"
+        return [Check.compare(name, rho, 1.0, "<",
+                              f"{how}; {meets} the ROM-loop bound {bound:.8g} (modes the "
+                              "controller cannot reach keep their open-loop rate)")]
+
+    return VerificationCall(full_order_spectral_radius, (system, compensator(), rom.sample_time),
+                            {"inner": inner, "period": controller.loop_period}, checks, timed_out)
 
 
 def rom_loop_check(controller: Controller, rom: ReducedModel, data: Dataset, metadata: Any,
@@ -175,20 +216,24 @@ def rom_loop_check(controller: Controller, rom: ReducedModel, data: Dataset, met
                          f"{K} samples of the training run's outputs tracked on the ROM; J_track {j:.3g} %")
 
 
-def robustness_checks(controller: Controller, system: System, limits: Mapping[str, Any], seconds: float) -> list[Check]:
+def robustness_call(controller: Controller, system: System, limits: Mapping[str, Any]) -> VerificationCall:
     """SISO: ``gain_margin_db``, ``phase_margin_deg``; MIMO: ``sigma_min_return_difference``."""
     AL, BL, CL, DL = controller.loop_state_space()
     siso = BL.shape[1] == 1 and CL.shape[0] == 1 and system.p == 1
     names = ["gain_margin_db", "phase_margin_deg"] if siso else ["sigma_min_return_difference"]
-    try:
-        values, detail = call_with_time_limit(robustness_measures, AL, BL, CL, DL, loop_sample_time(controller), siso,
-                                              seconds=seconds)
-    except TimeLimitExceeded:
-        values, detail = [math.nan] * len(names), f"time limit exceeded ({seconds:g} s)"
-    if siso:
-        return [Check.compare("gain_margin_db", values[0], limits["gain_margin_db_min"], ">", detail),
-                Check.compare("phase_margin_deg", values[1], limits["phase_margin_deg_min"], ">", detail)]
-    return [Check.compare("sigma_min_return_difference", values[0], limits["sigma_min_min"], ">", detail)]
+
+    def checks(result: tuple[list[float], str]) -> list[Check]:
+        values, detail = result
+        if siso:
+            return [Check.compare("gain_margin_db", values[0], limits["gain_margin_db_min"], ">", detail),
+                    Check.compare("phase_margin_deg", values[1], limits["phase_margin_deg_min"], ">", detail)]
+        return [Check.compare("sigma_min_return_difference", values[0], limits["sigma_min_min"], ">", detail)]
+
+    def timed_out(seconds: float) -> list[Check]:
+        return checks(([math.nan] * len(names), f"time limit exceeded ({seconds:g} s)"))
+
+    return VerificationCall(robustness_measures, (AL, BL, CL, DL, loop_sample_time(controller), siso), {},
+                            checks, timed_out)
 
 
 def robustness_measures(AL: np.ndarray, BL: np.ndarray, CL: np.ndarray, DL: np.ndarray, Ts: float,

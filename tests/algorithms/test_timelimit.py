@@ -95,3 +95,50 @@ def test_works_inside_a_daemon_worker(sleep_for, expected):
         assert time.monotonic() - start < 25
     else:
         assert answer == expected, answer
+
+
+def _wait_for(path: str, seconds: float) -> bool:
+    import os
+    import time as _time
+
+    end = _time.monotonic() + seconds
+    while _time.monotonic() < end:
+        if os.path.exists(path):
+            return True
+        _time.sleep(0.01)
+    return False
+
+
+def _touch(path: str) -> str:
+    open(path, "w").close()
+    return path
+
+
+def test_started_calls_run_concurrently(tmp_path):
+    """The first call can only finish while the second runs: started one after the other, the
+    two children are alive at once (a sequential run would have the first wait in vain)."""
+    from aurora_flow.algorithms.timelimit import start_with_time_limit
+
+    flag = str(tmp_path / "second-ran")
+    first = start_with_time_limit(_wait_for, flag, 20.0, seconds=30)
+    second = start_with_time_limit(_touch, flag, seconds=30)
+    assert first.result() is True
+    assert second.result() == flag
+
+
+def test_each_started_call_keeps_its_own_limit():
+    from aurora_flow.algorithms.timelimit import start_with_time_limit
+
+    slow = start_with_time_limit(_sleep_forever, seconds=1.0)
+    quick = start_with_time_limit(_add, 1, 2, seconds=10)
+    assert quick.result() == 3
+    with pytest.raises(TimeLimitExceeded):
+        slow.result()
+
+
+def test_cancel_stops_the_child():
+    from aurora_flow.algorithms.timelimit import start_with_time_limit
+
+    pending = start_with_time_limit(_sleep_forever, seconds=60)
+    pending.cancel()
+    assert pending._proc.exitcode is not None  # killed and reaped, not left computing
