@@ -293,17 +293,20 @@ def _improves(trial: dict[str, Any], best: dict[str, Any], fraction: float) -> b
     return rank < best_rank or (rank == best_rank and score < (1.0 - fraction) * best_score)
 
 
-def _design_score(record: dict[str, Any]) -> tuple[int, int, float]:
-    """(0, failed checks, mean J_track) for a design that ran with every scenario stable: fewer
-    failed named checks first, then J; otherwise (1, 0, its ROM error): a design that does not run
-    yet improves when its ROM gets more accurate."""
+def _design_score(record: dict[str, Any]) -> tuple[int, int, int, float]:
+    """(0, 0 if it performs else 1, failed checks, mean J_track) for a design that ran with every
+    scenario stable: a loop that performs (the verdict's Criterion 2: it tracks better than doing
+    nothing) first, then fewer failed named checks, then J; otherwise (1, 0, 0, its ROM error): a
+    design that does not run yet improves when its ROM gets more accurate."""
     j = record["evaluation"]["j_track_mean"]
     stable = all(s.get("stable", False) for s in record["evaluation"]["scenarios"])
     if record["status"] == "ok" and stable and isinstance(j, float):
-        return 0, len(record["verdict"]["failed_checks"]) + len(record["verdict"]["accepted"]), j
+        verdict = record["verdict"]
+        performs = bool(verdict.get("criteria", {}).get("performs", False))
+        return 0, 0 if performs else 1, len(verdict["failed_checks"]) + len(verdict["accepted"]), j
     check = rom_accuracy_check(record)
     error = math.inf if check is None else check["value"]
-    return 1, 0, error if isinstance(error, float) else math.inf
+    return 1, 0, 0, error if isinstance(error, float) else math.inf
 
 
 def _loop_entry(k: int, diagnosis: str, change: Any, accepted: bool, outcome: RunOutcome) -> dict[str, Any]:

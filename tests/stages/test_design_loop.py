@@ -92,3 +92,24 @@ def test_redesign_rule_escalates_to_a_richer_rom_when_the_retunes_are_used_up():
 def test_redesign_rule_stops_when_the_routed_change_is_used_up():
     picked, why = select_redesign(["control.rho=4", "stop"], EVIDENCE | {"rom_error": 0.01})
     assert picked == "stop" and "nothing routes" in why
+
+
+def _record(j: float, performs: bool, failed: int, stable: bool = True) -> dict:
+    return {"status": "ok",
+            "evaluation": {"j_track_mean": j, "scenarios": [{"name": "s", "stable": stable}]},
+            "verdict": {"criteria": {"performs": performs},
+                        "failed_checks": [{"stage": "control", "name": f"c{i}"} for i in range(failed)],
+                        "accepted": []}}
+
+
+def test_a_design_that_performs_outranks_one_with_fewer_failed_checks():
+    from aurora_flow.api import _improves
+
+    tracks = _record(30.0, performs=True, failed=1)
+    useless = _record(400.0, performs=False, failed=0)
+    assert _improves(tracks, useless, 0.02) and not _improves(useless, tracks, 0.02)
+    # among designs that perform, fewer failed checks first, then J by the margin
+    clean = _record(35.0, performs=True, failed=0)
+    assert _improves(clean, tracks, 0.02) and not _improves(tracks, clean, 0.02)
+    assert _improves(_record(29.0, True, 1), tracks, 0.02)
+    assert not _improves(_record(29.9, True, 1), tracks, 0.02)  # within the margin
