@@ -79,6 +79,9 @@ def _parser() -> argparse.ArgumentParser:
     _llm_arguments(p, default_backend="rule_based")
     p.add_argument("--single-agent", action="store_true", help="ablation A: one monolithic LLM call")
     p.add_argument("--data-dir", help="benchmark data directory for building the system")
+    p.add_argument("--evaluation", metavar="FILE", help="the evaluation the design must pass (reference, "
+                                                        "scenarios, duration): a YAML file holding that section, "
+                                                        "or a pipeline file whose evaluation section it is")
 
     p = sub.add_parser("codegen", help="Code Agent: generate, judge (sandboxed) and revise a plugin module")
     p.add_argument("kind", choices=["system", "excitation", "rom_method", "controller"])
@@ -539,15 +542,17 @@ def _design(args: argparse.Namespace) -> int:
 
     from aurora_flow.cache import default_cache_dir
     from aurora_flow.design import design
+    from aurora_flow.pipeline import load_evaluation_section
 
     if Path(args.out).exists() and not args.force:
         print(f"error: {args.out} exists; choose another --out or add --force to overwrite it", file=sys.stderr)
         return EXIT_USAGE
     if args.model and args.own_model is None and _is_model_file(Path(args.model)):
         args.own_model, args.model = args.model, None  # `--model mine.mat`: a model file, not an LLM's name
+    evaluation = None if args.evaluation is None else load_evaluation_section(args.evaluation)
     result = design(args.description, system=args.system, backend=args.backend, llm_params=_llm_params(args),
                     single_agent=args.single_agent, cache_dir=args.cache_dir or default_cache_dir(),
-                    transcript=args.transcript, data_dir=args.data_dir, model=args.own_model)
+                    transcript=args.transcript, data_dir=args.data_dir, model=args.own_model, evaluation=evaluation)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(result.yaml_text, encoding="utf-8")
     if args.json:

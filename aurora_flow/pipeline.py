@@ -26,7 +26,16 @@ from pydantic import ValidationError
 
 from aurora_flow.contracts import PluginParams, SystemOutline
 from aurora_flow.registry import Registry, UnknownPluginError, default_registry
-from aurora_flow.spec import PipelineSpec, PluginRef, SpecError, SpecIssue, did_you_mean, dotted, issues_from_validation
+from aurora_flow.spec import (
+    EvaluationSpec,
+    PipelineSpec,
+    PluginRef,
+    SpecError,
+    SpecIssue,
+    did_you_mean,
+    dotted,
+    issues_from_validation,
+)
 from aurora_flow.stages.changes import parameter_scales
 from aurora_flow.yamlsource import Path, SourceMap, YAMLSyntaxError, load_yaml
 
@@ -99,6 +108,33 @@ def load_pipeline(path: str | FsPath, registry: Registry | None = None) -> Pipel
     except OSError as exc:
         raise SpecError([SpecIssue(str(path), 1, 1, "", f"cannot read pipeline file: {exc.strerror or exc}")]) from None
     return parse_pipeline(text, str(path), registry)
+
+
+def load_evaluation_section(path: str | FsPath) -> dict[str, Any]:
+    """The evaluation section a design must pass, from a YAML file: a pipeline file's
+    ``evaluation:`` or a file that is the section itself (reference, scenarios, duration, …).
+    Validated as a pipeline's evaluation section, its errors located in the file
+    (:class:`SpecError`); returned as written (defaults are the pipeline's)."""
+    path = FsPath(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise SpecError([SpecIssue(str(path), 1, 1, "", f"cannot read evaluation file: {exc.strerror or exc}")]) from None
+    try:
+        data, source = load_yaml(text, str(path))
+    except YAMLSyntaxError as exc:
+        raise SpecError([SpecIssue(exc.filename, exc.line, exc.column, "", str(exc).split(": ", 1)[1])]) from None
+    prefix: Path = ("evaluation",) if isinstance(data, dict) and "evaluation" in data else ()
+    section = data["evaluation"] if prefix else data
+    if not isinstance(section, dict):
+        line, col = source.locate(prefix)
+        raise SpecError([SpecIssue(str(path), line, col, dotted(prefix), "the evaluation section must be a mapping "
+                                   "(reference, scenarios, duration, …), or a pipeline file that has one")])
+    try:
+        EvaluationSpec.model_validate(section)
+    except ValidationError as exc:
+        raise SpecError(issues_from_validation(exc, EvaluationSpec, source, prefix=prefix)) from None
+    return section
 
 
 def parse_pipeline(text: str, filename: str = "<string>", registry: Registry | None = None) -> Pipeline:

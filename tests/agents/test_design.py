@@ -205,3 +205,36 @@ def test_the_api_designs_for_a_python_control_statespace_as_for_its_file(tmp_pat
         api.design("x", model=sys)
     with pytest.raises(UsageError, match="discrete-time"):
         api.design("x", model=control.c2d(sys, 0.1), model_path=tmp_path / "d.npz")
+
+
+def test_cli_design_takes_the_evaluation_it_must_pass(tmp_path, capsys):
+    """`aurora design --evaluation FILE`: the section (or a pipeline file's section) is the
+    designed pipeline's; a bad one is located in its file and nothing is written."""
+    import yaml
+
+    from aurora_flow.cli import EXIT_USAGE, main
+    from aurora_flow.pipeline import load_pipeline
+
+    section = tmp_path / "evaluation.yaml"
+    section.write_text("reference: {kind: sine, amplitude: 0.5, period: 40.0}\n"
+                       "scenarios:\n  - {name: nominal}\n  - {name: hot, perturbation: {conductivity: 1.2}}\n")
+    out = tmp_path / "p.yaml"
+    args = ["-q", "design", "Thermal regulation of a 2-D heat plate with four heaters.", "--cache-dir", str(tmp_path / "c")]
+    assert main([*args, "--out", str(out), "--evaluation", str(section)]) == 0
+    evaluation = load_pipeline(out).spec.evaluation
+    assert [s.name for s in evaluation.scenarios] == ["nominal", "hot"]
+    assert evaluation.reference.kind == "sine" and evaluation.reference.period == 40.0
+
+    pipeline_file = tmp_path / "whole.yaml"  # a pipeline file: its evaluation section is taken
+    pipeline_file.write_text(yaml.safe_dump({"name": "x", "evaluation": yaml.safe_load(section.read_text())}))
+    again = tmp_path / "q.yaml"
+    assert main([*args, "--out", str(again), "--evaluation", str(pipeline_file)]) == 0
+    assert [s.name for s in load_pipeline(again).spec.evaluation.scenarios] == ["nominal", "hot"]
+
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("scenarios:\n  - {name: nominal}\n  - {name: late, seed: -x}\n")
+    capsys.readouterr()
+    assert main([*args, "--out", str(tmp_path / "r.yaml"), "--evaluation", str(bad)]) == EXIT_USAGE
+    err = capsys.readouterr().err
+    assert f"{bad}:3:24: scenarios[1].seed" in err
+    assert not (tmp_path / "r.yaml").exists()
