@@ -6,7 +6,8 @@
 # 45 % in the weakest DC direction, σ₆/σ₁ = 3e-4; see pipelines/steel_profile.yaml).
 # refinement 1357 keeps the run short;
 # the paper's N = 5177 is `refinement: 5177` (Ts becomes 0.5 s; expect minutes, not seconds).
-# τ_dom = 15.5 h, so the horizons are set explicitly (the closed loop is much faster).
+# τ_dom = 15.5 h and its slowest modes are nearly uncontrollable, so the evaluation runs 2e5 s
+# (3.6 τ_dom), as pipelines/steel_profile.yaml explains.
 # 8 scenarios: 4 nominal (noise seeds, set-point ±1 / ±0.5) and ±20 % conductivity (2 seeds each).
 #   AURORA_DATA_DIR=/path/to/benchmarks aurora run pipelines/expert/steel_profile.yaml --out out/expert-steel
 name: expert-steel_profile
@@ -30,7 +31,7 @@ control:
   params: {rho: 1.0, estimator: kalman, disturbance: output, horizon: 20, control_horizon: 5}  # 24 000 QPs short
 
 evaluation:
-  duration: 6000.0
+  duration: 200000.0               # 3.6 τ_dom; 100 000 samples
   reference: {kind: step, amplitude: [1.0, 0, 0, 0, 0, 0], start: 100.0}
   noise_std: 0.01
   scenarios:
