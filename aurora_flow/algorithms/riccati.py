@@ -16,8 +16,8 @@ G_k, H_k ⪰ 0) and five n×n products, all BLAS-3.
 
 Why hand-written: ``scipy.linalg.solve_discrete_are`` (the QZ method on the (2n + m)-pencil,
 then reordering) is the reference, and it is about 10× slower at the orders the modal ROMs
-reach (n = 306: 1.4 s against 0.15 s here); no library in the stack has a dense SDA. Every
-result is checked: when the doubling does not converge, leaves the finite numbers, its
+reach (n = 306, side by side: 2.7–3.8 s against 0.27–0.37 s); no library in the stack has a
+dense SDA. Every result is checked: when the doubling does not converge, leaves the finite numbers, its
 equation's residual exceeds ``RESIDUAL_TOL`` relative to ‖X‖₁ + ‖Q‖₁, or its X is not
 stabilizing (the doubling's limit when (A, Q) is not detectable), the QZ solve is used and
 raises what it raises.
