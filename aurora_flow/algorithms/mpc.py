@@ -1,4 +1,4 @@
-"""Condensed linear MPC on a discrete (reduced) model, solved by Clarabel.
+"""Condensed linear MPC on a discrete (reduced) model, solved by DAQP (or Clarabel, or cvxpy).
 
 Problem (Rawlings, Mayne & Diehl, *Model Predictive Control*, 2nd ed., §1.3 and §2.4; paper
 Eq. (mpc) with V_f(r) = rᵀ P∞ r):
@@ -24,9 +24,8 @@ constant Hessian H; per step only its linear term g and the right-hand side b ch
 Solvers. The default (``backend="daqp"``) is DAQP, a dual active-set solver for small dense
 QPs (Arnström, Bemporad & Axehill, IEEE TAC 67 (2022)): the full condensed QP is set up once
 (H factorized, A H⁻¹ formed) and each step only updates g and b and re-solves from the previous
-step's active set, which for a receding horizon is nearly the new one (2–3 active-set
-iterations per step here). It returns the exact optimum of the QP (a vertex of its KKT system,
-not an interior-point approximation). The RTI nonlinear MPC solves its condensed QPs with the
+step's active set, which for a receding horizon is nearly the new one. It returns the exact
+optimum of the QP (a vertex of its KKT system, not an interior-point approximation). The RTI nonlinear MPC solves its condensed QPs with the
 same solver through CasADi (:mod:`aurora_flow.algorithms.nmpc`); here the ``daqp`` package is
 called directly, so that linear MPC needs no CasADi.
 
@@ -586,10 +585,7 @@ class LinearMPC:
         (≈ 0.5 ms); at most n_output_rows + 1 rounds, the last being the full QP.
         """
         import clarabel
-        import scipy.linalg as sla
 
-        if self._H_chol is not None:
-            return -sla.cho_solve(self._H_chol, g), "optimal"
         self.last_iterations, self.last_rounds = 0, 0
         W = self._initial_rows()
         nf = self.qp.n_fixed_rows
@@ -619,10 +615,7 @@ class LinearMPC:
         """DAQP on the full QP, from the active set of the previous solve (set up on the first
         solve after :meth:`reset`, which factorizes H once)."""
         import daqp
-        import scipy.linalg as sla
 
-        if self._H_chol is not None:
-            return -sla.cho_solve(self._H_chol, g), "optimal"
         if self._daqp is None:
             model = daqp.Model()
             for key, value in DAQP_SETTINGS.items():
@@ -673,6 +666,8 @@ class LinearMPC:
         Without active constraints, Nc = Np and P∞ terminal cost, u_0 = u_ss − K∞ (r0 − r_ss)
         exactly, provided the targets are consistent (r_ss = Ad r_ss + Bd u_ss).
         """
+        import scipy.linalg as sla
+
         t0 = time.perf_counter()
         n, m = self.n, self.m
         r0 = np.asarray(r0, dtype=float).reshape(n)
@@ -691,8 +686,11 @@ class LinearMPC:
         try:
             if self.backend != "cvxpy":
                 g = self.qp.linear_term(r0, r_ss, u_ss, u_prev)
-                solve = self._solve_daqp if self.backend == "daqp" else self._solve_direct
-                z, status = solve(g, self.qp.rhs(r0))
+                if self._H_chol is not None:  # no constraints: the QP is a linear solve
+                    z, status = -sla.cho_solve(self._H_chol, g), "optimal"
+                else:
+                    solve = self._solve_daqp if self.backend == "daqp" else self._solve_direct
+                    z, status = solve(g, self.qp.rhs(r0))
             else:
                 z, status = self._solve_cvxpy(r0, r_ss, u_ss, u_prev)
             if z is not None and not np.all(np.isfinite(z)):
