@@ -115,25 +115,27 @@ def verify(controller: Controller, rom: ReducedModel, system: System, limits: Ma
     if limits.get("full_order", True):
         calls.append(full_order_call(controller, rom, system, bound))
     started: list[PendingCall | None] = []
+    collected = 0
     try:
         for call in calls:
             started.append(None if call.fn is None
                            else start_with_time_limit(call.fn, *call.args, seconds=seconds, **call.kwargs))
-    except BaseException:
-        for pending in started:
+        Acl = controller.closed_loop_matrix()  # computed here while the children run
+        checks = [Check.compare("closed_loop_spectral_radius", spectral_radius(Acl), bound, "<", reason)]
+        for call, pending in zip(calls, started):
+            collected += 1
+            if pending is None:
+                checks.extend(call.checks(None))
+                continue
+            try:
+                checks.extend(call.checks(pending.result()))
+            except TimeLimitExceeded:
+                checks.extend(call.timed_out(seconds))
+    except BaseException:  # no child outlives a failed verification
+        for pending in started[collected:]:
             if pending is not None:
                 pending.cancel()
         raise
-    Acl = controller.closed_loop_matrix()  # computed here while the children run
-    checks = [Check.compare("closed_loop_spectral_radius", spectral_radius(Acl), bound, "<", reason)]
-    for call, pending in zip(calls, started):
-        if pending is None:
-            checks.extend(call.checks(None))
-            continue
-        try:
-            checks.extend(call.checks(pending.result()))
-        except TimeLimitExceeded:
-            checks.extend(call.timed_out(seconds))
     return checks
 
 
