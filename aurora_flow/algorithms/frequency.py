@@ -45,17 +45,22 @@ def frequency_response(A, B, C, D=None, E=None, omegas: np.ndarray = np.array([1
     return out
 
 
-#: from this order on, a sweep of several frequencies reduces A_d to Schur form once
+#: from this order on, a sweep of several frequencies reduces A_d once (eigenvectors or Schur form)
 SCHUR_ORDER = 128
+#: the largest 1-norm condition number (LAPACK's estimate) of A_d's eigenvector basis a sweep uses
+MODAL_CONDITION_MAX = 1e6
 
 
 def discrete_frequency_response(Ad, Bd, Cd, Dd, sample_time: float, omegas: np.ndarray, chunk: int = 256) -> np.ndarray:
     """G_d(e^{jωTs}) = C_d (e^{jωTs} I − A_d)⁻¹ B_d + D_d for each ω: shape (len(omegas), p, m).
 
     Small n: batched LU solves, ``chunk`` frequencies at a time (memory chunk·n² complex
-    numbers), O(F n³). n ≥ :data:`SCHUR_ORDER` with F > 1: the complex Schur form A_d = U T Uᴴ
-    once (unitary, so backward stable like the LU), then G = (C U)(zI − T)⁻¹(Uᴴ B) + D by one
-    triangular solve per frequency: O(n³ + F n² m) (Laub 1981's one-reduction sweep).
+    numbers), O(F n³). n ≥ :data:`SCHUR_ORDER` with F > 1, one reduction of A_d for all
+    frequencies: its eigenvectors A_d = V Λ V⁻¹ when κ₁(V) ≤ :data:`MODAL_CONDITION_MAX`, then
+    G = (C V)(zI − Λ)⁻¹(V⁻¹ B) + D at O(n (p + m)) per frequency (the rounding error grows
+    with κ(V)·ε, so a well-conditioned basis keeps about 10 digits); otherwise the complex Schur
+    form A_d = U T Uᴴ (unitary, so backward stable like the LU) and one triangular solve per
+    frequency, O(n³ + F n² m) (Laub 1981's one-reduction sweep).
     """
     w = np.asarray(omegas, dtype=float).ravel()
     A = np.atleast_2d(np.asarray(Ad, dtype=float))
@@ -63,13 +68,38 @@ def discrete_frequency_response(Ad, Bd, Cd, Dd, sample_time: float, omegas: np.n
     C = np.atleast_2d(np.asarray(Cd, dtype=float))
     D = np.asarray(Dd, dtype=float).reshape(C.shape[0], B.shape[1])
     if A.shape[0] >= SCHUR_ORDER and w.size > 1:
-        return _schur_sweep(A, B, C, D, np.exp(1j * w * sample_time))
+        z = np.exp(1j * w * sample_time)
+        modal = _modal_sweep(A, B, C, D, z, chunk)
+        return modal if modal is not None else _schur_sweep(A, B, C, D, z)
     out = np.empty((w.size, C.shape[0], B.shape[1]), dtype=complex)
     eye = np.eye(A.shape[0])
     for start in range(0, w.size, chunk):
         z = np.exp(1j * w[start : start + chunk] * sample_time)
         X = np.linalg.solve(z[:, None, None] * eye - A, np.broadcast_to(B, (z.size,) + B.shape))
         out[start : start + chunk] = C @ X + D
+    return out
+
+
+def _modal_sweep(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, z: np.ndarray,
+                 chunk: int) -> np.ndarray | None:
+    """C V (zᵢ I − Λ)⁻¹ V⁻¹ B + D for every zᵢ, or None when κ₁(V) > :data:`MODAL_CONDITION_MAX`."""
+    from scipy.linalg import lapack
+
+    eigenvalues, V = np.linalg.eig(A)
+    V = V.astype(complex, copy=False)
+    lu, pivots, info = lapack.zgetrf(V)
+    if info != 0:
+        return None
+    rcond, _ = lapack.zgecon(lu, np.abs(V).sum(axis=0).max(), norm="1")
+    if not rcond * MODAL_CONDITION_MAX >= 1.0:
+        return None
+    VinvB, _ = lapack.zgetrs(lu, pivots, B.astype(complex))
+    CV = C @ V
+    out = np.empty((z.size, C.shape[0], B.shape[1]), dtype=complex)
+    with np.errstate(divide="ignore", invalid="ignore"):  # z on an eigenvalue: inf, as a singular solve
+        for start in range(0, z.size, chunk):
+            resolvent = 1.0 / (z[start:start + chunk, None] - eigenvalues[None, :])
+            out[start:start + chunk] = (CV[None] * resolvent[:, None, :]) @ VinvB + D
     return out
 
 
