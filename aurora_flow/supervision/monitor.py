@@ -696,16 +696,30 @@ class WindowMonitor:
         k = min(int(np.count_nonzero(sv > self._rcond * sv[0])), max(1, (n_pairs - p - 1) // 3))
         V = V[:, :k]
         X0 = np.concatenate((R0 @ V, Yc - _mean0(Yc)), axis=1)
-        key = (n_pairs, k + p, k)
-        if key != self._lsq_key:
-            lwork, liwork, info = lapack.dgelsd_lwork(n_pairs, k + p, k, cond=self._rcond)
-            _lapack_ok(info, "least-squares workspace query")
-            self._lsq_key, self._lsq_lwork = key, (int(lwork), int(liwork))
-        Mt, _, _, info = lapack.dgelsd(X0, R1 @ V, *self._lsq_lwork, cond=self._rcond)
-        _lapack_ok(info, "least-squares fit of the closed-loop map")
+        Mt = self._min_norm_fit(X0, R1 @ V)
         wr, wi, _, _, info = lapack.dgeev(Mt[:k], compute_vl=0, compute_vr=0)
         _lapack_ok(info, "eigenvalues of the closed-loop map")
         return float(np.max(np.hypot(wr, wi)) ** (1.0 / (L * self._stride)))
+
+    def _min_norm_fit(self, X: np.ndarray, Y: np.ndarray) -> np.ndarray:
+        """The minimum-norm least-squares solution of X M = Y with singular values of X at or
+        below ``rcond``·σ₁ treated as zero (LAPACK ``dgelsd``'s rule). For rcond ≥
+        ``_GRAM_RCOND_MIN`` through λ(XᵀX) (σ_i² > rcond² σ₁²: the kept part of X has κ ≤ 1/rcond,
+        so the squared condition number costs nothing that matters), 2-3× cheaper than the SVD."""
+        if self._rcond >= _GRAM_RCOND_MIN:
+            lam, Q, info = lapack.dsyev(X.T @ X, compute_v=1, lower=1)
+            _lapack_ok(info, "least-squares fit of the closed-loop map")
+            keep = lam > self._rcond**2 * lam[-1]
+            Q = Q[:, keep]
+            return (Q / lam[keep]) @ (Q.T @ (X.T @ Y))
+        n, k, q = X.shape[0], X.shape[1], Y.shape[1]
+        if (n, k, q) != self._lsq_key:
+            lwork, liwork, info = lapack.dgelsd_lwork(n, k, q, cond=self._rcond)
+            _lapack_ok(info, "least-squares workspace query")
+            self._lsq_key, self._lsq_lwork = (n, k, q), (int(lwork), int(liwork))
+        M, _, _, info = lapack.dgelsd(X, Y, *self._lsq_lwork, cond=self._rcond)
+        _lapack_ok(info, "least-squares fit of the closed-loop map")
+        return M
 
     def _rank_and_angle(self) -> tuple[int, float]:
         """Noise-aware rank of X (W×N ring) from λ(G), and the largest principal angle between
