@@ -247,9 +247,13 @@ def design_loop(pipeline: Pipeline, *, out: str | Path | None = None, cache_dir:
     best = execute(current, list(rerun))
     iterations = [_loop_entry(0, "initial design", None, True, best)]
     rejected: set[str] = set()
+    control = current.params.get(("control",))
+    search = loop_rules.RhoSearch(float(control.rho), settings.rho_factor) if hasattr(control, "rho") else None
     for k in range(1, settings.iterations + 1):
-        changes = {c.label: c for c in loop_rules.candidates(current, best.result, registry) if c.label not in rejected}
-        facts = loop_rules.evidence(best.result, current) | {"rejected": sorted(rejected)}
+        changes = {c.label: c for c in loop_rules.candidates(current, best.result, registry, settings, search)
+                   if c.label not in rejected}
+        facts = loop_rules.evidence(best.result, current, settings) | {
+            "rejected": sorted(rejected), "bracketed": search.bracketed() if search is not None else []}
         decision = llm.choose("redesign", [*changes, loop_rules.STOP], facts, current.params[("llm",)],
                               cache_dir=str(directory) if directory else None)
         if decision.choice not in changes:
@@ -266,6 +270,8 @@ def design_loop(pipeline: Pipeline, *, out: str | Path | None = None, cache_dir:
         trial = execute(trial_pipeline, [])
         accepted = _improves(trial.result, best.result, settings.min_improvement)
         iterations.append(_loop_entry(k, decision.rationale, change, accepted, trial))
+        if search is not None:
+            search.observe(change, _outcome(trial.result, best.result, settings.min_improvement, accepted))
         if accepted:
             best, current = trial, trial_pipeline
         else:
@@ -291,6 +297,19 @@ def _improves(trial: dict[str, Any], best: dict[str, Any], fraction: float) -> b
     ``fraction``."""
     (*rank, score), (*best_rank, best_score) = _design_score(trial), _design_score(best)
     return rank < best_rank or (rank == best_rank and score < (1.0 - fraction) * best_score)
+
+
+def _outcome(trial: dict[str, Any], best: dict[str, Any], fraction: float, accepted: bool) -> str:
+    """How a redesign compares with the kept design, for the ρ search
+    (:class:`~aurora_flow.design_loop.RhoSearch`): "kept"; "overshoot" (it ranks worse, i.e. fails
+    more checks, but its J is lower by ``fraction``); "fragile" (it ranks worse otherwise);
+    "worse" (it ranks the same with J higher by ``fraction``); "flat" (the same within it)."""
+    if accepted:
+        return "kept"
+    (*rank, j), (*best_rank, j_best) = _design_score(trial), _design_score(best)
+    if rank > best_rank:
+        return "overshoot" if rank[0] == best_rank[0] == 0 and j < (1.0 - fraction) * j_best else "fragile"
+    return "worse" if j_best < (1.0 - fraction) * j else "flat"
 
 
 def _design_score(record: dict[str, Any]) -> tuple[int, int, int, float]:

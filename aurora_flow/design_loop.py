@@ -12,7 +12,11 @@ with a reference design, J/J*. Definition 1's zones route it:
 - ρ_lo ≤ ε ≤ ρ_hi: **indeterminate** → escalate to the richer ROM as for C1;
 - ε < ρ_lo (the ROM is accurate): **C3**, the controller is responsible → ρ × factor when a
   robustness check failed, a loop is unstable or the inputs saturate (s̄ > saturation_hi);
-  ρ / factor otherwise, unless J/J* ≤ 1 + j_tolerance (the design is at its yardstick: stop);
+  otherwise, unless J/J* ≤ 1 + j_tolerance (the design is at its yardstick: stop), a search
+  along the trade-off ρ sets between bandwidth and robustness / noise (:class:`RhoSearch`):
+  bolder (ρ / factor) first, gentler once the bolder side is closed, gentler only while the input
+  weight is inactive (``input_cost_share`` < ``input_share_min``: the gain is at its
+  cheap-control limit, so a smaller ρ cannot change it);
 - a routed response used up (rejected, or no option left) while J/J* > 1 + j_tolerance:
   **escalate** to the richer ROM (Remark "Indeterminate Cases": the Central Agent redesigns).
 
@@ -34,7 +38,7 @@ from typing import Any
 from aurora_flow.online_efficiency import CAPTURE_TARGET
 from aurora_flow.pipeline import Pipeline, from_spec
 from aurora_flow.registry import Registry
-from aurora_flow.spec import PipelineSpec
+from aurora_flow.spec import DesignLoopSpec, PipelineSpec
 from aurora_flow.supervision.thresholds import SupervisorThresholds
 from aurora_flow.verdict import rom_accuracy_check
 
@@ -44,6 +48,8 @@ ACCURACY_CHECKS = ("l2_error", "hinf_relative", "nrmse")
 ROBUSTNESS_CHECKS = ("gain_margin_db", "phase_margin_deg", "sigma_min_return_difference",
                      "closed_loop_spectral_radius", "full_order_spectral_radius")
 STOP = "stop"
+#: the farthest ρ probe on either side: factor^this from the kept ρ
+RHO_MAX_EXPONENT = 16
 #: ROM params that choose the order other than ``order`` itself: unset when the loop sets the order
 ORDER_CRITERIA = ("tol", "rel_tol", "energy")
 
@@ -66,7 +72,7 @@ class Change:
         return {"node": self.node, "parameter": self.parameter, "from": self.old, "to": self.new}
 
 
-def evidence(record: Mapping[str, Any], pipeline: Pipeline) -> dict[str, Any]:
+def evidence(record: Mapping[str, Any], pipeline: Pipeline, settings: DesignLoopSpec) -> dict[str, Any]:
     """The facts a redesign is decided on (module docstring), from a run record."""
     thresholds = SupervisorThresholds(**pipeline.spec.supervision.threshold_overrides())
     rom_checks = (record.get("rom") or {}).get("validation") or []
@@ -76,7 +82,6 @@ def evidence(record: Mapping[str, Any], pipeline: Pipeline) -> dict[str, Any]:
     scenarios = (record.get("evaluation") or {}).get("scenarios") or []
     saturation = [s.get("saturation_fraction", 0.0) for s in scenarios]
     failed_nodes = [n["id"] for n in record["nodes"] if n["status"] == "failed"]
-    loop = pipeline.spec.design_loop
     control = pipeline.params.get(("control",))
     return {
         "rom_error": accuracy if isinstance(accuracy, float) else (math.inf if accuracy is not None else None),
@@ -90,27 +95,108 @@ def evidence(record: Mapping[str, Any], pipeline: Pipeline) -> dict[str, Any]:
         "j_ratio": (record.get("evaluation") or {}).get("j_ratio"),
         "failed_nodes": failed_nodes,
         "rho": float(control.rho) if control is not None and hasattr(control, "rho") else None,
+        "input_cost_share": (record.get("control") or {}).get("input_cost_share"),
         "rho_lo": thresholds.rho_lo, "rho_hi": thresholds.rho_hi, "saturation_hi": thresholds.saturation_hi,
-        "j_tolerance": loop.j_tolerance if loop is not None else 0.1,
+        "j_tolerance": settings.j_tolerance, "input_share_min": settings.input_share_min,
     }
 
 
-def candidates(pipeline: Pipeline, record: Mapping[str, Any], registry: Registry) -> list[Change]:
-    """The redesigns the two nodes allow: a richer ROM (its ``order``), a gentler and a bolder ρ,
-    each one and two steps away (a rejected first step is followed by the second)."""
-    spec, loop = pipeline.spec, pipeline.spec.design_loop
-    growth, factor = (loop.order_growth, loop.rho_factor) if loop is not None else (1.5, 4.0)
+@dataclass
+class RhoSide:
+    """One side of the kept ρ in :class:`RhoSearch`: ``inner``, the farthest value known to track
+    like the kept design (the kept ρ itself at first); ``outer``, the nearest value that tracked
+    better but failed a check the kept design passes (the best passing ρ lies between); closed
+    once a probe scored worse."""
+
+    inner: float
+    outer: float | None = None
+    closed: bool = False
+
+
+class RhoSearch:
+    """The design loop's search of ρ around the kept design, each side on its own:
+
+    - no bracket yet: the next probe doubles the distance in log ρ of the last probe that changed
+      J by less than ``min_improvement`` (×factor, factor², factor⁴, … up to factor^16), so a
+      weight given in units far from the plant's is reached in a few iterations;
+    - a probe that tracked better but failed a check brackets the boundary of the checks: the
+      next probe is the geometric mean of the bracket, its inner end moved to a probe that passes
+      them (whatever its J: J need not be monotone in ρ) and its outer end to one that fails,
+      until the ends are within a factor √factor;
+    - outside a bracket, a probe that scored worse or failed a check closes its side; a kept probe
+      closes the side it came from (the old ρ scored worse) and keeps the bracket ahead of it;
+      another node's change starts afresh.
+    """
+
+    def __init__(self, rho: float, factor: float) -> None:
+        self.factor = factor
+        self.reset(rho)
+
+    def reset(self, rho: float) -> None:
+        self.kept = rho
+        self.sides = {"gentler": RhoSide(rho), "bolder": RhoSide(rho)}
+
+    @staticmethod
+    def side_of(old: float, new: float) -> str:
+        return "gentler" if new > old else "bolder"
+
+    def next_probe(self, side: str) -> float | None:
+        """The next ρ to try on ``side``, or None when the side is closed or used up."""
+        state, step = self.sides[side], math.log(self.factor)
+        sign = 1.0 if side == "gentler" else -1.0
+        if state.closed:
+            return None
+        if state.outer is not None:
+            if abs(math.log(state.outer / state.inner)) <= 0.5 * step:
+                return None
+            return math.sqrt(state.inner * state.outer)
+        distance = abs(math.log(state.inner / self.kept))
+        distance = step if distance == 0.0 else 2.0 * distance
+        return None if distance > RHO_MAX_EXPONENT * step * (1 + 1e-12) else self.kept * math.exp(sign * distance)
+
+    def bracketed(self) -> list[str]:
+        return [side for side, state in self.sides.items() if state.outer is not None and not state.closed]
+
+    def observe(self, change: Change, outcome: str) -> None:
+        """Learn from a tried redesign; ``outcome`` (``api._outcome``): "kept", "flat", "worse" (as
+        many failed checks, J within / above the margin), "overshoot" or "fragile" (more failed
+        checks, J below the margin / not)."""
+        if (change.node, change.parameter) != ("control", "rho"):
+            if outcome == "kept":
+                self.reset(self.kept)
+            return
+        side = self.side_of(change.old, change.new)
+        state = self.sides[side]
+        if outcome == "kept":
+            ahead = state.outer if state.outer is not None and self.side_of(change.new, state.outer) == side else None
+            other = "bolder" if side == "gentler" else "gentler"
+            self.kept = change.new
+            self.sides = {side: RhoSide(change.new, ahead), other: RhoSide(change.new, closed=True)}
+        elif outcome == "overshoot" or (state.outer is not None and outcome == "fragile"):
+            state.outer = change.new
+        elif outcome == "flat" or state.outer is not None:
+            state.inner = change.new
+        else:
+            state.closed = True
+
+
+def candidates(pipeline: Pipeline, record: Mapping[str, Any], registry: Registry, settings: DesignLoopSpec,
+               search: RhoSearch | None = None) -> list[Change]:
+    """The redesigns the two nodes allow: a richer ROM (its ``order``, one and two steps away), and
+    the next gentler and bolder ρ of ``search`` (default: one factor each way)."""
+    spec = pipeline.spec
     out = []
     rom_fields = registry.get("rom_method", spec.rom.plugin).Params.model_fields
     order, n = (record.get("rom") or {}).get("order"), (record.get("system") or {}).get("n_states")
     if "order" in rom_fields and isinstance(order, int) and isinstance(n, int) and order < n:
-        steps = sorted({min(n, math.ceil(growth**k * order)) for k in (1, 2)})  # J(r) need not be monotone
+        steps = sorted({min(n, math.ceil(settings.order_growth**k * order)) for k in (1, 2)})  # J(r) need not be monotone
         out += [Change("rom", "order", order, new) for new in steps if new > order]
     control = pipeline.params[("control",)]
     if "rho" in type(control).model_fields:
         rho = float(control.rho)
-        out += [Change("control", "rho", rho, rho * factor**k) for k in (1, 2)]
-        out += [Change("control", "rho", rho, rho / factor**k) for k in (1, 2)]
+        search = search if search is not None and search.kept == rho else RhoSearch(rho, settings.rho_factor)
+        out += [Change("control", "rho", rho, new) for new in map(search.next_probe, ("gentler", "bolder"))
+                if new is not None]
     return out
 
 

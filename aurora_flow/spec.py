@@ -375,7 +375,12 @@ class DesignLoopSpec(_Model):
     j_tolerance: float = Field(default=0.10, gt=0.0, description=(
         "with a reference design: stop once J/J* ≤ 1 + j_tolerance (Criterion 3's 1.10)"))
     order_growth: float = Field(default=1.5, gt=1.0, description="a C1 redesign sets the ROM order to ⌈growth·r⌉")
-    rho_factor: float = Field(default=4.0, gt=1.0, description="a C3 redesign divides or multiplies ρ by this")
+    rho_factor: float = Field(default=4.0, gt=1.0, description=(
+        "a C3 redesign divides or multiplies ρ by this; after a probe that changed J by less than "
+        "min_improvement the next one in the same direction squares the step (×f, f², f⁴, f⁸, f¹⁶)"))
+    input_share_min: float = Field(default=1e-3, gt=0.0, lt=1.0, description=(
+        "below this share of the input term in the controller's stage cost (input_cost_share) the input "
+        "weight is inactive: a bolder ρ cannot change the gain, so C3 retunes go gentler"))
     min_improvement: float = Field(default=0.01, ge=0.0, lt=1.0, description=(
         "a redesign is kept when it lowers the mean J_track by at least this fraction"))
 

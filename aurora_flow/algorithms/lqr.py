@@ -44,11 +44,15 @@ class LQRGain:
         K: (m, n) state-feedback gain, u = -K x.
         P: (n, n) stabilizing solution of the DARE.
         closed_loop_eigenvalues: (n,) complex eigenvalues of Ad - Bd K.
+        input_cost_share: tr(KᵀRK) / tr(Q + KᵀRK), the input term's share of the stage cost at a
+            state of unit covariance (the cross term left out of both). Near 0 the input weight
+            is inactive: the gain is at its cheap-control limit, and a smaller R cannot change it.
     """
 
     K: np.ndarray
     P: np.ndarray
     closed_loop_eigenvalues: np.ndarray
+    input_cost_share: float
 
 
 def _as_2d(a: np.ndarray, name: str) -> np.ndarray:
@@ -139,7 +143,9 @@ def dlqr(
             "the DARE solution is not stabilizing (closed-loop spectral radius "
             f"{max(abs(eig)):.6g} >= 1): a mode of Ad on the unit circle is unobservable through Q"
         )
-    return LQRGain(K=K, P=P, closed_loop_eigenvalues=eig)
+    input_term = float(np.einsum("ij,ik,kj->", K, R, K))
+    share = input_term / (float(np.trace(Q)) + input_term) if input_term > 0 else 0.0
+    return LQRGain(K=K, P=P, closed_loop_eigenvalues=eig, input_cost_share=share)
 
 
 def tracking_feedforward(

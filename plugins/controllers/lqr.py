@@ -118,8 +118,10 @@ class LQRController(Controller):
                  u_limits: tuple[np.ndarray, np.ndarray] | None, integral: bool, estimator: str, rho: float,
                  reference_period: float | None = None, resonator: bool = False,
                  integral_directions: np.ndarray | None = None,
-                 operating_point: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+                 operating_point: tuple[np.ndarray, np.ndarray] | None = None,
+                 input_cost_share: float | None = None) -> None:
         self.Ad, self.Bd, self.Cr, self.Dr = rom.Ad, rom.Bd, rom.Cr, rom.Dr
+        self.input_cost_share = input_cost_share
         #: (x_op, y_op) of a design on a nonlinear ROM's linearization (module docstring); None: linear
         self.operating_point = operating_point
         self.left_basis = rom.left_basis
@@ -218,6 +220,7 @@ class LQRController(Controller):
             "linearized": self.operating_point is not None,
             "order": int(self.Ad.shape[0]),
             "gain_norm": float(np.linalg.norm(self.K, 2)),
+            "input_cost_share": self.input_cost_share,
         }
 
 
@@ -356,7 +359,8 @@ class LQR(ControllerPlugin):
             M = steady_state_kalman(rom.Ad, rom.Cr, noise.Qw, noise.Rv).M
         limits = system.input_bounds()
         return LQRController(rom, gain.K, gain.P, Nx, Nu, M, limits, params.integral, params.estimator, params.rho,
-                             params.reference_period, params.resonator, directions, operating_point)
+                             params.reference_period, params.resonator, directions, operating_point,
+                             input_cost_share=gain.input_cost_share)
 
 
 def _linearized(rom: ReducedModel, data: Dataset,

@@ -403,8 +403,15 @@ def select_redesign(options: Sequence[str], ev: Mapping[str, Any]) -> tuple[str,
     if isinstance(ratio, float) and ratio <= 1.0 + tol:
         return "stop", f"J/J* = {ratio:.3f} ≤ {1 + tol:g}: the design is at its yardstick"
     at = f"J/J* = {ratio:.3f}" if isinstance(ratio, float) else f"J = {ev.get('j_track')}"
-    if bolder:
-        return bolder, f"C3: {rom_state}, {at} → bolder ({bolder})"
+    share, share_min = ev.get("input_cost_share"), ev.get("input_share_min", 1e-3)
+    inactive = isinstance(share, float) and share < share_min  # a smaller ρ cannot change a cheap-control gain
+    why = f", input weight inactive (input cost share {share:.2g} < {share_min:g})" if inactive else ""
+    for side in (["gentler"] if inactive else ["bolder", "gentler"]):
+        option = gentler if side == "gentler" else bolder
+        if option:
+            inside = (", inside the bracket of a probe that tracked better but failed a check"
+                      if side in (ev.get("bracketed") or ()) else "")
+            return option, f"C3: {rom_state}, {at}{why}{inside} → {side} ({option})"
     if rom:  # Remark "Indeterminate Cases": the routed response is used up, the Central Agent escalates
         return rom, f"escalate: {at} and the C3 retunes are used up → a richer ROM ({rom})"
     return "stop", "nothing routes: every applicable redesign was tried"

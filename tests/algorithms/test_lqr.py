@@ -258,3 +258,13 @@ def test_without_frozen_modes_is_the_exact_quotient_by_the_slow_modes():
     A_z = Z.T @ A @ Z
     assert np.allclose(sorted(np.log(np.linalg.eigvals(A_z).real) / Ts), [-5.0, -2.0, 3.0])
     assert np.allclose(Z.T @ A, A_z @ Z.T)  # z = Zᵀx obeys z⁺ = A_z z exactly
+
+
+def test_input_cost_share_is_the_input_terms_share_of_the_stage_cost():
+    A, B, Q = np.array([[0.9, 0.2], [0.0, 0.95]]), np.array([[0.0], [1.0]]), np.diag([1.0, 3.0])
+    for rho in (1e-8, 1.0, 1e4):
+        gain = dlqr(A, B, Q, np.array([[rho]]))
+        input_term = rho * float((gain.K @ gain.K.T)[0, 0])
+        assert gain.input_cost_share == pytest.approx(input_term / (4.0 + input_term), rel=1e-12)
+    cheap, dear = dlqr(A, B, Q, np.array([[1e-8]])), dlqr(A, B, Q, np.array([[1e4]]))
+    assert cheap.input_cost_share < 1e-3 < dear.input_cost_share  # cheap control: the weight is inactive

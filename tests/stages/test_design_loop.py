@@ -19,6 +19,7 @@ import pytest
 from aurora_flow_plugins.llm_backends.rule_based import select_redesign
 
 from aurora_flow import api
+from aurora_flow.design_loop import Change, RhoSearch
 from aurora_flow.testing import small_pipeline_yaml
 
 
@@ -84,14 +85,57 @@ def test_redesign_rule_follows_the_zones(facts, choice, cause):
 
 
 def test_redesign_rule_escalates_to_a_richer_rom_when_the_retunes_are_used_up():
-    picked, why = select_redesign(["rom.order=9", "control.rho=4", "stop"],
-                                  EVIDENCE | {"rom_error": 0.01, "j_ratio": 3.0})
+    picked, why = select_redesign(["rom.order=9", "stop"], EVIDENCE | {"rom_error": 0.01, "j_ratio": 3.0})
     assert picked == "rom.order=9" and why.startswith("escalate")
 
 
 def test_redesign_rule_stops_when_the_routed_change_is_used_up():
-    picked, why = select_redesign(["control.rho=4", "stop"], EVIDENCE | {"rom_error": 0.01})
+    picked, why = select_redesign(["stop"], EVIDENCE | {"rom_error": 0.01})
     assert picked == "stop" and "nothing routes" in why
+
+
+@pytest.mark.parametrize("options, facts, choice, reason", [
+    (OPTIONS, {}, "control.rho=0.25", ""),                                       # bolder first
+    (["rom.order=9", "control.rho=4", "stop"], {}, "control.rho=4", ""),         # the bolder side used up
+    (OPTIONS, {"input_cost_share": 1e-7}, "control.rho=4", "inactive"),          # a smaller ρ cannot move the gain
+    (["rom.order=9", "control.rho=0.25", "stop"], {"input_cost_share": 1e-7}, "rom.order=9", "escalate"),
+    (OPTIONS, {"input_cost_share": 0.2}, "control.rho=0.25", ""),                # an active weight: as without it
+    (OPTIONS, {"bracketed": ["bolder"]}, "control.rho=0.25", "bracket"),
+])
+def test_redesign_rule_walks_the_rho_trade_off(options, facts, choice, reason):
+    picked, why = select_redesign(options, EVIDENCE | {"rom_error": 0.01} | facts)
+    assert picked == choice and reason in why
+
+
+def _walk(search, side, outcomes):
+    """Probe ``side`` of ``search`` once per outcome; the probed values."""
+    values = []
+    for outcome in outcomes:
+        value = search.next_probe(side)
+        values.append(value)
+        search.observe(Change("control", "rho", search.kept, value), outcome)
+    return values
+
+
+def test_the_rho_search_squares_its_step_across_a_flat_stretch_and_bisects_an_overshoot():
+    search = RhoSearch(1.0, 4.0)
+    assert _walk(search, "gentler", ["flat"] * 5) == pytest.approx([4.0, 16.0, 256.0, 65536.0, 4.0**16])
+    assert search.next_probe("gentler") is None  # no farther than factor^16
+    search = RhoSearch(1.0, 4.0)
+    assert _walk(search, "gentler", ["flat", "flat", "overshoot", "flat"]) == pytest.approx([4.0, 16.0, 256.0, 64.0])
+    assert search.bracketed() == ["gentler"] and search.next_probe("gentler") == pytest.approx(128.0)
+    search.observe(Change("control", "rho", 1.0, 128.0), "kept")
+    assert search.kept == 128.0
+    assert search.next_probe("gentler") is None  # the bracket [128, 256] is within √4
+    assert search.next_probe("bolder") is None  # the side it came from scored worse
+
+
+def test_the_rho_search_closes_a_side_that_scored_worse_and_restarts_after_another_change():
+    search = RhoSearch(2.0, 4.0)
+    assert _walk(search, "bolder", ["worse"]) == pytest.approx([0.5])
+    assert search.next_probe("bolder") is None and search.next_probe("gentler") == pytest.approx(8.0)
+    search.observe(Change("rom", "order", 9, 14), "kept")
+    assert search.next_probe("bolder") == pytest.approx(0.5)
 
 
 def _record(j: float, performs: bool, failed: int, stable: bool = True) -> dict:
@@ -113,3 +157,11 @@ def test_a_design_that_performs_outranks_one_with_fewer_failed_checks():
     assert _improves(clean, tracks, 0.02) and not _improves(tracks, clean, 0.02)
     assert _improves(_record(29.0, True, 1), tracks, 0.02)
     assert not _improves(_record(29.9, True, 1), tracks, 0.02)  # within the margin
+
+
+def test_inside_a_bracket_the_rho_search_follows_the_checks_not_j():
+    search = RhoSearch(1.0, 4.0)
+    outcomes = ["flat", "flat", "overshoot", "worse", "fragile"]
+    assert _walk(search, "gentler", outcomes) == pytest.approx([4.0, 16.0, 256.0, 64.0, 128.0])
+    assert (search.sides["gentler"].inner, search.sides["gentler"].outer) == pytest.approx((64.0, 128.0))
+    assert search.next_probe("gentler") is None  # [64, 128] is within √4
