@@ -23,12 +23,12 @@ from aurora_flow.design_loop import Change, RhoSearch
 from aurora_flow.testing import small_pipeline_yaml
 
 
-def _pipeline(tmp_path, rom: str, order: int, *, reference: bool, iterations: int = 10):
+def _pipeline(tmp_path, rom: str, order: int, *, reference: bool, iterations: int = 10, loop: str = ""):
     text = small_pipeline_yaml("loop", n=5, rom=rom, rom_params=f"{{order: {order}}}")
     if reference:
         text = text.replace("evaluation:\n", "evaluation:\n  reference_design: full_order\n", 1)
     path = tmp_path / f"{rom}-{order}.yaml"
-    path.write_text(text + f"design_loop: {{iterations: {iterations}}}\n")
+    path.write_text(text + f"design_loop: {{iterations: {iterations}{loop}}}\n")
     return path
 
 
@@ -51,12 +51,14 @@ def test_design_loop_enriches_an_inaccurate_rom_and_stops_at_the_yardstick(tmp_p
     assert json.loads((out / "run.json").read_text())["design_loop"]["j_final"] == loop["j_final"]
 
 
-def test_an_accurate_rom_routes_c3_and_only_the_control_node_reruns(tmp_path):
-    outcome = api.run(_pipeline(tmp_path, "balanced_truncation", 12, reference=False, iterations=1),
+@pytest.mark.parametrize("loop, factor", [("", 4.0), (", rho_factor: 10", 10.0)])
+def test_an_accurate_rom_routes_c3_and_only_the_control_node_reruns(tmp_path, loop, factor):
+    outcome = api.run(_pipeline(tmp_path, "balanced_truncation", 12, reference=False, iterations=1, loop=loop),
                       cache_dir=tmp_path / "c")
     step = outcome.result["design_loop"]["iterations"][1]
     assert step["diagnosis"].startswith("C3") and step["change"]["node"] == "control"
-    assert step["change"]["parameter"] == "rho" and step["change"]["to"] == pytest.approx(step["change"]["from"] / 4)
+    assert step["change"]["parameter"] == "rho"
+    assert step["change"]["to"] == pytest.approx(step["change"]["from"] / factor)  # the loop's own factor
     assert {"system", "data", "rom"} <= set(step["cached"])
     assert set(step["executed"]) == {"control", "evaluation[nominal]", "evaluation[conductivity-20pct]",
                                      "evaluation[conductivity+20pct]"}
