@@ -12,7 +12,7 @@ with a reference design, J/J*. Definition 1's zones route it:
 - ρ_lo ≤ ε ≤ ρ_hi: **indeterminate** → escalate to the richer ROM as for C1;
 - ε < ρ_lo (the ROM is accurate): **C3**, the controller is responsible → ρ × factor when a
   robustness check failed, a loop is unstable or the inputs saturate (s̄ > saturation_hi);
-  otherwise, unless J/J* ≤ 1 + j_tolerance (the design is at its yardstick: stop), a search
+  ρ / factor when the loop is stable but decays slower than its radius bound; otherwise, unless J/J* ≤ 1 + j_tolerance (the design is at its yardstick: stop), a search
   along the trade-off ρ sets between bandwidth and robustness / noise (:class:`RhoSearch`):
   bolder (ρ / factor) first, gentler once the bolder side is closed, gentler only while the input
   weight is inactive (``input_cost_share`` < ``input_share_min``: the gain is at its
@@ -47,6 +47,8 @@ ACCURACY_CHECKS = ("l2_error", "hinf_relative", "nrmse")
 #: control checks whose failure says the loop is fragile
 ROBUSTNESS_CHECKS = ("gain_margin_db", "phase_margin_deg", "sigma_min_return_difference",
                      "closed_loop_spectral_radius", "full_order_spectral_radius")
+#: the loop-radius checks among them: failed below 1, the loop is slow rather than fragile
+RADIUS_CHECKS = ("closed_loop_spectral_radius", "full_order_spectral_radius")
 STOP = "stop"
 #: the farthest ρ probe on either side: factor^this from the kept ρ
 RHO_MAX_EXPONENT = 16
@@ -87,8 +89,9 @@ def evidence(record: Mapping[str, Any], pipeline: Pipeline, settings: DesignLoop
         "rom_error": accuracy if isinstance(accuracy, float) else (math.inf if accuracy is not None else None),
         "rom_order": (record.get("rom") or {}).get("order"),
         "rom_failed_checks": [c["name"] for c in rom_checks if not c["passed"] and c["name"] in ACCURACY_CHECKS],
-        "control_failed_checks": [c["name"] for c in control_checks
-                                  if not c["passed"] and c["name"] in ROBUSTNESS_CHECKS],
+        "control_failed_checks": [c["name"] for c in control_checks if not c["passed"]
+                                  and c["name"] in ROBUSTNESS_CHECKS and not _slow(c)],
+        "slow_loop": [c["name"] for c in control_checks if not c["passed"] and _slow(c)],
         "unstable_scenarios": [s["name"] for s in scenarios if not s.get("stable", True)],
         "saturation": sum(saturation) / len(saturation) if saturation else 0.0,
         "j_track": (record.get("evaluation") or {}).get("j_track_mean"),
@@ -178,6 +181,12 @@ class RhoSearch:
             state.inner = change.new
         else:
             state.closed = True
+
+
+def _slow(check: Mapping[str, Any]) -> bool:
+    """A radius check failed by a stable loop: it decays slower than its bound, not unstably."""
+    value = check.get("value")
+    return check["name"] in RADIUS_CHECKS and isinstance(value, float) and value < 1.0
 
 
 def candidates(pipeline: Pipeline, record: Mapping[str, Any], registry: Registry, settings: DesignLoopSpec,

@@ -399,6 +399,13 @@ def select_redesign(options: Sequence[str], ev: Mapping[str, Any]) -> tuple[str,
         if rom:
             return rom, f"escalate: C3 ({cause}) with no gentler design left → a richer ROM ({rom})"
         return "stop", f"C3 ({cause}) but no gentler design is left to try"
+    if ev.get("slow_loop"):
+        cause = f"stable but slower than its radius bound ({', '.join(ev['slow_loop'])})"
+        if bolder:
+            return bolder, f"C3: {rom_state}, the loop is {cause} → bolder ({bolder})"
+        if rom:
+            return rom, f"escalate: C3 (the loop is {cause}) with no bolder design left → a richer ROM ({rom})"
+        return "stop", f"C3 (the loop is {cause}) but no bolder design is left to try"
     ratio, tol = ev.get("j_ratio"), ev["j_tolerance"]
     if isinstance(ratio, float) and ratio <= 1.0 + tol:
         return "stop", f"J/J* = {ratio:.3f} ≤ {1 + tol:g}: the design is at its yardstick"

@@ -77,6 +77,7 @@ OPTIONS = ["rom.order=9", "control.rho=4", "control.rho=0.25", "stop"]
     ({"rom_error": 0.01}, "control.rho=0.25", "C3"),
     ({"rom_error": 0.01, "saturation": 0.5}, "control.rho=4", "C3"),
     ({"rom_error": 0.01, "control_failed_checks": ["sigma_min_return_difference"]}, "control.rho=4", "C3"),
+    ({"rom_error": 0.01, "slow_loop": ["closed_loop_spectral_radius"]}, "control.rho=0.25", "C3"),
     ({"rom_error": 0.01, "j_ratio": 1.05}, "stop", "J/J*"),
     ({"rom_error": 0.01, "failed_nodes": ["control"]}, "stop", "stop"),
     ({"rom_error": 0.3, "failed_nodes": ["rom"]}, "stop", "stop"),
@@ -167,3 +168,17 @@ def test_inside_a_bracket_the_rho_search_follows_the_checks_not_j():
     assert _walk(search, "gentler", outcomes) == pytest.approx([4.0, 16.0, 256.0, 64.0, 128.0])
     assert (search.sides["gentler"].inner, search.sides["gentler"].outer) == pytest.approx((64.0, 128.0))
     assert search.next_probe("gentler") is None  # [64, 128] is within √4
+
+
+@pytest.mark.parametrize("value, slow", [(0.9999, True), (1.02, False)])
+def test_a_radius_check_failed_below_one_reads_as_a_slow_loop_not_a_fragile_one(tmp_path, value, slow):
+    from aurora_flow.design_loop import evidence
+    from aurora_flow.pipeline import load_pipeline
+    from aurora_flow.spec import DesignLoopSpec
+
+    pipeline = load_pipeline(_pipeline(tmp_path, "balanced_truncation", 12, reference=False))
+    check = {"name": "closed_loop_spectral_radius", "value": value, "threshold": 0.999, "passed": False}
+    record = {"nodes": [], "control": {"verification": [check]}, "evaluation": {"scenarios": []}}
+    facts = evidence(record, pipeline, DesignLoopSpec())
+    assert facts["slow_loop"] == (["closed_loop_spectral_radius"] if slow else [])
+    assert facts["control_failed_checks"] == ([] if slow else ["closed_loop_spectral_radius"])
