@@ -1,6 +1,9 @@
 # CD player (SLICOT, N = 120, m = p = 2): radial tracking — a unit step on both outputs.
-# AURORA's design: balanced truncation (r = 9) + LQR with integral action; the expert baseline
-# of the comparison tables is pipelines/expert/cdplayer.yaml (r = 6).
+# AURORA's design: balanced truncation (r = 14) + LQR with integral action, the final design of
+# the design loop (design_loop: {iterations: 10}) started at r = 9, ρ = 1e-3, where R = ρ I
+# against inputs of 1e-2 left the LQR at its cheap-control limit (J_track 5.31 % → 2.47 %,
+# every check passing; docs/notes.md). The expert baseline of the comparison tables is
+# pipelines/expert/cdplayer.yaml (r = 6).
 # 8 scenarios: 4 nominal (measurement-noise seeds 0-3, reference ±1 / ±0.5) and ±20 % mass, damping.
 #   AURORA_DATA_DIR=/path/to/benchmarks aurora run pipelines/cdplayer.yaml --out out/cdplayer
 name: cdplayer
@@ -15,11 +18,11 @@ data:                              # BT needs no data; the LQR weight Q_x = diag
 
 rom:
   plugin: balanced_truncation
-  params: {rel_tol: 1.0e-4}        # 2 Σ_{i>r} σᵢ ≤ 1e-4 σ₁ (r = 9; at 1e-3, r = 6, the healthy ROM residual ρ̄_w is ≈ 0.11: indeterminate zone)
+  params: {order: 14}              # rel_tol 1e-4 gives r = 9; at r = 6 the healthy ROM residual ρ̄_w is ≈ 0.11 (indeterminate zone)
 
 control:
   plugin: lqr
-  params: {rho: 1.0e-3, integral: true, estimator: kalman}
+  params: {rho: 1073741.824, integral: true, estimator: kalman}   # R = ρ I, ρ = 1e-3·4¹⁵ (the loop's search)
 
 evaluation:
   reference: {kind: step, amplitude: 1.0, start: 0.5}
