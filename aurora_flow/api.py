@@ -303,12 +303,16 @@ def _outcome(trial: dict[str, Any], best: dict[str, Any], fraction: float, accep
     """How a redesign compares with the kept design, for the ρ search
     (:class:`~aurora_flow.design_loop.RhoSearch`): "kept"; "overshoot" (it ranks worse, i.e. fails
     more checks, but its J is lower by ``fraction``); "fragile" (it ranks worse otherwise);
-    "worse" (it ranks the same with J higher by ``fraction``); "flat" (the same within it)."""
+    "worse" (it ranks the same with J higher by ``fraction``, while the kept design passes every
+    check: one that fails some is after the checks first, so a J that rises on the way is
+    "flat"); "flat" otherwise."""
     if accepted:
         return "kept"
     (*rank, j), (*best_rank, j_best) = _design_score(trial), _design_score(best)
     if rank > best_rank:
         return "overshoot" if rank[0] == best_rank[0] == 0 and j < (1.0 - fraction) * j_best else "fragile"
+    if best_rank[0] == 0 and best_rank[2] > 0:
+        return "flat"
     return "worse" if j_best < (1.0 - fraction) * j else "flat"
 
 

@@ -182,3 +182,17 @@ def test_a_radius_check_failed_below_one_reads_as_a_slow_loop_not_a_fragile_one(
     facts = evidence(record, pipeline, DesignLoopSpec())
     assert facts["slow_loop"] == (["closed_loop_spectral_radius"] if slow else [])
     assert facts["control_failed_checks"] == ([] if slow else ["closed_loop_spectral_radius"])
+
+
+@pytest.mark.parametrize("kept_failed, trial, outcome", [
+    (0, (30.0, 0), "worse"),       # as many checks, J up by 20 %
+    (1, (30.0, 1), "flat"),        # the kept design fails a check: J rising on the way does not close the side
+    (0, (20.0, 1), "overshoot"),   # tracks better, fails a check
+    (0, (30.0, 1), "fragile"),
+    (0, (25.2, 0), "flat"),        # within the 1 % margin
+])
+def test_a_probe_is_read_against_the_kept_design(kept_failed, trial, outcome):
+    from aurora_flow.api import _outcome
+
+    kept = _record(25.0, performs=True, failed=kept_failed)
+    assert _outcome(_record(trial[0], performs=True, failed=trial[1]), kept, 0.01, accepted=False) == outcome
