@@ -711,6 +711,7 @@ def fault_summary(name: str, nodes: dict[str, NodeResult], seconds: float, thres
                        "detected_after_windows": f["detected_after_windows"], "sequence": f["decisive_sequence"],
                        "recovered": f["recovered"], "recovery_windows": f["recovery_windows"],
                        "j_track": rep["j_track"], "status": n.status,
+                       "deployed": [s.get("label") for s in deployed],
                        "dwell": [s["dwell"] for s in deployed if s.get("dwell")],
                        "withheld": sum(s.get("kind") == "withheld" for e in rep["supervision"]["events"]
                                        for s in e["switch"]),

@@ -47,3 +47,32 @@ def test_harmonic_feedforward_continues_across_a_switch(sine_designs):
     lost.reset(y, x)
     _, u_lost = lost.feedforward(Y_ref[300])
     assert np.linalg.norm(u_lost) > 20 * np.linalg.norm(u_ref)
+
+
+def test_same_basis_compares_the_left_bases_by_value():
+    from types import SimpleNamespace
+
+    from aurora_flow.supervision.runtime import _same_basis
+
+    psi = np.arange(6.0).reshape(3, 2)
+    rom = SimpleNamespace(order=2, left_basis=psi)
+    assert _same_basis(rom, SimpleNamespace(order=2, left_basis=psi.copy()))  # a cached copy: equal
+    assert not _same_basis(rom, SimpleNamespace(order=2, left_basis=psi + 1e-12))
+    assert not _same_basis(rom, SimpleNamespace(order=1, left_basis=psi[:, :1]))
+    assert not _same_basis(rom, SimpleNamespace(order=2, left_basis=None))
+    # a ROM without bases (e.g. a nonlinear one) has the same 'none' basis as another such ROM
+    assert _same_basis(SimpleNamespace(order=2), SimpleNamespace(order=2, left_basis=None))
+    assert _same_basis(SimpleNamespace(order=2, left_basis=None), SimpleNamespace(order=2))
+
+
+def test_a_handover_to_a_policy_without_the_carried_state_only_resets_it():
+    from types import SimpleNamespace
+
+    from aurora_flow.supervision.runtime import CARRIED_STATE
+
+    calls = []
+    old = SimpleNamespace(**{name: np.ones(2) for name in CARRIED_STATE})
+    new = SimpleNamespace(reset=lambda y, x: calls.append((y, x)))  # none of CARRIED_STATE, no align
+    y, x = np.zeros(1), np.zeros(3)
+    _transfer(old, new, y, x, u_last=np.zeros(1), y_ref=np.zeros(1))
+    assert calls == [(y, x)] and not any(hasattr(new, name) for name in CARRIED_STATE)

@@ -66,3 +66,11 @@ def test_the_summary_counts_its_nodes_and_times_each_response(routing):
     recovered = [t for t in routing["trials"] if t["correct"] and t["recovered"]]
     assert recovered and all(len(t["response_seconds"]) >= 1 for t in recovered)
     assert all(isinstance(s, float) for t in routing["trials"] for s in t["response_seconds"])
+
+
+def test_a_c1_diagnosis_deploys_the_rom_enriched_with_the_recent_snapshots(routing):
+    """C1's response (Algorithm 1) is a basis enriched with the window's snapshots and the
+    controller redesigned on it: a trial routed C1 deploys a design labelled 'enrich'."""
+    routed = [t for t in _trials(routing, "C1") if t["predicted"] == "C1"]
+    assert routed and all(any(label.startswith("enrich") for label in t["deployed"]) for t in routed), \
+        [t["deployed"] for t in routed]

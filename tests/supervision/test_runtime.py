@@ -11,6 +11,7 @@ import pytest
 from aurora_flow import api
 from aurora_flow.cli import main
 from aurora_flow.spec import PipelineSpec
+from aurora_flow.supervision.monitor import window_hop
 
 PIPELINE = {
     "name": "heat-supervised",
@@ -251,3 +252,23 @@ def test_a_multi_rate_cascade_is_refused_by_online_supervision():
     controller.loop_period = 5
     with pytest.raises(StageFailure, match="multi-rate"):
         scenario.run({"supervision": {"mode": "aurora"}}, {"system": system, "control": controller, "rom": rom})
+
+
+def test_a_mid_run_change_is_answered_by_gain_scheduling_in_the_window_it_was_measured(cache_dir):
+    """A +20 % conductivity step at 20 s: GS switches to the design scheduled at the measured θ,
+    and the event names the window the loop was in (the last one closed)."""
+    spec = PipelineSpec.model_validate(PIPELINE | {
+        "evaluation": PIPELINE["evaluation"] | {
+            "scenarios": [{"name": "step", "perturbation": {"conductivity": 1.2, "at": 20.0}}]},
+        "supervision": {"mode": "gain_scheduled"}})
+    out = api.run(spec, cache_dir=cache_dir)
+    assert out.ok, [n.error for n in out.nodes.values() if n.error]
+    sup = out.nodes["evaluation[step]"].output.report["supervision"]
+    events = [e for e in sup["events"] if e["response"] == "gain_schedule"]
+    assert len(events) == 1, [e["response"] for e in sup["events"]]
+    event, Ts = events[0], out.nodes["control"].output.artifact.sample_time
+    assert event["step"] * Ts >= 20.0 - 1e-9 and event["evidence"]["theta_scale"] == pytest.approx(1.2)
+    # windows of W steps from the monitor's start, one closing every hop (80 % overlap)
+    start, W = round(sup["monitor_start"] / Ts), sup["window_steps"]
+    assert event["window"] == (event["step"] - (start + W - 1)) // window_hop(W, 0.8)
+    assert event["switch"] and event["switch"][0]["label"] == "conductivity=1.2"
