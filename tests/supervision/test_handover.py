@@ -76,3 +76,15 @@ def test_a_handover_to_a_policy_without_the_carried_state_only_resets_it():
     y, x = np.zeros(1), np.zeros(3)
     _transfer(old, new, y, x, u_last=np.zeros(1), y_ref=np.zeros(1))
     assert calls == [(y, x)] and not any(hasattr(new, name) for name in CARRIED_STATE)
+
+
+def test_switched_policy_limits_given_as_integers_with_one_side_open():
+    from aurora_flow.supervision.runtime import _SwitchedPolicy
+
+    policy = _SwitchedPolicy.__new__(_SwitchedPolicy)  # the bounds alone: no design needed
+    policy.set_limits(None, [1, 2])  # integers, as a YAML file gives them
+    lo, hi = policy._bounds
+    np.testing.assert_array_equal(lo, [-np.inf, -np.inf])
+    np.testing.assert_array_equal(hi, [1.0, 2.0])
+    policy.set_limits([-3, -4], None)
+    np.testing.assert_array_equal(policy._bounds[1], [np.inf, np.inf])
