@@ -88,3 +88,22 @@ def test_switched_policy_limits_given_as_integers_with_one_side_open():
     np.testing.assert_array_equal(hi, [1.0, 2.0])
     policy.set_limits([-3, -4], None)
     np.testing.assert_array_equal(policy._bounds[1], [np.inf, np.inf])
+
+
+def test_the_c3_limit_cut_narrows_declared_limits_from_the_onset_only():
+    from types import SimpleNamespace
+
+    from aurora_flow.supervision.runtime import SupervisedLoop
+
+    def limits(k, u_min0, u_max0, factor=0.6):
+        loop = SimpleNamespace(fault=SimpleNamespace(onset=10, limit_factor=factor), u_min0=u_min0, u_max0=u_max0,
+                               _cut=None)
+        return SupervisedLoop._limits(loop, k)
+
+    lo, hi = np.array([-1.0, -2.0]), np.array([1.0, 2.0])
+    assert limits(9, lo, hi) == (lo, hi)  # before the onset: the plant's own limits
+    cut = limits(10, lo, hi)
+    np.testing.assert_allclose(cut[0], 0.6 * lo)
+    np.testing.assert_allclose(cut[1], 0.6 * hi)
+    assert limits(12, lo, hi, factor=1.0) == (lo, hi)  # no cut asked for
+    assert limits(12, None, None) == (None, None)  # nothing declared: nothing to cut
