@@ -87,6 +87,7 @@ def test_switched_policy_limits_given_as_integers_with_one_side_open():
     np.testing.assert_array_equal(lo, [-np.inf, -np.inf])
     np.testing.assert_array_equal(hi, [1.0, 2.0])
     policy.set_limits([-3, -4], None)
+    assert policy._bounds[1].shape == (2,)  # the open side has one bound per input
     np.testing.assert_array_equal(policy._bounds[1], [np.inf, np.inf])
 
 
