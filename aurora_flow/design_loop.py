@@ -12,8 +12,9 @@ with a reference design, J/J*. Definition 1's zones route it:
 - ρ_lo ≤ ε ≤ ρ_hi: **indeterminate** → escalate to the richer ROM as for C1;
 - ε < ρ_lo (the ROM is accurate): **C3**, the controller is responsible → ρ × factor when a
   robustness check failed, a loop is unstable or the inputs saturate (s̄ > saturation_hi);
-  ρ / factor when the loop is stable but decays slower than its radius bound; otherwise, unless J/J* ≤ 1 + j_tolerance (the design is at its yardstick: stop), a search
-  along the trade-off ρ sets between bandwidth and robustness / noise (:class:`RhoSearch`):
+  ρ / factor when the loop is stable but decays slower than its radius bound; otherwise, unless
+  J/J* ≤ 1 + j_tolerance (the design is at its yardstick: stop), a search along the trade-off
+  ρ sets between bandwidth and robustness / noise (:class:`RhoSearch`):
   bolder (ρ / factor) first, gentler once the bolder side is closed, gentler only while the input
   weight is inactive (``input_cost_share`` < ``input_share_min``: the gain is at its
   cheap-control limit, so a smaller ρ cannot change it);

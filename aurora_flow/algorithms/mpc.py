@@ -25,9 +25,10 @@ Solvers. The default (``backend="daqp"``) is DAQP, a dual active-set solver for 
 QPs (Arnström, Bemporad & Axehill, IEEE TAC 67 (2022)): the full condensed QP is set up once
 (H factorized, A H⁻¹ formed) and each step only updates g and b and re-solves from the previous
 step's active set, which for a receding horizon is nearly the new one. It returns the exact
-optimum of the QP (a vertex of its KKT system, not an interior-point approximation). The RTI nonlinear MPC solves its condensed QPs with the
-same solver through CasADi (:mod:`aurora_flow.algorithms.nmpc`); here the ``daqp`` package is
-called directly, so that linear MPC needs no CasADi.
+optimum of the QP (a vertex of its KKT system, not an interior-point approximation). The RTI
+nonlinear MPC solves its condensed QPs with the same solver through CasADi
+(:mod:`aurora_flow.algorithms.nmpc`); here the ``daqp`` package is called directly, so that
+linear MPC needs no CasADi.
 
 ``backend="direct"`` is an interior-point alternative written here: in the condensed QP every
 soft output row couples all Nc·m inputs, so Clarabel's KKT factorization costs
